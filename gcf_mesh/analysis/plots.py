@@ -1,0 +1,81 @@
+"""Figures like the paper's: trajectories with the formation drawn at a few instants, and
+``e_f`` over time. The only module that imports matplotlib (with the Agg backend, so it
+works without a screen)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["plot_run"]
+
+
+def plot_run(
+    out: str | Path,
+    title: str,
+    times: NDArray[np.float64],
+    poses: NDArray[np.float64],
+    ids: Sequence[int],
+    follower_ids: Sequence[int],
+    e_f: NDArray[np.float64],
+    tolerance: float,
+    convergence_time: float | None,
+    snapshots: int = 4,
+) -> Path:
+    """Write a two-panel PNG: (a) trajectories ``poses`` ``(T, 3, N)`` with the formation
+    outlined at ``snapshots`` instants, (b) ``e_f`` ``(T, M)`` over ``times`` ``(T,)``."""
+    fig, (ax_xy, ax_e) = plt.subplots(1, 2, figsize=(12, 5))
+    colours = plt.get_cmap("tab10")
+    for i, rid in enumerate(ids):
+        ax_xy.plot(
+            poses[:, 0, i], poses[:, 1, i], color=colours(i % 10), lw=1.2, label=f"robot {rid}"
+        )
+        ax_xy.plot(poses[0, 0, i], poses[0, 1, i], "o", color=colours(i % 10), ms=4)
+    for k in np.linspace(0, times.size - 1, snapshots).astype(int):
+        ax_xy.plot(poses[k, 0], poses[k, 1], "k.", ms=6)
+        for i in range(len(ids)):
+            th = poses[k, 2, i]
+            ax_xy.arrow(
+                poses[k, 0, i],
+                poses[k, 1, i],
+                0.4 * np.cos(th),
+                0.4 * np.sin(th),
+                head_width=0.15,
+                color="k",
+                lw=0.5,
+            )
+    ax_xy.set_aspect("equal", adjustable="datalim")
+    ax_xy.set_xlabel("x [m]")
+    ax_xy.set_ylabel("y [m]")
+    ax_xy.set_title(f"(a) {title}: trajectories")
+    ax_xy.legend(fontsize=7, loc="best")
+    for m, rid in enumerate(follower_ids):
+        ax_e.plot(
+            times, e_f[:, m], lw=1.2, label=f"robot {rid}", color=colours(list(ids).index(rid) % 10)
+        )
+    ax_e.axhspan(-tolerance, tolerance, color="0.9", label=f"|e_f| < {tolerance:g} m")
+    if convergence_time is not None:
+        ax_e.axvline(
+            convergence_time,
+            color="k",
+            ls="--",
+            lw=0.8,
+            label=f"converged at {convergence_time:.2f} s",
+        )
+    ax_e.set_xlabel("t [s]")
+    ax_e.set_ylabel("e_f [m] (Eq. 32)")
+    ax_e.set_title("(b) formation position error")
+    ax_e.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    path = Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,224 @@
+"""The ``gcf-mesh`` command line.
+
+Exit codes: 0 success (for runs: the formation converged), 1 a run that did not converge,
+2 bad input (a one-line message naming the file and the field; no traceback, no process
+started).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Annotated, Any, Literal, NoReturn, cast
+
+import numpy as np
+import typer
+
+from gcf_mesh import __version__
+from gcf_mesh.errors import ScenarioError
+from gcf_mesh.scenario import Scenario, load_scenario
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(
+    name="gcf-mesh",
+    help="Grouping consistent formation control: simulate it, or run every robot as a process.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+EXIT_NOT_CONVERGED = 1
+EXIT_BAD_INPUT = 2
+
+ScenarioArg = Annotated[Path, typer.Argument(help="Scenario YAML file.", show_default=False)]
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON.")]
+
+
+def _fail(message: str) -> NoReturn:
+    typer.echo(f"gcf-mesh: error: {message}", err=True)
+    raise typer.Exit(EXIT_BAD_INPUT)
+
+
+def _load(path: Path) -> Scenario:
+    try:
+        return load_scenario(path)
+    except ScenarioError as err:
+        _fail(str(err))
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"gcf-mesh {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Show the version.")
+    ] = False,
+) -> None:
+    """gcf-mesh: formation control for nonholonomic robots, simulated or distributed on Zenoh."""
+
+
+@app.command()
+def validate(file: ScenarioArg) -> None:
+    """Check a scenario file; exit 2 with the bad field named if it is malformed."""
+    s = _load(file)
+    typer.echo(
+        f"{file}: ok: scenario {s.name!r}, {len(s.robots)} robots in {len(s.groups)} group(s), "
+        f"{s.topology_mode} topology, {s.controller.law} law, path leader {s.path_leader}"
+    )
+
+
+def _matrix(m: np.ndarray) -> str:
+    return "\n".join("  [" + " ".join(f"{v:g}" for v in row) + "]" for row in m)
+
+
+@app.command()
+def topology(file: ScenarioArg, as_json: JsonOpt = False) -> None:
+    """Print the communication graph: A, D, L, degrees, leader, spanning tree, eigenvalues."""
+    s = _load(file)
+    topo = s.topology
+    ids = s.ids
+    eig = topo.eigenvalues()
+    info: dict[str, Any] = {
+        "robots": list(ids),
+        "mode": s.topology_mode,
+        "A": topo.adjacency.tolist(),
+        "D": topo.degree_matrix.tolist(),
+        "L": topo.laplacian.tolist(),
+        "in_degrees": dict(zip(map(str, ids), topo.in_degrees.tolist(), strict=True)),
+        "out_degrees": dict(zip(map(str, ids), topo.out_degrees.tolist(), strict=True)),
+        "largest_out_degree": ids[topo.leader()],
+        "path_leader": s.path_leader,
+        "group_leaders": [g.leader for g in s.groups],
+        "has_spanning_tree": topo.has_spanning_tree(),
+        "spanning_tree": [[ids[u], ids[v]] for u, v in topo.spanning_tree()],
+        "eigenvalues": [[float(e.real), float(e.imag)] for e in eig],
+    }
+    if as_json:
+        typer.echo(json.dumps(info, indent=2))
+        return
+    typer.echo(f"robots (row/column order): {list(ids)}   topology: {s.topology_mode}")
+    typer.echo(f"A (row i lists whom robot i hears):\n{_matrix(topo.adjacency)}")
+    typer.echo(f"D = diag(in-degree):\n{_matrix(topo.degree_matrix)}")
+    typer.echo(f"L = D - A:\n{_matrix(topo.laplacian)}")
+    typer.echo(
+        "in-degree:  " + "  ".join(f"{r}:{v:g}" for r, v in zip(ids, topo.in_degrees, strict=True))
+    )
+    typer.echo(
+        "out-degree: " + "  ".join(f"{r}:{v:g}" for r, v in zip(ids, topo.out_degrees, strict=True))
+    )
+    typer.echo(
+        f"largest out-degree: robot {info['largest_out_degree']}; path leader: robot "
+        f"{s.path_leader}; group leaders: {info['group_leaders']}"
+    )
+    tree = ", ".join(f"{u}->{v}" for u, v in info["spanning_tree"])
+    typer.echo(f"directed spanning tree: yes ({tree})")
+    typer.echo(
+        "eigenvalues of L: "
+        + ", ".join(
+            f"{e.real:.4g}" + (f"{e.imag:+.4g}j" if abs(e.imag) > 1e-12 else "") for e in eig
+        )
+    )
+
+
+@app.command()
+def sim(
+    file: ScenarioArg,
+    as_json: JsonOpt = False,
+    plot: Annotated[
+        Path | None, typer.Option("--plot", help="Write trajectories and e_f to this PNG.")
+    ] = None,
+    law: Annotated[
+        str | None, typer.Option("--law", help="Override the tracking law: gcf or kanayama.")
+    ] = None,
+    consensus: Annotated[
+        str | None,
+        typer.Option(
+            "--consensus", help="Override what the consensus averages: reference or position."
+        ),
+    ] = None,
+) -> None:
+    """Run the in-process reference simulator; exit 0 if the formation converged, else 1."""
+    from gcf_mesh.simulate import simulate
+
+    s = _with_overrides(_load(file), law, consensus)
+    result = simulate(s)
+    summary = result.summary()
+    if plot is not None:
+        from gcf_mesh.analysis.plots import plot_run
+
+        plot_run(
+            plot,
+            s.name,
+            result.times,
+            result.poses,
+            s.ids,
+            result.follower_ids,
+            result.e_f,
+            s.tolerance,
+            result.convergence_time,
+        )
+    if as_json:
+        typer.echo(json.dumps(summary, indent=2))
+    else:
+        _print_sim(summary)
+        if plot is not None:
+            typer.echo(f"plot: {plot}")
+    if result.convergence_time is None:
+        raise typer.Exit(EXIT_NOT_CONVERGED)
+
+
+def _with_overrides(s: Scenario, law: str | None, consensus: str | None) -> Scenario:
+    """The scenario with its controller's law or consensus mode replaced from the command line."""
+    from gcf_mesh.core.control import CONSENSUS_MODES
+
+    if law is not None and law not in ("gcf", "kanayama"):
+        _fail(f"--law: expected gcf or kanayama, got {law!r}")
+    if consensus is not None and consensus not in CONSENSUS_MODES:
+        _fail(f"--consensus: expected one of {', '.join(CONSENSUS_MODES)}, got {consensus!r}")
+    ctl = replace(
+        s.controller,
+        law=cast(Literal["gcf", "kanayama"], law or s.controller.law),
+        consensus=cast(Literal["reference", "position"], consensus or s.controller.consensus),
+    )
+    return replace(s, controller=ctl)
+
+
+def _fmt_time(t: object) -> str:
+    return "never" if t is None else f"{float(t):.2f} s"  # type: ignore[arg-type]
+
+
+def _print_sim(summary: dict[str, Any]) -> None:
+    typer.echo(
+        f"scenario {summary['scenario']}: law {summary['law']}, topology "
+        f"{summary['topology']}, tolerance {summary['tolerance']} m, "
+        f"{summary['duration']:.1f} s simulated"
+    )
+    typer.echo(
+        f"{'robot':>6} {'converged at':>13} {'final e_f [m]':>14} {'peak |e_f| [m]':>15} "
+        f"{'V increases':>12}"
+    )
+    robots = summary["robots"]
+    assert isinstance(robots, dict)
+    for rid, r in robots.items():
+        typer.echo(
+            f"{rid:>6} {_fmt_time(r['convergence_time']):>13} {r['final_e_f']:>14.4f} "
+            f"{r['peak_abs_e_f']:>15.3f} {r['lyapunov_increases']:>12}"
+        )
+    t = summary["convergence_time"]
+    typer.echo(
+        f"formation converged at {_fmt_time(t)}"
+        if t is not None
+        else "formation did NOT converge within the run"
+    )
+
+
+def main() -> None:
+    """Entry point for ``python -m gcf_mesh``."""
+    sys.exit(app())

@@ -1,0 +1,162 @@
+"""Communication graphs (Sec. 2.1 and 2.3, Eq. 1-7 and 15-16).
+
+``A[i, j] = 1`` when information flows from robot ``j`` to robot ``i`` (row ``i`` lists whom
+robot ``i`` hears). In-degree is the row sum, out-degree the column sum, ``D = diag(in)`` and
+``L = D - A``. The graph has a directed spanning tree exactly when some robot's information
+reaches every other robot; then 0 is a simple eigenvalue of ``L`` and consensus is reached.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import networkx as nx
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["Topology", "flat_adjacency", "grouped_adjacency"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Topology:
+    """A directed communication graph given by its adjacency matrix ``(N, N)``.
+
+    Raises ``ValueError`` if the matrix is not square, not finite, negative, or has
+    self loops.
+    """
+
+    adjacency: FloatArray
+
+    def __post_init__(self) -> None:
+        a = np.array(self.adjacency, dtype=float)
+        if a.ndim != 2 or a.shape[0] != a.shape[1]:
+            raise ValueError(f"adjacency must be a square matrix, got shape {a.shape}")
+        if not np.all(np.isfinite(a)) or np.any(a < 0):
+            raise ValueError("adjacency entries must be finite and >= 0")
+        if np.any(np.diag(a) != 0):
+            raise ValueError("adjacency must have no self loops (zero diagonal)")
+        a.setflags(write=False)
+        object.__setattr__(self, "adjacency", a)
+
+    @classmethod
+    def from_matrix(cls, matrix: ArrayLike) -> Topology:
+        """Build a topology from any nested sequence or array."""
+        return cls(np.asarray(matrix, dtype=float))
+
+    @property
+    def size(self) -> int:
+        """Number of robots N."""
+        return int(self.adjacency.shape[0])
+
+    @property
+    def in_degrees(self) -> FloatArray:
+        """In-degree of each robot (Eq. 1): how many robots it hears."""
+        return self.adjacency.sum(axis=1)
+
+    @property
+    def out_degrees(self) -> FloatArray:
+        """Out-degree of each robot (Eq. 2): how many robots hear it."""
+        return self.adjacency.sum(axis=0)
+
+    @property
+    def degree_matrix(self) -> FloatArray:
+        """``D = diag(in_degrees)``."""
+        return np.diag(self.in_degrees)
+
+    @property
+    def laplacian(self) -> FloatArray:
+        """Graph Laplacian ``L = D - A``; its rows sum to zero."""
+        return self.degree_matrix - self.adjacency
+
+    def eigenvalues(self) -> NDArray[np.complex128]:
+        """Eigenvalues of ``L``, sorted by real part then imaginary part."""
+        ev = np.linalg.eigvals(self.laplacian).astype(complex)
+        return ev[np.lexsort((ev.imag.round(12), ev.real.round(12)))]
+
+    @cached_property
+    def _graph(self) -> nx.DiGraph:
+        g = nx.DiGraph()
+        g.add_nodes_from(range(self.size))
+        rows, cols = np.nonzero(self.adjacency)
+        # Edge j -> i: information flows from j to i.
+        g.add_edges_from(zip(cols.tolist(), rows.tolist(), strict=True))
+        return g
+
+    def neighbours(self, i: int) -> list[int]:
+        """Indices of the robots robot ``i`` hears."""
+        return [int(j) for j in np.flatnonzero(self.adjacency[i])]
+
+    def roots(self) -> list[int]:
+        """Robots whose information reaches every other robot (roots of spanning trees)."""
+        n = self.size
+        return [v for v in range(n) if len(nx.descendants(self._graph, v)) == n - 1]
+
+    def has_spanning_tree(self) -> bool:
+        """True when the graph contains a directed spanning tree."""
+        return self.size > 0 and bool(self.roots())
+
+    def spanning_tree(self) -> list[tuple[int, int]]:
+        """Edges ``(from, to)`` of a breadth-first spanning tree from the first root.
+
+        Raises ``ValueError`` when the graph has no spanning tree.
+        """
+        roots = self.roots()
+        if not roots:
+            raise ValueError("the graph has no directed spanning tree")
+        return [(int(u), int(v)) for u, v in nx.bfs_edges(self._graph, roots[0])]
+
+    def leader(self) -> int:
+        """The robot of largest out-degree (the paper's choice of leader); ties go to the
+        lowest index."""
+        return int(np.argmax(self.out_degrees))
+
+    def consensus_weights(self) -> FloatArray:
+        """Left null vector ``p`` of ``L`` with ``sum(p) = 1`` (Eq. 11's weights).
+
+        Raises ``ValueError`` when 0 is not a simple eigenvalue (no spanning tree).
+        """
+        if not self.has_spanning_tree():
+            raise ValueError("consensus weights need a directed spanning tree")
+        w, vl = np.linalg.eig(self.laplacian.T)
+        k = int(np.argmin(np.abs(w)))
+        p = np.real(vl[:, k])
+        return p / p.sum()
+
+
+def grouped_adjacency(
+    groups: Sequence[Sequence[int]], group_leaders: Sequence[int], path_leader: int, n: int
+) -> FloatArray:
+    """Block-structured adjacency of Eq. 15 (Fig. 4).
+
+    Parameters
+    ----------
+    groups : member indices of each group (each includes its leader).
+    group_leaders : the leader index of each group, in the order of ``groups``.
+    path_leader : the index of the robot that follows the leader path; it hears nobody.
+    n : number of robots N.
+
+    Every follower hears every other member of its group; a group leader also hears the
+    other group leaders. The path leader hears nobody, as robot 5 does in Eq. 16, so that
+    the whole formation is driven by its path.
+    """
+    a = np.zeros((n, n))
+    for members in groups:
+        for i in members:
+            for j in members:
+                if i != j:
+                    a[i, j] = 1.0
+    for i in group_leaders:
+        for j in group_leaders:
+            if i != j:
+                a[i, j] = 1.0
+    a[path_leader, :] = 0.0
+    return a
+
+
+def flat_adjacency(members: Sequence[int], path_leader: int, n: int) -> FloatArray:
+    """The ungrouped variant of the same robots: one group, every follower hears all others."""
+    return grouped_adjacency([members], [path_leader], path_leader, n)

@@ -1,0 +1,781 @@
+"""Scenario files: YAML in, a frozen, validated :class:`Scenario` out.
+
+Every problem raises :class:`~gcf_mesh.errors.ScenarioError` naming the file, the field (a
+path such as ``robots[2].pose``) and what was expected. Unknown keys are errors, so a typo
+never silently falls back to a default. The README's "Scenario files" section documents the
+schema; ``configs/`` holds the paper's cases.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from gcf_mesh.core.control import CONSENSUS_MODES
+from gcf_mesh.core.formations import SHAPES, assign_slots, shape_slots, slots_to_world
+from gcf_mesh.core.topology import Topology, flat_adjacency, grouped_adjacency
+from gcf_mesh.errors import ScenarioError
+from gcf_mesh.netem import GilbertElliott, LinkConfig
+
+__all__ = [
+    "CirclePath",
+    "ClockSpec",
+    "ControllerSpec",
+    "GoalPath",
+    "Group",
+    "LinePath",
+    "NetworkSpec",
+    "PathSpec",
+    "Robot",
+    "Scenario",
+    "WaypointPath",
+    "load_scenario",
+    "parse_scenario",
+]
+
+PLANT = "plant"
+"""Name of the plant emulator in link names and network overrides."""
+
+
+# --- The frozen result ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A robot: user-facing ``id`` (> 0), start ``pose`` (x [m], y [m], theta [rad]) and
+    input limits ``v_max`` [m/s], ``omega_max`` [rad/s]."""
+
+    id: int
+    pose: tuple[float, float, float]
+    v_max: float
+    omega_max: float
+
+
+@dataclass(frozen=True)
+class Group:
+    """A group of robots (Eq. 15): its ``name``, its ``leader`` id and all ``members``."""
+
+    name: str
+    leader: int
+    members: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class CirclePath:
+    """Leader drives at constant ``v`` [m/s] and ``omega`` [rad/s]."""
+
+    v: float
+    omega: float
+    type: Literal["circle"] = "circle"
+
+
+@dataclass(frozen=True)
+class LinePath:
+    """Leader drives straight at ``v`` [m/s]."""
+
+    v: float
+    type: Literal["line"] = "line"
+
+
+@dataclass(frozen=True)
+class GoalPath:
+    """Eq. 14 to one goal point [m]."""
+
+    point: tuple[float, float]
+    m: float
+    k: float
+    k_heading: float
+    tolerance: float
+    type: Literal["goal"] = "goal"
+
+
+@dataclass(frozen=True)
+class WaypointPath:
+    """Eq. 14 through waypoints [m] in turn."""
+
+    points: tuple[tuple[float, float], ...]
+    m: float
+    k: float
+    k_heading: float
+    tolerance: float
+    loop: bool
+    type: Literal["waypoints"] = "waypoints"
+
+
+PathSpec = CirclePath | LinePath | GoalPath | WaypointPath
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """Tracking law (``gcf`` = Eq. 28, or ``kanayama``), what the consensus averages (see
+    :data:`gcf_mesh.core.control.CONSENSUS_MODES`), the gains, and how old [s] a
+    neighbour's state may be before a robot stops using it."""
+
+    law: Literal["gcf", "kanayama"]
+    consensus: Literal["reference", "position"]
+    k_x: float
+    k_y: float
+    k_theta: float
+    k_a: float
+    k_b: float
+    max_age: float
+
+
+@dataclass(frozen=True)
+class ClockSpec:
+    """How the distributed runtime keeps time: ``realtime`` (wall clock times
+    ``time_scale``) or ``lockstep`` (the plant ticks when every command is in)."""
+
+    mode: Literal["realtime", "lockstep"]
+    time_scale: float
+
+
+@dataclass(frozen=True)
+class NetworkSpec:
+    """Link emulation: a ``default`` link and per-link overrides keyed by
+    ``(from, to)``, where each end is a robot id or ``"plant"``."""
+
+    default: LinkConfig
+    overrides: Mapping[tuple[int | str, int | str], LinkConfig] = field(default_factory=dict)
+
+    def link(self, source: int | str, target: int | str) -> LinkConfig:
+        """The configuration of the directed link ``source -> target``."""
+        return self.overrides.get((source, target), self.default)
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated scenario. Robot ``index`` is its position in :attr:`robots`."""
+
+    name: str
+    description: str
+    source: str
+    text: str
+    seed: int
+    dt: float
+    physics_dt: float
+    duration: float
+    tolerance: float
+    hold: float | None
+    d: float
+    robots: tuple[Robot, ...]
+    groups: tuple[Group, ...]
+    path_leader: int
+    path: PathSpec
+    slots: Mapping[int, tuple[float, float]]
+    topology_mode: Literal["grouped", "flat", "explicit"]
+    adjacency: NDArray[np.float64]
+    controller: ControllerSpec
+    network: NetworkSpec
+    clock: ClockSpec
+
+    @property
+    def ids(self) -> tuple[int, ...]:
+        """Robot ids in index order."""
+        return tuple(r.id for r in self.robots)
+
+    def index(self, robot_id: int) -> int:
+        """Index of the robot with ``robot_id``."""
+        return self.ids.index(robot_id)
+
+    @property
+    def topology(self) -> Topology:
+        """The communication graph over robot indices."""
+        return Topology(self.adjacency)
+
+    def neighbours(self, robot_id: int) -> tuple[int, ...]:
+        """Ids of the robots ``robot_id`` hears."""
+        i = self.index(robot_id)
+        return tuple(self.robots[j].id for j in np.flatnonzero(self.adjacency[i]))
+
+    def group_of(self, robot_id: int) -> Group:
+        """The group ``robot_id`` belongs to."""
+        return next(g for g in self.groups if robot_id in g.members)
+
+    def slot_array(self) -> NDArray[np.float64]:
+        """Slots ``(N, 2)`` [m] in index order, formation frame, path leader at the origin."""
+        return np.array([self.slots[i] for i in self.ids], dtype=float)
+
+    def start_poses(self) -> NDArray[np.float64]:
+        """Start poses ``(3, N)``."""
+        return np.array([r.pose for r in self.robots], dtype=float).T
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps in :attr:`duration`."""
+        return round(self.duration / self.dt)
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step."""
+        return round(self.dt / self.physics_dt)
+
+
+# --- Reading YAML with field paths ---------------------------------------------------------
+
+
+class _Node:
+    """A mapping from the YAML file, with its field path, that tracks which keys were read."""
+
+    def __init__(self, source: str, path: str, data: Any) -> None:
+        if not isinstance(data, dict):
+            raise ScenarioError(
+                source, path or "(top level)", f"expected a mapping, got {_kind(data)}"
+            )
+        self.source, self.path, self.data = source, path, data
+        self._used: set[str] = set()
+
+    def _field(self, key: str) -> str:
+        if not key:
+            return self.path
+        return f"{self.path}.{key}" if self.path else key
+
+    def error(self, key: str, message: str) -> ScenarioError:
+        return ScenarioError(self.source, self._field(key), message)
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def raw(self, key: str, default: Any = ..., required: bool = True) -> Any:
+        self._used.add(key)
+        if key in self.data:
+            return self.data[key]
+        if default is ... and required:
+            raise self.error(key, "is required")
+        return None if default is ... else default
+
+    def node(self, key: str) -> _Node:
+        return _Node(self.source, self._field(key), self.raw(key))
+
+    def opt_node(self, key: str) -> _Node:
+        return _Node(self.source, self._field(key), self.raw(key, {}))
+
+    def seq(self, key: str, default: Any = ...) -> list[Any]:
+        value = self.raw(key, default)
+        if not isinstance(value, list):
+            raise self.error(key, f"expected a list, got {_kind(value)}")
+        return value
+
+    def number(
+        self,
+        key: str,
+        default: Any = ...,
+        *,
+        gt: float | None = None,
+        ge: float | None = None,
+        le: float | None = None,
+    ) -> float:
+        return _number(self.source, self._field(key), self.raw(key, default), gt=gt, ge=ge, le=le)
+
+    def integer(self, key: str, default: Any = ..., *, ge: int | None = None) -> int:
+        value = self.raw(key, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(key, f"expected an integer, got {_kind(value)}")
+        if ge is not None and value < ge:
+            raise self.error(key, f"expected an integer >= {ge}, got {value}")
+        return value
+
+    def string(self, key: str, default: Any = ..., choices: Sequence[str] | None = None) -> str:
+        value = self.raw(key, default)
+        if not isinstance(value, str):
+            raise self.error(key, f"expected a string, got {_kind(value)}")
+        if choices is not None and value not in choices:
+            raise self.error(key, f"expected one of {', '.join(choices)}; got {value!r}")
+        return value
+
+    def boolean(self, key: str, default: Any = ...) -> bool:
+        value = self.raw(key, default)
+        if not isinstance(value, bool):
+            raise self.error(key, f"expected true or false, got {_kind(value)}")
+        return value
+
+    def vector(self, key: str, length: int, default: Any = ...) -> tuple[float, ...]:
+        return _vector(self.source, self._field(key), self.raw(key, default), length)
+
+    def done(self) -> None:
+        """Reject keys that were never read: they are typos or unsupported options."""
+        for key in self.data:
+            if key not in self._used:
+                raise ScenarioError(self.source, self._field(str(key)), "unknown key")
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "nothing (null)"
+    return {
+        bool: "a boolean",
+        int: "an integer",
+        float: "a number",
+        str: "a string",
+        list: "a list",
+        dict: "a mapping",
+    }.get(type(value), type(value).__name__)
+
+
+def _number(
+    source: str,
+    where: str,
+    value: Any,
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    le: float | None = None,
+) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(source, where, f"expected a number, got {_kind(value)}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise ScenarioError(source, where, f"expected a finite number, got {value}")
+    if gt is not None and not x > gt:
+        raise ScenarioError(source, where, f"expected a number > {gt:g}, got {x:g}")
+    if ge is not None and not x >= ge:
+        raise ScenarioError(source, where, f"expected a number >= {ge:g}, got {x:g}")
+    if le is not None and not x <= le:
+        raise ScenarioError(source, where, f"expected a number <= {le:g}, got {x:g}")
+    return x
+
+
+def _vector(source: str, where: str, value: Any, length: int) -> tuple[float, ...]:
+    if not isinstance(value, list) or len(value) != length:
+        raise ScenarioError(
+            source,
+            where,
+            f"expected a list of {length} numbers, got {_kind(value)}"
+            + (f" of length {len(value)}" if isinstance(value, list) else ""),
+        )
+    return tuple(_number(source, f"{where}[{i}]", v) for i, v in enumerate(value))
+
+
+def _items(parent: _Node, key: str, default: Any = ...) -> Iterator[tuple[str, Any]]:
+    for i, item in enumerate(parent.seq(key, default)):
+        yield f"{parent._field(key)}[{i}]", item
+
+
+# --- Sections ------------------------------------------------------------------------------
+
+_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+def _robots(top: _Node) -> tuple[Robot, ...]:
+    defaults = top.opt_node("robot_defaults")
+    v_max = defaults.number("v_max", 1.0, gt=0)
+    omega_max = defaults.number("omega_max", 1.0, gt=0)
+    defaults.done()
+    robots: list[Robot] = []
+    seen: set[int] = set()
+    for where, item in _items(top, "robots"):
+        node = _Node(top.source, where, item)
+        rid = node.integer("id", ge=1)
+        if rid in seen:
+            raise node.error("id", f"duplicate robot id {rid}")
+        seen.add(rid)
+        x, y, th = node.vector("pose", 3)
+        robots.append(
+            Robot(
+                rid,
+                (x, y, th),
+                node.number("v_max", v_max, gt=0),
+                node.number("omega_max", omega_max, gt=0),
+            )
+        )
+        node.done()
+    if not robots:
+        raise top.error("robots", "expected at least one robot")
+    return tuple(robots)
+
+
+def _groups(top: _Node, ids: set[int]) -> tuple[list[Group], list[_Node]]:
+    groups: list[Group] = []
+    formations: list[_Node] = []
+    owner: dict[int, str] = {}
+    names: set[str] = set()
+    for where, item in _items(top, "groups"):
+        node = _Node(top.source, where, item)
+        name = node.string("name", f"group{len(groups) + 1}")
+        if name in names:
+            raise node.error("name", f"duplicate group name {name!r}")
+        names.add(name)
+        members_raw = node.seq("members")
+        if not members_raw:
+            raise node.error("members", "expected at least one robot id, got an empty list")
+        members: list[int] = []
+        for k, rid in enumerate(members_raw):
+            at = f"{where}.members[{k}]"
+            if isinstance(rid, bool) or not isinstance(rid, int):
+                raise ScenarioError(top.source, at, f"expected a robot id, got {_kind(rid)}")
+            if rid not in ids:
+                raise ScenarioError(top.source, at, f"robot {rid} is not in robots")
+            if rid in owner:
+                raise ScenarioError(
+                    top.source, at, f"robot {rid} is already in group {owner[rid]!r}"
+                )
+            owner[rid] = name
+            members.append(rid)
+        leader = node.integer("leader", ge=1)
+        if leader not in members:
+            raise node.error("leader", f"robot {leader} is not a member of this group")
+        groups.append(Group(name, leader, tuple(members)))
+        formations.append(
+            node.node("formation")
+            if len(members) > 1 or node.has("formation")
+            else _Node(top.source, f"{where}.formation", {"slots": {}})
+        )
+        node.done()
+    if not groups:
+        raise top.error("groups", "expected at least one group")
+    missing = sorted(ids - set(owner))
+    if missing:
+        raise top.error("groups", f"robot {missing[0]} is in no group")
+    return groups, formations
+
+
+def _formation(
+    node: _Node,
+    anchor: int,
+    followers: Sequence[int],
+    starts: Mapping[int, tuple[float, float]],
+    anchor_pose: tuple[float, ...],
+) -> dict[int, tuple[float, float]]:
+    """Slots of ``followers`` relative to ``anchor`` from a formation section."""
+    slots: dict[int, tuple[float, float]] = {}
+    if node.has("parts"):
+        for where, item in _items(node, "parts"):
+            part = _Node(node.source, where, item)
+            slots.update(_shape(part, anchor, None, starts, anchor_pose))
+    elif node.has("slots"):
+        raw = node.raw("slots")
+        if not isinstance(raw, dict):
+            raise node.error("slots", f"expected a mapping of robot id to [x, y], got {_kind(raw)}")
+        for rid, xy in raw.items():
+            where = f"{node._field('slots')}.{rid}"
+            if isinstance(rid, bool) or not isinstance(rid, int) or rid not in followers:
+                raise ScenarioError(node.source, where, "expected a follower id of this group")
+            x, y = _vector(node.source, where, xy, 2)
+            slots[rid] = (x, y)
+    else:
+        slots.update(_shape(node, anchor, list(followers), starts, anchor_pose))
+    node.done()
+    placed = set(slots)
+    for rid in followers:
+        if rid not in placed:
+            raise node.error("members" if node.has("parts") else "", f"robot {rid} has no slot")
+    for rid in placed - set(followers):
+        raise node.error("members", f"robot {rid} is not a follower of this formation")
+    pts = np.array([(0.0, 0.0), *slots.values()])
+    gaps = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
+    np.fill_diagonal(gaps, np.inf)
+    if pts.shape[0] > 1 and gaps.min() < 1e-6:
+        raise node.error("", "two robots were given the same slot")
+    return slots
+
+
+def _shape(
+    node: _Node,
+    anchor: int,
+    default_members: list[int] | None,
+    starts: Mapping[int, tuple[float, float]],
+    anchor_pose: tuple[float, ...],
+) -> dict[int, tuple[float, float]]:
+    shape = node.string("shape", choices=SHAPES)
+    spacing = node.number("spacing", gt=0)
+    members_raw = node.seq("members", default_members if default_members is not None else ...)
+    members: list[int] = []
+    for k, rid in enumerate(members_raw):
+        if isinstance(rid, bool) or not isinstance(rid, int) or rid == anchor:
+            raise ScenarioError(
+                node.source,
+                f"{node._field('members')}[{k}]",
+                "expected the id of a follower of this formation",
+            )
+        members.append(rid)
+    if len(set(members)) != len(members):
+        raise node.error("members", "a robot is listed twice")
+    offset = node.vector("offset", 2, [0.0, 0.0])
+    assign = node.string("assign", "fixed", choices=("fixed", "optimal"))
+    slots = shape_slots(shape, len(members), spacing) + np.asarray(offset)
+    if assign == "optimal" and members:
+        world = slots_to_world(anchor_pose, slots)
+        perm = assign_slots(np.array([starts.get(m, (0.0, 0.0)) for m in members]), world)
+        slots = slots[perm]
+    return {rid: (float(x), float(y)) for rid, (x, y) in zip(members, slots, strict=True)}
+
+
+def _path(node: _Node) -> PathSpec:
+    kind = node.string("type", choices=("circle", "line", "goal", "waypoints"))
+    spec: PathSpec
+    if kind == "circle":
+        spec = CirclePath(node.number("v"), node.number("omega"))
+    elif kind == "line":
+        spec = LinePath(node.number("v"))
+    else:
+        m = node.number("m", 0.0, ge=0)
+        k = node.number("k", 0.5, ge=0)
+        k_heading = node.number("k_heading", 1.0, gt=0)
+        tolerance = node.number("tolerance", 0.1, gt=0)
+        if kind == "goal":
+            x, y = node.vector("point", 2)
+            spec = GoalPath((x, y), m, k, k_heading, tolerance)
+        else:
+            pts = []
+            for where, item in _items(node, "points"):
+                x, y = _vector(node.source, where, item, 2)
+                pts.append((x, y))
+            if not pts:
+                raise node.error("points", "expected at least one waypoint")
+            loop = node.boolean("loop", False)
+            spec = WaypointPath(tuple(pts), m, k, k_heading, tolerance, loop)
+    node.done()
+    return spec
+
+
+def _link(node: _Node, base: LinkConfig) -> LinkConfig:
+    burst: GilbertElliott | None = base.burst
+    if node.has("burst"):
+        b = node.node("burst")
+        burst = GilbertElliott(
+            p_good_to_bad=b.number("p_good_to_bad", ge=0, le=1),
+            p_bad_to_good=b.number("p_bad_to_good", ge=0, le=1),
+            loss_good=b.number("loss_good", 0.0, ge=0, le=1),
+            loss_bad=b.number("loss_bad", 1.0, ge=0, le=1),
+        )
+        b.done()
+    return LinkConfig(
+        latency=node.number("latency", base.latency, ge=0),
+        jitter=node.number("jitter", base.jitter, ge=0),
+        jitter_dist=node.string("jitter_dist", base.jitter_dist, choices=("normal", "uniform")),  # type: ignore[arg-type]
+        loss=node.number("loss", base.loss, ge=0, le=1),
+        burst=burst,
+    )
+
+
+def _network(
+    top: _Node, ids: set[int], adjacency: NDArray[np.float64], index: Mapping[int, int]
+) -> NetworkSpec:
+    net = top.opt_node("network")
+    default = _link(net.opt_node("default"), LinkConfig())
+    overrides: dict[tuple[int | str, int | str], LinkConfig] = {}
+    for where, item in _items(net, "links", []):
+        node = _Node(top.source, where, item)
+        ends: list[int | str] = []
+        for key in ("from", "to"):
+            value = node.raw(key)
+            if value != PLANT and (isinstance(value, bool) or value not in ids):
+                raise node.error(key, f"expected a robot id or {PLANT!r}, got {value!r}")
+            ends.append(value)
+        src, dst = ends
+        if PLANT in ends:
+            if src == dst:
+                raise node.error("to", "a link joins two different nodes")
+        elif adjacency[index[int(dst)], index[int(src)]] == 0:
+            raise node.error("to", f"robot {dst} does not hear robot {src} in the topology")
+        overrides[(src, dst)] = _link(node, default)
+        node.done()
+    net.done()
+    return NetworkSpec(default, overrides)
+
+
+# --- The whole file ------------------------------------------------------------------------
+
+
+def parse_scenario(text: str, source: str = "<scenario>") -> Scenario:
+    """Parse and validate scenario YAML ``text``; ``source`` names it in errors."""
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "YAML"
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ScenarioError(source, where, f"malformed YAML: {problem}") from None
+    top = _Node(source, "", data)
+    try:
+        return _build(top, text)
+    except ValueError as exc:
+        if isinstance(exc, ScenarioError):
+            raise
+        # A core-level check (e.g. LinkConfig) that the readers above did not pre-empt.
+        raise ScenarioError(source, "", str(exc)) from None
+
+
+def _build(top: _Node, text: str) -> Scenario:
+    src = top.source
+    name = top.string("name")
+    if not _NAME.match(name):
+        raise top.error("name", "expected letters, digits, '_', '.' or '-' only")
+    description = top.string("description", "")
+    seed = top.integer("seed", 0, ge=0)
+
+    time = top.node("time")
+    dt = time.number("dt", gt=0)
+    physics_dt = time.number("physics_dt", dt, gt=0)
+    duration = time.number("duration", gt=0)
+    ratio = dt / physics_dt
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise time.error("physics_dt", f"expected a divisor of dt = {dt:g}, got {physics_dt:g}")
+    if duration < dt:
+        raise time.error("duration", f"expected at least one step of dt = {dt:g}")
+    time.done()
+
+    conv = top.node("convergence")
+    tolerance = conv.number("tolerance", gt=0)
+    hold_raw = conv.raw("hold", None)
+    hold = None if hold_raw is None else conv.number("hold", ge=0)
+    conv.done()
+
+    d = top.number("d", 0.01, ge=0)
+    robots = _robots(top)
+    ids = {r.id for r in robots}
+    index = {r.id: i for i, r in enumerate(robots)}
+    starts = {r.id: (r.pose[0], r.pose[1]) for r in robots}
+    groups, formation_nodes = _groups(top, ids)
+
+    leader_node = top.node("leader")
+    topo = top.opt_node("topology")
+    mode = topo.string("mode", "grouped", choices=("grouped", "flat", "explicit"))
+    n = len(robots)
+    explicit: NDArray[np.float64] | None = None
+    if mode == "explicit":
+        raw = topo.raw("adjacency")
+        where = f"{topo._field('adjacency')}"
+        if (
+            not isinstance(raw, list)
+            or len(raw) != n
+            or any(not isinstance(row, list) or len(row) != n for row in raw)
+        ):
+            raise ScenarioError(
+                src, where, f"expected a square {n} x {n} matrix (one row per robot)"
+            )
+        explicit = np.array(
+            [
+                [_number(src, f"{where}[{i}][{j}]", v, ge=0) for j, v in enumerate(row)]
+                for i, row in enumerate(raw)
+            ]
+        )
+        if np.any(np.diag(explicit) != 0):
+            raise ScenarioError(src, where, "expected a zero diagonal (no self loops)")
+    elif topo.has("adjacency"):
+        raise topo.error("adjacency", "is only allowed with mode: explicit")
+    topo.done()
+
+    group_leaders = [g.leader for g in groups]
+    if leader_node.has("id"):
+        path_leader = leader_node.integer("id", ge=1)
+    elif explicit is not None:
+        path_leader = robots[Topology(explicit).leader()].id
+    else:
+        path_leader = groups[0].leader
+    if path_leader not in group_leaders:
+        raise leader_node.error("id", f"robot {path_leader} is not the leader of any group")
+    path = _path(leader_node.node("path"))
+    leader_node.done()
+
+    # Slots: group leaders relative to the path leader, then followers relative to theirs.
+    leader_pose = robots[index[path_leader]].pose
+    others = [g for g in group_leaders if g != path_leader]
+    slots: dict[int, tuple[float, float]] = {path_leader: (0.0, 0.0)}
+    if others:
+        lf = top.node("leaders_formation")
+        slots.update(_formation(lf, path_leader, others, starts, leader_pose))
+    elif top.has("leaders_formation"):
+        raise top.error("leaders_formation", "needs at least two groups")
+    for group, fnode in zip(groups, formation_nodes, strict=True):
+        base = slots[group.leader]
+        followers = [m for m in group.members if m != group.leader]
+        anchor_pose = (*slots_to_world(leader_pose, [base])[0], leader_pose[2])
+        rel = _formation(fnode, group.leader, followers, starts, anchor_pose)
+        for rid, (x, y) in rel.items():
+            slots[rid] = (base[0] + x, base[1] + y)
+
+    if explicit is not None:
+        adjacency = explicit
+    else:
+        members_idx = [[index[m] for m in g.members] for g in groups]
+        if mode == "flat":
+            adjacency = flat_adjacency(range(n), index[path_leader], n)
+        else:
+            adjacency = grouped_adjacency(
+                members_idx, [index[g] for g in group_leaders], index[path_leader], n
+            )
+    topology = Topology(adjacency)
+    if index[path_leader] not in topology.roots():
+        where = "topology.adjacency" if explicit is not None else "groups"
+        raise ScenarioError(
+            src,
+            where,
+            f"the topology has no directed spanning tree rooted "
+            f"at the path leader {path_leader}: some robot never hears it",
+        )
+
+    ctl = top.node("controller")
+    law = ctl.string("law", choices=("gcf", "kanayama"))
+    consensus = ctl.string("consensus", "reference", choices=CONSENSUS_MODES)
+    gains = ctl.node("gains")
+    controller = ControllerSpec(
+        law=law,  # type: ignore[arg-type]
+        consensus=consensus,  # type: ignore[arg-type]
+        k_x=gains.number("k_x", gt=0),
+        k_y=gains.number("k_y", gt=0),
+        k_theta=gains.number("k_theta", gt=0),
+        k_a=gains.number("k_a", 0.5, gt=0),
+        k_b=gains.number("k_b", 0.5, gt=0),
+        max_age=ctl.number("max_age", 0.5, gt=0),
+    )
+    if abs(controller.k_a + controller.k_b - 1.0) > 1e-9:
+        raise gains.error(
+            "k_b", f"expected k_a + k_b = 1, got {controller.k_a:g} + {controller.k_b:g}"
+        )
+    gains.done()
+    ctl.done()
+
+    network = _network(top, ids, adjacency, index)
+    clk = top.opt_node("clock")
+    clock = ClockSpec(
+        mode=clk.string("mode", "realtime", choices=("realtime", "lockstep")),  # type: ignore[arg-type]
+        time_scale=clk.number("time_scale", 1.0, gt=0),
+    )
+    clk.done()
+    top.done()
+
+    adjacency.setflags(write=False)
+    return Scenario(
+        name=name,
+        description=description,
+        source=src,
+        text=text,
+        seed=seed,
+        dt=dt,
+        physics_dt=physics_dt,
+        duration=duration,
+        tolerance=tolerance,
+        hold=hold,
+        d=d,
+        robots=robots,
+        groups=tuple(groups),
+        path_leader=path_leader,
+        path=path,
+        slots=slots,
+        topology_mode=mode,  # type: ignore[arg-type]
+        adjacency=adjacency,
+        controller=controller,
+        network=network,
+        clock=clock,
+    )
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate the scenario file at ``path``."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(str(p), "", "file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(p), "", f"cannot read: {exc}") from None
+    return parse_scenario(text, str(p))

@@ -1,0 +1,320 @@
+"""The wire format: round trips, and refusal of every kind of malformed payload."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import msgpack
+import numpy as np
+import pytest
+
+from gcf_mesh.messages import (
+    MESSAGE_TYPES,
+    SCHEMA_VERSION,
+    Control,
+    LinkReport,
+    Message,
+    PlantPose,
+    RobotState,
+    VelocityCommand,
+    WireError,
+    decode,
+    encode,
+)
+
+STATE = RobotState(
+    robot_id=3,
+    seq=41,
+    tick=40,
+    stamp=2.0,
+    wall=1_700_000_000.123456,
+    pose=(1.5, -0.25, 0.785),
+    formation=(0.1, 0.3, -0.02),
+    slot=(-1.0, 0.5),
+    stale_neighbours=1,
+)
+CMD = VelocityCommand(robot_id=3, seq=7, tick=40, stamp=2.0, wall=1.7e9, v=0.2, omega=-0.1)
+POSE = PlantPose(robot_id=12, seq=0, tick=0, stamp=0.0, wall=1.7e9, pose=(0.0, 0.0, -3.14))
+CONTROL = Control(command="start", stamp=0.0, wall=1.7e9)
+REPORT = LinkReport(
+    node="robot_3",
+    wall=1.7e9,
+    links={
+        "1->3": {"sent": 10, "delivered": 9, "dropped": 1, "delay_sum": 0.45, "delay_max": 0.07},
+        "2->3": {},
+    },
+    malformed=2,
+)
+ALL: list[Message] = [STATE, CMD, POSE, CONTROL, REPORT]
+
+
+def _raw(msg: Message, **changes: Any) -> dict[str, Any]:
+    """The msgpack map of a valid message, with some entries changed (or removed: DROP)."""
+    payload: dict[str, Any] = msgpack.unpackb(encode(msg))
+    for key, value in changes.items():
+        if value is DROP:
+            del payload[key]
+        else:
+            payload[key] = value
+    return payload
+
+
+DROP = object()
+
+
+def _pack(obj: object) -> bytes:
+    data: bytes = msgpack.packb(obj, use_bin_type=True)
+    return data
+
+
+# --- Round trips ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("msg", ALL, ids=lambda m: type(m).__name__)
+def test_round_trip(msg: Message) -> None:
+    decoded = decode(encode(msg))
+    assert decoded == msg
+    assert type(decoded) is type(msg)
+    assert decode(encode(msg), type(msg)) == msg
+
+
+def test_wire_layout() -> None:
+    # VelocityCommand.v would collide with the version key "v", so it travels as "vel".
+    assert msgpack.unpackb(encode(CMD)) == {
+        "v": SCHEMA_VERSION,
+        "t": "cmd",
+        "robot_id": 3,
+        "seq": 7,
+        "tick": 40,
+        "stamp": 2.0,
+        "wall": 1.7e9,
+        "vel": 0.2,
+        "omega": -0.1,
+    }
+
+
+def test_tuples_travel_as_arrays_and_come_back_as_tuples() -> None:
+    payload = msgpack.unpackb(encode(STATE))
+    assert payload["pose"] == [1.5, -0.25, 0.785]
+    decoded = decode(encode(STATE))
+    assert isinstance(decoded, RobotState)
+    assert decoded.pose == STATE.pose
+    assert isinstance(decoded.pose, tuple)
+
+
+def test_ints_are_accepted_where_floats_are_expected() -> None:
+    decoded = decode(_pack(_raw(STATE, stamp=2, pose=[1, 2, 3])), RobotState)
+    assert decoded.stamp == 2.0
+    assert type(decoded.stamp) is float
+    assert decoded.pose == (1.0, 2.0, 3.0)
+    assert all(type(x) is float for x in decoded.pose)
+
+
+def test_message_types_table() -> None:
+    assert dict(MESSAGE_TYPES) == {
+        "state": RobotState,
+        "cmd": VelocityCommand,
+        "pose": PlantPose,
+        "control": Control,
+        "links": LinkReport,
+    }
+
+
+def test_constructor_normalises_numpy_and_int_values() -> None:
+    xy = np.array([1.0, 2.0, 0.5])
+    msg = PlantPose(
+        robot_id=np.int64(2),  # type: ignore[arg-type]
+        seq=0,
+        tick=np.int32(5),  # type: ignore[arg-type]
+        stamp=np.float64(0.25),
+        wall=1,
+        pose=tuple(xy),
+    )
+    assert type(msg.robot_id) is int
+    assert type(msg.tick) is int
+    assert type(msg.wall) is float
+    assert all(type(x) is float for x in msg.pose)
+    assert decode(encode(msg)) == msg
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"robot_id": 0}, "robot_id"),
+        ({"seq": -1}, "seq"),
+        ({"tick": True}, "tick"),
+        ({"stamp": math.nan}, "stamp"),
+        ({"wall": math.inf}, "wall"),
+        ({"pose": (1.0, 2.0)}, "pose"),
+        ({"pose": (1.0, 2.0, "x")}, r"pose\[2\]"),
+    ],
+)
+def test_constructor_validates(kwargs: dict[str, Any], field: str) -> None:
+    base: dict[str, Any] = {
+        "robot_id": 1,
+        "seq": 0,
+        "tick": 0,
+        "stamp": 0.0,
+        "wall": 0.0,
+        "pose": (0.0, 0.0, 0.0),
+    }
+    with pytest.raises(ValueError, match=field):
+        PlantPose(**{**base, **kwargs})
+
+
+def test_control_command_is_checked() -> None:
+    with pytest.raises(ValueError, match="command"):
+        Control(command="pause", stamp=0.0, wall=0.0)  # type: ignore[arg-type]
+
+
+def test_encode_refuses_non_messages() -> None:
+    with pytest.raises(ValueError, match="msg"):
+        encode({"t": "state"})  # type: ignore[arg-type]
+
+
+def test_wire_error_is_a_value_error() -> None:
+    assert issubclass(WireError, ValueError)
+
+
+# --- Malformed payloads ---------------------------------------------------------------------
+
+
+def _deeply_nested(depth: int) -> bytes:
+    # fixarray of one element, nested: msgpack's own stack limit must turn into a WireError.
+    return b"\x91" * depth + b"\xc0"
+
+
+MALFORMED: dict[str, tuple[bytes, str]] = {
+    "empty": (b"", "msgpack"),
+    "random bytes": (bytes(range(256)), "msgpack"),
+    "reserved byte 0xc1": (b"\xc1", "msgpack"),
+    "truncated": (encode(STATE)[:-5], "msgpack"),
+    "trailing garbage": (encode(STATE) + b"\x00", "msgpack"),
+    "array length lie": (b"\xdd\xff\xff\xff\xff", "msgpack"),
+    "invalid utf-8 string": (b"\x81\xa1v\xa2\xff\xfe", "msgpack"),
+    "int map key": (_pack({1: 2}), "msgpack"),
+    "list instead of map": (_pack(list(_raw(STATE).values())), "map"),
+    "scalar": (_pack(42), "map"),
+    "nil": (_pack(None), "map"),
+    "missing version": (_pack(_raw(CONTROL, v=DROP)), "version"),
+    "wrong version": (_pack(_raw(CONTROL, v=2)), "version"),
+    "version as string": (_pack(_raw(CONTROL, v="1")), "version"),
+    "version as bool": (_pack(_raw(CONTROL, v=True)), "version"),
+    "missing type tag": (_pack(_raw(CONTROL, t=DROP)), "type"),
+    "unknown type tag": (_pack(_raw(CONTROL, t="teleport")), "type"),
+    "type tag not a string": (_pack(_raw(CONTROL, t=["state"])), "type"),
+    "missing field": (_pack(_raw(STATE, slot=DROP)), "slot"),
+    "extra field": (_pack(_raw(STATE, colour="red")), "colour"),
+    "bytes field name": (_pack(_raw(CONTROL) | {b"x": 1}), "unknown"),
+    "nan": (_pack(_raw(STATE, stamp=math.nan)), "stamp"),
+    "inf": (_pack(_raw(CMD, vel=math.inf)), "vel"),
+    # A sender that wrote VelocityCommand.v under its Python name overwrote the version.
+    "field under its python name": (_pack({**_raw(CMD, vel=DROP), "v": 0.2}), "version"),
+    "-inf omega": (_pack(_raw(CMD, omega=-math.inf)), "omega"),
+    "nan inside pose": (_pack(_raw(POSE, pose=[0.0, math.nan, 0.0])), r"pose\[1\]"),
+    "string where float": (_pack(_raw(CMD, omega="fast")), "omega"),
+    "nil where float": (_pack(_raw(CMD, wall=None)), "wall"),
+    "bool where int": (_pack(_raw(STATE, seq=True)), "seq"),
+    "float where int": (_pack(_raw(STATE, tick=3.0)), "tick"),
+    "bool where float": (_pack(_raw(STATE, wall=False)), "wall"),
+    "pose of length 2": (_pack(_raw(STATE, pose=[1.0, 2.0])), "pose"),
+    "slot of length 3": (_pack(_raw(STATE, slot=[1.0, 2.0, 3.0])), "slot"),
+    "pose as map": (_pack(_raw(POSE, pose={"x": 1.0})), "pose"),
+    "negative robot id": (_pack(_raw(STATE, robot_id=-3)), "robot_id"),
+    "zero robot id": (_pack(_raw(CMD, robot_id=0)), "robot_id"),
+    "negative seq": (_pack(_raw(CMD, seq=-1)), "seq"),
+    "negative tick": (_pack(_raw(POSE, tick=-100)), "tick"),
+    "negative stale count": (_pack(_raw(STATE, stale_neighbours=-1)), "stale_neighbours"),
+    "unknown control command": (_pack(_raw(CONTROL, command="pause")), "command"),
+    "empty node name": (_pack(_raw(REPORT, node="")), "node"),
+    "links not a map": (_pack(_raw(REPORT, links=[1, 2])), "links"),
+    "links row not a map": (_pack(_raw(REPORT, links={"a": 3})), "links"),
+    "links value a string": (_pack(_raw(REPORT, links={"a": {"sent": "x"}})), "links"),
+    "links value nan": (_pack(_raw(REPORT, links={"a": {"delay_sum": math.nan}})), "links"),
+    "links value bool": (_pack(_raw(REPORT, links={"a": {"sent": True}})), "links"),
+    "binary where string": (_pack(_raw(REPORT, node=b"robot_3")), "node"),
+    "ext type where float": (_pack(_raw(CMD, omega=msgpack.ExtType(5, b"abc"))), "omega"),
+    "timestamp ext where float": (
+        _pack(_raw(CMD, stamp=msgpack.Timestamp(1, 0))),
+        "stamp",
+    ),
+    "huge nested structure": (_deeply_nested(100_000), "msgpack"),
+    "huge nested field": (
+        _pack(_raw(REPORT, links={"a": {"b": [[[[[[[[[[[1]]]]]]]]]]]}})),
+        "links",
+    ),
+    "huge map": (_pack({**_raw(CONTROL), **{f"k{i}": i for i in range(50_000)}}), "unknown"),
+    "big negative int id": (_pack(_raw(CMD, robot_id=-(2**63))), "robot_id"),
+}
+
+
+@pytest.mark.parametrize("name", list(MALFORMED))
+def test_malformed_payloads_raise_wire_error(name: str) -> None:
+    data, match = MALFORMED[name]
+    with pytest.raises(WireError, match=match):
+        decode(data)
+
+
+def test_biggest_msgpack_int_is_a_finite_float() -> None:
+    decoded = decode(_pack(_raw(CMD, omega=2**64 - 1)), VelocityCommand)
+    assert decoded.omega == float(2**64 - 1)
+
+
+def test_corpus_is_big_enough() -> None:
+    assert len(MALFORMED) >= 15
+
+
+@pytest.mark.parametrize(
+    ("msg", "expected"),
+    [(STATE, VelocityCommand), (CMD, RobotState), (POSE, RobotState), (CONTROL, LinkReport)],
+)
+def test_expected_type_mismatch(msg: Message, expected: type[Message]) -> None:
+    with pytest.raises(WireError, match=f"expected a '{expected.TYPE}' message"):
+        decode(encode(msg), expected)
+
+
+@pytest.mark.parametrize("data", [bytearray(encode(STATE)), memoryview(encode(STATE))])
+def test_decode_accepts_buffer_types(data: bytearray | memoryview) -> None:
+    assert decode(data) == STATE
+
+
+def test_decode_of_non_bytes_raises_wire_error() -> None:
+    with pytest.raises(WireError):
+        decode("not bytes")  # type: ignore[call-overload]
+
+
+# --- Fuzzing --------------------------------------------------------------------------------
+
+
+def _outcome(data: bytes) -> str:
+    try:
+        decode(data)
+    except WireError:
+        return "refused"
+    return "decoded"
+
+
+def test_fuzz_random_bytes() -> None:
+    rng = np.random.default_rng(20240601)
+    seen = set()
+    for _ in range(2000):
+        size = int(rng.integers(0, 200))
+        seen.add(_outcome(rng.bytes(size)))  # anything but WireError fails the test
+    assert "refused" in seen
+
+
+def test_fuzz_mutated_valid_messages() -> None:
+    # Random bytes almost never parse as a map, so also flip bytes of real messages: that
+    # exercises the field checks rather than only the msgpack parser.
+    rng = np.random.default_rng(7)
+    seen = set()
+    originals = [encode(m) for m in ALL]
+    for i in range(2000):
+        data = bytearray(originals[i % len(originals)])
+        for _ in range(int(rng.integers(1, 4))):
+            data[int(rng.integers(0, len(data)))] = int(rng.integers(0, 256))
+        if rng.random() < 0.2:
+            data = data[: int(rng.integers(0, len(data)))]
+        seen.add(_outcome(bytes(data)))
+    assert seen == {"refused", "decoded"}
