@@ -15,9 +15,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from scenarios import generated_scenario  # noqa: E402
+from scenarios import generated_scenario
 
-from gcf_mesh.simulate import simulate  # noqa: E402
+from gcf_mesh.simulate import simulate
 
 TARGETS = {10: 1000.0, 100: 200.0}
 
