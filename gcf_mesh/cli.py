@@ -190,6 +190,74 @@ def _with_overrides(s: Scenario, law: str | None, consensus: str | None) -> Scen
     return replace(s, controller=ctl)
 
 
+@app.command()
+def up(
+    file: ScenarioArg,
+    headless: Annotated[bool, typer.Option("--headless", help="No live table.")] = False,
+    as_json: JsonOpt = False,
+    run: Annotated[str | None, typer.Option("--run", help="Run name (default: derived).")] = None,
+    runs_dir: Annotated[Path, typer.Option("--runs-dir", help="Where run folders go.")] = Path(
+        "runs"
+    ),
+    clock: Annotated[
+        str | None, typer.Option("--clock", help="Override the clock: realtime or lockstep.")
+    ] = None,
+    time_scale: Annotated[
+        float | None, typer.Option("--time-scale", help="Realtime speed-up factor.")
+    ] = None,
+    seed: Annotated[
+        int | None, typer.Option("--seed", help="Override the scenario's seed.")
+    ] = None,
+) -> None:
+    """Run the scenario with every robot as its own process over Zenoh on loopback.
+
+    Exit 0 if the formation converged, 1 if not, 2 on bad input, 3 if the run failed,
+    130 if interrupted. Logs and summary.json go to RUNS_DIR/RUN/.
+    """
+    from gcf_mesh.keys import validate_run_name
+    from gcf_mesh.launch import default_run_name, run_up
+
+    s = _load(file)
+    if clock is not None and clock not in ("realtime", "lockstep"):
+        _fail(f"--clock: expected realtime or lockstep, got {clock!r}")
+    if time_scale is not None and not time_scale > 0:
+        _fail(f"--time-scale: expected a number > 0, got {time_scale}")
+    if seed is not None and seed < 0:
+        _fail(f"--seed: expected an integer >= 0, got {seed}")
+    name = run or default_run_name(s)
+    try:
+        validate_run_name(name)
+    except ValueError as exc:
+        _fail(f"--run: {exc}")
+    path = file
+    if clock is not None or time_scale is not None or seed is not None:
+        # The processes read the file: give them one with the overrides applied.
+        path = _overridden_copy(file, runs_dir / name, clock, time_scale, seed)
+        s = _load(path)
+    code = run_up(s, path, name, runs_dir, headless=headless, as_json=as_json, echo=typer.echo)
+    raise typer.Exit(code)
+
+
+def _overridden_copy(
+    file: Path, run_dir: Path, clock: str | None, time_scale: float | None, seed: int | None
+) -> Path:
+    import yaml
+
+    data = yaml.safe_load(file.read_text())
+    if clock is not None or time_scale is not None:
+        section = data.setdefault("clock", {})
+        if clock is not None:
+            section["mode"] = clock
+        if time_scale is not None:
+            section["time_scale"] = time_scale
+    if seed is not None:
+        data["seed"] = seed
+    run_dir.mkdir(parents=True, exist_ok=True)
+    out = run_dir / file.name
+    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    return out
+
+
 def _fmt_time(t: object) -> str:
     return "never" if t is None else f"{float(t):.2f} s"  # type: ignore[arg-type]
 

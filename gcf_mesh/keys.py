@@ -24,6 +24,7 @@ __all__ = [
     "alive_all",
     "alive_plant",
     "alive_robot",
+    "alive_robots",
     "alive_supervisor",
     "control",
     "link_stats",
@@ -119,6 +120,11 @@ def alive_supervisor(run: str) -> str:
 def alive_all(run: str) -> str:
     """Every liveliness token of the run: ``gcf/<run>/alive/**``."""
     return f"{_base(run)}/alive/**"
+
+
+def alive_robots(run: str) -> str:
+    """Every robot's liveliness token: ``gcf/<run>/alive/robot/*``."""
+    return f"{_base(run)}/alive/robot/*"
 
 
 def robot_all_states(run: str) -> str:

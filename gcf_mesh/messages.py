@@ -73,13 +73,18 @@ class RobotState:
     seq : int
         Per-sender message counter, >= 0.
     tick : int
-        Control tick the state belongs to, >= 0.
+        Control tick the state belongs to, >= 0; -1 for the announcement a robot makes on
+        start, before tick 0.
     stamp : float
         Simulation time of the tick [s].
     wall : float
         Sender's wall clock when sending [s].
     pose : tuple of 3 float
         ``(x [m], y [m], theta [rad])``.
+    inputs : tuple of 2 float
+        The sender's command at that tick, ``(v [m/s], omega [rad/s])``.
+    reference : tuple of 2 float
+        The sender's own reference point [m] (the path leader's is its position).
     formation : tuple of 3 float
         The sender's estimate of the formation frame: heading ``theta_F`` [rad], speed
         ``v_F`` [m/s], turn rate ``omega_F`` [rad/s].
@@ -96,6 +101,8 @@ class RobotState:
     stamp: float
     wall: float
     pose: tuple[float, float, float]
+    inputs: tuple[float, float]
+    reference: tuple[float, float]
     formation: tuple[float, float, float]
     slot: tuple[float, float]
     stale_neighbours: int
@@ -193,6 +200,10 @@ class LinkReport:
         finite floats.
     malformed : int
         Messages this node dropped as malformed so far, >= 0.
+    ticks : int
+        Control (or physics) ticks this node ran so far, >= 0.
+    missed : int
+        Of those, ticks that missed their deadline, >= 0.
     """
 
     TYPE: ClassVar[str] = "links"
@@ -200,6 +211,8 @@ class LinkReport:
     wall: float
     links: dict[str, dict[str, float | int]]
     malformed: int
+    ticks: int
+    missed: int
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -258,6 +271,14 @@ def _count(name: str, value: object) -> int:
         value = int(value)
     if value < 0:
         raise ValueError(f"{name} must be >= 0, got {value}")
+    return value
+
+
+def _tick(name: str, value: object) -> int:
+    if type(value) is not int or value < -1:
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < -1:
+            raise ValueError(f"{name} must be an int >= -1, got {_describe(value)}")
+        value = int(value)
     return value
 
 
@@ -327,6 +348,8 @@ def _check_for(name: str, hint: object) -> _Check:
     """Pick the check for one dataclass field from its name and annotation."""
     if name == "robot_id":
         return _robot_id
+    if name == "tick":
+        return _tick
     if hint is int:
         return _count
     if hint is float:

@@ -29,8 +29,6 @@ from gcf_mesh.core.control import (
     extrapolate,
     follower_inputs,
     slot_velocity,
-    tracking_error,
-    virtual_leader,
 )
 from gcf_mesh.core.kinematics import point_velocity, rk4_step, saturate
 from gcf_mesh.core.metrics import (
@@ -39,6 +37,7 @@ from gcf_mesh.core.metrics import (
     formation_error,
     lyapunov,
     lyapunov_increases,
+    slot_errors,
     true_reference,
 )
 from gcf_mesh.laws import build_leader_law, build_tracking_law
@@ -191,14 +190,13 @@ def measure(
     slots = np.tile(scenario.slot_array()[fol], (t_count, 1))
     leader_poses = np.repeat(poses[:, :, lead].T, m, axis=1)
     leader_inputs = np.repeat(inputs[:, :, lead].T, m, axis=1)
-    truth = true_reference(leader_poses, leader_inputs, slots, scenario.d)
-    virtual, _, _ = virtual_leader(truth, scenario.d)
     followers = poses[:, :, fol].transpose(1, 0, 2).reshape(3, t_count * m)
-    errors = tracking_error(followers, virtual)
+    errors = slot_errors(leader_poses, leader_inputs, followers, slots, scenario.d)
+    points = true_reference(leader_poses, leader_inputs, slots, scenario.d).points
     c = scenario.controller
     v_lyap = lyapunov(errors, np.repeat(times, m), c.k_theta, c.k_y, scenario.d)
     return (
         formation_error(errors).reshape(t_count, m),
         v_lyap.reshape(t_count, m),
-        truth.points.reshape(t_count, m, 2),
+        points.reshape(t_count, m, 2),
     )

@@ -13,7 +13,6 @@ from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import linear_sum_assignment
 
 __all__ = [
     "SHAPES",
@@ -194,6 +193,10 @@ def assign_slots(positions: ArrayLike, targets: ArrayLike) -> NDArray[np.intp]:
     t = np.asarray(targets, dtype=float)
     if p.ndim != 2 or p.shape[1] != 2 or p.shape != t.shape:
         raise ValueError(f"positions {p.shape} and targets {t.shape} must both be (n, 2)")
+    # Imported here: scipy is heavy, and only scenario loading with ``assign: optimal`` needs
+    # it (robot processes start faster and smaller without it).
+    from scipy.optimize import linear_sum_assignment
+
     cost = ((p[:, None, :] - t[None, :, :]) ** 2).sum(axis=2)
     rows, cols = linear_sum_assignment(cost)
     perm = np.empty(len(p), dtype=np.intp)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gcf_mesh.core.control import Reference, slot_velocity
+from gcf_mesh.core.control import Reference, slot_velocity, tracking_error, virtual_leader
 
 __all__ = [
     "convergence_time",
@@ -25,6 +25,7 @@ __all__ = [
     "formation_error",
     "lyapunov",
     "lyapunov_increases",
+    "slot_errors",
     "true_reference",
 ]
 
@@ -60,6 +61,20 @@ def true_reference(
     )
     frames = np.vstack((theta, leader_inputs[0], leader_inputs[1]))
     return Reference(points, slot_velocity(frames, slots, d), frames)
+
+
+def slot_errors(
+    leader_poses: FloatArray,
+    leader_inputs: FloatArray,
+    follower_poses: FloatArray,
+    slots: FloatArray,
+    d: float,
+) -> FloatArray:
+    """Eq. 24 errors ``(3, K)`` of ``K`` followers against their true slots, elementwise:
+    leader poses ``(3, K)`` and inputs ``(2, K)``, follower poses ``(3, K)``, slots ``(K, 2)``.
+    Feed the result to :func:`formation_error` and :func:`lyapunov`."""
+    virtual, _, _ = virtual_leader(true_reference(leader_poses, leader_inputs, slots, d), d)
+    return tracking_error(follower_poses, virtual)
 
 
 def convergence_times(times: ArrayLike, e_f: ArrayLike, tolerance: float) -> list[float | None]:

@@ -11,8 +11,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
-import networkx as nx
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -78,7 +78,9 @@ class Topology:
         return ev[np.lexsort((ev.imag.round(12), ev.real.round(12)))]
 
     @cached_property
-    def _graph(self) -> nx.DiGraph:
+    def _graph(self) -> Any:
+        import networkx as nx  # imported on first use: it is slow to import
+
         g = nx.DiGraph()
         g.add_nodes_from(range(self.size))
         rows, cols = np.nonzero(self.adjacency)
@@ -93,6 +95,8 @@ class Topology:
     def roots(self) -> list[int]:
         """Robots whose information reaches every other robot (roots of spanning trees)."""
         n = self.size
+        import networkx as nx
+
         return [v for v in range(n) if len(nx.descendants(self._graph, v)) == n - 1]
 
     def has_spanning_tree(self) -> bool:
@@ -107,6 +111,8 @@ class Topology:
         roots = self.roots()
         if not roots:
             raise ValueError("the graph has no directed spanning tree")
+        import networkx as nx
+
         return [(int(u), int(v)) for u, v in nx.bfs_edges(self._graph, roots[0])]
 
     def leader(self) -> int:

@@ -32,6 +32,8 @@ STATE = RobotState(
     pose=(1.5, -0.25, 0.785),
     formation=(0.1, 0.3, -0.02),
     slot=(-1.0, 0.5),
+    inputs=(0.5, -0.1),
+    reference=(1.0, 2.0),
     stale_neighbours=1,
 )
 CMD = VelocityCommand(robot_id=3, seq=7, tick=40, stamp=2.0, wall=1.7e9, v=0.2, omega=-0.1)
@@ -45,6 +47,8 @@ REPORT = LinkReport(
         "2->3": {},
     },
     malformed=2,
+    ticks=10,
+    missed=1,
 )
 ALL: list[Message] = [STATE, CMD, POSE, CONTROL, REPORT]
 

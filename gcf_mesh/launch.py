@@ -1,0 +1,290 @@
+"""``gcf-mesh up``: spawn a run's processes, watch them, tear them down.
+
+Processes: one Zenoh router on loopback, the supervisor, the plant, one process per robot;
+all but the router are clients of it. The launcher itself opens no Zenoh session (so it can
+never hang at exit, and forking is safe). Children stay in the launcher's process group
+(Ctrl-C in a terminal reaches them all) and also get SIGTERM if the launcher dies
+(``PR_SET_PDEATHSIG``, see :func:`gcf_mesh.nodes.runtime.die_with_parent`), so no path
+leaves an orphan. On SIGINT or SIGTERM the launcher stops robots and plant, then the
+supervisor (which writes its summary), then the router, and kills whatever is left after
+:data:`SHUTDOWN_GRACE` seconds.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+from gcf_mesh.nodes.runtime import PARENT_ENV
+from gcf_mesh.scenario import Scenario
+
+__all__ = ["EXIT_INTERRUPTED", "EXIT_RUNTIME", "Mesh", "run_up"]
+
+SHUTDOWN_GRACE = 4.0  # s between SIGTERM and SIGKILL; the whole teardown stays under 5 s
+ROUTER_TIMEOUT = 15.0  # s to wait for the router to listen
+EXIT_RUNTIME = 3
+EXIT_INTERRUPTED = 130
+
+
+@dataclass
+class Child:
+    """One spawned process."""
+
+    name: str
+    proc: subprocess.Popen[bytes]
+    log: IO[bytes] | None = None
+
+
+@dataclass
+class Mesh:
+    """The processes of one run, started by :meth:`start` and ended by :meth:`shutdown`."""
+
+    scenario: Scenario
+    scenario_path: Path
+    run: str
+    run_dir: Path
+    listen: str = "tcp/127.0.0.1:0"
+    python: str = sys.executable
+    children: list[Child] = field(default_factory=list)
+    endpoint: str = ""
+    lines: list[dict[str, Any]] = field(default_factory=list)
+    summary: dict[str, Any] | None = None
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def _spawn(self, name: str, module: str, args: Sequence[str], *, pipe: bool = False) -> Child:
+        log = None
+        if pipe:
+            out: Any = subprocess.PIPE
+        else:
+            log = open(self.run_dir / "logs" / f"{name}.log", "wb")  # noqa: SIM115
+            out = log
+        env = {**os.environ, PARENT_ENV: str(os.getpid())}
+        proc = subprocess.Popen(
+            [self.python, "-m", module, *args],
+            stdout=out,
+            stderr=log if log is not None else subprocess.DEVNULL,
+            stdin=subprocess.DEVNULL,
+            env=env,
+        )
+        child = Child(name, proc, log)
+        self.children.append(child)
+        return child
+
+    def _node_args(self) -> list[str]:
+        return [
+            "--scenario",
+            str(self.scenario_path),
+            "--run",
+            self.run,
+            "--connect",
+            self.endpoint,
+        ]
+
+    def start(self) -> None:
+        """Start the router, then supervisor, plant and robots."""
+        (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
+        router = self._spawn(
+            "router", "gcf_mesh.nodes.router", ["--listen", self.listen], pipe=True
+        )
+        self.endpoint = self._read_endpoint(router)
+        sup = self._spawn(
+            "supervisor",
+            "gcf_mesh.nodes.supervisor",
+            [*self._node_args(), "--summary", str(self.run_dir / "summary.json")],
+            pipe=True,
+        )
+        threading.Thread(target=self._read_supervisor, args=(sup,), daemon=True).start()
+        self._spawn("plant", "gcf_mesh.nodes.plant", self._node_args())
+        for rid in self.scenario.ids:
+            self._spawn(
+                f"robot-{rid}", "gcf_mesh.nodes.robot", [*self._node_args(), "--id", str(rid)]
+            )
+
+    def _read_endpoint(self, router: Child) -> str:
+        assert router.proc.stdout is not None
+        result: list[str] = []
+
+        def read() -> None:
+            assert router.proc.stdout is not None
+            for raw in router.proc.stdout:
+                line = raw.decode(errors="replace").strip()
+                if line.startswith("LISTEN "):
+                    result.append(line.split()[1])
+                    return
+
+        reader = threading.Thread(target=read, daemon=True)
+        reader.start()
+        reader.join(ROUTER_TIMEOUT)
+        if not result:
+            raise RuntimeError("the zenoh router did not start listening")
+        return result[0]
+
+    def _read_supervisor(self, sup: Child) -> None:
+        assert sup.proc.stdout is not None
+        for raw in sup.proc.stdout:
+            try:
+                line = json.loads(raw)
+            except ValueError:
+                continue
+            with self._lock:
+                self.lines.append(line)
+                if line.get("type") == "summary":
+                    self.summary = line
+
+    def supervisor(self) -> Child:
+        return next(c for c in self.children if c.name == "supervisor")
+
+    def latest(self, kind: str) -> dict[str, Any] | None:
+        with self._lock:
+            return next((ln for ln in reversed(self.lines) if ln.get("type") == kind), None)
+
+    def shutdown(self) -> None:
+        """End every process: robots and plant, then supervisor, then router."""
+        order = [
+            [c for c in self.children if c.name not in ("supervisor", "router")],
+            [c for c in self.children if c.name == "supervisor"],
+            [c for c in self.children if c.name == "router"],
+        ]
+        deadline = time.time() + SHUTDOWN_GRACE
+        for group in order:
+            for c in group:
+                if c.proc.poll() is None:
+                    c.proc.send_signal(signal.SIGTERM)
+            for c in group:
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    c.proc.wait(max(0.05, min(deadline - time.time(), 2.0)))
+        for c in self.children:
+            if c.proc.poll() is None:
+                c.proc.kill()
+                c.proc.wait()
+            if c.log is not None:
+                c.log.close()
+
+
+def _table(status: dict[str, Any], scenario: Scenario) -> str:
+    rates = status.get("rates", {})
+    head = (
+        f"{scenario.name}  t = {status['t']:6.2f} s  "
+        f"msgs/s pose {rates.get('pose', 0):.0f} state {rates.get('state', 0):.0f} "
+        f"cmd {rates.get('cmd', 0):.0f}  dropped {status.get('dropped', 0)}  "
+        f"malformed {status.get('malformed', 0)}"
+    )
+    rows = [head, f"{'robot':>6} {'e_f [m]':>9} {'converged':>10} {'stale':>6} {'alive':>6}"]
+    for rid, r in status["robots"].items():
+        e = "-" if r["e_f"] is None else f"{r['e_f']:.3f}"
+        rows.append(
+            f"{rid:>6} {e:>9} {'yes' if r['converged'] else 'no':>10} "
+            f"{r['stale']:>6} {'yes' if r['alive'] else 'NO':>6}"
+        )
+    ct = status.get("convergence_time")
+    rows.append("formation: " + (f"converged at {ct:.2f} s" if ct is not None else "forming"))
+    return "\n".join(rows)
+
+
+def print_summary(summary: dict[str, Any], echo: Callable[[str], None]) -> None:
+    """The human-readable end-of-run report."""
+    echo(
+        f"run {summary['run']} ({summary['mode']}, seed {summary['seed']}): "
+        f"stopped by {summary['stopped_by']} at t = {summary['t_end']:.2f} s"
+    )
+    echo(f"{'robot':>6} {'converged at':>13} {'final e_f [m]':>14} {'peak |e_f| [m]':>15}")
+    for rid, r in summary["robots"].items():
+        t = "never" if r["convergence_time"] is None else f"{r['convergence_time']:.2f} s"
+        fe = "-" if r["final_e_f"] is None else f"{r['final_e_f']:.4f}"
+        pk = "-" if r["peak_abs_e_f"] is None else f"{r['peak_abs_e_f']:.3f}"
+        echo(f"{rid:>6} {t:>13} {fe:>14} {pk:>15}")
+    sent = sum(int(s["sent"]) for s in summary["links"].values())
+    dropped = sum(int(s["dropped"]) for s in summary["links"].values())
+    missed = sum(n["missed"] for n in summary["nodes"].values())
+    ticks = sum(n["ticks"] for n in summary["nodes"].values())
+    echo(
+        f"links: {sent} messages emulated, {dropped} dropped; deadlines missed {missed} of "
+        f"{ticks}; malformed messages dropped {summary['malformed']}; lost robots "
+        f"{summary['lost'] or 'none'}"
+    )
+    t = summary["convergence_time"]
+    echo(
+        f"formation converged at {t:.2f} s"
+        if t is not None
+        else "formation did NOT converge within the run"
+    )
+
+
+def run_up(
+    scenario: Scenario,
+    scenario_path: Path,
+    run: str,
+    runs_dir: Path,
+    *,
+    headless: bool,
+    as_json: bool,
+    listen: str = "tcp/127.0.0.1:0",
+    echo: Callable[[str], None] = print,
+) -> int:
+    """Run a scenario as processes; returns the exit code (0 converged, 1 not, 3 runtime
+    failure, 130 interrupted)."""
+    mesh = Mesh(scenario, scenario_path, run, runs_dir / run, listen=listen)
+    interrupted = threading.Event()
+
+    def on_signal(signum: int, frame: object) -> None:
+        interrupted.set()
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    tty = sys.stdout.isatty() and not headless and not as_json
+    try:
+        try:
+            mesh.start()
+        except RuntimeError as exc:
+            echo(f"gcf-mesh: error: {exc}")
+            return EXIT_RUNTIME
+        sup = mesh.supervisor()
+        last_draw = 0.0
+        while sup.proc.poll() is None and not interrupted.is_set():
+            time.sleep(0.1)
+            status = mesh.latest("status")
+            if status is not None and not headless and not as_json:
+                if tty:
+                    sys.stdout.write("\x1b[H\x1b[2J" + _table(status, scenario) + "\n")
+                    sys.stdout.flush()
+                elif time.time() - last_draw > 2.0:
+                    echo(_table(status, scenario).splitlines()[0])
+                    last_draw = time.time()
+    finally:
+        mesh.shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    # The reader thread may still be parsing the supervisor's last line.
+    deadline = time.time() + 1.0
+    while mesh.summary is None and time.time() < deadline:
+        time.sleep(0.02)
+    summary = mesh.summary
+    if summary is None:
+        echo(
+            "gcf-mesh: error: the supervisor ended without a summary; logs in "
+            f"{mesh.run_dir / 'logs'}"
+        )
+        return EXIT_INTERRUPTED if interrupted.is_set() else EXIT_RUNTIME
+    if as_json:
+        echo(json.dumps(summary, indent=2))
+    else:
+        print_summary(summary, echo)
+    if interrupted.is_set():
+        return EXIT_INTERRUPTED
+    if summary["stopped_by"] in ("startup_timeout", "plant_lost"):
+        return EXIT_RUNTIME
+    return 0 if summary["converged"] else 1
+
+
+def default_run_name(scenario: Scenario) -> str:
+    """``<scenario>-<UTC time>-<pid>``: unique enough for parallel runs on one machine."""
+    return f"{scenario.name}-{time.strftime('%Y%m%dT%H%M%S', time.gmtime())}-{os.getpid()}"

@@ -1,0 +1,1 @@
+"""Process entry points: router, plant, supervisor and robot nodes (``python -m ...``)."""

@@ -1,0 +1,68 @@
+"""The command-line arguments every node process takes, and how it opens its transport."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from gcf_mesh.errors import ScenarioError
+from gcf_mesh.keys import validate_run_name
+from gcf_mesh.scenario import Scenario, load_scenario
+from gcf_mesh.transport.base import TransportError
+
+__all__ = ["node_parser", "open_transport", "scenario_or_exit"]
+
+
+def _run_name(value: str) -> str:
+    try:
+        return validate_run_name(value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def node_parser(
+    description: str, factory: type[argparse.ArgumentParser]
+) -> argparse.ArgumentParser:
+    """``--scenario FILE --run NAME --connect EP [--connect EP ...] [--zenoh-config FILE]``."""
+    parser = factory(description=description)
+    parser.add_argument("--scenario", required=True, help="scenario YAML file")
+    parser.add_argument("--run", required=True, type=_run_name, help="run name (key prefix)")
+    parser.add_argument(
+        "--connect",
+        action="append",
+        required=True,
+        help="router endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)",
+    )
+    parser.add_argument(
+        "--zenoh-config",
+        type=Path,
+        default=None,
+        help="JSON file of zenoh config overrides {path: value}",
+    )
+    return parser
+
+
+def scenario_or_exit(path: str) -> Scenario:
+    """Load the scenario, or print the one-line error and exit with code 2."""
+    try:
+        return load_scenario(path)
+    except ScenarioError as err:
+        print(f"gcf-mesh: error: {err}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
+def open_transport(args: argparse.Namespace) -> Any:
+    """A zenoh client transport to ``args.connect``; exits with code 3 if it cannot connect."""
+    from gcf_mesh.transport.zenoh_transport import ZenohTransport
+
+    overrides: dict[str, Any] = {}
+    if args.zenoh_config is not None:
+        overrides = json.loads(Path(args.zenoh_config).read_text())
+    try:
+        return ZenohTransport.connect(args.connect, overrides)
+    except TransportError as exc:
+        print(f"gcf-mesh: error: {exc}", file=sys.stderr)
+        raise SystemExit(3) from None

@@ -1,0 +1,380 @@
+"""One robot as one OS process.
+
+It hears its own pose from the plant and the states of its topology neighbours, nothing
+else; runs its control law from :mod:`gcf_mesh.core` once per control tick; publishes its
+command to the plant and its state for its neighbours; holds a liveliness token.
+
+* **realtime**: ticks on the run's clock (``k * dt`` after the supervisor's start).
+* **lockstep**: tick ``k`` runs when the plant's pose for tick ``k`` has arrived and every live
+  neighbour's state for tick ``k - 1`` has, so the outcome does not depend on timing.
+
+Stale data is handled explicitly: a neighbour state older than ``controller.max_age`` is not
+used (and counted in the published ``stale_neighbours``); a follower with no fresh
+neighbour, or any robot without a fresh pose, brakes (commands zero) until data returns.
+
+Run as ``python -m gcf_mesh.nodes.robot --scenario FILE --id N --run NAME --connect EP``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcf_mesh import keys
+from gcf_mesh.core.control import (
+    consensus_reference,
+    extrapolate,
+    follower_inputs,
+    slot_velocity,
+)
+from gcf_mesh.core.kinematics import point_velocity, rk4_step, saturate
+from gcf_mesh.laws import build_leader_law, build_tracking_law
+from gcf_mesh.messages import Control, PlantPose, RobotState, VelocityCommand, encode
+from gcf_mesh.nodes.runtime import (
+    Counters,
+    Inbox,
+    LinkIn,
+    RunClock,
+    StopFlag,
+    die_with_parent,
+    link_report,
+)
+from gcf_mesh.scenario import Scenario
+from gcf_mesh.transport import Transport
+
+__all__ = ["RobotNode", "main"]
+
+FloatArray = NDArray[np.float64]
+REPORT_PERIOD = 1.0  # s wall, between link reports
+LOCKSTEP_TIMEOUT = 10.0  # s wall to wait for a tick's messages before going on without them
+
+
+class RobotNode:
+    """The robot's control loop over any :class:`~gcf_mesh.transport.Transport`."""
+
+    def __init__(
+        self, scenario: Scenario, robot_id: int, transport: Transport, run: str, stop: StopFlag
+    ) -> None:
+        self.s, self.id, self.t, self.run, self.stop = scenario, robot_id, transport, run, stop
+        self.lockstep = scenario.clock.mode == "lockstep"
+        self.counters = Counters()
+        self.inbox = Inbox(self.counters)
+        self.neighbours = scenario.neighbours(robot_id)
+        row = scenario.adjacency[scenario.index(robot_id)]
+        self.weights = {j: float(row[scenario.index(j)]) for j in self.neighbours}
+        self.slot = np.array(scenario.slots[robot_id], dtype=float)
+        self.is_leader = robot_id == scenario.path_leader
+        robot = scenario.robots[scenario.index(robot_id)]
+        self.v_max, self.w_max = robot.v_max, robot.omega_max
+        self.law = build_tracking_law(scenario)
+        self.path = build_leader_law(scenario)
+        net, seed, dt = scenario.network, scenario.seed, scenario.dt
+        self.pose_link: LinkIn[PlantPose] = LinkIn.create(
+            f"plant->robot/{robot_id}", net.link("plant", robot_id), seed, dt
+        )
+        self.state_links: dict[int, LinkIn[RobotState]] = {
+            j: LinkIn.create(f"robot/{j}->robot/{robot_id}", net.link(j, robot_id), seed, dt)
+            for j in self.neighbours
+        }
+        # Latest delivered data.
+        self.pose: PlantPose | None = None
+        self.states: dict[int, RobotState] = {}
+        # Lockstep bookkeeping: last tick physically received per source, neighbours alive.
+        self.pose_ticks: set[int] = set()
+        self.heard: dict[int, int] = dict.fromkeys(self.neighbours, -2)
+        self.alive: set[int] = set()
+        self.cmd = np.zeros(2)
+        self.seq = 0
+        self.start_pose = np.array(robot.pose, dtype=float)
+
+        t = transport
+        t.subscribe(keys.plant_pose(run, robot_id), self.inbox.callback(PlantPose))
+        for j in self.neighbours:
+            t.subscribe(keys.robot_state(run, j), self.inbox.callback(RobotState))
+            t.watch_liveliness(keys.alive_robot(run, j), self._on_alive)
+        t.subscribe(keys.control(run), self.inbox.callback(Control))
+        self.state_pub = t.publisher(keys.robot_state(run, robot_id), command=self.lockstep)
+        self.cmd_pub = t.publisher(keys.robot_cmd(run, robot_id), command=True)
+        self.stats_pub = t.publisher(keys.link_stats(run, f"robot-{robot_id}"))
+        t.declare_token(keys.alive_robot(run, robot_id))
+
+    def _on_alive(self, key: str, alive: bool) -> None:
+        rid = keys.parse_robot_id(key)
+        if rid is not None:
+            (self.alive.add if alive else self.alive.discard)(rid)
+
+    # --- receiving --------------------------------------------------------------------------
+
+    def _receive(self, key: str, msg: object, wall: float, clock: RunClock | None) -> None:
+        if isinstance(msg, Control):
+            if msg.command == "stop":
+                self.stop.set()
+            return
+        if isinstance(msg, PlantPose):
+            if msg.robot_id != self.id:
+                self.counters.malformed += 1
+                return
+            if self.lockstep:
+                self.pose_ticks.add(msg.tick)
+                self.pose_link.offer_at_tick(msg, msg.tick, min_ticks=0)
+            elif clock is not None:
+                self.pose_link.offer_at_time(msg, (wall - clock.start_wall) * clock.time_scale)
+            return
+        if isinstance(msg, RobotState):
+            j = msg.robot_id
+            if j not in self.state_links or keys.parse_robot_id(key) != j:
+                self.counters.malformed += 1
+                return
+            if msg.tick < 0:
+                # Start announcements are set-up data, re-sent until the run starts: they
+                # bypass emulation so that how often they were repeated changes nothing.
+                if j not in self.states:
+                    self.states[j] = msg
+                return
+            self.heard[j] = max(self.heard[j], msg.tick)
+            if self.lockstep:
+                self.state_links[j].offer_at_tick(msg, msg.tick, min_ticks=1)
+            elif clock is not None:
+                arrival = (wall - clock.start_wall) * clock.time_scale
+                self.state_links[j].offer_at_time(msg, arrival)
+
+    def _deliver(self, now: float) -> None:
+        for p in self.pose_link.due(now):
+            if self.pose is None or p.tick > self.pose.tick:
+                self.pose = p
+        for j, link in self.state_links.items():
+            for st in link.due(now):
+                old = self.states.get(j)
+                if old is None or st.tick > old.tick:
+                    self.states[j] = st
+
+    # --- one control tick -------------------------------------------------------------------
+
+    def step(self, tick: int, now: float) -> None:
+        """Compute and publish this tick's command and state (``now`` [s] simulation time)."""
+        s, d = self.s, self.s.d
+        stale = 0
+        if self.pose is None or now - self.pose.stamp > s.controller.max_age:
+            pose: FloatArray | None = None
+        else:
+            pose = np.array(self.pose.pose, dtype=float).reshape(3, 1)
+            age = now - self.pose.stamp
+            if age > 0:
+                pose = rk4_step(pose, self.cmd.reshape(2, 1), d, age)
+        frame = np.zeros(3)
+        reference = np.zeros(2)
+        u = np.zeros(2)
+        if pose is not None and self.is_leader:
+            u = np.array(self.path(pose[:, 0], now))
+            u = saturate(u.reshape(2, 1), self.v_max, self.w_max)[:, 0]
+            frame = np.array([pose[2, 0], u[0], u[1]])
+            reference = pose[:2, 0].copy()
+        elif pose is not None:
+            fresh = [
+                st
+                for j, st in sorted(self.states.items())
+                if now - st.stamp <= s.controller.max_age
+            ]
+            stale = len(self.neighbours) - len(fresh)
+            if fresh:
+                u, frame, reference = self._follow(pose, fresh, now)
+        self.cmd = u
+        shown = pose[:, 0] if pose is not None else self.start_pose
+        self.seq += 1
+        wall = time.time()
+        self.state_pub.put(
+            encode(
+                RobotState(
+                    robot_id=self.id,
+                    seq=self.seq,
+                    tick=tick,
+                    stamp=now,
+                    wall=wall,
+                    pose=(float(shown[0]), float(shown[1]), float(shown[2])),
+                    inputs=(float(u[0]), float(u[1])),
+                    reference=(float(reference[0]), float(reference[1])),
+                    formation=(float(frame[0]), float(frame[1]), float(frame[2])),
+                    slot=(float(self.slot[0]), float(self.slot[1])),
+                    stale_neighbours=stale,
+                )
+            )
+        )
+        self.cmd_pub.put(
+            encode(
+                VelocityCommand(
+                    robot_id=self.id,
+                    seq=self.seq,
+                    tick=tick,
+                    stamp=now,
+                    wall=wall,
+                    v=float(u[0]),
+                    omega=float(u[1]),
+                )
+            )
+        )
+
+    def _follow(
+        self, pose: FloatArray, fresh: Sequence[RobotState], now: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        s, d = self.s, self.s.d
+        k = len(fresh)
+        frames = np.array([st.formation for st in fresh], dtype=float).T
+        slots = np.array([st.slot for st in fresh], dtype=float)
+        if s.controller.consensus == "reference":
+            points = np.array([st.reference for st in fresh], dtype=float)
+            vel = slot_velocity(frames, slots, d)
+        else:
+            poses = np.array([st.pose for st in fresh], dtype=float).T
+            inputs = np.array([st.inputs for st in fresh], dtype=float).T
+            points = poses[:2].T.copy()
+            vel = point_velocity(poses[2], inputs[0], inputs[1], d).T
+        age = np.array([now - st.stamp for st in fresh])
+        points, frames = extrapolate(points, vel, frames, age)
+        weights = np.array([[self.weights[st.robot_id] for st in fresh]]).reshape(1, k)
+        ref = consensus_reference(weights, points, slots, frames, self.slot.reshape(1, 2), d)
+        u, _ = follower_inputs(pose, ref, self.law, d)
+        u = saturate(u, self.v_max, self.w_max)[:, 0]
+        return u, ref.frames[:, 0], ref.points[0]
+
+    # --- loops ------------------------------------------------------------------------------
+
+    def announce(self) -> None:
+        """Publish the start announcement (tick -1): start pose, zero velocity, own heading."""
+        x, y, th = (float(v) for v in self.start_pose)
+        self.state_pub.put(
+            encode(
+                RobotState(
+                    robot_id=self.id,
+                    seq=0,
+                    tick=-1,
+                    stamp=-self.s.dt,
+                    wall=time.time(),
+                    pose=(x, y, th),
+                    inputs=(0.0, 0.0),
+                    reference=(x, y),
+                    formation=(th, 0.0, 0.0),
+                    slot=(float(self.slot[0]), float(self.slot[1])),
+                    stale_neighbours=0,
+                )
+            )
+        )
+
+    def run_loop(self) -> None:
+        """Announce until the run starts, then tick until stopped."""
+        last_announce = 0.0
+        start: Control | None = None
+        while start is None and not self.stop.is_set():
+            if time.time() - last_announce > 0.1:
+                self.announce()
+                last_announce = time.time()
+            start = self._wait_for_start()
+        if start is None:
+            return
+        self.announce()
+        if self.lockstep:
+            self._lockstep()
+        else:
+            self._realtime(RunClock(start.wall, self.s.clock.time_scale))
+
+    def _wait_for_start(self) -> Control | None:
+        """One short wait for the start command (the caller re-announces in between)."""
+        for key, msg, wall in self.inbox.drain():
+            if isinstance(msg, Control):
+                if msg.command == "start":
+                    return msg
+                self.stop.set()
+                return None
+            self._receive(key, msg, wall, None)
+        self.inbox.wait(0.05)
+        return None
+
+    def _report(self, last: float) -> float:
+        if time.time() - last >= REPORT_PERIOD:
+            links = [self.pose_link, *self.state_links.values()]
+            self.stats_pub.put(encode(link_report(f"robot-{self.id}", links, self.counters)))  # type: ignore[arg-type]
+            return time.time()
+        return last
+
+    def _realtime(self, clock: RunClock) -> None:
+        dt = self.s.dt
+        tick, reported = 0, 0.0
+        while not self.stop.is_set():
+            t_k = tick * dt
+            while not self.stop.is_set():
+                for key, msg, wall in self.inbox.drain():
+                    self._receive(key, msg, wall, clock)
+                remaining = clock.wall_at(t_k) - time.time()
+                if remaining <= 0:
+                    break
+                self.inbox.wait(remaining)
+            if self.stop.is_set():
+                break
+            late = int((clock.now() - t_k) // dt)
+            if late > 0:  # woke more than a tick late: skip to the current tick
+                self.counters.missed += late
+                self.counters.ticks += late
+                tick += late
+                t_k = tick * dt
+            self._deliver(t_k)
+            self.step(tick, t_k)
+            self.counters.ticks += 1
+            if time.time() > clock.wall_at(t_k + dt):
+                self.counters.missed += 1
+            tick += 1
+            reported = self._report(reported)
+        self._report(0.0)
+
+    def _lockstep(self) -> None:
+        tick, reported = 0, 0.0
+        while not self.stop.is_set():
+            deadline = time.time() + LOCKSTEP_TIMEOUT
+            while not self.stop.is_set():
+                for key, msg, wall in self.inbox.drain():
+                    self._receive(key, msg, wall, None)
+                if tick in self.pose_ticks and all(
+                    self.heard[j] >= tick - 1 or j not in self.alive for j in self.neighbours
+                ):
+                    break
+                if time.time() > deadline:
+                    self.counters.missed += 1
+                    break
+                self.inbox.wait(0.05)
+            if self.stop.is_set():
+                break
+            self.pose_ticks.discard(tick)
+            self._deliver(float(tick))
+            self.step(tick, tick * self.s.dt)
+            self.counters.ticks += 1
+            tick += 1
+            reported = self._report(reported)
+        self._report(0.0)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Process entry point; returns the exit code."""
+    from gcf_mesh.nodes.cli_args import node_parser, open_transport, scenario_or_exit
+
+    parser = node_parser("gcf-mesh robot node", argparse.ArgumentParser)
+    parser.add_argument("--id", type=int, required=True, help="robot id in the scenario")
+    args = parser.parse_args(argv)
+    scenario = scenario_or_exit(args.scenario)
+    if args.id not in scenario.ids:
+        print(f"gcf-mesh robot: error: robot {args.id} is not in {args.scenario}", file=sys.stderr)
+        return 2
+    die_with_parent()
+    stop = StopFlag()
+    transport = open_transport(args)
+    try:
+        RobotNode(scenario, args.id, transport, args.run, stop).run_loop()
+    finally:
+        transport.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

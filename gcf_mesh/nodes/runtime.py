@@ -1,0 +1,212 @@
+"""What every node process shares: stopping on signals, an inbox for transport callbacks,
+the run's clock, link emulation on what a node receives, and its counters.
+
+Nothing here imports zenoh: nodes are written against :class:`~gcf_mesh.transport.Transport`.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any, Generic, TypeVar
+
+from gcf_mesh.messages import LinkReport, Message, WireError, decode
+from gcf_mesh.netem import DelayLine, LinkConfig, LinkModel
+
+__all__ = [
+    "PARENT_ENV",
+    "Counters",
+    "Inbox",
+    "LinkIn",
+    "RunClock",
+    "StopFlag",
+    "die_with_parent",
+    "emit",
+    "link_report",
+]
+
+M = TypeVar("M", bound=Message)
+
+
+class StopFlag:
+    """Set by SIGTERM or SIGINT (or by the node itself); loops wait on it instead of sleeping,
+    so a signal ends them at once and the node closes its session on the way out."""
+
+    def __init__(self, install: bool = True) -> None:
+        self._event = threading.Event()
+        if install and threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                signal.signal(sig, self._on_signal)
+
+    def _on_signal(self, signum: int, frame: object) -> None:
+        self._event.set()
+
+    def set(self) -> None:
+        self._event.set()
+
+    def is_set(self) -> bool:
+        return self._event.is_set()
+
+    def wait(self, seconds: float) -> bool:
+        """Sleep up to ``seconds``; True if stopping."""
+        return self._event.wait(max(0.0, seconds))
+
+
+@dataclass
+class Counters:
+    """A node's message and deadline counters (reported to the supervisor)."""
+
+    malformed: int = 0
+    ticks: int = 0
+    missed: int = 0
+
+
+class Inbox:
+    """Decoded messages from transport callbacks, for the node's main loop.
+
+    The callbacks only decode and append (never block), so a slow main loop cannot freeze
+    the session. A malformed payload is dropped and counted, never raised.
+    """
+
+    def __init__(self, counters: Counters) -> None:
+        self._queue: deque[tuple[str, Any, float]] = deque()
+        self._event = threading.Event()
+        self._counters = counters
+        self._lock = threading.Lock()
+
+    def callback(self, expected: type[Message] | None = None) -> Callable[[str, bytes], None]:
+        """A transport callback that decodes payloads (of class ``expected``) into the inbox."""
+
+        def on_sample(key: str, payload: bytes) -> None:
+            try:
+                msg = decode(payload, expected)
+            except WireError:
+                with self._lock:
+                    self._counters.malformed += 1
+                return
+            self._queue.append((key, msg, time.time()))
+            self._event.set()
+
+        return on_sample
+
+    def push(self, key: str, item: object) -> None:
+        """Queue something other than a decoded message (e.g. a liveliness change)."""
+        self._queue.append((key, item, time.time()))
+        self._event.set()
+
+    def drain(self) -> Iterator[tuple[str, Any, float]]:
+        """Everything received so far: ``(key, message, wall time of arrival)``."""
+        self._event.clear()
+        while self._queue:
+            yield self._queue.popleft()
+
+    def wait(self, seconds: float) -> bool:
+        """Wait up to ``seconds`` for something new; True if something arrived."""
+        return self._event.wait(max(0.0, seconds))
+
+
+@dataclass
+class RunClock:
+    """Simulation time of a realtime run: ``(wall - start_wall) * time_scale`` [s]."""
+
+    start_wall: float
+    time_scale: float
+
+    def now(self) -> float:
+        return (time.time() - self.start_wall) * self.time_scale
+
+    def wall_at(self, t: float) -> float:
+        return self.start_wall + t / self.time_scale
+
+
+T = TypeVar("T")
+
+
+@dataclass
+class LinkIn(Generic[T]):
+    """Emulation of one incoming link, applied where the message is received.
+
+    Realtime runs queue a delivered item until ``arrival + delay`` in simulation time.
+    Lockstep runs work in ticks: an item sent at tick ``k`` becomes usable at tick
+    ``k + max(min_ticks, ceil(delay / dt))``, so the outcome depends only on the seed, the
+    link and the tick, never on wall-clock timing.
+    """
+
+    name: str
+    model: LinkModel
+    dt: float
+    line: DelayLine[T] = field(default_factory=DelayLine)
+
+    @classmethod
+    def create(cls, name: str, config: LinkConfig, seed: int, dt: float) -> LinkIn[T]:
+        return cls(name, LinkModel(config, seed, name), dt)
+
+    def offer_at_time(self, item: T, arrival: float) -> bool:
+        """Realtime: True if delivered (queued for ``arrival + delay``), False if dropped."""
+        decision = self.model.decide()
+        if decision.delivered:
+            self.line.push(item, arrival + decision.delay)
+        return decision.delivered
+
+    def offer_at_tick(self, item: T, tick: int, min_ticks: int) -> bool:
+        """Lockstep: True if delivered (queued for a later tick), False if dropped."""
+        decision = self.model.decide()
+        if decision.delivered:
+            # Round the delay to whole ticks; the tiny epsilon keeps an exact multiple of dt
+            # from rounding up through float noise.
+            lag = max(min_ticks, math.ceil(decision.delay / self.dt - 1e-9))
+            self.line.push(item, float(tick + lag))
+        return decision.delivered
+
+    def due(self, now: float) -> list[T]:
+        """Items due at ``now`` (simulation seconds, or the tick number in lockstep)."""
+        return self.line.pop_due(now)
+
+
+def link_report(
+    node: str, links: dict[str, LinkIn[object]] | list[LinkIn[object]], counters: Counters
+) -> LinkReport:
+    """The node's current statistics as a wire message."""
+    items = links.values() if isinstance(links, dict) else links
+    return LinkReport(
+        node=node,
+        wall=time.time(),
+        links={ln.name: ln.model.stats.as_dict() for ln in items},
+        malformed=counters.malformed,
+        ticks=counters.ticks,
+        missed=counters.missed,
+    )
+
+
+PARENT_ENV = "GCF_MESH_PARENT_PID"
+"""Set by the launcher to its pid; a node started with it dies with the launcher."""
+
+
+def die_with_parent() -> None:
+    """If started by ``gcf-mesh up``, get SIGTERM when the launcher dies (Linux
+    ``PR_SET_PDEATHSIG``), and exit now if it already has. A no-op elsewhere."""
+    import os
+
+    parent = os.environ.get(PARENT_ENV)
+    if not parent:
+        return
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != int(parent):
+        raise SystemExit(0)
+
+
+def emit(line: str) -> None:
+    """One line to stdout, flushed (the launcher reads the supervisor's stdout)."""
+    sys.stdout.write(line + "\n")
+    sys.stdout.flush()

@@ -1,0 +1,113 @@
+"""An in-memory transport for unit tests: synchronous delivery on one shared bus."""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+
+from gcf_mesh.transport.base import LivelinessCallback, SampleCallback, TransportError
+
+__all__ = ["MemoryBus", "MemoryTransport", "key_matches"]
+
+
+def key_matches(expr: str, key: str) -> bool:
+    """Zenoh key-expression matching for ``*`` (one chunk) and ``**`` (any chunks)."""
+    return _match(expr.split("/"), key.split("/"))
+
+
+def _match(pat: list[str], parts: list[str]) -> bool:
+    if not pat:
+        return not parts
+    if pat[0] == "**":
+        return any(_match(pat[1:], parts[i:]) for i in range(len(parts) + 1))
+    if not parts:
+        return False
+    return (pat[0] == "*" or pat[0] == parts[0]) and _match(pat[1:], parts[1:])
+
+
+@dataclass
+class MemoryBus:
+    """Everything the in-memory transports attached to it share."""
+
+    subscribers: list[tuple[str, SampleCallback]] = field(default_factory=list)
+    watchers: list[tuple[str, LivelinessCallback]] = field(default_factory=list)
+    tokens: list[str] = field(default_factory=list)
+    lock: threading.RLock = field(default_factory=threading.RLock)
+
+
+class _MemoryPublisher:
+    def __init__(self, transport: MemoryTransport, key: str) -> None:
+        self._transport, self._key = transport, key
+
+    def put(self, payload: bytes) -> None:
+        self._transport.put(self._key, payload)
+
+
+class MemoryTransport:
+    """A :class:`~gcf_mesh.transport.Transport` whose samples go straight to callbacks."""
+
+    def __init__(self, bus: MemoryBus) -> None:
+        self._bus = bus
+        self._mine: list[object] = []
+        self._closed = False
+
+    def _check(self) -> None:
+        if self._closed:
+            raise TransportError("transport closed")
+
+    def put(self, key: str, payload: bytes) -> None:
+        self._check()
+        with self._bus.lock:
+            targets = [cb for expr, cb in self._bus.subscribers if key_matches(expr, key)]
+        for cb in targets:
+            cb(key, bytes(payload))
+
+    def publisher(self, key: str, *, command: bool = False) -> _MemoryPublisher:
+        self._check()
+        return _MemoryPublisher(self, key)
+
+    def subscribe(self, key: str, callback: SampleCallback) -> None:
+        self._check()
+        entry = (key, callback)
+        with self._bus.lock:
+            self._bus.subscribers.append(entry)
+        self._mine.append(entry)
+
+    def declare_token(self, key: str) -> None:
+        self._check()
+        with self._bus.lock:
+            self._bus.tokens.append(key)
+            watchers = [cb for expr, cb in self._bus.watchers if key_matches(expr, key)]
+        self._mine.append(("token", key))
+        for cb in watchers:
+            cb(key, True)
+
+    def watch_liveliness(self, key: str, callback: LivelinessCallback) -> None:
+        self._check()
+        entry = (key, callback)
+        with self._bus.lock:
+            self._bus.watchers.append(entry)
+            current = [t for t in self._bus.tokens if key_matches(key, t)]
+        self._mine.append(("watch", entry))
+        for token in current:
+            callback(token, True)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        vanished: list[str] = []
+        with self._bus.lock:
+            for item in self._mine:
+                if isinstance(item, tuple) and item[0] == "token":
+                    self._bus.tokens.remove(item[1])
+                    vanished.append(item[1])
+                elif isinstance(item, tuple) and item[0] == "watch":
+                    self._bus.watchers.remove(item[1])
+                elif item in self._bus.subscribers:
+                    self._bus.subscribers.remove(item)
+            watchers = list(self._bus.watchers)
+        for key in vanished:
+            for expr, cb in watchers:
+                if key_matches(expr, key):
+                    cb(key, False)

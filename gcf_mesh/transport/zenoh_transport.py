@@ -1,0 +1,151 @@
+"""Zenoh behind the :class:`~gcf_mesh.transport.Transport` protocol. The only module that
+imports zenoh.
+
+Facts this relies on (``shared/design.md``, rechecked on zenoh 1.10.2): a process with an
+open session never exits, so every node closes it in ``finally``; multicast scouting is off
+and endpoints are explicit; every process but the router is a *client* of one router (a
+router with clients scales to 100 processes on two cores, a full peer mesh does not, and
+since 1.9 a router no longer relays between peers); QoS is fixed per publisher.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import zenoh
+
+from gcf_mesh.transport.base import LivelinessCallback, SampleCallback, TransportError
+
+__all__ = ["ZenohTransport", "client_config", "open_router", "router_config"]
+
+_QUIET = {
+    "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}, "delay": 0},
+}
+
+
+def _config(doc: Mapping[str, Any], overrides: Mapping[str, Any] | None) -> zenoh.Config:
+    try:
+        conf = zenoh.Config.from_json5(json.dumps({**_QUIET, **doc}))
+        for key, value in (overrides or {}).items():
+            conf.insert_json5(key, json.dumps(value))
+    except zenoh.ZError as exc:
+        raise TransportError(f"bad zenoh configuration: {exc}") from None
+    return conf
+
+
+def client_config(
+    connect: Sequence[str], overrides: Mapping[str, Any] | None = None
+) -> zenoh.Config:
+    """A client that connects to the router(s) at ``connect`` (``tcp/HOST:PORT``) only.
+
+    ``overrides`` maps zenoh config paths (``"transport/link/tls/root_ca_certificate"``) to
+    values: the escape hatch for anything not named here.
+    """
+    doc = {"mode": "client", "connect": {"endpoints": list(connect)}, "listen": {"endpoints": []}}
+    return _config(doc, overrides)
+
+
+def router_config(
+    listen: Sequence[str], overrides: Mapping[str, Any] | None = None
+) -> zenoh.Config:
+    """A router listening on ``listen`` only (never zenoh's default of every interface)."""
+    doc = {
+        "mode": "router",
+        "listen": {"endpoints": list(listen)},
+        "adminspace": {"enabled": True, "permissions": {"read": True, "write": False}},
+    }
+    return _config(doc, overrides)
+
+
+def open_router(conf: zenoh.Config) -> tuple[zenoh.Session, list[str]]:
+    """Open a router session and return it with the endpoints it actually listens on (the
+    kernel picks the port for ``tcp/127.0.0.1:0``), read from its admin space."""
+    session = _open(conf)
+    try:
+        replies = session.get(f"@/{session.zid()}/router", timeout=2.0)
+        for reply in replies:
+            if reply.ok is not None:
+                info = json.loads(reply.ok.payload.to_string())
+                return session, [str(x) for x in info["locators"]]
+    except Exception:
+        session.close()  # type: ignore[no-untyped-call]
+        raise
+    session.close()  # type: ignore[no-untyped-call]
+    raise TransportError("the router did not report its endpoints")
+
+
+def _open(conf: zenoh.Config) -> zenoh.Session:
+    try:
+        return zenoh.open(conf)
+    except zenoh.ZError as exc:
+        raise TransportError(f"cannot open a zenoh session: {exc}") from None
+
+
+class _ZenohPublisher:
+    def __init__(self, pub: zenoh.Publisher) -> None:
+        self._pub = pub
+
+    def put(self, payload: bytes) -> None:
+        try:
+            self._pub.put(payload)
+        except zenoh.ZError as exc:
+            raise TransportError(f"put failed: {exc}") from None
+
+
+class ZenohTransport:
+    """A client session as a :class:`~gcf_mesh.transport.Transport`."""
+
+    def __init__(self, conf: zenoh.Config) -> None:
+        zenoh.init_log_from_env_or("error")
+        self._session = _open(conf)
+        # Keep every declared entity referenced: zenoh undeclares what is garbage collected.
+        self._held: list[object] = []
+
+    @classmethod
+    def connect(
+        cls, endpoints: Sequence[str], overrides: Mapping[str, Any] | None = None
+    ) -> ZenohTransport:
+        """Open a client session to the router(s) at ``endpoints``."""
+        return cls(client_config(endpoints, overrides))
+
+    def publisher(self, key: str, *, command: bool = False) -> _ZenohPublisher:
+        if command:
+            pub = self._session.declare_publisher(
+                key,
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                priority=zenoh.Priority.INTERACTIVE_HIGH,
+                express=True,
+                reliability=zenoh.Reliability.RELIABLE,
+            )
+        else:
+            pub = self._session.declare_publisher(
+                key,
+                congestion_control=zenoh.CongestionControl.DROP,
+                priority=zenoh.Priority.DATA,
+                reliability=zenoh.Reliability.RELIABLE,
+            )
+        self._held.append(pub)
+        return _ZenohPublisher(pub)
+
+    def subscribe(self, key: str, callback: SampleCallback) -> None:
+        def on_sample(sample: zenoh.Sample) -> None:
+            callback(str(sample.key_expr), sample.payload.to_bytes())
+
+        self._held.append(self._session.declare_subscriber(key, on_sample))
+
+    def declare_token(self, key: str) -> None:
+        self._held.append(self._session.liveliness().declare_token(key))
+
+    def watch_liveliness(self, key: str, callback: LivelinessCallback) -> None:
+        def on_sample(sample: zenoh.Sample) -> None:
+            callback(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+        sub = self._session.liveliness().declare_subscriber(key, on_sample, history=True)
+        self._held.append(sub)
+
+    def close(self) -> None:
+        if not self._session.is_closed():
+            self._session.close()  # type: ignore[no-untyped-call]
+        self._held.clear()
