@@ -5,9 +5,9 @@ all but the router are clients of it. The launcher itself opens no Zenoh session
 never hang at exit, and forking is safe). Children stay in the launcher's process group
 (Ctrl-C in a terminal reaches them all) and also get SIGTERM if the launcher dies
 (``PR_SET_PDEATHSIG``, see :func:`gcf_mesh.nodes.runtime.die_with_parent`), so no path
-leaves an orphan. On SIGINT or SIGTERM the launcher stops robots and plant, then the
-supervisor (which writes its summary), then the router, and kills whatever is left after
-:data:`SHUTDOWN_GRACE` seconds.
+leaves an orphan. On SIGINT or SIGTERM the launcher stops the supervisor (which tells
+the nodes to stop and writes its summary), then robots and plant, then the router, and kills
+whatever is left after :data:`SHUTDOWN_GRACE` seconds.
 """
 
 from __future__ import annotations
@@ -109,6 +109,14 @@ class Mesh:
             self._spawn(
                 f"robot-{rid}", "gcf_mesh.nodes.robot", [*self._node_args(), "--id", str(rid)]
             )
+        # Where to reach the running mesh, for users' own Zenoh clients and for tests.
+        info = {
+            "run": self.run,
+            "endpoint": self.endpoint,
+            "launcher_pid": os.getpid(),
+            "pids": {c.name: c.proc.pid for c in self.children},
+        }
+        (self.run_dir / "mesh.json").write_text(json.dumps(info, indent=2))
 
     def _read_endpoint(self, router: Child) -> str:
         assert router.proc.stdout is not None
@@ -149,10 +157,11 @@ class Mesh:
             return next((ln for ln in reversed(self.lines) if ln.get("type") == kind), None)
 
     def shutdown(self) -> None:
-        """End every process: robots and plant, then supervisor, then router."""
+        """End every process: the supervisor first (it tells the nodes to stop and writes its
+        summary), then robots and plant, then the router."""
         order = [
-            [c for c in self.children if c.name not in ("supervisor", "router")],
             [c for c in self.children if c.name == "supervisor"],
+            [c for c in self.children if c.name not in ("supervisor", "router")],
             [c for c in self.children if c.name == "router"],
         ]
         deadline = time.time() + SHUTDOWN_GRACE
@@ -268,6 +277,8 @@ def run_up(
     while mesh.summary is None and time.time() < deadline:
         time.sleep(0.02)
     summary = mesh.summary
+    if summary is not None:
+        summary["endpoint"] = mesh.endpoint
     if summary is None:
         echo(
             "gcf-mesh: error: the supervisor ended without a summary; logs in "

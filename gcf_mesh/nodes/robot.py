@@ -130,13 +130,13 @@ class RobotNode:
             if j not in self.state_links or keys.parse_robot_id(key) != j:
                 self.counters.malformed += 1
                 return
+            self.heard[j] = max(self.heard[j], msg.tick)
             if msg.tick < 0:
                 # Start announcements are set-up data, re-sent until the run starts: they
                 # bypass emulation so that how often they were repeated changes nothing.
                 if j not in self.states:
                     self.states[j] = msg
                 return
-            self.heard[j] = max(self.heard[j], msg.tick)
             if self.lockstep:
                 self.state_links[j].offer_at_tick(msg, msg.tick, min_ticks=1)
             elif clock is not None:

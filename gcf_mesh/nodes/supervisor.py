@@ -234,7 +234,8 @@ class Supervisor:
                 stopped_by = done
                 break
             if "plant" not in self.alive:
-                stopped_by = "plant_lost"
+                # A Ctrl-C reaches every process at once: the plant may go first.
+                stopped_by = "interrupt" if self.stop.wait(0.2) else "plant_lost"
                 break
             self.inbox.wait(0.02)
         self.stopping = True

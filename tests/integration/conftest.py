@@ -1,0 +1,133 @@
+"""Real processes on loopback: ``gcf-mesh up`` spawned and ended by each test.
+
+Every launcher runs in a session of its own, so its process group holds everything it
+started; each test ends by checking that group is empty (and kills it if not).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+
+def scenario_file(tmp: Path, base: str, name: str, **changes: Any) -> Path:
+    """A copy of ``configs/<base>`` with top-level sections updated from ``changes``."""
+    data = yaml.safe_load((CONFIGS / base).read_text())
+    for key, value in changes.items():
+        if isinstance(value, dict) and isinstance(data.get(key), dict):
+            data[key].update(value)
+        else:
+            data[key] = value
+    path = tmp / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+@dataclass
+class Up:
+    """A running ``gcf-mesh up``."""
+
+    proc: subprocess.Popen[str]
+    runs_dir: Path
+    run: str
+
+    @property
+    def run_dir(self) -> Path:
+        return self.runs_dir / self.run
+
+    def mesh(self, timeout: float = 30.0) -> dict[str, Any]:
+        """The launcher's ``mesh.json`` (endpoint, pids), once every process is spawned."""
+        path = self.run_dir / "mesh.json"
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            if path.exists():
+                with contextlib.suppress(ValueError):
+                    return dict(json.loads(path.read_text()))
+            time.sleep(0.05)
+        raise AssertionError("mesh.json never appeared")
+
+    def finish(self, timeout: float = 120.0) -> tuple[int, dict[str, Any] | None, str]:
+        out, err = self.proc.communicate(timeout=timeout)
+        summary = None
+        with contextlib.suppress(ValueError):
+            summary = json.loads(out)
+        return self.proc.returncode, summary, err
+
+
+@pytest.fixture
+def up(tmp_path: Path) -> Iterator[Any]:
+    """Start ``gcf-mesh up FILE --headless --json ...``; the launcher's whole process group
+    is gone (checked, killed if not) when the test ends."""
+    started: list[Up] = []
+
+    def start(scenario: Path, *args: str, run: str = "t") -> Up:
+        run_name = f"{run}-{os.getpid()}-{len(started)}"
+        runs = tmp_path / "runs"
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "gcf_mesh",
+                "up",
+                str(scenario),
+                "--headless",
+                "--json",
+                "--runs-dir",
+                str(runs),
+                "--run",
+                run_name,
+                *args,
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+        u = Up(proc, runs, run_name)
+        started.append(u)
+        return u
+
+    yield start
+    leftovers = []
+    for u in started:
+        if u.proc.poll() is None:
+            u.proc.kill()
+            u.proc.communicate()
+        deadline = time.time() + 5.0
+        while group_alive(u.proc.pid) and time.time() < deadline:
+            time.sleep(0.05)
+        if group_alive(u.proc.pid):
+            leftovers.append(u.proc.pid)
+            os.killpg(u.proc.pid, signal.SIGKILL)
+    assert not leftovers, f"processes left behind in groups {leftovers}"
+
+
+def port_is_closed(endpoint: str) -> bool:
+    import socket
+
+    host, port = endpoint.split("/", 1)[1].rsplit(":", 1)
+    with socket.socket() as s:
+        s.settimeout(1.0)
+        return s.connect_ex((host, int(port))) != 0

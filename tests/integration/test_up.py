@@ -1,0 +1,201 @@
+"""``gcf-mesh up`` end to end: real processes, real Zenoh sessions on 127.0.0.1."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from gcf_mesh.scenario import load_scenario
+from gcf_mesh.simulate import simulate
+from tests.integration.conftest import CONFIGS, group_alive, port_is_closed, scenario_file
+
+pytestmark = pytest.mark.integration
+
+FIG8 = "fig08_triangle_column.yaml"
+LOSSY = {"default": {"latency": 0.05, "jitter": 0.01, "loss": 0.1}}
+
+
+def test_fig8_converges_like_sim(up: Any, tmp_path: Path) -> None:
+    # Twice real time, stopping 2 s after convergence: the same file otherwise.
+    path = scenario_file(
+        tmp_path,
+        FIG8,
+        "fig8",
+        convergence={"hold": 2.0},
+        clock={"mode": "realtime", "time_scale": 2.0},
+    )
+    rc, summary, err = up(path).finish()
+    assert rc == 0, err
+    assert summary is not None and summary["converged"] and summary["stopped_by"] == "hold"
+    t_sim = simulate(load_scenario(CONFIGS / FIG8)).convergence_time
+    assert t_sim is not None
+    assert abs(summary["convergence_time"] - t_sim) <= 0.1 * t_sim
+    assert summary["malformed"] == 0 and summary["lost"] == []
+    assert port_is_closed(summary["endpoint"])
+
+
+def test_lossy_network_converges_and_measured_loss_matches(up: Any, tmp_path: Path) -> None:
+    path = scenario_file(
+        tmp_path,
+        FIG8,
+        "lossy",
+        network=LOSSY,
+        convergence={"hold": 3.0},
+        clock={"mode": "realtime", "time_scale": 2.0},
+    )
+    rc, summary, err = up(path).finish()
+    assert rc == 0, err
+    assert summary is not None and summary["converged"]
+    links = summary["links"]
+    # Every directed topology edge and every plant<->robot link is emulated.
+    s = load_scenario(path)
+    expected = {f"robot/{j}->robot/{i}" for i in s.ids for j in s.neighbours(i)}
+    expected |= {f"plant->robot/{i}" for i in s.ids} | {f"robot/{i}->plant" for i in s.ids}
+    assert set(links) == expected
+    sent = sum(int(v["sent"]) for v in links.values())
+    dropped = sum(int(v["dropped"]) for v in links.values())
+    # Pooled Bernoulli(0.1): within 4 binomial standard deviations.
+    assert abs(dropped / sent - 0.1) <= 4 * math.sqrt(0.1 * 0.9 / sent)
+    for name, v in links.items():
+        n = int(v["sent"])
+        assert n > 100, name
+        assert abs(int(v["dropped"]) / n - 0.1) <= 4.5 * math.sqrt(0.1 * 0.9 / n), name
+        delivered = int(v["delivered"])
+        mean = float(v["delay_sum"]) / delivered
+        # Normal(50 ms, 10 ms) delays: the mean within 4 standard errors.
+        assert abs(mean - 0.05) <= 4 * 0.01 / math.sqrt(delivered), name
+
+
+def _lockstep(tmp_path: Path, name: str, seed: int, network: dict[str, Any]) -> Path:
+    return scenario_file(
+        tmp_path,
+        FIG8,
+        name,
+        seed=seed,
+        network=network,
+        convergence={"hold": 2.0},
+        clock={"mode": "lockstep"},
+    )
+
+
+def test_lockstep_is_reproducible_bit_for_bit(up: Any, tmp_path: Path) -> None:
+    a = up(_lockstep(tmp_path, "a", 7, LOSSY), run="a").finish()
+    b = up(_lockstep(tmp_path, "b", 7, LOSSY), run="b").finish()
+    c = up(_lockstep(tmp_path, "c", 8, LOSSY), run="c").finish()
+    for rc, summary, err in (a, b, c):
+        assert rc == 0, err
+        assert summary is not None
+    sa, sb, sc = a[1], b[1], c[1]
+    assert sa is not None and sb is not None and sc is not None
+    assert sa["ticks"] == sb["ticks"] and sa["pose_digest"] == sb["pose_digest"]
+    assert sa["final_poses"] == sb["final_poses"]
+    assert sa["pose_digest"] != sc["pose_digest"]
+
+
+def test_lockstep_with_ideal_network_matches_the_simulator(up: Any, tmp_path: Path) -> None:
+    path = _lockstep(tmp_path, "ideal", 1, {})
+    rc, summary, err = up(path).finish()
+    assert rc == 0, err
+    assert summary is not None
+    r = simulate(load_scenario(path))
+    tick = summary["ticks"] - 1
+    s = load_scenario(path)
+    for rid, pose in summary["final_poses"].items():
+        assert np.allclose(pose, r.poses[tick, :, s.index(int(rid))], atol=1e-9), rid
+    assert summary["convergence_time"] == pytest.approx(r.convergence_time)
+
+
+def _robot_pid(mesh: dict[str, Any], rid: int) -> int:
+    return int(mesh["pids"][f"robot-{rid}"])
+
+
+def _wait_started(u: Any, timeout: float = 30.0) -> dict[str, Any]:
+    mesh = u.mesh()
+    logs = u.run_dir / "logs"
+    deadline = time.time() + timeout
+    # The plant's first physics tick runs once the supervisor started the run.
+    while time.time() < deadline:
+        if (u.run_dir / "mesh.json").exists() and logs.exists():
+            break
+        time.sleep(0.05)
+    time.sleep(3.0)  # processes import, connect, and the run starts
+    return mesh
+
+
+def test_ctrl_c_leaves_no_process_and_no_port(up: Any, tmp_path: Path) -> None:
+    path = scenario_file(tmp_path, FIG8, "long", time={"duration": 600.0})
+    u = up(path)
+    mesh = _wait_started(u)
+    began = time.time()
+    os.kill(u.proc.pid, signal.SIGINT)
+    rc, summary, _ = u.finish(timeout=10.0)
+    assert time.time() - began < 5.0
+    assert rc == 130
+    assert summary is not None and summary["stopped_by"] == "interrupt"
+    for pid in mesh["pids"].values():
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+    assert not group_alive(u.proc.pid)
+    assert port_is_closed(mesh["endpoint"])
+
+
+def test_sigkilled_robot_is_reported_within_2s(up: Any, tmp_path: Path) -> None:
+    path = scenario_file(tmp_path, FIG8, "kill", time={"duration": 600.0})
+    u = up(path)
+    mesh = _wait_started(u)
+    killed_at = time.time()
+    os.kill(_robot_pid(mesh, 3), signal.SIGKILL)
+    time.sleep(2.5)
+    os.kill(u.proc.pid, signal.SIGINT)
+    rc, summary, err = u.finish(timeout=10.0)
+    assert summary is not None, err
+    lost = [e for e in summary["events"] if e["event"] == "robot_lost"]
+    assert [e["robot"] for e in lost] == [3]
+    assert lost[0]["detected_wall"] - killed_at < 2.0
+    assert summary["lost"] == [3]
+
+
+def test_malformed_messages_are_dropped_and_counted(up: Any, tmp_path: Path) -> None:
+    from gcf_mesh import keys
+    from gcf_mesh.transport.zenoh_transport import ZenohTransport
+
+    path = scenario_file(
+        tmp_path,
+        FIG8,
+        "garbage",
+        convergence={"hold": 2.0},
+        clock={"mode": "realtime", "time_scale": 2.0},
+    )
+    u = up(path)
+    mesh = u.mesh()
+    time.sleep(2.0)
+    run = mesh["run"]
+    garbage = [b"", b"\xff\xfe", b"not msgpack at all", b"\x81\xa1v\x01"]
+    bad = ZenohTransport.connect([mesh["endpoint"]])
+    try:
+        targets = [keys.robot_state(run, 2), keys.plant_pose(run, 3), keys.robot_cmd(run, 4)]
+        pubs = [bad.publisher(k) for k in targets]
+        time.sleep(0.5)
+        for _ in range(5):
+            for pub in pubs:
+                for payload in garbage:
+                    pub.put(payload)
+            time.sleep(0.1)
+    finally:
+        bad.close()
+    rc, summary, err = u.finish()
+    assert rc == 0, err
+    assert summary is not None and summary["converged"]
+    # Robot 1 hears robot 2's state, robot 3 its pose, the plant robot 4's commands, and
+    # the supervisor hears all three keys: every receiver dropped and counted them.
+    assert summary["nodes"]["robot-1"]["malformed"] >= 5 * len(garbage)
+    assert summary["nodes"]["robot-3"]["malformed"] >= 5 * len(garbage)
+    assert summary["nodes"]["plant"]["malformed"] >= 5 * len(garbage)
+    assert summary["malformed"] >= 6 * 5 * len(garbage)
