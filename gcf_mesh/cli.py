@@ -208,11 +208,15 @@ def up(
     seed: Annotated[
         int | None, typer.Option("--seed", help="Override the scenario's seed.")
     ] = None,
+    record: Annotated[
+        Path | None, typer.Option("--record", help="MCAP file (default RUNS_DIR/RUN.mcap).")
+    ] = None,
 ) -> None:
     """Run the scenario with every robot as its own process over Zenoh on loopback.
 
     Exit 0 if the formation converged, 1 if not, 2 on bad input, 3 if the run failed,
-    130 if interrupted. Logs and summary.json go to RUNS_DIR/RUN/.
+    130 if interrupted. The run is recorded to RUNS_DIR/RUN.mcap (--record to choose);
+    logs, mesh.json and summary.json go to RUNS_DIR/RUN/.
     """
     from gcf_mesh.keys import validate_run_name
     from gcf_mesh.launch import default_run_name, run_up
@@ -234,8 +238,149 @@ def up(
         # The processes read the file: give them one with the overrides applied.
         path = _overridden_copy(file, runs_dir / name, clock, time_scale, seed)
         s = _load(path)
-    code = run_up(s, path, name, runs_dir, headless=headless, as_json=as_json, echo=typer.echo)
+    code = run_up(
+        s, path, name, runs_dir, headless=headless, as_json=as_json, record=record, echo=typer.echo
+    )
     raise typer.Exit(code)
+
+
+@app.command()
+def analyze(
+    files: Annotated[
+        list[Path], typer.Argument(help="Recorded run(s) (.mcap).", show_default=False)
+    ],
+    as_json: JsonOpt = False,
+    plot: Annotated[
+        Path | None, typer.Option("--plot", help="Write PNGs (trajectories, e_f, V) here.")
+    ] = None,
+    compare: Annotated[bool, typer.Option("--compare", help="Several files side by side.")] = False,
+) -> None:
+    """Report on a recorded run, recomputed from its poses; reads torn files too."""
+    from gcf_mesh.analysis.analyze import analyze_file
+
+    if len(files) > 1 and not compare:
+        _fail("several files need --compare")
+    reports = []
+    for f in files:
+        if not f.exists():
+            _fail(f"{f}: file not found")
+        try:
+            a = analyze_file(f)
+        except (ScenarioError, ValueError) as exc:
+            _fail(str(exc))
+        reports.append(a.report())
+        if plot is not None:
+            _plot_analysis(a, plot / f.stem if compare else plot)
+    if as_json:
+        typer.echo(json.dumps(reports if compare else reports[0], indent=2))
+    elif compare:
+        _print_compare(reports)
+    else:
+        _print_analysis(reports[0])
+
+
+def _plot_analysis(a: Any, out: Path) -> None:
+    from gcf_mesh.analysis.analyze import pose_history
+    from gcf_mesh.analysis.plots import plot_run, plot_series
+
+    times, poses, e_f, values = pose_history(a)
+    labels = [f"robot {i}" for i in a.meter.followers]
+    _, overall = a.meter.convergence()
+    plot_run(
+        out / "trajectories.png",
+        a.s.name,
+        times,
+        poses,
+        a.s.ids,
+        a.meter.followers,
+        e_f,
+        a.s.tolerance,
+        overall,
+    )
+    plot_series(out / "e_f.png", f"{a.s.name}: e_f (Eq. 32)", times, e_f, labels, "e_f [m]")
+    plot_series(
+        out / "lyapunov.png", f"{a.s.name}: V (Eq. 29)", times, values, labels, "V", log=True
+    )
+
+
+def _print_analysis(r: dict[str, Any]) -> None:
+    torn = " (torn file: read up to the tear)" if r["torn"] else ""
+    typer.echo(
+        f"{r['file']}{torn}: scenario {r['scenario']}, {r['ticks']} ticks, "
+        f"t_end {r['t_end']:.2f} s, tolerance {r['tolerance']} m"
+    )
+    typer.echo(
+        f"{'robot':>6} {'converged at':>13} {'final |e_f|':>12} {'peak |e_f|':>11} "
+        f"{'V increases':>12}"
+    )
+    for rid, x in r["robots"].items():
+        fin = "-" if x["final_abs_e_f"] is None else f"{x['final_abs_e_f']:.4f}"
+        pk = "-" if x["peak_abs_e_f"] is None else f"{x['peak_abs_e_f']:.3f}"
+        typer.echo(
+            f"{rid:>6} {_fmt_time(x['convergence_time']):>13} {fin:>12} {pk:>11} "
+            f"{x['lyapunov_increases']:>12}"
+        )
+    if r["links"]:
+        typer.echo(f"{'link':>22} {'latency cfg/meas [ms]':>22} {'loss cfg/meas':>15} {'sent':>7}")
+        for name, x in r["links"].items():
+            typer.echo(
+                f"{name:>22} {1e3 * x['configured_latency']:>10.1f} / "
+                f"{1e3 * x['measured_latency']:<9.1f} {x['configured_loss']:>6.3f} / "
+                f"{x['measured_loss']:<6.3f} {x['sent']:>7}"
+            )
+    for name, x in r["nodes"].items():
+        typer.echo(
+            f"node {name}: {x['ticks']} ticks, {x['missed']} deadlines missed, "
+            f"{x['malformed']} malformed dropped"
+        )
+    counts = ", ".join(f"{t} {n}" for t, n in r["message_counts"].items())
+    typer.echo(f"messages: {counts}")
+    typer.echo(
+        "dV/dt <= 0 held along the run"
+        if r["lyapunov_nonincreasing"]
+        else "dV/dt <= 0 did NOT hold (see V increases)"
+    )
+    live = r["live_convergence_time"]
+    typer.echo(
+        f"formation converged at {_fmt_time(r['convergence_time'])}"
+        + ("" if live is None else f" (live: {_fmt_time(live)})")
+    )
+
+
+def _print_compare(reports: list[dict[str, Any]]) -> None:
+    typer.echo(
+        f"{'file':>32} {'scenario':>24} {'ticks':>6} {'converged at':>13} "
+        f"{'loss meas':>10} {'missed':>7} {'V incr.':>8}"
+    )
+    for r in reports:
+        sent = sum(x["sent"] for x in r["links"].values())
+        dropped = sum(x["dropped"] for x in r["links"].values())
+        missed = sum(x["missed"] for x in r["nodes"].values())
+        v_up = sum(x["lyapunov_increases"] for x in r["robots"].values())
+        loss = f"{dropped / sent:.3f}" if sent else "-"
+        typer.echo(
+            f"{Path(r['file']).name[-32:]:>32} {r['scenario'][-24:]:>24} {r['ticks']:>6} "
+            f"{_fmt_time(r['convergence_time']):>13} {loss:>10} {missed:>7} {v_up:>8}"
+        )
+
+
+@app.command()
+def recover(
+    src: Annotated[Path, typer.Argument(help="A torn recording.", show_default=False)],
+    dst: Annotated[
+        Path, typer.Argument(help="Where to write the repaired copy.", show_default=False)
+    ],
+) -> None:
+    """Write a finished, indexed copy of a recording cut short (e.g. by SIGKILL)."""
+    from gcf_mesh.recording.reader import recover as do_recover
+
+    if not src.exists():
+        _fail(f"{src}: file not found")
+    copied, torn = do_recover(src, dst)
+    typer.echo(
+        f"{dst}: {copied} messages"
+        + (" recovered from a torn file" if torn else " copied (the source was complete)")
+    )
 
 
 def _overridden_copy(

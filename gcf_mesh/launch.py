@@ -53,6 +53,7 @@ class Mesh:
     scenario_path: Path
     run: str
     run_dir: Path
+    recording: Path = Path("run.mcap")
     listen: str = "tcp/127.0.0.1:0"
     python: str = sys.executable
     children: list[Child] = field(default_factory=list)
@@ -62,17 +63,13 @@ class Mesh:
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def _spawn(self, name: str, module: str, args: Sequence[str], *, pipe: bool = False) -> Child:
-        log = None
-        if pipe:
-            out: Any = subprocess.PIPE
-        else:
-            log = open(self.run_dir / "logs" / f"{name}.log", "wb")  # noqa: SIM115
-            out = log
+        # stderr always to the log; stdout too, unless the launcher reads it.
+        log = open(self.run_dir / "logs" / f"{name}.log", "wb")  # noqa: SIM115
         env = {**os.environ, PARENT_ENV: str(os.getpid())}
         proc = subprocess.Popen(
             [self.python, "-m", module, *args],
-            stdout=out,
-            stderr=log if log is not None else subprocess.DEVNULL,
+            stdout=subprocess.PIPE if pipe else log,
+            stderr=log,
             stdin=subprocess.DEVNULL,
             env=env,
         )
@@ -100,7 +97,13 @@ class Mesh:
         sup = self._spawn(
             "supervisor",
             "gcf_mesh.nodes.supervisor",
-            [*self._node_args(), "--summary", str(self.run_dir / "summary.json")],
+            [
+                *self._node_args(),
+                "--summary",
+                str(self.run_dir / "summary.json"),
+                "--record",
+                str(self.recording),
+            ],
             pipe=True,
         )
         threading.Thread(target=self._read_supervisor, args=(sup,), daemon=True).start()
@@ -238,11 +241,20 @@ def run_up(
     headless: bool,
     as_json: bool,
     listen: str = "tcp/127.0.0.1:0",
+    record: Path | None = None,
     echo: Callable[[str], None] = print,
 ) -> int:
     """Run a scenario as processes; returns the exit code (0 converged, 1 not, 3 runtime
-    failure, 130 interrupted)."""
-    mesh = Mesh(scenario, scenario_path, run, runs_dir / run, listen=listen)
+    failure, 130 interrupted). The run is recorded to ``record`` (default
+    ``runs_dir/<run>.mcap``)."""
+    mesh = Mesh(
+        scenario,
+        scenario_path,
+        run,
+        runs_dir / run,
+        recording=record or runs_dir / f"{run}.mcap",
+        listen=listen,
+    )
     interrupted = threading.Event()
 
     def on_signal(signum: int, frame: object) -> None:

@@ -8,13 +8,26 @@ import yaml
 
 from gcf_mesh.scenario import Scenario, parse_scenario
 
-__all__ = ["generated_scenario"]
+__all__ = ["generated_scenario", "generated_yaml"]
 
 
 def generated_scenario(
     n: int, group_size: int = 5, duration: float = 30.0, seed: int = 0, mode: str = "grouped"
 ) -> Scenario:
     """A valid scenario with ``n`` robots (ids 1..n), robots scattered behind the leader."""
+    text = generated_yaml(n, group_size, duration, seed, mode)
+    return parse_scenario(text, f"<generated {n}>")
+
+
+def generated_yaml(
+    n: int,
+    group_size: int = 5,
+    duration: float = 30.0,
+    seed: int = 0,
+    mode: str = "grouped",
+    clock: str = "realtime",
+) -> str:
+    """The YAML text of :func:`generated_scenario`."""
     rng = np.random.default_rng(seed)
     ids = list(range(1, n + 1))
     groups = [ids[i : i + group_size] for i in range(0, n, group_size)]
@@ -44,6 +57,7 @@ def generated_scenario(
         "leader": {"id": 1, "path": {"type": "circle", "v": 1.0, "omega": 0.05}},
         "topology": {"mode": mode},
         "controller": {"law": "gcf", "gains": {"k_x": 1.5, "k_y": 2.0, "k_theta": 0.5}},
+        "clock": {"mode": clock},
     }
     if len(groups) > 1:
         doc["leaders_formation"] = {
@@ -51,4 +65,4 @@ def generated_scenario(
             "spacing": 5.0,
             "members": [g[0] for g in groups[1:]],
         }
-    return parse_scenario(yaml.safe_dump(doc, sort_keys=False), f"<generated {n}>")
+    return yaml.safe_dump(doc, sort_keys=False)

@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["plot_run"]
+__all__ = ["plot_run", "plot_series"]
 
 
 def plot_run(
@@ -73,6 +73,33 @@ def plot_run(
     ax_e.set_ylabel("e_f [m] (Eq. 32)")
     ax_e.set_title("(b) formation position error")
     ax_e.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    path = Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_series(
+    out: str | Path,
+    title: str,
+    times: NDArray[np.float64],
+    values: NDArray[np.float64],
+    labels: Sequence[str],
+    ylabel: str,
+    log: bool = False,
+) -> Path:
+    """One curve per column of ``values`` ``(T, M)`` over ``times`` ``(T,)``."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for m, label in enumerate(labels):
+        ax.plot(times, values[:, m], lw=1.2, label=label)
+    if log:
+        ax.set_yscale("symlog", linthresh=1e-3)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)

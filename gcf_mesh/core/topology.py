@@ -94,10 +94,21 @@ class Topology:
 
     def roots(self) -> list[int]:
         """Robots whose information reaches every other robot (roots of spanning trees)."""
+        # A plain breadth-first search: every robot process validates its scenario at start,
+        # and importing networkx for this would cost each of them about 0.1 s.
         n = self.size
-        import networkx as nx
-
-        return [v for v in range(n) if len(nx.descendants(self._graph, v)) == n - 1]
+        hears = [np.flatnonzero(self.adjacency[:, j]).tolist() for j in range(n)]  # j -> who
+        out = []
+        for root in range(n):
+            seen = {root}
+            frontier = [root]
+            while frontier:
+                nxt = [i for j in frontier for i in hears[j] if i not in seen]
+                seen.update(nxt)
+                frontier = nxt
+            if len(seen) == n:
+                out.append(root)
+        return out
 
     def has_spanning_tree(self) -> bool:
         """True when the graph contains a directed spanning tree."""

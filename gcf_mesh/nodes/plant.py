@@ -17,9 +17,12 @@ Run as ``python -m gcf_mesh.nodes.plant --scenario FILE --run NAME --connect EP`
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -41,6 +44,9 @@ from gcf_mesh.transport import Transport
 __all__ = ["PlantNode", "main"]
 
 REPORT_PERIOD = 1.0  # s wall
+LOOP_STATS_ENV = "GCF_MESH_LOOP_STATS"
+"""If set, the plant writes every pose -> command loop latency [s] to this JSON file on exit
+(``tools/bench_runtime.py loop`` uses it)."""
 LOCKSTEP_TIMEOUT = 10.0  # s wall to wait for a tick's commands before braking the missing
 
 
@@ -69,6 +75,9 @@ class PlantNode:
         }
         self.stats_pub = transport.publisher(keys.link_stats(run, "plant"))
         self.seq = 0
+        self.loop_file = os.environ.get(LOOP_STATS_ENV)
+        self.loop_sent: dict[tuple[int, int], float] = {}
+        self.loop_latency: list[float] = []
         transport.declare_token(keys.alive_plant(run))
 
     def _on_alive(self, key: str, alive: bool) -> None:
@@ -88,6 +97,10 @@ class PlantNode:
             self.counters.malformed += 1
             return
         self.heard[rid] = max(self.heard[rid], msg.tick)
+        if self.loop_file is not None:
+            sent = self.loop_sent.pop((msg.tick, rid), None)
+            if sent is not None:
+                self.loop_latency.append(wall - sent)
         if clock is None:
             self.links[rid].offer_at_tick(msg, msg.tick, min_ticks=0)
         else:
@@ -115,13 +128,12 @@ class PlantNode:
         self.seq += 1
         for n, rid in enumerate(self.ids):
             x, y, th = (float(v) for v in self.poses[:, n])
-            self.pubs[rid].put(
-                encode(
-                    PlantPose(
-                        robot_id=rid, seq=self.seq, tick=tick, stamp=now, wall=wall, pose=(x, y, th)
-                    )
-                )
+            pose = PlantPose(
+                robot_id=rid, seq=self.seq, tick=tick, stamp=now, wall=wall, pose=(x, y, th)
             )
+            self.pubs[rid].put(encode(pose))
+            if self.loop_file is not None:
+                self.loop_sent[(tick, rid)] = time.time()
 
     def _report(self, last: float) -> float:
         if time.time() - last >= REPORT_PERIOD:
@@ -149,6 +161,8 @@ class PlantNode:
             self._lockstep()
         else:
             self._realtime(RunClock(start.wall, self.s.clock.time_scale))
+        if self.loop_file is not None:
+            Path(self.loop_file).write_text(json.dumps(self.loop_latency))
 
     def _realtime(self, clock: RunClock) -> None:
         pdt, sub = self.s.physics_dt, self.s.substeps
@@ -161,7 +175,9 @@ class PlantNode:
                 remaining = clock.wall_at(t_j) - time.time()
                 if remaining <= 0:
                     break
-                self.inbox.wait(remaining)
+                # Sleep to the tick: arrival times are stamped in the callbacks, so waking
+                # for every message would only burn CPU.
+                self.stop.wait(remaining)
             if self.stop.is_set():
                 break
             if step % sub == 0:

@@ -311,7 +311,9 @@ class RobotNode:
                 remaining = clock.wall_at(t_k) - time.time()
                 if remaining <= 0:
                     break
-                self.inbox.wait(remaining)
+                # Sleep to the tick: arrival times are stamped in the callbacks, so waking
+                # for every message would only burn CPU.
+                self.stop.wait(remaining)
             if self.stop.is_set():
                 break
             late = int((clock.now() - t_k) // dt)

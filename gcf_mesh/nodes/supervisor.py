@@ -16,9 +16,7 @@ Run as ``python -m gcf_mesh.nodes.supervisor --scenario FILE --run NAME --connec
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
-import struct
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -28,7 +26,8 @@ from typing import Any
 import numpy as np
 
 from gcf_mesh import keys
-from gcf_mesh.core.metrics import convergence_times, formation_error, slot_errors
+from gcf_mesh.analysis.meter import FormationMeter
+from gcf_mesh.core.metrics import lyapunov_increases
 from gcf_mesh.messages import (
     Control,
     LinkReport,
@@ -39,6 +38,7 @@ from gcf_mesh.messages import (
 )
 from gcf_mesh.netem import LinkStats
 from gcf_mesh.nodes.runtime import Counters, Inbox, StopFlag, die_with_parent, emit
+from gcf_mesh.recording.recorder import Recorder
 from gcf_mesh.scenario import Scenario
 from gcf_mesh.transport import Transport
 
@@ -59,24 +59,17 @@ class Supervisor:
         stop: StopFlag,
         out: Callable[[dict[str, Any]], None] = lambda line: emit(json.dumps(line)),
         startup_timeout: float = 60.0,
+        recorder: Recorder | None = None,
     ) -> None:
         self.s, self.t, self.run, self.stop, self.out = scenario, transport, run, stop, out
         self.startup_timeout = startup_timeout
         self.counters = Counters()
         self.inbox = Inbox(self.counters)
         self.ids = scenario.ids
-        lead = scenario.index(scenario.path_leader)
-        self.followers = [i for n, i in enumerate(self.ids) if n != lead]
-        self.fol_index = np.array([scenario.index(i) for i in self.followers], dtype=np.intp)
-        self.slots = scenario.slot_array()[self.fol_index]
-        self.poses: dict[int, dict[int, tuple[float, float, float]]] = {}
-        self.leader_cmds: dict[int, tuple[float, float]] = {}
-        self.leader_cmd = (0.0, 0.0)
-        self.next_tick = 0
-        self.times: list[float] = []
-        self.errors: list[np.ndarray] = []
-        self.digest = hashlib.sha256()
-        self.final: dict[int, tuple[float, float, float]] = {}
+        self.meter = FormationMeter(scenario)
+        self.followers = self.meter.followers
+        self.recorder = recorder
+        self.converged_at: float | None = None
         self.reports: dict[str, LinkReport] = {}
         self.rates = {"pose": 0, "state": 0, "cmd": 0}
         self.rate_window = dict(self.rates)
@@ -102,6 +95,14 @@ class Supervisor:
 
     def _handle_alive(self, key: str, alive: bool, wall: float) -> None:
         name = key.split("/alive/", 1)[-1]
+        if self.recorder is not None:
+            self.recorder.event(
+                "alive" if alive else "gone",
+                wall,
+                self.meter.last_t,
+                keys.parse_robot_id(key),
+                {"token": name},
+            )
         if alive:
             self.alive.add(name)
             return
@@ -115,10 +116,16 @@ class Supervisor:
         elif name == "plant":
             self._event("plant_lost", detected_wall=wall)
 
-    def _event(self, kind: str, **fields: Any) -> None:
-        ev = {"type": "event", "event": kind, "wall": time.time(), **fields}
+    def _event(self, kind: str, robot: int | None = None, **fields: Any) -> None:
+        wall = time.time()
+        ev = {"type": "event", "event": kind, "wall": wall, "t": self.meter.last_t, **fields}
+        if robot is not None:
+            ev["robot"] = robot
         self.events.append(ev)
         self.out(ev)
+        if self.recorder is not None:
+            detail = {k: v for k, v in fields.items() if isinstance(v, (int, float, str, list))}
+            self.recorder.event(kind, wall, self.meter.last_t, robot, detail)
 
     @property
     def expected(self) -> set[str]:
@@ -127,71 +134,46 @@ class Supervisor:
     # --- measuring --------------------------------------------------------------------------
 
     def _handle(self, key: str, msg: object, wall: float) -> None:
+        rec = self.recorder
         if isinstance(msg, _Liveliness):
             self._handle_alive(key, msg.alive, wall)
         elif isinstance(msg, PlantPose):
             self.rates["pose"] += 1
-            if msg.tick >= self.next_tick:
-                self.poses.setdefault(msg.tick, {})[msg.robot_id] = msg.pose
+            self.meter.add_pose(msg.tick, msg.robot_id, msg.pose)
+            if rec is not None:
+                rec.pose(msg, wall)
         elif isinstance(msg, VelocityCommand):
             self.rates["cmd"] += 1
             if msg.robot_id == self.s.path_leader:
-                self.leader_cmds[msg.tick] = (msg.v, msg.omega)
+                self.meter.add_leader_cmd(msg.tick, msg.v, msg.omega)
+            if rec is not None:
+                rec.cmd(msg, wall)
         elif isinstance(msg, RobotState):
             self.rates["state"] += 1
             if msg.robot_id in self.stale:
                 self.stale[msg.robot_id] = msg.stale_neighbours
+            if rec is not None:
+                rec.state(msg, wall)
         elif isinstance(msg, LinkReport):
             self.reports[msg.node] = msg
-
-    def _ready(self, tick: int) -> bool:
-        poses = self.poses.get(tick)
-        if poses is None or len(poses) < len(self.ids):
-            return False
-        leader_gone = f"robot/{self.s.path_leader}" not in self.alive
-        later = self.poses.get(tick + 2)
-        return (
-            tick in self.leader_cmds
-            or leader_gone
-            or (later is not None and len(later) == len(self.ids))
-        )
+            if rec is not None:
+                rec.link_report(msg, wall)
 
     def _measure_ready_ticks(self) -> None:
-        while self._ready(self.next_tick):
-            k = self.next_tick
-            poses = self.poses.pop(k)
-            # The leader's command of this tick, or its latest before (if one never came).
-            for t in sorted(t for t in self.leader_cmds if t <= k):
-                self.leader_cmd = self.leader_cmds.pop(t)
-            arr = np.array([poses[i] for i in self.ids], dtype=float).T  # (3, N)
-            for i in self.ids:
-                self.digest.update(struct.pack("<iddd", i, *poses[i]))
-            self.final = poses
-            lead = arr[:, self.s.index(self.s.path_leader)]
-            m = len(self.followers)
-            err = slot_errors(
-                np.tile(lead[:, None], (1, m)),
-                np.tile(np.array(self.leader_cmd)[:, None], (1, m)),
-                arr[:, self.fol_index],
-                self.slots,
-                self.s.d,
+        leader_alive = f"robot/{self.s.path_leader}" in self.alive
+        for row in self.meter.pop_ready(leader_alive):
+            if self.recorder is not None:
+                self.recorder.tick(row, self.followers, time.time())
+        _, overall = self.meter.convergence()
+        if overall != self.converged_at:
+            self.converged_at = overall
+            self._event(
+                "converged" if overall is not None else "formation_lost", convergence_time=overall
             )
-            self.times.append(k * self.s.dt)
-            self.errors.append(formation_error(err))
-            self.next_tick += 1
 
     def convergence(self) -> tuple[dict[int, float | None], float | None]:
         """Per-follower and formation convergence time [s] over the ticks measured so far."""
-        if not self.times:
-            return dict.fromkeys(self.followers), None
-        per = convergence_times(self.times, np.array(self.errors), self.s.tolerance)
-        table = dict(zip(self.followers, per, strict=True))
-        overall = (
-            None
-            if any(t is None for t in per)
-            else max((t for t in per if t is not None), default=0.0)
-        )
-        return table, overall
+        return self.meter.convergence()
 
     # --- the run ----------------------------------------------------------------------------
 
@@ -249,10 +231,10 @@ class Supervisor:
         return self._finish(stopped_by)
 
     def _t(self) -> float:
-        return self.times[-1] if self.times else 0.0
+        return self.meter.last_t
 
     def _done(self) -> str | None:
-        if not self.times:
+        if not self.meter.times:
             return None
         if self._t() >= self.s.duration - 1e-9:
             return "duration"
@@ -264,7 +246,8 @@ class Supervisor:
 
     def _status(self, window: float) -> dict[str, Any]:
         per, overall = self.convergence()
-        last = self.errors[-1] if self.errors else np.full(len(self.followers), np.nan)
+        errors = self.meter.errors
+        last = errors[-1] if errors else np.full(len(self.followers), np.nan)
         rates = {k: (self.rates[k] - self.rate_window[k]) / max(window, 1e-9) for k in self.rates}
         self.rate_window = dict(self.rates)
         dropped = sum(
@@ -273,7 +256,7 @@ class Supervisor:
         return {
             "type": "status",
             "t": self._t(),
-            "tick": self.next_tick,
+            "tick": self.meter.next_tick,
             "convergence_time": overall,
             "robots": {
                 str(i): {
@@ -294,7 +277,10 @@ class Supervisor:
 
     def _finish(self, stopped_by: str) -> dict[str, Any]:
         per, overall = self.convergence()
-        errors = np.array(self.errors) if self.errors else np.zeros((0, len(self.followers)))
+        m = self.meter
+        errors = np.array(m.errors) if m.errors else np.zeros((0, len(self.followers)))
+        values = np.array(m.values) if m.values else np.zeros((0, len(self.followers)))
+        increases = lyapunov_increases(values) if len(values) > 1 else [0] * len(self.followers)
         links: dict[str, dict[str, float | int]] = {}
         for report in self.reports.values():
             for name, st in report.links.items():
@@ -308,16 +294,17 @@ class Supervisor:
             "stopped_by": stopped_by,
             "converged": overall is not None,
             "convergence_time": overall,
-            "ticks": len(self.times),
+            "ticks": len(m.times),
             "t_end": self._t(),
             "tolerance": self.s.tolerance,
             "robots": {
                 str(i): {
                     "convergence_time": per[i],
-                    "final_e_f": float(errors[-1, m]) if len(errors) else None,
-                    "peak_abs_e_f": float(np.abs(errors[:, m]).max()) if len(errors) else None,
+                    "final_e_f": float(errors[-1, k]) if len(errors) else None,
+                    "peak_abs_e_f": float(np.abs(errors[:, k]).max()) if len(errors) else None,
+                    "lyapunov_increases": int(increases[k]),
                 }
-                for m, i in enumerate(self.followers)
+                for k, i in enumerate(self.followers)
             },
             "links": links,
             "nodes": {
@@ -327,9 +314,12 @@ class Supervisor:
             "malformed": self._malformed(),
             "lost": self.lost,
             "events": self.events,
-            "pose_digest": self.digest.hexdigest(),
-            "final_poses": {str(i): list(p) for i, p in self.final.items()},
+            "pose_digest": m.digest,
+            "final_poses": {str(i): list(p) for i, p in m.final.items()},
         }
+        if self.recorder is not None:
+            summary["recording"] = str(self.recorder.path)
+            self.recorder.summary(summary, time.time())
         self.out(summary)
         return summary
 
@@ -350,16 +340,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = node_parser("gcf-mesh supervisor", argparse.ArgumentParser)
     parser.add_argument("--summary", type=Path, default=None, help="write the summary here")
     parser.add_argument("--startup-timeout", type=float, default=60.0)
+    parser.add_argument("--record", type=Path, default=None, help="MCAP file to record to")
     args = parser.parse_args(argv)
     scenario = scenario_or_exit(args.scenario)
     die_with_parent()
     stop = StopFlag()
     transport = open_transport(args)
+    recorder = Recorder(args.record, scenario, args.run) if args.record is not None else None
     try:
-        sup = Supervisor(scenario, transport, args.run, stop, startup_timeout=args.startup_timeout)
+        sup = Supervisor(
+            scenario,
+            transport,
+            args.run,
+            stop,
+            startup_timeout=args.startup_timeout,
+            recorder=recorder,
+        )
         summary = sup.run_loop()
     finally:
         transport.close()
+        if recorder is not None:
+            recorder.close()
     if args.summary is not None:
         args.summary.parent.mkdir(parents=True, exist_ok=True)
         args.summary.write_text(json.dumps(summary, indent=2))

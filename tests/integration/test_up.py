@@ -116,16 +116,9 @@ def _robot_pid(mesh: dict[str, Any], rid: int) -> int:
     return int(mesh["pids"][f"robot-{rid}"])
 
 
-def _wait_started(u: Any, timeout: float = 30.0) -> dict[str, Any]:
+def _wait_started(u: Any) -> dict[str, Any]:
     mesh = u.mesh()
-    logs = u.run_dir / "logs"
-    deadline = time.time() + timeout
-    # The plant's first physics tick runs once the supervisor started the run.
-    while time.time() < deadline:
-        if (u.run_dir / "mesh.json").exists() and logs.exists():
-            break
-        time.sleep(0.05)
-    time.sleep(3.0)  # processes import, connect, and the run starts
+    time.sleep(3.0)  # the processes import, connect, and the run starts
     return mesh
 
 
@@ -155,7 +148,7 @@ def test_sigkilled_robot_is_reported_within_2s(up: Any, tmp_path: Path) -> None:
     time.sleep(2.5)
     os.kill(u.proc.pid, signal.SIGINT)
     rc, summary, err = u.finish(timeout=10.0)
-    assert summary is not None, err
+    assert rc == 130 and summary is not None, err
     lost = [e for e in summary["events"] if e["event"] == "robot_lost"]
     assert [e["robot"] for e in lost] == [3]
     assert lost[0]["detected_wall"] - killed_at < 2.0

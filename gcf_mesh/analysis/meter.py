@@ -1,0 +1,137 @@
+"""Measuring a formation from a stream of poses and the path leader's commands.
+
+The supervisor feeds it live; ``gcf-mesh analyze`` feeds it the poses and commands recorded
+in an MCAP file. Both therefore compute ``e_f`` (Eq. 32), the Lyapunov function (Eq. 29) and
+the convergence time with the same code, from the same data, in the same order, and a
+recorded run's convergence time equals the live figure.
+
+Tick ``k`` is measured once every robot's pose for ``k`` is in and the leader's command for
+``k`` is (or the leader is gone, or ``WAIT_TICKS`` later ticks are complete: a command that
+never came). The command used is the leader's latest with a tick ``<= k``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcf_mesh.core.metrics import convergence_times, formation_error, lyapunov, slot_errors
+from gcf_mesh.scenario import Scenario
+
+__all__ = ["WAIT_TICKS", "FormationMeter", "TickRow"]
+
+WAIT_TICKS = 10
+"""Complete ticks after which a tick is measured without its leader command."""
+
+
+@dataclass(frozen=True)
+class TickRow:
+    """One measured tick: ``e_f`` and ``V`` ``(M,)`` in follower order, poses ``(3, N)``."""
+
+    tick: int
+    t: float
+    e_f: NDArray[np.float64]
+    lyapunov: NDArray[np.float64]
+    poses: NDArray[np.float64]
+    leader_inputs: tuple[float, float]
+
+
+class FormationMeter:
+    """Turns poses and leader commands into measured ticks, in tick order."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.s = scenario
+        self.ids = scenario.ids
+        lead = scenario.index(scenario.path_leader)
+        self.followers = tuple(i for n, i in enumerate(self.ids) if n != lead)
+        self._fol = np.array([scenario.index(i) for i in self.followers], dtype=np.intp)
+        self._lead = lead
+        self._slots = scenario.slot_array()[self._fol]
+        self._poses: dict[int, dict[int, tuple[float, float, float]]] = {}
+        self._cmds: dict[int, tuple[float, float]] = {}
+        self._cmd = (0.0, 0.0)
+        self.next_tick = 0
+        self.times: list[float] = []
+        self.errors: list[NDArray[np.float64]] = []
+        self.values: list[NDArray[np.float64]] = []
+        self.final: dict[int, tuple[float, float, float]] = {}
+        self._digest = hashlib.sha256()
+
+    def add_pose(self, tick: int, robot_id: int, pose: tuple[float, float, float]) -> None:
+        if tick >= self.next_tick and robot_id in self.ids:
+            self._poses.setdefault(tick, {})[robot_id] = pose
+
+    def add_leader_cmd(self, tick: int, v: float, omega: float) -> None:
+        self._cmds[tick] = (v, omega)
+
+    def _complete(self, tick: int) -> bool:
+        poses = self._poses.get(tick)
+        return poses is not None and len(poses) == len(self.ids)
+
+    def _ready(self, tick: int, leader_alive: bool) -> bool:
+        if not self._complete(tick):
+            return False
+        return tick in self._cmds or not leader_alive or self._complete(tick + WAIT_TICKS)
+
+    def pop_ready(self, leader_alive: bool = True) -> list[TickRow]:
+        """Measure every tick that is ready, in order."""
+        rows = []
+        while self._ready(self.next_tick, leader_alive):
+            rows.append(self._measure(self.next_tick))
+            self.next_tick += 1
+        return rows
+
+    def flush(self) -> list[TickRow]:
+        """At the end of a stream: measure every complete tick left, commands or not."""
+        return self.pop_ready(leader_alive=False)
+
+    def _measure(self, k: int) -> TickRow:
+        poses = self._poses.pop(k)
+        for done in sorted(c for c in self._cmds if c <= k):
+            self._cmd = self._cmds.pop(done)
+        arr = np.array([poses[i] for i in self.ids], dtype=float).T
+        for i in self.ids:
+            self._digest.update(struct.pack("<iddd", i, *poses[i]))
+        self.final = poses
+        m = len(self.followers)
+        lead = arr[:, self._lead]
+        err = slot_errors(
+            np.tile(lead[:, None], (1, m)),
+            np.tile(np.array(self._cmd)[:, None], (1, m)),
+            arr[:, self._fol],
+            self._slots,
+            self.s.d,
+        )
+        t = k * self.s.dt
+        e_f = formation_error(err)
+        c = self.s.controller
+        v = lyapunov(err, t, c.k_theta, c.k_y, self.s.d)
+        self.times.append(t)
+        self.errors.append(e_f)
+        self.values.append(v)
+        return TickRow(k, t, e_f, v, arr, self._cmd)
+
+    @property
+    def digest(self) -> str:
+        """SHA-256 of every measured pose, in tick then robot order."""
+        return self._digest.hexdigest()
+
+    @property
+    def last_t(self) -> float:
+        return self.times[-1] if self.times else 0.0
+
+    def convergence(self) -> tuple[dict[int, float | None], float | None]:
+        """Per-follower and formation convergence time [s] over the ticks measured so far."""
+        if not self.times:
+            return dict.fromkeys(self.followers), None
+        per = convergence_times(self.times, np.array(self.errors), self.s.tolerance)
+        overall = (
+            None
+            if any(t is None for t in per)
+            else max((t for t in per if t is not None), default=0.0)
+        )
+        return dict(zip(self.followers, per, strict=True)), overall

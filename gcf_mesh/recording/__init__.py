@@ -1,0 +1,1 @@
+"""Recording runs to MCAP files that Foxglove opens, and reading them back."""

@@ -1,0 +1,186 @@
+"""Reading a recorded run back, finished or torn, and repairing a torn one.
+
+A finished file is read through its index. A file cut short (the supervisor was SIGKILLed)
+has no index and an incomplete last chunk: it is read in one linear pass over every complete
+record, stopping at the tear. :func:`recover` writes such a file's complete records to a
+new, finished, indexed file.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Attachment, Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+__all__ = ["Recording", "read_recording", "recover"]
+
+# What reading past a tear raises: mcap's own errors, or a short read inside a record.
+_TORN = (McapError, EOFError, ValueError, OSError, struct.error)
+
+
+@dataclass
+class Recording:
+    """Everything in one MCAP file: messages by topic (decoded JSON, in file order), the
+    attachments, the metadata, and whether the file was torn."""
+
+    path: Path
+    messages: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+    log_times: dict[str, list[int]] = field(default_factory=dict)
+    schemas: dict[str, str] = field(default_factory=dict)  # topic -> schema name
+    attachments: dict[str, bytes] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    torn: bool = False
+
+    def count(self, topic: str) -> int:
+        """Messages on ``topic`` (decoded or not)."""
+        return len(self.log_times.get(topic, []))
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages per topic (decoded or not)."""
+        return {t: len(v) for t, v in sorted(self.log_times.items())}
+
+
+def _linear(path: Path) -> Iterator[tuple[str, Any]]:
+    """Every complete record in file order; stops quietly at a tear."""
+    channels: dict[int, Channel] = {}
+    schemas: dict[int, Schema] = {}
+    with open(path, "rb") as f:
+        try:
+            for record in StreamReader(f, skip_magic=False).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Message):
+                    ch = channels.get(record.channel_id)
+                    if ch is not None:
+                        name = schemas[ch.schema_id].name if ch.schema_id in schemas else ""
+                        yield "message", (ch, name, record)
+                elif isinstance(record, Attachment):
+                    yield "attachment", record
+                elif isinstance(record, Metadata):
+                    yield "metadata", record
+        except _TORN as exc:
+            yield "torn", exc
+
+
+def read_recording(path: str | Path, topics: set[str] | None = None) -> Recording:
+    """Read ``path``; decode only ``topics`` (every topic when None)."""
+    p = Path(path)
+    rec = Recording(p)
+    try:
+        with open(p, "rb") as f:
+            reader = make_reader(f)
+            for schema, channel, message in reader.iter_messages():
+                _add(rec, channel.topic, schema.name if schema else "", message, topics)
+            for att in reader.iter_attachments():
+                rec.attachments[att.name] = att.data
+            for meta in reader.iter_metadata():
+                rec.metadata[meta.name] = dict(meta.metadata)
+        return rec
+    except (*_TORN, AssertionError):
+        rec = Recording(p, torn=True)
+    for kind, item in _linear(p):
+        if kind == "message":
+            ch, name, message = item
+            _add(rec, ch.topic, name, message, topics)
+        elif kind == "attachment":
+            rec.attachments[item.name] = item.data
+        elif kind == "metadata":
+            rec.metadata[item.name] = dict(item.metadata)
+    return rec
+
+
+def _add(
+    rec: Recording, topic: str, schema: str, message: Message, topics: set[str] | None
+) -> None:
+    rec.schemas.setdefault(topic, schema)
+    if topics is not None and topic not in topics and not _wanted(topic, topics):
+        rec.messages.setdefault(topic, [])  # counted, not decoded
+        rec.log_times.setdefault(topic, []).append(message.log_time)
+        return
+    rec.messages.setdefault(topic, []).append(json.loads(message.data))
+    rec.log_times.setdefault(topic, []).append(message.log_time)
+
+
+def _wanted(topic: str, topics: set[str]) -> bool:
+    """``/robot_*/pose`` style patterns in ``topics`` match one path segment."""
+    parts = topic.split("/")
+    for pattern in topics:
+        pat = pattern.split("/")
+        if len(pat) == len(parts) and all(
+            a in ("*", b) or (a.endswith("*") and b.startswith(a[:-1]))
+            for a, b in zip(pat, parts, strict=True)
+        ):
+            return True
+    return False
+
+
+def recover(src: str | Path, dst: str | Path) -> tuple[int, bool]:
+    """Copy every complete record of ``src`` into a finished, indexed ``dst``.
+
+    Returns ``(messages copied, whether src was torn)``.
+    """
+    copied, torn = 0, False
+    schema_ids: dict[int, int] = {}
+    channel_ids: dict[int, int] = {}
+    with open(dst, "wb") as out:
+        writer = Writer(out, compression=CompressionType.ZSTD)
+        writer.start(profile="", library="gcf-mesh recover")
+        channels: dict[int, Channel] = {}
+        schemas: dict[int, Schema] = {}
+        with open(src, "rb") as f:
+            try:
+                for record in StreamReader(f, skip_magic=False).records:
+                    if isinstance(record, Schema):
+                        schemas[record.id] = record
+                    elif isinstance(record, Channel):
+                        channels[record.id] = record
+                    elif isinstance(record, Message):
+                        ch = channels.get(record.channel_id)
+                        if ch is None:
+                            continue
+                        if ch.id not in channel_ids:
+                            sid = 0
+                            if ch.schema_id in schemas:
+                                s = schemas[ch.schema_id]
+                                if s.id not in schema_ids:
+                                    schema_ids[s.id] = writer.register_schema(
+                                        s.name, s.encoding, s.data
+                                    )
+                                sid = schema_ids[s.id]
+                            channel_ids[ch.id] = writer.register_channel(
+                                ch.topic, ch.message_encoding, sid, dict(ch.metadata)
+                            )
+                        writer.add_message(
+                            channel_ids[ch.id],
+                            record.log_time,
+                            record.data,
+                            record.publish_time,
+                            record.sequence,
+                        )
+                        copied += 1
+                    elif isinstance(record, Attachment):
+                        writer.add_attachment(
+                            record.create_time,
+                            record.log_time,
+                            record.name,
+                            record.media_type,
+                            record.data,
+                        )
+                    elif isinstance(record, Metadata):
+                        writer.add_metadata(record.name, dict(record.metadata))
+            except _TORN:
+                torn = True
+        writer.finish()  # type: ignore[no-untyped-call]
+    return copied, torn

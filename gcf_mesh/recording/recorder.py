@@ -1,0 +1,432 @@
+"""The supervisor's MCAP recorder: every run to one file that Foxglove opens as it is.
+
+Channels are JSON with ``jsonschema`` schemas (:mod:`gcf_mesh.recording.schemas`); topic names
+follow ROS conventions (the README lists them all). Log time is the supervisor's wall clock
+when it received (or computed) the message; every message also carries the run's simulation
+time ``t`` where it has one.
+
+Crash safety: the open chunk is closed and the file flushed to the OS every
+``flush_period`` seconds, so a SIGKILL loses at most that much; :meth:`Recorder.close`
+writes the summary section (the index) on a normal end, SIGINT or SIGTERM.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import time
+from pathlib import Path
+from typing import IO, Any
+
+from mcap.writer import CompressionType, Writer
+
+from gcf_mesh import __version__
+from gcf_mesh.analysis.meter import TickRow
+from gcf_mesh.core.formations import slots_to_world
+from gcf_mesh.messages import LinkReport, PlantPose, RobotState, VelocityCommand
+from gcf_mesh.netem import LinkStats
+from gcf_mesh.recording.schemas import schema_bytes, to_time
+from gcf_mesh.scenario import Scenario
+
+__all__ = ["Recorder", "git_revision"]
+
+LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
+SCENE_PERIOD = 0.1  # s of simulation between scene updates (the poses go out every tick)
+
+
+def git_revision() -> str:
+    """The checkout's git revision, or ``"unknown"``."""
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            cwd=Path(__file__).resolve().parent,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip() if out.returncode == 0 else "unknown"
+
+
+def _ns(wall: float) -> int:
+    return int(wall * 1e9)
+
+
+def _quat_z(theta: float) -> dict[str, float]:
+    return {"x": 0.0, "y": 0.0, "z": math.sin(theta / 2.0), "w": math.cos(theta / 2.0)}
+
+
+class Recorder:
+    """Writes one run to ``path``; call :meth:`close` on every path out."""
+
+    def __init__(self, path: Path, scenario: Scenario, run: str, flush_period: float = 1.0) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self.s = scenario
+        self.flush_period = flush_period
+        self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed in close()
+        self._w = Writer(self._file, compression=CompressionType.ZSTD)
+        self._w.start(profile="", library=f"gcf-mesh/{__version__}")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self.counts: dict[str, int] = {}
+        self._last_flush = time.time()
+        self._closed = False
+        self._scene_every = max(1, round(SCENE_PERIOD / scenario.dt))
+        self._slots = scenario.slot_array()
+        self._edges = [
+            (scenario.ids[j], scenario.ids[i])
+            for i, j in zip(*scenario.adjacency.nonzero(), strict=True)
+        ]
+        now = _ns(time.time())
+        self._w.add_attachment(
+            create_time=now,
+            log_time=now,
+            name=Path(scenario.source).name,
+            media_type="application/yaml",
+            data=scenario.text.encode(),
+        )
+        self._w.add_metadata(
+            "gcf_mesh",
+            {
+                "run": run,
+                "scenario": scenario.name,
+                "seed": str(scenario.seed),
+                "version": __version__,
+                "git_revision": git_revision(),
+                "clock": scenario.clock.mode,
+                "law": scenario.controller.law,
+                "consensus": scenario.controller.consensus,
+                "topology": scenario.topology_mode,
+            },
+        )
+
+    # --- low level ---------------------------------------------------------------------------
+
+    def _channel(self, topic: str, schema: str) -> int:
+        ch = self._channels.get(topic)
+        if ch is None:
+            sid = self._schemas.get(schema)
+            if sid is None:
+                sid = self._w.register_schema(schema, "jsonschema", schema_bytes(schema))
+                self._schemas[schema] = sid
+            ch = self._w.register_channel(topic, "json", sid)
+            self._channels[topic] = ch
+        return ch
+
+    def write(
+        self,
+        topic: str,
+        schema: str,
+        obj: dict[str, Any],
+        wall: float,
+        publish_wall: float | None = None,
+    ) -> None:
+        """One JSON message on ``topic``."""
+        if self._closed:
+            return
+        ch = self._channel(topic, schema)
+        data = json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+        log = _ns(wall)
+        self._w.add_message(
+            ch, log_time=log, data=data, publish_time=_ns(publish_wall) if publish_wall else log
+        )
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        if time.time() - self._last_flush >= self.flush_period:
+            self.flush()
+
+    def flush(self) -> None:
+        """Close the open chunk and hand the bytes to the OS (bounds what SIGKILL loses)."""
+        self._w.flush()  # type: ignore[no-untyped-call]
+        self._file.flush()
+        self._last_flush = time.time()
+
+    def close(self) -> None:
+        """Write the index and close; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._w.finish()  # type: ignore[no-untyped-call]
+        self._file.close()
+
+    # --- what the supervisor records ---------------------------------------------------------
+
+    def pose(self, msg: PlantPose, wall: float) -> None:
+        x, y, th = msg.pose
+        self.write(
+            f"/robot_{msg.robot_id}/pose",
+            "gcf_mesh.Pose2D",
+            {
+                "timestamp": to_time(_ns(wall)),
+                "t": msg.stamp,
+                "tick": msg.tick,
+                "robot_id": msg.robot_id,
+                "x": x,
+                "y": y,
+                "theta": th,
+            },
+            wall,
+            msg.wall,
+        )
+
+    def state(self, msg: RobotState, wall: float) -> None:
+        self.write(
+            f"/robot_{msg.robot_id}/state",
+            "gcf_mesh.RobotState",
+            {
+                "timestamp": to_time(_ns(wall)),
+                "t": msg.stamp,
+                "tick": msg.tick,
+                "robot_id": msg.robot_id,
+                "pose": dict(zip(("x", "y", "theta"), msg.pose, strict=True)),
+                "inputs": {"v": msg.inputs[0], "omega": msg.inputs[1]},
+                "reference": {"x": msg.reference[0], "y": msg.reference[1]},
+                "formation": dict(zip(("theta", "v", "omega"), msg.formation, strict=True)),
+                "slot": {"x": msg.slot[0], "y": msg.slot[1]},
+                "stale_neighbours": msg.stale_neighbours,
+            },
+            wall,
+            msg.wall,
+        )
+
+    def cmd(self, msg: VelocityCommand, wall: float) -> None:
+        self.write(
+            f"/robot_{msg.robot_id}/cmd",
+            "gcf_mesh.VelocityCommand",
+            {
+                "timestamp": to_time(_ns(wall)),
+                "t": msg.stamp,
+                "tick": msg.tick,
+                "robot_id": msg.robot_id,
+                "v": msg.v,
+                "omega": msg.omega,
+            },
+            wall,
+            msg.wall,
+        )
+
+    def tick(self, row: TickRow, followers: tuple[int, ...], wall: float) -> None:
+        """``e_f`` and ``V`` of every follower, ``/tf`` and (every 0.1 s) ``/scene``."""
+        stamp = to_time(_ns(wall))
+        for m, rid in enumerate(followers):
+            e = float(row.e_f[m])
+            self.write(
+                f"/robot_{rid}/e_f",
+                "gcf_mesh.FormationError",
+                {
+                    "timestamp": stamp,
+                    "t": row.t,
+                    "tick": row.tick,
+                    "robot_id": rid,
+                    "e_f": e,
+                    "abs_e_f": abs(e),
+                    "lyapunov": float(row.lyapunov[m]),
+                    "converged": abs(e) < self.s.tolerance,
+                },
+                wall,
+            )
+        ids = self.s.ids
+        self.write(
+            "/tf",
+            "foxglove.FrameTransforms",
+            {
+                "transforms": [
+                    {
+                        "timestamp": stamp,
+                        "parent_frame_id": "world",
+                        "child_frame_id": f"robot_{rid}",
+                        "translation": {
+                            "x": float(row.poses[0, n]),
+                            "y": float(row.poses[1, n]),
+                            "z": 0.0,
+                        },
+                        "rotation": _quat_z(float(row.poses[2, n])),
+                    }
+                    for n, rid in enumerate(ids)
+                ]
+            },
+            wall,
+        )
+        if row.tick % self._scene_every == 0:
+            self.write("/scene", "foxglove.SceneUpdate", self._scene(row, stamp), wall)
+
+    def _scene(self, row: TickRow, stamp: dict[str, int]) -> dict[str, Any]:
+        ids = self.s.ids
+        lead = self.s.index(self.s.path_leader)
+        targets = slots_to_world(row.poses[:, lead], self._slots)
+        pos = {rid: (float(row.poses[0, n]), float(row.poses[1, n])) for n, rid in enumerate(ids)}
+        life = {"sec": 0, "nsec": 0}
+        entities = []
+        for n, rid in enumerate(ids):
+            x, y = pos[rid]
+            th = float(row.poses[2, n])
+            pose = {"position": {"x": x, "y": y, "z": 0.0}, "orientation": _quat_z(th)}
+            colour = (
+                {"r": 0.9, "g": 0.3, "b": 0.1, "a": 1.0}
+                if n == lead
+                else {"r": 0.1, "g": 0.5, "b": 0.9, "a": 1.0}
+            )
+            tx, ty = (float(v) for v in targets[n])
+            entities.append(
+                {
+                    "timestamp": stamp,
+                    "frame_id": "world",
+                    "id": f"robot_{rid}",
+                    "lifetime": life,
+                    "frame_locked": False,
+                    "metadata": [{"key": "robot_id", "value": str(rid)}],
+                    "arrows": [
+                        {
+                            "pose": pose,
+                            "shaft_length": 0.5,
+                            "shaft_diameter": 0.06,
+                            "head_length": 0.2,
+                            "head_diameter": 0.15,
+                            "color": colour,
+                        }
+                    ],
+                    "cubes": [],
+                    "cylinders": [],
+                    "lines": [],
+                    "triangles": [],
+                    "models": [],
+                    "spheres": [
+                        {"pose": pose, "size": {"x": 0.3, "y": 0.3, "z": 0.3}, "color": colour},
+                        {
+                            "pose": {
+                                "position": {"x": tx, "y": ty, "z": 0.0},
+                                "orientation": _quat_z(0.0),
+                            },
+                            "size": {"x": 0.2, "y": 0.2, "z": 0.05},
+                            "color": {"r": 0.2, "g": 0.8, "b": 0.2, "a": 0.5},
+                        },
+                    ],
+                    "texts": [
+                        {
+                            "pose": pose,
+                            "billboard": True,
+                            "font_size": 14.0,
+                            "scale_invariant": True,
+                            "color": colour,
+                            "text": str(rid),
+                        }
+                    ],
+                }
+            )
+        edges = [{"x": c, "y": d, "z": 0.0} for j, i in self._edges for c, d in (pos[j], pos[i])]
+        entities.append(
+            {
+                "timestamp": stamp,
+                "frame_id": "world",
+                "id": "topology",
+                "lifetime": life,
+                "frame_locked": False,
+                "metadata": [],
+                "arrows": [],
+                "cubes": [],
+                "spheres": [],
+                "cylinders": [],
+                "triangles": [],
+                "models": [],
+                "texts": [],
+                "lines": [
+                    {
+                        "type": 2,
+                        "pose": {
+                            "position": {"x": 0.0, "y": 0.0, "z": 0.0},
+                            "orientation": _quat_z(0.0),
+                        },
+                        "thickness": 0.02,
+                        "scale_invariant": False,
+                        "points": edges,
+                        "color": {"r": 0.5, "g": 0.5, "b": 0.5, "a": 0.6},
+                        "colors": [],
+                        "indices": [],
+                    }
+                ],
+            }
+        )
+        return {"deletions": [], "entities": entities}
+
+    def link_report(self, report: LinkReport, wall: float) -> None:
+        stamp = to_time(_ns(wall))
+        for name, raw in sorted(report.links.items()):
+            st = LinkStats.from_dict(raw)
+            self.write(
+                "/links",
+                "gcf_mesh.LinkStats",
+                {
+                    "timestamp": stamp,
+                    "node": report.node,
+                    "link": name,
+                    "sent": st.sent,
+                    "delivered": st.delivered,
+                    "dropped": st.dropped,
+                    "loss_rate": st.loss_rate,
+                    "mean_delay": st.mean_delay,
+                    "max_delay": st.delay_max,
+                },
+                wall,
+                report.wall,
+            )
+        self.write(
+            "/nodes",
+            "gcf_mesh.NodeStats",
+            {
+                "timestamp": stamp,
+                "node": report.node,
+                "ticks": report.ticks,
+                "missed": report.missed,
+                "malformed": report.malformed,
+            },
+            wall,
+            report.wall,
+        )
+
+    def event(
+        self,
+        kind: str,
+        wall: float,
+        t: float | None = None,
+        robot_id: int | None = None,
+        detail: dict[str, Any] | None = None,
+    ) -> None:
+        self.write(
+            "/events",
+            "gcf_mesh.Event",
+            {
+                "timestamp": to_time(_ns(wall)),
+                "event": kind,
+                "t": t,
+                "robot_id": robot_id,
+                "detail": detail or {},
+            },
+            wall,
+        )
+        words = f"{kind}" + (f" robot {robot_id}" if robot_id is not None else "")
+        self.log("warning" if "lost" in kind else "info", words, wall)
+
+    def log(self, level: str, message: str, wall: float) -> None:
+        self.write(
+            "/rosout",
+            "foxglove.Log",
+            {
+                "timestamp": to_time(_ns(wall)),
+                "level": LOG_LEVELS[level],
+                "message": message,
+                "name": "supervisor",
+                "file": "",
+                "line": 0,
+            },
+            wall,
+        )
+
+    def summary(self, summary: dict[str, Any], wall: float) -> None:
+        self.write(
+            "/gcf/summary",
+            "gcf_mesh.Summary",
+            {"timestamp": to_time(_ns(wall)), "summary": summary},
+            wall,
+        )

@@ -1,0 +1,125 @@
+"""The MCAP recorder and reader on a synthetic run: counts, attachment, torn files, recover."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from gcf_mesh.analysis.analyze import analyze_file
+from gcf_mesh.analysis.meter import FormationMeter
+from gcf_mesh.messages import PlantPose, VelocityCommand
+from gcf_mesh.recording.reader import read_recording, recover
+from gcf_mesh.recording.recorder import Recorder
+from gcf_mesh.scenario import load_scenario
+from gcf_mesh.simulate import simulate
+
+FIG8 = Path(__file__).resolve().parents[2] / "configs" / "fig08_triangle_column.yaml"
+
+
+def record_sim(
+    path: Path, ticks: int, flush_period: float = 1.0, close: bool = True
+) -> tuple[Recorder, FormationMeter]:
+    """Record the simulator's first ``ticks`` ticks as if they had come over the wire."""
+    s = load_scenario(FIG8)
+    r = simulate(s)
+    rec = Recorder(path, s, "unit", flush_period=flush_period)
+    meter = FormationMeter(s)
+    lead = s.path_leader
+    for k in range(ticks):
+        wall = 1000.0 + k * s.dt
+        for n, rid in enumerate(s.ids):
+            x, y, th = (float(v) for v in r.poses[k, :, n])
+            msg = PlantPose(robot_id=rid, seq=k, tick=k, stamp=k * s.dt, wall=wall, pose=(x, y, th))
+            rec.pose(msg, wall)
+            meter.add_pose(k, rid, msg.pose)
+            v, w = (float(u) for u in r.inputs[k, :, n])
+            rec.cmd(
+                VelocityCommand(
+                    robot_id=rid, seq=k, tick=k, stamp=k * s.dt, wall=wall, v=v, omega=w
+                ),
+                wall,
+            )
+            if rid == lead:
+                meter.add_leader_cmd(k, v, w)
+        for row in meter.pop_ready():
+            rec.tick(row, meter.followers, wall)
+    if close:
+        _, overall = meter.convergence()
+        rec.summary({"ticks": len(meter.times), "convergence_time": overall}, 2000.0)
+        rec.close()
+    return rec, meter
+
+
+def test_round_trip_counts_attachment_metadata(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    rec, meter = record_sim(path, 200)
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None
+        topics = {c.topic: c for c in summary.channels.values()}
+        counts = summary.statistics.channel_message_counts  # type: ignore[union-attr]
+        by_topic = {topics_id.topic: counts[cid] for cid, topics_id in summary.channels.items()}
+        atts = list(reader.iter_attachments())
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert by_topic == rec.counts
+    assert by_topic["/robot_1/pose"] == 200 and by_topic["/robot_5/cmd"] == 200
+    assert by_topic["/robot_1/e_f"] == len(meter.times) and "/robot_5/e_f" not in by_topic
+    assert by_topic["/tf"] == len(meter.times)
+    assert by_topic["/scene"] == len(range(0, len(meter.times), 2))  # every 0.1 s at dt 0.05
+    assert topics["/tf"].message_encoding == "json"
+    assert atts[0].data == FIG8.read_bytes() and atts[0].media_type == "application/yaml"
+    assert meta["gcf_mesh"]["scenario"] == "fig08-triangle-column"
+    assert set(meta["gcf_mesh"]) >= {"seed", "version", "git_revision", "run"}
+
+
+def test_analyze_recomputes_the_recorded_convergence(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    _, meter = record_sim(path, 400)
+    report = analyze_file(path).report()
+    _, overall = meter.convergence()
+    assert report["convergence_time"] == overall is not None
+    assert report["matches_live"] is True
+    assert report["torn"] is False
+    # And it equals the simulator's own figure on the same ticks.
+    assert overall == pytest.approx(6.1)
+
+
+def test_torn_file_is_read_up_to_the_tear_and_recovered(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    # flush_period 0: every message closes a chunk, as if a flush had just happened.
+    rec, _ = record_sim(path, 300, flush_period=0.0, close=False)
+    rec._file.flush()
+    torn = tmp_path / "torn.mcap"
+    size = path.stat().st_size
+    shutil.copy(path, torn)
+    with open(torn, "r+b") as f:  # cut the last record in half, as SIGKILL would
+        f.truncate(size - 37)
+    rec.close()
+    with open(torn, "rb") as f, pytest.raises(Exception):  # noqa: B017
+        list(make_reader(f).iter_messages())
+    got = read_recording(torn)
+    assert got.torn is True
+    assert got.count("/robot_1/pose") >= 299
+    report = analyze_file(torn).report()
+    assert report["torn"] is True and report["ticks"] >= 290
+    fixed = tmp_path / "fixed.mcap"
+    copied, was_torn = recover(torn, fixed)
+    assert was_torn is True and copied == sum(got.counts.values())
+    with open(fixed, "rb") as f:
+        reader = make_reader(f)
+        assert reader.get_summary() is not None
+        assert sum(1 for _ in reader.iter_messages()) == copied
+        assert next(reader.iter_attachments()).data == FIG8.read_bytes()
+
+
+def test_values_are_finite_json(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    record_sim(path, 50)
+    got = read_recording(path)
+    e = [m["e_f"] for m in got.messages["/robot_3/e_f"]]
+    assert np.all(np.isfinite(e)) and got.messages["/robot_3/e_f"][0]["tick"] == 0
