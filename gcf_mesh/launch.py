@@ -218,7 +218,7 @@ def print_summary(summary: dict[str, Any], echo: Callable[[str], None]) -> None:
     sent = sum(int(s["sent"]) for s in summary["links"].values())
     dropped = sum(int(s["dropped"]) for s in summary["links"].values())
     missed = sum(n["missed"] for n in summary["nodes"].values())
-    ticks = sum(n["ticks"] for n in summary["nodes"].values())
+    ticks = sum(n["ticks"] + n["skipped"] for n in summary["nodes"].values())
     echo(
         f"links: {sent} messages emulated, {dropped} dropped; deadlines missed {missed} of "
         f"{ticks}; malformed messages dropped {summary['malformed']}; lost robots "

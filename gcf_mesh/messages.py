@@ -201,9 +201,12 @@ class LinkReport:
     malformed : int
         Messages this node dropped as malformed so far, >= 0.
     ticks : int
-        Control (or physics) ticks this node ran so far, >= 0.
+        Control (or physics) ticks this node computed so far, >= 0.
     missed : int
-        Of those, ticks that missed their deadline, >= 0.
+        Ticks that came due and were skipped or finished after the next was due, >= 0.
+    skipped : int
+        Ticks that came due while the node was still late, so were never computed, >= 0.
+        Deadlines met: ``1 - missed / (ticks + skipped)``.
     """
 
     TYPE: ClassVar[str] = "links"
@@ -213,6 +216,7 @@ class LinkReport:
     malformed: int
     ticks: int
     missed: int
+    skipped: int
 
     def __post_init__(self) -> None:
         _validate(self)

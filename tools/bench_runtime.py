@@ -146,7 +146,7 @@ def scale(counts: list[int], duration: float) -> list[dict[str, Any]]:
                 time.sleep(0.5)
             summary = _finish(proc, 60.0)
         robots = [v for k, v in summary["nodes"].items() if k.startswith("robot-")]
-        ticks = sum(r["ticks"] for r in robots)
+        ticks = sum(r["ticks"] + r["skipped"] for r in robots)  # ticks that came due
         missed = sum(r["missed"] for r in robots)
         cpu = sum((last[k][1] - first[k][1]) for k in last if k in first)
         span = max((last[k][0] - first[k][0]) for k in last if k in first)

@@ -95,6 +95,7 @@ class Analysis:
             last[msg["node"]] = {
                 "ticks": msg["ticks"],
                 "missed": msg["missed"],
+                "skipped": msg["skipped"],
                 "malformed": msg["malformed"],
             }
         return dict(sorted(last.items()))
@@ -119,7 +120,7 @@ def analyze_file(path: str | Path) -> Analysis:
     scenario = parse_scenario(data.decode(), f"{path}:{name}")
     meter = FormationMeter(scenario)
     live = rec.messages.get("/gcf/summary", [])
-    limit = int(live[-1]["summary"]["ticks"]) if live else math.inf
+    limit = int(live[-1]["summary"]["last_tick"]) + 1 if live else math.inf
     for topic, msgs in rec.messages.items():
         if topic.endswith("/pose") and topic.startswith("/robot_"):
             for msg in msgs:

@@ -6,8 +6,10 @@ the convergence time with the same code, from the same data, in the same order, 
 recorded run's convergence time equals the live figure.
 
 Tick ``k`` is measured once every robot's pose for ``k`` is in and the leader's command for
-``k`` is (or the leader is gone, or ``WAIT_TICKS`` later ticks are complete: a command that
-never came). The command used is the leader's latest with a tick ``<= k``.
+``k`` is (or the leader is gone, or a tick ``WAIT_TICKS`` later is complete: a command that
+never came). The command used is the leader's latest with a tick ``<= k``. A tick that
+misses a pose (realtime poses are telemetry: Zenoh drops them under load rather than slow
+the plant) is skipped, and counted, once a tick ``WAIT_TICKS`` later is complete.
 """
 
 from __future__ import annotations
@@ -59,11 +61,16 @@ class FormationMeter:
         self.errors: list[NDArray[np.float64]] = []
         self.values: list[NDArray[np.float64]] = []
         self.final: dict[int, tuple[float, float, float]] = {}
+        self.skipped = 0  # ticks never complete (a pose lost on the way)
+        self._max_complete = -1
         self._digest = hashlib.sha256()
 
     def add_pose(self, tick: int, robot_id: int, pose: tuple[float, float, float]) -> None:
         if tick >= self.next_tick and robot_id in self.ids:
-            self._poses.setdefault(tick, {})[robot_id] = pose
+            poses = self._poses.setdefault(tick, {})
+            poses[robot_id] = pose
+            if len(poses) == len(self.ids):
+                self._max_complete = max(self._max_complete, tick)
 
     def add_leader_cmd(self, tick: int, v: float, omega: float) -> None:
         self._cmds[tick] = (v, omega)
@@ -75,15 +82,21 @@ class FormationMeter:
     def _ready(self, tick: int, leader_alive: bool) -> bool:
         if not self._complete(tick):
             return False
-        return tick in self._cmds or not leader_alive or self._complete(tick + WAIT_TICKS)
+        return tick in self._cmds or not leader_alive or self._max_complete >= tick + WAIT_TICKS
 
     def pop_ready(self, leader_alive: bool = True) -> list[TickRow]:
         """Measure every tick that is ready, in order."""
         rows = []
-        while self._ready(self.next_tick, leader_alive):
-            rows.append(self._measure(self.next_tick))
+        while True:
+            k = self.next_tick
+            if self._ready(k, leader_alive):
+                rows.append(self._measure(k))
+            elif not self._complete(k) and self._max_complete >= k + WAIT_TICKS:
+                self._poses.pop(k, None)
+                self.skipped += 1
+            else:
+                return rows
             self.next_tick += 1
-        return rows
 
     def flush(self) -> list[TickRow]:
         """At the end of a stream: measure every complete tick left, commands or not."""

@@ -12,8 +12,11 @@ processes, hosts and Python invocations, and two links never share a stream.
 
 from __future__ import annotations
 
-import hashlib
 import math
+
+# hashlib's own blake2b, without importing hashlib: that loads OpenSSL, about 4 MB of RSS in
+# every robot process for one hash at start-up.
+from _blake2 import blake2b
 from dataclasses import dataclass
 from typing import Literal
 
@@ -155,7 +158,7 @@ def link_seed(seed: int, link: str) -> int:
     int
         Seed in ``[0, 2**64)``.
     """
-    digest = hashlib.blake2b(f"{seed}:{link}".encode(), digest_size=8).digest()
+    digest = blake2b(f"{seed}:{link}".encode(), digest_size=8).digest()
     return int.from_bytes(digest, "big")
 
 

@@ -319,7 +319,7 @@ class RobotNode:
             late = int((clock.now() - t_k) // dt)
             if late > 0:  # woke more than a tick late: skip to the current tick
                 self.counters.missed += late
-                self.counters.ticks += late
+                self.counters.skipped += late
                 tick += late
                 t_k = tick * dt
             self._deliver(t_k)

@@ -63,8 +63,9 @@ class Counters:
     """A node's message and deadline counters (reported to the supervisor)."""
 
     malformed: int = 0
-    ticks: int = 0
-    missed: int = 0
+    ticks: int = 0  # ticks computed (a robot publishes one command and one state per tick)
+    missed: int = 0  # ticks that came due and were skipped or finished late
+    skipped: int = 0  # ticks that came due while the node was still late: not computed
 
 
 class Inbox:
@@ -180,6 +181,7 @@ def link_report(
         links={ln.name: ln.model.stats.as_dict() for ln in items},
         malformed=counters.malformed,
         ticks=counters.ticks,
+        skipped=counters.skipped,
         missed=counters.missed,
     )
 

@@ -295,6 +295,8 @@ class Supervisor:
             "converged": overall is not None,
             "convergence_time": overall,
             "ticks": len(m.times),
+            "last_tick": m.next_tick - 1,
+            "skipped_ticks": m.skipped,
             "t_end": self._t(),
             "tolerance": self.s.tolerance,
             "robots": {
@@ -308,7 +310,12 @@ class Supervisor:
             },
             "links": links,
             "nodes": {
-                name: {"ticks": r.ticks, "missed": r.missed, "malformed": r.malformed}
+                name: {
+                    "ticks": r.ticks,
+                    "missed": r.missed,
+                    "skipped": r.skipped,
+                    "malformed": r.malformed,
+                }
                 for name, r in sorted(self.reports.items())
             },
             "malformed": self._malformed(),

@@ -379,6 +379,7 @@ class Recorder:
                 "node": report.node,
                 "ticks": report.ticks,
                 "missed": report.missed,
+                "skipped": report.skipped,
                 "malformed": report.malformed,
             },
             wall,
@@ -393,18 +394,17 @@ class Recorder:
         robot_id: int | None = None,
         detail: dict[str, Any] | None = None,
     ) -> None:
-        self.write(
-            "/events",
-            "gcf_mesh.Event",
-            {
-                "timestamp": to_time(_ns(wall)),
-                "event": kind,
-                "t": t,
-                "robot_id": robot_id,
-                "detail": detail or {},
-            },
-            wall,
-        )
+        # Unknown fields are left out, not null: Foxglove's schema reader has no null type.
+        record: dict[str, Any] = {
+            "timestamp": to_time(_ns(wall)),
+            "event": kind,
+            "detail": detail or {},
+        }
+        if t is not None:
+            record["t"] = t
+        if robot_id is not None:
+            record["robot_id"] = robot_id
+        self.write("/events", "gcf_mesh.Event", record, wall)
         words = f"{kind}" + (f" robot {robot_id}" if robot_id is not None else "")
         self.log("warning" if "lost" in kind else "info", words, wall)
 

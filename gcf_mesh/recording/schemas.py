@@ -1325,8 +1325,9 @@ _NODE_STATS = _closed(
     {
         "timestamp": _timestamp(),
         "node": _string("Reporting node"),
-        "ticks": _integer("Control (or physics) ticks the node ran so far", minimum=0),
-        "missed": _integer("Of those, ticks that missed their deadline", minimum=0),
+        "ticks": _integer("Control (or physics) ticks the node computed so far", minimum=0),
+        "missed": _integer("Ticks due that were skipped or finished late", minimum=0),
+        "skipped": _integer("Ticks due while the node was late, never computed", minimum=0),
         "malformed": _integer("Messages the node dropped as malformed so far", minimum=0),
     },
     title="gcf_mesh.NodeStats",

@@ -49,6 +49,7 @@ REPORT = LinkReport(
     malformed=2,
     ticks=10,
     missed=1,
+    skipped=0,
 )
 ALL: list[Message] = [STATE, CMD, POSE, CONTROL, REPORT]
 

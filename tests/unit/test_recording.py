@@ -49,7 +49,14 @@ def record_sim(
             rec.tick(row, meter.followers, wall)
     if close:
         _, overall = meter.convergence()
-        rec.summary({"ticks": len(meter.times), "convergence_time": overall}, 2000.0)
+        rec.summary(
+            {
+                "ticks": len(meter.times),
+                "last_tick": meter.next_tick - 1,
+                "convergence_time": overall,
+            },
+            2000.0,
+        )
         rec.close()
     return rec, meter
 
@@ -123,3 +130,19 @@ def test_values_are_finite_json(tmp_path: Path) -> None:
     got = read_recording(path)
     e = [m["e_f"] for m in got.messages["/robot_3/e_f"]]
     assert np.all(np.isfinite(e)) and got.messages["/robot_3/e_f"][0]["tick"] == 0
+
+
+def test_meter_skips_a_tick_that_lost_a_pose() -> None:
+    from gcf_mesh.analysis.meter import WAIT_TICKS
+
+    s = load_scenario(FIG8)
+    meter = FormationMeter(s)
+    pose = (0.0, 0.0, 0.0)
+    for k in range(3 + WAIT_TICKS + 1):
+        for rid in s.ids:
+            if not (k == 3 and rid == 2):  # robot 2's pose of tick 3 never arrives
+                meter.add_pose(k, rid, pose)
+        meter.add_leader_cmd(k, 1.0, 0.0)
+    rows = meter.pop_ready()
+    assert [r.tick for r in rows] == [t for t in range(3 + WAIT_TICKS + 1) if t != 3]
+    assert meter.skipped == 1

@@ -172,7 +172,7 @@ VALID: dict[str, list[dict[str, Any]]] = {
         }
     ],
     "gcf_mesh.NodeStats": [
-        {"timestamp": TS, "node": "plant", "ticks": 1000, "missed": 2, "malformed": 0}
+        {"timestamp": TS, "node": "plant", "ticks": 1000, "missed": 2, "skipped": 1, "malformed": 0}
     ],
     "gcf_mesh.Event": [
         {"timestamp": TS, "event": "robot_lost", "t": 3.2, "robot_id": 2, "detail": {"x": [1]}},

@@ -1,0 +1,115 @@
+"""Recorder throughput and ``analyze`` read speed.
+
+Usage: ``.venv/bin/python tools/bench_recording.py [--messages 1000000]``
+
+* recorder: messages per second through :class:`gcf_mesh.recording.recorder.Recorder` (the
+  supervisor's code path: JSON encoding, MCAP chunking with zstd, 1 s flushes), a realistic
+  mix of poses, states and commands of 10 robots; every message read back (no drops).
+  Target: >= 20,000 messages/s.
+* analyze: wall time of ``analyze_file`` (read, decode and recompute the formation) on a file
+  of ``--messages`` messages. Target: 1,000,000 messages in <= 20 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from scenarios import generated_scenario
+
+from gcf_mesh.analysis.analyze import analyze_file
+from gcf_mesh.analysis.meter import FormationMeter
+from gcf_mesh.messages import PlantPose, RobotState, VelocityCommand
+from gcf_mesh.recording.reader import read_recording
+from gcf_mesh.recording.recorder import Recorder
+
+
+def write_run(path: Path, messages: int) -> tuple[int, float]:
+    """Record about ``messages`` messages of a 10-robot run; returns (written, seconds spent
+    inside the recorder)."""
+    s = generated_scenario(10, duration=1.0)
+    rec = Recorder(path, s, "bench")
+    meter = FormationMeter(s)
+    poses = s.start_poses()
+    written, spent, tick = 0, 0.0, 0
+    while written < messages:
+        wall = 1.0e9 + tick * s.dt
+        t = tick * s.dt
+        t0 = time.perf_counter()
+        for n, rid in enumerate(s.ids):
+            x, y, th = (float(v) for v in poses[:, n])
+            pose = PlantPose(
+                robot_id=rid, seq=tick, tick=tick, stamp=t, wall=wall, pose=(x + 0.01 * tick, y, th)
+            )
+            rec.pose(pose, wall)
+            rec.cmd(
+                VelocityCommand(
+                    robot_id=rid, seq=tick, tick=tick, stamp=t, wall=wall, v=1.0, omega=0.1
+                ),
+                wall,
+            )
+            rec.state(
+                RobotState(
+                    robot_id=rid,
+                    seq=tick,
+                    tick=tick,
+                    stamp=t,
+                    wall=wall,
+                    pose=pose.pose,
+                    inputs=(1.0, 0.1),
+                    reference=(x, y),
+                    formation=(th, 1.0, 0.1),
+                    slot=(0.0, 0.0),
+                    stale_neighbours=0,
+                ),
+                wall,
+            )
+            meter.add_pose(tick, rid, pose.pose)
+            if rid == s.path_leader:
+                meter.add_leader_cmd(tick, 1.0, 0.1)
+        for row in meter.pop_ready():
+            rec.tick(row, meter.followers, wall)
+        spent += time.perf_counter() - t0
+        written = sum(rec.counts.values())
+        tick += 1
+    t0 = time.perf_counter()
+    rec.summary(
+        {
+            "ticks": len(meter.times),
+            "last_tick": meter.next_tick - 1,
+            "convergence_time": meter.convergence()[1],
+        },
+        2e9,
+    )
+    rec.close()
+    spent += time.perf_counter() - t0
+    return sum(rec.counts.values()), spent
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--messages", type=int, default=1_000_000)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.mcap"
+        written, spent = write_run(path, args.messages)
+        read = sum(read_recording(path, topics=set()).counts.values())
+        print(
+            f"recorder: {written} messages in {spent:.2f} s = {written / spent:,.0f} msg/s; "
+            f"read back {read} (dropped {written - read}); file "
+            f"{path.stat().st_size / 1e6:.1f} MB"
+        )
+        t0 = time.perf_counter()
+        report = analyze_file(path).report()
+        took = time.perf_counter() - t0
+        print(f"analyze: {written} messages in {took:.2f} s ({report['ticks']} ticks measured)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
