@@ -131,8 +131,14 @@ def scale(counts: list[int], duration: float) -> list[dict[str, Any]]:
             last: dict[str, tuple[float, float]] = {}
             peak: dict[str, float] = {}
             started = None
+            began = time.time()
+            interrupted = False
             while proc.poll() is None:
                 now = time.time()
+                # An overloaded mesh runs slower than real time: end it after a bound.
+                if not interrupted and now - began > 60.0 + 3.0 * duration:
+                    proc.send_signal(signal.SIGINT)
+                    interrupted = True
                 for name, pid in pids.items():
                     sample = _proc_sample(pid)
                     if sample is None:
@@ -145,6 +151,9 @@ def scale(counts: list[int], duration: float) -> list[dict[str, Any]]:
                     started = now
                 time.sleep(0.5)
             summary = _finish(proc, 60.0)
+            ended = time.time()
+            start_wall = next(e["start_wall"] for e in summary["events"]
+                              if e["event"] == "started")
         robots = [v for k, v in summary["nodes"].items() if k.startswith("robot-")]
         ticks = sum(r["ticks"] + r["skipped"] for r in robots)  # ticks that came due
         missed = sum(r["missed"] for r in robots)
@@ -164,6 +173,9 @@ def scale(counts: list[int], duration: float) -> list[dict[str, Any]]:
                 "rss_router_mb": peak.get("router"),
                 "plant_missed": summary["nodes"].get("plant", {}).get("missed"),
                 "converged": summary["converged"],
+                "stopped_by": summary["stopped_by"],
+                # Simulated seconds per wall second from the start: < 1 means overloaded.
+                "sim_per_wall": summary["t_end"] / max(ended - start_wall, 1e-9),
             }
         )
         print(json.dumps(rows[-1]), flush=True)
