@@ -152,8 +152,7 @@ def scale(counts: list[int], duration: float) -> list[dict[str, Any]]:
                 time.sleep(0.5)
             summary = _finish(proc, 60.0)
             ended = time.time()
-            start_wall = next(e["start_wall"] for e in summary["events"]
-                              if e["event"] == "started")
+            start_wall = next(e["start_wall"] for e in summary["events"] if e["event"] == "started")
         robots = [v for k, v in summary["nodes"].items() if k.startswith("robot-")]
         ticks = sum(r["ticks"] + r["skipped"] for r in robots)  # ticks that came due
         missed = sum(r["missed"] for r in robots)

@@ -7,7 +7,9 @@ recorded run's convergence time equals the live figure.
 
 Tick ``k`` is measured once every robot's pose for ``k`` is in and the leader's command for
 ``k`` is (or the leader is gone, or a tick ``WAIT_TICKS`` later is complete: a command that
-never came). The command used is the leader's latest with a tick ``<= k``. A tick that
+never came). The command used is the leader's for ``k``, else the last one used before (a
+command that arrives after its tick was measured is ignored, live and offline alike, so the
+two agree unless a command arrived more than ``WAIT_TICKS`` late). A tick that
 misses a pose (realtime poses are telemetry: Zenoh drops them under load rather than slow
 the plant) is skipped, and counted, once a tick ``WAIT_TICKS`` later is complete.
 """
@@ -73,7 +75,9 @@ class FormationMeter:
                 self._max_complete = max(self._max_complete, tick)
 
     def add_leader_cmd(self, tick: int, v: float, omega: float) -> None:
-        self._cmds[tick] = (v, omega)
+        # A command for a tick already measured changes nothing (it came too late).
+        if tick >= self.next_tick:
+            self._cmds[tick] = (v, omega)
 
     def _complete(self, tick: int) -> bool:
         poses = self._poses.get(tick)
@@ -104,8 +108,8 @@ class FormationMeter:
 
     def _measure(self, k: int) -> TickRow:
         poses = self._poses.pop(k)
-        for done in sorted(c for c in self._cmds if c <= k):
-            self._cmd = self._cmds.pop(done)
+        if k in self._cmds:  # else the leader's previous command still holds
+            self._cmd = self._cmds.pop(k)
         arr = np.array([poses[i] for i in self.ids], dtype=float).T
         for i in self.ids:
             self._digest.update(struct.pack("<iddd", i, *poses[i]))

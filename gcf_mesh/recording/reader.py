@@ -39,6 +39,7 @@ class Recording:
     attachments: dict[str, bytes] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     torn: bool = False
+    _decode: dict[str, bool] = field(default_factory=dict, repr=False)
 
     def count(self, topic: str) -> int:
         """Messages on ``topic`` (decoded or not)."""
@@ -81,7 +82,9 @@ def read_recording(path: str | Path, topics: set[str] | None = None) -> Recordin
     try:
         with open(p, "rb") as f:
             reader = make_reader(f)
-            for schema, channel, message in reader.iter_messages():
+            # File order, not log-time order: nothing here needs the latter, and mcap's
+            # ordering heap would be most of the reading time.
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
                 _add(rec, channel.topic, schema.name if schema else "", message, topics)
             for att in reader.iter_attachments():
                 rec.attachments[att.name] = att.data
@@ -104,13 +107,15 @@ def read_recording(path: str | Path, topics: set[str] | None = None) -> Recordin
 def _add(
     rec: Recording, topic: str, schema: str, message: Message, topics: set[str] | None
 ) -> None:
-    rec.schemas.setdefault(topic, schema)
-    if topics is not None and topic not in topics and not _wanted(topic, topics):
-        rec.messages.setdefault(topic, [])  # counted, not decoded
-        rec.log_times.setdefault(topic, []).append(message.log_time)
-        return
-    rec.messages.setdefault(topic, []).append(json.loads(message.data))
-    rec.log_times.setdefault(topic, []).append(message.log_time)
+    times = rec.log_times.get(topic)
+    if times is None:  # first message on this topic: decide once whether to decode it
+        rec.schemas[topic] = schema
+        times = rec.log_times[topic] = []
+        rec.messages[topic] = []
+        rec._decode[topic] = topics is None or topic in topics or _wanted(topic, topics)
+    times.append(message.log_time)
+    if rec._decode[topic]:  # otherwise counted, not decoded
+        rec.messages[topic].append(json.loads(message.data))
 
 
 def _wanted(topic: str, topics: set[str]) -> bool:

@@ -81,10 +81,13 @@ class Recorder:
             for i, j in zip(*scenario.adjacency.nonzero(), strict=True)
         ]
         now = _ns(time.time())
+        name = Path(scenario.source).name
+        if not name.endswith((".yaml", ".yml")):  # a scenario that was never a file
+            name = f"{scenario.name}.yaml"
         self._w.add_attachment(
             create_time=now,
             log_time=now,
-            name=Path(scenario.source).name,
+            name=name,
             media_type="application/yaml",
             data=scenario.text.encode(),
         )
