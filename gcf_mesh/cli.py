@@ -144,8 +144,16 @@ def sim(
         ),
     ] = None,
 ) -> None:
-    """Run the in-process reference simulator; exit 0 if the formation converged, else 1."""
+    """Run the in-process reference simulator; exit 0 if the formation converged, else 1.
+
+    A file with a ``pfc`` section runs the PFC baseline instead (``--law`` and
+    ``--consensus`` do not apply to it).
+    """
     from gcf_mesh.simulate import simulate
+
+    if file.exists() and _is_pfc(file):
+        _sim_pfc(file, as_json, plot)
+        return
 
     s = _with_overrides(_load(file), law, consensus)
     result = simulate(s)
@@ -170,6 +178,48 @@ def sim(
         _print_sim(summary)
         if plot is not None:
             typer.echo(f"plot: {plot}")
+    if result.convergence_time is None:
+        raise typer.Exit(EXIT_NOT_CONVERGED)
+
+
+def _is_pfc(file: Path) -> bool:
+    from gcf_mesh.pfc_scenario import is_pfc_file
+
+    try:
+        return is_pfc_file(file.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
+def _sim_pfc(file: Path, as_json: bool, plot: Path | None) -> None:
+    from gcf_mesh.pfc_scenario import load_pfc_scenario
+    from gcf_mesh.pfc_sim import simulate_pfc
+
+    try:
+        s = load_pfc_scenario(file)
+    except ScenarioError as err:
+        _fail(str(err))
+    result = simulate_pfc(s)
+    summary = result.summary()
+    if plot is not None:
+        from gcf_mesh.analysis.plots import plot_run
+
+        ids = tuple(r.id for r in s.robots)
+        plot_run(plot, s.name, result.times, result.poses, ids, ids, result.error,
+                 s.tolerance, result.convergence_time)
+    if as_json:
+        typer.echo(json.dumps(summary, indent=2))
+    else:
+        typer.echo(f"scenario {s.name}: law pfc, tolerance {s.tolerance} m, "
+                   f"{summary['duration']:.1f} s simulated")
+        typer.echo(f"{'robot':>6} {'converged at':>13} {'final error [m]':>16} "
+                   f"{'peak error [m]':>15}")
+        for rid, r in summary["robots"].items():
+            typer.echo(f"{rid:>6} {_fmt_time(r['convergence_time']):>13} "
+                       f"{r['final_error']:>16.4f} {r['peak_error']:>15.3f}")
+        t = summary["convergence_time"]
+        typer.echo(f"formation converged at {_fmt_time(t)}" if t is not None
+                   else "formation did NOT converge within the run")
     if result.convergence_time is None:
         raise typer.Exit(EXIT_NOT_CONVERGED)
 

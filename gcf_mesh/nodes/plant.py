@@ -66,7 +66,8 @@ class PlantNode:
         }
         self.latest: dict[int, VelocityCommand] = {}
         self.heard: dict[int, int] = dict.fromkeys(self.ids, -1)
-        self.alive: set[int] = set()
+        # Robots whose token vanished (see the robot node on why not "alive").
+        self.lost: set[int] = set()
         transport.subscribe(keys.robot_all_cmds(run), self.inbox.callback(VelocityCommand))
         transport.subscribe(keys.control(run), self.inbox.callback(Control))
         transport.watch_liveliness(keys.alive_robots(run), self._on_alive)
@@ -83,7 +84,7 @@ class PlantNode:
     def _on_alive(self, key: str, alive: bool) -> None:
         rid = keys.parse_robot_id(key)
         if rid is not None:
-            (self.alive.add if alive else self.alive.discard)(rid)
+            (self.lost.discard if alive else self.lost.add)(rid)
 
     def _receive(self, key: str, msg: object, wall: float, clock: RunClock | None) -> None:
         if isinstance(msg, Control):
@@ -117,7 +118,7 @@ class PlantNode:
             held = self.latest.get(rid)
             if (
                 held is not None
-                and rid in self.alive
+                and rid not in self.lost
                 and (now - held.stamp <= self.s.controller.max_age)
             ):
                 u[0, n], u[1, n] = held.v, held.omega
@@ -199,7 +200,7 @@ class PlantNode:
             while not self.stop.is_set():
                 for key, msg, wall in self.inbox.drain():
                     self._receive(key, msg, wall, None)
-                if all(self.heard[r] >= tick or r not in self.alive for r in self.ids):
+                if all(self.heard[r] >= tick or r in self.lost for r in self.ids):
                     break
                 if time.time() > deadline:
                     self.counters.missed += 1

@@ -84,10 +84,12 @@ class RobotNode:
         # Latest delivered data.
         self.pose: PlantPose | None = None
         self.states: dict[int, RobotState] = {}
-        # Lockstep bookkeeping: last tick physically received per source, neighbours alive.
+        # Lockstep bookkeeping: last tick physically received per source, and neighbours
+        # whose token vanished. "Lost" rather than "alive": a token not yet seen (liveliness
+        # is still propagating) must not look like a robot to stop waiting for.
         self.pose_ticks: set[int] = set()
         self.heard: dict[int, int] = dict.fromkeys(self.neighbours, -2)
-        self.alive: set[int] = set()
+        self.lost: set[int] = set()
         self.cmd = np.zeros(2)
         self.seq = 0
         self.start_pose = np.array(robot.pose, dtype=float)
@@ -106,7 +108,7 @@ class RobotNode:
     def _on_alive(self, key: str, alive: bool) -> None:
         rid = keys.parse_robot_id(key)
         if rid is not None:
-            (self.alive.add if alive else self.alive.discard)(rid)
+            (self.lost.discard if alive else self.lost.add)(rid)
 
     # --- receiving --------------------------------------------------------------------------
 
@@ -339,7 +341,7 @@ class RobotNode:
                 for key, msg, wall in self.inbox.drain():
                     self._receive(key, msg, wall, None)
                 if tick in self.pose_ticks and all(
-                    self.heard[j] >= tick - 1 or j not in self.alive for j in self.neighbours
+                    self.heard[j] >= tick - 1 or j in self.lost for j in self.neighbours
                 ):
                     break
                 if time.time() > deadline:
