@@ -205,21 +205,38 @@ def _sim_pfc(file: Path, as_json: bool, plot: Path | None) -> None:
         from gcf_mesh.analysis.plots import plot_run
 
         ids = tuple(r.id for r in s.robots)
-        plot_run(plot, s.name, result.times, result.poses, ids, ids, result.error,
-                 s.tolerance, result.convergence_time)
+        plot_run(
+            plot,
+            s.name,
+            result.times,
+            result.poses,
+            ids,
+            ids,
+            result.error,
+            s.tolerance,
+            result.convergence_time,
+        )
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
     else:
-        typer.echo(f"scenario {s.name}: law pfc, tolerance {s.tolerance} m, "
-                   f"{summary['duration']:.1f} s simulated")
-        typer.echo(f"{'robot':>6} {'converged at':>13} {'final error [m]':>16} "
-                   f"{'peak error [m]':>15}")
+        typer.echo(
+            f"scenario {s.name}: law pfc, tolerance {s.tolerance} m, "
+            f"{summary['duration']:.1f} s simulated"
+        )
+        typer.echo(
+            f"{'robot':>6} {'converged at':>13} {'final error [m]':>16} {'peak error [m]':>15}"
+        )
         for rid, r in summary["robots"].items():
-            typer.echo(f"{rid:>6} {_fmt_time(r['convergence_time']):>13} "
-                       f"{r['final_error']:>16.4f} {r['peak_error']:>15.3f}")
+            typer.echo(
+                f"{rid:>6} {_fmt_time(r['convergence_time']):>13} "
+                f"{r['final_error']:>16.4f} {r['peak_error']:>15.3f}"
+            )
         t = summary["convergence_time"]
-        typer.echo(f"formation converged at {_fmt_time(t)}" if t is not None
-                   else "formation did NOT converge within the run")
+        typer.echo(
+            f"formation converged at {_fmt_time(t)}"
+            if t is not None
+            else "formation did NOT converge within the run"
+        )
     if result.convergence_time is None:
         raise typer.Exit(EXIT_NOT_CONVERGED)
 
@@ -431,6 +448,92 @@ def recover(
         f"{dst}: {copied} messages"
         + (" recovered from a torn file" if torn else " copied (the source was complete)")
     )
+
+
+def _floats(option: str, text: str) -> list[float]:
+    try:
+        values = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        _fail(f"{option}: expected comma-separated numbers, got {text!r}")
+    if not values or any(not (v >= 0) for v in values):
+        _fail(f"{option}: expected numbers >= 0, got {text!r}")
+    return values
+
+
+@app.command()
+def sweep(
+    file: ScenarioArg,
+    latency: Annotated[
+        str, typer.Option(help="Link latencies [s], comma-separated.")
+    ] = "0,0.05,0.1",
+    loss: Annotated[str, typer.Option(help="Bernoulli loss rates, comma-separated.")] = "0,0.1,0.2",
+    robots: Annotated[
+        str | None, typer.Option(help="Robot counts (generated scenarios, groups of 5).")
+    ] = None,
+    law: Annotated[str, typer.Option(help="Laws, comma-separated: gcf, kanayama.")] = "gcf",
+    out: Annotated[Path, typer.Option(help="Folder for sweep.csv and heatmaps.")] = Path(
+        "runs/sweep"
+    ),
+) -> None:
+    """Convergence time over latency x loss (x robot count x law): lockstep runs, a CSV and
+    one heatmap per law and robot count."""
+    import numpy as np
+
+    from gcf_mesh.analysis.plots import plot_heatmap
+    from gcf_mesh.sweep import run_sweep, write_csv
+
+    _load(file)
+    latencies = _floats("--latency", latency)
+    losses = _floats("--loss", loss)
+    if any(x > 1 for x in losses):
+        _fail(f"--loss: expected rates <= 1, got {loss!r}")
+    counts: list[int | None] = [None]
+    if robots is not None:
+        try:
+            ints = [int(x) for x in robots.split(",") if x.strip()]
+        except ValueError:
+            _fail(f"--robots: expected comma-separated integers, got {robots!r}")
+        if not ints or any(c < 2 for c in ints):
+            _fail(f"--robots: expected integers >= 2, got {robots!r}")
+        counts = list(ints)
+    laws = [x.strip() for x in law.split(",") if x.strip()]
+    if not laws or any(x not in ("gcf", "kanayama") for x in laws):
+        _fail(f"--law: expected gcf and/or kanayama, got {law!r}")
+    total = len(laws) * len(counts) * len(latencies) * len(losses)
+
+    def progress(items: Any) -> Any:
+        with typer.progressbar(items, length=total, label="sweep", file=sys.stderr) as bar:
+            yield from bar
+
+    try:
+        points = run_sweep(file.read_text(), laws, counts, latencies, losses, progress)
+    except RuntimeError as exc:
+        typer.echo(f"gcf-mesh: error: {exc}", err=True)
+        raise typer.Exit(3) from None
+    write_csv(points, out / "sweep.csv")
+    for lw in laws:
+        for n in counts:
+            grid = np.full((len(latencies), len(losses)), np.nan)
+            for p in points:
+                if p.law == lw and p.robots == n and p.convergence_time is not None:
+                    grid[latencies.index(p.latency), losses.index(p.loss)] = p.convergence_time
+            name = f"heatmap-{lw}" + ("" if n is None else f"-{n}") + ".png"
+            plot_heatmap(
+                out / name,
+                f"{file.stem}: {lw}" + ("" if n is None else f", {n} robots"),
+                latencies,
+                losses,
+                grid,
+                "latency [s]",
+                "loss rate",
+                "convergence time [s]",
+            )
+    typer.echo(f"{len(points)} runs; {out / 'sweep.csv'} and heatmaps in {out}")
+    for p in points:
+        typer.echo(
+            f"  {p.law:>8} robots {p.robots or '-':>4} latency {p.latency:>5g} s "
+            f"loss {p.loss:>4g}: {_fmt_time(p.convergence_time)}"
+        )
 
 
 def _overridden_copy(

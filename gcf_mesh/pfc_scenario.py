@@ -14,9 +14,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import yaml
 from numpy.typing import NDArray
-import numpy as np
 
 from gcf_mesh.core.pfc import ring_order, spiral_layout
 from gcf_mesh.errors import ScenarioError
@@ -96,12 +96,26 @@ def parse_pfc_scenario(text: str, source: str = "<pfc scenario>") -> PfcScenario
     top.done()
     starts = np.array([r.pose[:2] for r in robots])
     if np.any(np.hypot(*(starts - np.array([tx, ty])).T) < 1e-9):
-        raise ScenarioError(source, "robots", "a robot starts on the target: its angle is undefined")
+        raise ScenarioError(
+            source, "robots", "a robot starts on the target: its angle is undefined"
+        )
     radii, gaps = spiral_layout(len(robots), r0, growth)
     return PfcScenario(
-        name=name, source=source, text=text, dt=dt, duration=duration, tolerance=tolerance,
-        d=d, robots=robots, target=(tx, ty), target_velocity=(vx, vy), k_r=k_r,
-        k_theta=k_theta, order=ring_order(starts, np.array([tx, ty])), radii=radii, gaps=gaps,
+        name=name,
+        source=source,
+        text=text,
+        dt=dt,
+        duration=duration,
+        tolerance=tolerance,
+        d=d,
+        robots=robots,
+        target=(tx, ty),
+        target_velocity=(vx, vy),
+        k_r=k_r,
+        k_theta=k_theta,
+        order=ring_order(starts, np.array([tx, ty])),
+        radii=radii,
+        gaps=gaps,
     )
 
 

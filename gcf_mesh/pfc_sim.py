@@ -41,13 +41,18 @@ class PfcResult:
         per = convergence_times(self.times, self.error, self.scenario.tolerance)
         t = self.convergence_time
         return {
-            "scenario": self.scenario.name, "law": "pfc", "tolerance": self.scenario.tolerance,
-            "duration": float(self.times[-1]), "converged": t is not None,
+            "scenario": self.scenario.name,
+            "law": "pfc",
+            "tolerance": self.scenario.tolerance,
+            "duration": float(self.times[-1]),
+            "converged": t is not None,
             "convergence_time": None if t is None else round(t, 6),
             "robots": {
-                str(r.id): {"convergence_time": None if c is None else round(c, 6),
-                            "final_error": float(self.error[-1, n]),
-                            "peak_error": float(self.error[:, n].max())}
+                str(r.id): {
+                    "convergence_time": None if c is None else round(c, 6),
+                    "final_error": float(self.error[-1, n]),
+                    "peak_error": float(self.error[:, n].max()),
+                }
                 for n, (r, c) in enumerate(zip(self.scenario.robots, per, strict=True))
             },
         }
@@ -83,14 +88,23 @@ def simulate_pfc(s: PfcScenario) -> PfcResult:
         theta_dot = (vel * e_t).sum(axis=1) / np.maximum(r, 1e-9)
         dalpha, dalpha_dot, _ = alpha_errors(theta, theta_dot, s.gaps)
         r_dd, th_dd = law(r, r_dot, dalpha, dalpha_dot, s.radii)
-        u = (v_c + (r_dot + s.dt * r_dd)[:, None] * e_r
-             + (r * (theta_dot + s.dt * th_dd))[:, None] * e_t)
+        u = (
+            v_c
+            + (r_dot + s.dt * r_dd)[:, None] * e_r
+            + (r * (theta_dot + s.dt * th_dd))[:, None] * e_t
+        )
         inputs = saturate(unicycle_inputs(poses[2], u, s.d), v_max, w_max)
         out_poses[k], out_inputs[k] = poses, inputs
         out_err[k] = pfc_error(r, s.radii, dalpha)
         out_rad[k], out_da[k] = r - s.radii, dalpha
         poses = rk4_step(poses, inputs, s.d, s.dt)
     back = np.argsort(order)  # ring order -> robot index order
-    return PfcResult(s, s.dt * np.arange(steps + 1, dtype=float), out_poses[:, :, back],
-                     out_inputs[:, :, back], out_err[:, back], out_rad[:, back],
-                     out_da[:, back])
+    return PfcResult(
+        s,
+        s.dt * np.arange(steps + 1, dtype=float),
+        out_poses[:, :, back],
+        out_inputs[:, :, back],
+        out_err[:, back],
+        out_rad[:, back],
+        out_da[:, back],
+    )

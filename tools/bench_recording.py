@@ -13,17 +13,13 @@ Usage: ``.venv/bin/python tools/bench_recording.py [--messages 1000000]``
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from scenarios import generated_scenario
-
 from gcf_mesh.analysis.analyze import analyze_file
 from gcf_mesh.analysis.meter import FormationMeter
+from gcf_mesh.generate import generated_scenario
 from gcf_mesh.messages import PlantPose, RobotState, VelocityCommand
 from gcf_mesh.recording.reader import read_recording
 from gcf_mesh.recording.recorder import Recorder

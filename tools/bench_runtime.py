@@ -29,9 +29,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from scenarios import generated_yaml
+from gcf_mesh.generate import generated_yaml
 
 PY = sys.executable
 TICK = os.sysconf("SC_CLK_TCK")

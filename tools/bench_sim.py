@@ -9,14 +9,9 @@ robots, >= 200x for 100.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from scenarios import generated_scenario
-
+from gcf_mesh.generate import generated_scenario
 from gcf_mesh.simulate import simulate
 
 TARGETS = {10: 1000.0, 100: 200.0}

@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["plot_run", "plot_series"]
+__all__ = ["plot_heatmap", "plot_run", "plot_series"]
 
 
 def plot_run(
@@ -100,6 +100,41 @@ def plot_series(
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    path = Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_heatmap(
+    out: str | Path,
+    title: str,
+    rows: Sequence[float],
+    cols: Sequence[float],
+    values: NDArray[np.float64],
+    row_label: str,
+    col_label: str,
+    value_label: str,
+) -> Path:
+    """A heatmap of ``values`` ``(len(rows), len(cols))``; NaN cells (did not converge) grey
+    and marked."""
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    masked = np.ma.masked_invalid(values)
+    cmap = plt.get_cmap("viridis").copy()
+    cmap.set_bad("0.8")
+    im = ax.imshow(masked, origin="lower", cmap=cmap, aspect="auto")
+    ax.set_xticks(range(len(cols)), [f"{c:g}" for c in cols])
+    ax.set_yticks(range(len(rows)), [f"{r:g}" for r in rows])
+    for i in range(len(rows)):
+        for j in range(len(cols)):
+            text = "never" if np.isnan(values[i, j]) else f"{values[i, j]:.1f}"
+            ax.text(j, i, text, ha="center", va="center", fontsize=8, color="w")
+    ax.set_xlabel(col_label)
+    ax.set_ylabel(row_label)
+    ax.set_title(title)
+    fig.colorbar(im, ax=ax, label=value_label)
     fig.tight_layout()
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -105,8 +105,13 @@ def create_pfc_law(k_r: float, k_theta: float) -> PfcLaw:
             raise ValueError(f"gain {name} must be a finite number > 0, got {value}")
     c_r, c_t = 2.0 * math.sqrt(k_r), 2.0 * math.sqrt(k_theta)
 
-    def law(r: FloatArray, r_dot: FloatArray, dalpha: FloatArray, dalpha_dot: FloatArray,
-            radii: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def law(
+        r: FloatArray,
+        r_dot: FloatArray,
+        dalpha: FloatArray,
+        dalpha_dot: FloatArray,
+        radii: FloatArray,
+    ) -> tuple[FloatArray, FloatArray]:
         return -k_r * (r - radii) - c_r * r_dot, k_theta * dalpha + c_t * dalpha_dot
 
     return law

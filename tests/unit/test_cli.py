@@ -62,3 +62,11 @@ def test_sim_law_override() -> None:
     assert gcf["convergence_time"] != kan["convergence_time"]
     bad = run("sim", str(FIG8), "--law", "pid")
     assert bad.returncode == 2 and "--law" in bad.stderr
+
+
+def test_sim_runs_pfc_files() -> None:
+    proc = run("sim", str(CONFIGS / "fig13_spiral_pfc.yaml"), "--json")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["law"] == "pfc" and summary["converged"] is True
+    assert len(summary["robots"]) == 9

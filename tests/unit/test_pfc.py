@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gcf_mesh.core.kinematics import point_velocity
 from gcf_mesh.core.pfc import (
     alpha_errors,
     create_pfc_law,
@@ -17,7 +18,6 @@ from gcf_mesh.core.pfc import (
     spiral_layout,
     unicycle_inputs,
 )
-from gcf_mesh.core.kinematics import point_velocity
 from gcf_mesh.pfc_scenario import load_pfc_scenario, parse_pfc_scenario
 from gcf_mesh.pfc_sim import simulate_pfc
 
@@ -51,7 +51,8 @@ def test_radial_loop_is_critically_damped(k_r: float) -> None:
 @pytest.mark.parametrize("k_theta", [1.0, 2.0])
 def test_angular_loop_is_critically_damped_with_neighbours_still(k_theta: float) -> None:
     # Three robots, equal desired gaps of 120 deg; robot 1 starts 40 deg short of its slot
-    # and its neighbours hold still: Delta_alpha_1(t) = Delta_alpha_1(0) (1 + sqrt(k) t) e^-sqrt(k) t.
+    # and its neighbours hold still:
+    # Delta_alpha_1(t) = Delta_alpha_1(0) (1 + sqrt(k) t) e^-sqrt(k) t.
     law = create_pfc_law(1.0, k_theta)
     gaps = np.full(3, 2 * math.pi / 3)
     theta = np.radians([0.0, 80.0, 240.0])
@@ -123,10 +124,10 @@ def test_fig13_converges_on_unicycles() -> None:
 
 def test_pfc_scenario_errors_name_the_field() -> None:
     text = (CONFIGS / "fig13_spiral_pfc.yaml").read_text()
-    with pytest.raises(ValueError, match="pfc.k_r"):
+    with pytest.raises(ValueError, match=r"pfc\.k_r"):
         parse_pfc_scenario(text.replace("k_r: 1.0", "k_r: -1.0"), "x.yaml")
-    with pytest.raises(ValueError, match="pfc.spiral.r0"):
+    with pytest.raises(ValueError, match=r"pfc\.spiral\.r0"):
         parse_pfc_scenario(text.replace("r0: 1.5", "r0: 0"), "x.yaml")
-    with pytest.raises(ValueError, match="pfc.colour"):
+    with pytest.raises(ValueError, match=r"pfc\.colour"):
         parse_pfc_scenario(text.replace("  k_theta: 1.0", "  k_theta: 1.0\n  colour: red"),
                            "x.yaml")

@@ -19,6 +19,7 @@ import pytest
 import yaml
 
 from gcf_mesh.errors import ScenarioError
+from gcf_mesh.pfc_scenario import is_pfc_file
 from gcf_mesh.scenario import load_scenario, parse_scenario
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -209,7 +210,16 @@ def test_file_not_found(tmp_path: Path) -> None:
     assert proc.stderr.strip() == f"gcf-mesh: error: {missing}: file not found"
 
 
-@pytest.mark.parametrize("path", sorted(CONFIGS.glob("*.yaml")), ids=lambda p: p.name)
+GCF_FILES = sorted(p for p in CONFIGS.glob("*.yaml") if not is_pfc_file(p.read_text()))
+
+
+def test_every_shipped_file_is_gcf_or_pfc() -> None:
+    pfc = [p.name for p in CONFIGS.glob("*.yaml") if is_pfc_file(p.read_text())]
+    assert pfc == ["fig13_spiral_pfc.yaml"]
+    assert len(GCF_FILES) >= 9
+
+
+@pytest.mark.parametrize("path", GCF_FILES, ids=lambda p: p.name)
 def test_shipped_scenarios_load(path: Path) -> None:
     s = load_scenario(path)
     assert s.topology.has_spanning_tree()

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from gcf_mesh.core.kinematics import rk4_step
+from gcf_mesh.pfc_scenario import is_pfc_file
 from gcf_mesh.scenario import load_scenario
 from gcf_mesh.simulate import simulate
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
-SHIPPED = sorted(CONFIGS.glob("*.yaml"))
+SHIPPED = sorted(p for p in CONFIGS.glob("*.yaml") if not is_pfc_file(p.read_text()))
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)

@@ -1,4 +1,4 @@
-"""Generated scenarios of any size, for benchmarks and sweeps: ``N`` robots in groups of
+"""Generated scenarios of any size, for benchmarks and ``gcf-mesh sweep``: ``N`` robots in groups of
 ``group_size``, wedges inside groups, group leaders abreast, the leader on a wide circle."""
 
 from __future__ import annotations

@@ -1,0 +1,127 @@
+"""``gcf-mesh sweep``: convergence time over link latency, loss, robot count and law.
+
+Every point is one distributed run in lockstep (``gcf-mesh up --clock lockstep``), so link
+emulation is real and the result does not depend on the machine's load; the same seed at
+every point, so points differ only in what is swept. With ``--robots``, scenarios are
+generated (:mod:`gcf_mesh.generate`: groups of five) instead of read from the file.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import subprocess
+import sys
+import tempfile
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from gcf_mesh.generate import generated_yaml
+
+__all__ = ["SweepPoint", "run_sweep"]
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    law: str
+    robots: int | None
+    latency: float
+    loss: float
+    converged: bool
+    convergence_time: float | None
+    ticks: int
+
+
+def _point_file(
+    base_text: str, tmp: Path, law: str, robots: int | None, latency: float, loss: float
+) -> Path:
+    data = yaml.safe_load(generated_yaml(robots) if robots is not None else base_text)
+    if robots is not None:  # keep the file's time and tolerance on generated scenarios
+        base = yaml.safe_load(base_text)
+        for key in ("time", "convergence"):
+            if key in base:
+                data[key] = base[key]
+    data["clock"] = {"mode": "lockstep"}
+    data.setdefault("controller", {})["law"] = law
+    jitter = latency / 5.0
+    data["network"] = {"default": {"latency": latency, "jitter": jitter, "loss": loss}}
+    path = tmp / f"{law}-{robots}-{latency:g}-{loss:g}.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def run_sweep(
+    base_text: str,
+    laws: Sequence[str],
+    robots: Sequence[int | None],
+    latencies: Sequence[float],
+    losses: Sequence[float],
+    progress: Callable[[Iterable[Any]], Iterable[Any]] = lambda it: it,
+) -> list[SweepPoint]:
+    """Run every combination; ``progress`` wraps the iteration (e.g. a progress bar).
+    Jitter is a fifth of the latency at every point."""
+    combos = list(itertools.product(laws, robots, latencies, losses))
+    points = []
+    with tempfile.TemporaryDirectory() as tmp_dir:
+        tmp = Path(tmp_dir)
+        for law, n, latency, loss in progress(combos):
+            path = _point_file(base_text, tmp, law, n, latency, loss)
+            proc = subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "gcf_mesh",
+                    "up",
+                    str(path),
+                    "--headless",
+                    "--json",
+                    "--runs-dir",
+                    str(tmp / "runs"),
+                ],
+                capture_output=True,
+                text=True,
+                timeout=900,
+            )
+            if proc.returncode not in (0, 1):
+                raise RuntimeError(
+                    f"run {path.name} failed ({proc.returncode}): {proc.stderr.strip()[-500:]}"
+                )
+            s = json.loads(proc.stdout)
+            points.append(
+                SweepPoint(
+                    law,
+                    n,
+                    latency,
+                    loss,
+                    bool(s["converged"]),
+                    s["convergence_time"],
+                    int(s["ticks"]),
+                )
+            )
+    return points
+
+
+def write_csv(points: Sequence[SweepPoint], path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(
+            ["law", "robots", "latency_s", "loss", "converged", "convergence_time_s", "ticks"]
+        )
+        for p in points:
+            w.writerow(
+                [
+                    p.law,
+                    "" if p.robots is None else p.robots,
+                    p.latency,
+                    p.loss,
+                    p.converged,
+                    "" if p.convergence_time is None else p.convergence_time,
+                    p.ticks,
+                ]
+            )

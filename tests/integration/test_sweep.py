@@ -1,0 +1,45 @@
+"""``gcf-mesh sweep``: real lockstep runs over a latency x loss grid, a CSV and a heatmap."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gcf_mesh.scenario import load_scenario
+from gcf_mesh.simulate import simulate
+from tests.integration.conftest import CONFIGS
+
+pytestmark = pytest.mark.integration
+
+
+def test_sweep_latency_and_loss(tmp_path: Path) -> None:
+    fig8 = CONFIGS / "fig08_triangle_column.yaml"
+    out = tmp_path / "sweep"
+    proc = subprocess.run(
+        [sys.executable, "-m", "gcf_mesh", "sweep", str(fig8), "--latency", "0,0.1",
+         "--loss", "0,0.3", "--out", str(out)],
+        capture_output=True, text=True, timeout=600, start_new_session=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "sweep" in proc.stderr  # the progress bar
+    with open(out / "sweep.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 4
+    grid = {(float(r["latency_s"]), float(r["loss"])): r for r in rows}
+    ideal = grid[(0.0, 0.0)]
+    # The ideal point is the simulator's run, exactly (lockstep reproduces it).
+    t_sim = simulate(load_scenario(fig8)).convergence_time
+    assert t_sim is not None and float(ideal["convergence_time_s"]) == pytest.approx(t_sim)
+    worst = grid[(0.1, 0.3)]
+    assert worst["convergence_time_s"] == "" or float(worst["convergence_time_s"]) != t_sim
+    assert (out / "heatmap-gcf.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_sweep_rejects_bad_grid(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "gcf_mesh", "sweep", str(CONFIGS / "fig08_triangle_column.yaml"),
+         "--loss", "0,1.5"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "--loss" in proc.stderr

@@ -1,0 +1,136 @@
+"""Reproduce the paper's cases (Figs. 8-14, Table 1) and its two claims, in one command.
+
+Usage: ``.venv/bin/python tools/reproduce_paper.py [--out runs/reproduce] [--no-distributed]``
+
+Every GCF case runs in process (``gcf-mesh sim``) and distributed (``gcf-mesh up`` in lockstep,
+so the figures do not depend on how loaded the machine is), once with an ideal network and
+once with a realistic one (50 +- 10 ms latency and 10 % loss on every link). The PFC case
+runs in process (the distributed runtime does not run PFC yet). Writes ``table.md`` and one
+PNG per case to ``--out`` and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "configs"
+REALISTIC = {"default": {"latency": 0.05, "jitter": 0.01, "loss": 0.1}}
+
+# (label, file, robots, paper's convergence time or claim)
+CASES = [
+    ("Fig. 8 triangle + column (Eq. 16 graph)", "fig08_triangle_column.yaml", 5, "7 s"),
+    ("Fig. 9 triangle", "fig09_triangle.yaml", 6, "6 s"),
+    ("Fig. 10 rectangle", "fig10_rectangle.yaml", 6, "4 s"),
+    ("Fig. 11 nine robots, flat", "fig11_flat.yaml", 9, "slower than Fig. 12"),
+    ("Fig. 12 nine robots, grouped", "fig12_grouped.yaml", 9, "faster than Fig. 11"),
+    ("20 robots, flat", "flat20.yaml", 20, "-"),
+    ("20 robots, grouped", "grouped20.yaml", 20, "-"),
+    ("Fig. 13 / Table 1: spiral, PFC", "fig13_spiral_pfc.yaml", 9, "4 s"),
+    ("Table 1: spiral, GCF", "fig14_spiral_gcf6.yaml", 6, "3 s"),
+    ("Fig. 14: spiral, GCF", "fig14_spiral_gcf.yaml", 10, "3 s"),
+]
+
+
+def _cli(*args: str, timeout: float = 600.0) -> dict[str, Any]:
+    proc = subprocess.run(
+        [sys.executable, "-m", "gcf_mesh", *args], capture_output=True, text=True, timeout=timeout
+    )
+    if proc.returncode not in (0, 1):
+        raise SystemExit(f"gcf-mesh {' '.join(args)} failed ({proc.returncode}): {proc.stderr}")
+    return dict(json.loads(proc.stdout))
+
+
+def _distributed(path: Path, tmp: Path, network: dict[str, Any] | None) -> float | None:
+    data = yaml.safe_load(path.read_text())
+    data["clock"] = {"mode": "lockstep"}
+    if network is not None:
+        data["network"] = network
+    copy = tmp / f"{path.stem}-{'net' if network else 'ideal'}.yaml"
+    copy.write_text(yaml.safe_dump(data, sort_keys=False))
+    summary = _cli("up", str(copy), "--headless", "--json", "--runs-dir", str(tmp / "runs"))
+    t = summary["convergence_time"]
+    return None if t is None else float(t)
+
+
+def _fmt(t: float | None) -> str:
+    return "never" if t is None else f"{t:.2f} s"
+
+
+def _ratio(a: float | None, b: float | None) -> str:
+    return "-" if a is None or b is None else f"{a / b:.2f}"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "runs" / "reproduce")
+    parser.add_argument("--no-distributed", action="store_true")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows: dict[str, dict[str, Any]] = {}
+    with tempfile.TemporaryDirectory() as tmp_dir:
+        tmp = Path(tmp_dir)
+        for label, name, robots, paper in CASES:
+            path = CONFIGS / name
+            sim = _cli("sim", str(path), "--json", "--plot", str(args.out / f"{path.stem}.png"))
+            row = {
+                "label": label,
+                "file": name,
+                "robots": robots,
+                "paper": paper,
+                "law": sim["law"],
+                "sim": sim["convergence_time"],
+                "up": None,
+                "up_net": None,
+            }
+            if sim["law"] != "pfc" and not args.no_distributed:
+                row["up"] = _distributed(path, tmp, None)
+                row["up_net"] = _distributed(path, tmp, REALISTIC)
+            rows[name] = row
+            print(
+                f"{label}: sim {_fmt(row['sim'])}, up {_fmt(row['up'])}, "
+                f"up with 50 ms / 10 % loss {_fmt(row['up_net'])}",
+                flush=True,
+            )
+    lines = [
+        "| case | law | robots | paper | `sim` | `up`, ideal network "
+        "| `up`, 50 +- 10 ms, 10 % loss |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows.values():
+        up = "n/a" if r["law"] == "pfc" else _fmt(r["up"])
+        net = "n/a" if r["law"] == "pfc" else _fmt(r["up_net"])
+        lines.append(
+            f"| {r['label']} (`{r['file']}`) | {r['law']} | {r['robots']} | "
+            f"{r['paper']} | {_fmt(r['sim'])} | {up} | {net} |"
+        )
+    pfc = rows["fig13_spiral_pfc.yaml"]["sim"]
+    lines += [
+        "",
+        "| claim | ratio (`sim`) | target |",
+        "|---|---|---|",
+        f"| GCF (6 robots) / PFC (9 robots), spiral, as in Table 1 | "
+        f"{_ratio(rows['fig14_spiral_gcf6.yaml']['sim'], pfc)} | <= 0.75 |",
+        f"| GCF (10 robots) / PFC (9 robots), spiral | "
+        f"{_ratio(rows['fig14_spiral_gcf.yaml']['sim'], pfc)} | <= 0.75 |",
+        f"| grouped / flat, 9 robots (Figs. 12 / 11) | "
+        f"{_ratio(rows['fig12_grouped.yaml']['sim'], rows['fig11_flat.yaml']['sim'])} | <= 0.8 |",
+        f"| grouped / flat, 20 robots | "
+        f"{_ratio(rows['grouped20.yaml']['sim'], rows['flat20.yaml']['sim'])} | <= 0.8 |",
+    ]
+    table = "\n".join(lines) + "\n"
+    (args.out / "table.md").write_text(table)
+    print(table)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
