@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from gcf_mesh.core.pfc import ring_order, spiral_layout
 from gcf_mesh.errors import ScenarioError
-from gcf_mesh.scenario import _NAME, Robot, _Node, _robots
+from gcf_mesh.scenario import _NAME, Robot, _Node, _robots, read_scenario_text
 
 __all__ = ["PfcScenario", "is_pfc_file", "load_pfc_scenario", "parse_pfc_scenario"]
 
@@ -121,9 +121,4 @@ def parse_pfc_scenario(text: str, source: str = "<pfc scenario>") -> PfcScenario
 
 def load_pfc_scenario(path: str | Path) -> PfcScenario:
     """Load and validate the PFC scenario file at ``path``."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(str(p), "", "file not found") from None
-    return parse_pfc_scenario(text, str(p))
+    return parse_pfc_scenario(read_scenario_text(path), str(path))

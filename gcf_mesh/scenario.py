@@ -769,13 +769,17 @@ def _build(top: _Node, text: str) -> Scenario:
     )
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Load and validate the scenario file at ``path``."""
+def read_scenario_text(path: str | Path) -> str:
+    """A scenario file's text; a missing or unreadable file is a :class:`ScenarioError`."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        return p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(str(p), "", "file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(str(p), "", f"cannot read: {exc}") from None
-    return parse_scenario(text, str(p))
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate the scenario file at ``path``."""
+    return parse_scenario(read_scenario_text(path), str(path))

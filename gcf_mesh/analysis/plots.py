@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -15,6 +16,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = ["plot_heatmap", "plot_run", "plot_series"]
+
+
+def _save(fig: Any, out: str | Path) -> Path:
+    fig.tight_layout()
+    path = Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def plot_run(
@@ -73,12 +83,7 @@ def plot_run(
     ax_e.set_ylabel("e_f [m] (Eq. 32)")
     ax_e.set_title("(b) formation position error")
     ax_e.legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    path = Path(out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out)
 
 
 def plot_series(
@@ -100,12 +105,7 @@ def plot_series(
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    path = Path(out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out)
 
 
 def plot_heatmap(
@@ -135,9 +135,4 @@ def plot_heatmap(
     ax.set_ylabel(row_label)
     ax.set_title(title)
     fig.colorbar(im, ax=ax, label=value_label)
-    fig.tight_layout()
-    path = Path(out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out)

@@ -170,17 +170,12 @@ class PlantNode:
         step, reported = 0, 0.0
         while not self.stop.is_set():
             t_j = step * pdt
-            while not self.stop.is_set():
-                for key, msg, wall in self.inbox.drain():
-                    self._receive(key, msg, wall, clock)
-                remaining = clock.wall_at(t_j) - time.time()
-                if remaining <= 0:
-                    break
-                # Sleep to the tick: arrival times are stamped in the callbacks, so waking
-                # for every message would only burn CPU.
-                self.stop.wait(remaining)
-            if self.stop.is_set():
+            # Sleep to the tick, then take what came: arrival times are stamped in the
+            # callbacks, so waking for every message would only burn CPU.
+            if self.stop.wait(clock.wall_at(t_j) - time.time()):
                 break
+            for key, msg, wall in self.inbox.drain():
+                self._receive(key, msg, wall, clock)
             if step % sub == 0:
                 self._publish_poses(step // sub, t_j)
             self.poses = rk4_step(self.poses, self._inputs(t_j, t_j), self.s.d, pdt)

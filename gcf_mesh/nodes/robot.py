@@ -307,17 +307,12 @@ class RobotNode:
         tick, reported = 0, 0.0
         while not self.stop.is_set():
             t_k = tick * dt
-            while not self.stop.is_set():
-                for key, msg, wall in self.inbox.drain():
-                    self._receive(key, msg, wall, clock)
-                remaining = clock.wall_at(t_k) - time.time()
-                if remaining <= 0:
-                    break
-                # Sleep to the tick: arrival times are stamped in the callbacks, so waking
-                # for every message would only burn CPU.
-                self.stop.wait(remaining)
-            if self.stop.is_set():
+            # Sleep to the tick, then take what came: arrival times are stamped in the
+            # callbacks, so waking for every message would only burn CPU.
+            if self.stop.wait(clock.wall_at(t_k) - time.time()):
                 break
+            for key, msg, wall in self.inbox.drain():
+                self._receive(key, msg, wall, clock)
             late = int((clock.now() - t_k) // dt)
             if late > 0:  # woke more than a tick late: skip to the current tick
                 self.counters.missed += late

@@ -52,7 +52,8 @@ class Recording:
 
 
 def _linear(path: Path) -> Iterator[tuple[str, Any]]:
-    """Every complete record in file order; stops quietly at a tear."""
+    """Every complete record in file order, as ``("message", (channel, schema, message))``,
+    ``("attachment", a)``, ``("metadata", m)``; a tear ends it with ``("torn", error)``."""
     channels: dict[int, Channel] = {}
     schemas: dict[int, Schema] = {}
     with open(path, "rb") as f:
@@ -65,8 +66,7 @@ def _linear(path: Path) -> Iterator[tuple[str, Any]]:
                 elif isinstance(record, Message):
                     ch = channels.get(record.channel_id)
                     if ch is not None:
-                        name = schemas[ch.schema_id].name if ch.schema_id in schemas else ""
-                        yield "message", (ch, name, record)
+                        yield "message", (ch, schemas.get(ch.schema_id), record)
                 elif isinstance(record, Attachment):
                     yield "attachment", record
                 elif isinstance(record, Metadata):
@@ -95,8 +95,8 @@ def read_recording(path: str | Path, topics: set[str] | None = None) -> Recordin
         rec = Recording(p, torn=True)
     for kind, item in _linear(p):
         if kind == "message":
-            ch, name, message = item
-            _add(rec, ch.topic, name, message, topics)
+            ch, schema, message = item
+            _add(rec, ch.topic, schema.name if schema else "", message, topics)
         elif kind == "attachment":
             rec.attachments[item.name] = item.data
         elif kind == "metadata":
@@ -142,50 +142,35 @@ def recover(src: str | Path, dst: str | Path) -> tuple[int, bool]:
     with open(dst, "wb") as out:
         writer = Writer(out, compression=CompressionType.ZSTD)
         writer.start(profile="", library="gcf-mesh recover")
-        channels: dict[int, Channel] = {}
-        schemas: dict[int, Schema] = {}
-        with open(src, "rb") as f:
-            try:
-                for record in StreamReader(f, skip_magic=False).records:
-                    if isinstance(record, Schema):
-                        schemas[record.id] = record
-                    elif isinstance(record, Channel):
-                        channels[record.id] = record
-                    elif isinstance(record, Message):
-                        ch = channels.get(record.channel_id)
-                        if ch is None:
-                            continue
-                        if ch.id not in channel_ids:
-                            sid = 0
-                            if ch.schema_id in schemas:
-                                s = schemas[ch.schema_id]
-                                if s.id not in schema_ids:
-                                    schema_ids[s.id] = writer.register_schema(
-                                        s.name, s.encoding, s.data
-                                    )
-                                sid = schema_ids[s.id]
-                            channel_ids[ch.id] = writer.register_channel(
-                                ch.topic, ch.message_encoding, sid, dict(ch.metadata)
+        for kind, item in _linear(Path(src)):
+            if kind == "message":
+                ch, schema, record = item
+                if ch.id not in channel_ids:
+                    sid = 0
+                    if schema is not None:
+                        if schema.id not in schema_ids:
+                            schema_ids[schema.id] = writer.register_schema(
+                                schema.name, schema.encoding, schema.data
                             )
-                        writer.add_message(
-                            channel_ids[ch.id],
-                            record.log_time,
-                            record.data,
-                            record.publish_time,
-                            record.sequence,
-                        )
-                        copied += 1
-                    elif isinstance(record, Attachment):
-                        writer.add_attachment(
-                            record.create_time,
-                            record.log_time,
-                            record.name,
-                            record.media_type,
-                            record.data,
-                        )
-                    elif isinstance(record, Metadata):
-                        writer.add_metadata(record.name, dict(record.metadata))
-            except _TORN:
+                        sid = schema_ids[schema.id]
+                    channel_ids[ch.id] = writer.register_channel(
+                        ch.topic, ch.message_encoding, sid, dict(ch.metadata)
+                    )
+                writer.add_message(
+                    channel_ids[ch.id],
+                    record.log_time,
+                    record.data,
+                    record.publish_time,
+                    record.sequence,
+                )
+                copied += 1
+            elif kind == "attachment":
+                writer.add_attachment(
+                    item.create_time, item.log_time, item.name, item.media_type, item.data
+                )
+            elif kind == "metadata":
+                writer.add_metadata(item.name, dict(item.metadata))
+            else:
                 torn = True
         writer.finish()  # type: ignore[no-untyped-call]
     return copied, torn
