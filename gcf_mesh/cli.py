@@ -443,7 +443,12 @@ def recover(
 
     if not src.exists():
         _fail(f"{src}: file not found")
-    copied, torn = do_recover(src, dst)
+    if dst.exists() and src.resolve() == dst.resolve():
+        _fail(f"{dst}: the copy must go to another file than the source")
+    try:
+        copied, torn = do_recover(src, dst)
+    except ValueError as exc:
+        _fail(str(exc))
     typer.echo(
         f"{dst}: {copied} messages"
         + (" recovered from a torn file" if torn else " copied (the source was complete)")

@@ -173,8 +173,11 @@ class Mesh:
                 if c.proc.poll() is None:
                     c.proc.send_signal(signal.SIGTERM)
             for c in group:
+                left = min(deadline - time.time(), 2.0)
+                if left <= 0:  # past the grace period: what is left gets killed below
+                    break
                 with contextlib.suppress(subprocess.TimeoutExpired):
-                    c.proc.wait(max(0.05, min(deadline - time.time(), 2.0)))
+                    c.proc.wait(left)
         for c in self.children:
             if c.proc.poll() is None:
                 c.proc.kill()
@@ -265,8 +268,8 @@ def run_up(
     try:
         try:
             mesh.start()
-        except RuntimeError as exc:
-            echo(f"gcf-mesh: error: {exc}")
+        except (RuntimeError, OSError) as exc:
+            print(f"gcf-mesh: error: {exc}", file=sys.stderr)
             return EXIT_RUNTIME
         sup = mesh.supervisor()
         last_draw = 0.0
@@ -292,9 +295,10 @@ def run_up(
     if summary is not None:
         summary["endpoint"] = mesh.endpoint
     if summary is None:
-        echo(
+        print(
             "gcf-mesh: error: the supervisor ended without a summary; logs in "
-            f"{mesh.run_dir / 'logs'}"
+            f"{mesh.run_dir / 'logs'}",
+            file=sys.stderr,
         )
         return EXIT_INTERRUPTED if interrupted.is_set() else EXIT_RUNTIME
     if as_json:

@@ -39,6 +39,7 @@ from typing import (
 import msgpack
 
 from gcf_mesh.errors import GcfMeshError
+from gcf_mesh.netem.link import LinkStats
 
 __all__ = [
     "MESSAGE_TYPES",
@@ -344,6 +345,9 @@ def _stats_table(name: str, value: object) -> dict[str, dict[str, float | int]]:
                 row[key] = int(number)
             else:
                 row[key] = _finite(field, number)
+        # The same checks LinkStats applies (exact keys, sent = delivered + dropped), so that a
+        # report that decodes is one every receiver can use.
+        LinkStats.from_dict(row)
         table[link] = row
     return table
 

@@ -85,13 +85,17 @@ def run_sweep(
                 ],
                 capture_output=True,
                 text=True,
-                timeout=900,
+                timeout=None,  # a lockstep run always ends: at its duration, or its hold
             )
-            if proc.returncode not in (0, 1):
+            try:
+                s = json.loads(proc.stdout) if proc.returncode in (0, 1) else None
+            except ValueError:
+                s = None
+            if s is None:
                 raise RuntimeError(
-                    f"run {path.name} failed ({proc.returncode}): {proc.stderr.strip()[-500:]}"
+                    f"run {path.name} failed ({proc.returncode}): "
+                    f"{(proc.stderr or proc.stdout).strip()[-500:]}"
                 )
-            s = json.loads(proc.stdout)
             points.append(
                 SweepPoint(
                     law,

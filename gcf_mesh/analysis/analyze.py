@@ -146,8 +146,8 @@ def pose_history(analysis: Analysis) -> tuple[np.ndarray, np.ndarray, np.ndarray
                     msg["y"],
                     msg["theta"],
                 )
-    n_ticks = len(analysis.meter.times)
-    poses = np.array([[ticks[k][i] for i in s.ids] for k in range(n_ticks)]).transpose(0, 2, 1)
+    measured = analysis.meter.ticks
+    poses = np.array([[ticks[k][i] for i in s.ids] for k in measured]).transpose(0, 2, 1)
     return (
         np.array(analysis.meter.times),
         poses,

@@ -59,6 +59,7 @@ class FormationMeter:
         self._cmds: dict[int, tuple[float, float]] = {}
         self._cmd = (0.0, 0.0)
         self.next_tick = 0
+        self.ticks: list[int] = []  # the ticks measured, in order (skipped ones missing)
         self.times: list[float] = []
         self.errors: list[NDArray[np.float64]] = []
         self.values: list[NDArray[np.float64]] = []
@@ -97,6 +98,7 @@ class FormationMeter:
                 rows.append(self._measure(k))
             elif not self._complete(k) and self._max_complete >= k + WAIT_TICKS:
                 self._poses.pop(k, None)
+                self._cmds.pop(k, None)
                 self.skipped += 1
             else:
                 return rows
@@ -127,6 +129,7 @@ class FormationMeter:
         e_f = formation_error(err)
         c = self.s.controller
         v = lyapunov(err, t, c.k_theta, c.k_y, self.s.d)
+        self.ticks.append(k)
         self.times.append(t)
         self.errors.append(e_f)
         self.values.append(v)

@@ -294,7 +294,9 @@ def create_waypoint_path(
     state = {"index": 0}
 
     def path(pose: FloatArray, t: float) -> tuple[float, float]:
-        while True:
+        # At most one pass over the targets: a loop whose targets all lie within tolerance
+        # of the leader would otherwise cycle for ever.
+        for _ in range(len(targets) + 1):
             i = state["index"]
             if i >= len(targets):
                 return 0.0, 0.0
@@ -304,8 +306,8 @@ def create_waypoint_path(
             if dist >= tolerance:
                 break
             state["index"] = 0 if (loop and i + 1 == len(targets)) else i + 1
-            if loop and len(targets) == 1:
-                return 0.0, 0.0
+        else:
+            return 0.0, 0.0
         err = math.remainder(math.atan2(dy, dx) - float(pose[2]), 2.0 * math.pi)
         return (m + k * dist) * max(math.cos(err), 0.0), k_heading * err
 

@@ -33,6 +33,7 @@ from gcf_mesh.nodes.runtime import (
     Counters,
     Inbox,
     LinkIn,
+    LostRobots,
     RunClock,
     StopFlag,
     die_with_parent,
@@ -66,11 +67,10 @@ class PlantNode:
         }
         self.latest: dict[int, VelocityCommand] = {}
         self.heard: dict[int, int] = dict.fromkeys(self.ids, -1)
-        # Robots whose token vanished (see the robot node on why not "alive").
-        self.lost: set[int] = set()
+        self.lost = LostRobots()
         transport.subscribe(keys.robot_all_cmds(run), self.inbox.callback(VelocityCommand))
         transport.subscribe(keys.control(run), self.inbox.callback(Control))
-        transport.watch_liveliness(keys.alive_robots(run), self._on_alive)
+        transport.watch_liveliness(keys.alive_robots(run), self.lost.on_liveliness)
         self.pubs = {
             i: transport.publisher(keys.plant_pose(run, i), command=self.lockstep) for i in self.ids
         }
@@ -80,11 +80,6 @@ class PlantNode:
         self.loop_sent: dict[tuple[int, int], float] = {}
         self.loop_latency: list[float] = []
         transport.declare_token(keys.alive_plant(run))
-
-    def _on_alive(self, key: str, alive: bool) -> None:
-        rid = keys.parse_robot_id(key)
-        if rid is not None:
-            (self.lost.discard if alive else self.lost.add)(rid)
 
     def _receive(self, key: str, msg: object, wall: float, clock: RunClock | None) -> None:
         if isinstance(msg, Control):

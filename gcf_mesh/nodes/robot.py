@@ -39,6 +39,7 @@ from gcf_mesh.nodes.runtime import (
     Counters,
     Inbox,
     LinkIn,
+    LostRobots,
     RunClock,
     StopFlag,
     die_with_parent,
@@ -84,31 +85,31 @@ class RobotNode:
         # Latest delivered data.
         self.pose: PlantPose | None = None
         self.states: dict[int, RobotState] = {}
-        # Lockstep bookkeeping: last tick physically received per source, and neighbours
-        # whose token vanished. "Lost" rather than "alive": a token not yet seen (liveliness
-        # is still propagating) must not look like a robot to stop waiting for.
+        # Lockstep bookkeeping: last tick physically received per source; lost neighbours.
         self.pose_ticks: set[int] = set()
         self.heard: dict[int, int] = dict.fromkeys(self.neighbours, -2)
-        self.lost: set[int] = set()
+        self.lost = LostRobots()
         self.cmd = np.zeros(2)
         self.seq = 0
         self.start_pose = np.array(robot.pose, dtype=float)
+        # The last estimate (stamp [s], formation frame, reference point) this robot made:
+        # at first what its start announcement says.
+        self.estimate: tuple[float, FloatArray, FloatArray] = (
+            -scenario.dt,
+            np.array([self.start_pose[2], 0.0, 0.0]),
+            self.start_pose[:2].copy(),
+        )
 
         t = transport
         t.subscribe(keys.plant_pose(run, robot_id), self.inbox.callback(PlantPose))
         for j in self.neighbours:
             t.subscribe(keys.robot_state(run, j), self.inbox.callback(RobotState))
-            t.watch_liveliness(keys.alive_robot(run, j), self._on_alive)
+            t.watch_liveliness(keys.alive_robot(run, j), self.lost.on_liveliness)
         t.subscribe(keys.control(run), self.inbox.callback(Control))
         self.state_pub = t.publisher(keys.robot_state(run, robot_id), command=self.lockstep)
         self.cmd_pub = t.publisher(keys.robot_cmd(run, robot_id), command=True)
         self.stats_pub = t.publisher(keys.link_stats(run, f"robot-{robot_id}"))
         t.declare_token(keys.alive_robot(run, robot_id))
-
-    def _on_alive(self, key: str, alive: bool) -> None:
-        rid = keys.parse_robot_id(key)
-        if rid is not None:
-            (self.lost.discard if alive else self.lost.add)(rid)
 
     # --- receiving --------------------------------------------------------------------------
 
@@ -168,14 +169,12 @@ class RobotNode:
             age = now - self.pose.stamp
             if age > 0:
                 pose = rk4_step(pose, self.cmd.reshape(2, 1), d, age)
-        frame = np.zeros(3)
-        reference = np.zeros(2)
         u = np.zeros(2)
+        estimate: tuple[float, FloatArray, FloatArray] | None = None  # stamp, frame, reference
         if pose is not None and self.is_leader:
             u = np.array(self.path(pose[:, 0], now))
             u = saturate(u.reshape(2, 1), self.v_max, self.w_max)[:, 0]
-            frame = np.array([pose[2, 0], u[0], u[1]])
-            reference = pose[:2, 0].copy()
+            estimate = (now, np.array([pose[2, 0], u[0], u[1]]), pose[:2, 0].copy())
         elif pose is not None:
             fresh = [
                 st
@@ -185,6 +184,13 @@ class RobotNode:
             stale = len(self.neighbours) - len(fresh)
             if fresh:
                 u, frame, reference = self._follow(pose, fresh, now)
+                estimate = (now, frame, reference)
+        if estimate is not None:
+            self.estimate = estimate
+        # Without a new estimate (no pose, or no fresh neighbour) the robot brakes and
+        # repeats its last estimate with that estimate's own stamp, so that neighbours age
+        # it out after max_age instead of taking it for news.
+        stamp, frame, reference = self.estimate
         self.cmd = u
         shown = pose[:, 0] if pose is not None else self.start_pose
         self.seq += 1
@@ -195,7 +201,7 @@ class RobotNode:
                     robot_id=self.id,
                     seq=self.seq,
                     tick=tick,
-                    stamp=now,
+                    stamp=stamp,
                     wall=wall,
                     pose=(float(shown[0]), float(shown[1]), float(shown[2])),
                     inputs=(float(u[0]), float(u[1])),

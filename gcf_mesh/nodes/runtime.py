@@ -16,6 +16,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
+from gcf_mesh.keys import parse_robot_id
 from gcf_mesh.messages import LinkReport, Message, WireError, decode
 from gcf_mesh.netem import DelayLine, LinkConfig, LinkModel
 
@@ -24,6 +25,7 @@ __all__ = [
     "Counters",
     "Inbox",
     "LinkIn",
+    "LostRobots",
     "RunClock",
     "StopFlag",
     "die_with_parent",
@@ -110,6 +112,20 @@ class Inbox:
     def wait(self, seconds: float) -> bool:
         """Wait up to ``seconds`` for something new; True if something arrived."""
         return self._event.wait(max(0.0, seconds))
+
+
+class LostRobots(set[int]):
+    """Ids of robots whose liveliness token vanished (and did not come back).
+
+    Nodes track "lost" rather than "alive": a token not seen yet (liveliness is still
+    propagating at start-up) must not look like a robot that is gone. :meth:`on_liveliness`
+    is the transport callback.
+    """
+
+    def on_liveliness(self, key: str, alive: bool) -> None:
+        rid = parse_robot_id(key)
+        if rid is not None:
+            (self.discard if alive else self.add)(rid)
 
 
 @dataclass

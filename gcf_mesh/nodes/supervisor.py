@@ -352,8 +352,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     scenario = scenario_or_exit(args.scenario)
     die_with_parent()
     stop = StopFlag()
-    transport = open_transport(args)
-    recorder = Recorder(args.record, scenario, args.run) if args.record is not None else None
+    try:
+        recorder = Recorder(args.record, scenario, args.run) if args.record else None
+    except OSError as exc:
+        print(f"gcf-mesh supervisor: error: cannot record to {args.record}: {exc}", file=sys.stderr)
+        return 3
+    try:
+        transport = open_transport(args)
+    except SystemExit:
+        if recorder is not None:
+            recorder.close()
+        raise
     try:
         sup = Supervisor(
             scenario,

@@ -136,13 +136,15 @@ def recover(src: str | Path, dst: str | Path) -> tuple[int, bool]:
 
     Returns ``(messages copied, whether src was torn)``.
     """
-    copied, torn = 0, False
+    copied, torn, records = 0, False, 0
     schema_ids: dict[int, int] = {}
     channel_ids: dict[int, int] = {}
-    with open(dst, "wb") as out:
+    tmp = Path(f"{dst}.partial")
+    with open(tmp, "wb") as out:
         writer = Writer(out, compression=CompressionType.ZSTD)
         writer.start(profile="", library="gcf-mesh recover")
         for kind, item in _linear(Path(src)):
+            records += kind != "torn"
             if kind == "message":
                 ch, schema, record = item
                 if ch.id not in channel_ids:
@@ -173,4 +175,8 @@ def recover(src: str | Path, dst: str | Path) -> tuple[int, bool]:
             else:
                 torn = True
         writer.finish()  # type: ignore[no-untyped-call]
+    if records == 0:
+        tmp.unlink()
+        raise ValueError(f"{src}: no MCAP record could be read: not a recording")
+    tmp.replace(dst)  # the copy appears whole, or not at all
     return copied, torn

@@ -20,9 +20,24 @@ def test_sweep_latency_and_loss(tmp_path: Path) -> None:
     fig8 = CONFIGS / "fig08_triangle_column.yaml"
     out = tmp_path / "sweep"
     proc = subprocess.run(
-        [sys.executable, "-m", "gcf_mesh", "sweep", str(fig8), "--latency", "0,0.1",
-         "--loss", "0,0.3", "--out", str(out)],
-        capture_output=True, text=True, timeout=600, start_new_session=True)
+        [
+            sys.executable,
+            "-m",
+            "gcf_mesh",
+            "sweep",
+            str(fig8),
+            "--latency",
+            "0,0.1",
+            "--loss",
+            "0,0.3",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        start_new_session=True,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "sweep" in proc.stderr  # the progress bar
     with open(out / "sweep.csv") as f:
@@ -40,6 +55,17 @@ def test_sweep_latency_and_loss(tmp_path: Path) -> None:
 
 def test_sweep_rejects_bad_grid(tmp_path: Path) -> None:
     proc = subprocess.run(
-        [sys.executable, "-m", "gcf_mesh", "sweep", str(CONFIGS / "fig08_triangle_column.yaml"),
-         "--loss", "0,1.5"], capture_output=True, text=True, timeout=60)
+        [
+            sys.executable,
+            "-m",
+            "gcf_mesh",
+            "sweep",
+            str(CONFIGS / "fig08_triangle_column.yaml"),
+            "--loss",
+            "0,1.5",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 2 and "--loss" in proc.stderr

@@ -234,3 +234,10 @@ def test_waypoint_path_turns_towards_target_then_stops() -> None:
     assert (v, w) == pytest.approx((0.2 + 0.1 * 9.9, 0.0))
     # At the last point it stops.
     assert path(np.array([10.0, 10.0, 0.0]), 2.0) == (0.0, 0.0)
+
+
+def test_looped_waypoints_all_within_tolerance_stop_instead_of_spinning() -> None:
+    path = create_waypoint_path(
+        [(0.0, 0.0), (0.05, 0.0)], m=0.2, k=0.1, k_heading=1.0, tolerance=0.1, loop=True
+    )
+    assert path(np.zeros(3), 0.0) == (0.0, 0.0)

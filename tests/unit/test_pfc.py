@@ -85,8 +85,9 @@ def test_alpha_errors_hand_values() -> None:
 
 def test_spiral_layout_and_ring_order() -> None:
     radii, gaps = spiral_layout(4, 1.0, 0.5)
-    assert radii == pytest.approx([1.0, 1.0 + 0.25 * math.pi, 1.0 + 0.5 * math.pi,
-                                   1.0 + 0.75 * math.pi])
+    assert radii == pytest.approx(
+        [1.0, 1.0 + 0.25 * math.pi, 1.0 + 0.5 * math.pi, 1.0 + 0.75 * math.pi]
+    )
     assert gaps.sum() == pytest.approx(2 * math.pi)
     order = ring_order(np.array([[0.0, 1.0], [1.0, 0.0], [-1.0, 0.0], [0.0, -1.0]]), np.zeros(2))
     assert order.tolist() == [3, 1, 0, 2]  # at -90, 0, 90, 180 deg: counter-clockwise
@@ -117,8 +118,9 @@ def test_fig13_converges_on_unicycles() -> None:
     # Order preservation (the reference's Definition 1): the ring order never changes.
     for k in range(0, len(r.times), 50):
         _, theta = polar(r.poses[k, :2].T, np.array(s.target))
-        assert np.array_equal(np.argsort(theta)[np.argsort(np.argsort(theta))],
-                              np.arange(len(theta)))
+        assert np.array_equal(
+            np.argsort(theta)[np.argsort(np.argsort(theta))], np.arange(len(theta))
+        )
     assert np.all(np.abs(r.inputs[:, 0]) <= 2.0 + 1e-12)
 
 
@@ -129,5 +131,6 @@ def test_pfc_scenario_errors_name_the_field() -> None:
     with pytest.raises(ValueError, match=r"pfc\.spiral\.r0"):
         parse_pfc_scenario(text.replace("r0: 1.5", "r0: 0"), "x.yaml")
     with pytest.raises(ValueError, match=r"pfc\.colour"):
-        parse_pfc_scenario(text.replace("  k_theta: 1.0", "  k_theta: 1.0\n  colour: red"),
-                           "x.yaml")
+        parse_pfc_scenario(
+            text.replace("  k_theta: 1.0", "  k_theta: 1.0\n  colour: red"), "x.yaml"
+        )

@@ -146,3 +146,29 @@ def test_meter_skips_a_tick_that_lost_a_pose() -> None:
     rows = meter.pop_ready()
     assert [r.tick for r in rows] == [t for t in range(3 + WAIT_TICKS + 1) if t != 3]
     assert meter.skipped == 1
+
+
+def test_recover_refuses_its_own_source_and_non_recordings(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    path = tmp_path / "run.mcap"
+    record_sim(path, 20)
+    before = path.read_bytes()
+
+    def cli(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [sys.executable, "-m", "gcf_mesh", "recover", *args],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+
+    same = cli(str(path), str(path))
+    assert same.returncode == 2 and "another file" in same.stderr
+    assert path.read_bytes() == before
+    junk = tmp_path / "junk.mcap"
+    junk.write_text("hello")
+    bad = cli(str(junk), str(tmp_path / "out.mcap"))
+    assert bad.returncode == 2 and "not a recording" in bad.stderr
+    assert not (tmp_path / "out.mcap").exists()

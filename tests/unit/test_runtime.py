@@ -171,3 +171,14 @@ def test_memory_transport_liveliness(command: bool) -> None:
     a.publisher("x", command=command)
     a.close()
     assert seen == [("gcf/r/alive/robot/1", True), ("gcf/r/alive/robot/1", False)]
+
+
+def test_robot_without_a_pose_repeats_its_last_estimate_not_zeros() -> None:
+    h = Harness()
+    h.node.step(0, 0.0)  # no pose yet: brake
+    state = [m for m in h.out if isinstance(m, RobotState)][-1]
+    x, y, th = h.s.robots[h.s.index(1)].pose
+    # Its start announcement's content, with the announcement's own stamp (so neighbours
+    # age it out), never a reference at the origin stamped "now".
+    assert state.reference == (x, y) and state.formation == (th, 0.0, 0.0)
+    assert state.stamp == -h.s.dt
