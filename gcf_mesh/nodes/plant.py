@@ -34,10 +34,10 @@ from gcf_mesh.nodes.runtime import (
     Inbox,
     LinkIn,
     LostRobots,
+    Reporter,
     RunClock,
     StopFlag,
     die_with_parent,
-    link_report,
 )
 from gcf_mesh.scenario import Scenario
 from gcf_mesh.transport import Transport
@@ -74,7 +74,13 @@ class PlantNode:
         self.pubs = {
             i: transport.publisher(keys.plant_pose(run, i), command=self.lockstep) for i in self.ids
         }
-        self.stats_pub = transport.publisher(keys.link_stats(run, "plant"))
+        self.reporter = Reporter(
+            transport.publisher(keys.link_stats(run, "plant")),
+            "plant",
+            list(self.links.values()),
+            self.counters,
+            REPORT_PERIOD,
+        )
         self.seq = 0
         self.loop_file = os.environ.get(LOOP_STATS_ENV)
         self.loop_sent: dict[tuple[int, int], float] = {}
@@ -90,7 +96,7 @@ class PlantNode:
             return
         rid = msg.robot_id
         if rid not in self.links or keys.parse_robot_id(key) != rid:
-            self.counters.malformed += 1
+            self.inbox.count_malformed()
             return
         self.heard[rid] = max(self.heard[rid], msg.tick)
         if self.loop_file is not None:
@@ -131,13 +137,6 @@ class PlantNode:
             if self.loop_file is not None:
                 self.loop_sent[(tick, rid)] = time.time()
 
-    def _report(self, last: float) -> float:
-        if time.time() - last >= REPORT_PERIOD:
-            report = link_report("plant", list(self.links.values()), self.counters)  # type: ignore[arg-type]
-            self.stats_pub.put(encode(report))
-            return time.time()
-        return last
-
     def run_loop(self) -> None:
         start = None
         while start is None and not self.stop.is_set():
@@ -162,7 +161,7 @@ class PlantNode:
 
     def _realtime(self, clock: RunClock) -> None:
         pdt, sub = self.s.physics_dt, self.s.substeps
-        step, reported = 0, 0.0
+        step = 0
         while not self.stop.is_set():
             t_j = step * pdt
             # Sleep to the tick, then take what came: arrival times are stamped in the
@@ -178,12 +177,12 @@ class PlantNode:
             if time.time() > clock.wall_at(t_j + pdt):
                 self.counters.missed += 1
             step += 1
-            reported = self._report(reported)
-        self._report(0.0)
+            self.reporter.tick()
+        self.reporter.tick(force=True)
 
     def _lockstep(self) -> None:
         dt, pdt = self.s.dt, self.s.physics_dt
-        tick, reported = 0, 0.0
+        tick = 0
         while not self.stop.is_set():
             self._publish_poses(tick, tick * dt)
             deadline = time.time() + LOCKSTEP_TIMEOUT
@@ -203,8 +202,8 @@ class PlantNode:
                 self.poses = rk4_step(self.poses, u, self.s.d, pdt)
             self.counters.ticks += 1
             tick += 1
-            reported = self._report(reported)
-        self._report(0.0)
+            self.reporter.tick()
+        self.reporter.tick(force=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -40,10 +40,10 @@ from gcf_mesh.nodes.runtime import (
     Inbox,
     LinkIn,
     LostRobots,
+    Reporter,
     RunClock,
     StopFlag,
     die_with_parent,
-    link_report,
 )
 from gcf_mesh.scenario import Scenario
 from gcf_mesh.transport import Transport
@@ -108,7 +108,13 @@ class RobotNode:
         t.subscribe(keys.control(run), self.inbox.callback(Control))
         self.state_pub = t.publisher(keys.robot_state(run, robot_id), command=self.lockstep)
         self.cmd_pub = t.publisher(keys.robot_cmd(run, robot_id), command=True)
-        self.stats_pub = t.publisher(keys.link_stats(run, f"robot-{robot_id}"))
+        self.reporter = Reporter(
+            t.publisher(keys.link_stats(run, f"robot-{robot_id}")),
+            f"robot-{robot_id}",
+            [self.pose_link, *self.state_links.values()],
+            self.counters,
+            REPORT_PERIOD,
+        )
         t.declare_token(keys.alive_robot(run, robot_id))
 
     # --- receiving --------------------------------------------------------------------------
@@ -120,7 +126,7 @@ class RobotNode:
             return
         if isinstance(msg, PlantPose):
             if msg.robot_id != self.id:
-                self.counters.malformed += 1
+                self.inbox.count_malformed()
                 return
             if self.lockstep:
                 self.pose_ticks.add(msg.tick)
@@ -131,7 +137,7 @@ class RobotNode:
         if isinstance(msg, RobotState):
             j = msg.robot_id
             if j not in self.state_links or keys.parse_robot_id(key) != j:
-                self.counters.malformed += 1
+                self.inbox.count_malformed()
                 return
             self.heard[j] = max(self.heard[j], msg.tick)
             if msg.tick < 0:
@@ -301,16 +307,9 @@ class RobotNode:
         self.inbox.wait(0.05)
         return None
 
-    def _report(self, last: float) -> float:
-        if time.time() - last >= REPORT_PERIOD:
-            links = [self.pose_link, *self.state_links.values()]
-            self.stats_pub.put(encode(link_report(f"robot-{self.id}", links, self.counters)))  # type: ignore[arg-type]
-            return time.time()
-        return last
-
     def _realtime(self, clock: RunClock) -> None:
         dt = self.s.dt
-        tick, reported = 0, 0.0
+        tick = 0
         while not self.stop.is_set():
             t_k = tick * dt
             # Sleep to the tick, then take what came: arrival times are stamped in the
@@ -331,11 +330,11 @@ class RobotNode:
             if time.time() > clock.wall_at(t_k + dt):
                 self.counters.missed += 1
             tick += 1
-            reported = self._report(reported)
-        self._report(0.0)
+            self.reporter.tick()
+        self.reporter.tick(force=True)
 
     def _lockstep(self) -> None:
-        tick, reported = 0, 0.0
+        tick = 0
         while not self.stop.is_set():
             deadline = time.time() + LOCKSTEP_TIMEOUT
             while not self.stop.is_set():
@@ -356,8 +355,8 @@ class RobotNode:
             self.step(tick, tick * self.s.dt)
             self.counters.ticks += 1
             tick += 1
-            reported = self._report(reported)
-        self._report(0.0)
+            self.reporter.tick()
+        self.reporter.tick(force=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -12,13 +12,14 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
 from gcf_mesh.keys import parse_robot_id
-from gcf_mesh.messages import LinkReport, Message, WireError, decode
+from gcf_mesh.messages import LinkReport, Message, WireError, decode, encode
 from gcf_mesh.netem import DelayLine, LinkConfig, LinkModel
+from gcf_mesh.transport.base import Publisher
 
 __all__ = [
     "PARENT_ENV",
@@ -26,11 +27,11 @@ __all__ = [
     "Inbox",
     "LinkIn",
     "LostRobots",
+    "Reporter",
     "RunClock",
     "StopFlag",
     "die_with_parent",
     "emit",
-    "link_report",
 ]
 
 M = TypeVar("M", bound=Message)
@@ -97,6 +98,11 @@ class Inbox:
             self._event.set()
 
         return on_sample
+
+    def count_malformed(self) -> None:
+        """Count one malformed message found by the main loop (the callbacks count theirs)."""
+        with self._lock:
+            self._counters.malformed += 1
 
     def push(self, key: str, item: object) -> None:
         """Queue something other than a decoded message (e.g. a liveliness change)."""
@@ -186,20 +192,37 @@ class LinkIn(Generic[T]):
         return self.line.pop_due(now)
 
 
-def link_report(
-    node: str, links: dict[str, LinkIn[object]] | list[LinkIn[object]], counters: Counters
-) -> LinkReport:
-    """The node's current statistics as a wire message."""
-    items = links.values() if isinstance(links, dict) else links
-    return LinkReport(
-        node=node,
-        wall=time.time(),
-        links={ln.name: ln.model.stats.as_dict() for ln in items},
-        malformed=counters.malformed,
-        ticks=counters.ticks,
-        skipped=counters.skipped,
-        missed=counters.missed,
-    )
+class Reporter:
+    """Publishes a node's statistics (:class:`LinkReport`) at most once per ``period`` [s
+    wall], and whenever forced (on the way out)."""
+
+    def __init__(
+        self,
+        publisher: Publisher,
+        node: str,
+        links: Sequence[LinkIn[Any]],
+        counters: Counters,
+        period: float = 1.0,
+    ) -> None:
+        self._pub, self._node, self._links = publisher, node, list(links)
+        self._counters, self._period, self._last = counters, period, 0.0
+
+    def report(self) -> LinkReport:
+        c = self._counters
+        return LinkReport(
+            node=self._node,
+            wall=time.time(),
+            links={ln.name: ln.model.stats.as_dict() for ln in self._links},
+            malformed=c.malformed,
+            ticks=c.ticks,
+            skipped=c.skipped,
+            missed=c.missed,
+        )
+
+    def tick(self, force: bool = False) -> None:
+        if force or time.time() - self._last >= self._period:
+            self._pub.put(encode(self.report()))
+            self._last = time.time()
 
 
 PARENT_ENV = "GCF_MESH_PARENT_PID"
