@@ -172,3 +172,31 @@ def test_recover_refuses_its_own_source_and_non_recordings(tmp_path: Path) -> No
     bad = cli(str(junk), str(tmp_path / "out.mcap"))
     assert bad.returncode == 2 and "not a recording" in bad.stderr
     assert not (tmp_path / "out.mcap").exists()
+
+
+def test_analyze_compare_two_runs(tmp_path: Path) -> None:
+    import json
+    import subprocess
+    import sys
+
+    a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
+    record_sim(a, 200)
+    record_sim(b, 60)
+
+    def cli(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [sys.executable, "-m", "gcf_mesh", "analyze", *args],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+
+    both = cli("--compare", str(a), str(b), "--json")
+    assert both.returncode == 0, both.stderr
+    reports = json.loads(both.stdout)
+    assert [r["ticks"] for r in reports] == [200, 60]
+    assert reports[0]["converged"] is True and reports[1]["converged"] is False
+    table = cli("--compare", str(a), str(b))
+    assert table.returncode == 0 and "a.mcap" in table.stdout and "never" in table.stdout
+    lone = cli(str(a), str(b))
+    assert lone.returncode == 2 and "--compare" in lone.stderr
