@@ -575,9 +575,7 @@ def _print_sim(summary: dict[str, Any]) -> None:
         f"{'robot':>6} {'converged at':>13} {'final e_f [m]':>14} {'peak |e_f| [m]':>15} "
         f"{'V increases':>12}"
     )
-    robots = summary["robots"]
-    assert isinstance(robots, dict)
-    for rid, r in robots.items():
+    for rid, r in summary["robots"].items():
         typer.echo(
             f"{rid:>6} {_fmt_time(r['convergence_time']):>13} {r['final_e_f']:>14.4f} "
             f"{r['peak_abs_e_f']:>15.3f} {r['lyapunov_increases']:>12}"

@@ -45,6 +45,13 @@ class Child:
     log: IO[bytes] | None = None
 
 
+def _piped(child: Child) -> IO[bytes]:
+    """The stdout pipe of a child started with ``pipe=True``."""
+    if child.proc.stdout is None:
+        raise RuntimeError(f"{child.name} was started without a stdout pipe")
+    return child.proc.stdout
+
+
 @dataclass
 class Mesh:
     """The processes of one run, started by :meth:`start` and ended by :meth:`shutdown`."""
@@ -122,12 +129,11 @@ class Mesh:
         (self.run_dir / "mesh.json").write_text(json.dumps(info, indent=2))
 
     def _read_endpoint(self, router: Child) -> str:
-        assert router.proc.stdout is not None
+        stdout = _piped(router)
         result: list[str] = []
 
         def read() -> None:
-            assert router.proc.stdout is not None
-            for raw in router.proc.stdout:
+            for raw in stdout:
                 line = raw.decode(errors="replace").strip()
                 if line.startswith("LISTEN "):
                     result.append(line.split()[1])
@@ -141,8 +147,7 @@ class Mesh:
         return result[0]
 
     def _read_supervisor(self, sup: Child) -> None:
-        assert sup.proc.stdout is not None
-        for raw in sup.proc.stdout:
+        for raw in _piped(sup):
             try:
                 line = json.loads(raw)
             except ValueError:
