@@ -541,6 +541,23 @@ def sweep(
         )
 
 
+@app.command()
+def certs(
+    folder: Annotated[
+        Path, typer.Argument(help="Where to write the PEM files.", show_default=False)
+    ],
+    name: Annotated[
+        list[str] | None, typer.Option("--name", help="A certificate to make (repeatable).")
+    ] = None,
+) -> None:
+    """Make a test CA and certificates for Zenoh's mutual TLS (for tests and trials only)."""
+    from gcf_mesh.security import make_test_pki
+
+    names = name or ["router", "supervisor", "plant"]
+    pki = make_test_pki(folder, names)
+    typer.echo(f"CA {pki.ca}; certificates for {', '.join(names)} in {folder}")
+
+
 def _overridden_copy(
     file: Path, run_dir: Path, clock: str | None, time_scale: float | None, seed: int | None
 ) -> Path:
