@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gcf_mesh.core.metrics import convergence_times, formation_error, lyapunov, slot_errors
+from gcf_mesh.core.metrics import formation_error, lyapunov, slot_errors
 from gcf_mesh.scenario import Scenario
 
 __all__ = ["WAIT_TICKS", "FormationMeter", "TickRow"]
@@ -65,6 +65,7 @@ class FormationMeter:
         self.values: list[NDArray[np.float64]] = []
         self.final: dict[int, tuple[float, float, float]] = {}
         self.skipped = 0  # ticks never complete (a pose lost on the way)
+        self._last_outside = np.full(len(self.followers), -1, dtype=np.intp)
         self._max_complete = -1
         self._digest = hashlib.sha256()
 
@@ -89,20 +90,31 @@ class FormationMeter:
             return False
         return tick in self._cmds or not leader_alive or self._max_complete >= tick + WAIT_TICKS
 
-    def pop_ready(self, leader_alive: bool = True) -> list[TickRow]:
-        """Measure every tick that is ready, in order."""
-        rows = []
+    def pop_next(self, leader_alive: bool = True) -> TickRow | None:
+        """Measure the next tick if it is ready (skipping ticks that lost a pose), else None.
+
+        One tick at a time, so that a caller that stops at some tick (the supervisor at the
+        run's end) stops at the same tick whatever batch the messages arrived in.
+        """
         while True:
             k = self.next_tick
             if self._ready(k, leader_alive):
-                rows.append(self._measure(k))
-            elif not self._complete(k) and self._max_complete >= k + WAIT_TICKS:
+                self.next_tick += 1
+                return self._measure(k)
+            if not self._complete(k) and self._max_complete >= k + WAIT_TICKS:
                 self._poses.pop(k, None)
                 self._cmds.pop(k, None)
                 self.skipped += 1
-            else:
-                return rows
-            self.next_tick += 1
+                self.next_tick += 1
+                continue
+            return None
+
+    def pop_ready(self, leader_alive: bool = True) -> list[TickRow]:
+        """Measure every tick that is ready, in order."""
+        rows = []
+        while (row := self.pop_next(leader_alive)) is not None:
+            rows.append(row)
+        return rows
 
     def flush(self) -> list[TickRow]:
         """At the end of a stream: measure every complete tick left, commands or not."""
@@ -133,6 +145,10 @@ class FormationMeter:
         self.times.append(t)
         self.errors.append(e_f)
         self.values.append(v)
+        # Convergence kept incrementally (O(M) a tick, not O(T M)): the index of each
+        # follower's latest sample outside the tolerance.
+        outside = np.abs(e_f) >= self.s.tolerance
+        self._last_outside[outside] = len(self.times) - 1
         return TickRow(k, t, e_f, v, arr, self._cmd)
 
     @property
@@ -148,7 +164,12 @@ class FormationMeter:
         """Per-follower and formation convergence time [s] over the ticks measured so far."""
         if not self.times:
             return dict.fromkeys(self.followers), None
-        per = convergence_times(self.times, np.array(self.errors), self.s.tolerance)
+        # The definition of core.metrics.convergence_times (a test checks they agree):
+        # the sample after the last one outside, None if that was the latest.
+        last = len(self.times) - 1
+        per: list[float | None] = [
+            None if i == last else self.times[i + 1] for i in self._last_outside.tolist()
+        ]
         overall = (
             None
             if any(t is None for t in per)

@@ -159,17 +159,22 @@ class Supervisor:
             if rec is not None:
                 rec.link_report(msg, wall)
 
-    def _measure_ready_ticks(self) -> None:
+    def _measure_ready_ticks(self) -> str | None:
+        """Measure ready ticks one by one; stop at the first after which the run is done
+        (so that the end does not depend on how messages were batched) and say why."""
         leader_alive = f"robot/{self.s.path_leader}" in self.alive
-        for row in self.meter.pop_ready(leader_alive):
+        while (row := self.meter.pop_next(leader_alive)) is not None:
             if self.recorder is not None:
                 self.recorder.tick(row, self.followers, time.time())
-        _, overall = self.meter.convergence()
-        if overall != self.converged_at:
-            self.converged_at = overall
-            self._event(
-                "converged" if overall is not None else "formation_lost", convergence_time=overall
-            )
+            _, overall = self.meter.convergence()
+            if overall != self.converged_at:
+                self.converged_at = overall
+                kind = "converged" if overall is not None else "formation_lost"
+                self._event(kind, convergence_time=overall)
+            done = self._done()
+            if done:
+                return done
+        return None
 
     def convergence(self) -> tuple[dict[int, float | None], float | None]:
         """Per-follower and formation convergence time [s] over the ticks measured so far."""
@@ -207,11 +212,10 @@ class Supervisor:
         while not self.stop.is_set():
             for key, msg, wall in self.inbox.drain():
                 self._handle(key, msg, wall)
-            self._measure_ready_ticks()
+            done = self._measure_ready_ticks()
             if time.time() - last_status >= STATUS_PERIOD:
                 self.out(self._status(time.time() - last_status))
                 last_status = time.time()
-            done = self._done()
             if done:
                 stopped_by = done
                 break

@@ -200,3 +200,15 @@ def test_analyze_compare_two_runs(tmp_path: Path) -> None:
     assert table.returncode == 0 and "a.mcap" in table.stdout and "never" in table.stdout
     lone = cli(str(a), str(b))
     assert lone.returncode == 2 and "--compare" in lone.stderr
+
+
+def test_meter_convergence_equals_the_core_definition(tmp_path: Path) -> None:
+    from gcf_mesh.core.metrics import convergence_times
+
+    s = load_scenario(FIG8)
+    for ticks in (30, 130, 400):
+        _, meter = record_sim(tmp_path / f"r{ticks}.mcap", ticks)
+        per, overall = meter.convergence()
+        want = convergence_times(meter.times, np.array(meter.errors), s.tolerance)
+        assert list(per.values()) == want
+        assert overall == (None if None in want else max(t for t in want if t is not None))
