@@ -76,5 +76,11 @@ def test_certs_writes_a_test_pki(tmp_path: Path) -> None:
     proc = run("certs", str(tmp_path / "pki"), "--name", "router", "--name", "robot-7")
     assert proc.returncode == 0, proc.stderr
     names = {p.name for p in (tmp_path / "pki").iterdir()}
-    assert names == {"ca.pem", "ca-key.pem", "router.pem", "router-key.pem", "robot-7.pem",
-                     "robot-7-key.pem"}
+    assert names == {
+        "ca.pem",
+        "ca-key.pem",
+        "router.pem",
+        "router-key.pem",
+        "robot-7.pem",
+        "robot-7-key.pem",
+    }
