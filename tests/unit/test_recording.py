@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +20,13 @@ from gcf_mesh.scenario import load_scenario
 from gcf_mesh.simulate import simulate
 
 FIG8 = Path(__file__).resolve().parents[2] / "configs" / "fig08_triangle_column.yaml"
+
+
+def cli(*args: str) -> subprocess.CompletedProcess[str]:
+    """``gcf-mesh ARGS`` as a real subprocess."""
+    return subprocess.run(
+        [sys.executable, "-m", "gcf_mesh", *args], capture_output=True, text=True, timeout=120
+    )
 
 
 def record_sim(
@@ -149,56 +158,35 @@ def test_meter_skips_a_tick_that_lost_a_pose() -> None:
 
 
 def test_recover_refuses_its_own_source_and_non_recordings(tmp_path: Path) -> None:
-    import subprocess
-    import sys
-
     path = tmp_path / "run.mcap"
     record_sim(path, 20)
     before = path.read_bytes()
 
-    def cli(*args: str) -> subprocess.CompletedProcess[str]:
-        return subprocess.run(
-            [sys.executable, "-m", "gcf_mesh", "recover", *args],
-            capture_output=True,
-            text=True,
-            timeout=60,
-        )
-
-    same = cli(str(path), str(path))
+    same = cli("recover", str(path), str(path))
     assert same.returncode == 2 and "another file" in same.stderr
     assert path.read_bytes() == before
     junk = tmp_path / "junk.mcap"
     junk.write_text("hello")
-    bad = cli(str(junk), str(tmp_path / "out.mcap"))
+    bad = cli("recover", str(junk), str(tmp_path / "out.mcap"))
     assert bad.returncode == 2 and "not a recording" in bad.stderr
     assert not (tmp_path / "out.mcap").exists()
 
 
 def test_analyze_compare_two_runs(tmp_path: Path) -> None:
     import json
-    import subprocess
-    import sys
 
     a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
     record_sim(a, 200)
     record_sim(b, 60)
 
-    def cli(*args: str) -> subprocess.CompletedProcess[str]:
-        return subprocess.run(
-            [sys.executable, "-m", "gcf_mesh", "analyze", *args],
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-
-    both = cli("--compare", str(a), str(b), "--json")
+    both = cli("analyze", "--compare", str(a), str(b), "--json")
     assert both.returncode == 0, both.stderr
     reports = json.loads(both.stdout)
     assert [r["ticks"] for r in reports] == [200, 60]
     assert reports[0]["converged"] is True and reports[1]["converged"] is False
-    table = cli("--compare", str(a), str(b))
+    table = cli("analyze", "--compare", str(a), str(b))
     assert table.returncode == 0 and "a.mcap" in table.stdout and "never" in table.stdout
-    lone = cli(str(a), str(b))
+    lone = cli("analyze", str(a), str(b))
     assert lone.returncode == 2 and "--compare" in lone.stderr
 
 
