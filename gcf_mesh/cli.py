@@ -18,6 +18,7 @@ import typer
 
 from gcf_mesh import __version__
 from gcf_mesh.errors import ScenarioError
+from gcf_mesh.pfc_scenario import PfcScenario, load_any_scenario
 from gcf_mesh.scenario import Scenario, load_scenario
 
 __all__ = ["app", "main"]
@@ -49,6 +50,14 @@ def _load(path: Path) -> Scenario:
         _fail(str(err))
 
 
+def _load_any(path: Path) -> Scenario | PfcScenario:
+    """A GCF or PFC scenario (a file with a ``pfc`` section)."""
+    try:
+        return load_any_scenario(path)
+    except ScenarioError as err:
+        _fail(str(err))
+
+
 def _version(value: bool) -> None:
     if value:
         typer.echo(f"gcf-mesh {__version__}")
@@ -67,7 +76,10 @@ def _root(
 @app.command()
 def validate(file: ScenarioArg) -> None:
     """Check a scenario file; exit 2 with the bad field named if it is malformed."""
-    s = _load(file)
+    s = _load_any(file)
+    if isinstance(s, PfcScenario):
+        typer.echo(f"{file}: ok: scenario {s.name!r}, {len(s.robots)} robots on a ring, pfc law")
+        return
     typer.echo(
         f"{file}: ok: scenario {s.name!r}, {len(s.robots)} robots in {len(s.groups)} group(s), "
         f"{s.topology_mode} topology, {s.controller.law} law, path leader {s.path_leader}"
@@ -81,21 +93,22 @@ def _matrix(m: np.ndarray) -> str:
 @app.command()
 def topology(file: ScenarioArg, as_json: JsonOpt = False) -> None:
     """Print the communication graph: A, D, L, degrees, leader, spanning tree, eigenvalues."""
-    s = _load(file)
+    s = _load_any(file)
     topo = s.topology
     ids = s.ids
     eig = topo.eigenvalues()
+    gcf = s if isinstance(s, Scenario) else None
     info: dict[str, Any] = {
         "robots": list(ids),
-        "mode": s.topology_mode,
+        "mode": gcf.topology_mode if gcf else "ring",
         "A": topo.adjacency.tolist(),
         "D": topo.degree_matrix.tolist(),
         "L": topo.laplacian.tolist(),
         "in_degrees": dict(zip(map(str, ids), topo.in_degrees.tolist(), strict=True)),
         "out_degrees": dict(zip(map(str, ids), topo.out_degrees.tolist(), strict=True)),
         "largest_out_degree": ids[topo.leader()],
-        "path_leader": s.path_leader,
-        "group_leaders": [g.leader for g in s.groups],
+        "path_leader": gcf.path_leader if gcf else None,
+        "group_leaders": [g.leader for g in gcf.groups] if gcf else [],
         "has_spanning_tree": topo.has_spanning_tree(),
         "spanning_tree": [[ids[u], ids[v]] for u, v in topo.spanning_tree()],
         "eigenvalues": [[float(e.real), float(e.imag)] for e in eig],
@@ -103,7 +116,7 @@ def topology(file: ScenarioArg, as_json: JsonOpt = False) -> None:
     if as_json:
         typer.echo(json.dumps(info, indent=2))
         return
-    typer.echo(f"robots (row/column order): {list(ids)}   topology: {s.topology_mode}")
+    typer.echo(f"robots (row/column order): {list(ids)}   topology: {info['mode']}")
     typer.echo(f"A (row i lists whom robot i hears):\n{_matrix(topo.adjacency)}")
     typer.echo(f"D = diag(in-degree):\n{_matrix(topo.degree_matrix)}")
     typer.echo(f"L = D - A:\n{_matrix(topo.laplacian)}")
@@ -115,7 +128,7 @@ def topology(file: ScenarioArg, as_json: JsonOpt = False) -> None:
     )
     typer.echo(
         f"largest out-degree: robot {info['largest_out_degree']}; path leader: robot "
-        f"{s.path_leader}; group leaders: {info['group_leaders']}"
+        f"{info['path_leader']}; group leaders: {info['group_leaders']}"
     )
     tree = ", ".join(f"{u}->{v}" for u, v in info["spanning_tree"])
     typer.echo(f"directed spanning tree: yes ({tree})")
@@ -151,11 +164,12 @@ def sim(
     """
     from gcf_mesh.simulate import simulate
 
-    if file.exists() and _is_pfc(file):
-        _sim_pfc(file, as_json, plot)
+    loaded = _load_any(file)
+    if isinstance(loaded, PfcScenario):
+        _sim_pfc(loaded, as_json, plot)
         return
 
-    s = _with_overrides(_load(file), law, consensus)
+    s = _with_overrides(loaded, law, consensus)
     result = simulate(s)
     summary = result.summary()
     if plot is not None:
@@ -182,23 +196,9 @@ def sim(
         raise typer.Exit(EXIT_NOT_CONVERGED)
 
 
-def _is_pfc(file: Path) -> bool:
-    from gcf_mesh.pfc_scenario import is_pfc_file
-
-    try:
-        return is_pfc_file(file.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError):
-        return False
-
-
-def _sim_pfc(file: Path, as_json: bool, plot: Path | None) -> None:
-    from gcf_mesh.pfc_scenario import load_pfc_scenario
+def _sim_pfc(s: PfcScenario, as_json: bool, plot: Path | None) -> None:
     from gcf_mesh.pfc_sim import simulate_pfc
 
-    try:
-        s = load_pfc_scenario(file)
-    except ScenarioError as err:
-        _fail(str(err))
     result = simulate_pfc(s)
     summary = result.summary()
     if plot is not None:
@@ -288,7 +288,7 @@ def up(
     from gcf_mesh.keys import validate_run_name
     from gcf_mesh.launch import default_run_name, run_up
 
-    s = _load(file)
+    s = _load_any(file)
     if clock is not None and clock not in ("realtime", "lockstep"):
         _fail(f"--clock: expected realtime or lockstep, got {clock!r}")
     if time_scale is not None and not time_scale > 0:
@@ -304,7 +304,7 @@ def up(
     if clock is not None or time_scale is not None or seed is not None:
         # The processes read the file: give them one with the overrides applied.
         path = _overridden_copy(file, runs_dir / name, clock, time_scale, seed)
-        s = _load(path)
+        s = _load_any(path)
     code = run_up(
         s, path, name, runs_dir, headless=headless, as_json=as_json, record=record, echo=typer.echo
     )

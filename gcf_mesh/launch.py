@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from gcf_mesh.nodes.runtime import PARENT_ENV
-from gcf_mesh.scenario import Scenario
+from gcf_mesh.scenario import RunSpec
 
 __all__ = ["EXIT_INTERRUPTED", "EXIT_RUNTIME", "Mesh", "run_up"]
 
@@ -56,7 +56,7 @@ def _piped(child: Child) -> IO[bytes]:
 class Mesh:
     """The processes of one run, started by :meth:`start` and ended by :meth:`shutdown`."""
 
-    scenario: Scenario
+    scenario: RunSpec
     scenario_path: Path
     run: str
     run_dir: Path
@@ -191,7 +191,7 @@ class Mesh:
                 c.log.close()
 
 
-def _table(status: dict[str, Any], scenario: Scenario) -> str:
+def _table(status: dict[str, Any], scenario: RunSpec) -> str:
     rates = status.get("rates", {})
     head = (
         f"{scenario.name}  t = {status['t']:6.2f} s  "
@@ -241,7 +241,7 @@ def print_summary(summary: dict[str, Any], echo: Callable[[str], None]) -> None:
 
 
 def run_up(
-    scenario: Scenario,
+    scenario: RunSpec,
     scenario_path: Path,
     run: str,
     runs_dir: Path,
@@ -317,6 +317,6 @@ def run_up(
     return 0 if summary["converged"] else 1
 
 
-def default_run_name(scenario: Scenario) -> str:
+def default_run_name(scenario: RunSpec) -> str:
     """``<scenario>-<UTC time>-<pid>``: unique enough for parallel runs on one machine."""
     return f"{scenario.name}-{time.strftime('%Y%m%dT%H%M%S', time.gmtime())}-{os.getpid()}"

@@ -1,5 +1,6 @@
-"""PFC scenario files: the same robots, time and convergence sections as GCF scenarios (see
-:mod:`gcf_mesh.scenario`), and a ``pfc`` section instead of groups, leader and controller::
+"""PFC scenario files: the same robots, time, convergence, network and clock sections as GCF
+scenarios (see :mod:`gcf_mesh.scenario`), and a ``pfc`` section instead of groups, leader,
+topology and controller::
 
     pfc:
       target: [0.0, 0.0]            # m, the point the ring forms around
@@ -7,6 +8,11 @@
       k_r: 1.0                      # radial gain (the reference's value)
       k_theta: 1.0                  # angular gain
       spiral: {r0: 2.0, growth: 0.5}  # R_i = r0 + growth * 2 pi i / N, gaps 2 pi / N
+      max_age: 0.5                  # s, oldest pose or neighbour state a robot uses
+
+The communication graph is the ring (each robot hears the one ahead and the one behind, in
+counter-clockwise order about the target at the start), so ``network.links`` may name only
+ring edges and plant links.
 """
 
 from __future__ import annotations
@@ -18,26 +24,38 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from gcf_mesh.core.pfc import ring_order, spiral_layout
+from gcf_mesh.core.pfc import ring_adjacency, ring_order, spiral_layout
 from gcf_mesh.errors import ScenarioError
-from gcf_mesh.scenario import _NAME, Robot, _Node, _robots, read_scenario_text
+from gcf_mesh.scenario import (
+    RunSpec,
+    Scenario,
+    _Node,
+    _robots,
+    parse_scenario,
+    parse_yaml,
+    read_clock,
+    read_convergence,
+    read_name,
+    read_network,
+    read_scenario_text,
+    read_time,
+)
 
-__all__ = ["PfcScenario", "is_pfc_file", "load_pfc_scenario", "parse_pfc_scenario"]
+__all__ = [
+    "PfcScenario",
+    "is_pfc_file",
+    "load_any_scenario",
+    "load_pfc_scenario",
+    "parse_any_scenario",
+    "parse_pfc_scenario",
+]
 
 
 @dataclass(frozen=True, eq=False)
-class PfcScenario:
+class PfcScenario(RunSpec):
     """A validated PFC scenario; ``order`` is the ring (robot indices, counter-clockwise
-    about the target at the start), ``radii`` and ``gaps`` in ring order."""
+    about the target at the start), ``radii`` [m] and ``gaps`` [rad] in ring order."""
 
-    name: str
-    source: str
-    text: str
-    dt: float
-    duration: float
-    tolerance: float
-    d: float
-    robots: tuple[Robot, ...]
     target: tuple[float, float]
     target_velocity: tuple[float, float]
     k_r: float
@@ -45,10 +63,31 @@ class PfcScenario:
     order: NDArray[np.intp]
     radii: NDArray[np.float64]
     gaps: NDArray[np.float64]
+    stale_after: float
 
     @property
-    def steps(self) -> int:
-        return round(self.duration / self.dt)
+    def law(self) -> str:
+        return "pfc"
+
+    @property
+    def max_age(self) -> float:
+        return self.stale_after
+
+    def ring_position(self, robot_id: int) -> int:
+        """Where robot ``robot_id`` is on the ring (an index into ``order``)."""
+        return int(np.flatnonzero(self.order == self.index(robot_id))[0])
+
+    def ring_neighbours(self, robot_id: int) -> tuple[int, int]:
+        """Ids of the robots behind and ahead of ``robot_id`` (the same one on a 2-ring)."""
+        p, n = self.ring_position(robot_id), len(self.robots)
+        return (
+            self.robots[int(self.order[(p - 1) % n])].id,
+            self.robots[int(self.order[(p + 1) % n])].id,
+        )
+
+    def centre(self, t: float) -> NDArray[np.float64]:
+        """The target point ``(2,)`` [m] at time ``t`` [s]."""
+        return np.array(self.target) + np.array(self.target_velocity) * t
 
 
 def is_pfc_file(text: str) -> bool:
@@ -62,23 +101,10 @@ def is_pfc_file(text: str) -> bool:
 
 def parse_pfc_scenario(text: str, source: str = "<pfc scenario>") -> PfcScenario:
     """Parse and validate PFC scenario YAML ``text``."""
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ScenarioError(source, "YAML", f"malformed YAML: {exc}") from None
-    top = _Node(source, "", data)
-    name = top.string("name")
-    if not _NAME.match(name):
-        raise top.error("name", "expected letters, digits, '_', '.' or '-' only")
-    top.string("description", "")
-    top.integer("seed", 0, ge=0)
-    time = top.node("time")
-    dt = time.number("dt", gt=0)
-    duration = time.number("duration", gt=0)
-    time.done()
-    conv = top.node("convergence")
-    tolerance = conv.number("tolerance", gt=0)
-    conv.done()
+    top = _Node(source, "", parse_yaml(text, source))
+    name, description, seed = read_name(top)
+    dt, physics_dt, duration = read_time(top)
+    tolerance, hold = read_convergence(top)
     d = top.number("d", 0.01, gt=0)
     robots = _robots(top)
     if len(robots) < 2:
@@ -92,33 +118,66 @@ def parse_pfc_scenario(text: str, source: str = "<pfc scenario>") -> PfcScenario
     r0 = spiral.number("r0", gt=0)
     growth = spiral.number("growth", ge=0)
     spiral.done()
+    max_age = pfc.number("max_age", 0.5, gt=0)
     pfc.done()
-    top.done()
     starts = np.array([r.pose[:2] for r in robots])
     if np.any(np.hypot(*(starts - np.array([tx, ty])).T) < 1e-9):
         raise ScenarioError(
             source, "robots", "a robot starts on the target: its angle is undefined"
         )
+    order = ring_order(starts, np.array([tx, ty]))
+    adjacency = ring_adjacency(order)
+    ids = {r.id for r in robots}
+    index = {r.id: i for i, r in enumerate(robots)}
+    try:
+        network = read_network(top, ids, adjacency, index)
+    except ValueError as exc:
+        if isinstance(exc, ScenarioError):
+            raise
+        raise ScenarioError(source, "network", str(exc)) from None
+    clock = read_clock(top)
+    top.done()
     radii, gaps = spiral_layout(len(robots), r0, growth)
+    adjacency.setflags(write=False)
     return PfcScenario(
         name=name,
+        description=description,
         source=source,
         text=text,
+        seed=seed,
         dt=dt,
+        physics_dt=physics_dt,
         duration=duration,
         tolerance=tolerance,
+        hold=hold,
         d=d,
         robots=robots,
+        adjacency=adjacency,
+        network=network,
+        clock=clock,
         target=(tx, ty),
         target_velocity=(vx, vy),
         k_r=k_r,
         k_theta=k_theta,
-        order=ring_order(starts, np.array([tx, ty])),
+        order=order,
         radii=radii,
         gaps=gaps,
+        stale_after=max_age,
     )
 
 
 def load_pfc_scenario(path: str | Path) -> PfcScenario:
     """Load and validate the PFC scenario file at ``path``."""
     return parse_pfc_scenario(read_scenario_text(path), str(path))
+
+
+def parse_any_scenario(text: str, source: str) -> Scenario | PfcScenario:
+    """A GCF or, for YAML with a ``pfc`` section, a PFC scenario."""
+    if is_pfc_file(text):
+        return parse_pfc_scenario(text, source)
+    return parse_scenario(text, source)
+
+
+def load_any_scenario(path: str | Path) -> Scenario | PfcScenario:
+    """Load the GCF or PFC scenario file at ``path``."""
+    return parse_any_scenario(read_scenario_text(path), str(path))

@@ -10,9 +10,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gcf_mesh.core.kinematics import point_velocity, rk4_step, saturate
+from gcf_mesh.core.kinematics import rk4_step, saturate
 from gcf_mesh.core.metrics import convergence_time, convergence_times
-from gcf_mesh.core.pfc import alpha_errors, create_pfc_law, pfc_error, polar, unicycle_inputs
+from gcf_mesh.core.pfc import create_pfc_law, pfc_error, ring_point_velocity, unicycle_inputs
 from gcf_mesh.pfc_scenario import PfcScenario
 
 __all__ = ["PfcResult", "simulate_pfc"]
@@ -59,7 +59,9 @@ class PfcResult:
 
 
 def simulate_pfc(s: PfcScenario) -> PfcResult:
-    """Run ``s`` in process; robots hear their ring neighbours' current polar state."""
+    """Run ``s`` in process; robots hear their ring neighbours' current polar state (a
+    robot process hears its neighbours' previous state extrapolated by one tick along their
+    inputs, which is the same state when the plant's physics step is the control step)."""
     n = len(s.robots)
     order = s.order
     law = create_pfc_law(s.k_r, s.k_theta)
@@ -76,22 +78,9 @@ def simulate_pfc(s: PfcScenario) -> PfcResult:
     out_rad = np.empty((steps + 1, n))
     out_da = np.empty((steps + 1, n))
     for k in range(steps + 1):
-        t = k * s.dt
-        centre = target + v_c * t
-        points = poses[:2].T
-        r, theta = polar(points, centre)
-        # Measured polar rates of the off-axis points, from the inputs being applied.
-        vel = point_velocity(poses[2], inputs[0], inputs[1], s.d).T - v_c
-        e_r = np.column_stack((np.cos(theta), np.sin(theta)))
-        e_t = np.column_stack((-np.sin(theta), np.cos(theta)))
-        r_dot = (vel * e_r).sum(axis=1)
-        theta_dot = (vel * e_t).sum(axis=1) / np.maximum(r, 1e-9)
-        dalpha, dalpha_dot, _ = alpha_errors(theta, theta_dot, s.gaps)
-        r_dd, th_dd = law(r, r_dot, dalpha, dalpha_dot, s.radii)
-        u = (
-            v_c
-            + (r_dot + s.dt * r_dd)[:, None] * e_r
-            + (r * (theta_dot + s.dt * th_dd))[:, None] * e_t
+        centre = target + v_c * (k * s.dt)
+        u, r, dalpha = ring_point_velocity(
+            law, poses, inputs, centre, v_c, s.radii, s.gaps, s.d, s.dt
         )
         inputs = saturate(unicycle_inputs(poses[2], u, s.d), v_max, w_max)
         out_poses[k], out_inputs[k] = poses, inputs

@@ -35,6 +35,7 @@ __all__ = [
     "NetworkSpec",
     "PathSpec",
     "Robot",
+    "RunSpec",
     "Scenario",
     "WaypointPath",
     "load_scenario",
@@ -152,8 +153,15 @@ class NetworkSpec:
 
 
 @dataclass(frozen=True, eq=False)
-class Scenario:
-    """A validated scenario. Robot ``index`` is its position in :attr:`robots`."""
+class RunSpec:
+    """What every run needs whatever its formation law: robots, time, tolerance, the
+    communication graph, link emulation and clock. The plant, the launcher and the
+    recorder need nothing more; :class:`Scenario` (GCF) and
+    :class:`~gcf_mesh.pfc_scenario.PfcScenario` add their laws.
+
+    Robot ``index`` is its position in :attr:`robots`; ``adjacency[i, j] > 0`` when robot
+    ``i`` hears robot ``j``.
+    """
 
     name: str
     description: str
@@ -167,15 +175,19 @@ class Scenario:
     hold: float | None
     d: float
     robots: tuple[Robot, ...]
-    groups: tuple[Group, ...]
-    path_leader: int
-    path: PathSpec
-    slots: Mapping[int, tuple[float, float]]
-    topology_mode: Literal["grouped", "flat", "explicit"]
     adjacency: NDArray[np.float64]
-    controller: ControllerSpec
     network: NetworkSpec
     clock: ClockSpec
+
+    @property
+    def law(self) -> str:
+        """The formation law's name (``gcf``, ``kanayama``, ``pfc``)."""
+        raise NotImplementedError
+
+    @property
+    def max_age(self) -> float:
+        """How old [s] a pose or neighbour state may be and still be used."""
+        raise NotImplementedError
 
     @property
     def ids(self) -> tuple[int, ...]:
@@ -196,14 +208,6 @@ class Scenario:
         i = self.index(robot_id)
         return tuple(self.robots[j].id for j in np.flatnonzero(self.adjacency[i]))
 
-    def group_of(self, robot_id: int) -> Group:
-        """The group ``robot_id`` belongs to."""
-        return next(g for g in self.groups if robot_id in g.members)
-
-    def slot_array(self) -> NDArray[np.float64]:
-        """Slots ``(N, 2)`` [m] in index order, formation frame, path leader at the origin."""
-        return np.array([self.slots[i] for i in self.ids], dtype=float)
-
     def start_poses(self) -> NDArray[np.float64]:
         """Start poses ``(3, N)``."""
         return np.array([r.pose for r in self.robots], dtype=float).T
@@ -217,6 +221,35 @@ class Scenario:
     def substeps(self) -> int:
         """Physics steps per control step."""
         return round(self.dt / self.physics_dt)
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario(RunSpec):
+    """A validated GCF scenario: groups, the path leader and its path, every robot's slot
+    and the followers' controller."""
+
+    groups: tuple[Group, ...]
+    path_leader: int
+    path: PathSpec
+    slots: Mapping[int, tuple[float, float]]
+    topology_mode: Literal["grouped", "flat", "explicit"]
+    controller: ControllerSpec
+
+    @property
+    def law(self) -> str:
+        return self.controller.law
+
+    @property
+    def max_age(self) -> float:
+        return self.controller.max_age
+
+    def group_of(self, robot_id: int) -> Group:
+        """The group ``robot_id`` belongs to."""
+        return next(g for g in self.groups if robot_id in g.members)
+
+    def slot_array(self) -> NDArray[np.float64]:
+        """Slots ``(N, 2)`` [m] in index order, formation frame, path leader at the origin."""
+        return np.array([self.slots[i] for i in self.ids], dtype=float)
 
 
 # --- Reading YAML with field paths ---------------------------------------------------------
@@ -556,7 +589,7 @@ def _link(node: _Node, base: LinkConfig) -> LinkConfig:
     )
 
 
-def _network(
+def read_network(
     top: _Node, ids: set[int], adjacency: NDArray[np.float64], index: Mapping[int, int]
 ) -> NetworkSpec:
     net = top.opt_node("network")
@@ -582,19 +615,67 @@ def _network(
     return NetworkSpec(default, overrides)
 
 
-# --- The whole file ------------------------------------------------------------------------
+def read_time(top: _Node) -> tuple[float, float, float]:
+    """The ``time`` section: ``dt``, ``physics_dt`` (a divisor of dt) and ``duration`` [s]."""
+    time = top.node("time")
+    dt = time.number("dt", gt=0)
+    physics_dt = time.number("physics_dt", dt, gt=0)
+    duration = time.number("duration", gt=0)
+    ratio = dt / physics_dt
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise time.error("physics_dt", f"expected a divisor of dt = {dt:g}, got {physics_dt:g}")
+    if duration < dt:
+        raise time.error("duration", f"expected at least one step of dt = {dt:g}")
+    time.done()
+    return dt, physics_dt, duration
 
 
-def parse_scenario(text: str, source: str = "<scenario>") -> Scenario:
-    """Parse and validate scenario YAML ``text``; ``source`` names it in errors."""
+def read_convergence(top: _Node) -> tuple[float, float | None]:
+    """The ``convergence`` section: ``tolerance`` [m] and the optional ``hold`` [s]."""
+    conv = top.node("convergence")
+    tolerance = conv.number("tolerance", gt=0)
+    hold_raw = conv.raw("hold", None)
+    hold = None if hold_raw is None else conv.number("hold", ge=0)
+    conv.done()
+    return tolerance, hold
+
+
+def read_clock(top: _Node) -> ClockSpec:
+    """The optional ``clock`` section."""
+    clk = top.opt_node("clock")
+    clock = ClockSpec(
+        mode=clk.string("mode", "realtime", choices=("realtime", "lockstep")),  # type: ignore[arg-type]
+        time_scale=clk.number("time_scale", 1.0, gt=0),
+    )
+    clk.done()
+    return clock
+
+
+def parse_yaml(text: str, source: str) -> Any:
+    """``text`` as YAML; malformed YAML is a :class:`ScenarioError` with line and column."""
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "YAML"
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise ScenarioError(source, where, f"malformed YAML: {problem}") from None
-    top = _Node(source, "", data)
+
+
+def read_name(top: _Node) -> tuple[str, str, int]:
+    """``name`` (checked), ``description`` and ``seed``."""
+    name = top.string("name")
+    if not _NAME.match(name):
+        raise top.error("name", "expected letters, digits, '_', '.' or '-' only")
+    return name, top.string("description", ""), top.integer("seed", 0, ge=0)
+
+
+# --- The whole file ------------------------------------------------------------------------
+
+
+def parse_scenario(text: str, source: str = "<scenario>") -> Scenario:
+    """Parse and validate scenario YAML ``text``; ``source`` names it in errors."""
+    top = _Node(source, "", parse_yaml(text, source))
     try:
         return _build(top, text)
     except ValueError as exc:
@@ -606,28 +687,9 @@ def parse_scenario(text: str, source: str = "<scenario>") -> Scenario:
 
 def _build(top: _Node, text: str) -> Scenario:
     src = top.source
-    name = top.string("name")
-    if not _NAME.match(name):
-        raise top.error("name", "expected letters, digits, '_', '.' or '-' only")
-    description = top.string("description", "")
-    seed = top.integer("seed", 0, ge=0)
-
-    time = top.node("time")
-    dt = time.number("dt", gt=0)
-    physics_dt = time.number("physics_dt", dt, gt=0)
-    duration = time.number("duration", gt=0)
-    ratio = dt / physics_dt
-    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-        raise time.error("physics_dt", f"expected a divisor of dt = {dt:g}, got {physics_dt:g}")
-    if duration < dt:
-        raise time.error("duration", f"expected at least one step of dt = {dt:g}")
-    time.done()
-
-    conv = top.node("convergence")
-    tolerance = conv.number("tolerance", gt=0)
-    hold_raw = conv.raw("hold", None)
-    hold = None if hold_raw is None else conv.number("hold", ge=0)
-    conv.done()
+    name, description, seed = read_name(top)
+    dt, physics_dt, duration = read_time(top)
+    tolerance, hold = read_convergence(top)
 
     d = top.number("d", 0.01, ge=0)
     robots = _robots(top)
@@ -734,13 +796,8 @@ def _build(top: _Node, text: str) -> Scenario:
     gains.done()
     ctl.done()
 
-    network = _network(top, ids, adjacency, index)
-    clk = top.opt_node("clock")
-    clock = ClockSpec(
-        mode=clk.string("mode", "realtime", choices=("realtime", "lockstep")),  # type: ignore[arg-type]
-        time_scale=clk.number("time_scale", 1.0, gt=0),
-    )
-    clk.done()
+    network = read_network(top, ids, adjacency, index)
+    clock = read_clock(top)
     top.done()
 
     adjacency.setflags(write=False)

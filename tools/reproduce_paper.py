@@ -2,11 +2,11 @@
 
 Usage: ``.venv/bin/python tools/reproduce_paper.py [--out runs/reproduce] [--no-distributed]``
 
-Every GCF case runs in process (``gcf-mesh sim``) and distributed (``gcf-mesh up`` in lockstep,
-so the figures do not depend on how loaded the machine is), once with an ideal network and
-once with a realistic one (50 +- 10 ms latency and 10 % loss on every link). The PFC case
-runs in process (the distributed runtime does not run PFC yet). Writes ``table.md`` and one
-PNG per case to ``--out`` and prints the table.
+Every case, GCF and PFC alike, runs in process (``gcf-mesh sim``) and distributed
+(``gcf-mesh up`` in lockstep, so the figures do not depend on how loaded the machine is),
+once with an ideal network and once with a realistic one (50 +- 10 ms latency and 10 % loss
+on every link). Writes ``table.md`` and one PNG per case to ``--out`` and prints the table;
+the claims are given as ratios of in-process and of realistic-network convergence times.
 """
 
 from __future__ import annotations
@@ -91,7 +91,7 @@ def main() -> int:
                 "up": None,
                 "up_net": None,
             }
-            if sim["law"] != "pfc" and not args.no_distributed:
+            if not args.no_distributed:
                 row["up"] = _distributed(path, tmp, None)
                 row["up_net"] = _distributed(path, tmp, REALISTIC)
             rows[name] = row
@@ -106,26 +106,41 @@ def main() -> int:
         "|---|---|---|---|---|---|---|",
     ]
     for r in rows.values():
-        up = "n/a" if r["law"] == "pfc" else _fmt(r["up"])
-        net = "n/a" if r["law"] == "pfc" else _fmt(r["up_net"])
         lines.append(
             f"| {r['label']} (`{r['file']}`) | {r['law']} | {r['robots']} | "
-            f"{r['paper']} | {_fmt(r['sim'])} | {up} | {net} |"
+            f"{r['paper']} | {_fmt(r['sim'])} | {_fmt(r['up'])} | {_fmt(r['up_net'])} |"
         )
-    pfc = rows["fig13_spiral_pfc.yaml"]["sim"]
+    claims = [
+        (
+            "GCF (6 robots) / PFC (9 robots), spiral, as in Table 1",
+            "fig14_spiral_gcf6.yaml",
+            "fig13_spiral_pfc.yaml",
+            "<= 0.75",
+        ),
+        (
+            "GCF (10 robots) / PFC (9 robots), spiral",
+            "fig14_spiral_gcf.yaml",
+            "fig13_spiral_pfc.yaml",
+            "<= 0.75",
+        ),
+        (
+            "grouped / flat, 9 robots (Figs. 12 / 11)",
+            "fig12_grouped.yaml",
+            "fig11_flat.yaml",
+            "<= 0.8",
+        ),
+        ("grouped / flat, 20 robots", "grouped20.yaml", "flat20.yaml", "<= 0.8"),
+    ]
     lines += [
         "",
-        "| claim | ratio (`sim`) | target |",
-        "|---|---|---|",
-        f"| GCF (6 robots) / PFC (9 robots), spiral, as in Table 1 | "
-        f"{_ratio(rows['fig14_spiral_gcf6.yaml']['sim'], pfc)} | <= 0.75 |",
-        f"| GCF (10 robots) / PFC (9 robots), spiral | "
-        f"{_ratio(rows['fig14_spiral_gcf.yaml']['sim'], pfc)} | <= 0.75 |",
-        f"| grouped / flat, 9 robots (Figs. 12 / 11) | "
-        f"{_ratio(rows['fig12_grouped.yaml']['sim'], rows['fig11_flat.yaml']['sim'])} | <= 0.8 |",
-        f"| grouped / flat, 20 robots | "
-        f"{_ratio(rows['grouped20.yaml']['sim'], rows['flat20.yaml']['sim'])} | <= 0.8 |",
+        "| claim | ratio (`sim`) | ratio (`up`, 50 ms, 10 % loss) | target |",
+        "|---|---|---|---|",
     ]
+    for label, a, b, target in claims:
+        lines.append(
+            f"| {label} | {_ratio(rows[a]['sim'], rows[b]['sim'])} | "
+            f"{_ratio(rows[a]['up_net'], rows[b]['up_net'])} | {target} |"
+        )
     table = "\n".join(lines) + "\n"
     (args.out / "table.md").write_text(table)
     print(table)

@@ -2,7 +2,7 @@
 
 The scenario comes from the file's attachment; ``e_f``, ``V`` and the convergence times are
 recomputed from the recorded plant poses and the path leader's commands with the
-supervisor's own :class:`~gcf_mesh.analysis.meter.FormationMeter`, over the ticks the
+supervisor's own meter (:func:`~gcf_mesh.analysis.meter.meter_for`), over the ticks the
 supervisor measured (all complete ticks of a torn file), so they equal the live figures.
 """
 
@@ -14,10 +14,11 @@ from typing import Any
 
 import numpy as np
 
-from gcf_mesh.analysis.meter import FormationMeter
+from gcf_mesh.analysis.meter import TickMeter, meter_for
 from gcf_mesh.core.metrics import lyapunov_increases
+from gcf_mesh.pfc_scenario import parse_any_scenario
 from gcf_mesh.recording.reader import Recording, read_recording
-from gcf_mesh.scenario import PLANT, Scenario, parse_scenario
+from gcf_mesh.scenario import PLANT, RunSpec
 
 __all__ = ["Analysis", "analyze_file"]
 
@@ -25,7 +26,7 @@ __all__ = ["Analysis", "analyze_file"]
 class Analysis:
     """The recomputed measurement of one recording, and its report."""
 
-    def __init__(self, rec: Recording, scenario: Scenario, meter: FormationMeter) -> None:
+    def __init__(self, rec: Recording, scenario: RunSpec, meter: TickMeter) -> None:
         self.rec, self.s, self.meter = rec, scenario, meter
 
     @property
@@ -117,8 +118,8 @@ def analyze_file(path: str | Path) -> Analysis:
     if not texts:
         raise ValueError(f"{path}: no scenario attachment: not a gcf-mesh recording")
     name, data = texts[0]
-    scenario = parse_scenario(data.decode(), f"{path}:{name}")
-    meter = FormationMeter(scenario)
+    scenario = parse_any_scenario(data.decode(), f"{path}:{name}")
+    meter = meter_for(scenario)
     live = rec.messages.get("/gcf/summary", [])
     limit = int(live[-1]["summary"]["last_tick"]) + 1 if live else math.inf
     for topic, msgs in rec.messages.items():
@@ -126,8 +127,9 @@ def analyze_file(path: str | Path) -> Analysis:
             for msg in msgs:
                 if msg["tick"] < limit:
                     meter.add_pose(msg["tick"], msg["robot_id"], (msg["x"], msg["y"], msg["theta"]))
-    for msg in rec.messages.get(f"/robot_{scenario.path_leader}/cmd", []):
-        meter.add_leader_cmd(msg["tick"], msg["v"], msg["omega"])
+    if meter.leader is not None:
+        for msg in rec.messages.get(f"/robot_{meter.leader}/cmd", []):
+            meter.add_leader_cmd(msg["tick"], msg["v"], msg["omega"])
     meter.pop_ready(leader_alive=True)
     meter.flush()
     return Analysis(rec, scenario, meter)

@@ -1,5 +1,8 @@
 """Measuring a formation from a stream of poses and the path leader's commands.
 
+:class:`FormationMeter` measures GCF (and Kanayama) runs, :class:`RingMeter` PFC runs;
+:func:`meter_for` picks the one for a scenario.
+
 The supervisor feeds it live; ``gcf-mesh analyze`` feeds it the poses and commands recorded
 in an MCAP file. Both therefore compute ``e_f`` (Eq. 32), the Lyapunov function (Eq. 29) and
 the convergence time with the same code, from the same data, in the same order, and a
@@ -11,7 +14,8 @@ never came). The command used is the leader's for ``k``, else the last one used 
 command that arrives after its tick was measured is ignored, live and offline alike, so the
 two agree unless a command arrived more than ``WAIT_TICKS`` late). A tick that
 misses a pose (realtime poses are telemetry: Zenoh drops them under load rather than slow
-the plant) is skipped, and counted, once a tick ``WAIT_TICKS`` later is complete.
+the plant) is skipped, and counted, once a tick ``WAIT_TICKS`` later is complete. PFC has no
+leader: a PFC tick is measured as soon as its poses are in.
 """
 
 from __future__ import annotations
@@ -23,10 +27,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gcf_mesh.core.formations import slots_to_world
 from gcf_mesh.core.metrics import formation_error, lyapunov, slot_errors
-from gcf_mesh.scenario import Scenario
+from gcf_mesh.core.pfc import alpha_errors, pfc_error, polar
+from gcf_mesh.pfc_scenario import PfcScenario
+from gcf_mesh.scenario import RunSpec, Scenario
 
-__all__ = ["WAIT_TICKS", "FormationMeter", "TickRow"]
+__all__ = ["WAIT_TICKS", "FormationMeter", "RingMeter", "TickMeter", "TickRow", "meter_for"]
+
+FloatArray = NDArray[np.float64]
 
 WAIT_TICKS = 10
 """Complete ticks after which a tick is measured without its leader command."""
@@ -34,27 +43,31 @@ WAIT_TICKS = 10
 
 @dataclass(frozen=True)
 class TickRow:
-    """One measured tick: ``e_f`` and ``V`` ``(M,)`` in follower order, poses ``(3, N)``."""
+    """One measured tick: ``e_f`` and ``V`` ``(M,)`` in follower order, poses ``(3, N)``
+    and where each robot should be, ``targets`` ``(2, N)`` [m], in index order."""
 
     tick: int
     t: float
-    e_f: NDArray[np.float64]
-    lyapunov: NDArray[np.float64]
-    poses: NDArray[np.float64]
+    e_f: FloatArray
+    lyapunov: FloatArray
+    poses: FloatArray
+    targets: FloatArray
     leader_inputs: tuple[float, float]
 
 
-class FormationMeter:
-    """Turns poses and leader commands into measured ticks, in tick order."""
+class TickMeter:
+    """Turns poses (and leader commands) into measured ticks, in tick order; subclasses
+    say what is measured in :meth:`_evaluate`.
 
-    def __init__(self, scenario: Scenario) -> None:
+    ``followers`` are the ids of the robots whose error is measured, ``leader`` the id of
+    the robot the formation is built on (None if there is none).
+    """
+
+    def __init__(self, scenario: RunSpec, followers: tuple[int, ...], leader: int | None) -> None:
         self.s = scenario
         self.ids = scenario.ids
-        lead = scenario.index(scenario.path_leader)
-        self.followers = tuple(i for n, i in enumerate(self.ids) if n != lead)
-        self._fol = np.array([scenario.index(i) for i in self.followers], dtype=np.intp)
-        self._lead = lead
-        self._slots = scenario.slot_array()[self._fol]
+        self.followers = followers
+        self.leader = leader
         self._poses: dict[int, dict[int, tuple[float, float, float]]] = {}
         self._cmds: dict[int, tuple[float, float]] = {}
         self._cmd = (0.0, 0.0)
@@ -88,6 +101,8 @@ class FormationMeter:
     def _ready(self, tick: int, leader_alive: bool) -> bool:
         if not self._complete(tick):
             return False
+        if self.leader is None:
+            return True
         return tick in self._cmds or not leader_alive or self._max_complete >= tick + WAIT_TICKS
 
     def pop_next(self, leader_alive: bool = True) -> TickRow | None:
@@ -128,19 +143,8 @@ class FormationMeter:
         for i in self.ids:
             self._digest.update(struct.pack("<iddd", i, *poses[i]))
         self.final = poses
-        m = len(self.followers)
-        lead = arr[:, self._lead]
-        err = slot_errors(
-            np.tile(lead[:, None], (1, m)),
-            np.tile(np.array(self._cmd)[:, None], (1, m)),
-            arr[:, self._fol],
-            self._slots,
-            self.s.d,
-        )
         t = k * self.s.dt
-        e_f = formation_error(err)
-        c = self.s.controller
-        v = lyapunov(err, t, c.k_theta, c.k_y, self.s.d)
+        e_f, v, targets = self._evaluate(arr, t)
         self.ticks.append(k)
         self.times.append(t)
         self.errors.append(e_f)
@@ -149,7 +153,11 @@ class FormationMeter:
         # follower's latest sample outside the tolerance.
         outside = np.abs(e_f) >= self.s.tolerance
         self._last_outside[outside] = len(self.times) - 1
-        return TickRow(k, t, e_f, v, arr, self._cmd)
+        return TickRow(k, t, e_f, v, arr, targets, self._cmd)
+
+    def _evaluate(self, poses: FloatArray, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``e_f`` ``(M,)``, ``V`` ``(M,)`` and targets ``(2, N)`` from poses ``(3, N)``."""
+        raise NotImplementedError
 
     @property
     def digest(self) -> str:
@@ -176,3 +184,62 @@ class FormationMeter:
             else max((t for t in per if t is not None), default=0.0)
         )
         return dict(zip(self.followers, per, strict=True)), overall
+
+
+class FormationMeter(TickMeter):
+    """GCF: ``e_f`` (Eq. 32) and ``V`` (Eq. 29) of every follower against its true slot,
+    built from the path leader's pose and command."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self._lead = scenario.index(scenario.path_leader)
+        followers = tuple(i for n, i in enumerate(scenario.ids) if n != self._lead)
+        super().__init__(scenario, followers, scenario.path_leader)
+        self._gcf = scenario
+        self._fol = np.array([scenario.index(i) for i in followers], dtype=np.intp)
+        self._all_slots = scenario.slot_array()
+        self._slots = self._all_slots[self._fol]
+
+    def _evaluate(self, poses: FloatArray, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        s, m = self._gcf, len(self.followers)
+        lead = poses[:, self._lead]
+        err = slot_errors(
+            np.tile(lead[:, None], (1, m)),
+            np.tile(np.array(self._cmd)[:, None], (1, m)),
+            poses[:, self._fol],
+            self._slots,
+            s.d,
+        )
+        c = s.controller
+        targets = slots_to_world(lead, self._all_slots).T
+        return formation_error(err), lyapunov(err, t, c.k_theta, c.k_y, s.d), targets
+
+
+class RingMeter(TickMeter):
+    """PFC: every robot's error ``sqrt((r - R)^2 + (R Delta_alpha)^2)`` [m] (see
+    :mod:`gcf_mesh.core.pfc`); ``V`` is ``e^2 / 2``. A robot's target is on its circle
+    ``R_i`` at the angle its neighbours ask of it, ``theta_i - Delta_alpha_i``."""
+
+    def __init__(self, scenario: PfcScenario) -> None:
+        super().__init__(scenario, scenario.ids, None)
+        self._pfc = scenario
+        self._back = np.argsort(scenario.order)  # ring order -> index order
+
+    def _evaluate(self, poses: FloatArray, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        s = self._pfc
+        centre = s.centre(t)
+        ring = poses[:, s.order]
+        r, theta = polar(ring[:2].T, centre)
+        dalpha, _, _ = alpha_errors(theta, np.zeros_like(theta), s.gaps)
+        e = pfc_error(r, s.radii, dalpha)
+        goal = theta - dalpha
+        targets = centre[:, None] + s.radii * np.vstack((np.cos(goal), np.sin(goal)))
+        return e[self._back], 0.5 * e[self._back] ** 2, targets[:, self._back]
+
+
+def meter_for(scenario: RunSpec) -> TickMeter:
+    """The meter that measures ``scenario``'s formation law."""
+    if isinstance(scenario, PfcScenario):
+        return RingMeter(scenario)
+    if isinstance(scenario, Scenario):
+        return FormationMeter(scenario)
+    raise TypeError(f"no meter for {type(scenario).__name__}")

@@ -37,13 +37,17 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from gcf_mesh.core.kinematics import point_velocity
+
 __all__ = [
     "PfcLaw",
     "alpha_errors",
     "create_pfc_law",
     "pfc_error",
     "polar",
+    "ring_adjacency",
     "ring_order",
+    "ring_point_velocity",
     "spiral_layout",
     "unicycle_inputs",
 ]
@@ -76,6 +80,17 @@ def ring_order(points: FloatArray, target: FloatArray) -> NDArray[np.intp]:
     """Robot indices in counter-clockwise order about ``target`` (the ring, Definition 1)."""
     _, theta = polar(points, target)
     return np.argsort(theta, kind="stable").astype(np.intp)
+
+
+def ring_adjacency(order: NDArray[np.intp]) -> FloatArray:
+    """Adjacency ``(N, N)`` of the ring ``order``: each robot hears the one ahead and the
+    one behind (``A[i, j] = 1`` when ``i`` hears ``j``)."""
+    n = len(order)
+    a = np.zeros((n, n))
+    for p, i in enumerate(order):
+        a[i, order[(p + 1) % n]] = 1.0
+        a[i, order[(p - 1) % n]] = 1.0
+    return a
 
 
 def alpha_errors(
@@ -128,3 +143,38 @@ def unicycle_inputs(heading: FloatArray, u: FloatArray, d: float) -> FloatArray:
 def pfc_error(r: FloatArray, radii: FloatArray, dalpha: FloatArray) -> FloatArray:
     """``e_i = sqrt((r_i - R_i)^2 + (R_i Delta_alpha_i)^2)`` [m], ``(N,)``."""
     return np.hypot(r - radii, radii * dalpha)
+
+
+def ring_point_velocity(
+    law: PfcLaw,
+    poses: FloatArray,
+    inputs: FloatArray,
+    centre: FloatArray,
+    centre_velocity: FloatArray,
+    radii: FloatArray,
+    gaps: FloatArray,
+    d: float,
+    dt: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """One PFC control step for robots in ring order: the desired point velocity ``u``
+    ``(N, 2)`` [m/s], the radii ``r`` ``(N,)`` [m] and ``Delta_alpha`` ``(N,)`` [rad].
+
+    ``poses`` ``(3, N)`` and the ``inputs`` ``(2, N)`` being applied give the measured polar
+    rates of the off-axis points; ``centre`` ``(2,)`` moves at ``centre_velocity``. Robot
+    ``i``'s result depends only on robots ``i - 1``, ``i``, ``i + 1`` (its ring neighbours),
+    so a robot process computes its own with the 3-robot ring (behind, self, ahead).
+    """
+    r, theta = polar(poses[:2].T, centre)
+    vel = point_velocity(poses[2], inputs[0], inputs[1], d).T - centre_velocity
+    e_r = np.column_stack((np.cos(theta), np.sin(theta)))
+    e_t = np.column_stack((-np.sin(theta), np.cos(theta)))
+    r_dot = (vel * e_r).sum(axis=1)
+    theta_dot = (vel * e_t).sum(axis=1) / np.maximum(r, 1e-9)
+    dalpha, dalpha_dot, _ = alpha_errors(theta, theta_dot, gaps)
+    r_dd, th_dd = law(r, r_dot, dalpha, dalpha_dot, radii)
+    u = (
+        centre_velocity
+        + (r_dot + dt * r_dd)[:, None] * e_r
+        + (r * (theta_dot + dt * th_dd))[:, None] * e_t
+    )
+    return u, r, dalpha

@@ -10,7 +10,8 @@ from typing import Any
 
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.keys import validate_run_name
-from gcf_mesh.scenario import Scenario, load_scenario
+from gcf_mesh.pfc_scenario import load_any_scenario
+from gcf_mesh.scenario import RunSpec
 from gcf_mesh.transport.base import TransportError
 
 __all__ = ["node_parser", "open_transport", "scenario_or_exit"]
@@ -45,10 +46,10 @@ def node_parser(
     return parser
 
 
-def scenario_or_exit(path: str) -> Scenario:
+def scenario_or_exit(path: str) -> RunSpec:
     """Load the scenario, or print the one-line error and exit with code 2."""
     try:
-        return load_scenario(path)
+        return load_any_scenario(path)
     except ScenarioError as err:
         print(f"gcf-mesh: error: {err}", file=sys.stderr)
         raise SystemExit(2) from None

@@ -39,7 +39,7 @@ from gcf_mesh.nodes.runtime import (
     StopFlag,
     die_with_parent,
 )
-from gcf_mesh.scenario import Scenario
+from gcf_mesh.scenario import RunSpec
 from gcf_mesh.transport import Transport
 
 __all__ = ["PlantNode", "main"]
@@ -54,7 +54,7 @@ LOCKSTEP_TIMEOUT = 10.0  # s wall to wait for a tick's commands before braking t
 class PlantNode:
     """The plant's loop over any :class:`~gcf_mesh.transport.Transport`."""
 
-    def __init__(self, scenario: Scenario, transport: Transport, run: str, stop: StopFlag) -> None:
+    def __init__(self, scenario: RunSpec, transport: Transport, run: str, stop: StopFlag) -> None:
         self.s, self.t, self.run, self.stop = scenario, transport, run, stop
         self.lockstep = scenario.clock.mode == "lockstep"
         self.ids = scenario.ids
@@ -117,11 +117,7 @@ class PlantNode:
                 if old is None or cmd.tick > old.tick:
                     self.latest[rid] = cmd
             held = self.latest.get(rid)
-            if (
-                held is not None
-                and rid not in self.lost
-                and (now - held.stamp <= self.s.controller.max_age)
-            ):
+            if held is not None and rid not in self.lost and (now - held.stamp <= self.s.max_age):
                 u[0, n], u[1, n] = held.v, held.omega
         return u
 

@@ -1,8 +1,9 @@
 """One robot as one OS process.
 
 It hears its own pose from the plant and the states of its topology neighbours, nothing
-else; runs its control law from :mod:`gcf_mesh.core` once per control tick; publishes its
-command to the plant and its state for its neighbours; holds a liveliness token.
+else; runs its control law (GCF, Kanayama or PFC, :mod:`gcf_mesh.nodes.controllers`) once
+per control tick; publishes its command to the plant and its state for its neighbours;
+holds a liveliness token.
 
 * **realtime**: ticks on the run's clock (``k * dt`` after the supervisor's start).
 * **lockstep**: tick ``k`` runs when the plant's pose for tick ``k`` has arrived and every live
@@ -10,7 +11,8 @@ command to the plant and its state for its neighbours; holds a liveliness token.
 
 Stale data is handled explicitly: a neighbour state older than ``controller.max_age`` is not
 used (and counted in the published ``stale_neighbours``); a follower with no fresh
-neighbour, or any robot without a fresh pose, brakes (commands zero) until data returns.
+neighbour (a PFC robot missing either ring neighbour), or any robot without a fresh pose,
+brakes (commands zero) until data returns.
 
 Run as ``python -m gcf_mesh.nodes.robot --scenario FILE --id N --run NAME --connect EP``.
 """
@@ -26,15 +28,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcf_mesh import keys
-from gcf_mesh.core.control import (
-    consensus_reference,
-    extrapolate,
-    follower_inputs,
-    slot_velocity,
-)
-from gcf_mesh.core.kinematics import point_velocity, rk4_step, saturate
-from gcf_mesh.laws import build_leader_law, build_tracking_law
+from gcf_mesh.core.kinematics import rk4_step
 from gcf_mesh.messages import Control, PlantPose, RobotState, VelocityCommand, encode
+from gcf_mesh.nodes.controllers import controller_for
 from gcf_mesh.nodes.runtime import (
     Counters,
     Inbox,
@@ -45,7 +41,7 @@ from gcf_mesh.nodes.runtime import (
     StopFlag,
     die_with_parent,
 )
-from gcf_mesh.scenario import Scenario
+from gcf_mesh.scenario import RunSpec
 from gcf_mesh.transport import Transport
 
 __all__ = ["RobotNode", "main"]
@@ -59,21 +55,16 @@ class RobotNode:
     """The robot's control loop over any :class:`~gcf_mesh.transport.Transport`."""
 
     def __init__(
-        self, scenario: Scenario, robot_id: int, transport: Transport, run: str, stop: StopFlag
+        self, scenario: RunSpec, robot_id: int, transport: Transport, run: str, stop: StopFlag
     ) -> None:
         self.s, self.id, self.t, self.run, self.stop = scenario, robot_id, transport, run, stop
         self.lockstep = scenario.clock.mode == "lockstep"
         self.counters = Counters()
         self.inbox = Inbox(self.counters)
         self.neighbours = scenario.neighbours(robot_id)
-        row = scenario.adjacency[scenario.index(robot_id)]
-        self.weights = {j: float(row[scenario.index(j)]) for j in self.neighbours}
-        self.slot = np.array(scenario.slots[robot_id], dtype=float)
-        self.is_leader = robot_id == scenario.path_leader
+        self.controller = controller_for(scenario, robot_id)
+        self.slot = self.controller.slot
         robot = scenario.robots[scenario.index(robot_id)]
-        self.v_max, self.w_max = robot.v_max, robot.omega_max
-        self.law = build_tracking_law(scenario)
-        self.path = build_leader_law(scenario)
         net, seed, dt = scenario.network, scenario.seed, scenario.dt
         self.pose_link: LinkIn[PlantPose] = LinkIn.create(
             f"plant->robot/{robot_id}", net.link("plant", robot_id), seed, dt
@@ -168,7 +159,7 @@ class RobotNode:
         """Compute and publish this tick's command and state (``now`` [s] simulation time)."""
         s, d = self.s, self.s.d
         stale = 0
-        if self.pose is None or now - self.pose.stamp > s.controller.max_age:
+        if self.pose is None or now - self.pose.stamp > s.max_age:
             pose: FloatArray | None = None
         else:
             pose = np.array(self.pose.pose, dtype=float).reshape(3, 1)
@@ -177,19 +168,12 @@ class RobotNode:
                 pose = rk4_step(pose, self.cmd.reshape(2, 1), d, age)
         u = np.zeros(2)
         estimate: tuple[float, FloatArray, FloatArray] | None = None  # stamp, frame, reference
-        if pose is not None and self.is_leader:
-            u = np.array(self.path(pose[:, 0], now))
-            u = saturate(u.reshape(2, 1), self.v_max, self.w_max)[:, 0]
-            estimate = (now, np.array([pose[2, 0], u[0], u[1]]), pose[:2, 0].copy())
-        elif pose is not None:
-            fresh = [
-                st
-                for j, st in sorted(self.states.items())
-                if now - st.stamp <= s.controller.max_age
-            ]
+        if pose is not None:
+            fresh = [st for j, st in sorted(self.states.items()) if now - st.stamp <= s.max_age]
             stale = len(self.neighbours) - len(fresh)
-            if fresh:
-                u, frame, reference = self._follow(pose, fresh, now)
+            result = self.controller.compute(pose, self.cmd, fresh, now)
+            if result is not None:
+                u, frame, reference = result
                 estimate = (now, frame, reference)
         if estimate is not None:
             self.estimate = estimate
@@ -231,29 +215,6 @@ class RobotNode:
                 )
             )
         )
-
-    def _follow(
-        self, pose: FloatArray, fresh: Sequence[RobotState], now: float
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        s, d = self.s, self.s.d
-        k = len(fresh)
-        frames = np.array([st.formation for st in fresh], dtype=float).T
-        slots = np.array([st.slot for st in fresh], dtype=float)
-        if s.controller.consensus == "reference":
-            points = np.array([st.reference for st in fresh], dtype=float)
-            vel = slot_velocity(frames, slots, d)
-        else:
-            poses = np.array([st.pose for st in fresh], dtype=float).T
-            inputs = np.array([st.inputs for st in fresh], dtype=float).T
-            points = poses[:2].T.copy()
-            vel = point_velocity(poses[2], inputs[0], inputs[1], d).T
-        age = np.array([now - st.stamp for st in fresh])
-        points, frames = extrapolate(points, vel, frames, age)
-        weights = np.array([[self.weights[st.robot_id] for st in fresh]]).reshape(1, k)
-        ref = consensus_reference(weights, points, slots, frames, self.slot.reshape(1, 2), d)
-        u, _ = follower_inputs(pose, ref, self.law, d)
-        u = saturate(u, self.v_max, self.w_max)[:, 0]
-        return u, ref.frames[:, 0], ref.points[0]
 
     # --- loops ------------------------------------------------------------------------------
 

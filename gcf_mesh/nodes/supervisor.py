@@ -4,7 +4,8 @@ plant's poses, stops the run, and reports.
 * Waits until the plant and every robot hold their liveliness tokens, then publishes the
   start command (the leader does not move before).
 * Computes ``e_f`` (Eq. 32) against the true slots from every tick's poses and the path
-  leader's command, with the same functions as ``gcf-mesh sim``, and the convergence time.
+  leader's command (PFC: each robot's radius and angle error), with the same functions as
+  ``gcf-mesh sim``, and the convergence time.
 * Stops the run at ``time.duration``, or ``convergence.hold`` seconds after convergence.
 * Notices a robot whose liveliness token disappears and reports it at once.
 * Writes JSON lines to stdout (``status`` twice a second, ``event``, and one ``summary``
@@ -26,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from gcf_mesh import keys
-from gcf_mesh.analysis.meter import FormationMeter
+from gcf_mesh.analysis.meter import meter_for
 from gcf_mesh.core.metrics import lyapunov_increases
 from gcf_mesh.messages import (
     Control,
@@ -39,7 +40,7 @@ from gcf_mesh.messages import (
 from gcf_mesh.netem import LinkStats
 from gcf_mesh.nodes.runtime import Counters, Inbox, StopFlag, die_with_parent, emit
 from gcf_mesh.recording.recorder import Recorder
-from gcf_mesh.scenario import Scenario
+from gcf_mesh.scenario import RunSpec
 from gcf_mesh.transport import Transport
 
 __all__ = ["Supervisor", "main"]
@@ -53,7 +54,7 @@ class Supervisor:
 
     def __init__(
         self,
-        scenario: Scenario,
+        scenario: RunSpec,
         transport: Transport,
         run: str,
         stop: StopFlag,
@@ -66,7 +67,7 @@ class Supervisor:
         self.counters = Counters()
         self.inbox = Inbox(self.counters)
         self.ids = scenario.ids
-        self.meter = FormationMeter(scenario)
+        self.meter = meter_for(scenario)
         self.followers = self.meter.followers
         self.recorder = recorder
         self.converged_at: float | None = None
@@ -144,7 +145,7 @@ class Supervisor:
                 rec.pose(msg, wall)
         elif isinstance(msg, VelocityCommand):
             self.rates["cmd"] += 1
-            if msg.robot_id == self.s.path_leader:
+            if msg.robot_id == self.meter.leader:
                 self.meter.add_leader_cmd(msg.tick, msg.v, msg.omega)
             if rec is not None:
                 rec.cmd(msg, wall)
@@ -162,7 +163,7 @@ class Supervisor:
     def _measure_ready_ticks(self) -> str | None:
         """Measure ready ticks one by one; stop at the first after which the run is done
         (so that the end does not depend on how messages were batched) and say why."""
-        leader_alive = f"robot/{self.s.path_leader}" in self.alive
+        leader_alive = f"robot/{self.meter.leader}" in self.alive
         while (row := self.meter.pop_next(leader_alive)) is not None:
             if self.recorder is not None:
                 self.recorder.tick(row, self.followers, time.time())

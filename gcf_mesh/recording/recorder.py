@@ -23,11 +23,10 @@ from mcap.writer import CompressionType, Writer
 
 from gcf_mesh import __version__
 from gcf_mesh.analysis.meter import TickRow
-from gcf_mesh.core.formations import slots_to_world
 from gcf_mesh.messages import LinkReport, PlantPose, RobotState, VelocityCommand
 from gcf_mesh.netem import LinkStats
 from gcf_mesh.recording.schemas import schema_bytes, to_time
-from gcf_mesh.scenario import Scenario
+from gcf_mesh.scenario import RunSpec, Scenario
 
 __all__ = ["Recorder", "git_revision"]
 
@@ -61,7 +60,7 @@ def _quat_z(theta: float) -> dict[str, float]:
 class Recorder:
     """Writes one run to ``path``; call :meth:`close` on every path out."""
 
-    def __init__(self, path: Path, scenario: Scenario, run: str, flush_period: float = 1.0) -> None:
+    def __init__(self, path: Path, scenario: RunSpec, run: str, flush_period: float = 1.0) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         self.s = scenario
@@ -75,7 +74,9 @@ class Recorder:
         self._last_flush = time.time()
         self._closed = False
         self._scene_every = max(1, round(SCENE_PERIOD / scenario.dt))
-        self._slots = scenario.slot_array()
+        self._lead = (
+            scenario.index(scenario.path_leader) if isinstance(scenario, Scenario) else None
+        )
         self._edges = [
             (scenario.ids[j], scenario.ids[i])
             for i, j in zip(*scenario.adjacency.nonzero(), strict=True)
@@ -91,20 +92,20 @@ class Recorder:
             media_type="application/yaml",
             data=scenario.text.encode(),
         )
-        self._w.add_metadata(
-            "gcf_mesh",
-            {
-                "run": run,
-                "scenario": scenario.name,
-                "seed": str(scenario.seed),
-                "version": __version__,
-                "git_revision": git_revision(),
-                "clock": scenario.clock.mode,
-                "law": scenario.controller.law,
-                "consensus": scenario.controller.consensus,
-                "topology": scenario.topology_mode,
-            },
-        )
+        metadata = {
+            "run": run,
+            "scenario": scenario.name,
+            "seed": str(scenario.seed),
+            "version": __version__,
+            "git_revision": git_revision(),
+            "clock": scenario.clock.mode,
+            "law": scenario.law,
+            "topology": "ring",
+        }
+        if isinstance(scenario, Scenario):
+            metadata["consensus"] = scenario.controller.consensus
+            metadata["topology"] = scenario.topology_mode
+        self._w.add_metadata("gcf_mesh", metadata)
 
     # --- low level ---------------------------------------------------------------------------
 
@@ -256,9 +257,8 @@ class Recorder:
             self.write("/scene", "foxglove.SceneUpdate", self._scene(row, stamp), wall)
 
     def _scene(self, row: TickRow, stamp: dict[str, int]) -> dict[str, Any]:
-        ids = self.s.ids
-        lead = self.s.index(self.s.path_leader)
-        targets = slots_to_world(row.poses[:, lead], self._slots)
+        ids, lead = self.s.ids, self._lead
+        targets = row.targets.T
         pos = {rid: (float(row.poses[0, n]), float(row.poses[1, n])) for n, rid in enumerate(ids)}
         life = {"sec": 0, "nsec": 0}
         entities = []

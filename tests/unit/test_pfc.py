@@ -2,22 +2,30 @@
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from gcf_mesh.core.kinematics import point_velocity
+from gcf_mesh.analysis.meter import RingMeter
+from gcf_mesh.core.kinematics import point_velocity, saturate
 from gcf_mesh.core.pfc import (
     alpha_errors,
     create_pfc_law,
     pfc_error,
     polar,
+    ring_adjacency,
     ring_order,
+    ring_point_velocity,
     spiral_layout,
     unicycle_inputs,
 )
+from gcf_mesh.messages import RobotState
+from gcf_mesh.nodes.controllers import PfcController
 from gcf_mesh.pfc_scenario import load_pfc_scenario, parse_pfc_scenario
 from gcf_mesh.pfc_sim import simulate_pfc
 
@@ -134,3 +142,120 @@ def test_pfc_scenario_errors_name_the_field() -> None:
         parse_pfc_scenario(
             text.replace("  k_theta: 1.0", "  k_theta: 1.0\n  colour: red"), "x.yaml"
         )
+
+
+def test_pfc_scenario_network_names_only_ring_edges() -> None:
+    text = (CONFIGS / "fig13_spiral_pfc.yaml").read_text()
+    s = parse_pfc_scenario(text, "x.yaml")
+    behind, ahead = s.ring_neighbours(1)
+    far = next(i for i in s.ids if i not in (1, behind, ahead))
+    ok = text + f"network:\n  links:\n    - {{from: {ahead}, to: 1, latency: 0.1}}\n"
+    assert parse_pfc_scenario(ok, "x.yaml").network.link(ahead, 1).latency == 0.1
+    bad = text + f"network:\n  links:\n    - {{from: {far}, to: 1, latency: 0.1}}\n"
+    with pytest.raises(ValueError, match=r"network\.links\[0\]\.to.*does not hear"):
+        parse_pfc_scenario(bad, "x.yaml")
+    with pytest.raises(ValueError, match=r"clock\.mode"):
+        parse_pfc_scenario(text + "clock: {mode: warp}\n", "x.yaml")
+
+
+def test_ring_adjacency_hears_ahead_and_behind() -> None:
+    order = np.array([2, 0, 3, 1], dtype=np.intp)
+    a = ring_adjacency(order)
+    assert a.sum(axis=1).tolist() == [2.0] * 4 and np.array_equal(a, a.T)
+    assert a[0, 2] == a[0, 3] == 1 and a[0, 1] == 0  # robot 0 sits between 2 and 3
+    s = load_pfc_scenario(CONFIGS / "fig13_spiral_pfc.yaml")
+    for rid in s.ids:
+        assert set(s.neighbours(rid)) == set(s.ring_neighbours(rid))
+
+
+def test_a_robot_computes_its_own_step_from_its_two_neighbours() -> None:
+    # PfcController (one robot process, the 3-robot ring) must give exactly what the whole
+    # ring step gives that robot, on arbitrary poses and inputs.
+    s = load_pfc_scenario(CONFIGS / "fig13_spiral_pfc.yaml")
+    rng = np.random.default_rng(3)
+    n = len(s.robots)
+    poses = np.vstack((rng.uniform(-6, 6, (2, n)), rng.uniform(-3, 3, n)))
+    inputs = rng.uniform(-1, 1, (2, n))
+    t = 1.5
+    ring = s.order
+    law = create_pfc_law(s.k_r, s.k_theta)
+    u, _, _ = ring_point_velocity(
+        law, poses[:, ring], inputs[:, ring], s.centre(t), np.zeros(2), s.radii, s.gaps, s.d, s.dt
+    )
+    whole = saturate(unicycle_inputs(poses[2, ring], u, s.d), 2.0, 2.0)
+    for p, idx in enumerate(ring):
+        rid = s.ids[idx]
+        ctl = PfcController(s, rid)
+        states = [_state(s.ids[j], poses[:, j], inputs[:, j], t) for j in range(n)]
+        fresh = [st for st in states if st.robot_id in s.ring_neighbours(rid)]
+        result = ctl.compute(poses[:, idx : idx + 1], inputs[:, idx], fresh, t)
+        assert result is not None
+        assert np.allclose(result[0], whole[:, p], atol=1e-12), rid
+        # Without one of its neighbours it cannot act (and brakes).
+        assert ctl.compute(poses[:, idx : idx + 1], inputs[:, idx], fresh[:1], t) is None
+
+
+def _state(rid: int, pose: np.ndarray, inputs: np.ndarray, stamp: float) -> RobotState:
+    x, y, th = (float(v) for v in pose)
+    return RobotState(
+        robot_id=rid,
+        seq=1,
+        tick=1,
+        stamp=stamp,
+        wall=0.0,
+        pose=(x, y, th),
+        inputs=(float(inputs[0]), float(inputs[1])),
+        reference=(x, y),
+        formation=(th, 0.0, 0.0),
+        slot=(0.0, 0.0),
+        stale_neighbours=0,
+    )
+
+
+def test_ring_meter_measures_what_the_simulator_does() -> None:
+    s = load_pfc_scenario(CONFIGS / "fig13_spiral_pfc.yaml")
+    r = simulate_pfc(s)
+    meter = RingMeter(s)
+    for k in range(0, 400):
+        for n, rid in enumerate(s.ids):
+            x, y, th = (float(v) for v in r.poses[k, :, n])
+            meter.add_pose(k, rid, (x, y, th))
+        row = meter.pop_next()
+        assert row is not None, "a PFC tick needs no leader command"
+        assert np.allclose(row.e_f, r.error[k], atol=1e-12)
+        # Targets are on each robot's own circle.
+        rad = np.hypot(*(row.targets - np.array(s.target)[:, None]))
+        assert np.allclose(rad, s.radii[np.argsort(s.order)])
+
+
+@pytest.mark.parametrize("command", ["validate", "topology", "sim", "up"])
+def test_malformed_pfc_file_exits_2_naming_the_field(tmp_path: Path, command: str) -> None:
+    text = (CONFIGS / "fig13_spiral_pfc.yaml").read_text()
+    bad = tmp_path / "bad pfc.yaml"
+    bad.write_text(text.replace("k_theta: 1.0", "k_theta: fast"))
+    runs = tmp_path / "runs"
+    args = ["--runs-dir", str(runs)] if command == "up" else []
+    proc = subprocess.run(
+        [sys.executable, "-m", "gcf_mesh", command, str(bad), *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(bad) in lines[0] and "pfc.k_theta" in lines[0], proc.stderr
+    assert not runs.exists(), "no run was started"
+
+
+def test_validate_and_topology_read_pfc_files() -> None:
+    path = str(CONFIGS / "fig13_spiral_pfc.yaml")
+    out = subprocess.run(
+        [sys.executable, "-m", "gcf_mesh", "topology", path, "--json"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    ).stdout
+    info = json.loads(out)
+    assert info["mode"] == "ring" and info["path_leader"] is None
+    assert all(sum(row) == 2 for row in info["A"])
