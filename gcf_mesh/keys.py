@@ -27,6 +27,8 @@ __all__ = [
     "alive_robots",
     "alive_supervisor",
     "control",
+    "join",
+    "join_all",
     "link_stats",
     "link_stats_all",
     "parse_robot_id",
@@ -36,7 +38,10 @@ __all__ = [
     "robot_all_states",
     "robot_cmd",
     "robot_state",
+    "roster",
+    "roster_any_run",
     "run_all",
+    "run_of",
     "validate_run_name",
 ]
 
@@ -145,6 +150,34 @@ def plant_all_poses(run: str) -> str:
 def control(run: str) -> str:
     """Supervisor-to-all start/stop commands: ``gcf/<run>/control``."""
     return f"{_base(run)}/control"
+
+
+def join(run: str, nonce: str) -> str:
+    """A robot's request to join a running mesh: ``gcf/<run>/join/<nonce>``."""
+    return f"{_base(run)}/join/{_node_name(nonce)}"
+
+
+def join_all(run: str) -> str:
+    """Every join request: ``gcf/<run>/join/*``."""
+    return f"{_base(run)}/join/*"
+
+
+def roster(run: str) -> str:
+    """The supervisor's membership of the run: ``gcf/<run>/roster``."""
+    return f"{_base(run)}/roster"
+
+
+def roster_any_run() -> str:
+    """The membership of every run on the router: ``gcf/*/roster``."""
+    return f"{PREFIX}/*/roster"
+
+
+def run_of(key: str) -> str | None:
+    """The run name in any ``gcf/<run>/...`` key, or None."""
+    parts = key.split("/")
+    if len(parts) < 3 or parts[0] != PREFIX or not _NAME.fullmatch(parts[1]):
+        return None
+    return parts[1]
 
 
 def link_stats(run: str, node: str) -> str:

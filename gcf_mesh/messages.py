@@ -45,10 +45,12 @@ __all__ = [
     "MESSAGE_TYPES",
     "SCHEMA_VERSION",
     "Control",
+    "JoinRequest",
     "LinkReport",
     "Message",
     "PlantPose",
     "RobotState",
+    "Roster",
     "VelocityCommand",
     "WireError",
     "decode",
@@ -223,10 +225,84 @@ class LinkReport:
         _validate(self)
 
 
-Message: TypeAlias = RobotState | VelocityCommand | PlantPose | Control | LinkReport
+@dataclass(frozen=True, slots=True)
+class JoinRequest:
+    """A robot asking to join a running mesh, re-sent until the roster answers it.
+
+    Parameters
+    ----------
+    nonce : str
+        The request's own name (also the last chunk of its key), non-empty.
+    wall : float
+        Sender's wall clock when sending [s].
+    started : float
+        Sender's wall clock when its process started [s] (join-time measurements).
+    want : dict
+        What it asks for, every key optional: ``id`` (int), ``group`` (str), ``slot``
+        ``[x, y]`` [m], ``pose`` ``[x, y, theta]``, ``v_max``, ``omega_max``. Checked by
+        :func:`gcf_mesh.membership.parse_want`.
+    """
+
+    TYPE: ClassVar[str] = "join"
+    nonce: str
+    wall: float
+    started: float
+    want: dict[str, object]
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+
+@dataclass(frozen=True, slots=True)
+class Roster:
+    """The supervisor's membership of a running mesh, re-sent once a second and on change.
+
+    Parameters
+    ----------
+    version : int
+        Increases with every change, >= 0.
+    effective_tick : int
+        First control tick the membership applies to, >= 0.
+    start_wall : float
+        Wall clock of the run's time zero [s] (a newcomer's clock).
+    time_scale : float
+        Simulation seconds per wall second.
+    scenario : str
+        The run's scenario file (YAML), which a newcomer builds everything from.
+    members : dict
+        ``{"robots": [...], "groups": [...]}``; checked by
+        :func:`gcf_mesh.membership.decode_members`.
+    replies : dict
+        Join request nonce to the id given (int) or the reason it was refused (str).
+    """
+
+    TYPE: ClassVar[str] = "roster"
+    version: int
+    effective_tick: int
+    start_wall: float
+    time_scale: float
+    scenario: str
+    members: dict[str, object]
+    replies: dict[str, object]
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+
+Message: TypeAlias = (
+    RobotState | VelocityCommand | PlantPose | Control | LinkReport | JoinRequest | Roster
+)
 M = TypeVar("M", bound=Message)
 
-_CLASSES: tuple[type[Message], ...] = (RobotState, VelocityCommand, PlantPose, Control, LinkReport)
+_CLASSES: tuple[type[Message], ...] = (
+    RobotState,
+    VelocityCommand,
+    PlantPose,
+    Control,
+    LinkReport,
+    JoinRequest,
+    Roster,
+)
 
 MESSAGE_TYPES: Mapping[str, type[Message]] = MappingProxyType({c.TYPE: c for c in _CLASSES})
 """Type tag to message class."""
@@ -352,6 +428,13 @@ def _stats_table(name: str, value: object) -> dict[str, dict[str, float | int]]:
     return table
 
 
+def _plain_map(name: str, value: object) -> dict[str, object]:
+    # Only the shape here; the receiver that reads the map checks its contents.
+    if not isinstance(value, dict) or any(type(k) is not str for k in value):
+        raise ValueError(f"{name} must be a map with string keys, got {_describe(value)}")
+    return value
+
+
 def _check_for(name: str, hint: object) -> _Check:
     """Pick the check for one dataclass field from its name and annotation."""
     if name == "robot_id":
@@ -371,6 +454,8 @@ def _check_for(name: str, hint: object) -> _Check:
         return _one_of(args)
     if hint == dict[str, dict[str, float | int]]:
         return _stats_table
+    if hint == dict[str, object]:
+        return _plain_map
     raise TypeError(f"no wire check for field {name!r} of type {hint!r}")
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -62,11 +62,15 @@ class Robot:
 
 @dataclass(frozen=True)
 class Group:
-    """A group of robots (Eq. 15): its ``name``, its ``leader`` id and all ``members``."""
+    """A group of robots (Eq. 15): its ``name``, its ``leader`` id and all ``members``;
+    ``shape`` and ``spacing`` [m] when its formation is a named shape (robots that join or
+    leave re-plan it), else None and 0."""
 
     name: str
     leader: int
     members: tuple[int, ...]
+    shape: str | None = None
+    spacing: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -747,11 +751,14 @@ def _build(top: _Node, text: str) -> Scenario:
         slots.update(_formation(lf, path_leader, others, starts, leader_pose))
     elif top.has("leaders_formation"):
         raise top.error("leaders_formation", "needs at least two groups")
-    for group, fnode in zip(groups, formation_nodes, strict=True):
+    for gi, (group, fnode) in enumerate(zip(groups, formation_nodes, strict=True)):
         base = slots[group.leader]
         followers = [m for m in group.members if m != group.leader]
         anchor_pose = (*slots_to_world(leader_pose, [base])[0], leader_pose[2])
         rel = _formation(fnode, group.leader, followers, starts, anchor_pose)
+        shape = fnode.data.get("shape")
+        if isinstance(shape, str) and "offset" not in fnode.data:  # validated just above
+            groups[gi] = replace(group, shape=shape, spacing=float(fnode.data["spacing"]))
         for rid, (x, y) in rel.items():
             slots[rid] = (base[0] + x, base[1] + y)
 

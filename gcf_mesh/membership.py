@@ -1,0 +1,311 @@
+"""Robots joining and leaving a running GCF formation: pure functions from one validated
+:class:`~gcf_mesh.scenario.Scenario` to the next (no I/O, no clock).
+
+The supervisor owns the membership and publishes it (:class:`~gcf_mesh.messages.Roster`);
+every node rebuilds the same scenario from it with :func:`with_members`, so the topology
+(Eq. 15, grouped or flat) and every slot are computed once, the same way everywhere.
+
+Decisions:
+
+* **Join.** The id asked for if it is free, else the next id never used. The group asked
+  for, else the one with the fewest members. A slot asked for (formation frame, relative to
+  the path leader) is honoured when no robot has a slot within half the group's spacing
+  (0.5 m for groups without a shape); else a group with a named shape is re-planned for one
+  more follower (the members keep the nearest slots of the new shape, the newcomer takes the
+  one left), and a group without one puts the newcomer one spacing behind its last robot.
+* **Leave.** The slot is freed and a shaped group re-planned for one follower fewer; when a
+  group leader leaves, its follower nearest to it takes its place (and its slot). When the
+  path leader leaves, there is nothing left to measure the formation against: no re-plan.
+* Joins need a grouped or flat topology (an explicit matrix cannot say whom a newcomer hears).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from gcf_mesh.core.formations import shape_slots
+from gcf_mesh.core.topology import flat_adjacency, grouped_adjacency
+from gcf_mesh.scenario import Group, Robot, Scenario
+
+__all__ = [
+    "JoinPlan",
+    "Member",
+    "MembershipError",
+    "decode_members",
+    "encode_members",
+    "members_of",
+    "parse_want",
+    "plan_join",
+    "plan_leave",
+    "with_members",
+]
+
+FREE_RADIUS = 0.5  # m, half the spacing used for groups without a shape
+
+
+class MembershipError(ValueError):
+    """A join or leave that cannot be honoured; the message says why."""
+
+
+@dataclass(frozen=True)
+class Member:
+    """One robot of the formation: ``slot`` [m] in the formation frame, ``pose`` its start
+    pose for the plant (m, m, rad), its limits [m/s, rad/s]."""
+
+    id: int
+    group: str
+    slot: tuple[float, float]
+    pose: tuple[float, float, float]
+    v_max: float
+    omega_max: float
+
+
+@dataclass(frozen=True)
+class JoinPlan:
+    """The scenario after a join, and the newcomer's id."""
+
+    scenario: Scenario
+    robot_id: int
+
+
+def members_of(s: Scenario) -> tuple[Member, ...]:
+    """The members of ``s``, in index order."""
+    return tuple(
+        Member(r.id, s.group_of(r.id).name, s.slots[r.id], r.pose, r.v_max, r.omega_max)
+        for r in s.robots
+    )
+
+
+def with_members(base: Scenario, members: Sequence[Member], groups: Sequence[Group]) -> Scenario:
+    """``base`` with its robots, groups, slots and topology replaced (Eq. 15 rebuilt)."""
+    robots = tuple(Robot(m.id, m.pose, m.v_max, m.omega_max) for m in members)
+    index = {m.id: n for n, m in enumerate(members)}
+    groups = tuple(g for g in groups if g.members)
+    n = len(robots)
+    if base.topology_mode == "flat":
+        adjacency = flat_adjacency(range(n), index[base.path_leader], n)
+    elif base.topology_mode == "grouped":
+        adjacency = grouped_adjacency(
+            [[index[m] for m in g.members] for g in groups],
+            [index[g.leader] for g in groups],
+            index[base.path_leader],
+            n,
+        )
+    else:
+        raise MembershipError("robots can join only a grouped or flat topology")
+    adjacency.setflags(write=False)
+    return replace(
+        base,
+        robots=robots,
+        groups=groups,
+        slots={m.id: m.slot for m in members},
+        adjacency=adjacency,
+    )
+
+
+def _radius(g: Group) -> float:
+    return g.spacing / 2 if g.shape is not None else FREE_RADIUS
+
+
+def _replan(
+    s: Scenario, g: Group, followers: Sequence[int], new: int | None
+) -> dict[int, tuple[float, float]]:
+    """Slots of a shaped group's followers (and the newcomer ``new``) after a change."""
+    if g.shape is None:
+        return {}
+    base = np.array(s.slots[g.leader])
+    count = len(followers) + (new is not None)
+    target = shape_slots(g.shape, count, g.spacing) + base
+    old = np.array([s.slots[f] for f in followers], dtype=float).reshape(-1, 2)
+    from scipy.optimize import linear_sum_assignment
+
+    cost = ((old[:, None, :] - target[None, :, :]) ** 2).sum(axis=2)
+    rows, cols = linear_sum_assignment(cost)
+    out = {
+        followers[r]: (float(target[c, 0]), float(target[c, 1]))
+        for r, c in zip(rows, cols, strict=True)
+    }
+    if new is not None:
+        left = sorted(set(range(count)) - set(cols.tolist()))[0]
+        out[new] = (float(target[left, 0]), float(target[left, 1]))
+    return out
+
+
+def plan_join(
+    s: Scenario,
+    *,
+    robot_id: int | None = None,
+    group: str | None = None,
+    slot: tuple[float, float] | None = None,
+    pose: tuple[float, float, float] | None = None,
+    v_max: float | None = None,
+    omega_max: float | None = None,
+    used_ids: Sequence[int] = (),
+) -> JoinPlan:
+    """Admit one robot into ``s``; raises :class:`MembershipError` if it cannot be.
+
+    ``pose`` is where it starts (default: its slot's place at the start of the run, 3 m
+    further back); ``used_ids`` are ids that left and are not given again.
+    """
+    if s.topology_mode == "explicit":
+        raise MembershipError("robots can join only a grouped or flat topology")
+    taken = set(s.ids) | set(used_ids)
+    if robot_id is not None and robot_id in s.ids:
+        raise MembershipError(f"robot id {robot_id} is in use")
+    rid = robot_id if robot_id is not None else max(taken) + 1
+    names = [g.name for g in s.groups]
+    if group is not None and group not in names:
+        raise MembershipError(f"no group {group!r}; groups are {', '.join(names)}")
+    g = (
+        next(x for x in s.groups if x.name == group)
+        if group is not None
+        else min(s.groups, key=lambda x: len(x.members))
+    )
+    followers = [m for m in g.members if m != g.leader]
+    slots = dict(s.slots)
+    points = np.array(list(s.slots.values()), dtype=float)
+    if slot is not None and np.hypot(*(points - np.array(slot)).T).min() >= _radius(g):
+        slots[rid] = (float(slot[0]), float(slot[1]))
+    elif g.shape is not None:
+        slots.update(_replan(s, g, followers, rid))
+    else:
+        rear = min((s.slots[m] for m in g.members), key=lambda p: p[0])
+        slots[rid] = (rear[0] - 2 * FREE_RADIUS, rear[1])
+    lead = s.robots[s.index(s.path_leader)]
+    if pose is None:
+        x0, y0, th0 = lead.pose
+        sx, sy = slots[rid][0] - 3.0, slots[rid][1]
+        c, si = np.cos(th0), np.sin(th0)
+        pose = (float(x0 + c * sx - si * sy), float(y0 + si * sx + c * sy), float(th0))
+    defaults = next((r for r in s.robots if r.id in followers), lead)
+    members = [replace(m, slot=slots[m.id]) for m in members_of(s)]
+    members.append(
+        Member(
+            rid,
+            g.name,
+            slots[rid],
+            pose,
+            v_max if v_max is not None else defaults.v_max,
+            omega_max if omega_max is not None else defaults.omega_max,
+        )
+    )
+    groups = [replace(x, members=(*x.members, rid)) if x.name == g.name else x for x in s.groups]
+    return JoinPlan(with_members(s, members, groups), rid)
+
+
+def plan_leave(s: Scenario, robot_id: int) -> Scenario:
+    """``s`` without robot ``robot_id``, re-planned; raises :class:`MembershipError` for
+    the path leader or an unknown robot."""
+    if robot_id not in s.ids:
+        raise MembershipError(f"robot {robot_id} is not a member")
+    if robot_id == s.path_leader:
+        raise MembershipError("the path leader left: the formation has nothing to follow")
+    g = s.group_of(robot_id)
+    rest = [m for m in g.members if m != robot_id]
+    slots = dict(s.slots)
+    leader = g.leader
+    if robot_id == g.leader and rest:
+        here = np.array(s.slots[robot_id])
+        leader = min(rest, key=lambda m: float(np.hypot(*(np.array(s.slots[m]) - here))))
+        slots[leader] = s.slots[robot_id]
+    new_group = replace(g, leader=leader, members=tuple(rest))
+    followers = [m for m in rest if m != leader]
+    shifted = replace(s, slots=slots)
+    slots.update(_replan(shifted, new_group, followers, None))
+    members = [replace(m, slot=slots[m.id]) for m in members_of(s) if m.id != robot_id]
+    groups = [new_group if x.name == g.name else x for x in s.groups]
+    return with_members(s, members, groups)
+
+
+# --- On the wire (Roster.members, JoinRequest.want) ---------------------------------------
+
+
+def encode_members(s: Scenario) -> dict[str, object]:
+    """``s``'s membership as :attr:`~gcf_mesh.messages.Roster.members`."""
+    return {
+        "robots": [
+            [m.id, m.group, list(m.slot), list(m.pose), m.v_max, m.omega_max] for m in members_of(s)
+        ],
+        "groups": [[g.name, g.leader, g.shape or "", g.spacing] for g in s.groups],
+    }
+
+
+def _floats(value: object, n: int, what: str) -> tuple[float, ...]:
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise ValueError(f"{what} must be {n} numbers, got {value!r}")
+    out = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise ValueError(f"{what} must be {n} finite numbers, got {value!r}")
+        out.append(float(v))
+    return tuple(out)
+
+
+def _positive_id(value: object, what: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{what} must be an integer >= 1, got {value!r}")
+    return value
+
+
+def decode_members(base: Scenario, doc: dict[str, object]) -> Scenario:
+    """The scenario a roster's ``members`` describe, on top of ``base``; raises
+    ``ValueError`` for anything malformed or inconsistent."""
+    robots, groups = doc.get("robots"), doc.get("groups")
+    if not isinstance(robots, (list, tuple)) or not isinstance(groups, (list, tuple)):
+        raise ValueError("members must hold lists 'robots' and 'groups'")
+    members: list[Member] = []
+    for row in robots:
+        if not isinstance(row, (list, tuple)) or len(row) != 6 or not isinstance(row[1], str):
+            raise ValueError(f"malformed member {row!r}")
+        rid = _positive_id(row[0], "member id")
+        x, y = _floats(row[2], 2, "slot")
+        px, py, pth = _floats(row[3], 3, "pose")
+        v_max, w_max = _floats(row[4:6], 2, "limits")
+        members.append(Member(rid, row[1], (x, y), (px, py, pth), v_max, w_max))
+    ids = [m.id for m in members]
+    if len(set(ids)) != len(ids) or base.path_leader not in ids:
+        raise ValueError("member ids must be unique and include the path leader")
+    out: list[Group] = []
+    for row in groups:
+        if not isinstance(row, (list, tuple)) or len(row) != 4:
+            raise ValueError(f"malformed group {row!r}")
+        name, leader, shape, spacing = row
+        if not isinstance(name, str) or not isinstance(shape, str):
+            raise ValueError(f"malformed group {row!r}")
+        (spacing_f,) = _floats([spacing], 1, "spacing")
+        inside = tuple(m.id for m in members if m.group == name)
+        if _positive_id(leader, "group leader") not in inside:
+            raise ValueError(f"group {name!r}: leader {leader} is not a member")
+        out.append(Group(name, leader, inside, shape or None, spacing_f))
+    if {m.group for m in members} - {g.name for g in out}:
+        raise ValueError("a member is in no group")
+    return with_members(base, members, out)
+
+
+def parse_want(doc: dict[str, object]) -> dict[str, object]:
+    """A join request's ``want`` as keyword arguments of :func:`plan_join`; raises
+    ``ValueError`` for unknown keys or bad values."""
+    unknown = set(doc) - {"id", "group", "slot", "pose", "v_max", "omega_max"}
+    if unknown:
+        raise ValueError(f"unknown join request keys {sorted(unknown)}")
+    out: dict[str, object] = {}
+    if "id" in doc:
+        out["robot_id"] = _positive_id(doc["id"], "id")
+    if "group" in doc:
+        if not isinstance(doc["group"], str) or not doc["group"]:
+            raise ValueError(f"group must be a name, got {doc['group']!r}")
+        out["group"] = doc["group"]
+    if "slot" in doc:
+        out["slot"] = _floats(doc["slot"], 2, "slot")
+    if "pose" in doc:
+        out["pose"] = _floats(doc["pose"], 3, "pose")
+    for key in ("v_max", "omega_max"):
+        if key in doc:
+            (value,) = _floats([doc[key]], 1, key)
+            if value <= 0:
+                raise ValueError(f"{key} must be > 0, got {value}")
+            out[key] = value
+    return out

@@ -1,0 +1,117 @@
+"""Joining and leaving a formation: the pure re-planning of gcf_mesh.membership."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcf_mesh.core.formations import shape_slots
+from gcf_mesh.membership import (
+    MembershipError,
+    decode_members,
+    encode_members,
+    parse_want,
+    plan_join,
+    plan_leave,
+)
+from gcf_mesh.messages import Roster, decode, encode
+from gcf_mesh.scenario import load_scenario
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+
+def _fig12():  # type: ignore[no-untyped-def]
+    return load_scenario(CONFIGS / "fig12_grouped.yaml")
+
+
+def test_join_takes_the_smallest_group_and_replans_its_wedge() -> None:
+    s = _fig12()
+    plan = plan_join(s)
+    t, rid = plan.scenario, plan.robot_id
+    assert rid == 10 and rid in t.ids
+    g = t.group_of(rid)
+    assert len(g.members) == 4 and g.shape == "wedge"
+    followers = [m for m in g.members if m != g.leader]
+    got = {tuple(np.round(t.slots[m], 9)) for m in followers}
+    want = shape_slots("wedge", 3, 1.5) + np.array(s.slots[g.leader])
+    assert got == {tuple(np.round(p, 9)) for p in want}
+    # It hears its group, and its group hears it (Eq. 15; the path leader hears nobody).
+    assert set(t.neighbours(rid)) == set(g.members) - {rid}
+    for m in g.members:
+        if m not in (rid, t.path_leader):
+            assert rid in t.neighbours(m)
+    # Everybody else is unchanged.
+    for other in s.ids:
+        if other not in g.members:
+            assert t.slots[other] == s.slots[other]
+
+
+def test_join_honours_a_free_slot_id_and_group_and_refuses_a_taken_id() -> None:
+    s = _fig12()
+    plan = plan_join(s, robot_id=42, group="b", slot=(-9.0, 0.0), pose=(1.0, 2.0, 0.5))
+    t = plan.scenario
+    assert plan.robot_id == 42 and t.group_of(42).name == "b"
+    assert t.slots[42] == (-9.0, 0.0)
+    assert t.robots[t.index(42)].pose == (1.0, 2.0, 0.5)
+    with pytest.raises(MembershipError, match="in use"):
+        plan_join(t, robot_id=42)
+    with pytest.raises(MembershipError, match="no group 'zz'"):
+        plan_join(s, group="zz")
+    # A slot already taken is not honoured: the group is re-planned instead.
+    taken = s.slots[4]
+    t2 = plan_join(s, group="a", slot=taken).scenario
+    assert t2.slots[10] != taken
+
+
+def test_leave_replans_and_a_group_leader_is_replaced() -> None:
+    s = _fig12()
+    t = plan_leave(s, 5)
+    assert 5 not in t.ids and set(t.group_of(4).members) == {1, 4}
+    assert t.slots[4] == pytest.approx(tuple(shape_slots("wedge", 1, 1.5)[0] + s.slots[1]))
+    u = plan_leave(s, 2)  # leader of group b
+    b = u.group_of(6)
+    assert b.leader in (6, 7) and u.slots[b.leader] == s.slots[2]
+    assert set(u.neighbours(b.leader)) >= {1, 3}  # it now hears the other group leaders
+    with pytest.raises(MembershipError, match="path leader"):
+        plan_leave(s, 1)
+
+
+def test_members_survive_the_wire() -> None:
+    s = plan_join(_fig12(), group="c").scenario
+    msg = Roster(
+        version=2,
+        effective_tick=7,
+        start_wall=1.0,
+        time_scale=1.0,
+        scenario=s.text,
+        members=encode_members(s),
+        replies={"n1": 10},
+    )
+    back = decode(encode(msg), Roster)
+    t = decode_members(_fig12(), back.members)
+    assert t.ids == s.ids and dict(t.slots) == dict(s.slots)
+    assert np.array_equal(t.adjacency, s.adjacency)
+    assert [g.members for g in t.groups] == [g.members for g in s.groups]
+
+
+@pytest.mark.parametrize(
+    "doc",
+    [
+        {"robots": "x", "groups": []},
+        {"robots": [[1, "a", [0, 0], [0, 0], 1.0, 1.0]], "groups": []},
+        {"robots": [[0, "a", [0, 0], [0, 0, 0], 1.0, 1.0]], "groups": [["a", 0, "", 0.0]]},
+        {"robots": [[1, "a", [0, 0], [0, 0, 0], 1.0, 1.0]], "groups": [["a", 2, "", 0.0]]},
+    ],
+)
+def test_malformed_members_are_refused(doc: dict[str, object]) -> None:
+    with pytest.raises(ValueError):
+        decode_members(_fig12(), doc)
+
+
+def test_parse_want() -> None:
+    assert parse_want({"id": 3, "slot": [1, 2]}) == {"robot_id": 3, "slot": (1.0, 2.0)}
+    for bad in ({"id": 0}, {"colour": 1}, {"slot": [1]}, {"v_max": -1.0}, {"group": 3}):
+        with pytest.raises(ValueError):
+            parse_want(bad)
