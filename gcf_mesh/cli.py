@@ -347,19 +347,19 @@ def analyze(
 
 
 def _plot_analysis(a: Any, out: Path) -> None:
-    from gcf_mesh.analysis.analyze import pose_history
+    from gcf_mesh.analysis.analyze import pose_history, robot_ids
     from gcf_mesh.analysis.plots import plot_run, plot_series
 
     times, poses, e_f, values = pose_history(a)
-    labels = [f"robot {i}" for i in a.meter.followers]
+    labels = [f"robot {i}" for i in a.meter.robots]
     _, overall = a.meter.convergence()
     plot_run(
         out / "trajectories.png",
         a.s.name,
         times,
         poses,
-        a.s.ids,
-        a.meter.followers,
+        robot_ids(a),
+        a.meter.robots,
         e_f,
         a.s.tolerance,
         overall,

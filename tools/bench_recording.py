@@ -69,7 +69,7 @@ def write_run(path: Path, messages: int) -> tuple[int, float]:
             if rid == s.path_leader:
                 meter.add_leader_cmd(tick, 1.0, 0.1)
         for row in meter.pop_ready():
-            rec.tick(row, meter.followers, wall)
+            rec.tick(row, wall)
         spent += time.perf_counter() - t0
         written = sum(rec.counts.values())
         tick += 1

@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 
 from gcf_mesh.analysis.meter import TickMeter, meter_for
-from gcf_mesh.core.metrics import lyapunov_increases
 from gcf_mesh.pfc_scenario import parse_any_scenario
 from gcf_mesh.recording.reader import Recording, read_recording
 from gcf_mesh.scenario import PLANT, RunSpec
@@ -36,22 +35,9 @@ class Analysis:
 
     def report(self) -> dict[str, Any]:
         m = self.meter
-        per, overall = m.convergence()
-        errors = np.array(m.errors) if m.errors else np.zeros((0, len(m.followers)))
-        values = np.array(m.values) if m.values else np.zeros((0, len(m.followers)))
-        increases = (
-            lyapunov_increases(values) if len(values) > 1 else np.zeros(len(m.followers), dtype=int)
-        )
+        _, overall = m.convergence()
         live = self.live_summary
-        robots = {
-            str(rid): {
-                "convergence_time": per[rid],
-                "final_abs_e_f": float(abs(errors[-1, k])) if len(errors) else None,
-                "peak_abs_e_f": float(np.abs(errors[:, k]).max()) if len(errors) else None,
-                "lyapunov_increases": int(increases[k]),
-            }
-            for k, rid in enumerate(m.followers)
-        }
+        robots = m.robot_report()
         return {
             "file": str(self.rec.path),
             "torn": self.rec.torn,
@@ -64,7 +50,7 @@ class Analysis:
             "convergence_time": overall,
             "live_convergence_time": None if live is None else live.get("convergence_time"),
             "matches_live": None if live is None else live.get("convergence_time") == overall,
-            "lyapunov_nonincreasing": bool(np.all(increases == 0)),
+            "lyapunov_nonincreasing": all(r["lyapunov_increases"] == 0 for r in robots.values()),
             "robots": robots,
             "links": self._links(),
             "nodes": self._nodes(),
@@ -138,7 +124,7 @@ def analyze_file(path: str | Path) -> Analysis:
 def pose_history(analysis: Analysis) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``times (T,)``, ``poses (T, 3, N)``, ``e_f (T, M)``, ``V (T, M)`` for plotting, from the
     recorded poses (re-read in tick order)."""
-    rec, s = analysis.rec, analysis.s
+    rec = analysis.rec
     ticks: dict[int, dict[int, tuple[float, float, float]]] = {}
     for topic, msgs in rec.messages.items():
         if topic.endswith("/pose") and topic.startswith("/robot_"):
@@ -149,10 +135,20 @@ def pose_history(analysis: Analysis) -> tuple[np.ndarray, np.ndarray, np.ndarray
                     msg["theta"],
                 )
     measured = analysis.meter.ticks
-    poses = np.array([[ticks[k][i] for i in s.ids] for k in measured]).transpose(0, 2, 1)
+    ids = robot_ids(analysis)
+    missing = (math.nan, math.nan, math.nan)  # a robot that had not joined yet, or had left
+    poses = np.array([[ticks[k].get(i, missing) for i in ids] for k in measured])
     return (
         np.array(analysis.meter.times),
-        poses,
-        np.array(analysis.meter.errors),
-        np.array(analysis.meter.values),
+        poses.reshape(len(measured), len(ids), 3).transpose(0, 2, 1),
+        analysis.meter.error_matrix(),
+        analysis.meter.value_matrix(),
     )
+
+
+def robot_ids(analysis: Analysis) -> list[int]:
+    """Every robot that was ever a member: the path leader, then in order of first
+    measurement."""
+    m = analysis.meter
+    lead = [m.leader] if m.leader is not None and m.leader not in m.robots else []
+    return lead + list(m.robots)

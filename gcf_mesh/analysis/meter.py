@@ -23,12 +23,13 @@ from __future__ import annotations
 import hashlib
 import struct
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from gcf_mesh.core.formations import slots_to_world
-from gcf_mesh.core.metrics import formation_error, lyapunov, slot_errors
+from gcf_mesh.core.metrics import formation_error, lyapunov, lyapunov_increases, slot_errors
 from gcf_mesh.core.pfc import alpha_errors, pfc_error, polar
 from gcf_mesh.pfc_scenario import PfcScenario
 from gcf_mesh.scenario import RunSpec, Scenario
@@ -43,11 +44,13 @@ WAIT_TICKS = 10
 
 @dataclass(frozen=True)
 class TickRow:
-    """One measured tick: ``e_f`` and ``V`` ``(M,)`` in follower order, poses ``(3, N)``
-    and where each robot should be, ``targets`` ``(2, N)`` [m], in index order."""
+    """One measured tick: ``e_f`` and ``V`` ``(M,)`` of ``followers``, poses ``(3, N)`` of
+    ``ids`` and where each robot should be, ``targets`` ``(2, N)`` [m], in index order."""
 
     tick: int
     t: float
+    ids: tuple[int, ...]
+    followers: tuple[int, ...]
     e_f: FloatArray
     lyapunov: FloatArray
     poses: FloatArray
@@ -57,36 +60,70 @@ class TickRow:
 
 class TickMeter:
     """Turns poses (and leader commands) into measured ticks, in tick order; subclasses
-    say what is measured in :meth:`_evaluate`.
+    say what is measured in :meth:`_configure` and :meth:`_evaluate`.
 
     ``followers`` are the ids of the robots whose error is measured, ``leader`` the id of
-    the robot the formation is built on (None if there is none).
+    the robot the formation is built on (None if there is none). Robots may join and leave:
+    :meth:`change` gives the membership from some tick on. ``robots`` lists every follower
+    ever measured, the columns of :meth:`error_matrix` (NaN while a robot is not a member).
     """
 
-    def __init__(self, scenario: RunSpec, followers: tuple[int, ...], leader: int | None) -> None:
+    def __init__(self, scenario: RunSpec) -> None:
         self.s = scenario
         self.ids = scenario.ids
-        self.followers = followers
-        self.leader = leader
+        self.followers: tuple[int, ...] = ()
+        self.leader: int | None = None
+        self.robots: list[int] = []
+        self._column: dict[int, int] = {}
+        self._changes: list[tuple[int, RunSpec]] = []
         self._poses: dict[int, dict[int, tuple[float, float, float]]] = {}
         self._cmds: dict[int, tuple[float, float]] = {}
         self._cmd = (0.0, 0.0)
         self.next_tick = 0
         self.ticks: list[int] = []  # the ticks measured, in order (skipped ones missing)
         self.times: list[float] = []
-        self.errors: list[NDArray[np.float64]] = []
-        self.values: list[NDArray[np.float64]] = []
+        self.errors: list[FloatArray] = []  # rows as long as ``robots`` was at the time
+        self.values: list[FloatArray] = []
         self.final: dict[int, tuple[float, float, float]] = {}
         self.skipped = 0  # ticks never complete (a pose lost on the way)
-        self._last_outside = np.full(len(self.followers), -1, dtype=np.intp)
+        # Convergence, kept incrementally (O(M) a tick): per robot, the sample index of its
+        # first and latest samples and of its latest one outside the tolerance.
+        self._first: dict[int, int] = {}
+        self._seen: dict[int, int] = {}
+        self._outside: dict[int, int] = {}
         self._max_complete = -1
         self._digest = hashlib.sha256()
+        self._apply(scenario)
+
+    # --- membership -------------------------------------------------------------------------
+
+    def change(self, tick: int, scenario: RunSpec) -> None:
+        """Measure ``scenario``'s members from ``tick`` on (ticks already measured stay)."""
+        self._changes.append((max(tick, self.next_tick), scenario))
+        self._changes.sort(key=lambda c: c[0])
+
+    def _apply(self, scenario: RunSpec) -> None:
+        self.s, self.ids = scenario, scenario.ids
+        self.followers, self.leader = self._configure(scenario)
+        for rid in self.followers:
+            if rid not in self._column:
+                self._column[rid] = len(self.robots)
+                self.robots.append(rid)
+
+    def _ids_at(self, tick: int) -> tuple[int, ...]:
+        ids = self.ids
+        for at, scenario in self._changes:
+            if at <= tick:
+                ids = scenario.ids
+        return ids
+
+    # --- input ------------------------------------------------------------------------------
 
     def add_pose(self, tick: int, robot_id: int, pose: tuple[float, float, float]) -> None:
-        if tick >= self.next_tick and robot_id in self.ids:
+        if tick >= self.next_tick:
             poses = self._poses.setdefault(tick, {})
             poses[robot_id] = pose
-            if len(poses) == len(self.ids):
+            if self._complete(tick):
                 self._max_complete = max(self._max_complete, tick)
 
     def add_leader_cmd(self, tick: int, v: float, omega: float) -> None:
@@ -96,7 +133,7 @@ class TickMeter:
 
     def _complete(self, tick: int) -> bool:
         poses = self._poses.get(tick)
-        return poses is not None and len(poses) == len(self.ids)
+        return poses is not None and all(i in poses for i in self._ids_at(tick))
 
     def _ready(self, tick: int, leader_alive: bool) -> bool:
         if not self._complete(tick):
@@ -135,29 +172,59 @@ class TickMeter:
         """At the end of a stream: measure every complete tick left, commands or not."""
         return self.pop_ready(leader_alive=False)
 
+    # --- measuring --------------------------------------------------------------------------
+
     def _measure(self, k: int) -> TickRow:
+        while self._changes and self._changes[0][0] <= k:
+            self._apply(self._changes.pop(0)[1])
         poses = self._poses.pop(k)
         if k in self._cmds:  # else the leader's previous command still holds
             self._cmd = self._cmds.pop(k)
         arr = np.array([poses[i] for i in self.ids], dtype=float).T
         for i in self.ids:
             self._digest.update(struct.pack("<iddd", i, *poses[i]))
-        self.final = poses
+        self.final = {i: poses[i] for i in self.ids}
         t = k * self.s.dt
         e_f, v, targets = self._evaluate(arr, t)
+        sample = len(self.times)
         self.ticks.append(k)
         self.times.append(t)
-        self.errors.append(e_f)
-        self.values.append(v)
-        # Convergence kept incrementally (O(M) a tick, not O(T M)): the index of each
-        # follower's latest sample outside the tolerance.
-        outside = np.abs(e_f) >= self.s.tolerance
-        self._last_outside[outside] = len(self.times) - 1
-        return TickRow(k, t, e_f, v, arr, targets, self._cmd)
+        err_row = np.full(len(self.robots), np.nan)
+        val_row = np.full(len(self.robots), np.nan)
+        for m, rid in enumerate(self.followers):
+            col = self._column[rid]
+            err_row[col], val_row[col] = e_f[m], v[m]
+            self._first.setdefault(rid, sample)
+            self._seen[rid] = sample
+            if abs(e_f[m]) >= self.s.tolerance:
+                self._outside[rid] = sample
+        self.errors.append(err_row)
+        self.values.append(val_row)
+        return TickRow(k, t, self.ids, self.followers, e_f, v, arr, targets, self._cmd)
+
+    def _configure(self, scenario: RunSpec) -> tuple[tuple[int, ...], int | None]:
+        """Prepare to measure ``scenario``; return its followers and leader."""
+        raise NotImplementedError
 
     def _evaluate(self, poses: FloatArray, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``e_f`` ``(M,)``, ``V`` ``(M,)`` and targets ``(2, N)`` from poses ``(3, N)``."""
         raise NotImplementedError
+
+    # --- results ----------------------------------------------------------------------------
+
+    def _matrix(self, rows: list[FloatArray]) -> FloatArray:
+        out = np.full((len(rows), len(self.robots)), np.nan)
+        for n, row in enumerate(rows):
+            out[n, : len(row)] = row
+        return out
+
+    def error_matrix(self) -> FloatArray:
+        """``e_f`` ``(T, R)`` of every tick measured and every robot in :attr:`robots`."""
+        return self._matrix(self.errors)
+
+    def value_matrix(self) -> FloatArray:
+        """``V`` ``(T, R)``, like :meth:`error_matrix`."""
+        return self._matrix(self.values)
 
     @property
     def digest(self) -> str:
@@ -168,36 +235,63 @@ class TickMeter:
     def last_t(self) -> float:
         return self.times[-1] if self.times else 0.0
 
+    def robot_convergence(self, robot_id: int) -> float | None:
+        """When robot ``robot_id`` entered the tolerance for good [s] (the definition of
+        :func:`gcf_mesh.core.metrics.convergence_times` over its own samples; a test checks
+        they agree), None if its latest sample is outside or it was never measured."""
+        if robot_id not in self._first:
+            return None
+        outside = self._outside.get(robot_id, -1)
+        if outside == self._seen[robot_id]:
+            return None
+        return self.times[max(outside + 1, self._first[robot_id])]
+
+    def robot_report(self) -> dict[str, dict[str, Any]]:
+        """Per robot of :attr:`robots`: convergence time, final and peak ``|e_f|`` [m] over
+        its own samples, and how often its ``V`` grew (Eq. 31 says never)."""
+        per, _ = self.convergence()
+        errors, values = self.error_matrix(), self.value_matrix()
+        increases = lyapunov_increases(values) if len(values) > 1 else [0] * len(self.robots)
+        out: dict[str, dict[str, Any]] = {}
+        for k, rid in enumerate(self.robots):
+            mine = errors[:, k][~np.isnan(errors[:, k])]
+            out[str(rid)] = {
+                "convergence_time": per[rid],
+                "final_e_f": float(mine[-1]) if len(mine) else None,
+                "peak_abs_e_f": float(np.abs(mine).max()) if len(mine) else None,
+                "lyapunov_increases": int(increases[k]),
+            }
+        return out
+
     def convergence(self) -> tuple[dict[int, float | None], float | None]:
-        """Per-follower and formation convergence time [s] over the ticks measured so far."""
+        """Per-robot convergence time [s] of every robot in :attr:`robots`, and the
+        formation's: the latest of its current followers', None if one has not converged."""
+        per = {rid: self.robot_convergence(rid) for rid in self.robots}
         if not self.times:
-            return dict.fromkeys(self.followers), None
-        # The definition of core.metrics.convergence_times (a test checks they agree):
-        # the sample after the last one outside, None if that was the latest.
-        last = len(self.times) - 1
-        per: list[float | None] = [
-            None if i == last else self.times[i + 1] for i in self._last_outside.tolist()
-        ]
+            return per, None
+        now = [per[rid] for rid in self.followers]
         overall = (
             None
-            if any(t is None for t in per)
-            else max((t for t in per if t is not None), default=0.0)
+            if any(t is None for t in now)
+            else max((t for t in now if t is not None), default=0.0)
         )
-        return dict(zip(self.followers, per, strict=True)), overall
+        return per, overall
 
 
 class FormationMeter(TickMeter):
     """GCF: ``e_f`` (Eq. 32) and ``V`` (Eq. 29) of every follower against its true slot,
     built from the path leader's pose and command."""
 
-    def __init__(self, scenario: Scenario) -> None:
+    def _configure(self, scenario: RunSpec) -> tuple[tuple[int, ...], int | None]:
+        if not isinstance(scenario, Scenario):
+            raise TypeError("FormationMeter measures GCF scenarios")
+        self._gcf = scenario
         self._lead = scenario.index(scenario.path_leader)
         followers = tuple(i for n, i in enumerate(scenario.ids) if n != self._lead)
-        super().__init__(scenario, followers, scenario.path_leader)
-        self._gcf = scenario
         self._fol = np.array([scenario.index(i) for i in followers], dtype=np.intp)
         self._all_slots = scenario.slot_array()
         self._slots = self._all_slots[self._fol]
+        return followers, scenario.path_leader
 
     def _evaluate(self, poses: FloatArray, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         s, m = self._gcf, len(self.followers)
@@ -219,10 +313,12 @@ class RingMeter(TickMeter):
     :mod:`gcf_mesh.core.pfc`); ``V`` is ``e^2 / 2``. A robot's target is on its circle
     ``R_i`` at the angle its neighbours ask of it, ``theta_i - Delta_alpha_i``."""
 
-    def __init__(self, scenario: PfcScenario) -> None:
-        super().__init__(scenario, scenario.ids, None)
+    def _configure(self, scenario: RunSpec) -> tuple[tuple[int, ...], int | None]:
+        if not isinstance(scenario, PfcScenario):
+            raise TypeError("RingMeter measures PFC scenarios")
         self._pfc = scenario
         self._back = np.argsort(scenario.order)  # ring order -> index order
+        return scenario.ids, None
 
     def _evaluate(self, poses: FloatArray, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         s = self._pfc

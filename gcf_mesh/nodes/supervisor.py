@@ -28,7 +28,6 @@ import numpy as np
 
 from gcf_mesh import keys
 from gcf_mesh.analysis.meter import meter_for
-from gcf_mesh.core.metrics import lyapunov_increases
 from gcf_mesh.messages import (
     Control,
     LinkReport,
@@ -68,7 +67,6 @@ class Supervisor:
         self.inbox = Inbox(self.counters)
         self.ids = scenario.ids
         self.meter = meter_for(scenario)
-        self.followers = self.meter.followers
         self.recorder = recorder
         self.converged_at: float | None = None
         self.reports: dict[str, LinkReport] = {}
@@ -166,7 +164,7 @@ class Supervisor:
         leader_alive = f"robot/{self.meter.leader}" in self.alive
         while (row := self.meter.pop_next(leader_alive)) is not None:
             if self.recorder is not None:
-                self.recorder.tick(row, self.followers, time.time())
+                self.recorder.tick(row, time.time())
             _, overall = self.meter.convergence()
             if overall != self.converged_at:
                 self.converged_at = overall
@@ -251,8 +249,8 @@ class Supervisor:
 
     def _status(self, window: float) -> dict[str, Any]:
         per, overall = self.convergence()
-        errors = self.meter.errors
-        last = errors[-1] if errors else np.full(len(self.followers), np.nan)
+        m = self.meter
+        last = m.errors[-1] if m.errors else np.full(len(m.robots), np.nan)
         rates = {k: (self.rates[k] - self.rate_window[k]) / max(window, 1e-9) for k in self.rates}
         self.rate_window = dict(self.rates)
         dropped = sum(
@@ -270,7 +268,8 @@ class Supervisor:
                     "stale": self.stale.get(i, 0),
                     "alive": f"robot/{i}" in self.alive,
                 }
-                for i, e in zip(self.followers, last, strict=True)
+                for i, e in zip(m.robots, last, strict=False)
+                if i in m.followers
             },
             "rates": rates,
             "dropped": dropped,
@@ -281,11 +280,8 @@ class Supervisor:
         return self.counters.malformed + sum(r.malformed for r in self.reports.values())
 
     def _finish(self, stopped_by: str) -> dict[str, Any]:
-        per, overall = self.convergence()
+        _, overall = self.convergence()
         m = self.meter
-        errors = np.array(m.errors) if m.errors else np.zeros((0, len(self.followers)))
-        values = np.array(m.values) if m.values else np.zeros((0, len(self.followers)))
-        increases = lyapunov_increases(values) if len(values) > 1 else [0] * len(self.followers)
         links: dict[str, dict[str, float | int]] = {}
         for report in self.reports.values():
             for name, st in report.links.items():
@@ -304,15 +300,7 @@ class Supervisor:
             "skipped_ticks": m.skipped,
             "t_end": self._t(),
             "tolerance": self.s.tolerance,
-            "robots": {
-                str(i): {
-                    "convergence_time": per[i],
-                    "final_e_f": float(errors[-1, k]) if len(errors) else None,
-                    "peak_abs_e_f": float(np.abs(errors[:, k]).max()) if len(errors) else None,
-                    "lyapunov_increases": int(increases[k]),
-                }
-                for k, i in enumerate(self.followers)
-            },
+            "robots": m.robot_report(),
             "links": links,
             "nodes": {
                 name: {

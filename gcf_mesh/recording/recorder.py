@@ -211,10 +211,10 @@ class Recorder:
             msg.wall,
         )
 
-    def tick(self, row: TickRow, followers: tuple[int, ...], wall: float) -> None:
+    def tick(self, row: TickRow, wall: float) -> None:
         """``e_f`` and ``V`` of every follower, ``/tf`` and (every 0.1 s) ``/scene``."""
         stamp = to_time(_ns(wall))
-        for m, rid in enumerate(followers):
+        for m, rid in enumerate(row.followers):
             e = float(row.e_f[m])
             self.write(
                 f"/robot_{rid}/e_f",

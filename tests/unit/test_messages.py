@@ -13,10 +13,12 @@ from gcf_mesh.messages import (
     MESSAGE_TYPES,
     SCHEMA_VERSION,
     Control,
+    JoinRequest,
     LinkReport,
     Message,
     PlantPose,
     RobotState,
+    Roster,
     VelocityCommand,
     WireError,
     decode,
@@ -137,6 +139,8 @@ def test_message_types_table() -> None:
         "pose": PlantPose,
         "control": Control,
         "links": LinkReport,
+        "join": JoinRequest,
+        "roster": Roster,
     }
 
 

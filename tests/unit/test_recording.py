@@ -55,7 +55,7 @@ def record_sim(
             if rid == lead:
                 meter.add_leader_cmd(k, v, w)
         for row in meter.pop_ready():
-            rec.tick(row, meter.followers, wall)
+            rec.tick(row, wall)
     if close:
         _, overall = meter.convergence()
         rec.summary(
@@ -197,6 +197,6 @@ def test_meter_convergence_equals_the_core_definition(tmp_path: Path) -> None:
     for ticks in (30, 130, 400):
         _, meter = record_sim(tmp_path / f"r{ticks}.mcap", ticks)
         per, overall = meter.convergence()
-        want = convergence_times(meter.times, np.array(meter.errors), s.tolerance)
+        want = convergence_times(meter.times, meter.error_matrix(), s.tolerance)
         assert list(per.values()) == want
         assert overall == (None if None in want else max(t for t in want if t is not None))
