@@ -8,6 +8,8 @@ started).
 from __future__ import annotations
 
 import json
+import os
+import re
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -278,6 +280,14 @@ def up(
     record: Annotated[
         Path | None, typer.Option("--record", help="MCAP file (default RUNS_DIR/RUN.mcap).")
     ] = None,
+    listen: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--listen",
+            help="Endpoint where remote robots join, e.g. tcp/0.0.0.0:7447 (repeatable; "
+            "default: only the loopback endpoint the mesh itself uses).",
+        ),
+    ] = None,
 ) -> None:
     """Run the scenario with every robot as its own process over Zenoh on loopback.
 
@@ -306,7 +316,15 @@ def up(
         path = _overridden_copy(file, runs_dir / name, clock, time_scale, seed)
         s = _load_any(path)
     code = run_up(
-        s, path, name, runs_dir, headless=headless, as_json=as_json, record=record, echo=typer.echo
+        s,
+        path,
+        name,
+        runs_dir,
+        headless=headless,
+        as_json=as_json,
+        join_listen=listen or (),
+        record=record,
+        echo=typer.echo,
     )
     raise typer.Exit(code)
 
@@ -556,6 +574,125 @@ def certs(
     names = name or ["router", "supervisor", "plant"]
     pki = make_test_pki(folder, names)
     typer.echo(f"CA {pki.ca}; certificates for {', '.join(names)} in {folder}")
+
+
+def _numbers(option: str, text: str | None, n: int) -> tuple[float, ...] | None:
+    if text is None:
+        return None
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        _fail(f"{option}: expected {n} comma-separated numbers, got {text!r}")
+    if len(values) != n:
+        _fail(f"{option}: expected {n} comma-separated numbers, got {text!r}")
+    return values
+
+
+@app.command()
+def robot(
+    connect: Annotated[
+        list[str], typer.Option("--connect", help="Router endpoint, e.g. tcp/HOST:PORT.")
+    ],
+    run: Annotated[
+        str | None, typer.Option("--run", help="Run to join (default: the only one live).")
+    ] = None,
+    robot_id: Annotated[int | None, typer.Option("--id", help="Id to ask for.")] = None,
+    group: Annotated[str | None, typer.Option("--group", help="Group to ask for.")] = None,
+    slot: Annotated[
+        str | None, typer.Option("--slot", help="Slot X,Y [m] in the formation frame.")
+    ] = None,
+    pose: Annotated[
+        str | None, typer.Option("--pose", help="Start pose X,Y,THETA (m, m, rad).")
+    ] = None,
+    user: Annotated[
+        str | None, typer.Option("--user", help="User name (or $GCF_MESH_USER).")
+    ] = None,
+    password_file: Annotated[
+        Path | None,
+        typer.Option("--password-file", help="File whose first line is the password."),
+    ] = None,
+    ca: Annotated[Path | None, typer.Option("--ca", help="CA certificate (TLS).")] = None,
+    cert: Annotated[Path | None, typer.Option("--cert", help="Own certificate (mTLS).")] = None,
+    key: Annotated[Path | None, typer.Option("--key", help="Own private key (mTLS).")] = None,
+    timeout: Annotated[
+        float, typer.Option("--timeout", help="Seconds to wait for the mesh to answer.")
+    ] = 30.0,
+) -> None:
+    """Join a running mesh as one more robot: the supervisor gives it an id, a group and a
+    slot (or the ones asked for, when free), and it runs until the run ends.
+
+    Passwords come from --password-file or $GCF_MESH_PASSWORD, never the command line.
+    With a user named robot-N and no --id, it asks for id N (what access control allows).
+    Exit 0 when the run ended, 2 on bad arguments, 3 if no mesh answered, the join was
+    refused or the router refused the session, 130 if interrupted.
+    """
+    import time
+
+    from gcf_mesh.launch import EXIT_INTERRUPTED, EXIT_RUNTIME
+    from gcf_mesh.nodes.join import JoinError, join_mesh, run_joined
+    from gcf_mesh.nodes.runtime import StopFlag
+    from gcf_mesh.security import USER_ENV, client_overrides
+    from gcf_mesh.transport import TransportError
+    from gcf_mesh.transport.zenoh_transport import ZenohTransport
+
+    started = time.time()
+    want: dict[str, Any] = {}
+    name = user or os.environ.get(USER_ENV)
+    if robot_id is None and name and (m := re.fullmatch(r"robot-?([1-9][0-9]*)", name)):
+        robot_id = int(m.group(1))
+    if robot_id is not None:
+        if robot_id < 1:
+            _fail(f"--id: expected an integer >= 1, got {robot_id}")
+        want["id"] = robot_id
+    if group is not None:
+        want["group"] = group
+    if (xy := _numbers("--slot", slot, 2)) is not None:
+        want["slot"] = list(xy)
+    if (p := _numbers("--pose", pose, 3)) is not None:
+        want["pose"] = list(p)
+    try:
+        overrides = client_overrides(user, password_file, ca, cert, key)
+    except ValueError as exc:
+        _fail(str(exc))
+    if run is not None:
+        from gcf_mesh.keys import validate_run_name
+
+        try:
+            validate_run_name(run)
+        except ValueError as exc:
+            _fail(f"--run: {exc}")
+    stop = StopFlag()
+    try:
+        transport = ZenohTransport.connect(connect, overrides)
+    except TransportError as exc:
+        typer.echo(f"gcf-mesh robot: error: {exc}", err=True)
+        raise typer.Exit(EXIT_RUNTIME) from None
+    try:
+        try:
+            joined = join_mesh(transport, want, stop, run, timeout, started)
+        except JoinError as exc:
+            if stop.is_set():
+                raise typer.Exit(EXIT_INTERRUPTED) from None
+            typer.echo(f"gcf-mesh robot: error: {exc}", err=True)
+            raise typer.Exit(EXIT_RUNTIME) from None
+        s = joined.scenario
+        rid = joined.robot_id
+        x, y = s.slots[rid]
+        typer.echo(
+            f"joined run {joined.run} as robot {rid}, group {s.group_of(rid).name}, "
+            f"slot ({x:g}, {y:g}) m, after {time.time() - started:.2f} s",
+            err=True,
+        )
+        node = run_joined(transport, joined, stop)
+    finally:
+        transport.close()
+    typer.echo(
+        f"robot {rid}: {node.counters.ticks} ticks, {node.counters.missed} missed, "
+        f"{node.counters.malformed} malformed dropped",
+        err=True,
+    )
+    if stop.signalled:
+        raise typer.Exit(EXIT_INTERRUPTED)
 
 
 def _overridden_copy(

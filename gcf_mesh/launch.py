@@ -62,9 +62,11 @@ class Mesh:
     run_dir: Path
     recording: Path = Path("run.mcap")
     listen: str = "tcp/127.0.0.1:0"
+    join_listen: Sequence[str] = ()
     python: str = sys.executable
     children: list[Child] = field(default_factory=list)
     endpoint: str = ""
+    join_endpoints: list[str] = field(default_factory=list)
     lines: list[dict[str, Any]] = field(default_factory=list)
     summary: dict[str, Any] | None = None
     _lock: threading.Lock = field(default_factory=threading.Lock)
@@ -97,10 +99,13 @@ class Mesh:
     def start(self) -> None:
         """Start the router, then supervisor, plant and robots."""
         (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
-        router = self._spawn(
-            "router", "gcf_mesh.nodes.router", ["--listen", self.listen], pipe=True
-        )
-        self.endpoint = self._read_endpoint(router)
+        listen = [a for ep in (self.listen, *self.join_listen) for a in ("--listen", ep)]
+        router = self._spawn("router", "gcf_mesh.nodes.router", listen, pipe=True)
+        endpoints = self._read_endpoints(router)
+        # Our own processes use the loopback endpoint; remote robots join at the others
+        # (or at the loopback one, by default).
+        self.endpoint = endpoints[0]
+        self.join_endpoints = endpoints[1:] or endpoints[:1]
         sup = self._spawn(
             "supervisor",
             "gcf_mesh.nodes.supervisor",
@@ -123,20 +128,21 @@ class Mesh:
         info = {
             "run": self.run,
             "endpoint": self.endpoint,
+            "join_endpoints": self.join_endpoints,
             "launcher_pid": os.getpid(),
             "pids": {c.name: c.proc.pid for c in self.children},
         }
         (self.run_dir / "mesh.json").write_text(json.dumps(info, indent=2))
 
-    def _read_endpoint(self, router: Child) -> str:
+    def _read_endpoints(self, router: Child) -> list[str]:
         stdout = _piped(router)
-        result: list[str] = []
+        result: list[list[str]] = []
 
         def read() -> None:
             for raw in stdout:
                 line = raw.decode(errors="replace").strip()
                 if line.startswith("LISTEN "):
-                    result.append(line.split()[1])
+                    result.append(line.split()[1:])
                     return
 
         reader = threading.Thread(target=read, daemon=True)
@@ -199,15 +205,20 @@ def _table(status: dict[str, Any], scenario: RunSpec) -> str:
         f"cmd {rates.get('cmd', 0):.0f}  dropped {status.get('dropped', 0)}  "
         f"malformed {status.get('malformed', 0)}"
     )
-    rows = [head, f"{'robot':>6} {'e_f [m]':>9} {'converged':>10} {'stale':>6} {'alive':>6}"]
+    rows = [
+        head,
+        f"{'robot':>6} {'group':>6} {'e_f [m]':>9} {'converged':>10} {'stale':>6} {'alive':>6}",
+    ]
     for rid, r in status["robots"].items():
         e = "-" if r["e_f"] is None else f"{r['e_f']:.3f}"
+        name = (r.get("group") or "-") + ("*" if r.get("joined") else "")
         rows.append(
-            f"{rid:>6} {e:>9} {'yes' if r['converged'] else 'no':>10} "
+            f"{rid:>6} {name:>6} {e:>9} {'yes' if r['converged'] else 'no':>10} "
             f"{r['stale']:>6} {'yes' if r['alive'] else 'NO':>6}"
         )
     ct = status.get("convergence_time")
     rows.append("formation: " + (f"converged at {ct:.2f} s" if ct is not None else "forming"))
+    rows += [f"  {line}" for line in status.get("membership", [])]  # * = joined while running
     return "\n".join(rows)
 
 
@@ -249,6 +260,7 @@ def run_up(
     headless: bool,
     as_json: bool,
     listen: str = "tcp/127.0.0.1:0",
+    join_listen: Sequence[str] = (),
     record: Path | None = None,
     echo: Callable[[str], None] = print,
 ) -> int:
@@ -262,6 +274,7 @@ def run_up(
         runs_dir / run,
         recording=record or runs_dir / f"{run}.mcap",
         listen=listen,
+        join_listen=join_listen,
     )
     interrupted = threading.Event()
 
@@ -276,6 +289,8 @@ def run_up(
         except (RuntimeError, OSError) as exc:
             print(f"gcf-mesh: error: {exc}", file=sys.stderr)
             return EXIT_RUNTIME
+        if not as_json:
+            echo(f"run {run}: robots can join at {' '.join(mesh.join_endpoints)}")
         sup = mesh.supervisor()
         last_draw = 0.0
         while sup.proc.poll() is None and not interrupted.is_set():
@@ -299,6 +314,7 @@ def run_up(
     summary = mesh.summary
     if summary is not None:
         summary["endpoint"] = mesh.endpoint
+        summary["join_endpoints"] = mesh.join_endpoints
     if summary is None:
         print(
             "gcf-mesh: error: the supervisor ended without a summary; logs in "

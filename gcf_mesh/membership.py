@@ -144,11 +144,13 @@ def plan_join(
     v_max: float | None = None,
     omega_max: float | None = None,
     used_ids: Sequence[int] = (),
+    leader_pose: tuple[float, float, float] | None = None,
 ) -> JoinPlan:
     """Admit one robot into ``s``; raises :class:`MembershipError` if it cannot be.
 
-    ``pose`` is where it starts (default: its slot's place at the start of the run, 3 m
-    further back); ``used_ids`` are ids that left and are not given again.
+    ``pose`` is where it starts (default: 3 m behind its slot's place around the path
+    leader's pose ``leader_pose``, its start pose if not given); ``used_ids`` are ids that
+    left and are not given again.
     """
     if s.topology_mode == "explicit":
         raise MembershipError("robots can join only a grouped or flat topology")
@@ -176,7 +178,7 @@ def plan_join(
         slots[rid] = (rear[0] - 2 * FREE_RADIUS, rear[1])
     lead = s.robots[s.index(s.path_leader)]
     if pose is None:
-        x0, y0, th0 = lead.pose
+        x0, y0, th0 = leader_pose if leader_pose is not None else lead.pose
         sx, sy = slots[rid][0] - 3.0, slots[rid][1]
         c, si = np.cos(th0), np.sin(th0)
         pose = (float(x0 + c * sx - si * sy), float(y0 + si * sx + c * sy), float(th0))

@@ -16,7 +16,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["Pki", "make_test_pki", "tls_client", "tls_router", "usrpwd_client", "usrpwd_router"]
+__all__ = [
+    "PASSWORD_ENV",
+    "USER_ENV",
+    "Pki",
+    "client_overrides",
+    "make_test_pki",
+    "tls_client",
+    "tls_router",
+    "usrpwd_client",
+    "usrpwd_router",
+]
 
 
 @dataclass(frozen=True)
@@ -132,13 +142,15 @@ def tls_router(pki: Pki, name: str) -> dict[str, Any]:
 def tls_client(pki: Pki, name: str | None) -> dict[str, Any]:
     """Overrides for a client that checks the router against the CA and, when ``name`` is
     given, presents its own certificate (without one an mTLS router refuses it)."""
-    tls: dict[str, Any] = {"root_ca_certificate": str(pki.ca)}
-    if name is not None:
-        tls.update(
-            enable_mtls=True,
-            connect_certificate=str(pki.certs[name]),
-            connect_private_key=str(pki.keys[name]),
-        )
+    if name is None:
+        return _tls_client(pki.ca, None, None)
+    return _tls_client(pki.ca, pki.certs[name], pki.keys[name])
+
+
+def _tls_client(ca: str | Path, cert: str | Path | None, key: str | Path | None) -> dict[str, Any]:
+    tls: dict[str, Any] = {"root_ca_certificate": str(ca)}
+    if cert is not None:
+        tls.update(enable_mtls=True, connect_certificate=str(cert), connect_private_key=str(key))
     return {"transport/link/tls": tls}
 
 
@@ -150,3 +162,51 @@ def usrpwd_router(dictionary_file: str | Path) -> dict[str, Any]:
 def usrpwd_client(user: str, password: str) -> dict[str, Any]:
     """Overrides for a client authenticating as ``user``."""
     return {"transport/auth/usrpwd": {"user": user, "password": password}}
+
+
+PASSWORD_ENV = "GCF_MESH_PASSWORD"
+"""Environment variable a robot or node reads its password from (never a command line)."""
+USER_ENV = "GCF_MESH_USER"
+
+
+def client_overrides(
+    user: str | None = None,
+    password_file: str | Path | None = None,
+    ca: str | Path | None = None,
+    cert: str | Path | None = None,
+    key: str | Path | None = None,
+) -> dict[str, Any]:
+    """Zenoh overrides for a client from credential *files* and the environment.
+
+    The user name is ``user`` or ``$GCF_MESH_USER``; its password the first line of
+    ``password_file`` or ``$GCF_MESH_PASSWORD``. ``ca`` checks the router's certificate;
+    ``cert`` and ``key`` (both or neither) are the client's own for mutual TLS. Raises
+    ``ValueError`` naming what is missing or unreadable.
+    """
+    import os
+
+    out: dict[str, Any] = {}
+    user = user or os.environ.get(USER_ENV)
+    if user:
+        if password_file is not None:
+            try:
+                password = Path(password_file).read_text(encoding="utf-8").splitlines()[0]
+            except (OSError, IndexError, UnicodeDecodeError) as exc:
+                raise ValueError(f"cannot read a password from {password_file}: {exc}") from None
+        elif PASSWORD_ENV in os.environ:
+            password = os.environ[PASSWORD_ENV]
+        else:
+            raise ValueError(f"user {user!r} needs --password-file or ${PASSWORD_ENV}")
+        out.update(usrpwd_client(user, password))
+    elif password_file is not None:
+        raise ValueError(f"a password file needs a user (--user or ${USER_ENV})")
+    if (cert is None) != (key is None):
+        raise ValueError("--cert and --key go together")
+    if cert is not None and ca is None:
+        raise ValueError("--cert needs --ca (the certificate authority of the router)")
+    if ca is not None:
+        for label, path in (("--ca", ca), ("--cert", cert), ("--key", key)):
+            if path is not None and not Path(path).is_file():
+                raise ValueError(f"{label}: no such file {path}")
+        out.update(_tls_client(ca, cert, key))
+    return out

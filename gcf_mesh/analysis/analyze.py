@@ -15,9 +15,10 @@ from typing import Any
 import numpy as np
 
 from gcf_mesh.analysis.meter import TickMeter, meter_for
+from gcf_mesh.membership import decode_members
 from gcf_mesh.pfc_scenario import parse_any_scenario
 from gcf_mesh.recording.reader import Recording, read_recording
-from gcf_mesh.scenario import PLANT, RunSpec
+from gcf_mesh.scenario import PLANT, RunSpec, Scenario
 
 __all__ = ["Analysis", "analyze_file"]
 
@@ -96,7 +97,15 @@ def analyze_file(path: str | Path) -> Analysis:
     """Read and recompute one recording. Raises ``ValueError`` if it holds no scenario."""
     rec = read_recording(
         path,
-        topics={"/robot_*/pose", "/robot_*/cmd", "/links", "/nodes", "/events", "/gcf/summary"},
+        topics={
+            "/robot_*/pose",
+            "/robot_*/cmd",
+            "/links",
+            "/nodes",
+            "/events",
+            "/membership",
+            "/gcf/summary",
+        },
     )
     texts = [
         (name, data) for name, data in rec.attachments.items() if name.endswith((".yaml", ".yml"))
@@ -106,6 +115,10 @@ def analyze_file(path: str | Path) -> Analysis:
     name, data = texts[0]
     scenario = parse_any_scenario(data.decode(), f"{path}:{name}")
     meter = meter_for(scenario)
+    if isinstance(scenario, Scenario):
+        # Robots that joined or left: the membership from each change's tick on, as live.
+        for msg in rec.messages.get("/membership", []):
+            meter.change(int(msg["tick"]), decode_members(scenario, msg["members"]))
     live = rec.messages.get("/gcf/summary", [])
     limit = int(live[-1]["summary"]["last_tick"]) + 1 if live else math.inf
     for topic, msgs in rec.messages.items():

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcf_mesh.core.control import (
+    LeaderLaw,
     consensus_reference,
     extrapolate,
     follower_inputs,
@@ -53,7 +54,7 @@ class GcfController:
     """GCF or Kanayama: the path leader follows its path, followers run the consensus
     (Eq. 13) and track their virtual leader (Eq. 28)."""
 
-    def __init__(self, s: Scenario, robot_id: int) -> None:
+    def __init__(self, s: Scenario, robot_id: int, path: LeaderLaw | None = None) -> None:
         self.s = s
         row = s.adjacency[s.index(robot_id)]
         self.weights = {j: float(row[s.index(j)]) for j in s.neighbours(robot_id)}
@@ -63,7 +64,8 @@ class GcfController:
         robot = s.robots[s.index(robot_id)]
         self.v_max, self.w_max = robot.v_max, robot.omega_max
         self.law = build_tracking_law(s)
-        self.path = build_leader_law(s)
+        # A path law may keep state (waypoints): one that is running is carried over.
+        self.path = path if path is not None else build_leader_law(s)
 
     def compute(
         self, pose: FloatArray, applied: FloatArray, fresh: Sequence[RobotState], now: float
@@ -148,10 +150,12 @@ class PfcController:
         return u, np.array([pose[2, 0], u[0], u[1]]), pose[:2, 0].copy()
 
 
-def controller_for(s: RunSpec, robot_id: int) -> Controller:
-    """The controller of robot ``robot_id`` under ``s``'s law."""
+def controller_for(s: RunSpec, robot_id: int, previous: Controller | None = None) -> Controller:
+    """The controller of robot ``robot_id`` under ``s``'s law (``previous``: the one it
+    replaces when the membership changes, whose path law carries on)."""
     if isinstance(s, PfcScenario):
         return PfcController(s, robot_id)
     if isinstance(s, Scenario):
-        return GcfController(s, robot_id)
+        path = previous.path if isinstance(previous, GcfController) else None
+        return GcfController(s, robot_id, path)
     raise TypeError(f"no controller for {type(s).__name__}")

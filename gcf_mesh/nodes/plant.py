@@ -5,6 +5,8 @@ the latest command each robot sent (zero-order hold) and publishes every robot's
 per control tick on ``gcf/<run>/plant/<id>/pose``. A robot whose commands stop (older than
 ``controller.max_age``, or whose liveliness token is gone) is braked: its input is zero.
 Link emulation of the robot -> plant links is applied here, where commands are received.
+Robots that join a running GCF mesh enter the physics at their roster's effective tick, at
+the start pose the roster gives; robots that leave stop being integrated and published.
 
 * **realtime**: physics step ``j`` covers ``[j, j+1] * physics_dt`` and runs on the run's
   clock with the commands that have arrived by its start; poses go out at ``k * dt``.
@@ -28,18 +30,19 @@ import numpy as np
 
 from gcf_mesh import keys
 from gcf_mesh.core.kinematics import rk4_step
-from gcf_mesh.messages import Control, PlantPose, VelocityCommand, encode
+from gcf_mesh.messages import Control, PlantPose, Roster, VelocityCommand, encode
 from gcf_mesh.nodes.runtime import (
     Counters,
     Inbox,
     LinkIn,
     LostRobots,
     Reporter,
+    RosterFollower,
     RunClock,
     StopFlag,
     die_with_parent,
 )
-from gcf_mesh.scenario import RunSpec
+from gcf_mesh.scenario import RunSpec, Scenario
 from gcf_mesh.transport import Transport
 
 __all__ = ["PlantNode", "main"]
@@ -71,6 +74,10 @@ class PlantNode:
         transport.subscribe(keys.robot_all_cmds(run), self.inbox.callback(VelocityCommand))
         transport.subscribe(keys.control(run), self.inbox.callback(Control))
         transport.watch_liveliness(keys.alive_robots(run), self.lost.on_liveliness)
+        self.roster: RosterFollower | None = None
+        if isinstance(scenario, Scenario) and not self.lockstep:
+            self.roster = RosterFollower(scenario, self.counters)
+            transport.subscribe(keys.roster(run), self.inbox.callback(Roster))
         self.pubs = {
             i: transport.publisher(keys.plant_pose(run, i), command=self.lockstep) for i in self.ids
         }
@@ -92,10 +99,18 @@ class PlantNode:
             if msg.command == "stop":
                 self.stop.set()
             return
+        if isinstance(msg, Roster):
+            if self.roster is not None:
+                self.roster.offer(msg)
+            return
         if not isinstance(msg, VelocityCommand):
             return
         rid = msg.robot_id
-        if rid not in self.links or keys.parse_robot_id(key) != rid:
+        if keys.parse_robot_id(key) != rid:
+            self.inbox.count_malformed()
+            return
+        if rid not in self.links:
+            return  # a robot that is not (yet, or any more) a member
             self.inbox.count_malformed()
             return
         self.heard[rid] = max(self.heard[rid], msg.tick)
@@ -167,6 +182,7 @@ class PlantNode:
             for key, msg, wall in self.inbox.drain():
                 self._receive(key, msg, wall, clock)
             if step % sub == 0:
+                self._follow_roster(step // sub)
                 self._publish_poses(step // sub, t_j)
             self.poses = rk4_step(self.poses, self._inputs(t_j, t_j), self.s.d, pdt)
             self.counters.ticks += 1
@@ -175,6 +191,29 @@ class PlantNode:
             step += 1
             self.reporter.tick()
         self.reporter.tick(force=True)
+
+    def _follow_roster(self, tick: int) -> None:
+        """Switch to a new membership when its tick has come: newcomers start at the
+        roster's start pose, robots that left are dropped."""
+        if self.roster is None or (s := self.roster.due(tick)) is None:
+            return
+        held = {rid: self.poses[:, n] for n, rid in enumerate(self.ids)}
+        net, seed, dt, run = s.network, s.seed, s.dt, self.run
+        for r in s.robots:
+            if r.id not in held:
+                held[r.id] = np.array(r.pose, dtype=float)
+            if r.id not in self.links:
+                link: LinkIn[VelocityCommand] = LinkIn.create(
+                    f"robot/{r.id}->plant", net.link(r.id, "plant"), seed, dt
+                )
+                self.links[r.id] = link
+                self.reporter.add(link)
+                self.heard[r.id] = -1
+                self.pubs[r.id] = self.t.publisher(keys.plant_pose(run, r.id))
+        for rid in set(self.ids) - set(s.ids):
+            del self.links[rid]
+        self.s, self.ids = s, s.ids
+        self.poses = np.array([held[i] for i in self.ids], dtype=float).T
 
     def _lockstep(self) -> None:
         dt, pdt = self.s.dt, self.s.physics_dt

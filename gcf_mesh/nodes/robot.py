@@ -9,6 +9,11 @@ holds a liveliness token.
 * **lockstep**: tick ``k`` runs when the plant's pose for tick ``k`` has arrived and every live
   neighbour's state for tick ``k - 1`` has, so the outcome does not depend on timing.
 
+In a realtime GCF run the robot follows the supervisor's roster: when robots join or leave,
+it switches to the new topology and slot at the roster's effective tick (subscribing to new
+neighbours). A robot started by ``gcf-mesh robot --connect`` joins that way
+(:mod:`gcf_mesh.nodes.join`).
+
 Stale data is handled explicitly: a neighbour state older than ``controller.max_age`` is not
 used (and counted in the published ``stale_neighbours``); a follower with no fresh
 neighbour (a PFC robot missing either ring neighbour), or any robot without a fresh pose,
@@ -29,7 +34,7 @@ from numpy.typing import NDArray
 
 from gcf_mesh import keys
 from gcf_mesh.core.kinematics import rk4_step
-from gcf_mesh.messages import Control, PlantPose, RobotState, VelocityCommand, encode
+from gcf_mesh.messages import Control, PlantPose, RobotState, Roster, VelocityCommand, encode
 from gcf_mesh.nodes.controllers import controller_for
 from gcf_mesh.nodes.runtime import (
     Counters,
@@ -37,11 +42,12 @@ from gcf_mesh.nodes.runtime import (
     LinkIn,
     LostRobots,
     Reporter,
+    RosterFollower,
     RunClock,
     StopFlag,
     die_with_parent,
 )
-from gcf_mesh.scenario import RunSpec
+from gcf_mesh.scenario import RunSpec, Scenario
 from gcf_mesh.transport import Transport
 
 __all__ = ["RobotNode", "main"]
@@ -70,8 +76,7 @@ class RobotNode:
             f"plant->robot/{robot_id}", net.link("plant", robot_id), seed, dt
         )
         self.state_links: dict[int, LinkIn[RobotState]] = {
-            j: LinkIn.create(f"robot/{j}->robot/{robot_id}", net.link(j, robot_id), seed, dt)
-            for j in self.neighbours
+            j: self._state_link(j) for j in self.neighbours
         }
         # Latest delivered data.
         self.pose: PlantPose | None = None
@@ -93,10 +98,14 @@ class RobotNode:
 
         t = transport
         t.subscribe(keys.plant_pose(run, robot_id), self.inbox.callback(PlantPose))
+        self.heard_from: set[int] = set()  # robots whose states this robot subscribed to
         for j in self.neighbours:
-            t.subscribe(keys.robot_state(run, j), self.inbox.callback(RobotState))
-            t.watch_liveliness(keys.alive_robot(run, j), self.lost.on_liveliness)
+            self._listen_to(j)
         t.subscribe(keys.control(run), self.inbox.callback(Control))
+        self.roster: RosterFollower | None = None
+        if isinstance(scenario, Scenario) and not self.lockstep:
+            self.roster = RosterFollower(scenario, self.counters)
+            t.subscribe(keys.roster(run), self.inbox.callback(Roster))
         self.state_pub = t.publisher(keys.robot_state(run, robot_id), command=self.lockstep)
         self.cmd_pub = t.publisher(keys.robot_cmd(run, robot_id), command=True)
         self.reporter = Reporter(
@@ -108,12 +117,50 @@ class RobotNode:
         )
         t.declare_token(keys.alive_robot(run, robot_id))
 
+    # --- membership -------------------------------------------------------------------------
+
+    def _state_link(self, j: int) -> LinkIn[RobotState]:
+        s = self.s
+        return LinkIn.create(
+            f"robot/{j}->robot/{self.id}", s.network.link(j, self.id), s.seed, s.dt
+        )
+
+    def _listen_to(self, j: int) -> None:
+        if j not in self.heard_from:
+            self.heard_from.add(j)
+            self.t.subscribe(keys.robot_state(self.run, j), self.inbox.callback(RobotState))
+            self.t.watch_liveliness(keys.alive_robot(self.run, j), self.lost.on_liveliness)
+
+    def _follow_roster(self, tick: int) -> None:
+        """Switch topology, slot and controller when a new membership's tick has come."""
+        if self.roster is None or (s := self.roster.due(tick)) is None or self.id not in s.ids:
+            return
+        self.s = s
+        new = s.neighbours(self.id)
+        for j in new:
+            if j not in self.state_links:
+                self.state_links[j] = link = self._state_link(j)
+                self.reporter.add(link)
+                self.heard[j] = -2
+                self._listen_to(j)
+        for j in set(self.neighbours) - set(new):
+            self.state_links.pop(j)
+            self.states.pop(j, None)
+            self.heard.pop(j, None)
+        self.neighbours = new
+        self.controller = controller_for(s, self.id, self.controller)
+        self.slot = self.controller.slot
+
     # --- receiving --------------------------------------------------------------------------
 
     def _receive(self, key: str, msg: object, wall: float, clock: RunClock | None) -> None:
         if isinstance(msg, Control):
             if msg.command == "stop":
                 self.stop.set()
+            return
+        if isinstance(msg, Roster):
+            if self.roster is not None:
+                self.roster.offer(msg)
             return
         if isinstance(msg, PlantPose):
             if msg.robot_id != self.id:
@@ -127,9 +174,11 @@ class RobotNode:
             return
         if isinstance(msg, RobotState):
             j = msg.robot_id
-            if j not in self.state_links or keys.parse_robot_id(key) != j:
+            if keys.parse_robot_id(key) != j:
                 self.inbox.count_malformed()
                 return
+            if j not in self.state_links:
+                return  # a robot that was a neighbour before the membership changed
             self.heard[j] = max(self.heard[j], msg.tick)
             if msg.tick < 0:
                 # Start announcements are set-up data, re-sent until the run starts: they
@@ -268,9 +317,14 @@ class RobotNode:
         self.inbox.wait(0.05)
         return None
 
-    def _realtime(self, clock: RunClock) -> None:
+    def run_from(self, clock: RunClock, tick: int) -> None:
+        """Tick on ``clock`` from ``tick`` until stopped: a robot that joined a running mesh
+        (no start announcement, no start command)."""
+        self._realtime(clock, tick)
+
+    def _realtime(self, clock: RunClock, first_tick: int = 0) -> None:
         dt = self.s.dt
-        tick = 0
+        tick = first_tick
         while not self.stop.is_set():
             t_k = tick * dt
             # Sleep to the tick, then take what came: arrival times are stamped in the
@@ -285,6 +339,7 @@ class RobotNode:
                 self.counters.skipped += late
                 tick += late
                 t_k = tick * dt
+            self._follow_roster(tick)
             self._deliver(t_k)
             self.step(tick, t_k)
             self.counters.ticks += 1

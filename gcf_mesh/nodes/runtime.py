@@ -17,8 +17,10 @@ from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
 from gcf_mesh.keys import parse_robot_id
-from gcf_mesh.messages import LinkReport, Message, WireError, decode, encode
+from gcf_mesh.membership import decode_members
+from gcf_mesh.messages import LinkReport, Message, Roster, WireError, decode, encode
 from gcf_mesh.netem import DelayLine, LinkConfig, LinkModel
+from gcf_mesh.scenario import Scenario
 from gcf_mesh.transport.base import Publisher
 
 __all__ = [
@@ -43,11 +45,13 @@ class StopFlag:
 
     def __init__(self, install: bool = True) -> None:
         self._event = threading.Event()
+        self.signalled = False  # stopped by SIGTERM or SIGINT (not by the run's end)
         if install and threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGTERM, signal.SIGINT):
                 signal.signal(sig, self._on_signal)
 
     def _on_signal(self, signum: int, frame: object) -> None:
+        self.signalled = True
         self._event.set()
 
     def set(self) -> None:
@@ -207,6 +211,10 @@ class Reporter:
         self._pub, self._node, self._links = publisher, node, list(links)
         self._counters, self._period, self._last = counters, period, 0.0
 
+    def add(self, link: LinkIn[Any]) -> None:
+        """Report ``link`` too (a link to a robot that joined)."""
+        self._links.append(link)
+
     def report(self) -> LinkReport:
         c = self._counters
         return LinkReport(
@@ -223,6 +231,37 @@ class Reporter:
         if force or time.time() - self._last >= self._period:
             self._pub.put(encode(self.report()))
             self._last = time.time()
+
+
+class RosterFollower:
+    """Follows the supervisor's :class:`~gcf_mesh.messages.Roster`: keeps the newest
+    membership and hands it out once its effective tick comes.
+
+    ``offer`` a roster as it arrives; ``due(tick)`` returns the scenario to switch to at
+    ``tick`` (once), else None. A roster that does not decode counts as malformed.
+    """
+
+    def __init__(self, base: Scenario, counters: Counters) -> None:
+        self.base, self._counters = base, counters
+        self.version = 0
+        self._pending: tuple[int, Scenario] | None = None
+
+    def offer(self, msg: Roster) -> None:
+        if msg.version <= self.version or not msg.members:
+            return
+        try:
+            scenario = decode_members(self.base, msg.members)
+        except ValueError:
+            self._counters.malformed += 1
+            return
+        self.version = msg.version
+        self._pending = (msg.effective_tick, scenario)
+
+    def due(self, tick: int) -> Scenario | None:
+        if self._pending is None or self._pending[0] > tick:
+            return None
+        scenario, self._pending = self._pending[1], None
+        return scenario
 
 
 PARENT_ENV = "GCF_MESH_PARENT_PID"

@@ -8,6 +8,11 @@ plant's poses, stops the run, and reports.
   ``gcf-mesh sim``, and the convergence time.
 * Stops the run at ``time.duration``, or ``convergence.hold`` seconds after convergence.
 * Notices a robot whose liveliness token disappears and reports it at once.
+* Owns the membership of a GCF run under the realtime clock: admits robots that ask to join
+  (``gcf-mesh robot --connect``, :mod:`gcf_mesh.membership` assigns id, group and slot),
+  re-plans when a robot leaves or is lost, and publishes the :class:`Roster` (once a second
+  and on every change, effective ``JOIN_LEAD_TICKS`` ticks later) that every node builds its
+  topology from. Joins and leaves go to the events, the live table and ``/membership``.
 * Writes JSON lines to stdout (``status`` twice a second, ``event``, and one ``summary``
   at the end), which ``gcf-mesh up`` reads; the summary also goes to ``--summary FILE``.
 
@@ -28,24 +33,30 @@ import numpy as np
 
 from gcf_mesh import keys
 from gcf_mesh.analysis.meter import meter_for
+from gcf_mesh.membership import JoinPlan, encode_members, parse_want, plan_join, plan_leave
 from gcf_mesh.messages import (
     Control,
+    JoinRequest,
     LinkReport,
     PlantPose,
     RobotState,
+    Roster,
     VelocityCommand,
     encode,
 )
 from gcf_mesh.netem import LinkStats
 from gcf_mesh.nodes.runtime import Counters, Inbox, StopFlag, die_with_parent, emit
 from gcf_mesh.recording.recorder import Recorder
-from gcf_mesh.scenario import RunSpec
+from gcf_mesh.scenario import RunSpec, Scenario
 from gcf_mesh.transport import Transport
 
 __all__ = ["Supervisor", "main"]
 
 STATUS_PERIOD = 0.5  # s wall
 START_LEAD = 0.3  # s wall between the start command and the run's time zero (realtime)
+ROSTER_PERIOD = 1.0  # s wall between roster re-sends
+JOIN_LEAD_TICKS = 10  # a membership change applies this many control ticks after it is decided
+IN_FORMATION_HOLD = 1.0  # s a newcomer stays inside the tolerance before it counts as in formation
 
 
 class Supervisor:
@@ -77,13 +88,25 @@ class Supervisor:
         self.lost: list[int] = []
         self.events: list[dict[str, Any]] = []
         self.stopping = False  # once the stop is sent, vanishing tokens are expected
+        # Membership (GCF, realtime): the formation now, its roster version, join replies.
+        self.current = scenario
+        self.version = 0
+        self.effective_tick = 0
+        self.replies: dict[str, object] = {}
+        self.joins: dict[int, dict[str, Any]] = {}
+        self.gone_ids: set[int] = set()
+        self.membership_log: list[str] = []
+        self.start_wall: float | None = None
+        self.last_roster = 0.0
 
         transport.subscribe(keys.plant_all_poses(run), self.inbox.callback(PlantPose))
         transport.subscribe(keys.robot_all_cmds(run), self.inbox.callback(VelocityCommand))
         transport.subscribe(keys.robot_all_states(run), self.inbox.callback(RobotState))
         transport.subscribe(keys.link_stats_all(run), self.inbox.callback(LinkReport))
+        transport.subscribe(keys.join_all(run), self.inbox.callback(JoinRequest))
         transport.watch_liveliness(keys.alive_all(run), self._on_alive)
         self.control = transport.publisher(keys.control(run), command=True)
+        self.roster_pub = transport.publisher(keys.roster(run), command=True)
         transport.declare_token(keys.alive_supervisor(run))
 
     # --- liveliness -------------------------------------------------------------------------
@@ -109,9 +132,10 @@ class Supervisor:
         if self.stopping:
             return
         rid = keys.parse_robot_id(key)
-        if rid is not None and rid not in self.lost:
+        if rid is not None and rid not in self.lost and rid in self.current.ids:
             self.lost.append(rid)
             self._event("robot_lost", robot=rid, detected_wall=wall)
+            self._leave(rid, wall)
         elif name == "plant":
             self._event("plant_lost", detected_wall=wall)
 
@@ -125,6 +149,137 @@ class Supervisor:
         if self.recorder is not None:
             detail = {k: v for k, v in fields.items() if isinstance(v, (int, float, str, list))}
             self.recorder.event(kind, wall, self.meter.last_t, robot, detail)
+
+    # --- membership -------------------------------------------------------------------------
+
+    def _tick_now(self) -> int:
+        """The control tick the run's clock is at (realtime), never behind the meter."""
+        if self.start_wall is None:
+            return 0
+        sim = max(0.0, time.time() - self.start_wall) * self.s.clock.time_scale
+        return max(int(sim / self.s.dt), self.meter.next_tick)
+
+    def _join(self, key: str, msg: JoinRequest, wall: float) -> None:
+        if key.rsplit("/", 1)[-1] != msg.nonce:
+            self.inbox.count_malformed()
+            return
+        if msg.nonce in self.replies:  # a repeat: the roster answers it again
+            self._publish_roster()
+            return
+        if self.start_wall is None:
+            return  # before the start: it asks again
+        plan = self._admit(msg)
+        if isinstance(plan, str):
+            self.replies[msg.nonce] = plan
+            self._event("join_refused", nonce=msg.nonce, reason=plan)
+            self._publish_roster()
+            return
+        rid = plan.robot_id
+        self.replies[msg.nonce] = rid
+        tick = self._change(plan.scenario)
+        new = plan.scenario
+        group, slot = new.group_of(rid).name, new.slots[rid]
+        self.joins[rid] = {
+            "group": group,
+            "slot": list(slot),
+            "tick": tick,
+            "started_wall": msg.started,
+            "request_wall": msg.wall,
+            "in_formation_t": None,
+            "connect_to_formation_s": None,
+        }
+        self._membership("join", rid, tick, wall, group, slot)
+        self._event("robot_joined", robot=rid, group=group, slot=list(slot), tick=tick)
+
+    def _admit(self, msg: JoinRequest) -> JoinPlan | str:
+        """The plan that admits ``msg``'s robot, or why it cannot be admitted."""
+        current = self.current
+        if not isinstance(current, Scenario):
+            return "robots can join GCF runs only"
+        if self.s.clock.mode != "realtime":
+            return "robots can join realtime runs only (a lockstep run waits for a fixed set)"
+        if self.stopping:
+            return "the run is ending"
+        try:
+            return plan_join(
+                current,
+                used_ids=sorted(self.gone_ids),
+                leader_pose=self.meter.final.get(current.path_leader),
+                **parse_want(msg.want),  # type: ignore[arg-type]
+            )
+        except ValueError as exc:
+            return str(exc)
+
+    def _leave(self, rid: int, wall: float) -> None:
+        current = self.current
+        if not isinstance(current, Scenario) or self.s.clock.mode != "realtime":
+            return
+        try:
+            after = plan_leave(current, rid)
+        except ValueError as exc:
+            self._event("no_replan", robot=rid, reason=str(exc))
+            return
+        group = current.group_of(rid).name
+        self.gone_ids.add(rid)
+        tick = self._change(after)
+        self._membership("leave", rid, tick, wall, group, None)
+        self._event("robot_left", robot=rid, group=group, tick=tick)
+
+    def _change(self, scenario: RunSpec) -> int:
+        """Make ``scenario`` the membership from a few ticks on; returns that tick."""
+        self.current = scenario
+        self.version += 1
+        self.effective_tick = self._tick_now() + JOIN_LEAD_TICKS
+        self.meter.change(self.effective_tick, scenario)
+        self._publish_roster()
+        return self.effective_tick
+
+    def _membership(
+        self, kind: str, rid: int, tick: int, wall: float, group: str, slot: Any
+    ) -> None:
+        words = "joined" if kind == "join" else "left"
+        self.membership_log.append(f"t {tick * self.s.dt:.2f} s: robot {rid} {words} group {group}")
+        if self.recorder is not None and isinstance(self.current, Scenario):
+            self.recorder.membership(
+                kind, rid, tick, self.version, encode_members(self.current), wall, group, slot
+            )
+
+    def _publish_roster(self) -> None:
+        if self.start_wall is None:
+            return
+        members = encode_members(self.current) if isinstance(self.current, Scenario) else {}
+        self.roster_pub.put(
+            encode(
+                Roster(
+                    version=self.version,
+                    effective_tick=self.effective_tick,
+                    start_wall=self.start_wall,
+                    time_scale=self.s.clock.time_scale,
+                    scenario=self.s.text,
+                    members=members,
+                    replies=dict(self.replies),
+                )
+            )
+        )
+        self.last_roster = time.time()
+
+    def _check_newcomers(self) -> None:
+        """Report each joined robot once it has stayed in the tolerance for a while."""
+        for rid, info in self.joins.items():
+            if info["in_formation_t"] is not None or self.start_wall is None:
+                continue
+            t = self.meter.robot_convergence(rid)
+            if t is None or self._t() - t < IN_FORMATION_HOLD:
+                continue
+            entered_wall = self.start_wall + t / self.s.clock.time_scale
+            info["in_formation_t"] = t
+            info["connect_to_formation_s"] = entered_wall - info["started_wall"]
+            self._event(
+                "robot_in_formation",
+                robot=rid,
+                in_formation_t=t,
+                connect_to_formation_s=info["connect_to_formation_s"],
+            )
 
     @property
     def expected(self) -> set[str]:
@@ -149,10 +304,11 @@ class Supervisor:
                 rec.cmd(msg, wall)
         elif isinstance(msg, RobotState):
             self.rates["state"] += 1
-            if msg.robot_id in self.stale:
-                self.stale[msg.robot_id] = msg.stale_neighbours
+            self.stale[msg.robot_id] = msg.stale_neighbours
             if rec is not None:
                 rec.state(msg, wall)
+        elif isinstance(msg, JoinRequest):
+            self._join(key, msg, wall)
         elif isinstance(msg, LinkReport):
             self.reports[msg.node] = msg
             if rec is not None:
@@ -165,6 +321,7 @@ class Supervisor:
         while (row := self.meter.pop_next(leader_alive)) is not None:
             if self.recorder is not None:
                 self.recorder.tick(row, time.time())
+            self._check_newcomers()
             _, overall = self.meter.convergence()
             if overall != self.converged_at:
                 self.converged_at = overall
@@ -207,11 +364,15 @@ class Supervisor:
         start_wall = time.time() + lead
         self.control.put(encode(Control(command="start", stamp=0.0, wall=start_wall)))
         self._event("started", start_wall=start_wall, mode=self.s.clock.mode)
+        self.start_wall = start_wall
+        self._publish_roster()
         last_status = 0.0
         while not self.stop.is_set():
             for key, msg, wall in self.inbox.drain():
                 self._handle(key, msg, wall)
             done = self._measure_ready_ticks()
+            if time.time() - self.last_roster >= ROSTER_PERIOD:
+                self._publish_roster()
             if time.time() - last_status >= STATUS_PERIOD:
                 self.out(self._status(time.time() - last_status))
                 last_status = time.time()
@@ -251,6 +412,7 @@ class Supervisor:
         per, overall = self.convergence()
         m = self.meter
         last = m.errors[-1] if m.errors else np.full(len(m.robots), np.nan)
+        current = self.current if isinstance(self.current, Scenario) else None
         rates = {k: (self.rates[k] - self.rate_window[k]) / max(window, 1e-9) for k in self.rates}
         self.rate_window = dict(self.rates)
         dropped = sum(
@@ -267,10 +429,13 @@ class Supervisor:
                     "converged": per[i] is not None,
                     "stale": self.stale.get(i, 0),
                     "alive": f"robot/{i}" in self.alive,
+                    "group": current.group_of(i).name if current and i in current.ids else None,
+                    "joined": i in self.joins,
                 }
                 for i, e in zip(m.robots, last, strict=False)
                 if i in m.followers
             },
+            "membership": self.membership_log[-5:],
             "rates": rates,
             "dropped": dropped,
             "malformed": self._malformed(),
@@ -313,6 +478,8 @@ class Supervisor:
             },
             "malformed": self._malformed(),
             "lost": self.lost,
+            "joins": {str(rid): info for rid, info in self.joins.items()},
+            "members": list(self.current.ids),
             "events": self.events,
             "pose_digest": m.digest,
             "final_poses": {str(i): list(p) for i, p in m.final.items()},

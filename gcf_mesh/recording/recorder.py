@@ -411,6 +411,34 @@ class Recorder:
         words = f"{kind}" + (f" robot {robot_id}" if robot_id is not None else "")
         self.log("warning" if "lost" in kind else "info", words, wall)
 
+    def membership(
+        self,
+        kind: str,
+        robot_id: int,
+        tick: int,
+        version: int,
+        members: dict[str, Any],
+        wall: float,
+        group: str | None = None,
+        slot: tuple[float, float] | None = None,
+    ) -> None:
+        """A join or leave on ``/membership``, with the whole membership from ``tick`` on
+        (what ``gcf-mesh analyze`` replays)."""
+        record: dict[str, Any] = {
+            "timestamp": to_time(_ns(wall)),
+            "robot_id": robot_id,
+            "event": kind,
+            "tick": tick,
+            "version": version,
+            "members": members,
+        }
+        if group is not None:
+            record["group"] = group
+        if slot is not None:
+            record["slot"] = {"x": slot[0], "y": slot[1]}
+        self.write("/membership", "gcf_mesh.Membership", record, wall)
+        self.log("info", f"robot {robot_id} {'joined' if kind == 'join' else 'left'}", wall)
+
     def log(self, level: str, message: str, wall: float) -> None:
         self.write(
             "/rosout",

@@ -1360,9 +1360,12 @@ _MEMBERSHIP = _closed(
         "event": _string("What happened", enum=["join", "leave"]),
         "group": _string("Group joined or left; absent when none"),
         "slot": _xy("Slot in the group's formation frame; absent when none"),
+        "tick": _integer("First control tick of the new membership", minimum=0),
+        "version": _integer("Roster version", minimum=0),
+        "members": _free("The whole new membership, as Roster.members carries it"),
     },
     title="gcf_mesh.Membership",
-    description="A robot joining or leaving a group",
+    description="A robot joining or leaving; the membership from tick on",
     optional=("group", "slot"),
 )
 

@@ -13,7 +13,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -131,3 +131,55 @@ def port_is_closed(endpoint: str) -> bool:
     with socket.socket() as s:
         s.settimeout(1.0)
         return s.connect_ex((host, int(port))) != 0
+
+
+@pytest.fixture
+def robots() -> Iterator[Any]:
+    """Start ``gcf-mesh robot --connect ...`` processes (each in a session of its own); every
+    one is ended, and its group checked empty, when the test ends."""
+    started: list[subprocess.Popen[str]] = []
+
+    def start(*args: str, prefix: Sequence[str] = (), env: dict[str, str] | None = None) -> Any:
+        proc = subprocess.Popen(
+            [*prefix, sys.executable, "-m", "gcf_mesh", "robot", *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+            env={**os.environ, **(env or {})},
+        )
+        started.append(proc)
+        return proc
+
+    yield start
+    leftovers = []
+    for proc in started:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.communicate()
+        deadline = time.time() + 5.0
+        while group_alive(proc.pid) and time.time() < deadline:
+            time.sleep(0.05)
+        if group_alive(proc.pid):
+            leftovers.append(proc.pid)
+            os.killpg(proc.pid, signal.SIGKILL)
+        for pipe in (proc.stdout, proc.stderr):
+            if pipe is not None:
+                with contextlib.suppress(OSError, ValueError):
+                    pipe.close()
+    assert not leftovers, f"robot processes left behind in groups {leftovers}"
+
+
+def wait_for(predicate: Any, timeout: float, what: str) -> Any:
+    """Poll ``predicate()`` until it returns something truthy; fail naming ``what``."""
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.1)
+    raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")

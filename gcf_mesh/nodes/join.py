@@ -1,0 +1,120 @@
+"""``gcf-mesh robot --connect EP``: one robot, on any machine, joining a running mesh.
+
+It finds the run from the supervisor's roster (``gcf/*/roster``; ``--run`` when several are
+running), asks to join (:class:`~gcf_mesh.messages.JoinRequest`, re-sent until the roster
+answers), and once given an id, a group and a slot runs the same
+:class:`~gcf_mesh.nodes.robot.RobotNode` as the robots ``up`` started, on the run's clock,
+until the run stops or it is interrupted (its leaving is then noticed by its liveliness
+token, and the formation re-plans).
+
+Exit codes: 0 after the run ended, 2 bad arguments, 3 no mesh / refused / cannot connect,
+130 interrupted.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import secrets
+import socket
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from gcf_mesh import keys
+from gcf_mesh.membership import decode_members
+from gcf_mesh.messages import JoinRequest, Roster, encode
+from gcf_mesh.nodes.robot import RobotNode
+from gcf_mesh.nodes.runtime import Counters, Inbox, RunClock, StopFlag
+from gcf_mesh.scenario import Scenario, parse_scenario
+from gcf_mesh.transport import Transport
+
+__all__ = ["JoinError", "Joined", "join_mesh", "run_joined"]
+
+ASK_PERIOD = 0.5  # s wall between join requests
+DISCOVERY_WAIT = 1.5  # s wall to listen for rosters of other runs before choosing
+
+
+class JoinError(RuntimeError):
+    """No mesh to join, or the supervisor refused; the message says which."""
+
+
+@dataclass(frozen=True)
+class Joined:
+    """What the supervisor gave: the run, the robot's id, the scenario it is part of and the
+    run's clock."""
+
+    run: str
+    robot_id: int
+    scenario: Scenario
+    clock: RunClock
+    roster_version: int
+
+
+def _nonce() -> str:
+    host = re.sub(r"[^A-Za-z0-9_.-]", "-", socket.gethostname())[:32] or "host"
+    return f"{host}-{os.getpid()}-{secrets.token_hex(4)}"
+
+
+def join_mesh(
+    transport: Transport,
+    want: dict[str, Any],
+    stop: StopFlag,
+    run: str | None = None,
+    timeout: float = 30.0,
+    started: float | None = None,
+) -> Joined:
+    """Ask the mesh's supervisor for a place; returns once it answered (raises
+    :class:`JoinError` if no mesh answered within ``timeout`` [s] or it refused)."""
+    started = time.time() if started is None else started
+    inbox = Inbox(Counters())
+    pattern = keys.roster(run) if run is not None else keys.roster_any_run()
+    transport.subscribe(pattern, inbox.callback(Roster))
+    deadline = time.time() + timeout
+    nonce = _nonce()
+    runs: dict[str, float] = {}
+    chosen = run
+    pub = None
+    last_ask = 0.0
+    while not stop.is_set():
+        now = time.time()
+        if now > deadline:
+            where = f"run {chosen!r}" if chosen else "any run"
+            raise JoinError(f"no answer from the supervisor of {where} within {timeout:g} s")
+        for key, msg, _ in inbox.drain():
+            name = keys.run_of(key)
+            if name is None or not isinstance(msg, Roster):
+                continue
+            runs.setdefault(name, now)
+            if name != chosen:
+                continue
+            reply = msg.replies.get(nonce)
+            if isinstance(reply, str):
+                raise JoinError(f"run {name!r} refused the join: {reply}")
+            if isinstance(reply, int) and not isinstance(reply, bool):
+                base = parse_scenario(msg.scenario, f"<roster of {name}>")
+                scenario = decode_members(base, msg.members)
+                if reply in scenario.ids:
+                    clock = RunClock(msg.start_wall, msg.time_scale)
+                    return Joined(name, reply, scenario, clock, msg.version)
+        if chosen is None and runs and now - min(runs.values()) >= DISCOVERY_WAIT:
+            if len(runs) > 1:
+                raise JoinError(f"several runs are live ({', '.join(sorted(runs))}): give --run")
+            chosen = next(iter(runs))
+        if chosen is not None and now - last_ask >= ASK_PERIOD:
+            if pub is None:
+                pub = transport.publisher(keys.join(chosen, nonce), command=True)
+            pub.put(encode(JoinRequest(nonce=nonce, wall=now, started=started, want=want)))
+            last_ask = now
+        inbox.wait(0.05)
+    raise JoinError("interrupted")
+
+
+def run_joined(transport: Transport, joined: Joined, stop: StopFlag) -> RobotNode:
+    """Run the robot it was made until the run stops; returns the node (its counters)."""
+    node = RobotNode(joined.scenario, joined.robot_id, transport, joined.run, stop)
+    if node.roster is not None:
+        node.roster.version = joined.roster_version
+    first = max(0, int(joined.clock.now() / joined.scenario.dt))
+    node.run_from(joined.clock, first)
+    return node

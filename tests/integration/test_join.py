@@ -1,0 +1,113 @@
+"""Robots joining a running mesh with ``gcf-mesh robot --connect`` (real processes, real
+Zenoh on 127.0.0.1), and leaving it."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gcf_mesh.analysis.analyze import analyze_file
+from gcf_mesh.recording.reader import read_recording
+from tests.integration.conftest import scenario_file, wait_for
+
+pytestmark = pytest.mark.integration
+
+FIG12 = "fig12_grouped.yaml"
+
+
+def _stderr_lines(proc: Any) -> list[str]:
+    """Collect a process's stderr lines as they come (a thread; the list grows)."""
+    lines: list[str] = []
+
+    def read() -> None:
+        for line in proc.stderr:
+            lines.append(line.rstrip("\n"))
+
+    threading.Thread(target=read, daemon=True).start()
+    return lines
+
+
+def _joined(lines: list[str]) -> str | None:
+    return next((ln for ln in lines if ln.startswith(("joined", "gcf-mesh robot: error"))), None)
+
+
+def test_robots_join_a_running_mesh_and_one_leaves(up: Any, robots: Any, tmp_path: Path) -> None:
+    path = scenario_file(
+        tmp_path,
+        FIG12,
+        "join",
+        time={"duration": 45.0},
+        clock={"mode": "realtime", "time_scale": 2.0},
+    )
+    u = up(path, run="join")
+    mesh = u.mesh()
+    endpoint = mesh["join_endpoints"][0]
+    # Wait until the run has started (a roster is published from then on).
+    time.sleep(3.0)
+    a = robots("--connect", endpoint, "--run", mesh["run"], "--id", "42", "--group", "b")
+    a_err = _stderr_lines(a)
+    line_a = wait_for(lambda: _joined(a_err), 30, "robot 42 to join")
+    assert line_a.startswith("joined run") and "as robot 42, group b" in line_a, line_a
+    # Without --run it finds the only run live; it gets the next id never used.
+    b = robots("--connect", endpoint)
+    b_err = _stderr_lines(b)
+    line_b = wait_for(lambda: _joined(b_err), 30, "the second robot to join")
+    assert line_b.startswith("joined run") and "as robot 43," in line_b, line_b
+    time.sleep(4.0)
+    b.terminate()  # a clean exit: its liveliness token goes, the formation re-plans
+    assert b.wait(10) == 130
+    rc, summary, err = u.finish()
+    assert a.wait(15) == 0, a_err
+    assert rc == 0, err
+    assert summary is not None and summary["converged"], json.dumps(summary["events"])
+    assert 42 in summary["members"] and 43 not in summary["members"]
+    kinds = [(e["event"], e.get("robot")) for e in summary["events"]]
+    assert ("robot_joined", 42) in kinds and ("robot_joined", 43) in kinds
+    assert ("robot_left", 43) in kinds and ("robot_in_formation", 42) in kinds
+    join = summary["joins"]["42"]
+    assert join["group"] == "b" and join["in_formation_t"] is not None
+    assert 0 < join["connect_to_formation_s"] < 60
+    assert summary["robots"]["42"]["convergence_time"] is not None
+    assert summary["malformed"] == 0
+    # The recording has the joins and the leave, and analyze replays them to the same figure.
+    rec = read_recording(summary["recording"], topics={"/membership"})
+    assert [(m["event"], m["robot_id"]) for m in rec.messages["/membership"]] == [
+        ("join", 42),
+        ("join", 43),
+        ("leave", 43),
+    ]
+    report = analyze_file(summary["recording"]).report()
+    assert report["convergence_time"] == summary["convergence_time"]
+    assert report["robots"] == summary["robots"]
+
+
+def test_join_refusals_are_clear(up: Any, robots: Any, tmp_path: Path) -> None:
+    path = scenario_file(
+        tmp_path,
+        FIG12,
+        "refuse",
+        time={"duration": 20.0},
+        clock={"mode": "realtime", "time_scale": 2.0},
+    )
+    u = up(path, run="refuse")
+    mesh = u.mesh()
+    endpoint = mesh["join_endpoints"][0]
+    taken = robots("--connect", endpoint, "--run", mesh["run"], "--id", "3")
+    _, err = taken.communicate(timeout=40)
+    assert taken.returncode == 3
+    assert "refused the join: robot id 3 is in use" in err, err
+    nogroup = robots("--connect", endpoint, "--run", mesh["run"], "--group", "zz")
+    _, err = nogroup.communicate(timeout=40)
+    assert nogroup.returncode == 3 and "no group 'zz'" in err, err
+    nobody = robots("--connect", endpoint, "--run", "no-such-run", "--timeout", "2")
+    _, err = nobody.communicate(timeout=40)
+    assert nobody.returncode == 3 and "no answer from the supervisor" in err, err
+    rc, summary, _ = u.finish()
+    assert summary is not None
+    refused = [e for e in summary["events"] if e["event"] == "join_refused"]
+    assert len(refused) == 2 and summary["members"] == list(range(1, 10))
