@@ -399,7 +399,7 @@ def _print_analysis(r: dict[str, Any]) -> None:
         f"{'V increases':>12}"
     )
     for rid, x in r["robots"].items():
-        fin = "-" if x["final_abs_e_f"] is None else f"{x['final_abs_e_f']:.4f}"
+        fin = "-" if x["final_e_f"] is None else f"{abs(x['final_e_f']):.4f}"
         pk = "-" if x["peak_abs_e_f"] is None else f"{x['peak_abs_e_f']:.3f}"
         typer.echo(
             f"{rid:>6} {_fmt_time(x['convergence_time']):>13} {fin:>12} {pk:>11} "

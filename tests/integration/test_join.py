@@ -4,6 +4,8 @@ Zenoh on 127.0.0.1), and leaving it."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -84,6 +86,17 @@ def test_robots_join_a_running_mesh_and_one_leaves(up: Any, robots: Any, tmp_pat
     report = analyze_file(summary["recording"]).report()
     assert report["convergence_time"] == summary["convergence_time"]
     assert report["robots"] == summary["robots"]
+    # The text report and the plots take robots that came and went.
+    plots = tmp_path / "plots"
+    proc = subprocess.run(
+        [sys.executable, "-m", "gcf_mesh", "analyze", summary["recording"], "--plot", str(plots)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert any(line.split()[:1] == ["43"] for line in proc.stdout.splitlines()), proc.stdout
+    assert (plots / "trajectories.png").stat().st_size > 0
 
 
 def test_join_refusals_are_clear(up: Any, robots: Any, tmp_path: Path) -> None:
