@@ -120,7 +120,7 @@ def test_join_refusals_are_clear(up: Any, robots: Any, tmp_path: Path) -> None:
     nobody = robots("--connect", endpoint, "--run", "no-such-run", "--timeout", "2")
     _, err = nobody.communicate(timeout=40)
     assert nobody.returncode == 3 and "no answer from the supervisor" in err, err
-    rc, summary, _ = u.finish()
+    _rc, summary, _ = u.finish()
     assert summary is not None
     refused = [e for e in summary["events"] if e["event"] == "join_refused"]
     assert len(refused) == 2 and summary["members"] == list(range(1, 10))

@@ -1,0 +1,101 @@
+"""A robot on another "host": a network namespace the test makes (``ip netns`` and a veth
+pair), attaching over TCP to a running ``gcf-mesh up`` that listens on the veth address."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import subprocess
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gcf_mesh.recording.reader import read_recording
+from tests.integration.conftest import scenario_file, wait_for
+
+pytestmark = pytest.mark.integration
+
+
+def _ip(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(["ip", *args], capture_output=True, text=True, timeout=10)
+
+
+@pytest.fixture
+def namespace() -> Iterator[tuple[str, str, str]]:
+    """A namespace joined to this one by a veth pair: ``(name, host address, its address)``
+    on a /30 of 10.0.0.0/8 picked from the pid, so parallel runs do not collide."""
+    if shutil.which("ip") is None:
+        pytest.skip("no `ip` command: cannot make a network namespace here")
+    if os.geteuid() != 0:
+        pytest.skip("network namespaces need root (CAP_NET_ADMIN)")
+    pid = os.getpid()
+    name, host_if, ns_if = f"gcf-{pid}", f"gvh{pid % 100000}", f"gvn{pid % 100000}"
+    a, b = 100 + pid % 100, (pid // 100) % 250
+    host, guest = f"10.{a}.{b}.1", f"10.{a}.{b}.2"
+    made = _ip("netns", "add", name)
+    if made.returncode != 0:
+        pytest.skip(f"`ip netns add` is not permitted here: {made.stderr.strip()}")
+    try:
+        for args in (
+            ("link", "add", host_if, "type", "veth", "peer", "name", ns_if),
+            ("link", "set", ns_if, "netns", name),
+            ("addr", "add", f"{host}/30", "dev", host_if),
+            ("link", "set", host_if, "up"),
+            ("netns", "exec", name, "ip", "addr", "add", f"{guest}/30", "dev", ns_if),
+            ("netns", "exec", name, "ip", "link", "set", ns_if, "up"),
+            ("netns", "exec", name, "ip", "link", "set", "lo", "up"),
+        ):
+            done = _ip(*args)
+            assert done.returncode == 0, f"ip {' '.join(args)}: {done.stderr}"
+        yield name, host, guest
+    finally:
+        _ip("netns", "del", name)  # takes its end of the veth pair, and so the pair, along
+        with contextlib.suppress(Exception):
+            _ip("link", "del", host_if)
+
+
+def test_robot_in_another_namespace_joins_over_tcp(
+    up: Any, robots: Any, tmp_path: Path, namespace: tuple[str, str, str]
+) -> None:
+    name, host, _guest = namespace
+    # The namespace reaches this side only over the veth pair (127.0.0.1 there is its own).
+    reach = subprocess.run(
+        ["ip", "netns", "exec", name, "ping", "-c", "1", "-W", "2", host],
+        capture_output=True,
+        text=True,
+        timeout=10,
+    )
+    if shutil.which("ping") is not None:
+        assert reach.returncode == 0, reach.stdout + reach.stderr
+    path = scenario_file(
+        tmp_path,
+        "fig12_grouped.yaml",
+        "netns",
+        time={"duration": 40.0},
+        clock={"mode": "realtime", "time_scale": 2.0},
+    )
+    u = up(path, "--listen", f"tcp/{host}:0", run="netns")
+    mesh = u.mesh()
+    (endpoint,) = mesh["join_endpoints"]
+    assert endpoint.startswith(f"tcp/{host}:"), endpoint
+    proc = robots("--connect", endpoint, "--run", mesh["run"], prefix=["ip", "netns", "exec", name])
+    lines: list[str] = []
+    threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True).start()
+    joined = wait_for(
+        lambda: next((ln for ln in lines if "joined run" in ln or "error" in ln), None),
+        40,
+        "the robot in the namespace to join",
+    )
+    assert "as robot 10," in joined, joined
+    rc, summary, err = u.finish()
+    assert proc.wait(15) == 0, lines
+    assert rc == 0, err
+    assert summary is not None and summary["converged"] and 10 in summary["members"]
+    join = summary["joins"]["10"]
+    assert join["in_formation_t"] is not None, summary["events"]
+    rec = read_recording(summary["recording"], topics={"/membership"})
+    assert [(m["event"], m["robot_id"]) for m in rec.messages["/membership"]] == [("join", 10)]
