@@ -288,6 +288,22 @@ def up(
             "default: only the loopback endpoint the mesh itself uses).",
         ),
     ] = None,
+    users: Annotated[
+        Path | None,
+        typer.Option(
+            "--users",
+            help="user:password file of the robots that may join (users robot-N): turns on "
+            "authentication and access control (robot-N publishes only robot N's keys).",
+        ),
+    ] = None,
+    tls: Annotated[
+        Path | None,
+        typer.Option(
+            "--tls",
+            help="Folder from gcf-mesh certs (ca.pem, router.pem, router-key.pem): tls/ "
+            "endpoints of --listen accept only clients with a certificate of that CA.",
+        ),
+    ] = None,
 ) -> None:
     """Run the scenario with every robot as its own process over Zenoh on loopback.
 
@@ -310,6 +326,20 @@ def up(
         validate_run_name(name)
     except ValueError as exc:
         _fail(f"--run: {exc}")
+    if users is not None:
+        from gcf_mesh.security import read_users
+
+        try:
+            read_users(users)
+        except ValueError as exc:
+            _fail(f"--users: {exc}")
+    if tls is not None:
+        for part in ("ca.pem", "router.pem", "router-key.pem"):
+            if not (tls / part).is_file():
+                _fail(f"--tls: {tls / part} is missing (make it with gcf-mesh certs {tls})")
+    for ep in listen or ():
+        if not re.fullmatch(r"(tcp|tls|udp|quic)/[^\s/]+:[0-9]+", ep):
+            _fail(f"--listen: expected PROTOCOL/HOST:PORT such as tcp/0.0.0.0:7447, got {ep!r}")
     path = file
     if clock is not None or time_scale is not None or seed is not None:
         # The processes read the file: give them one with the overrides applied.
@@ -323,6 +353,8 @@ def up(
         headless=headless,
         as_json=as_json,
         join_listen=listen or (),
+        users_file=users,
+        tls_dir=tls,
         record=record,
         echo=typer.echo,
     )
@@ -567,12 +599,18 @@ def certs(
     name: Annotated[
         list[str] | None, typer.Option("--name", help="A certificate to make (repeatable).")
     ] = None,
+    host: Annotated[
+        list[str] | None,
+        typer.Option("--host", help="Address or name the certificates are valid for (repeatable)."),
+    ] = None,
 ) -> None:
-    """Make a test CA and certificates for Zenoh's mutual TLS (for tests and trials only)."""
+    """Make a test CA and certificates for Zenoh's mutual TLS (for tests and trials only):
+    ca.pem, NAME.pem and NAME-key.pem; `up --tls FOLDER` uses router.pem."""
     from gcf_mesh.security import make_test_pki
 
-    names = name or ["router", "supervisor", "plant"]
-    pki = make_test_pki(folder, names)
+    names = name or ["router", "robot"]
+    hosts = [*(host or []), "127.0.0.1", "localhost"]
+    pki = make_test_pki(folder, names, hosts=list(dict.fromkeys(hosts)))
     typer.echo(f"CA {pki.ca}; certificates for {', '.join(names)} in {folder}")
 
 
@@ -665,7 +703,14 @@ def robot(
     try:
         transport = ZenohTransport.connect(connect, overrides)
     except TransportError as exc:
-        typer.echo(f"gcf-mesh robot: error: {exc}", err=True)
+        # Zenoh says the same "Unable to connect" for a wrong password as for no router.
+        why = (
+            "the router refused the session or is unreachable: check the endpoint, the user "
+            "and password, and the certificates"
+            if overrides
+            else "no router answered (or it requires credentials)"
+        )
+        typer.echo(f"gcf-mesh robot: error: {' '.join(connect)}: {why} ({exc})", err=True)
         raise typer.Exit(EXIT_RUNTIME) from None
     try:
         try:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import secrets
 import signal
 import subprocess
 import sys
@@ -63,18 +64,30 @@ class Mesh:
     recording: Path = Path("run.mcap")
     listen: str = "tcp/127.0.0.1:0"
     join_listen: Sequence[str] = ()
+    users_file: Path | None = None
+    tls_dir: Path | None = None
     python: str = sys.executable
     children: list[Child] = field(default_factory=list)
     endpoint: str = ""
     join_endpoints: list[str] = field(default_factory=list)
+    node_config: Path | None = None
+    denials_file: Path | None = None
     lines: list[dict[str, Any]] = field(default_factory=list)
     summary: dict[str, Any] | None = None
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
-    def _spawn(self, name: str, module: str, args: Sequence[str], *, pipe: bool = False) -> Child:
+    def _spawn(
+        self,
+        name: str,
+        module: str,
+        args: Sequence[str],
+        *,
+        pipe: bool = False,
+        env: dict[str, str] | None = None,
+    ) -> Child:
         # stderr always to the log; stdout too, unless the launcher reads it.
         log = open(self.run_dir / "logs" / f"{name}.log", "wb")  # noqa: SIM115
-        env = {**os.environ, PARENT_ENV: str(os.getpid())}
+        env = {**os.environ, PARENT_ENV: str(os.getpid()), **(env or {})}
         proc = subprocess.Popen(
             [self.python, "-m", module, *args],
             stdout=subprocess.PIPE if pipe else log,
@@ -87,7 +100,7 @@ class Mesh:
         return child
 
     def _node_args(self) -> list[str]:
-        return [
+        args = [
             "--scenario",
             str(self.scenario_path),
             "--run",
@@ -95,17 +108,63 @@ class Mesh:
             "--connect",
             self.endpoint,
         ]
+        if self.node_config is not None:
+            args += ["--zenoh-config", str(self.node_config)]
+        return args
+
+    def _secure(self) -> tuple[list[str], dict[str, str]]:
+        """Credentials and access control (``--users``, ``--tls``): the router's extra
+        arguments and environment. The mesh's own processes get a user of their own with a
+        fresh password; every secret file is mode 0600 in ``RUN_DIR/auth``."""
+        from gcf_mesh.nodes.denials import LOG_FILTER
+        from gcf_mesh.security import (
+            Pki,
+            access_control,
+            read_users,
+            tls_router,
+            usrpwd_client,
+            usrpwd_router,
+            write_secret,
+        )
+
+        auth = self.run_dir / "auth"
+        router: dict[str, Any] = {}
+        if self.users_file is not None:
+            users = read_users(self.users_file)
+            mesh_user, password = "gcf-mesh", secrets.token_urlsafe(24)
+            lines = "".join(f"{u}:{p}\n" for u, p in {**users, mesh_user: password}.items())
+            dictionary = write_secret(auth / "users.txt", lines)
+            router.update(usrpwd_router(dictionary))
+            router.update(access_control(self.run, sorted(users), mesh_user))
+            self.node_config = write_secret(
+                auth / "mesh-client.json", json.dumps(usrpwd_client(mesh_user, password))
+            )
+        if self.tls_dir is not None:
+            d = self.tls_dir
+            pki = Pki(d / "ca.pem", {"router": d / "router.pem"}, {"router": d / "router-key.pem"})
+            for path in (pki.ca, pki.certs["router"], pki.keys["router"]):
+                if not path.is_file():
+                    raise RuntimeError(f"--tls: {path} is missing (make it with gcf-mesh certs)")
+            router.update(tls_router(pki, "router"))
+        if not router:
+            return [], {}
+        args = ["--zenoh-config", str(write_secret(auth / "router.json", json.dumps(router)))]
+        if self.users_file is None:
+            return args, {}
+        self.denials_file = self.run_dir / "denials.json"
+        return [*args, "--count-denials", str(self.denials_file)], {"RUST_LOG": LOG_FILTER}
 
     def start(self) -> None:
         """Start the router, then supervisor, plant and robots."""
         (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
         listen = [a for ep in (self.listen, *self.join_listen) for a in ("--listen", ep)]
-        router = self._spawn("router", "gcf_mesh.nodes.router", listen, pipe=True)
-        endpoints = self._read_endpoints(router)
-        # Our own processes use the loopback endpoint; remote robots join at the others
-        # (or at the loopback one, by default).
-        self.endpoint = endpoints[0]
-        self.join_endpoints = endpoints[1:] or endpoints[:1]
+        extra, env = self._secure()
+        router = self._spawn(
+            "router", "gcf_mesh.nodes.router", [*listen, *extra], pipe=True, env=env
+        )
+        self.endpoint, self.join_endpoints = _split_endpoints(
+            self._read_endpoints(router), self.join_listen
+        )
         sup = self._spawn(
             "supervisor",
             "gcf_mesh.nodes.supervisor",
@@ -197,6 +256,22 @@ class Mesh:
                 c.log.close()
 
 
+def _split_endpoints(endpoints: Sequence[str], join_listen: Sequence[str]) -> tuple[str, list[str]]:
+    """The loopback endpoint the mesh's own processes use, and where robots join: the
+    endpoints of ``--listen`` (the loopback one when there are none)."""
+    ports = {ep.rsplit(":", 1)[-1] for ep in join_listen}
+    own = next(
+        (
+            e
+            for e in endpoints
+            if e.startswith("tcp/127.0.0.1:") and e.rsplit(":", 1)[-1] not in ports
+        ),
+        endpoints[0],
+    )
+    others = [e for e in endpoints if e != own]
+    return own, (others if join_listen else [own])
+
+
 def _table(status: dict[str, Any], scenario: RunSpec) -> str:
     rates = status.get("rates", {})
     head = (
@@ -261,6 +336,8 @@ def run_up(
     as_json: bool,
     listen: str = "tcp/127.0.0.1:0",
     join_listen: Sequence[str] = (),
+    users_file: Path | None = None,
+    tls_dir: Path | None = None,
     record: Path | None = None,
     echo: Callable[[str], None] = print,
 ) -> int:
@@ -275,6 +352,8 @@ def run_up(
         recording=record or runs_dir / f"{run}.mcap",
         listen=listen,
         join_listen=join_listen,
+        users_file=users_file,
+        tls_dir=tls_dir,
     )
     interrupted = threading.Event()
 
@@ -315,6 +394,9 @@ def run_up(
     if summary is not None:
         summary["endpoint"] = mesh.endpoint
         summary["join_endpoints"] = mesh.join_endpoints
+        if mesh.denials_file is not None:
+            with contextlib.suppress(OSError, ValueError):
+                summary["denied"] = json.loads(mesh.denials_file.read_text())
     if summary is None:
         print(
             "gcf-mesh: error: the supervisor ended without a summary; logs in "

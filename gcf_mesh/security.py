@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import datetime
 import ipaddress
+import os
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,14 +20,18 @@ from typing import Any
 
 __all__ = [
     "PASSWORD_ENV",
+    "ROBOT_USER",
     "USER_ENV",
     "Pki",
+    "access_control",
     "client_overrides",
     "make_test_pki",
+    "read_users",
     "tls_client",
     "tls_router",
     "usrpwd_client",
     "usrpwd_router",
+    "write_secret",
 ]
 
 
@@ -183,8 +189,6 @@ def client_overrides(
     ``cert`` and ``key`` (both or neither) are the client's own for mutual TLS. Raises
     ``ValueError`` naming what is missing or unreadable.
     """
-    import os
-
     out: dict[str, Any] = {}
     user = user or os.environ.get(USER_ENV)
     if user:
@@ -210,3 +214,126 @@ def client_overrides(
                 raise ValueError(f"{label}: no such file {path}")
         out.update(_tls_client(ca, cert, key))
     return out
+
+
+# --- A mesh that robots join with credentials ----------------------------------------------
+
+ROBOT_USER = re.compile(r"robot-?([1-9][0-9]*)")
+"""User names of robots: ``robot-N`` (or ``robotN``) may act only as robot ``N``."""
+
+
+def read_users(path: str | Path) -> dict[str, str]:
+    """The ``user:password`` lines of a Zenoh dictionary file; every user must be a robot
+    (``robot-N``). Raises ``ValueError`` naming the file and line."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read: {exc}") from None
+    users: dict[str, str] = {}
+    for n, line in enumerate(text.splitlines(), 1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        user, sep, password = line.partition(":")
+        if not sep or not user or not password:
+            raise ValueError(f"{path}: line {n}: expected user:password")
+        if not ROBOT_USER.fullmatch(user):
+            raise ValueError(f"{path}: line {n}: user {user!r} is not named robot-N")
+        users[user] = password
+    if not users:
+        raise ValueError(f"{path}: no user:password lines")
+    return users
+
+
+_EVERYTHING = [
+    "put",
+    "delete",
+    "query",
+    "reply",
+    "declare_subscriber",
+    "declare_queryable",
+    "liveliness_token",
+    "declare_liveliness_subscriber",
+    "liveliness_query",
+]
+
+
+def access_control(run: str, robot_users: Sequence[str], mesh_user: str) -> dict[str, Any]:
+    """Zenoh ``access_control`` for a run: ``mesh_user`` (the mesh's own processes) may do
+    anything; a robot user ``robot-N`` may read everything under ``gcf/`` but publish only
+    its own keys (``gcf/<run>/robot/N/**``), its join requests and its liveliness token.
+
+    Everything else is denied (``default_permission: deny``; in Zenoh 1.10 a matching deny
+    rule beats an allow, so the policy is built from allows only).
+    """
+    rules: list[dict[str, Any]] = [
+        {
+            "id": "mesh",
+            "permission": "allow",
+            "flows": ["ingress", "egress"],
+            "messages": _EVERYTHING,
+            "key_exprs": ["**"],
+        },
+        {
+            "id": "robots-read",
+            "permission": "allow",
+            "flows": ["ingress"],
+            "messages": ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"],
+            "key_exprs": ["gcf/**"],
+        },
+        {
+            "id": "robots-receive",
+            "permission": "allow",
+            "flows": ["egress"],
+            "messages": ["put", "delete", "reply", "liveliness_token", "declare_subscriber"],
+            "key_exprs": ["gcf/**"],
+        },
+    ]
+    subjects: list[dict[str, Any]] = [{"id": "mesh", "usernames": [mesh_user]}]
+    policies: list[dict[str, Any]] = [{"id": "mesh", "subjects": ["mesh"], "rules": ["mesh"]}]
+    for user in robot_users:
+        match = ROBOT_USER.fullmatch(user)
+        if match is None:
+            raise ValueError(f"user {user!r} is not named robot-N")
+        rid = int(match.group(1))
+        rules += [
+            {
+                "id": f"{user}-publish",
+                "permission": "allow",
+                "flows": ["ingress"],
+                "messages": ["put", "delete"],
+                "key_exprs": [f"gcf/{run}/robot/{rid}/**", f"gcf/{run}/join/*"],
+            },
+            {
+                "id": f"{user}-token",
+                "permission": "allow",
+                "flows": ["ingress"],
+                "messages": ["liveliness_token"],
+                "key_exprs": [f"gcf/{run}/alive/robot/{rid}"],
+            },
+        ]
+        subjects.append({"id": user, "usernames": [user]})
+        policies.append(
+            {
+                "id": user,
+                "subjects": [user],
+                "rules": [f"{user}-publish", f"{user}-token", "robots-read", "robots-receive"],
+            }
+        )
+    return {
+        "access_control": {
+            "enabled": True,
+            "default_permission": "deny",
+            "rules": rules,
+            "subjects": subjects,
+            "policies": policies,
+        }
+    }
+
+
+def write_secret(path: Path, text: str) -> Path:
+    """Write ``text`` to ``path`` readable by its owner only (mode 0600 from the start)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        f.write(text)
+    return path

@@ -9,6 +9,10 @@ control (issue 6) also acts only on a router's clients.
 Prints ``LISTEN <endpoint> ...`` once listening (the launcher reads it; with port 0 the
 kernel's choice is reported), then runs until SIGTERM or SIGINT.
 
+With ``--count-denials FILE`` it counts the messages its access control denied
+(:mod:`gcf_mesh.nodes.denials`: from Zenoh's own log, the only place Zenoh reports them) and
+keeps ``FILE`` up to date (JSON, rewritten at most once a second and on exit).
+
 Run as ``python -m gcf_mesh.nodes.router --listen tcp/127.0.0.1:0``.
 """
 
@@ -16,20 +20,55 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import threading
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from gcf_mesh.nodes.denials import DenialCounter
 from gcf_mesh.nodes.runtime import StopFlag, die_with_parent, emit
 from gcf_mesh.transport.base import TransportError
 
 __all__ = ["main"]
 
 
+class _Denials:
+    """Zenoh's log (file descriptor 1) read from a pipe, denials counted and written out."""
+
+    def __init__(self, out: Path) -> None:
+        self.out, self.counter, self.lock = out, DenialCounter(), threading.Lock()
+        # Python's own output (the LISTEN line) keeps the real stdout; Zenoh gets the pipe.
+        sys.stdout = os.fdopen(os.dup(1), "w", buffering=1)
+        read, write = os.pipe()
+        os.dup2(write, 1)
+        os.close(write)
+        self._pipe = os.fdopen(read, "r", errors="replace")
+        self._written = 0.0
+        threading.Thread(target=self._read, daemon=True).start()
+        self.write()
+
+    def _read(self) -> None:
+        for line in self._pipe:
+            with self.lock:
+                self.counter.feed(line)
+            if time.time() - self._written >= 1.0:
+                self.write()
+
+    def write(self) -> None:
+        with self.lock:
+            text = json.dumps(self.counter.as_dict())
+        tmp = self.out.with_suffix(".tmp")
+        tmp.write_text(text)
+        tmp.replace(self.out)
+        self._written = time.time()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Process entry point; returns the exit code."""
-    from gcf_mesh.transport.zenoh_transport import open_router, router_config
+    from gcf_mesh.transport.zenoh_transport import init_logging, open_router, router_config
 
     parser = argparse.ArgumentParser(description="gcf-mesh zenoh router")
     parser.add_argument(
@@ -44,9 +83,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=None,
         help="JSON file of zenoh config overrides {path: value}",
     )
+    parser.add_argument(
+        "--count-denials",
+        type=Path,
+        default=None,
+        help="count access-control denials into this JSON file (needs the RUST_LOG filter "
+        "gcf_mesh.nodes.denials.LOG_FILTER)",
+    )
     args = parser.parse_args(argv)
     die_with_parent()
     stop = StopFlag()
+    denials = _Denials(args.count_denials) if args.count_denials is not None else None
+    init_logging()
     overrides: dict[str, Any] = {}
     if args.zenoh_config is not None:
         overrides = json.loads(args.zenoh_config.read_text())
@@ -61,6 +109,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             pass
     finally:
         session.close()  # type: ignore[no-untyped-call]
+        if denials is not None:
+            time.sleep(0.2)  # the last log lines are still in the pipe
+            denials.write()
     return 0
 
 

@@ -76,6 +76,11 @@ def open_router(conf: zenoh.Config) -> tuple[zenoh.Session, list[str]]:
     raise TransportError("the router did not report its endpoints")
 
 
+def init_logging(default: str = "error") -> None:
+    """Start Zenoh's log output (to file descriptor 1) at ``default``, or ``$RUST_LOG``."""
+    zenoh.init_log_from_env_or(default)
+
+
 def _open(conf: zenoh.Config) -> zenoh.Session:
     try:
         return zenoh.open(conf)
@@ -98,7 +103,7 @@ class ZenohTransport:
     """A client session as a :class:`~gcf_mesh.transport.Transport`."""
 
     def __init__(self, conf: zenoh.Config) -> None:
-        zenoh.init_log_from_env_or("error")
+        init_logging()
         self._session = _open(conf)
         # Keep every declared entity referenced: zenoh undeclares what is garbage collected.
         self._held: list[object] = []

@@ -188,8 +188,18 @@ VALID: dict[str, list[dict[str, Any]]] = {
             "event": "join",
             "group": "B",
             "slot": {"x": -2.0, "y": 1.0},
+            "tick": 120,
+            "version": 1,
+            "members": {"robots": [[1, "A", [0.0, 0.0], [0.0, 0.0, 0.0], 1.0, 0.2]], "groups": []},
         },
-        {"timestamp": TS, "robot_id": 4, "event": "leave"},
+        {
+            "timestamp": TS,
+            "robot_id": 4,
+            "event": "leave",
+            "tick": 300,
+            "version": 2,
+            "members": {},
+        },
     ],
 }
 

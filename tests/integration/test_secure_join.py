@@ -1,0 +1,195 @@
+"""Joining a mesh that requires credentials (``up --users``, ``--tls``): real router,
+real Zenoh authentication and access control on 127.0.0.1 (and mutual TLS)."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gcf_mesh import keys
+from gcf_mesh.messages import RobotState, VelocityCommand, encode
+from gcf_mesh.recording.reader import read_recording
+from gcf_mesh.security import make_test_pki
+from gcf_mesh.transport.zenoh_transport import ZenohTransport
+from tests.integration.conftest import scenario_file, wait_for
+
+pytestmark = pytest.mark.integration
+
+FORGED_TICK = 99_999  # what no genuine message carries
+
+
+def _secrets(tmp: Path) -> tuple[Path, Path, Path, Path]:
+    users = tmp / "users.txt"
+    users.write_text("robot-20:correct-horse-20\nrobot-21:battery-staple-21\n")
+    pw20, pw21, wrong = tmp / "pw20", tmp / "pw21", tmp / "wrong"
+    pw20.write_text("correct-horse-20\n")
+    pw21.write_text("battery-staple-21\n")
+    wrong.write_text("not-it\n")
+    return users, pw20, pw21, wrong
+
+
+def _lines(proc: Any) -> list[str]:
+    out: list[str] = []
+    threading.Thread(target=lambda: out.extend(proc.stderr), daemon=True).start()
+    return out
+
+
+def _joined(lines: list[str]) -> str | None:
+    return next((ln for ln in lines if "joined run" in ln or "error" in ln), None)
+
+
+def test_credentials_are_required_and_robots_cannot_forge(
+    up: Any, robots: Any, tmp_path: Path
+) -> None:
+    users, pw20, pw21, wrong = _secrets(tmp_path)
+    path = scenario_file(
+        tmp_path,
+        "fig12_grouped.yaml",
+        "secure",
+        time={"duration": 40.0},
+        clock={"mode": "realtime", "time_scale": 2.0},
+    )
+    u = up(path, "--users", str(users), run="secure")
+    mesh = u.mesh()
+    run, endpoint = mesh["run"], mesh["join_endpoints"][0]
+    # The secrets are the owner's only.
+    for name in ("users.txt", "mesh-client.json", "router.json"):
+        assert (u.run_dir / "auth" / name).stat().st_mode & 0o077 == 0, name
+    # Refused: a wrong password, and no credentials at all (both ends say why).
+    bad = robots(
+        "--connect", endpoint, "--run", run, "--user", "robot-21", "--password-file", str(wrong)
+    )
+    _, err = bad.communicate(timeout=30)
+    assert bad.returncode == 3 and "refused the session" in err, err
+    anonymous = robots("--connect", endpoint, "--run", run)
+    _, err = anonymous.communicate(timeout=30)
+    assert anonymous.returncode == 3 and "requires credentials" in err, err
+    # Admitted: robot-20 (password from a file) and robot-21 (from the environment).
+    victim = robots(
+        "--connect", endpoint, "--run", run, "--user", "robot-20", "--password-file", str(pw20)
+    )
+    v_lines = _lines(victim)
+    line = wait_for(lambda: _joined(v_lines), 40, "robot-20 to join")
+    assert "as robot 20," in line, line
+    attacker = robots(
+        "--connect",
+        endpoint,
+        "--run",
+        run,
+        env={"GCF_MESH_USER": "robot-21", "GCF_MESH_PASSWORD": "battery-staple-21"},
+    )
+    a_lines = _lines(attacker)
+    line = wait_for(lambda: _joined(a_lines), 40, "robot-21 to join")
+    assert "as robot 21," in line, line
+    # robot-21, authenticated, tries to command robot 20, forge its state and its pose.
+    forger = ZenohTransport.connect(
+        [endpoint], {"transport/auth/usrpwd": {"user": "robot-21", "password": "battery-staple-21"}}
+    )
+    try:
+        cmd = forger.publisher(keys.robot_cmd(run, 20), command=True)
+        state = forger.publisher(keys.robot_state(run, 20), command=True)
+        pose = forger.publisher(keys.plant_pose(run, 20), command=True)
+        for n in range(20):
+            now = time.time()
+            cmd.put(
+                encode(
+                    VelocityCommand(
+                        robot_id=20, seq=n, tick=FORGED_TICK, stamp=0.0, wall=now, v=2.0, omega=2.0
+                    )
+                )
+            )
+            state.put(
+                encode(
+                    RobotState(
+                        robot_id=20,
+                        seq=n,
+                        tick=FORGED_TICK,
+                        stamp=0.0,
+                        wall=now,
+                        pose=(0.0, 0.0, 0.0),
+                        inputs=(2.0, 2.0),
+                        reference=(0.0, 0.0),
+                        formation=(0.0, 0.0, 0.0),
+                        slot=(0.0, 0.0),
+                        stale_neighbours=0,
+                    )
+                )
+            )
+            pose.put(b"\x00forged")
+            time.sleep(0.02)
+    finally:
+        forger.close()
+    rc, summary, err = u.finish()
+    assert rc == 0, err
+    assert summary is not None and summary["converged"]
+    assert {20, 21} <= set(summary["members"])
+    # The victim's streams are what it sent, and nothing else reached anybody.
+    rec = read_recording(summary["recording"], topics={"/robot_20/cmd", "/robot_20/state"})
+    for topic in ("/robot_20/cmd", "/robot_20/state"):
+        ticks = [m["tick"] for m in rec.messages[topic]]
+        assert ticks and FORGED_TICK not in ticks, topic
+    assert summary["malformed"] == 0, "the forged garbage pose never reached a node"
+    denied = summary["denied"]
+    by_key = {}
+    for a in denied["attempts"]:
+        assert a["user"] == "robot-21" and a["action"] == "put", a
+        by_key[a["key"]] = by_key.get(a["key"], 0) + a["count"]
+    for key in (keys.robot_cmd(run, 20), keys.robot_state(run, 20), keys.plant_pose(run, 20)):
+        assert by_key.get(key, 0) >= 20, (key, by_key)
+    assert denied["refused_sessions"].get("invalid password", 0) >= 1, denied
+    assert denied["refused_sessions"].get("expected extension", 0) >= 1, denied
+
+
+def test_mutual_tls_join(up: Any, robots: Any, tmp_path: Path) -> None:
+    pki = make_test_pki(tmp_path / "pki", ["router", "robot"])
+    users, pw20, _, _ = _secrets(tmp_path)
+    path = scenario_file(
+        tmp_path,
+        "fig12_grouped.yaml",
+        "tls",
+        time={"duration": 30.0},
+        clock={"mode": "realtime", "time_scale": 2.0},
+    )
+    u = up(
+        path,
+        "--users",
+        str(users),
+        "--tls",
+        str(tmp_path / "pki"),
+        "--listen",
+        "tls/127.0.0.1:0",
+        run="tls",
+    )
+    mesh = u.mesh()
+    (endpoint,) = mesh["join_endpoints"]
+    assert endpoint.startswith("tls/127.0.0.1:")
+    creds = ["--user", "robot-20", "--password-file", str(pw20)]
+    # Without a certificate of the CA, the TLS endpoint refuses it.
+    nocert = robots("--connect", endpoint, "--run", mesh["run"], *creds, "--ca", str(pki.ca))
+    _, err = nocert.communicate(timeout=30)
+    assert nocert.returncode == 3 and "refused the session" in err, err
+    ok = robots(
+        "--connect",
+        endpoint,
+        "--run",
+        mesh["run"],
+        *creds,
+        "--ca",
+        str(pki.ca),
+        "--cert",
+        str(pki.certs["robot"]),
+        "--key",
+        str(pki.keys["robot"]),
+    )
+    lines = _lines(ok)
+    line = wait_for(lambda: _joined(lines), 40, "the robot with a certificate to join")
+    assert "as robot 20," in line, line
+    rc, summary, err = u.finish()
+    assert rc == 0, err
+    assert summary is not None and 20 in summary["members"]
+    assert json.dumps(summary["joins"]["20"]["group"])
