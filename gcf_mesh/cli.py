@@ -38,6 +38,14 @@ EXIT_BAD_INPUT = 2
 
 ScenarioArg = Annotated[Path, typer.Argument(help="Scenario YAML file.", show_default=False)]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON.")]
+TlsOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--tls",
+        help="Folder from gcf-mesh certs (ca.pem, router.pem, router-key.pem): tls/ "
+        "endpoints accept only clients with a certificate of that CA.",
+    ),
+]
 
 
 def _fail(message: str) -> NoReturn:
@@ -296,14 +304,15 @@ def up(
             "authentication and access control (robot-N publishes only robot N's keys).",
         ),
     ] = None,
-    tls: Annotated[
+    sites: Annotated[
         Path | None,
         typer.Option(
-            "--tls",
-            help="Folder from gcf-mesh certs (ca.pem, router.pem, router-key.pem): tls/ "
-            "endpoints of --listen accept only clients with a certificate of that CA.",
+            "--sites",
+            help="user:password file of other sites' routers (users site-NAME), trusted "
+            "with everything (with --users).",
         ),
     ] = None,
+    tls: TlsOpt = None,
 ) -> None:
     """Run the scenario with every robot as its own process over Zenoh on loopback.
 
@@ -326,20 +335,7 @@ def up(
         validate_run_name(name)
     except ValueError as exc:
         _fail(f"--run: {exc}")
-    if users is not None:
-        from gcf_mesh.security import read_users
-
-        try:
-            read_users(users)
-        except ValueError as exc:
-            _fail(f"--users: {exc}")
-    if tls is not None:
-        for part in ("ca.pem", "router.pem", "router-key.pem"):
-            if not (tls / part).is_file():
-                _fail(f"--tls: {tls / part} is missing (make it with gcf-mesh certs {tls})")
-    for ep in listen or ():
-        if not re.fullmatch(r"(tcp|tls|udp|quic)/[^\s/]+:[0-9]+", ep):
-            _fail(f"--listen: expected PROTOCOL/HOST:PORT such as tcp/0.0.0.0:7447, got {ep!r}")
+    _check_security(users, sites, tls, listen or [])
     path = file
     if clock is not None or time_scale is not None or seed is not None:
         # The processes read the file: give them one with the overrides applied.
@@ -354,11 +350,83 @@ def up(
         as_json=as_json,
         join_listen=listen or (),
         users_file=users,
+        sites_file=sites,
         tls_dir=tls,
         record=record,
         echo=typer.echo,
     )
     raise typer.Exit(code)
+
+
+def _check_security(
+    users: Path | None, sites: Path | None, tls: Path | None, endpoints: list[str]
+) -> None:
+    """Exit 2 with a clear message for unreadable credential files or bad endpoints."""
+    from gcf_mesh.security import SITE_USER, pki_folder, read_users
+
+    for option, path, names in (("--users", users, None), ("--sites", sites, SITE_USER)):
+        if path is not None:
+            try:
+                read_users(path) if names is None else read_users(path, names)
+            except ValueError as exc:
+                _fail(f"{option}: {exc}")
+    if sites is not None and users is None:
+        _fail("--sites needs --users (site routers authenticate like robots)")
+    if tls is not None:
+        try:
+            pki_folder(tls)
+        except ValueError as exc:
+            _fail(f"--tls: {exc}")
+    for ep in endpoints:
+        if not re.fullmatch(r"(tcp|tls|udp|quic)/[^\s/]+:[0-9]+", ep):
+            _fail(f"expected an endpoint PROTOCOL/HOST:PORT such as tcp/0.0.0.0:7447, got {ep!r}")
+
+
+@app.command()
+def router(
+    listen: Annotated[
+        list[str], typer.Option("--listen", help="Endpoint to listen on (repeatable).")
+    ],
+    connect: Annotated[
+        list[str] | None,
+        typer.Option("--connect", help="Another site's router to link to (repeatable)."),
+    ] = None,
+    users: Annotated[
+        Path | None,
+        typer.Option("--users", help="user:password file of this site's robots (robot-N)."),
+    ] = None,
+    user: Annotated[
+        str | None, typer.Option("--user", help="User this router presents upstream (site-NAME).")
+    ] = None,
+    password_file: Annotated[
+        Path | None, typer.Option("--password-file", help="Its password, first line.")
+    ] = None,
+    tls: TlsOpt = None,
+) -> None:
+    """A site's router: robots at this site connect here, and it links to the routers at
+    --connect (one router per site, routers connected). With --users, robots must
+    authenticate; --user and --password-file (or $GCF_MESH_PASSWORD) are what it presents
+    to the routers it connects to. Per-robot access control is applied by the mesh's own
+    router (gcf-mesh up --users) to the robots attached to it, not here (see deploy/).
+    """
+    from gcf_mesh.nodes.router import serve
+    from gcf_mesh.security import PASSWORD_ENV, pki_folder, router_overrides
+
+    _check_security(users, None, tls, [*listen, *(connect or [])])
+    login = None
+    if user is not None:
+        if password_file is not None:
+            lines = password_file.read_text(encoding="utf-8").splitlines()
+            password = lines[0] if lines else ""
+        else:
+            password = os.environ.get(PASSWORD_ENV, "")
+        if not password:
+            _fail(f"--user {user!r} needs --password-file or ${PASSWORD_ENV}")
+        login = (user, password)
+    overrides = router_overrides(
+        dictionary=users, tls=pki_folder(tls) if tls is not None else None, login=login
+    )
+    raise typer.Exit(serve(listen, connect or [], overrides, None))
 
 
 @app.command()

@@ -65,6 +65,7 @@ class Mesh:
     listen: str = "tcp/127.0.0.1:0"
     join_listen: Sequence[str] = ()
     users_file: Path | None = None
+    sites_file: Path | None = None
     tls_dir: Path | None = None
     python: str = sys.executable
     children: list[Child] = field(default_factory=list)
@@ -116,43 +117,44 @@ class Mesh:
         """Credentials and access control (``--users``, ``--tls``): the router's extra
         arguments and environment. The mesh's own processes get a user of their own with a
         fresh password; every secret file is mode 0600 in ``RUN_DIR/auth``."""
-        from gcf_mesh.nodes.denials import LOG_FILTER
         from gcf_mesh.security import (
-            Pki,
-            access_control,
+            SITE_USER,
+            pki_folder,
             read_users,
-            tls_router,
+            router_overrides,
             usrpwd_client,
-            usrpwd_router,
             write_secret,
         )
 
         auth = self.run_dir / "auth"
-        router: dict[str, Any] = {}
+        tls = pki_folder(self.tls_dir) if self.tls_dir is not None else None
+        dictionary = None
+        robots: dict[str, str] = {}
+        trusted: dict[str, str] = {}
         if self.users_file is not None:
-            users = read_users(self.users_file)
+            robots = read_users(self.users_file)
+            sites = read_users(self.sites_file, SITE_USER) if self.sites_file else {}
             mesh_user, password = "gcf-mesh", secrets.token_urlsafe(24)
-            lines = "".join(f"{u}:{p}\n" for u, p in {**users, mesh_user: password}.items())
+            trusted = {**sites, mesh_user: password}
+            lines = "".join(f"{u}:{p}\n" for u, p in {**robots, **trusted}.items())
             dictionary = write_secret(auth / "users.txt", lines)
-            router.update(usrpwd_router(dictionary))
-            router.update(access_control(self.run, sorted(users), mesh_user))
             self.node_config = write_secret(
                 auth / "mesh-client.json", json.dumps(usrpwd_client(mesh_user, password))
             )
-        if self.tls_dir is not None:
-            d = self.tls_dir
-            pki = Pki(d / "ca.pem", {"router": d / "router.pem"}, {"router": d / "router-key.pem"})
-            for path in (pki.ca, pki.certs["router"], pki.keys["router"]):
-                if not path.is_file():
-                    raise RuntimeError(f"--tls: {path} is missing (make it with gcf-mesh certs)")
-            router.update(tls_router(pki, "router"))
+        router = router_overrides(
+            self.run,
+            dictionary=dictionary,
+            robot_users=sorted(robots),
+            trusted_users=sorted(trusted),
+            tls=tls,
+        )
         if not router:
             return [], {}
         args = ["--zenoh-config", str(write_secret(auth / "router.json", json.dumps(router)))]
         if self.users_file is None:
             return args, {}
         self.denials_file = self.run_dir / "denials.json"
-        return [*args, "--count-denials", str(self.denials_file)], {"RUST_LOG": LOG_FILTER}
+        return [*args, "--count-denials", str(self.denials_file)], {}
 
     def start(self) -> None:
         """Start the router, then supervisor, plant and robots."""
@@ -337,6 +339,7 @@ def run_up(
     listen: str = "tcp/127.0.0.1:0",
     join_listen: Sequence[str] = (),
     users_file: Path | None = None,
+    sites_file: Path | None = None,
     tls_dir: Path | None = None,
     record: Path | None = None,
     echo: Callable[[str], None] = print,
@@ -353,6 +356,7 @@ def run_up(
         listen=listen,
         join_listen=join_listen,
         users_file=users_file,
+        sites_file=sites_file,
         tls_dir=tls_dir,
     )
     interrupted = threading.Event()
@@ -365,7 +369,7 @@ def run_up(
     try:
         try:
             mesh.start()
-        except (RuntimeError, OSError) as exc:
+        except (RuntimeError, OSError, ValueError) as exc:
             print(f"gcf-mesh: error: {exc}", file=sys.stderr)
             return EXIT_RUNTIME
         if not as_json:

@@ -21,12 +21,15 @@ from typing import Any
 __all__ = [
     "PASSWORD_ENV",
     "ROBOT_USER",
+    "SITE_USER",
     "USER_ENV",
     "Pki",
     "access_control",
     "client_overrides",
     "make_test_pki",
+    "pki_folder",
     "read_users",
+    "router_overrides",
     "tls_client",
     "tls_router",
     "usrpwd_client",
@@ -220,11 +223,13 @@ def client_overrides(
 
 ROBOT_USER = re.compile(r"robot-?([1-9][0-9]*)")
 """User names of robots: ``robot-N`` (or ``robotN``) may act only as robot ``N``."""
+SITE_USER = re.compile(r"site-[A-Za-z0-9_.-]+")
+"""User names of other sites' routers (``site-NAME``), trusted with everything."""
 
 
-def read_users(path: str | Path) -> dict[str, str]:
-    """The ``user:password`` lines of a Zenoh dictionary file; every user must be a robot
-    (``robot-N``). Raises ``ValueError`` naming the file and line."""
+def read_users(path: str | Path, names: re.Pattern[str] = ROBOT_USER) -> dict[str, str]:
+    """The ``user:password`` lines of a Zenoh dictionary file; every user name must match
+    ``names`` (robots: ``robot-N``). Raises ``ValueError`` naming the file and line."""
     try:
         text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
@@ -236,8 +241,8 @@ def read_users(path: str | Path) -> dict[str, str]:
         user, sep, password = line.partition(":")
         if not sep or not user or not password:
             raise ValueError(f"{path}: line {n}: expected user:password")
-        if not ROBOT_USER.fullmatch(user):
-            raise ValueError(f"{path}: line {n}: user {user!r} is not named robot-N")
+        if not names.fullmatch(user):
+            raise ValueError(f"{path}: line {n}: user {user!r} is not named {names.pattern}")
         users[user] = password
     if not users:
         raise ValueError(f"{path}: no user:password lines")
@@ -257,10 +262,13 @@ _EVERYTHING = [
 ]
 
 
-def access_control(run: str, robot_users: Sequence[str], mesh_user: str) -> dict[str, Any]:
-    """Zenoh ``access_control`` for a run: ``mesh_user`` (the mesh's own processes) may do
-    anything; a robot user ``robot-N`` may read everything under ``gcf/`` but publish only
-    its own keys (``gcf/<run>/robot/N/**``), its join requests and its liveliness token.
+def access_control(
+    run: str, robot_users: Sequence[str], trusted_users: Sequence[str]
+) -> dict[str, Any]:
+    """Zenoh ``access_control`` for a run: ``trusted_users`` (the mesh's own processes,
+    other sites' routers) may do anything; a robot user ``robot-N`` may read everything
+    under ``gcf/`` but publish only its own keys (``gcf/<run>/robot/N/**``, its link
+    statistics), its join requests and its liveliness token.
 
     Everything else is denied (``default_permission: deny``; in Zenoh 1.10 a matching deny
     rule beats an allow, so the policy is built from allows only).
@@ -288,8 +296,11 @@ def access_control(run: str, robot_users: Sequence[str], mesh_user: str) -> dict
             "key_exprs": ["gcf/**"],
         },
     ]
-    subjects: list[dict[str, Any]] = [{"id": "mesh", "usernames": [mesh_user]}]
-    policies: list[dict[str, Any]] = [{"id": "mesh", "subjects": ["mesh"], "rules": ["mesh"]}]
+    subjects: list[dict[str, Any]] = []
+    policies: list[dict[str, Any]] = []
+    if trusted_users:  # (zenoh refuses a subject with an empty list)
+        subjects.append({"id": "mesh", "usernames": list(trusted_users)})
+        policies.append({"id": "mesh", "subjects": ["mesh"], "rules": ["mesh"]})
     for user in robot_users:
         match = ROBOT_USER.fullmatch(user)
         if match is None:
@@ -301,7 +312,11 @@ def access_control(run: str, robot_users: Sequence[str], mesh_user: str) -> dict
                 "permission": "allow",
                 "flows": ["ingress"],
                 "messages": ["put", "delete"],
-                "key_exprs": [f"gcf/{run}/robot/{rid}/**", f"gcf/{run}/join/*"],
+                "key_exprs": [
+                    f"gcf/{run}/robot/{rid}/**",
+                    f"gcf/{run}/stats/robot-{rid}",
+                    f"gcf/{run}/join/*",
+                ],
             },
             {
                 "id": f"{user}-token",
@@ -328,6 +343,52 @@ def access_control(run: str, robot_users: Sequence[str], mesh_user: str) -> dict
             "policies": policies,
         }
     }
+
+
+def router_overrides(
+    run: str | None = None,
+    *,
+    dictionary: str | Path | None = None,
+    robot_users: Sequence[str] = (),
+    trusted_users: Sequence[str] = (),
+    tls: Pki | None = None,
+    login: tuple[str, str] | None = None,
+) -> dict[str, Any]:
+    """A router's security overrides: clients authenticate against ``dictionary`` (and,
+    given the ``run``, :func:`access_control` applies to ``robot_users`` and
+    ``trusted_users``), ``tls`` endpoints demand a certificate of the CA (its ``router``
+    certificate and key are the router's own), and ``login`` is the user and password it
+    presents to the routers it connects to (another site's).
+
+    A router that connects to another cannot also apply access control: Zenoh's
+    user/password authenticates only the connecting side, so the link to the other router
+    would match no subject and everything on it would be denied.
+    """
+    if run is not None and login is not None:
+        raise ValueError("a router that logs in to another cannot apply access control")
+    out: dict[str, Any] = {}
+    usrpwd: dict[str, str] = {}
+    if dictionary is not None:
+        usrpwd["dictionary_file"] = str(dictionary)
+        if run is not None:
+            out.update(access_control(run, robot_users, trusted_users))
+    if login is not None:
+        usrpwd["user"], usrpwd["password"] = login
+    if usrpwd:
+        out["transport/auth/usrpwd"] = usrpwd
+    if tls is not None:
+        out.update(tls_router(tls, "router"))
+    return out
+
+
+def pki_folder(folder: str | Path) -> Pki:
+    """The router's part of a ``gcf-mesh certs`` folder; ``ValueError`` if a file is missing."""
+    d = Path(folder)
+    pki = Pki(d / "ca.pem", {"router": d / "router.pem"}, {"router": d / "router-key.pem"})
+    for path in (pki.ca, pki.certs["router"], pki.keys["router"]):
+        if not path.is_file():
+            raise ValueError(f"{path} is missing (make it with gcf-mesh certs {d})")
+    return pki
 
 
 def write_secret(path: Path, text: str) -> Path:

@@ -28,7 +28,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from gcf_mesh.nodes.denials import DenialCounter
+from gcf_mesh.nodes.denials import LOG_FILTER, DenialCounter
 from gcf_mesh.nodes.runtime import StopFlag, die_with_parent, emit
 from gcf_mesh.transport.base import TransportError
 
@@ -66,16 +66,56 @@ class _Denials:
         self._written = time.time()
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Process entry point; returns the exit code."""
+def serve(
+    listen: Sequence[str],
+    connect: Sequence[str] = (),
+    overrides: dict[str, Any] | None = None,
+    count_denials: Path | None = None,
+    stop: StopFlag | None = None,
+) -> int:
+    """Run a router on ``listen`` (and linked to the routers at ``connect``: one router
+    per site, routers connected) until stopped; returns the exit code."""
     from gcf_mesh.transport.zenoh_transport import init_logging, open_router, router_config
 
+    stop = stop or StopFlag()
+    denials = _Denials(count_denials) if count_denials is not None else None
+    if denials is not None and "RUST_LOG" not in os.environ:
+        os.environ["RUST_LOG"] = LOG_FILTER
+    init_logging()
+    extra = dict(overrides or {})
+    if connect:
+        extra["connect/endpoints"] = list(connect)
+    try:
+        session, endpoints = open_router(router_config(listen, extra))
+    except TransportError as exc:
+        print(f"gcf-mesh router: error: {exc}", file=sys.stderr)
+        return 3
+    try:
+        emit("LISTEN " + " ".join(endpoints))
+        while not stop.wait(0.5):
+            pass
+    finally:
+        session.close()  # type: ignore[no-untyped-call]
+        if denials is not None:
+            time.sleep(0.2)  # the last log lines are still in the pipe
+            denials.write()
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Process entry point; returns the exit code."""
     parser = argparse.ArgumentParser(description="gcf-mesh zenoh router")
     parser.add_argument(
         "--listen",
         action="append",
         required=True,
         help="endpoint to listen on, e.g. tcp/127.0.0.1:0 (repeatable)",
+    )
+    parser.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        help="another site's router to link to, e.g. tcp/HOST:7447 (repeatable)",
     )
     parser.add_argument(
         "--zenoh-config",
@@ -92,27 +132,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     die_with_parent()
-    stop = StopFlag()
-    denials = _Denials(args.count_denials) if args.count_denials is not None else None
-    init_logging()
     overrides: dict[str, Any] = {}
     if args.zenoh_config is not None:
         overrides = json.loads(args.zenoh_config.read_text())
-    try:
-        session, endpoints = open_router(router_config(args.listen, overrides))
-    except TransportError as exc:
-        print(f"gcf-mesh router: error: {exc}", file=sys.stderr)
-        return 3
-    try:
-        emit("LISTEN " + " ".join(endpoints))
-        while not stop.wait(0.5):
-            pass
-    finally:
-        session.close()  # type: ignore[no-untyped-call]
-        if denials is not None:
-            time.sleep(0.2)  # the last log lines are still in the pipe
-            denials.write()
-    return 0
+    return serve(args.listen, args.connect, overrides, args.count_denials)
 
 
 if __name__ == "__main__":

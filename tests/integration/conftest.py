@@ -135,13 +135,19 @@ def port_is_closed(endpoint: str) -> bool:
 
 @pytest.fixture
 def robots() -> Iterator[Any]:
-    """Start ``gcf-mesh robot --connect ...`` processes (each in a session of its own); every
-    one is ended, and its group checked empty, when the test ends."""
+    """Start ``gcf-mesh robot --connect ...`` processes (or another ``command``, such as a
+    site's ``router``), each in a session of its own; every one is ended, and its group
+    checked empty, when the test ends."""
     started: list[subprocess.Popen[str]] = []
 
-    def start(*args: str, prefix: Sequence[str] = (), env: dict[str, str] | None = None) -> Any:
+    def start(
+        *args: str,
+        prefix: Sequence[str] = (),
+        env: dict[str, str] | None = None,
+        command: str = "robot",
+    ) -> Any:
         proc = subprocess.Popen(
-            [*prefix, sys.executable, "-m", "gcf_mesh", "robot", *args],
+            [*prefix, sys.executable, "-m", "gcf_mesh", command, *args],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,

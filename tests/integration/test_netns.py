@@ -99,3 +99,75 @@ def test_robot_in_another_namespace_joins_over_tcp(
     assert join["in_formation_t"] is not None, summary["events"]
     rec = read_recording(summary["recording"], topics={"/membership"})
     assert [(m["event"], m["robot_id"]) for m in rec.messages["/membership"]] == [("join", 10)]
+
+
+def test_two_sites_one_router_each_with_credentials(
+    up: Any, robots: Any, tmp_path: Path, namespace: tuple[str, str, str]
+) -> None:
+    """Site A (this namespace) runs the mesh; site B (the other namespace) has its own router,
+    linked to A's, and its robot attaches to B's router on B's own loopback."""
+    name, host, _ = namespace
+    (tmp_path / "robots-a.txt").write_text("robot-29:a-secret\n")
+    (tmp_path / "sites.txt").write_text("site-b:b-site-secret\n")
+    (tmp_path / "robots-b.txt").write_text("robot-30:b-robot-secret\n")
+    (tmp_path / "site-pw").write_text("b-site-secret\n")
+    (tmp_path / "robot-pw").write_text("b-robot-secret\n")
+    path = scenario_file(
+        tmp_path,
+        "fig09_triangle.yaml",
+        "sites",
+        time={"duration": 40.0},
+        clock={"mode": "realtime", "time_scale": 2.0},
+    )
+    u = up(
+        path,
+        "--listen",
+        f"tcp/{host}:0",
+        "--users",
+        str(tmp_path / "robots-a.txt"),
+        "--sites",
+        str(tmp_path / "sites.txt"),
+        run="sites",
+    )
+    mesh = u.mesh()
+    (endpoint,) = mesh["join_endpoints"]
+    in_b = ["ip", "netns", "exec", name]
+    site_b = robots(
+        "--listen",
+        "tcp/127.0.0.1:7447",
+        "--connect",
+        endpoint,
+        "--users",
+        str(tmp_path / "robots-b.txt"),
+        "--user",
+        "site-b",
+        "--password-file",
+        str(tmp_path / "site-pw"),
+        prefix=in_b,
+        command="router",
+    )
+    assert site_b.stdout.readline().startswith("LISTEN "), site_b.stderr.read()
+    robot = robots(
+        "--connect",
+        "tcp/127.0.0.1:7447",
+        "--run",
+        mesh["run"],
+        "--user",
+        "robot-30",
+        "--password-file",
+        str(tmp_path / "robot-pw"),
+        prefix=in_b,
+    )
+    lines: list[str] = []
+    threading.Thread(target=lambda: lines.extend(robot.stderr), daemon=True).start()
+    joined = wait_for(
+        lambda: next((ln for ln in lines if "joined run" in ln or "error" in ln), None),
+        40,
+        "the robot at site B to join",
+    )
+    assert "as robot 30," in joined, joined
+    rc, summary, err = u.finish()
+    assert robot.wait(15) == 0, lines
+    assert rc == 0, err
+    assert summary is not None and summary["converged"] and 30 in summary["members"]
+    assert summary["joins"]["30"]["in_formation_t"] is not None

@@ -46,10 +46,10 @@ def _joined(lines: list[str]) -> str | None:
 def test_credentials_are_required_and_robots_cannot_forge(
     up: Any, robots: Any, tmp_path: Path
 ) -> None:
-    users, pw20, pw21, wrong = _secrets(tmp_path)
+    users, pw20, _, wrong = _secrets(tmp_path)
     path = scenario_file(
         tmp_path,
-        "fig12_grouped.yaml",
+        "fig09_triangle.yaml",
         "secure",
         time={"duration": 40.0},
         clock={"mode": "realtime", "time_scale": 2.0},
@@ -150,7 +150,7 @@ def test_mutual_tls_join(up: Any, robots: Any, tmp_path: Path) -> None:
     users, pw20, _, _ = _secrets(tmp_path)
     path = scenario_file(
         tmp_path,
-        "fig12_grouped.yaml",
+        "fig09_triangle.yaml",
         "tls",
         time={"duration": 30.0},
         clock={"mode": "realtime", "time_scale": 2.0},
