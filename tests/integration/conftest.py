@@ -12,6 +12,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -189,3 +190,21 @@ def wait_for(predicate: Any, timeout: float, what: str) -> Any:
             return value
         time.sleep(0.1)
     raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+
+
+def await_join(proc: Any, what: str, timeout: float = 40.0) -> tuple[str, list[str]]:
+    """The line a ``gcf-mesh robot`` prints once admitted (or its error), and the list of
+    its stderr lines, which keeps growing (a thread reads them)."""
+    lines: list[str] = []
+
+    def read() -> None:
+        for line in proc.stderr:
+            lines.append(line.rstrip("\n"))
+
+    threading.Thread(target=read, daemon=True).start()
+    line = wait_for(
+        lambda: next((ln for ln in lines if "joined run" in ln or "error" in ln), None),
+        timeout,
+        what,
+    )
+    return str(line), lines

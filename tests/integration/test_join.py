@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -15,27 +14,11 @@ import pytest
 
 from gcf_mesh.analysis.analyze import analyze_file
 from gcf_mesh.recording.reader import read_recording
-from tests.integration.conftest import scenario_file, wait_for
+from tests.integration.conftest import await_join, scenario_file
 
 pytestmark = pytest.mark.integration
 
 FIG12 = "fig12_grouped.yaml"
-
-
-def _stderr_lines(proc: Any) -> list[str]:
-    """Collect a process's stderr lines as they come (a thread; the list grows)."""
-    lines: list[str] = []
-
-    def read() -> None:
-        for line in proc.stderr:
-            lines.append(line.rstrip("\n"))
-
-    threading.Thread(target=read, daemon=True).start()
-    return lines
-
-
-def _joined(lines: list[str]) -> str | None:
-    return next((ln for ln in lines if ln.startswith(("joined", "gcf-mesh robot: error"))), None)
 
 
 def test_robots_join_a_running_mesh_and_one_leaves(up: Any, robots: Any, tmp_path: Path) -> None:
@@ -52,13 +35,11 @@ def test_robots_join_a_running_mesh_and_one_leaves(up: Any, robots: Any, tmp_pat
     # Wait until the run has started (a roster is published from then on).
     time.sleep(3.0)
     a = robots("--connect", endpoint, "--run", mesh["run"], "--id", "42", "--group", "b")
-    a_err = _stderr_lines(a)
-    line_a = wait_for(lambda: _joined(a_err), 30, "robot 42 to join")
+    line_a, a_err = await_join(a, "robot 42 to join")
     assert line_a.startswith("joined run") and "as robot 42, group b" in line_a, line_a
     # Without --run it finds the only run live; it gets the next id never used.
     b = robots("--connect", endpoint)
-    b_err = _stderr_lines(b)
-    line_b = wait_for(lambda: _joined(b_err), 30, "the second robot to join")
+    line_b, _ = await_join(b, "the second robot to join")
     assert line_b.startswith("joined run") and "as robot 43," in line_b, line_b
     time.sleep(4.0)
     b.terminate()  # a clean exit: its liveliness token goes, the formation re-plans

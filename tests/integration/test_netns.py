@@ -7,7 +7,6 @@ import contextlib
 import os
 import shutil
 import subprocess
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -15,7 +14,7 @@ from typing import Any
 import pytest
 
 from gcf_mesh.recording.reader import read_recording
-from tests.integration.conftest import scenario_file, wait_for
+from tests.integration.conftest import await_join, scenario_file
 
 pytestmark = pytest.mark.integration
 
@@ -83,13 +82,7 @@ def test_robot_in_another_namespace_joins_over_tcp(
     (endpoint,) = mesh["join_endpoints"]
     assert endpoint.startswith(f"tcp/{host}:"), endpoint
     proc = robots("--connect", endpoint, "--run", mesh["run"], prefix=["ip", "netns", "exec", name])
-    lines: list[str] = []
-    threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True).start()
-    joined = wait_for(
-        lambda: next((ln for ln in lines if "joined run" in ln or "error" in ln), None),
-        40,
-        "the robot in the namespace to join",
-    )
+    joined, lines = await_join(proc, "the robot in the namespace to join")
     assert "as robot 10," in joined, joined
     rc, summary, err = u.finish()
     assert proc.wait(15) == 0, lines
@@ -158,13 +151,7 @@ def test_two_sites_one_router_each_with_credentials(
         str(tmp_path / "robot-pw"),
         prefix=in_b,
     )
-    lines: list[str] = []
-    threading.Thread(target=lambda: lines.extend(robot.stderr), daemon=True).start()
-    joined = wait_for(
-        lambda: next((ln for ln in lines if "joined run" in ln or "error" in ln), None),
-        40,
-        "the robot at site B to join",
-    )
+    joined, lines = await_join(robot, "the robot at site B to join")
     assert "as robot 30," in joined, joined
     rc, summary, err = u.finish()
     assert robot.wait(15) == 0, lines

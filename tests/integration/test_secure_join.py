@@ -4,7 +4,6 @@ real Zenoh authentication and access control on 127.0.0.1 (and mutual TLS)."""
 from __future__ import annotations
 
 import json
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -16,7 +15,7 @@ from gcf_mesh.messages import RobotState, VelocityCommand, encode
 from gcf_mesh.recording.reader import read_recording
 from gcf_mesh.security import make_test_pki
 from gcf_mesh.transport.zenoh_transport import ZenohTransport
-from tests.integration.conftest import scenario_file, wait_for
+from tests.integration.conftest import await_join, scenario_file
 
 pytestmark = pytest.mark.integration
 
@@ -31,16 +30,6 @@ def _secrets(tmp: Path) -> tuple[Path, Path, Path, Path]:
     pw21.write_text("battery-staple-21\n")
     wrong.write_text("not-it\n")
     return users, pw20, pw21, wrong
-
-
-def _lines(proc: Any) -> list[str]:
-    out: list[str] = []
-    threading.Thread(target=lambda: out.extend(proc.stderr), daemon=True).start()
-    return out
-
-
-def _joined(lines: list[str]) -> str | None:
-    return next((ln for ln in lines if "joined run" in ln or "error" in ln), None)
 
 
 def test_credentials_are_required_and_robots_cannot_forge(
@@ -73,8 +62,7 @@ def test_credentials_are_required_and_robots_cannot_forge(
     victim = robots(
         "--connect", endpoint, "--run", run, "--user", "robot-20", "--password-file", str(pw20)
     )
-    v_lines = _lines(victim)
-    line = wait_for(lambda: _joined(v_lines), 40, "robot-20 to join")
+    line, _ = await_join(victim, "robot-20 to join")
     assert "as robot 20," in line, line
     attacker = robots(
         "--connect",
@@ -83,8 +71,7 @@ def test_credentials_are_required_and_robots_cannot_forge(
         run,
         env={"GCF_MESH_USER": "robot-21", "GCF_MESH_PASSWORD": "battery-staple-21"},
     )
-    a_lines = _lines(attacker)
-    line = wait_for(lambda: _joined(a_lines), 40, "robot-21 to join")
+    line, _ = await_join(attacker, "robot-21 to join")
     assert "as robot 21," in line, line
     # robot-21, authenticated, tries to command robot 20, forge its state and its pose.
     forger = ZenohTransport.connect(
@@ -135,7 +122,7 @@ def test_credentials_are_required_and_robots_cannot_forge(
         assert ticks and FORGED_TICK not in ticks, topic
     assert summary["malformed"] == 0, "the forged garbage pose never reached a node"
     denied = summary["denied"]
-    by_key = {}
+    by_key: dict[str, int] = {}
     for a in denied["attempts"]:
         assert a["user"] == "robot-21" and a["action"] == "put", a
         by_key[a["key"]] = by_key.get(a["key"], 0) + a["count"]
@@ -186,8 +173,7 @@ def test_mutual_tls_join(up: Any, robots: Any, tmp_path: Path) -> None:
         "--key",
         str(pki.keys["robot"]),
     )
-    lines = _lines(ok)
-    line = wait_for(lambda: _joined(lines), 40, "the robot with a certificate to join")
+    line, _ = await_join(ok, "the robot with a certificate to join")
     assert "as robot 20," in line, line
     rc, summary, err = u.finish()
     assert rc == 0, err

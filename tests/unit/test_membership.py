@@ -17,12 +17,12 @@ from gcf_mesh.membership import (
     plan_leave,
 )
 from gcf_mesh.messages import Roster, decode, encode
-from gcf_mesh.scenario import load_scenario
+from gcf_mesh.scenario import Scenario, load_scenario
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
-def _fig12():  # type: ignore[no-untyped-def]
+def _fig12() -> Scenario:
     return load_scenario(CONFIGS / "fig12_grouped.yaml")
 
 
@@ -112,6 +112,13 @@ def test_malformed_members_are_refused(doc: dict[str, object]) -> None:
 
 def test_parse_want() -> None:
     assert parse_want({"id": 3, "slot": [1, 2]}) == {"robot_id": 3, "slot": (1.0, 2.0)}
-    for bad in ({"id": 0}, {"colour": 1}, {"slot": [1]}, {"v_max": -1.0}, {"group": 3}):
+    bad_wants: list[dict[str, object]] = [
+        {"id": 0},
+        {"colour": 1},
+        {"slot": [1]},
+        {"v_max": -1.0},
+        {"group": 3},
+    ]
+    for bad in bad_wants:
         with pytest.raises(ValueError):
             parse_want(bad)
