@@ -55,34 +55,42 @@ class DenialCounter:
         self._users: dict[str, str] = {}
         self._skip: dict[str, int] = {}
 
-    def feed(self, line: str) -> None:
+    def feed(self, line: str) -> str | None:
+        """Count what ``line`` reports; return a sentence for the log the first time a
+        session is refused for a reason or a user is denied a key, else None."""
         # Most lines are verdicts for allowed messages of sessions already known: skip
         # them before any regular expression (the router feeds every message's line).
         if " is authorized to " in line and "Using cached result" in line:
-            return
+            return None
         line = _ANSI.sub("", line)
         if (refused := _REFUSED.search(line)) is not None:
-            self.refused[refused["why"].lower()] += 1
-            return
+            why = refused["why"].lower()
+            self.refused[why] += 1
+            return f"refused a session: {why}" if self.refused[why] == 1 else None
         if _TARGET not in line:
-            return
+            return None
         thread = _THREAD.search(line)
         tid = thread.group(1) if thread else "?"
         if _CACHING.search(line):
             self._skip[tid] = _PRECOMPUTED
-            return
+            return None
         m = _VERDICT.search(line)
         if m is None:
-            return
+            return None
         if m["subject"]:
             named = _USER.search(m["subject"])
             self._users[m["zid"]] = named.group(1) if named else m["subject"]
         if not m["cached"] and self._skip.get(tid, 0) > 0:
             self._skip[tid] -= 1
-            return
-        if m["verdict"] == "unauthorized" and m["flow"] == "ingress":
-            user = self._users.get(m["zid"], m["zid"])
-            self.denied[(user, m["action"].lower(), m["key"])] += 1
+            return None
+        if m["verdict"] != "unauthorized" or m["flow"] != "ingress":
+            return None
+        user = self._users.get(m["zid"], m["zid"])
+        what = (user, m["action"].lower(), m["key"])
+        self.denied[what] += 1
+        if self.denied[what] > 1:
+            return None
+        return f"denied {user} {what[1]} on {what[2]} (further attempts are counted)"
 
     @property
     def total(self) -> int:

@@ -53,7 +53,9 @@ class _Denials:
     def _read(self) -> None:
         for line in self._pipe:
             with self.lock:
-                self.counter.feed(line)
+                news = self.counter.feed(line)
+            if news is not None:  # the router's side of a refusal, in its own log
+                print(f"gcf-mesh router: {news}", file=sys.stderr, flush=True)
             if time.time() - self._written >= 1.0:
                 self.write()
 

@@ -130,6 +130,11 @@ def test_credentials_are_required_and_robots_cannot_forge(
         assert by_key.get(key, 0) >= 20, (key, by_key)
     assert denied["refused_sessions"].get("invalid password", 0) >= 1, denied
     assert denied["refused_sessions"].get("expected extension", 0) >= 1, denied
+    # The router's side says so in its log, once per reason and per user and key.
+    log = (u.run_dir / "logs" / "router.log").read_text()
+    assert "gcf-mesh router: refused a session: invalid password" in log, log
+    assert f"denied robot-21 put on {keys.robot_cmd(run, 20)}" in log, log
+    assert log.count(f"on {keys.robot_cmd(run, 20)}") == 1, log
 
 
 def test_mutual_tls_join(up: Any, robots: Any, tmp_path: Path) -> None:

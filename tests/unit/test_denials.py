@@ -18,10 +18,10 @@ def _line(text: str, thread: int = 9) -> str:
 def test_denied_puts_are_counted_per_user_and_key() -> None:
     c = DenialCounter()
     c.feed(_line(f"{SUBJECT} is authorized to Put (ingress) on gcf/r/robot/8/state"))
-    c.feed(_line(f"{SUBJECT} is unauthorized to Put (ingress) on gcf/r/robot/7/cmd"))
-    c.feed(
-        _line(f"Using cached result: {ZID} is unauthorized to Put (ingress) on gcf/r/robot/7/cmd")
-    )
+    first = c.feed(_line(f"{SUBJECT} is unauthorized to Put (ingress) on gcf/r/robot/7/cmd"))
+    assert first == "denied robot8 put on gcf/r/robot/7/cmd (further attempts are counted)"
+    cached = f"Using cached result: {ZID} is unauthorized to Put (ingress) on gcf/r/robot/7/cmd"
+    assert c.feed(_line(cached)) is None
     c.feed(_line(f"{SUBJECT} is unauthorized to Put (egress) on gcf/r/robot/7/cmd"))
     assert c.denied == {("robot8", "put", "gcf/r/robot/7/cmd"): 2}
     assert c.as_dict()["total"] == 2
