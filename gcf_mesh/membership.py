@@ -28,6 +28,7 @@ import numpy as np
 
 from gcf_mesh.core.formations import shape_slots
 from gcf_mesh.core.topology import flat_adjacency, grouped_adjacency
+from gcf_mesh.messages import MAX_ROBOT_ID
 from gcf_mesh.scenario import Group, Robot, Scenario
 
 __all__ = [
@@ -44,6 +45,7 @@ __all__ = [
 ]
 
 FREE_RADIUS = 0.5  # m, half the spacing used for groups without a shape
+MAX_COORDINATE = 1e6  # m: slots and poses asked for beyond this are refused
 
 
 class MembershipError(ValueError):
@@ -158,6 +160,8 @@ def plan_join(
     if robot_id is not None and robot_id in s.ids:
         raise MembershipError(f"robot id {robot_id} is in use")
     rid = robot_id if robot_id is not None else max(taken) + 1
+    if rid > MAX_ROBOT_ID:
+        raise MembershipError(f"no robot id left below {MAX_ROBOT_ID + 1}")
     names = [g.name for g in s.groups]
     if group is not None and group not in names:
         raise MembershipError(f"no group {group!r}; groups are {', '.join(names)}")
@@ -240,15 +244,21 @@ def _floats(value: object, n: int, what: str) -> tuple[float, ...]:
         raise ValueError(f"{what} must be {n} numbers, got {value!r}")
     out = []
     for v in value:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-            raise ValueError(f"{what} must be {n} finite numbers, got {value!r}")
+        if (
+            isinstance(v, bool)
+            or not isinstance(v, (int, float))
+            or not abs(v) <= MAX_COORDINATE  # also False for NaN
+        ):
+            raise ValueError(
+                f"{what} must be {n} numbers within +-{MAX_COORDINATE:g}, got {value!r}"
+            )
         out.append(float(v))
     return tuple(out)
 
 
 def _positive_id(value: object, what: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{what} must be an integer >= 1, got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_ROBOT_ID:
+        raise ValueError(f"{what} must be an integer in [1, {MAX_ROBOT_ID}], got {value!r}")
     return value
 
 

@@ -42,6 +42,7 @@ from gcf_mesh.errors import GcfMeshError
 from gcf_mesh.netem.link import LinkStats
 
 __all__ = [
+    "MAX_ROBOT_ID",
     "MESSAGE_TYPES",
     "SCHEMA_VERSION",
     "Control",
@@ -363,10 +364,14 @@ def _tick(name: str, value: object) -> int:
     return value
 
 
+MAX_ROBOT_ID = 2**31 - 1
+"""Largest robot id (ids travel as 32-bit integers in many tools that read the streams)."""
+
+
 def _robot_id(name: str, value: object) -> int:
     number = _count(name, value)
-    if number < 1:
-        raise ValueError(f"{name} must be >= 1, got {number}")
+    if not 1 <= number <= MAX_ROBOT_ID:
+        raise ValueError(f"{name} must be in [1, {MAX_ROBOT_ID}], got {number}")
     return number
 
 

@@ -21,6 +21,7 @@ leader: a PFC tick is measured as soon as its poses are in.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import struct
 from dataclasses import dataclass
 from typing import Any
@@ -91,7 +92,10 @@ class TickMeter:
         self._first: dict[int, int] = {}
         self._seen: dict[int, int] = {}
         self._outside: dict[int, int] = {}
+        self._changes_at: list[int] = []  # samples where the membership changed
+        self._floor = 0  # the formation's convergence is no earlier than sample _floor
         self._max_complete = -1
+        self._max_seen = -1
         self._digest = hashlib.sha256()
         self._apply(scenario)
 
@@ -103,12 +107,24 @@ class TickMeter:
         self._changes.sort(key=lambda c: c[0])
 
     def _apply(self, scenario: RunSpec) -> None:
+        before = set(self.followers)
         self.s, self.ids = scenario, scenario.ids
         self.followers, self.leader = self._configure(scenario)
+        sample = len(self.times)  # the first sample of the new membership
+        if sample:
+            self._changes_at.append(sample)
+        for rid in before - set(self.followers):
+            # It left: the formation cannot have converged before it was inside for good,
+            # or before it left if it never was.
+            if rid in self._first:
+                self._floor = max(self._floor, self._entered(rid))
         for rid in self.followers:
             if rid not in self._column:
                 self._column[rid] = len(self.robots)
                 self.robots.append(rid)
+            elif rid not in before:  # back with its old id: its record starts again
+                for record in (self._first, self._seen, self._outside):
+                    record.pop(rid, None)
 
     def _ids_at(self, tick: int) -> tuple[int, ...]:
         ids = self.ids
@@ -123,6 +139,7 @@ class TickMeter:
         if tick >= self.next_tick:
             poses = self._poses.setdefault(tick, {})
             poses[robot_id] = pose
+            self._max_seen = max(self._max_seen, tick)
             if self._complete(tick):
                 self._max_complete = max(self._max_complete, tick)
 
@@ -153,7 +170,8 @@ class TickMeter:
             if self._ready(k, leader_alive):
                 self.next_tick += 1
                 return self._measure(k)
-            if not self._complete(k) and self._max_complete >= k + WAIT_TICKS:
+            # Poses WAIT_TICKS later exist and this tick still lacks one: it never will.
+            if not self._complete(k) and self._max_seen >= k + WAIT_TICKS:
                 self._poses.pop(k, None)
                 self._cmds.pop(k, None)
                 self.skipped += 1
@@ -244,14 +262,24 @@ class TickMeter:
         outside = self._outside.get(robot_id, -1)
         if outside == self._seen[robot_id]:
             return None
-        return self.times[max(outside + 1, self._first[robot_id])]
+        return self.times[self._entered(robot_id)]
+
+    def _entered(self, robot_id: int) -> int:
+        """The sample after robot ``robot_id``'s last one outside the tolerance (its first,
+        if none was): where it entered for good, or the first sample after it left."""
+        return max(self._outside.get(robot_id, -1) + 1, self._first[robot_id])
 
     def robot_report(self) -> dict[str, dict[str, Any]]:
         """Per robot of :attr:`robots`: convergence time, final and peak ``|e_f|`` [m] over
         its own samples, and how often its ``V`` grew (Eq. 31 says never)."""
         per, _ = self.convergence()
         errors, values = self.error_matrix(), self.value_matrix()
-        increases = lyapunov_increases(values) if len(values) > 1 else [0] * len(self.robots)
+        # V jumps where the membership changed (slots re-planned): not an increase of Eq. 31.
+        increases = np.zeros(len(self.robots), dtype=np.intp)
+        bounds = [0, *self._changes_at, len(values)]
+        for a, b in itertools.pairwise(bounds):
+            if b - a > 1:
+                increases += lyapunov_increases(values[a:b])
         out: dict[str, dict[str, Any]] = {}
         for k, rid in enumerate(self.robots):
             mine = errors[:, k][~np.isnan(errors[:, k])]
@@ -270,12 +298,10 @@ class TickMeter:
         if not self.times:
             return per, None
         now = [per[rid] for rid in self.followers]
-        overall = (
-            None
-            if any(t is None for t in now)
-            else max((t for t in now if t is not None), default=0.0)
-        )
-        return per, overall
+        if any(t is None for t in now) or self._floor >= len(self.times):
+            return per, None
+        floor = self.times[self._floor] if self._floor else 0.0
+        return per, max([floor, *(t for t in now if t is not None)])
 
 
 class FormationMeter(TickMeter):

@@ -109,10 +109,8 @@ class PlantNode:
         if keys.parse_robot_id(key) != rid:
             self.inbox.count_malformed()
             return
-        if rid not in self.links:
+        if rid not in self.ids:
             return  # a robot that is not (yet, or any more) a member
-            self.inbox.count_malformed()
-            return
         self.heard[rid] = max(self.heard[rid], msg.tick)
         if self.loop_file is not None:
             sent = self.loop_sent.pop((msg.tick, rid), None)
@@ -211,7 +209,9 @@ class PlantNode:
                 self.heard[r.id] = -1
                 self.pubs[r.id] = self.t.publisher(keys.plant_pose(run, r.id))
         for rid in set(self.ids) - set(s.ids):
-            del self.links[rid]
+            # Its link and publisher stay (statistics; a robot may rejoin with its id);
+            # its last command must not drive it if it does.
+            self.latest.pop(rid, None)
         self.s, self.ids = s, s.ids
         self.poses = np.array([held[i] for i in self.ids], dtype=float).T
 

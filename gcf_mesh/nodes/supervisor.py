@@ -33,7 +33,14 @@ import numpy as np
 
 from gcf_mesh import keys
 from gcf_mesh.analysis.meter import meter_for
-from gcf_mesh.membership import JoinPlan, encode_members, parse_want, plan_join, plan_leave
+from gcf_mesh.membership import (
+    JoinPlan,
+    decode_members,
+    encode_members,
+    parse_want,
+    plan_join,
+    plan_leave,
+)
 from gcf_mesh.messages import (
     Control,
     JoinRequest,
@@ -201,14 +208,18 @@ class Supervisor:
         if self.stopping:
             return "the run is ending"
         try:
-            return plan_join(
+            plan = plan_join(
                 current,
                 used_ids=sorted(self.gone_ids),
                 leader_pose=self.meter.final.get(current.path_leader),
                 **parse_want(msg.want),  # type: ignore[arg-type]
             )
+            # What every node will rebuild from the roster must be what they can rebuild:
+            # a plan that would not survive the wire is refused here, not there.
+            decode_members(current, encode_members(plan.scenario))
         except ValueError as exc:
             return str(exc)
+        return plan
 
     def _leave(self, rid: int, wall: float) -> None:
         current = self.current
@@ -291,6 +302,11 @@ class Supervisor:
         rec = self.recorder
         if isinstance(msg, _Liveliness):
             self._handle_alive(key, msg.alive, wall)
+        elif isinstance(msg, (PlantPose, VelocityCommand, RobotState)) and (
+            keys.parse_robot_id(key) != msg.robot_id
+        ):
+            # A robot may publish only on its own keys; the id inside must be that one too.
+            self.inbox.count_malformed()
         elif isinstance(msg, PlantPose):
             self.rates["pose"] += 1
             self.meter.add_pose(msg.tick, msg.robot_id, msg.pose)

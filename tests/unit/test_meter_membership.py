@@ -1,0 +1,87 @@
+"""The formation meter when robots join and leave (gcf_mesh.analysis.meter.TickMeter.change):
+convergence over each robot's own membership, and never before a robot that left was in."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcf_mesh.analysis.meter import WAIT_TICKS, FormationMeter
+from gcf_mesh.core.formations import slots_to_world
+from gcf_mesh.membership import plan_join, plan_leave
+from gcf_mesh.scenario import Scenario, load_scenario
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+DT = 0.05
+
+
+def _fig12() -> Scenario:
+    return load_scenario(CONFIGS / "fig12_grouped.yaml")
+
+
+def _feed(meter: FormationMeter, s: Scenario, tick: int, off: dict[int, float]) -> None:
+    """Tick ``tick``: the leader still at the origin, every robot on its slot, robots in
+    ``off`` that many metres to the side."""
+    lead = np.array([0.0, 0.0, 0.0])
+    world = slots_to_world(lead, s.slot_array())
+    for n, rid in enumerate(s.ids):
+        x, y = world[n]
+        meter.add_pose(tick, rid, (float(x), float(y) + off.get(rid, 0.0), 0.0))
+    meter.add_leader_cmd(tick, 0.0, 0.0)
+    assert meter.pop_next() is not None
+
+
+def test_a_robot_that_leaves_outside_holds_the_formation_back_until_it_left() -> None:
+    s = _fig12()
+    meter = FormationMeter(s)
+    after = plan_leave(s, 5)
+    meter.change(100, after)
+    for k in range(100):
+        _feed(meter, s, k, {5: 1.0})  # robot 5 never makes it
+    for k in range(100, 150):
+        _feed(meter, after, k, {})
+    per, overall = meter.convergence()
+    assert per[5] is None, "it never converged while a member"
+    assert overall == pytest.approx(100 * DT), "not before robot 5 had gone"
+    assert all(per[i] == 0.0 for i in after.ids if i != after.path_leader)
+
+
+def test_a_robot_that_rejoins_with_its_id_starts_a_new_record() -> None:
+    s = _fig12()
+    meter = FormationMeter(s)
+    gone = plan_leave(s, 5)
+    back = plan_join(gone, robot_id=5, group="a").scenario
+    meter.change(100, gone)
+    meter.change(200, back)
+    for k in range(100):
+        _feed(meter, s, k, {})
+    for k in range(100, 200):
+        _feed(meter, gone, k, {})
+    for k in range(200, 300):
+        _feed(meter, back, k, {5: 1.0} if k < 250 else {})
+    per, overall = meter.convergence()
+    assert per[5] == pytest.approx(250 * DT)
+    assert overall == pytest.approx(250 * DT)
+    # Slots were re-planned at both changes: V's jumps there are not Eq. 31 increases.
+    assert meter.robot_report()["4"]["lyapunov_increases"] == 0
+
+
+def test_a_member_whose_poses_never_come_does_not_stop_the_meter() -> None:
+    s = _fig12()
+    meter = FormationMeter(s)
+    phantom = plan_join(s).scenario
+    meter.change(10, phantom)
+    for k in range(10):
+        _feed(meter, s, k, {})
+    # The plant never integrates the newcomer: its ticks lack one pose each.
+    lead = np.array([0.0, 0.0, 0.0])
+    world = slots_to_world(lead, s.slot_array())
+    for k in range(10, 10 + 3 * WAIT_TICKS):
+        for n, rid in enumerate(s.ids):
+            meter.add_pose(k, rid, (float(world[n, 0]), float(world[n, 1]), 0.0))
+        meter.add_leader_cmd(k, 0.0, 0.0)
+        meter.pop_ready()
+    assert meter.skipped == 2 * WAIT_TICKS
+    assert meter.next_tick == 10 + 2 * WAIT_TICKS
