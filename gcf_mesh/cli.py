@@ -730,21 +730,21 @@ def robot(
     Passwords come from --password-file or $GCF_MESH_PASSWORD, never the command line.
     With a user named robot-N and no --id, it asks for id N (what access control allows).
     Exit 0 when the run ended, 2 on bad arguments, 3 if no mesh answered, the join was
-    refused or the router refused the session, 130 if interrupted.
+    refused, the router refused the session or the supervisor removed it, 130 if interrupted.
     """
     import time
 
     from gcf_mesh.launch import EXIT_INTERRUPTED, EXIT_RUNTIME
     from gcf_mesh.nodes.join import JoinError, join_mesh, run_joined
     from gcf_mesh.nodes.runtime import StopFlag
-    from gcf_mesh.security import USER_ENV, client_overrides
+    from gcf_mesh.security import ROBOT_USER, USER_ENV, client_overrides
     from gcf_mesh.transport import TransportError
     from gcf_mesh.transport.zenoh_transport import ZenohTransport
 
     started = time.time()
     want: dict[str, Any] = {}
     name = user or os.environ.get(USER_ENV)
-    if robot_id is None and name and (m := re.fullmatch(r"robot-?([1-9][0-9]*)", name)):
+    if robot_id is None and name and (m := ROBOT_USER.fullmatch(name)):
         robot_id = int(m.group(1))
     if robot_id is not None:
         if robot_id < 1:
@@ -806,6 +806,8 @@ def robot(
     )
     if stop.signalled:
         raise typer.Exit(EXIT_INTERRUPTED)
+    if node.removed:
+        raise typer.Exit(EXIT_RUNTIME)
 
 
 def _overridden_copy(

@@ -393,8 +393,9 @@ def pki_folder(folder: str | Path) -> Pki:
 
 def write_secret(path: Path, text: str) -> Path:
     """Write ``text`` to ``path`` readable by its owner only (mode 0600 from the start)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    os.fchmod(fd, 0o600)  # a file that existed keeps its mode through os.open
     with os.fdopen(fd, "w", encoding="utf-8") as f:
         f.write(text)
     return path

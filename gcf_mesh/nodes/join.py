@@ -69,7 +69,26 @@ def join_mesh(
     started = time.time() if started is None else started
     inbox = Inbox(Counters())
     pattern = keys.roster(run) if run is not None else keys.roster_any_run()
-    transport.subscribe(pattern, inbox.callback(Roster))
+    listening = [True]  # the subscription outlives the join (no unsubscribe): it goes quiet
+    on_roster = inbox.callback(Roster)
+    transport.subscribe(
+        pattern, lambda key, payload: on_roster(key, payload) if listening[0] else None
+    )
+    try:
+        return _ask(transport, inbox, want, stop, run, timeout, started)
+    finally:
+        listening[0] = False
+
+
+def _ask(
+    transport: Transport,
+    inbox: Inbox,
+    want: dict[str, Any],
+    stop: StopFlag,
+    run: str | None,
+    timeout: float,
+    started: float,
+) -> Joined:
     deadline = time.time() + timeout
     nonce = _nonce()
     runs: dict[str, float] = {}
@@ -115,6 +134,12 @@ def run_joined(transport: Transport, joined: Joined, stop: StopFlag) -> RobotNod
     node = RobotNode(joined.scenario, joined.robot_id, transport, joined.run, stop)
     if node.roster is not None:
         node.roster.version = joined.roster_version
+
+    def on_supervisor(key: str, alive: bool) -> None:
+        if not alive:  # the run is over (or its supervisor died): so is this robot's part
+            stop.set()
+
+    transport.watch_liveliness(keys.alive_supervisor(joined.run), on_supervisor)
     first = max(0, int(joined.clock.now() / joined.scenario.dt))
     node.run_from(joined.clock, first)
     return node

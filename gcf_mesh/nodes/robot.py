@@ -87,6 +87,8 @@ class RobotNode:
         self.lost = LostRobots()
         self.cmd = np.zeros(2)
         self.seq = 0
+        self.removed = False  # the roster dropped this robot
+        self.clock_warned = False
         self.start_pose = np.array(robot.pose, dtype=float)
         # The last estimate (stamp [s], formation frame, reference point) this robot made:
         # at first what its start announcement says.
@@ -133,7 +135,19 @@ class RobotNode:
 
     def _follow_roster(self, tick: int) -> None:
         """Switch topology, slot and controller when a new membership's tick has come."""
-        if self.roster is None or (s := self.roster.due(tick)) is None or self.id not in s.ids:
+        if self.roster is None or (s := self.roster.due(tick)) is None:
+            return
+        if self.id not in s.ids:
+            # The supervisor took it for gone (its liveliness lapsed): the formation was
+            # re-planned without it, so it must not keep driving. It can join again.
+            print(
+                f"gcf-mesh robot {self.id}: removed from run {self.run} (its liveliness "
+                "lapsed); stopping",
+                file=sys.stderr,
+                flush=True,
+            )
+            self.removed = True
+            self.stop.set()
             return
         self.s = s
         new = s.neighbours(self.id)
@@ -170,6 +184,7 @@ class RobotNode:
                 self.pose_ticks.add(msg.tick)
                 self.pose_link.offer_at_tick(msg, msg.tick, min_ticks=0)
             elif clock is not None:
+                self._check_clock(msg, wall)
                 self.pose_link.offer_at_time(msg, (wall - clock.start_wall) * clock.time_scale)
             return
         if isinstance(msg, RobotState):
@@ -191,6 +206,19 @@ class RobotNode:
             elif clock is not None:
                 arrival = (wall - clock.start_wall) * clock.time_scale
                 self.state_links[j].offer_at_time(msg, arrival)
+
+    def _check_clock(self, msg: PlantPose, wall: float) -> None:
+        """Warn once if this host's clock and the plant's disagree by more than half of
+        ``max_age``: the run's time is wall-clock based, so commands would arrive stale."""
+        skew = wall - msg.wall  # transit latency included: an upper bound on the offset
+        if not self.clock_warned and abs(skew) > self.s.max_age / 2:
+            self.clock_warned = True
+            print(
+                f"gcf-mesh robot {self.id}: warning: this clock and the plant's differ by "
+                f"{skew:+.3f} s (more than max_age / 2); synchronise them (NTP, chrony)",
+                file=sys.stderr,
+                flush=True,
+            )
 
     def _deliver(self, now: float) -> None:
         for p in self.pose_link.due(now):
@@ -390,10 +418,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     stop = StopFlag()
     transport = open_transport(args)
     try:
-        RobotNode(scenario, args.id, transport, args.run, stop).run_loop()
+        node = RobotNode(scenario, args.id, transport, args.run, stop)
+        node.run_loop()
     finally:
         transport.close()
-    return 0
+    return 3 if node.removed else 0
 
 
 if __name__ == "__main__":

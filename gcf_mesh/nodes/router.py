@@ -51,21 +51,25 @@ class _Denials:
         self.write()
 
     def _read(self) -> None:
+        # This thread must drain the pipe whatever happens: were it to stop, the pipe would
+        # fill and Zenoh, blocked on logging, would stall the whole mesh.
         for line in self._pipe:
-            with self.lock:
-                news = self.counter.feed(line)
-            if news is not None:  # the router's side of a refusal, in its own log
-                print(f"gcf-mesh router: {news}", file=sys.stderr, flush=True)
-            if time.time() - self._written >= 1.0:
-                self.write()
+            try:
+                with self.lock:
+                    news = self.counter.feed(line)
+                if news is not None:  # the router's side of a refusal, in its own log
+                    print(f"gcf-mesh router: {news}", file=sys.stderr, flush=True)
+                if time.time() - self._written >= 1.0:
+                    self.write()
+            except Exception as exc:  # reported, and the draining goes on
+                print(f"gcf-mesh router: denial counting: {exc}", file=sys.stderr, flush=True)
 
     def write(self) -> None:
-        with self.lock:
-            text = json.dumps(self.counter.as_dict())
-        tmp = self.out.with_suffix(".tmp")
-        tmp.write_text(text)
-        tmp.replace(self.out)
-        self._written = time.time()
+        with self.lock:  # one writer at a time (the reader thread, and the exit path)
+            tmp = self.out.with_suffix(".tmp")
+            tmp.write_text(json.dumps(self.counter.as_dict()))
+            tmp.replace(self.out)
+            self._written = time.time()
 
 
 def serve(

@@ -238,13 +238,15 @@ class RosterFollower:
     membership and hands it out once its effective tick comes.
 
     ``offer`` a roster as it arrives; ``due(tick)`` returns the scenario to switch to at
-    ``tick`` (once), else None. A roster that does not decode counts as malformed.
+    ``tick`` (the newest of those whose tick has come, once), else None. Rosters wait in
+    version order, so a change that follows another before the first applied takes effect
+    after it, as at the supervisor. A roster that does not decode counts as malformed.
     """
 
     def __init__(self, base: Scenario, counters: Counters) -> None:
         self.base, self._counters = base, counters
         self.version = 0
-        self._pending: tuple[int, Scenario] | None = None
+        self._pending: list[tuple[int, Scenario]] = []
 
     def offer(self, msg: Roster) -> None:
         if msg.version <= self.version or not msg.members:
@@ -255,13 +257,14 @@ class RosterFollower:
             self._counters.malformed += 1
             return
         self.version = msg.version
-        self._pending = (msg.effective_tick, scenario)
+        self._pending.append((msg.effective_tick, scenario))
 
     def due(self, tick: int) -> Scenario | None:
-        if self._pending is None or self._pending[0] > tick:
+        ready = [s for at, s in self._pending if at <= tick]
+        if not ready:
             return None
-        scenario, self._pending = self._pending[1], None
-        return scenario
+        self._pending = [(at, s) for at, s in self._pending if at > tick]
+        return ready[-1]
 
 
 PARENT_ENV = "GCF_MESH_PARENT_PID"

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -62,8 +63,12 @@ __all__ = ["Supervisor", "main"]
 STATUS_PERIOD = 0.5  # s wall
 START_LEAD = 0.3  # s wall between the start command and the run's time zero (realtime)
 ROSTER_PERIOD = 1.0  # s wall between roster re-sends
-JOIN_LEAD_TICKS = 10  # a membership change applies this many control ticks after it is decided
+ROSTER_MIN_GAP = 0.2  # s wall: repeated join requests re-send the roster at most this often
+JOIN_LEAD = 0.5  # s wall (and at least 10 ticks) between deciding a change and applying it
+JOIN_TOKEN_TIMEOUT = 5.0  # s wall for an admitted robot's liveliness token to appear
 IN_FORMATION_HOLD = 1.0  # s a newcomer stays inside the tolerance before it counts as in formation
+REPLIES_KEPT = 64  # join answers the roster carries (the newest)
+OVERRUN = 2.0  # s wall past the run's duration after which a realtime run stops regardless
 
 
 class Supervisor:
@@ -139,8 +144,9 @@ class Supervisor:
         if self.stopping:
             return
         rid = keys.parse_robot_id(key)
-        if rid is not None and rid not in self.lost and rid in self.current.ids:
-            self.lost.append(rid)
+        if rid is not None and rid in self.current.ids:
+            if rid not in self.lost:
+                self.lost.append(rid)
             self._event("robot_lost", robot=rid, detected_wall=wall)
             self._leave(rid, wall)
         elif name == "plant":
@@ -170,8 +176,9 @@ class Supervisor:
         if key.rsplit("/", 1)[-1] != msg.nonce:
             self.inbox.count_malformed()
             return
-        if msg.nonce in self.replies:  # a repeat: the roster answers it again
-            self._publish_roster()
+        if msg.nonce in self.replies:  # a repeat: the roster answers it again (not too often)
+            if time.time() - self.last_roster >= ROSTER_MIN_GAP:
+                self._publish_roster()
             return
         if self.start_wall is None:
             return  # before the start: it asks again
@@ -184,6 +191,7 @@ class Supervisor:
         rid = plan.robot_id
         self.replies[msg.nonce] = rid
         tick = self._change(plan.scenario)
+        self.lost = [i for i in self.lost if i != rid]  # an id that left may come back
         new = plan.scenario
         group, slot = new.group_of(rid).name, new.slots[rid]
         self.joins[rid] = {
@@ -194,6 +202,7 @@ class Supervisor:
             "request_wall": msg.wall,
             "in_formation_t": None,
             "connect_to_formation_s": None,
+            "admitted_wall": time.time(),
         }
         self._membership("join", rid, tick, wall, group, slot)
         self._event("robot_joined", robot=rid, group=group, slot=list(slot), tick=tick)
@@ -240,7 +249,9 @@ class Supervisor:
         """Make ``scenario`` the membership from a few ticks on; returns that tick."""
         self.current = scenario
         self.version += 1
-        self.effective_tick = self._tick_now() + JOIN_LEAD_TICKS
+        lead = max(10, math.ceil(JOIN_LEAD * self.s.clock.time_scale / self.s.dt))
+        # Never earlier than the last change: changes apply in the order they were made.
+        self.effective_tick = max(self._tick_now() + lead, self.effective_tick)
         self.meter.change(self.effective_tick, scenario)
         self._publish_roster()
         return self.effective_tick
@@ -268,11 +279,23 @@ class Supervisor:
                     time_scale=self.s.clock.time_scale,
                     scenario=self.s.text,
                     members=members,
-                    replies=dict(self.replies),
+                    replies=dict(list(self.replies.items())[-REPLIES_KEPT:]),
                 )
             )
         )
         self.last_roster = time.time()
+
+    def _abandon_silent_joins(self) -> None:
+        """An admitted robot whose token never appeared (it died, or its credentials do not
+        allow the id it asked for) is removed again, or it would hold the formation back."""
+        for rid, info in list(self.joins.items()):
+            if info.get("token_seen") or rid not in self.current.ids:
+                continue
+            if f"robot/{rid}" in self.alive:
+                info["token_seen"] = True
+            elif time.time() - info["admitted_wall"] > JOIN_TOKEN_TIMEOUT + JOIN_LEAD:
+                self._event("join_abandoned", robot=rid, reason="no liveliness token")
+                self._leave(rid, time.time())
 
     def _check_newcomers(self) -> None:
         """Report each joined robot once it has stayed in the tolerance for a while."""
@@ -389,6 +412,13 @@ class Supervisor:
             done = self._measure_ready_ticks()
             if time.time() - self.last_roster >= ROSTER_PERIOD:
                 self._publish_roster()
+            self._abandon_silent_joins()
+            if (
+                self.s.clock.mode == "realtime"
+                and time.time() - start_wall > self.s.duration / self.s.clock.time_scale + OVERRUN
+            ):
+                stopped_by = "duration"  # the clock ran out even if measuring fell behind
+                break
             if time.time() - last_status >= STATUS_PERIOD:
                 self.out(self._status(time.time() - last_status))
                 last_status = time.time()

@@ -12,8 +12,11 @@ from typing import Any
 
 import pytest
 
+from gcf_mesh import keys
 from gcf_mesh.analysis.analyze import analyze_file
+from gcf_mesh.messages import JoinRequest, encode
 from gcf_mesh.recording.reader import read_recording
+from gcf_mesh.transport.zenoh_transport import ZenohTransport
 from tests.integration.conftest import await_join, scenario_file
 
 pytestmark = pytest.mark.integration
@@ -80,28 +83,46 @@ def test_robots_join_a_running_mesh_and_one_leaves(up: Any, robots: Any, tmp_pat
     assert (plots / "trajectories.png").stat().st_size > 0
 
 
-def test_join_refusals_are_clear(up: Any, robots: Any, tmp_path: Path) -> None:
+def test_join_refusals_are_clear_and_a_silent_admission_is_undone(
+    up: Any, robots: Any, tmp_path: Path
+) -> None:
     path = scenario_file(
         tmp_path,
         FIG12,
         "refuse",
-        time={"duration": 20.0},
+        time={"duration": 30.0},
         clock={"mode": "realtime", "time_scale": 2.0},
     )
     u = up(path, run="refuse")
     mesh = u.mesh()
-    endpoint = mesh["join_endpoints"][0]
-    taken = robots("--connect", endpoint, "--run", mesh["run"], "--id", "3")
+    run, endpoint = mesh["run"], mesh["join_endpoints"][0]
+    taken = robots("--connect", endpoint, "--run", run, "--id", "3")
     _, err = taken.communicate(timeout=40)
     assert taken.returncode == 3
     assert "refused the join: robot id 3 is in use" in err, err
-    nogroup = robots("--connect", endpoint, "--run", mesh["run"], "--group", "zz")
+    nogroup = robots("--connect", endpoint, "--run", run, "--group", "zz")
     _, err = nogroup.communicate(timeout=40)
     assert nogroup.returncode == 3 and "no group 'zz'" in err, err
+    huge = robots("--connect", endpoint, "--run", run, "--slot", "1e300,0")
+    _, err = huge.communicate(timeout=40)
+    assert huge.returncode == 3 and "within +-1e+06" in err, err
     nobody = robots("--connect", endpoint, "--run", "no-such-run", "--timeout", "2")
     _, err = nobody.communicate(timeout=40)
     assert nobody.returncode == 3 and "no answer from the supervisor" in err, err
+    # Asked to join, admitted, never there (no robot process ever holds its token).
+    ghost = ZenohTransport.connect([endpoint])
+    try:
+        pub = ghost.publisher(keys.join(run, "ghost"), command=True)
+        for _ in range(3):
+            pub.put(encode(JoinRequest(nonce="ghost", wall=time.time(), started=0.0, want={})))
+            time.sleep(0.3)
+    finally:
+        ghost.close()
     _rc, summary, _ = u.finish()
     assert summary is not None
     refused = [e for e in summary["events"] if e["event"] == "join_refused"]
-    assert len(refused) == 2 and summary["members"] == list(range(1, 10))
+    assert len(refused) == 3
+    kinds = [(e["event"], e.get("robot")) for e in summary["events"]]
+    assert ("robot_joined", 10) in kinds and ("join_abandoned", 10) in kinds, kinds
+    assert ("robot_left", 10) in kinds
+    assert summary["members"] == list(range(1, 10)) and summary["converged"]

@@ -81,6 +81,8 @@ def test_credentials_are_required_and_robots_cannot_forge(
         cmd = forger.publisher(keys.robot_cmd(run, 20), command=True)
         state = forger.publisher(keys.robot_state(run, 20), command=True)
         pose = forger.publisher(keys.plant_pose(run, 20), command=True)
+        # On its own key (which it may use), a command that claims to be robot 20's.
+        own = forger.publisher(keys.robot_cmd(run, 21), command=True)
         for n in range(20):
             now = time.time()
             cmd.put(
@@ -108,6 +110,13 @@ def test_credentials_are_required_and_robots_cannot_forge(
                 )
             )
             pose.put(b"\x00forged")
+            own.put(
+                encode(
+                    VelocityCommand(
+                        robot_id=20, seq=n, tick=FORGED_TICK, stamp=0.0, wall=now, v=2.0, omega=2.0
+                    )
+                )
+            )
             time.sleep(0.02)
     finally:
         forger.close()
@@ -120,7 +129,9 @@ def test_credentials_are_required_and_robots_cannot_forge(
     for topic in ("/robot_20/cmd", "/robot_20/state"):
         ticks = [m["tick"] for m in rec.messages[topic]]
         assert ticks and FORGED_TICK not in ticks, topic
-    assert summary["malformed"] == 0, "the forged garbage pose never reached a node"
+    # The garbage pose never reached anybody; the mislabelled commands on robot 21's own
+    # key were dropped, and counted, by the plant and the supervisor.
+    assert summary["malformed"] >= 2 * 20, summary["malformed"]
     denied = summary["denied"]
     by_key: dict[str, int] = {}
     for a in denied["attempts"]:

@@ -122,3 +122,64 @@ def test_parse_want() -> None:
     for bad in bad_wants:
         with pytest.raises(ValueError):
             parse_want(bad)
+
+
+def _roster(s: Scenario, version: int, tick: int) -> Roster:
+    return Roster(
+        version=version,
+        effective_tick=tick,
+        start_wall=0.0,
+        time_scale=1.0,
+        scenario=s.text,
+        members=encode_members(s),
+        replies={},
+    )
+
+
+def test_roster_follower_applies_changes_in_order_and_once() -> None:
+    from gcf_mesh.nodes.runtime import Counters, RosterFollower
+
+    base = _fig12()
+    one = plan_join(base).scenario
+    two = plan_join(one).scenario
+    counters = Counters()
+    follower = RosterFollower(base, counters)
+    follower.offer(_roster(one, 1, 10))
+    follower.offer(_roster(two, 2, 15))
+    follower.offer(_roster(one, 1, 10))  # a re-send of an older version: ignored
+    assert follower.due(9) is None
+    first = follower.due(12)
+    assert first is not None and first.ids == one.ids
+    assert follower.due(13) is None
+    second = follower.due(40)
+    assert second is not None and second.ids == two.ids
+    follower.offer(_roster(base, 3, 50))
+    assert counters.malformed == 0
+    follower.offer(
+        Roster(
+            version=4,
+            effective_tick=60,
+            start_wall=0.0,
+            time_scale=1.0,
+            scenario=base.text,
+            members={"robots": [[1, "a", [0, 0], [0, 0, 0], 1.0, 1.0]], "groups": []},
+            replies={},
+        )
+    )
+    assert counters.malformed == 1, "a roster that does not decode is counted"
+
+
+def test_secrets_are_owner_only_even_over_an_old_file(tmp_path: Path) -> None:
+    import stat
+
+    from gcf_mesh.security import write_secret
+
+    old = tmp_path / "auth" / "users.txt"
+    old.parent.mkdir()
+    old.write_text("x")
+    old.chmod(0o644)
+    write_secret(old, "robot-1:pw\n")
+    assert stat.S_IMODE(old.stat().st_mode) == 0o600
+    fresh = write_secret(tmp_path / "new" / "a.json", "{}")
+    assert stat.S_IMODE(fresh.stat().st_mode) == 0o600
+    assert stat.S_IMODE(fresh.parent.stat().st_mode) == 0o700
