@@ -198,17 +198,22 @@ class Mesh:
     def _read_endpoints(self, router: Child) -> list[str]:
         stdout = _piped(router)
         result: list[list[str]] = []
+        listening = threading.Event()
 
         def read() -> None:
+            # Then keep draining into its log: a router whose stdout pipe filled up (Zenoh
+            # logs there when RUST_LOG asks it to) would stall the whole mesh.
             for raw in stdout:
                 line = raw.decode(errors="replace").strip()
-                if line.startswith("LISTEN "):
+                if line.startswith("LISTEN ") and not result:
                     result.append(line.split()[1:])
-                    return
+                    listening.set()
+                elif router.log is not None and not router.log.closed:
+                    with contextlib.suppress(ValueError, OSError):
+                        router.log.write(raw)
 
-        reader = threading.Thread(target=read, daemon=True)
-        reader.start()
-        reader.join(ROUTER_TIMEOUT)
+        threading.Thread(target=read, daemon=True).start()
+        listening.wait(ROUTER_TIMEOUT)
         if not result:
             raise RuntimeError("the zenoh router did not start listening")
         return result[0]
