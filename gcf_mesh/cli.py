@@ -395,6 +395,22 @@ def router(
         Path | None,
         typer.Option("--users", help="user:password file of this site's robots (robot-N)."),
     ] = None,
+    run: Annotated[
+        str | None,
+        typer.Option("--run", help="With --users: apply the run's access control here too."),
+    ] = None,
+    trust_cn: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--trust-cn",
+            help="Certificate common name of the router(s) at --connect, trusted with "
+            "everything (needed for --run over a tls/ uplink).",
+        ),
+    ] = None,
+    count_denials: Annotated[
+        Path | None,
+        typer.Option("--count-denials", help="Keep a JSON count of denied messages here."),
+    ] = None,
     user: Annotated[
         str | None, typer.Option("--user", help="User this router presents upstream (site-NAME).")
     ] = None,
@@ -405,14 +421,22 @@ def router(
 ) -> None:
     """A site's router: robots at this site connect here, and it links to the routers at
     --connect (one router per site, routers connected). With --users, robots must
-    authenticate; --user and --password-file (or $GCF_MESH_PASSWORD) are what it presents
-    to the routers it connects to. Per-robot access control is applied by the mesh's own
-    router (gcf-mesh up --users) to the robots attached to it, not here (see deploy/).
+    authenticate; with --run too, each robot-N may publish only its own keys, as on the
+    mesh's router (this needs a tls/ uplink, --tls and --trust-cn: see deploy/README.md).
+    --user and --password-file (or $GCF_MESH_PASSWORD) are what it presents upstream.
     """
+    from gcf_mesh.keys import validate_run_name
     from gcf_mesh.nodes.router import serve
-    from gcf_mesh.security import PASSWORD_ENV, pki_folder, router_overrides
+    from gcf_mesh.security import PASSWORD_ENV, pki_folder, read_users, router_overrides
 
     _check_security(users, None, tls, [*listen, *(connect or [])])
+    if run is not None:
+        if users is None:
+            _fail("--run needs --users (access control is for authenticated robots)")
+        try:
+            validate_run_name(run)
+        except ValueError as exc:
+            _fail(f"--run: {exc}")
     login = None
     if user is not None:
         if password_file is not None:
@@ -423,10 +447,18 @@ def router(
         if not password:
             _fail(f"--user {user!r} needs --password-file or ${PASSWORD_ENV}")
         login = (user, password)
-    overrides = router_overrides(
-        dictionary=users, tls=pki_folder(tls) if tls is not None else None, login=login
-    )
-    raise typer.Exit(serve(listen, connect or [], overrides, None))
+    try:
+        overrides = router_overrides(
+            run,
+            dictionary=users,
+            robot_users=sorted(read_users(users)) if users is not None else [],
+            trusted_cns=trust_cn or [],
+            tls=pki_folder(tls) if tls is not None else None,
+            login=login,
+        )
+    except ValueError as exc:
+        _fail(str(exc))
+    raise typer.Exit(serve(listen, connect or [], overrides, count_denials))
 
 
 @app.command()

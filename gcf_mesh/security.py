@@ -263,12 +263,17 @@ _EVERYTHING = [
 
 
 def access_control(
-    run: str, robot_users: Sequence[str], trusted_users: Sequence[str]
+    run: str,
+    robot_users: Sequence[str],
+    trusted_users: Sequence[str],
+    trusted_cns: Sequence[str] = (),
 ) -> dict[str, Any]:
     """Zenoh ``access_control`` for a run: ``trusted_users`` (the mesh's own processes,
-    other sites' routers) may do anything; a robot user ``robot-N`` may read everything
-    under ``gcf/`` but publish only its own keys (``gcf/<run>/robot/N/**``, its link
-    statistics), its join requests and its liveliness token.
+    other sites' routers) and links whose certificate's common name is in ``trusted_cns``
+    (the router a site router connects to, over mutual TLS) may do anything; a robot user
+    ``robot-N`` may read everything under ``gcf/`` but publish only its own keys
+    (``gcf/<run>/robot/N/**``, its link statistics), its join requests and its liveliness
+    token.
 
     Everything else is denied (``default_permission: deny``; in Zenoh 1.10 a matching deny
     rule beats an allow, so the policy is built from allows only).
@@ -298,9 +303,12 @@ def access_control(
     ]
     subjects: list[dict[str, Any]] = []
     policies: list[dict[str, Any]] = []
-    if trusted_users:  # (zenoh refuses a subject with an empty list)
-        subjects.append({"id": "mesh", "usernames": list(trusted_users)})
-        policies.append({"id": "mesh", "subjects": ["mesh"], "rules": ["mesh"]})
+    # (zenoh refuses a subject with an empty list)
+    trusted = [("mesh", "usernames", trusted_users), ("mesh-cn", "cert_common_names", trusted_cns)]
+    for sid, kind, names in trusted:
+        if names:
+            subjects.append({"id": sid, kind: list(names)})
+            policies.append({"id": sid, "subjects": [sid], "rules": ["mesh"]})
     for user in robot_users:
         match = ROBOT_USER.fullmatch(user)
         if match is None:
@@ -351,33 +359,43 @@ def router_overrides(
     dictionary: str | Path | None = None,
     robot_users: Sequence[str] = (),
     trusted_users: Sequence[str] = (),
+    trusted_cns: Sequence[str] = (),
     tls: Pki | None = None,
     login: tuple[str, str] | None = None,
 ) -> dict[str, Any]:
     """A router's security overrides: clients authenticate against ``dictionary`` (and,
-    given the ``run``, :func:`access_control` applies to ``robot_users`` and
-    ``trusted_users``), ``tls`` endpoints demand a certificate of the CA (its ``router``
-    certificate and key are the router's own), and ``login`` is the user and password it
-    presents to the routers it connects to (another site's).
+    given the ``run``, :func:`access_control` applies to ``robot_users``, ``trusted_users``
+    and ``trusted_cns``), ``tls`` endpoints demand a certificate of the CA (its ``router``
+    certificate and key are the router's own, presented on the links it makes too), and
+    ``login`` is the user and password it presents to the routers it connects to.
 
-    A router that connects to another cannot also apply access control: Zenoh's
-    user/password authenticates only the connecting side, so the link to the other router
-    would match no subject and everything on it would be denied.
+    A site router that applies access control must trust its uplink by certificate
+    (``trusted_cns``, over mutual TLS): Zenoh's user/password authenticates only the
+    connecting side of a link, so the link to the other router would match no subject and
+    everything on it would be denied (measured).
     """
-    if run is not None and login is not None:
-        raise ValueError("a router that logs in to another cannot apply access control")
+    if run is not None and login is not None and not (trusted_cns and tls is not None):
+        raise ValueError(
+            "a router that connects to another can apply access control only over mutual TLS, "
+            "trusting the other's certificate (--tls and --trust-cn)"
+        )
     out: dict[str, Any] = {}
     usrpwd: dict[str, str] = {}
     if dictionary is not None:
         usrpwd["dictionary_file"] = str(dictionary)
         if run is not None:
-            out.update(access_control(run, robot_users, trusted_users))
+            out.update(access_control(run, robot_users, trusted_users, trusted_cns))
     if login is not None:
         usrpwd["user"], usrpwd["password"] = login
     if usrpwd:
         out["transport/auth/usrpwd"] = usrpwd
     if tls is not None:
         out.update(tls_router(tls, "router"))
+        link = out["transport/link/tls"]
+        link.update(
+            connect_certificate=link["listen_certificate"],
+            connect_private_key=link["listen_private_key"],
+        )
     return out
 
 

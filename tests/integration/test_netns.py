@@ -4,16 +4,21 @@ pair), attaching over TCP to a running ``gcf-mesh up`` that listens on the veth 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import shutil
+import signal
 import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from gcf_mesh import keys
 from gcf_mesh.recording.reader import read_recording
+from gcf_mesh.security import make_test_pki
 from tests.integration.conftest import await_join, scenario_file
 
 pytestmark = pytest.mark.integration
@@ -158,3 +163,95 @@ def test_two_sites_one_router_each_with_credentials(
     assert rc == 0, err
     assert summary is not None and summary["converged"] and 30 in summary["members"]
     assert summary["joins"]["30"]["in_formation_t"] is not None
+
+
+FORGE = """
+import sys, time
+from gcf_mesh import keys
+from gcf_mesh.messages import VelocityCommand, encode
+from gcf_mesh.transport.zenoh_transport import ZenohTransport
+run = sys.argv[1]
+t = ZenohTransport.connect(
+    ["tcp/127.0.0.1:7447"], {"transport/auth/usrpwd": {"user": "robot-30", "password": "r30"}}
+)
+try:
+    pub = t.publisher(keys.robot_cmd(run, 2), command=True)
+    for n in range(20):
+        pub.put(encode(VelocityCommand(robot_id=2, seq=n, tick=99999, stamp=0.0,
+                                       wall=time.time(), v=2.0, omega=2.0)))
+        time.sleep(0.02)
+    time.sleep(0.5)
+finally:
+    t.close()
+"""
+
+
+def test_a_site_router_confines_its_robots_over_a_tls_uplink(
+    up: Any, robots: Any, tmp_path: Path, namespace: tuple[str, str, str]
+) -> None:
+    """Site B's router applies the run's access control to its own robots: its uplink to
+    the mesh's router is mutual TLS, trusted by the mesh router's certificate name."""
+    name, host, _ = namespace
+    made = make_test_pki(tmp_path / "pki", ["router", "site-b"], hosts=[host, "127.0.0.1"])
+    site_pki = tmp_path / "pki-b"  # site B's own folder: the same CA, its own certificate
+    site_pki.mkdir()
+    shutil.copy(made.ca, site_pki / "ca.pem")
+    shutil.copy(made.certs["site-b"], site_pki / "router.pem")
+    shutil.copy(made.keys["site-b"], site_pki / "router-key.pem")
+    (tmp_path / "robots-a.txt").write_text("robot-29:a29\n")
+    (tmp_path / "sites.txt").write_text("site-b:sb\n")
+    (tmp_path / "robots-b.txt").write_text("robot-30:r30\n")
+    (tmp_path / "site-pw").write_text("sb\n")
+    (tmp_path / "robot-pw").write_text("r30\n")
+    path = scenario_file(
+        tmp_path,
+        "fig09_triangle.yaml",
+        "tlsites",
+        time={"duration": 40.0},
+        clock={"mode": "realtime", "time_scale": 2.0},
+    )
+    u = up(
+        path,
+        "--listen",
+        f"tls/{host}:0",
+        "--tls",
+        str(tmp_path / "pki"),
+        "--users",
+        str(tmp_path / "robots-a.txt"),
+        "--sites",
+        str(tmp_path / "sites.txt"),
+        run="tlsites",
+    )
+    mesh = u.mesh()
+    run = mesh["run"]
+    (endpoint,) = mesh["join_endpoints"]
+    in_b = ["ip", "netns", "exec", name]
+    denials = tmp_path / "b-denials.json"
+    site_b = robots(
+        "--listen", "tcp/127.0.0.1:7447", "--connect", endpoint, "--tls", str(site_pki),
+        "--trust-cn", "router", "--users", str(tmp_path / "robots-b.txt"), "--run", run,
+        "--user", "site-b", "--password-file", str(tmp_path / "site-pw"),
+        "--count-denials", str(denials), prefix=in_b, command="router",
+    )  # fmt: skip
+    assert site_b.stdout.readline().startswith("LISTEN "), site_b.stderr.read()
+    robot = robots(
+        "--connect", "tcp/127.0.0.1:7447", "--run", run, "--user", "robot-30",
+        "--password-file", str(tmp_path / "robot-pw"), prefix=in_b,
+    )  # fmt: skip
+    joined, lines = await_join(robot, "the robot at site B to join")
+    assert "as robot 30," in joined, joined
+    forge = subprocess.run(
+        [*in_b, sys.executable, "-c", FORGE, run], capture_output=True, text=True, timeout=60
+    )
+    assert forge.returncode == 0, forge.stderr
+    rc, summary, err = u.finish()
+    assert robot.wait(15) == 0, lines
+    assert rc == 0, err
+    assert summary is not None and summary["converged"] and 30 in summary["members"]
+    rec = read_recording(summary["recording"], topics={"/robot_2/cmd"})
+    assert 99999 not in [m["tick"] for m in rec.messages["/robot_2/cmd"]]
+    site_b.send_signal(signal.SIGINT)
+    site_b.wait(10)
+    counted = json.loads(denials.read_text())
+    forged = [a for a in counted["attempts"] if a["key"] == keys.robot_cmd(run, 2)]
+    assert forged and forged[0]["user"] == "robot-30" and forged[0]["count"] >= 20, counted
