@@ -99,17 +99,23 @@ def test_robot_in_another_namespace_joins_over_tcp(
     assert [(m["event"], m["robot_id"]) for m in rec.messages["/membership"]] == [("join", 10)]
 
 
+def _two_site_credentials(tmp: Path) -> None:
+    """Site A's robots and trusted sites, site B's robots, and the password files of
+    site B's router and robot (what FORGE below logs in with)."""
+    (tmp / "robots-a.txt").write_text("robot-29:a29\n")
+    (tmp / "sites.txt").write_text("site-b:sb\n")
+    (tmp / "robots-b.txt").write_text("robot-30:r30\n")
+    (tmp / "site-pw").write_text("sb\n")
+    (tmp / "robot-pw").write_text("r30\n")
+
+
 def test_two_sites_one_router_each_with_credentials(
     up: Any, robots: Any, tmp_path: Path, namespace: tuple[str, str, str]
 ) -> None:
     """Site A (this namespace) runs the mesh; site B (the other namespace) has its own router,
     linked to A's, and its robot attaches to B's router on B's own loopback."""
     name, host, _ = namespace
-    (tmp_path / "robots-a.txt").write_text("robot-29:a-secret\n")
-    (tmp_path / "sites.txt").write_text("site-b:b-site-secret\n")
-    (tmp_path / "robots-b.txt").write_text("robot-30:b-robot-secret\n")
-    (tmp_path / "site-pw").write_text("b-site-secret\n")
-    (tmp_path / "robot-pw").write_text("b-robot-secret\n")
+    _two_site_credentials(tmp_path)
     path = scenario_file(
         tmp_path,
         "fig09_triangle.yaml",
@@ -198,11 +204,7 @@ def test_a_site_router_confines_its_robots_over_a_tls_uplink(
     shutil.copy(made.ca, site_pki / "ca.pem")
     shutil.copy(made.certs["site-b"], site_pki / "router.pem")
     shutil.copy(made.keys["site-b"], site_pki / "router-key.pem")
-    (tmp_path / "robots-a.txt").write_text("robot-29:a29\n")
-    (tmp_path / "sites.txt").write_text("site-b:sb\n")
-    (tmp_path / "robots-b.txt").write_text("robot-30:r30\n")
-    (tmp_path / "site-pw").write_text("sb\n")
-    (tmp_path / "robot-pw").write_text("r30\n")
+    _two_site_credentials(tmp_path)
     path = scenario_file(
         tmp_path,
         "fig09_triangle.yaml",
