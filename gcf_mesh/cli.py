@@ -625,19 +625,29 @@ def sweep(
     robots: Annotated[
         str | None, typer.Option(help="Robot counts (generated scenarios, groups of 5).")
     ] = None,
-    law: Annotated[str, typer.Option(help="Laws, comma-separated: gcf, kanayama.")] = "gcf",
+    law: Annotated[
+        str | None,
+        typer.Option(
+            help="Laws, comma-separated: gcf, kanayama (default gcf; pfc for a PFC file)."
+        ),
+    ] = None,
     out: Annotated[Path, typer.Option(help="Folder for sweep.csv and heatmaps.")] = Path(
         "runs/sweep"
     ),
 ) -> None:
     """Convergence time over latency x loss (x robot count x law): lockstep runs, a CSV and
-    one heatmap per law and robot count."""
+    one heatmap per law and robot count. A PFC file sweeps latency and loss as law pfc."""
     import numpy as np
 
     from gcf_mesh.analysis.plots import plot_heatmap
     from gcf_mesh.sweep import run_sweep, write_csv
 
-    _load(file)
+    is_pfc = isinstance(_load_any(file), PfcScenario)
+    if is_pfc and robots is not None:
+        _fail("--robots: generated scenarios are GCF; a PFC file sweeps latency and loss only")
+    if is_pfc and law not in (None, "pfc"):
+        _fail(f"--law: a PFC file runs law pfc only, got {law!r}")
+    law = law or ("pfc" if is_pfc else "gcf")
     latencies = _floats("--latency", latency)
     losses = _floats("--loss", loss)
     if any(x > 1 for x in losses):
@@ -652,7 +662,7 @@ def sweep(
             _fail(f"--robots: expected integers >= 2, got {robots!r}")
         counts = list(ints)
     laws = [x.strip() for x in law.split(",") if x.strip()]
-    if not laws or any(x not in ("gcf", "kanayama") for x in laws):
+    if not is_pfc and (not laws or any(x not in ("gcf", "kanayama") for x in laws)):
         _fail(f"--law: expected gcf and/or kanayama, got {law!r}")
     total = len(laws) * len(counts) * len(latencies) * len(losses)
 

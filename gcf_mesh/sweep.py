@@ -3,7 +3,8 @@
 Every point is one distributed run in lockstep (``gcf-mesh up --clock lockstep``), so link
 emulation is real and the result does not depend on the machine's load; the same seed at
 every point, so points differ only in what is swept. With ``--robots``, scenarios are
-generated (:mod:`gcf_mesh.generate`: groups of five) instead of read from the file.
+generated (:mod:`gcf_mesh.generate`: groups of five) instead of read from the file. A PFC
+file sweeps as law ``pfc`` (its own file only: generated scenarios are GCF).
 """
 
 from __future__ import annotations
@@ -47,7 +48,8 @@ def _point_file(
             if key in base:
                 data[key] = base[key]
     data["clock"] = {"mode": "lockstep"}
-    data.setdefault("controller", {})["law"] = law
+    if law != "pfc":  # a PFC file has no controller section
+        data.setdefault("controller", {})["law"] = law
     jitter = latency / 5.0
     data["network"] = {"default": {"latency": latency, "jitter": jitter, "loss": loss}}
     path = tmp / f"{law}-{robots}-{latency:g}-{loss:g}.yaml"

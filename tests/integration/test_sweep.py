@@ -9,9 +9,11 @@ from pathlib import Path
 
 import pytest
 
+from gcf_mesh.pfc_scenario import load_pfc_scenario
+from gcf_mesh.pfc_sim import simulate_pfc
 from gcf_mesh.scenario import load_scenario
 from gcf_mesh.simulate import simulate
-from tests.integration.conftest import CONFIGS
+from tests.integration.conftest import CONFIGS, scenario_file
 
 pytestmark = pytest.mark.integration
 
@@ -51,6 +53,34 @@ def test_sweep_latency_and_loss(tmp_path: Path) -> None:
     worst = grid[(0.1, 0.3)]
     assert worst["convergence_time_s"] == "" or float(worst["convergence_time_s"]) != t_sim
     assert (out / "heatmap-gcf.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_sweep_a_pfc_file(tmp_path: Path) -> None:
+    path = scenario_file(tmp_path, "fig13_spiral_pfc.yaml", "pfc-sweep", convergence={"hold": 1.0})
+    out = tmp_path / "sweep"
+    proc = subprocess.run(
+        [sys.executable, "-m", "gcf_mesh", "sweep", str(path), "--latency", "0,0.05",
+         "--loss", "0", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        start_new_session=True,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    with open(out / "sweep.csv") as f:
+        rows = {float(r["latency_s"]): r for r in csv.DictReader(f)}
+    assert set(rows) == {0.0, 0.05} and {r["law"] for r in rows.values()} == {"pfc"}
+    t_sim = simulate_pfc(load_pfc_scenario(path)).convergence_time
+    assert t_sim is not None
+    assert float(rows[0.0]["convergence_time_s"]) == pytest.approx(t_sim)
+    assert (out / "heatmap-pfc.png").read_bytes()[:4] == b"\x89PNG"
+    refused = subprocess.run(
+        [sys.executable, "-m", "gcf_mesh", "sweep", str(path), "--robots", "5"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert refused.returncode == 2 and "generated scenarios are GCF" in refused.stderr
 
 
 def test_sweep_rejects_bad_grid(tmp_path: Path) -> None:
