@@ -130,7 +130,15 @@ class RobotNode:
     def _listen_to(self, j: int) -> None:
         if j not in self.heard_from:
             self.heard_from.add(j)
-            self.t.subscribe(keys.robot_state(self.run, j), self.inbox.callback(RobotState))
+            on_state = self.inbox.callback(RobotState)
+
+            def on_sample(key: str, payload: bytes) -> None:
+                # A former neighbour's states still arrive (the subscription stays, there is
+                # no undeclaring in the transport): drop them before decoding.
+                if j in self.state_links:
+                    on_state(key, payload)
+
+            self.t.subscribe(keys.robot_state(self.run, j), on_sample)
             self.t.watch_liveliness(keys.alive_robot(self.run, j), self.lost.on_liveliness)
 
     def _follow_roster(self, tick: int) -> None:
