@@ -270,23 +270,7 @@ class RobotNode:
         shown = pose[:, 0] if pose is not None else self.start_pose
         self.seq += 1
         wall = time.time()
-        self.state_pub.put(
-            encode(
-                RobotState(
-                    robot_id=self.id,
-                    seq=self.seq,
-                    tick=tick,
-                    stamp=stamp,
-                    wall=wall,
-                    pose=(float(shown[0]), float(shown[1]), float(shown[2])),
-                    inputs=(float(u[0]), float(u[1])),
-                    reference=(float(reference[0]), float(reference[1])),
-                    formation=(float(frame[0]), float(frame[1]), float(frame[2])),
-                    slot=(float(self.slot[0]), float(self.slot[1])),
-                    stale_neighbours=stale,
-                )
-            )
-        )
+        self._put_state(self.seq, tick, stamp, wall, shown, u, reference, frame, stale)
         self.cmd_pub.put(
             encode(
                 VelocityCommand(
@@ -305,21 +289,37 @@ class RobotNode:
 
     def announce(self) -> None:
         """Publish the start announcement (tick -1): start pose, zero velocity, own heading."""
-        x, y, th = (float(v) for v in self.start_pose)
+        pose = self.start_pose
+        frame = np.array([pose[2], 0.0, 0.0])
+        self._put_state(0, -1, -self.s.dt, time.time(), pose, np.zeros(2), pose[:2], frame, 0)
+
+    def _put_state(
+        self,
+        seq: int,
+        tick: int,
+        stamp: float,
+        wall: float,
+        pose: FloatArray,
+        inputs: FloatArray,
+        reference: FloatArray,
+        frame: FloatArray,
+        stale: int,
+    ) -> None:
+        """Publish a state: pose ``(3,)``, inputs ``(2,)``, reference ``(2,)``, frame ``(3,)``."""
         self.state_pub.put(
             encode(
                 RobotState(
                     robot_id=self.id,
-                    seq=0,
-                    tick=-1,
-                    stamp=-self.s.dt,
-                    wall=time.time(),
-                    pose=(x, y, th),
-                    inputs=(0.0, 0.0),
-                    reference=(x, y),
-                    formation=(th, 0.0, 0.0),
+                    seq=seq,
+                    tick=tick,
+                    stamp=stamp,
+                    wall=wall,
+                    pose=(float(pose[0]), float(pose[1]), float(pose[2])),
+                    inputs=(float(inputs[0]), float(inputs[1])),
+                    reference=(float(reference[0]), float(reference[1])),
+                    formation=(float(frame[0]), float(frame[1]), float(frame[2])),
                     slot=(float(self.slot[0]), float(self.slot[1])),
-                    stale_neighbours=0,
+                    stale_neighbours=stale,
                 )
             )
         )
