@@ -9,6 +9,7 @@ from gcf_mesh.transport.base import (
     LivelinessCallback,
     Publisher,
     SampleCallback,
+    Subscription,
     Transport,
     TransportError,
 )
@@ -20,6 +21,7 @@ __all__ = [
     "MemoryTransport",
     "Publisher",
     "SampleCallback",
+    "Subscription",
     "Transport",
     "TransportError",
 ]

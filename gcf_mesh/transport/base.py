@@ -7,7 +7,14 @@ from typing import Protocol
 
 from gcf_mesh.errors import GcfMeshError
 
-__all__ = ["LivelinessCallback", "Publisher", "SampleCallback", "Transport", "TransportError"]
+__all__ = [
+    "LivelinessCallback",
+    "Publisher",
+    "SampleCallback",
+    "Subscription",
+    "Transport",
+    "TransportError",
+]
 
 SampleCallback = Callable[[str, bytes], None]
 """``callback(key, payload)``; runs on a transport thread, must not block."""
@@ -26,6 +33,14 @@ class Publisher(Protocol):
     def put(self, payload: bytes) -> None: ...
 
 
+class Subscription(Protocol):
+    """What :meth:`Transport.subscribe` and :meth:`Transport.watch_liveliness` return:
+    :meth:`close` stops the callbacks and releases what the subscription holds (with Zenoh,
+    a thread); idempotent. Dropping the handle does not unsubscribe."""
+
+    def close(self) -> None: ...
+
+
 class Transport(Protocol):
     """What a node needs from the network."""
 
@@ -34,7 +49,7 @@ class Transport(Protocol):
         under load (congestion control BLOCK, express); telemetry otherwise (DROP)."""
         ...
 
-    def subscribe(self, key: str, callback: SampleCallback) -> None:
+    def subscribe(self, key: str, callback: SampleCallback) -> Subscription:
         """Call ``callback`` for every sample on the key expression ``key``."""
         ...
 
@@ -42,7 +57,7 @@ class Transport(Protocol):
         """Hold a liveliness token on ``key`` until the transport closes."""
         ...
 
-    def watch_liveliness(self, key: str, callback: LivelinessCallback) -> None:
+    def watch_liveliness(self, key: str, callback: LivelinessCallback) -> Subscription:
         """Report tokens on ``key`` appearing and vanishing, the current ones first."""
         ...
 

@@ -43,6 +43,14 @@ class _MemoryPublisher:
         self._transport.put(self._key, payload)
 
 
+class _MemorySubscription:
+    def __init__(self, transport: MemoryTransport, entry: object) -> None:
+        self._transport, self._entry = transport, entry
+
+    def close(self) -> None:
+        self._transport._release(self._entry)
+
+
 class MemoryTransport:
     """A :class:`~gcf_mesh.transport.Transport` whose samples go straight to callbacks."""
 
@@ -66,12 +74,13 @@ class MemoryTransport:
         self._check()
         return _MemoryPublisher(self, key)
 
-    def subscribe(self, key: str, callback: SampleCallback) -> None:
+    def subscribe(self, key: str, callback: SampleCallback) -> _MemorySubscription:
         self._check()
         entry = (key, callback)
         with self._bus.lock:
             self._bus.subscribers.append(entry)
         self._mine.append(entry)
+        return _MemorySubscription(self, entry)
 
     def declare_token(self, key: str) -> None:
         self._check()
@@ -82,15 +91,27 @@ class MemoryTransport:
         for cb in watchers:
             cb(key, True)
 
-    def watch_liveliness(self, key: str, callback: LivelinessCallback) -> None:
+    def watch_liveliness(self, key: str, callback: LivelinessCallback) -> _MemorySubscription:
         self._check()
         entry = (key, callback)
         with self._bus.lock:
             self._bus.watchers.append(entry)
             current = [t for t in self._bus.tokens if key_matches(key, t)]
-        self._mine.append(("watch", entry))
+        watch = ("watch", entry)
+        self._mine.append(watch)
         for token in current:
             callback(token, True)
+        return _MemorySubscription(self, watch)
+
+    def _release(self, item: object) -> None:
+        with self._bus.lock:
+            if item in self._mine:
+                self._mine.remove(item)
+            if isinstance(item, tuple) and item[0] == "watch":
+                if item[1] in self._bus.watchers:
+                    self._bus.watchers.remove(item[1])
+            elif item in self._bus.subscribers:
+                self._bus.subscribers.remove(item)
 
     def close(self) -> None:
         if self._closed:

@@ -10,6 +10,7 @@ since 1.9 a router no longer relays between peers); QoS is fixed per publisher.
 
 from __future__ import annotations
 
+import contextlib
 import json
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -99,6 +100,23 @@ class _ZenohPublisher:
             raise TransportError(f"put failed: {exc}") from None
 
 
+class _ZenohSubscription:
+    """A declared subscriber; :meth:`close` undeclares it (and ends its callback thread)."""
+
+    def __init__(self, sub: Any, held: list[object]) -> None:
+        self._sub, self._held = sub, held
+
+    def close(self) -> None:
+        if self._sub is None:
+            return
+        sub, self._sub = self._sub, None
+        if sub in self._held:
+            self._held.remove(sub)
+        # A closing or closed session has nothing left to release.
+        with contextlib.suppress(zenoh.ZError):
+            sub.undeclare()
+
+
 class ZenohTransport:
     """A client session as a :class:`~gcf_mesh.transport.Transport`."""
 
@@ -134,21 +152,24 @@ class ZenohTransport:
         self._held.append(pub)
         return _ZenohPublisher(pub)
 
-    def subscribe(self, key: str, callback: SampleCallback) -> None:
+    def subscribe(self, key: str, callback: SampleCallback) -> _ZenohSubscription:
         def on_sample(sample: zenoh.Sample) -> None:
             callback(str(sample.key_expr), sample.payload.to_bytes())
 
-        self._held.append(self._session.declare_subscriber(key, on_sample))
+        sub = self._session.declare_subscriber(key, on_sample)
+        self._held.append(sub)
+        return _ZenohSubscription(sub, self._held)
 
     def declare_token(self, key: str) -> None:
         self._held.append(self._session.liveliness().declare_token(key))
 
-    def watch_liveliness(self, key: str, callback: LivelinessCallback) -> None:
+    def watch_liveliness(self, key: str, callback: LivelinessCallback) -> _ZenohSubscription:
         def on_sample(sample: zenoh.Sample) -> None:
             callback(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
 
         sub = self._session.liveliness().declare_subscriber(key, on_sample, history=True)
         self._held.append(sub)
+        return _ZenohSubscription(sub, self._held)
 
     def close(self) -> None:
         if not self._session.is_closed():
