@@ -46,7 +46,10 @@ WAIT_TICKS = 10
 @dataclass(frozen=True)
 class TickRow:
     """One measured tick: ``e_f`` and ``V`` ``(M,)`` of ``followers``, poses ``(3, N)`` of
-    ``ids`` and where each robot should be, ``targets`` ``(2, N)`` [m], in index order."""
+    ``ids`` and where each robot should be, ``targets`` ``(2, N)`` [m], in index order.
+
+    ``spec`` is the membership the tick was measured with (robots join and leave: it is the
+    scenario's only until the first change), ``leader`` its path leader (None for PFC)."""
 
     tick: int
     t: float
@@ -57,6 +60,8 @@ class TickRow:
     poses: FloatArray
     targets: FloatArray
     leader_inputs: tuple[float, float]
+    leader: int | None
+    spec: RunSpec
 
 
 class TickMeter:
@@ -218,7 +223,9 @@ class TickMeter:
                 self._outside[rid] = sample
         self.errors.append(err_row)
         self.values.append(val_row)
-        return TickRow(k, t, self.ids, self.followers, e_f, v, arr, targets, self._cmd)
+        return TickRow(
+            k, t, self.ids, self.followers, e_f, v, arr, targets, self._cmd, self.leader, self.s
+        )
 
     def _configure(self, scenario: RunSpec) -> tuple[tuple[int, ...], int | None]:
         """Prepare to measure ``scenario``; return its followers and leader."""

@@ -53,6 +53,11 @@ def _ns(wall: float) -> int:
     return int(wall * 1e9)
 
 
+def _edges(spec: RunSpec) -> list[tuple[int, int]]:
+    """The topology's edges ``(heard, hearer)`` as robot ids."""
+    return [(spec.ids[j], spec.ids[i]) for i, j in zip(*spec.adjacency.nonzero(), strict=True)]
+
+
 def _quat_z(theta: float) -> dict[str, float]:
     return {"x": 0.0, "y": 0.0, "z": math.sin(theta / 2.0), "w": math.cos(theta / 2.0)}
 
@@ -74,13 +79,7 @@ class Recorder:
         self._last_flush = time.time()
         self._closed = False
         self._scene_every = max(1, round(SCENE_PERIOD / scenario.dt))
-        self._lead = (
-            scenario.index(scenario.path_leader) if isinstance(scenario, Scenario) else None
-        )
-        self._edges = [
-            (scenario.ids[j], scenario.ids[i])
-            for i, j in zip(*scenario.adjacency.nonzero(), strict=True)
-        ]
+        self._edges_of: tuple[RunSpec, list[tuple[int, int]]] = (scenario, _edges(scenario))
         now = _ns(time.time())
         name = Path(scenario.source).name
         if not name.endswith((".yaml", ".yml")):  # a scenario that was never a file
@@ -231,7 +230,7 @@ class Recorder:
                 },
                 wall,
             )
-        ids = self.s.ids
+        ids = row.ids  # the membership of this tick: robots join and leave
         self.write(
             "/tf",
             "foxglove.FrameTransforms",
@@ -256,8 +255,13 @@ class Recorder:
         if row.tick % self._scene_every == 0:
             self.write("/scene", "foxglove.SceneUpdate", self._scene(row, stamp), wall)
 
+    def _edges(self, spec: RunSpec) -> list[tuple[int, int]]:
+        if self._edges_of[0] is not spec:  # the membership changed: so did the topology
+            self._edges_of = (spec, _edges(spec))
+        return self._edges_of[1]
+
     def _scene(self, row: TickRow, stamp: dict[str, int]) -> dict[str, Any]:
-        ids, lead = self.s.ids, self._lead
+        ids = row.ids
         targets = row.targets.T
         pos = {rid: (float(row.poses[0, n]), float(row.poses[1, n])) for n, rid in enumerate(ids)}
         life = {"sec": 0, "nsec": 0}
@@ -268,7 +272,7 @@ class Recorder:
             pose = {"position": {"x": x, "y": y, "z": 0.0}, "orientation": _quat_z(th)}
             colour = (
                 {"r": 0.9, "g": 0.3, "b": 0.1, "a": 1.0}
-                if n == lead
+                if rid == row.leader
                 else {"r": 0.1, "g": 0.5, "b": 0.9, "a": 1.0}
             )
             tx, ty = (float(v) for v in targets[n])
@@ -318,7 +322,7 @@ class Recorder:
                     ],
                 }
             )
-        edges = [{"x": c, "y": d, "z": 0.0} for j, i in self._edges for c, d in (pos[j], pos[i])]
+        edges = [{"x": c, "y": d, "z": 0.0} for j, i in self._edges(row.spec) for c, d in (pos[j], pos[i])]
         entities.append(
             {
                 "timestamp": stamp,

@@ -200,3 +200,56 @@ def test_meter_convergence_equals_the_core_definition(tmp_path: Path) -> None:
         want = convergence_times(meter.times, meter.error_matrix(), s.tolerance)
         assert list(per.values()) == want
         assert overall == (None if None in want else max(t for t in want if t is not None))
+
+
+def _feed_members(
+    rec: Recorder, meter: FormationMeter, spec: object, ticks: range, leader: int
+) -> None:
+    """Poses for ``spec``'s members at their start poses, and the leader's zero command."""
+    from gcf_mesh.scenario import Scenario
+
+    assert isinstance(spec, Scenario)
+    for k in ticks:
+        wall = 1000.0 + k * spec.dt
+        for rid in spec.ids:
+            x, y, th = (float(v) for v in spec.start_poses()[:, spec.index(rid)])
+            msg = PlantPose(
+                robot_id=rid, seq=k, tick=k, stamp=k * spec.dt, wall=wall, pose=(x, y, th)
+            )
+            rec.pose(msg, wall)
+            meter.add_pose(k, rid, msg.pose)
+        meter.add_leader_cmd(k, 0.0, 0.0)
+        for row in meter.pop_ready():
+            rec.tick(row, wall)
+
+
+@pytest.mark.parametrize("who", ["follower", "group_leader", "two", "joined"])
+def test_members_leaving_and_joining_are_recorded_not_a_crash(tmp_path: Path, who: str) -> None:
+    # The supervisor died here when a robot left: /tf and /scene were written with the
+    # scenario's robots while the tick's poses had the membership's (issue 10).
+    from gcf_mesh.membership import plan_join, plan_leave
+
+    s = load_scenario(FIG8.with_name("fig12_grouped.yaml"))
+    leaders = {g.leader for g in s.groups}
+    followers = [i for i in s.ids if i not in leaders]
+    group_leader = next(g.leader for g in s.groups if g.leader != s.path_leader)
+    after = {
+        "follower": lambda: plan_leave(s, followers[0]),
+        "group_leader": lambda: plan_leave(s, group_leader),
+        "two": lambda: plan_leave(plan_leave(s, followers[0]), followers[-1]),
+        "joined": lambda: plan_leave(plan_join(s, group="a").scenario, max(s.ids) + 1),
+    }[who]()
+    path = tmp_path / "run.mcap"
+    rec = Recorder(path, s, "unit")
+    meter = FormationMeter(s)
+    meter.change(20, after)
+    _feed_members(rec, meter, s, range(20), s.path_leader)
+    _feed_members(rec, meter, after, range(20, 40), s.path_leader)
+    rec.close()
+    assert len(meter.times) == 40
+    tf = read_recording(path).messages["/tf"]
+    assert len(tf) == 40
+    last = {t["child_frame_id"] for t in tf[-1]["transforms"]}
+    assert last == {f"robot_{i}" for i in after.ids}, "the last /tf has the members of its tick"
+    first = {t["child_frame_id"] for t in tf[0]["transforms"]}
+    assert first == {f"robot_{i}" for i in s.ids}
