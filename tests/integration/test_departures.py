@@ -1,0 +1,94 @@
+"""Kill drills: robots of a running realtime mesh die (SIGKILL), one or two at once, a
+follower, a group leader or a robot that joined; the run must end normally (exit 0), the
+formation re-planned and converged again, and the recording readable and analysed to the
+live figures. Before issue 10, the first departure killed the supervisor."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gcf_mesh.analysis.analyze import analyze_file
+from gcf_mesh.recording.reader import read_recording
+from tests.integration.conftest import await_join, scenario_file
+
+pytestmark = pytest.mark.integration
+
+FIG12 = "fig12_grouped.yaml"  # groups a: 1 (path leader), 4, 5; b: 2, 6, 7; c: 3, 8, 9
+KILL_AFTER = 9.0  # s wall after mesh.json: about t = 14 s of simulation, near convergence
+
+
+def _drill(up: Any, tmp_path: Path, name: str) -> Any:
+    path = scenario_file(
+        tmp_path,
+        FIG12,
+        name,
+        time={"duration": 44.0},
+        clock={"mode": "realtime", "time_scale": 2.0},
+    )
+    return up(path, run=name)
+
+
+def _kill(pid: int) -> None:
+    os.kill(pid, signal.SIGKILL)
+
+
+def _check_after(summary: dict[str, Any] | None, err: str, rc: int, gone: list[int]) -> None:
+    """Exit 0, every robot in ``gone`` lost and left, the rest converged, the recording
+    analysed to the live figures."""
+    assert rc == 0, err
+    assert summary is not None, err
+    events = [(e["event"], e.get("robot")) for e in summary["events"]]
+    for rid in gone:
+        assert ("robot_lost", rid) in events, events
+        assert ("robot_left", rid) in events, events
+        assert rid not in summary["members"]
+    assert summary["converged"], json.dumps(summary["events"])
+    assert summary["stopped_by"] == "duration"
+    leader = 1
+    for rid in summary["members"]:
+        if rid != leader:
+            final = summary["robots"][str(rid)]["final_e_f"]
+            assert abs(final) < summary["tolerance"], (rid, final)
+    left = [m for m in read_recording(summary["recording"]).messages["/membership"]]
+    assert sorted(m["robot_id"] for m in left if m["event"] == "leave") == sorted(gone)
+    report = analyze_file(summary["recording"]).report()
+    assert report["convergence_time"] == summary["convergence_time"]
+    assert report["robots"] == summary["robots"]
+
+
+@pytest.mark.parametrize(
+    ("who", "gone"),
+    [("follower", [5]), ("group_leader", [2]), ("two_at_once", [6, 8])],
+)
+def test_robots_killed_mid_run(up: Any, tmp_path: Path, who: str, gone: list[int]) -> None:
+    u = _drill(up, tmp_path, f"kill-{who}")
+    pids = u.mesh()["pids"]
+    time.sleep(KILL_AFTER)
+    for rid in gone:
+        _kill(pids[f"robot-{rid}"])
+    rc, summary, err = u.finish()
+    _check_after(summary, err, rc, gone)
+    if who == "group_leader":
+        # Its nearest follower took its place: group b still has a leader, and two members.
+        assert summary is not None
+        assert 2 not in summary["members"] and {6, 7} <= set(summary["members"])
+
+
+def test_a_joined_robot_killed_mid_run(up: Any, robots: Any, tmp_path: Path) -> None:
+    u = _drill(up, tmp_path, "kill-joined")
+    mesh = u.mesh()
+    time.sleep(3.0)  # the run has started: joins are answered from then on
+    joined = robots("--connect", mesh["join_endpoints"][0], "--run", mesh["run"], "--id", "20")
+    line, _ = await_join(joined, "robot 20 to join")
+    assert "as robot 20" in line, line
+    time.sleep(4.0)
+    _kill(joined.pid)
+    rc, summary, err = u.finish()
+    _check_after(summary, err, rc, [20])
