@@ -131,6 +131,10 @@ class TickMeter:
                 for record in (self._first, self._seen, self._outside):
                     record.pop(rid, None)
 
+    def expects(self, robot_id: int) -> bool:
+        """Whether ``robot_id`` is measured now or from a change still to come."""
+        return robot_id in self.ids or any(robot_id in s.ids for _, s in self._changes)
+
     def _ids_at(self, tick: int) -> tuple[int, ...]:
         ids = self.ids
         for at, scenario in self._changes:

@@ -68,7 +68,12 @@ JOIN_LEAD = 0.5  # s wall (and at least 10 ticks) between deciding a change and 
 JOIN_TOKEN_TIMEOUT = 5.0  # s wall for an admitted robot's liveliness token to appear
 IN_FORMATION_HOLD = 1.0  # s a newcomer stays inside the tolerance before it counts as in formation
 REPLIES_KEPT = 64  # join answers the roster carries (the newest)
+REPLIES_REMEMBERED = 1024  # join answers kept to recognise repeats (the newest)
 OVERRUN = 2.0  # s wall past the run's duration after which a realtime run stops regardless
+AHEAD = 1.0  # s of run time a message's tick may be ahead of the supervisor's clock (realtime)
+JOIN_RATE = 2.0  # joins admitted per second at most, on average ...
+JOIN_BURST = 4.0  # ... and at most this many at once
+EXTRA_MEMBERS = 20  # default --max-robots: the scenario's robots and this many joined
 
 
 class Supervisor:
@@ -83,6 +88,7 @@ class Supervisor:
         out: Callable[[dict[str, Any]], None] = lambda line: emit(json.dumps(line)),
         startup_timeout: float = 60.0,
         recorder: Recorder | None = None,
+        max_robots: int | None = None,
     ) -> None:
         self.s, self.t, self.run, self.stop, self.out = scenario, transport, run, stop, out
         self.startup_timeout = startup_timeout
@@ -94,6 +100,16 @@ class Supervisor:
         self.converged_at: float | None = None
         self.reports: dict[str, LinkReport] = {}
         self.rates = {"pose": 0, "state": 0, "cmd": 0}
+        # Dropped, not measured: what no node of this run could have sent (ticks outside the
+        # window around the run's clock, ids that are not members, unknown stats senders).
+        self.rejected = {"out_of_window": 0, "not_member": 0, "unknown_node": 0}
+        self.max_robots = max_robots if max_robots is not None else len(self.ids) + EXTRA_MEMBERS
+        self.join_tokens = JOIN_BURST
+        self.join_refill = time.time()
+        self.joins_rate_limited = 0
+        self.nodes = {"plant", *(f"robot-{i}" for i in self.ids)}  # every member, ever
+        self.heard: dict[int, float] = {}  # wall time each robot's latest state came
+        self.silent: set[int] = set()
         self.rate_window = dict(self.rates)
         self.stale = {i: 0 for i in self.ids}
         self.alive: set[str] = set()
@@ -182,14 +198,18 @@ class Supervisor:
             return
         if self.start_wall is None:
             return  # before the start: it asks again
+        if not self._join_allowed():
+            self.joins_rate_limited += 1
+            return  # unanswered: a real robot asks again in 0.5 s
         plan = self._admit(msg)
         if isinstance(plan, str):
-            self.replies[msg.nonce] = plan
+            self._reply(msg.nonce, plan)
             self._event("join_refused", nonce=msg.nonce, reason=plan)
             self._publish_roster()
             return
         rid = plan.robot_id
-        self.replies[msg.nonce] = rid
+        self._reply(msg.nonce, rid)
+        self.nodes.add(f"robot-{rid}")
         tick = self._change(plan.scenario)
         self.lost = [i for i in self.lost if i != rid]  # an id that left may come back
         new = plan.scenario
@@ -207,6 +227,22 @@ class Supervisor:
         self._membership("join", rid, tick, wall, group, slot)
         self._event("robot_joined", robot=rid, group=group, slot=list(slot), tick=tick)
 
+    def _join_allowed(self) -> bool:
+        """A token bucket: at most ``JOIN_BURST`` join decisions at once and ``JOIN_RATE``
+        a second on average, so a flood of requests cannot flood the membership."""
+        now = time.time()
+        self.join_tokens = min(JOIN_BURST, self.join_tokens + (now - self.join_refill) * JOIN_RATE)
+        self.join_refill = now
+        if self.join_tokens < 1.0:
+            return False
+        self.join_tokens -= 1.0
+        return True
+
+    def _reply(self, nonce: str, answer: int | str) -> None:
+        self.replies[nonce] = answer
+        while len(self.replies) > REPLIES_REMEMBERED:
+            del self.replies[next(iter(self.replies))]  # the oldest (dicts keep order)
+
     def _admit(self, msg: JoinRequest) -> JoinPlan | str:
         """The plan that admits ``msg``'s robot, or why it cannot be admitted."""
         current = self.current
@@ -216,6 +252,8 @@ class Supervisor:
             return "robots can join realtime runs only (a lockstep run waits for a fixed set)"
         if self.stopping:
             return "the run is ending"
+        if len(current.ids) >= self.max_robots:
+            return f"the run is full: {self.max_robots} robots (gcf-mesh up --max-robots)"
         try:
             plan = plan_join(
                 current,
@@ -230,7 +268,9 @@ class Supervisor:
             return str(exc)
         return plan
 
-    def _leave(self, rid: int, wall: float) -> None:
+    def _leave(self, rid: int, wall: float, reuse_id: bool = False) -> None:
+        """Re-plan without robot ``rid``; ``reuse_id`` lets a later newcomer have its id (an
+        admission that never came), so phantoms do not use up ids and columns."""
         current = self.current
         if not isinstance(current, Scenario) or self.s.clock.mode != "realtime":
             return
@@ -240,7 +280,8 @@ class Supervisor:
             self._event("no_replan", robot=rid, reason=str(exc))
             return
         group = current.group_of(rid).name
-        self.gone_ids.add(rid)
+        if not reuse_id:
+            self.gone_ids.add(rid)
         tick = self._change(after)
         self._membership("leave", rid, tick, wall, group, None)
         self._event("robot_left", robot=rid, group=group, tick=tick)
@@ -295,7 +336,23 @@ class Supervisor:
                 info["token_seen"] = True
             elif time.time() - info["admitted_wall"] > JOIN_TOKEN_TIMEOUT + JOIN_LEAD:
                 self._event("join_abandoned", robot=rid, reason="no liveliness token")
-                self._leave(rid, time.time())
+                del self.joins[rid]  # nothing of it is kept: it never was there
+                self._leave(rid, time.time(), reuse_id=True)
+
+    def _check_silent(self) -> None:
+        """Report a robot whose states stopped for ``max_age`` while its token lives (hung,
+        frozen, its sends blocked); the plant brakes it, its commands being as old."""
+        if self.s.clock.mode != "realtime" or self.start_wall is None:
+            return
+        now = time.time()
+        limit = self.s.max_age / self.s.clock.time_scale
+        if now - self.start_wall < limit:
+            return
+        for rid in self.current.ids:
+            last = self.heard.get(rid, self.start_wall)
+            if rid not in self.silent and f"robot/{rid}" in self.alive and now - last > limit:
+                self.silent.add(rid)
+                self._event("robot_silent", robot=rid, silent_for=now - last)
 
     def _check_newcomers(self) -> None:
         """Report each joined robot once it has stayed in the tolerance for a while."""
@@ -321,15 +378,42 @@ class Supervisor:
 
     # --- measuring --------------------------------------------------------------------------
 
+    def _in_window(self, tick: int) -> bool:
+        """Whether a pose, command or state of ``tick`` can be this run's: not beyond the
+        run's last tick (lockstep), not more than ``AHEAD`` s of wall time ahead of the
+        run's clock (realtime). Older ticks are harmless (the meter ignores ticks it has
+        measured), but a far-future one would make the meter skip every tick up to it."""
+        if self.s.clock.mode != "realtime":
+            return tick <= self.s.steps + 1
+        ahead = math.ceil(AHEAD * self.s.clock.time_scale / self.s.dt)
+        return tick <= self._tick_now() + ahead
+
+    def _is_member(self, rid: int) -> bool:
+        """A member now, or in the membership being measured (one that just left)."""
+        return rid in self.current.ids or self.meter.expects(rid)
+
+    def _admissible(self, key: str, msg: PlantPose | VelocityCommand | RobotState) -> bool:
+        """Count and refuse what no node of this run could have sent."""
+        if keys.parse_robot_id(key) != msg.robot_id:
+            # A robot may publish only on its own keys; the id inside must be that one too.
+            self.inbox.count_malformed()
+            return False
+        if not self._in_window(msg.tick):
+            self.rejected["out_of_window"] += 1
+            return False
+        if not self._is_member(msg.robot_id):
+            self.rejected["not_member"] += 1
+            return False
+        return True
+
     def _handle(self, key: str, msg: object, wall: float) -> None:
         rec = self.recorder
         if isinstance(msg, _Liveliness):
             self._handle_alive(key, msg.alive, wall)
-        elif isinstance(msg, (PlantPose, VelocityCommand, RobotState)) and (
-            keys.parse_robot_id(key) != msg.robot_id
+        elif isinstance(msg, (PlantPose, VelocityCommand, RobotState)) and not self._admissible(
+            key, msg
         ):
-            # A robot may publish only on its own keys; the id inside must be that one too.
-            self.inbox.count_malformed()
+            return
         elif isinstance(msg, PlantPose):
             self.rates["pose"] += 1
             self.meter.add_pose(msg.tick, msg.robot_id, msg.pose)
@@ -344,11 +428,18 @@ class Supervisor:
         elif isinstance(msg, RobotState):
             self.rates["state"] += 1
             self.stale[msg.robot_id] = msg.stale_neighbours
+            self.heard[msg.robot_id] = wall
+            if msg.robot_id in self.silent:
+                self.silent.discard(msg.robot_id)
+                self._event("robot_heard", robot=msg.robot_id)
             if rec is not None:
                 rec.state(msg, wall)
         elif isinstance(msg, JoinRequest):
             self._join(key, msg, wall)
         elif isinstance(msg, LinkReport):
+            if msg.node != key.rsplit("/", 1)[-1] or msg.node not in self.nodes:
+                self.rejected["unknown_node"] += 1  # made up: not in the summary's nodes
+                return
             self.reports[msg.node] = msg
             if rec is not None:
                 rec.link_report(msg, wall)
@@ -413,6 +504,7 @@ class Supervisor:
             if time.time() - self.last_roster >= ROSTER_PERIOD:
                 self._publish_roster()
             self._abandon_silent_joins()
+            self._check_silent()
             if (
                 self.s.clock.mode == "realtime"
                 and time.time() - start_wall > self.s.duration / self.s.clock.time_scale + OVERRUN
@@ -523,6 +615,8 @@ class Supervisor:
                 for name, r in sorted(self.reports.items())
             },
             "malformed": self._malformed(),
+            "rejected": dict(self.rejected),
+            "joins_rate_limited": self.joins_rate_limited,
             "lost": self.lost,
             "joins": {str(rid): info for rid, info in self.joins.items()},
             "members": list(self.current.ids),
@@ -554,6 +648,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--summary", type=Path, default=None, help="write the summary here")
     parser.add_argument("--startup-timeout", type=float, default=60.0)
     parser.add_argument("--record", type=Path, default=None, help="MCAP file to record to")
+    parser.add_argument(
+        "--max-robots",
+        type=int,
+        default=None,
+        help=f"most robots the run may hold, joined ones included (default: +{EXTRA_MEMBERS})",
+    )
     args = parser.parse_args(argv)
     scenario = scenario_or_exit(args.scenario)
     die_with_parent()
@@ -577,6 +677,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             stop,
             startup_timeout=args.startup_timeout,
             recorder=recorder,
+            max_robots=args.max_robots,
         )
         summary = sup.run_loop()
     finally:

@@ -322,7 +322,11 @@ class Recorder:
                     ],
                 }
             )
-        edges = [{"x": c, "y": d, "z": 0.0} for j, i in self._edges(row.spec) for c, d in (pos[j], pos[i])]
+        edges = [
+            {"x": c, "y": d, "z": 0.0}
+            for j, i in self._edges(row.spec)
+            for c, d in (pos[j], pos[i])
+        ]
         entities.append(
             {
                 "timestamp": stamp,
