@@ -21,8 +21,8 @@ leader: a PFC tick is measured as soon as its poses are in.
 from __future__ import annotations
 
 import hashlib
-import itertools
 import struct
+from array import array
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcf_mesh.core.formations import slots_to_world
-from gcf_mesh.core.metrics import formation_error, lyapunov, lyapunov_increases, slot_errors
+from gcf_mesh.core.metrics import formation_error, lyapunov, slot_errors
 from gcf_mesh.core.pfc import alpha_errors, pfc_error, polar
 from gcf_mesh.pfc_scenario import PfcScenario
 from gcf_mesh.scenario import RunSpec, Scenario
@@ -72,9 +72,18 @@ class TickMeter:
     the robot the formation is built on (None if there is none). Robots may join and leave:
     :meth:`change` gives the membership from some tick on. ``robots`` lists every follower
     ever measured, the columns of :meth:`error_matrix` (NaN while a robot is not a member).
+
+    Everything the summary reports (convergence, final and peak ``|e_f|``, Lyapunov
+    increases) is kept incrementally, in memory that does not grow with the run (but for
+    8 bytes a tick for its time); ``history=False`` (the live supervisor) also keeps no
+    per-tick rows of ``e_f`` and ``V``, which only the plots of ``analyze`` need.
     """
 
-    def __init__(self, scenario: RunSpec) -> None:
+    RTOL, ATOL = 1e-6, 1e-9
+    """What counts as an increase of ``V``: those of
+    :func:`gcf_mesh.core.metrics.lyapunov_increases` (a test checks they agree)."""
+
+    def __init__(self, scenario: RunSpec, history: bool = True) -> None:
         self.s = scenario
         self.ids = scenario.ids
         self.followers: tuple[int, ...] = ()
@@ -86,10 +95,16 @@ class TickMeter:
         self._cmds: dict[int, tuple[float, float]] = {}
         self._cmd = (0.0, 0.0)
         self.next_tick = 0
-        self.ticks: list[int] = []  # the ticks measured, in order (skipped ones missing)
-        self.times: list[float] = []
-        self.errors: list[FloatArray] = []  # rows as long as ``robots`` was at the time
+        self.history = history
+        self.ticks = array("q")  # the ticks measured, in order (skipped ones missing)
+        self.times = array("d")
+        self.errors: list[FloatArray] = []  # rows as long as ``robots`` was (history only)
         self.values: list[FloatArray] = []
+        self.last_errors: dict[int, float] = {}  # e_f of each follower at the latest tick
+        self._final: dict[int, float] = {}  # per robot over its own samples
+        self._peak: dict[int, float] = {}
+        self._increases: dict[int, int] = {}
+        self._prev_v: dict[int, float] = {}  # V at the previous sample, within a membership
         self.final: dict[int, tuple[float, float, float]] = {}
         self.skipped = 0  # ticks never complete (a pose lost on the way)
         # Convergence, kept incrementally (O(M) a tick): per robot, the sample index of its
@@ -118,6 +133,8 @@ class TickMeter:
         sample = len(self.times)  # the first sample of the new membership
         if sample:
             self._changes_at.append(sample)
+        # V jumps where the membership changes (slots re-planned): not an increase of Eq. 31.
+        self._prev_v.clear()
         for rid in before - set(self.followers):
             # It left: the formation cannot have converged before it was inside for good,
             # or before it left if it never was.
@@ -216,17 +233,28 @@ class TickMeter:
         sample = len(self.times)
         self.ticks.append(k)
         self.times.append(t)
-        err_row = np.full(len(self.robots), np.nan)
-        val_row = np.full(len(self.robots), np.nan)
+        self.last_errors = {}
         for m, rid in enumerate(self.followers):
-            col = self._column[rid]
-            err_row[col], val_row[col] = e_f[m], v[m]
+            e, val = float(e_f[m]), float(v[m])
+            self.last_errors[rid] = e
             self._first.setdefault(rid, sample)
             self._seen[rid] = sample
-            if abs(e_f[m]) >= self.s.tolerance:
+            if abs(e) >= self.s.tolerance:
                 self._outside[rid] = sample
-        self.errors.append(err_row)
-        self.values.append(val_row)
+            self._final[rid] = e
+            self._peak[rid] = max(self._peak.get(rid, 0.0), abs(e))
+            prev = self._prev_v.get(rid)
+            if prev is not None and val - prev > self.RTOL * abs(prev) + self.ATOL:
+                self._increases[rid] = self._increases.get(rid, 0) + 1
+            self._prev_v[rid] = val
+        if self.history:
+            err_row = np.full(len(self.robots), np.nan)
+            val_row = np.full(len(self.robots), np.nan)
+            for m, rid in enumerate(self.followers):
+                col = self._column[rid]
+                err_row[col], val_row[col] = e_f[m], v[m]
+            self.errors.append(err_row)
+            self.values.append(val_row)
         return TickRow(
             k, t, self.ids, self.followers, e_f, v, arr, targets, self._cmd, self.leader, self.s
         )
@@ -242,6 +270,8 @@ class TickMeter:
     # --- results ----------------------------------------------------------------------------
 
     def _matrix(self, rows: list[FloatArray]) -> FloatArray:
+        if not self.history:
+            raise ValueError("this meter keeps no history (history=False)")
         out = np.full((len(rows), len(self.robots)), np.nan)
         for n, row in enumerate(rows):
             out[n, : len(row)] = row
@@ -284,23 +314,15 @@ class TickMeter:
         """Per robot of :attr:`robots`: convergence time, final and peak ``|e_f|`` [m] over
         its own samples, and how often its ``V`` grew (Eq. 31 says never)."""
         per, _ = self.convergence()
-        errors, values = self.error_matrix(), self.value_matrix()
-        # V jumps where the membership changed (slots re-planned): not an increase of Eq. 31.
-        increases = np.zeros(len(self.robots), dtype=np.intp)
-        bounds = [0, *self._changes_at, len(values)]
-        for a, b in itertools.pairwise(bounds):
-            if b - a > 1:
-                increases += lyapunov_increases(values[a:b])
-        out: dict[str, dict[str, Any]] = {}
-        for k, rid in enumerate(self.robots):
-            mine = errors[:, k][~np.isnan(errors[:, k])]
-            out[str(rid)] = {
+        return {
+            str(rid): {
                 "convergence_time": per[rid],
-                "final_e_f": float(mine[-1]) if len(mine) else None,
-                "peak_abs_e_f": float(np.abs(mine).max()) if len(mine) else None,
-                "lyapunov_increases": int(increases[k]),
+                "final_e_f": self._final.get(rid),
+                "peak_abs_e_f": self._peak.get(rid),
+                "lyapunov_increases": self._increases.get(rid, 0),
             }
-        return out
+            for rid in self.robots
+        }
 
     def convergence(self) -> tuple[dict[int, float | None], float | None]:
         """Per-robot convergence time [s] of every robot in :attr:`robots`, and the
@@ -369,10 +391,11 @@ class RingMeter(TickMeter):
         return e[self._back], 0.5 * e[self._back] ** 2, targets[:, self._back]
 
 
-def meter_for(scenario: RunSpec) -> TickMeter:
-    """The meter that measures ``scenario``'s formation law."""
+def meter_for(scenario: RunSpec, history: bool = True) -> TickMeter:
+    """The meter that measures ``scenario``'s formation law (see :class:`TickMeter` for
+    ``history``)."""
     if isinstance(scenario, PfcScenario):
-        return RingMeter(scenario)
+        return RingMeter(scenario, history)
     if isinstance(scenario, Scenario):
-        return FormationMeter(scenario)
+        return FormationMeter(scenario, history)
     raise TypeError(f"no meter for {type(scenario).__name__}")

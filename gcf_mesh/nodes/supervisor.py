@@ -30,8 +30,6 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from gcf_mesh import keys
 from gcf_mesh.analysis.meter import meter_for
 from gcf_mesh.membership import (
@@ -95,7 +93,7 @@ class Supervisor:
         self.counters = Counters()
         self.inbox = Inbox(self.counters)
         self.ids = scenario.ids
-        self.meter = meter_for(scenario)
+        self.meter = meter_for(scenario, history=False)  # memory must not grow with the run
         self.recorder = recorder
         self.converged_at: float | None = None
         self.reports: dict[str, LinkReport] = {}
@@ -549,7 +547,6 @@ class Supervisor:
     def _status(self, window: float) -> dict[str, Any]:
         per, overall = self.convergence()
         m = self.meter
-        last = m.errors[-1] if m.errors else np.full(len(m.robots), np.nan)
         current = self.current if isinstance(self.current, Scenario) else None
         rates = {k: (self.rates[k] - self.rate_window[k]) / max(window, 1e-9) for k in self.rates}
         self.rate_window = dict(self.rates)
@@ -563,14 +560,14 @@ class Supervisor:
             "convergence_time": overall,
             "robots": {
                 str(i): {
-                    "e_f": None if np.isnan(e) else float(e),
+                    "e_f": m.last_errors.get(i),
                     "converged": per[i] is not None,
                     "stale": self.stale.get(i, 0),
                     "alive": f"robot/{i}" in self.alive,
                     "group": current.group_of(i).name if current and i in current.ids else None,
                     "joined": i in self.joins,
                 }
-                for i, e in zip(m.robots, last, strict=False)
+                for i in m.robots
                 if i in m.followers
             },
             "membership": self.membership_log[-5:],

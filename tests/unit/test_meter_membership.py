@@ -85,3 +85,38 @@ def test_a_member_whose_poses_never_come_does_not_stop_the_meter() -> None:
         meter.pop_ready()
     assert meter.skipped == 2 * WAIT_TICKS
     assert meter.next_tick == 10 + 2 * WAIT_TICKS
+
+
+def test_incremental_report_equals_the_core_definitions_and_needs_no_history() -> None:
+    # The live supervisor keeps no per-tick rows (its memory must not grow with the run):
+    # its final / peak |e_f| and V increases must be those of the full matrices and of
+    # gcf_mesh.core.metrics.lyapunov_increases, segment by segment between changes.
+    from gcf_mesh.core.metrics import lyapunov_increases
+
+    s = _fig12()
+    after = plan_leave(s, 5)
+    rng = np.random.default_rng(3)
+    full, lean = FormationMeter(s), FormationMeter(s, history=False)
+    for meter in (full, lean):
+        meter.change(60, after)
+    for k in range(120):
+        spec = s if k < 60 else after
+        off = {int(i): float(rng.normal(0.0, 0.5 / (1 + k))) for i in spec.ids}
+        for meter in (full, lean):
+            _feed(meter, spec, k, off)
+    assert lean.robot_report() == full.robot_report()
+    assert lean.convergence() == full.convergence()
+    errors, values = full.error_matrix(), full.value_matrix()
+    report = full.robot_report()
+    for col, rid in enumerate(full.robots):
+        mine = errors[:, col][~np.isnan(errors[:, col])]
+        assert report[str(rid)]["final_e_f"] == mine[-1]
+        assert report[str(rid)]["peak_abs_e_f"] == np.abs(mine).max()
+        expected = sum(
+            int(lyapunov_increases(values[a:b, col : col + 1])[0]) for a, b in ((0, 60), (60, 120))
+        )
+        assert report[str(rid)]["lyapunov_increases"] == expected
+    assert sum(r["lyapunov_increases"] for r in report.values()) > 0, "the test must see increases"
+    assert lean.errors == [] and lean.values == []
+    with pytest.raises(ValueError, match="no history"):
+        lean.error_matrix()
