@@ -17,13 +17,15 @@ ring edges and plant links.
 
 from __future__ import annotations
 
+import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
+from gcf_mesh import limits as lim
 from gcf_mesh.core.pfc import ring_adjacency, ring_order, spiral_layout
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.scenario import (
@@ -31,14 +33,16 @@ from gcf_mesh.scenario import (
     Scenario,
     _Node,
     _robots,
-    parse_scenario,
+    check_run_size,
     parse_yaml,
+    printable,
     read_clock,
     read_convergence,
     read_name,
     read_network,
     read_scenario_text,
     read_time,
+    scenario_from_data,
 )
 
 __all__ = [
@@ -91,34 +95,49 @@ class PfcScenario(RunSpec):
 
 
 def is_pfc_file(text: str) -> bool:
-    """True for YAML whose top level has a ``pfc`` section."""
+    """True for YAML whose top level has a ``pfc`` section (False for text that is not a
+    scenario at all: parsing it reports why)."""
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError:
+        data = parse_yaml(text, "")
+    except ScenarioError:
         return False
     return isinstance(data, dict) and "pfc" in data
 
 
 def parse_pfc_scenario(text: str, source: str = "<pfc scenario>") -> PfcScenario:
     """Parse and validate PFC scenario YAML ``text``."""
-    top = _Node(source, "", parse_yaml(text, source))
+    return _parse_pfc(_Node(source, "", parse_yaml(text, source)), text)
+
+
+def _parse_pfc(top: _Node, text: str) -> PfcScenario:
+    source = top.source
     name, description, seed = read_name(top)
     dt, physics_dt, duration = read_time(top)
     tolerance, hold = read_convergence(top)
-    d = top.number("d", 0.01, gt=0)
+    d = top.number("d", 0.01, ge=lim.MIN_PFC_AXLE_OFFSET, le=lim.MAX_AXLE_OFFSET)
     robots = _robots(top)
     if len(robots) < 2:
         raise top.error("robots", "a PFC ring needs at least 2 robots")
+    check_run_size(source, robots, d, dt, duration)
     pfc = top.node("pfc")
-    tx, ty = pfc.vector("target", 2)
-    vx, vy = pfc.vector("target_velocity", 2, [0.0, 0.0])
-    k_r = pfc.number("k_r", 1.0, gt=0)
-    k_theta = pfc.number("k_theta", 1.0, gt=0)
+    tx, ty = pfc.vector("target", 2, limit=lim.MAX_COORDINATE)
+    vx, vy = pfc.vector("target_velocity", 2, [0.0, 0.0], limit=lim.MAX_SPEED)
+    k_r = pfc.number("k_r", 1.0, gt=0, le=lim.MAX_GAIN)
+    k_theta = pfc.number("k_theta", 1.0, gt=0, le=lim.MAX_GAIN)
     spiral = pfc.node("spiral")
-    r0 = spiral.number("r0", gt=0)
-    growth = spiral.number("growth", ge=0)
+    r0 = spiral.number("r0", gt=0, le=lim.MAX_COORDINATE)
+    growth = spiral.number("growth", ge=0, le=lim.MAX_COORDINATE)
     spiral.done()
-    max_age = pfc.number("max_age", 0.5, gt=0)
+    max_age = pfc.number("max_age", 0.5, gt=0, le=lim.MAX_AGE)
+    # The ring's outermost target point over the whole run, inside the wire's coordinates.
+    reach = max(abs(tx), abs(ty)) + math.hypot(vx, vy) * duration + r0 + 2 * math.pi * growth
+    if reach > lim.MAX_COORDINATE:
+        raise pfc.error(
+            "spiral",
+            f"the ring's targets could lie {reach:.3g} m from the origin within the run "
+            f"(target, its velocity over time.duration, r0 + 2 pi growth); expected at most "
+            f"{lim.MAX_COORDINATE:g} m",
+        )
     pfc.done()
     starts = np.array([r.pose[:2] for r in robots])
     if np.any(np.hypot(*(starts - np.array([tx, ty])).T) < 1e-9):
@@ -135,7 +154,7 @@ def parse_pfc_scenario(text: str, source: str = "<pfc scenario>") -> PfcScenario
         if isinstance(exc, ScenarioError):
             raise
         raise ScenarioError(source, "network", str(exc)) from None
-    clock = read_clock(top)
+    clock = read_clock(top, dt)
     top.done()
     radii, gaps = spiral_layout(len(robots), r0, growth)
     adjacency.setflags(write=False)
@@ -168,16 +187,18 @@ def parse_pfc_scenario(text: str, source: str = "<pfc scenario>") -> PfcScenario
 
 def load_pfc_scenario(path: str | Path) -> PfcScenario:
     """Load and validate the PFC scenario file at ``path``."""
-    return parse_pfc_scenario(read_scenario_text(path), str(path))
+    return parse_pfc_scenario(read_scenario_text(path), printable(os.fspath(path)))
 
 
 def parse_any_scenario(text: str, source: str) -> Scenario | PfcScenario:
-    """A GCF or, for YAML with a ``pfc`` section, a PFC scenario."""
-    if is_pfc_file(text):
-        return parse_pfc_scenario(text, source)
-    return parse_scenario(text, source)
+    """A GCF or, for YAML with a ``pfc`` section, a PFC scenario (the YAML parsed once)."""
+    data = parse_yaml(text, source)
+    if isinstance(data, dict) and "pfc" in data:
+        return _parse_pfc(_Node(source, "", data), text)
+    return scenario_from_data(data, text, source)
 
 
 def load_any_scenario(path: str | Path) -> Scenario | PfcScenario:
-    """Load the GCF or PFC scenario file at ``path``."""
-    return parse_any_scenario(read_scenario_text(path), str(path))
+    """Load the GCF or PFC scenario file at ``path`` (read once, see
+    :func:`~gcf_mesh.scenario.read_scenario_text`)."""
+    return parse_any_scenario(read_scenario_text(path), printable(os.fspath(path)))

@@ -9,7 +9,9 @@ schema; ``configs/`` holds the paper's cases.
 from __future__ import annotations
 
 import math
+import os
 import re
+import stat
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -19,6 +21,7 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
+from gcf_mesh import limits as lim
 from gcf_mesh.core.control import CONSENSUS_MODES
 from gcf_mesh.core.formations import SHAPES, assign_slots, shape_slots, slots_to_world
 from gcf_mesh.core.topology import Topology, flat_adjacency, grouped_adjacency
@@ -39,7 +42,10 @@ __all__ = [
     "Scenario",
     "WaypointPath",
     "load_scenario",
+    "name_problem",
     "parse_scenario",
+    "printable",
+    "scenario_from_data",
 ]
 
 PLANT = "plant"
@@ -271,9 +277,7 @@ class _Node:
         self._used: set[str] = set()
 
     def _field(self, key: str) -> str:
-        if not key:
-            return self.path
-        return f"{self.path}.{key}" if self.path else key
+        return _join(self.path, key)
 
     def error(self, key: str, message: str) -> ScenarioError:
         return ScenarioError(self.source, self._field(key), message)
@@ -312,20 +316,40 @@ class _Node:
     ) -> float:
         return _number(self.source, self._field(key), self.raw(key, default), gt=gt, ge=ge, le=le)
 
-    def integer(self, key: str, default: Any = ..., *, ge: int | None = None) -> int:
+    def integer(
+        self, key: str, default: Any = ..., *, ge: int | None = None, le: int | None = None
+    ) -> int:
         value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(key, f"expected an integer, got {_kind(value)}")
         if ge is not None and value < ge:
             raise self.error(key, f"expected an integer >= {ge}, got {value}")
+        if le is not None and value > le:
+            raise self.error(key, f"expected an integer <= {le}, got {value}")
         return value
 
-    def string(self, key: str, default: Any = ..., choices: Sequence[str] | None = None) -> str:
+    def string(
+        self,
+        key: str,
+        default: Any = ...,
+        choices: Sequence[str] | None = None,
+        max_length: int = lim.MAX_DESCRIPTION_LENGTH,
+    ) -> str:
         value = self.raw(key, default)
         if not isinstance(value, str):
             raise self.error(key, f"expected a string, got {_kind(value)}")
         if choices is not None and value not in choices:
-            raise self.error(key, f"expected one of {', '.join(choices)}; got {value!r}")
+            raise self.error(key, f"expected one of {', '.join(choices)}; got {_show(value)}")
+        if len(value) > max_length:
+            raise self.error(key, f"expected at most {max_length} characters, got {len(value)}")
+        return value
+
+    def name(self, key: str, default: Any = ...) -> str:
+        """A name (see :func:`name_problem`)."""
+        value = self.string(key, default, max_length=lim.MAX_NAME_LENGTH)
+        problem = name_problem(value)
+        if problem is not None:
+            raise self.error(key, problem)
         return value
 
     def boolean(self, key: str, default: Any = ...) -> bool:
@@ -334,14 +358,59 @@ class _Node:
             raise self.error(key, f"expected true or false, got {_kind(value)}")
         return value
 
-    def vector(self, key: str, length: int, default: Any = ...) -> tuple[float, ...]:
-        return _vector(self.source, self._field(key), self.raw(key, default), length)
+    def vector(
+        self, key: str, length: int, default: Any = ..., limit: float | Sequence[float] = math.inf
+    ) -> tuple[float, ...]:
+        return _vector(self.source, self._field(key), self.raw(key, default), length, limit)
 
     def done(self) -> None:
         """Reject keys that were never read: they are typos or unsupported options."""
         for key in self.data:
             if key not in self._used:
-                raise ScenarioError(self.source, self._field(str(key)), "unknown key")
+                raise ScenarioError(self.source, self._field(_key_text(key)), "unknown key")
+
+
+def printable(text: str, limit: int = 300) -> str:
+    """``text`` on one line: control and line-break characters escaped (``\\n``), cut to
+    ``limit`` characters. Error messages quote file names, keys and values with it."""
+    out = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    return out if len(out) <= limit else out[:limit] + "..."
+
+
+def _show(value: Any) -> str:
+    """A user's value quoted in a message: its repr, on one line, at most 60 characters."""
+    return printable(repr(value), 60)
+
+
+def _key_text(key: Any) -> str:
+    return printable(str(key), 60)
+
+
+def _join(path: str, key: str) -> str:
+    if not key:
+        return path
+    return f"{path}.{key}" if path else key
+
+
+_NAME = re.compile(r"[A-Za-z0-9_.-]+")
+
+
+def name_problem(name: str, max_length: int = lim.MAX_NAME_LENGTH) -> str | None:
+    """What is wrong with ``name`` as a scenario, group or run name, or None.
+
+    A name is 1 to ``max_length`` ASCII letters, digits, ``_``, ``.`` and ``-``, and does not
+    start with ``-`` (a child process would read it as an option) or ``.`` (a hidden file,
+    or ``..``): it becomes a command-line argument, a file name and a Zenoh key chunk.
+    """
+    if not name:
+        return "expected a non-empty name"
+    if len(name) > max_length:
+        return f"expected a name of at most {max_length} characters, got {len(name)}"
+    if _NAME.fullmatch(name) is None:
+        return "expected letters, digits, '_', '.' or '-' only"
+    if name[0] in "-.":
+        return "expected a name that does not start with '-' or '.'"
+    return None
 
 
 def _kind(value: Any) -> str:
@@ -380,7 +449,15 @@ def _number(
     return x
 
 
-def _vector(source: str, where: str, value: Any, length: int) -> tuple[float, ...]:
+def _vector(
+    source: str,
+    where: str,
+    value: Any,
+    length: int,
+    limit: float | Sequence[float] = math.inf,
+) -> tuple[float, ...]:
+    """A list of ``length`` finite numbers, each within ``+-limit`` (one limit for all, or
+    one per component)."""
     if not isinstance(value, list) or len(value) != length:
         raise ScenarioError(
             source,
@@ -388,7 +465,16 @@ def _vector(source: str, where: str, value: Any, length: int) -> tuple[float, ..
             f"expected a list of {length} numbers, got {_kind(value)}"
             + (f" of length {len(value)}" if isinstance(value, list) else ""),
         )
-    return tuple(_number(source, f"{where}[{i}]", v) for i, v in enumerate(value))
+    limits = [limit] * length if isinstance(limit, (int, float)) else list(limit)
+    out = []
+    for i, (v, m) in enumerate(zip(value, limits, strict=True)):
+        x = _number(source, f"{where}[{i}]", v)
+        if abs(x) > m:
+            raise ScenarioError(
+                source, f"{where}[{i}]", f"expected a number within +-{m:g}, got {x:g}"
+            )
+        out.append(x)
+    return tuple(out)
 
 
 def _items(parent: _Node, key: str, default: Any = ...) -> Iterator[tuple[str, Any]]:
@@ -398,35 +484,81 @@ def _items(parent: _Node, key: str, default: Any = ...) -> Iterator[tuple[str, A
 
 # --- Sections ------------------------------------------------------------------------------
 
-_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+_POSE_LIMITS = (lim.MAX_COORDINATE, lim.MAX_COORDINATE, lim.MAX_ANGLE)
 
 
 def _robots(top: _Node) -> tuple[Robot, ...]:
     defaults = top.opt_node("robot_defaults")
-    v_max = defaults.number("v_max", 1.0, gt=0)
-    omega_max = defaults.number("omega_max", 1.0, gt=0)
+    v_max = defaults.number("v_max", 1.0, gt=0, le=lim.MAX_SPEED)
+    omega_max = defaults.number("omega_max", 1.0, gt=0, le=lim.MAX_TURN_RATE)
     defaults.done()
+    if len(top.seq("robots")) > lim.MAX_ROBOTS:
+        raise top.error(
+            "robots",
+            f"expected at most {lim.MAX_ROBOTS} robots, got {len(top.seq('robots'))}",
+        )
     robots: list[Robot] = []
     seen: set[int] = set()
     for where, item in _items(top, "robots"):
         node = _Node(top.source, where, item)
-        rid = node.integer("id", ge=1)
+        rid = node.integer("id", ge=1, le=lim.MAX_ROBOT_ID)
         if rid in seen:
             raise node.error("id", f"duplicate robot id {rid}")
         seen.add(rid)
-        x, y, th = node.vector("pose", 3)
+        x, y, th = node.vector("pose", 3, limit=_POSE_LIMITS)
         robots.append(
             Robot(
                 rid,
                 (x, y, th),
-                node.number("v_max", v_max, gt=0),
-                node.number("omega_max", omega_max, gt=0),
+                node.number("v_max", v_max, gt=0, le=lim.MAX_SPEED),
+                node.number("omega_max", omega_max, gt=0, le=lim.MAX_TURN_RATE),
             )
         )
         node.done()
     if not robots:
         raise top.error("robots", "expected at least one robot")
     return tuple(robots)
+
+
+def check_run_size(
+    source: str, robots: Sequence[Robot], d: float, dt: float, duration: float
+) -> float:
+    """Refuse a run the runtime could not carry or ``sim`` could not hold: more than
+    :data:`~gcf_mesh.limits.MAX_ROBOT_TICKS` robot-ticks, or a robot that could drive (at
+    its ``v_max``, its off-axis point at ``v_max + d omega_max``) or turn beyond the bounds
+    the wire carries within ``duration`` [s]. Returns the farthest any robot could get from
+    the origin [m]."""
+    steps = round(duration / dt)
+    ticks = len(robots) * (steps + 1)
+    if ticks > lim.MAX_ROBOT_TICKS:
+        raise ScenarioError(
+            source,
+            "time.duration",
+            f"{len(robots)} robots x {steps + 1} ticks = {ticks} robot-ticks; expected at "
+            f"most {lim.MAX_ROBOT_TICKS} (sim keeps every tick): a shorter run or a longer dt",
+        )
+    farthest = 0.0
+    for r in robots:
+        reach = max(abs(r.pose[0]), abs(r.pose[1])) + (r.v_max + d * r.omega_max) * duration
+        farthest = max(farthest, reach)
+        if reach > lim.MAX_COORDINATE:
+            raise ScenarioError(
+                source,
+                "time.duration",
+                f"robot {r.id} could drive {reach:.3g} m from the origin at its v_max "
+                f"within the run; expected at most {lim.MAX_COORDINATE:g} m: a shorter run, "
+                "a lower v_max or a start nearer the origin",
+            )
+        turn = abs(r.pose[2]) + r.omega_max * duration
+        if turn > lim.MAX_ANGLE:
+            raise ScenarioError(
+                source,
+                "time.duration",
+                f"robot {r.id} could turn {turn:.3g} rad at its omega_max within the run; "
+                f"expected at most {lim.MAX_ANGLE:g} rad: a shorter run or a lower omega_max",
+            )
+    return farthest
 
 
 def _groups(top: _Node, ids: set[int]) -> tuple[list[Group], list[_Node]]:
@@ -436,7 +568,7 @@ def _groups(top: _Node, ids: set[int]) -> tuple[list[Group], list[_Node]]:
     names: set[str] = set()
     for where, item in _items(top, "groups"):
         node = _Node(top.source, where, item)
-        name = node.string("name", f"group{len(groups) + 1}")
+        name = node.name("name", f"group{len(groups) + 1}")
         if name in names:
             raise node.error("name", f"duplicate group name {name!r}")
         names.add(name)
@@ -456,7 +588,7 @@ def _groups(top: _Node, ids: set[int]) -> tuple[list[Group], list[_Node]]:
                 )
             owner[rid] = name
             members.append(rid)
-        leader = node.integer("leader", ge=1)
+        leader = node.integer("leader", ge=1, le=lim.MAX_ROBOT_ID)
         if leader not in members:
             raise node.error("leader", f"robot {leader} is not a member of this group")
         groups.append(Group(name, leader, tuple(members)))
@@ -495,7 +627,7 @@ def _formation(
             where = f"{node._field('slots')}.{rid}"
             if isinstance(rid, bool) or not isinstance(rid, int) or rid not in followers:
                 raise ScenarioError(node.source, where, "expected a follower id of this group")
-            x, y = _vector(node.source, where, xy, 2)
+            x, y = _vector(node.source, where, xy, 2, lim.MAX_COORDINATE)
             slots[rid] = (x, y)
     else:
         slots.update(_shape(node, anchor, list(followers), starts, anchor_pose))
@@ -514,6 +646,20 @@ def _formation(
     return slots
 
 
+def _check_slots(node: _Node, slots: Mapping[int, tuple[float, float]], farthest: float) -> None:
+    """Every slot, and every reference point a slot makes (the path leader's position, at
+    most ``farthest`` m from the origin, plus the slot turned any way), within the
+    coordinates the wire carries."""
+    for rid, (x, y) in slots.items():
+        if farthest + math.hypot(x, y) > lim.MAX_COORDINATE:
+            raise node.error(
+                "",
+                f"robot {rid}'s slot ({x:.3g}, {y:.3g}) m could put its reference point "
+                f"beyond {lim.MAX_COORDINATE:g} m from the origin: expected a smaller "
+                "formation (or a shorter run)",
+            )
+
+
 def _shape(
     node: _Node,
     anchor: int,
@@ -522,7 +668,7 @@ def _shape(
     anchor_pose: tuple[float, ...],
 ) -> dict[int, tuple[float, float]]:
     shape = node.string("shape", choices=SHAPES)
-    spacing = node.number("spacing", gt=0)
+    spacing = node.number("spacing", gt=0, le=lim.MAX_COORDINATE)
     members_raw = node.seq("members", default_members if default_members is not None else ...)
     members: list[int] = []
     for k, rid in enumerate(members_raw):
@@ -535,7 +681,7 @@ def _shape(
         members.append(rid)
     if len(set(members)) != len(members):
         raise node.error("members", "a robot is listed twice")
-    offset = node.vector("offset", 2, [0.0, 0.0])
+    offset = node.vector("offset", 2, [0.0, 0.0], limit=lim.MAX_COORDINATE)
     assign = node.string("assign", "fixed", choices=("fixed", "optimal"))
     slots = shape_slots(shape, len(members), spacing) + np.asarray(offset)
     if assign == "optimal" and members:
@@ -548,22 +694,28 @@ def _shape(
 def _path(node: _Node) -> PathSpec:
     kind = node.string("type", choices=("circle", "line", "goal", "waypoints"))
     spec: PathSpec
+    speed = {"ge": -lim.MAX_SPEED, "le": lim.MAX_SPEED}
     if kind == "circle":
-        spec = CirclePath(node.number("v"), node.number("omega"))
+        spec = CirclePath(
+            node.number("v", **speed),
+            node.number("omega", ge=-lim.MAX_TURN_RATE, le=lim.MAX_TURN_RATE),
+        )
     elif kind == "line":
-        spec = LinePath(node.number("v"))
+        spec = LinePath(node.number("v", **speed))
     else:
-        m = node.number("m", 0.0, ge=0)
-        k = node.number("k", 0.5, ge=0)
-        k_heading = node.number("k_heading", 1.0, gt=0)
-        tolerance = node.number("tolerance", 0.1, gt=0)
+        m = node.number("m", 0.0, ge=0, le=lim.MAX_SPEED)
+        k = node.number("k", 0.5, ge=0, le=lim.MAX_GAIN)
+        k_heading = node.number("k_heading", 1.0, gt=0, le=lim.MAX_GAIN)
+        tolerance = node.number("tolerance", 0.1, gt=0, le=lim.MAX_COORDINATE)
         if kind == "goal":
-            x, y = node.vector("point", 2)
+            x, y = node.vector("point", 2, limit=lim.MAX_COORDINATE)
             spec = GoalPath((x, y), m, k, k_heading, tolerance)
         else:
+            if len(node.seq("points")) > lim.MAX_WAYPOINTS:
+                raise node.error("points", f"expected at most {lim.MAX_WAYPOINTS} waypoints")
             pts = []
             for where, item in _items(node, "points"):
-                x, y = _vector(node.source, where, item, 2)
+                x, y = _vector(node.source, where, item, 2, lim.MAX_COORDINATE)
                 pts.append((x, y))
             if not pts:
                 raise node.error("points", "expected at least one waypoint")
@@ -585,8 +737,8 @@ def _link(node: _Node, base: LinkConfig) -> LinkConfig:
         )
         b.done()
     return LinkConfig(
-        latency=node.number("latency", base.latency, ge=0),
-        jitter=node.number("jitter", base.jitter, ge=0),
+        latency=node.number("latency", base.latency, ge=0, le=lim.MAX_LATENCY),
+        jitter=node.number("jitter", base.jitter, ge=0, le=lim.MAX_LATENCY),
         jitter_dist=node.string("jitter_dist", base.jitter_dist, choices=("normal", "uniform")),  # type: ignore[arg-type]
         loss=node.number("loss", base.loss, ge=0, le=1),
         burst=burst,
@@ -604,8 +756,8 @@ def read_network(
         ends: list[int | str] = []
         for key in ("from", "to"):
             value = node.raw(key)
-            if value != PLANT and (isinstance(value, bool) or value not in ids):
-                raise node.error(key, f"expected a robot id or {PLANT!r}, got {value!r}")
+            if value != PLANT and (type(value) is not int or value not in ids):
+                raise node.error(key, f"expected a robot id or {PLANT!r}, got {_show(value)}")
             ends.append(value)
         src, dst = ends
         if PLANT in ends:
@@ -622,14 +774,24 @@ def read_network(
 def read_time(top: _Node) -> tuple[float, float, float]:
     """The ``time`` section: ``dt``, ``physics_dt`` (a divisor of dt) and ``duration`` [s]."""
     time = top.node("time")
-    dt = time.number("dt", gt=0)
-    physics_dt = time.number("physics_dt", dt, gt=0)
-    duration = time.number("duration", gt=0)
+    dt = time.number("dt", ge=lim.MIN_DT, le=lim.MAX_DT)
+    physics_dt = time.number("physics_dt", dt, ge=lim.MIN_DT)
+    duration = time.number("duration", gt=0, le=lim.MAX_DURATION)
     ratio = dt / physics_dt
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise time.error("physics_dt", f"expected a divisor of dt = {dt:g}, got {physics_dt:g}")
+    if round(ratio) > lim.MAX_SUBSTEPS:
+        raise time.error(
+            "physics_dt",
+            f"expected at most {lim.MAX_SUBSTEPS} physics steps per dt, got {round(ratio)}",
+        )
     if duration < dt:
         raise time.error("duration", f"expected at least one step of dt = {dt:g}")
+    if round(duration / dt) > lim.MAX_TICKS:
+        raise time.error(
+            "duration",
+            f"expected at most {lim.MAX_TICKS} ticks of dt = {dt:g} s, got {round(duration / dt)}",
+        )
     time.done()
     return dt, physics_dt, duration
 
@@ -637,41 +799,152 @@ def read_time(top: _Node) -> tuple[float, float, float]:
 def read_convergence(top: _Node) -> tuple[float, float | None]:
     """The ``convergence`` section: ``tolerance`` [m] and the optional ``hold`` [s]."""
     conv = top.node("convergence")
-    tolerance = conv.number("tolerance", gt=0)
+    tolerance = conv.number("tolerance", gt=0, le=lim.MAX_COORDINATE)
     hold_raw = conv.raw("hold", None)
-    hold = None if hold_raw is None else conv.number("hold", ge=0)
+    hold = None if hold_raw is None else conv.number("hold", ge=0, le=lim.MAX_DURATION)
     conv.done()
     return tolerance, hold
 
 
-def read_clock(top: _Node) -> ClockSpec:
-    """The optional ``clock`` section."""
+def read_clock(top: _Node, dt: float) -> ClockSpec:
+    """The optional ``clock`` section; a realtime clock may not tick faster than
+    :data:`~gcf_mesh.limits.MIN_WALL_TICK` of wall time (``dt / time_scale``)."""
     clk = top.opt_node("clock")
     clock = ClockSpec(
         mode=clk.string("mode", "realtime", choices=("realtime", "lockstep")),  # type: ignore[arg-type]
-        time_scale=clk.number("time_scale", 1.0, gt=0),
+        time_scale=clk.number("time_scale", 1.0, ge=lim.MIN_TIME_SCALE, le=lim.MAX_TIME_SCALE),
     )
+    if clock.mode == "realtime" and dt / clock.time_scale < lim.MIN_WALL_TICK * (1 - 1e-9):
+        raise clk.error(
+            "time_scale",
+            f"expected at most dt / {lim.MIN_WALL_TICK:g} s = "
+            f"{dt / lim.MIN_WALL_TICK:g} (a wall-clock tick of at least "
+            f"{lim.MIN_WALL_TICK * 1e3:g} ms), got {clock.time_scale:g}",
+        )
     clk.done()
     return clock
 
 
+_INT_TAG = "tag:yaml.org,2002:int"
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
+class _TooDeep(Exception):
+    def __init__(self, mark: Any) -> None:
+        self.mark = mark
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, bounded: collections nested at most
+    :data:`~gcf_mesh.limits.MAX_YAML_DEPTH` deep (the composer recurses per level; 50,000
+    levels overflowed Python's stack), and YAML 1.2's exponent floats (``1e-3``), which
+    YAML 1.1 reads as strings."""
+
+    def __init__(self, text: str) -> None:
+        super().__init__(text)
+        self._depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        self._depth += 1
+        try:
+            if self._depth > lim.MAX_YAML_DEPTH:
+                raise _TooDeep(self.peek_event().start_mark)  # type: ignore[no-untyped-call]
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+def _check_nodes(loader: _Loader, root: yaml.Node, source: str) -> None:
+    """Refuse duplicate keys (YAML keeps the last one silently) and integers of more than
+    :data:`~gcf_mesh.limits.MAX_INT_DIGITS` characters (Python refuses to convert 4,300
+    digits), naming the field. Each node is visited once, so aliases cost nothing."""
+    seen: set[int] = set()
+    stack: list[tuple[yaml.Node, str]] = [(root, "")]
+    while stack:
+        node, path = stack.pop()
+        if id(node) in seen:
+            continue
+        seen.add(id(node))
+        if isinstance(node, yaml.ScalarNode):
+            if node.tag == _INT_TAG and len(node.value) > lim.MAX_INT_DIGITS:
+                raise ScenarioError(
+                    source,
+                    path or "(top level)",
+                    f"expected an integer of at most {lim.MAX_INT_DIGITS} digits, got "
+                    f"{len(node.value)}",
+                )
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend((item, f"{path}[{i}]") for i, item in enumerate(node.value))
+        elif isinstance(node, yaml.MappingNode):
+            keys: set[Any] = set()
+            for key_node, value_node in node.value:
+                field = path
+                if isinstance(key_node, yaml.ScalarNode) and key_node.tag != _MERGE_TAG:
+                    stack.append((key_node, path))
+                    if key_node.tag == _INT_TAG and len(key_node.value) > lim.MAX_INT_DIGITS:
+                        continue  # reported when the key's node is checked
+                    key = loader.construct_object(key_node)
+                    field = _join(path, _key_text(key))
+                    try:
+                        duplicate = key in keys
+                        keys.add(key)
+                    except TypeError:  # unhashable: the constructor reports it
+                        duplicate = False
+                    if duplicate:
+                        raise ScenarioError(source, field, "duplicate key")
+                else:
+                    stack.append((key_node, path))
+                stack.append((value_node, field))
+
+
 def parse_yaml(text: str, source: str) -> Any:
-    """``text`` as YAML; malformed YAML is a :class:`ScenarioError` with line and column."""
+    """``text`` as YAML; malformed YAML is a :class:`ScenarioError` with line and column.
+
+    Also errors: duplicate keys, nesting deeper than
+    :data:`~gcf_mesh.limits.MAX_YAML_DEPTH` and integers longer than
+    :data:`~gcf_mesh.limits.MAX_INT_DIGITS`.
+    """
+    loader = _Loader(text)
     try:
-        return yaml.safe_load(text)
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_nodes(loader, node, source)
+        return loader.construct_document(node)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "YAML"
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ScenarioError(source, where, f"malformed YAML: {problem}") from None
+        raise ScenarioError(source, where, f"malformed YAML: {printable(problem)}") from None
+    except _TooDeep as exc:
+        raise ScenarioError(
+            source,
+            f"line {exc.mark.line + 1}, column {exc.mark.column + 1}",
+            f"expected YAML nested at most {lim.MAX_YAML_DEPTH} levels deep",
+        ) from None
+    except ScenarioError:
+        raise
+    except (ValueError, TypeError, OverflowError) as exc:
+        # A scalar the resolver matched but Python cannot build (a timestamp 2001-13-45).
+        raise ScenarioError(source, "YAML", f"malformed YAML: {printable(str(exc))}") from None
+    finally:
+        loader.dispose()
 
 
 def read_name(top: _Node) -> tuple[str, str, int]:
     """``name`` (checked), ``description`` and ``seed``."""
-    name = top.string("name")
-    if not _NAME.match(name):
-        raise top.error("name", "expected letters, digits, '_', '.' or '-' only")
-    return name, top.string("description", ""), top.integer("seed", 0, ge=0)
+    return (
+        top.name("name"),
+        top.string("description", ""),
+        top.integer("seed", 0, ge=0, le=lim.MAX_SEED),
+    )
 
 
 # --- The whole file ------------------------------------------------------------------------
@@ -679,14 +952,19 @@ def read_name(top: _Node) -> tuple[str, str, int]:
 
 def parse_scenario(text: str, source: str = "<scenario>") -> Scenario:
     """Parse and validate scenario YAML ``text``; ``source`` names it in errors."""
-    top = _Node(source, "", parse_yaml(text, source))
+    return scenario_from_data(parse_yaml(text, source), text, source)
+
+
+def scenario_from_data(data: Any, text: str, source: str) -> Scenario:
+    """The scenario of ``data``, the YAML ``text`` already parsed by :func:`parse_yaml`."""
+    top = _Node(source, "", data)
     try:
         return _build(top, text)
     except ValueError as exc:
         if isinstance(exc, ScenarioError):
             raise
         # A core-level check (e.g. LinkConfig) that the readers above did not pre-empt.
-        raise ScenarioError(source, "", str(exc)) from None
+        raise ScenarioError(source, "", printable(str(exc))) from None
 
 
 def _build(top: _Node, text: str) -> Scenario:
@@ -695,8 +973,9 @@ def _build(top: _Node, text: str) -> Scenario:
     dt, physics_dt, duration = read_time(top)
     tolerance, hold = read_convergence(top)
 
-    d = top.number("d", 0.01, ge=0)
+    d = top.number("d", 0.01, ge=0, le=lim.MAX_AXLE_OFFSET)
     robots = _robots(top)
+    farthest = check_run_size(src, robots, d, dt, duration)
     ids = {r.id for r in robots}
     index = {r.id: i for i, r in enumerate(robots)}
     starts = {r.id: (r.pose[0], r.pose[1]) for r in robots}
@@ -720,7 +999,10 @@ def _build(top: _Node, text: str) -> Scenario:
             )
         explicit = np.array(
             [
-                [_number(src, f"{where}[{i}][{j}]", v, ge=0) for j, v in enumerate(row)]
+                [
+                    _number(src, f"{where}[{i}][{j}]", v, ge=0, le=lim.MAX_WEIGHT)
+                    for j, v in enumerate(row)
+                ]
                 for i, row in enumerate(raw)
             ]
         )
@@ -732,7 +1014,7 @@ def _build(top: _Node, text: str) -> Scenario:
 
     group_leaders = [g.leader for g in groups]
     if leader_node.has("id"):
-        path_leader = leader_node.integer("id", ge=1)
+        path_leader = leader_node.integer("id", ge=1, le=lim.MAX_ROBOT_ID)
     elif explicit is not None:
         path_leader = robots[Topology(explicit).leader()].id
     else:
@@ -749,6 +1031,7 @@ def _build(top: _Node, text: str) -> Scenario:
     if others:
         lf = top.node("leaders_formation")
         slots.update(_formation(lf, path_leader, others, starts, leader_pose))
+        _check_slots(lf, slots, farthest)
     elif top.has("leaders_formation"):
         raise top.error("leaders_formation", "needs at least two groups")
     for gi, (group, fnode) in enumerate(zip(groups, formation_nodes, strict=True)):
@@ -761,6 +1044,7 @@ def _build(top: _Node, text: str) -> Scenario:
             groups[gi] = replace(group, shape=shape, spacing=float(fnode.data["spacing"]))
         for rid, (x, y) in rel.items():
             slots[rid] = (base[0] + x, base[1] + y)
+        _check_slots(fnode, {rid: slots[rid] for rid in rel}, farthest)
 
     if explicit is not None:
         adjacency = explicit
@@ -786,15 +1070,17 @@ def _build(top: _Node, text: str) -> Scenario:
     law = ctl.string("law", choices=("gcf", "kanayama"))
     consensus = ctl.string("consensus", "reference", choices=CONSENSUS_MODES)
     gains = ctl.node("gains")
+    gain = {"gt": 0, "le": lim.MAX_GAIN}
+    split = {"ge": lim.MIN_GAIN_SPLIT, "le": 1.0}
     controller = ControllerSpec(
         law=law,  # type: ignore[arg-type]
         consensus=consensus,  # type: ignore[arg-type]
-        k_x=gains.number("k_x", gt=0),
-        k_y=gains.number("k_y", gt=0),
-        k_theta=gains.number("k_theta", gt=0),
-        k_a=gains.number("k_a", 0.5, gt=0),
-        k_b=gains.number("k_b", 0.5, gt=0),
-        max_age=ctl.number("max_age", 0.5, gt=0),
+        k_x=gains.number("k_x", **gain),
+        k_y=gains.number("k_y", **gain),
+        k_theta=gains.number("k_theta", **gain),
+        k_a=gains.number("k_a", 0.5, **split),
+        k_b=gains.number("k_b", 0.5, **split),
+        max_age=ctl.number("max_age", 0.5, gt=0, le=lim.MAX_AGE),
     )
     if abs(controller.k_a + controller.k_b - 1.0) > 1e-9:
         raise gains.error(
@@ -804,7 +1090,7 @@ def _build(top: _Node, text: str) -> Scenario:
     ctl.done()
 
     network = read_network(top, ids, adjacency, index)
-    clock = read_clock(top)
+    clock = read_clock(top, dt)
     top.done()
 
     adjacency.setflags(write=False)
@@ -833,17 +1119,67 @@ def _build(top: _Node, text: str) -> Scenario:
     )
 
 
+def _file_kind(mode: int) -> str:
+    for test, kind in (
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISFIFO, "a named pipe"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
+        if test(mode):
+            return kind
+    return "not a regular file"
+
+
 def read_scenario_text(path: str | Path) -> str:
-    """A scenario file's text; a missing or unreadable file is a :class:`ScenarioError`."""
-    p = Path(path)
+    """A scenario file's text, read once: a regular file (symlinks followed) of UTF-8 text,
+    at most :data:`~gcf_mesh.limits.MAX_SCENARIO_BYTES` bytes. Anything else (missing,
+    unreadable, a named pipe, a device, too big) is a :class:`ScenarioError`, raised before
+    reading more than the limit."""
+    source = printable(os.fspath(path))
     try:
-        return p.read_text(encoding="utf-8")
+        # O_NONBLOCK: opening a named pipe must not wait for a writer.
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
-        raise ScenarioError(str(p), "", "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(str(p), "", f"cannot read: {exc}") from None
+        raise ScenarioError(source, "", "file not found") from None
+    except (OSError, ValueError) as exc:
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise ScenarioError(source, "", f"cannot read: {printable(why)}") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise ScenarioError(
+                source, "", f"expected a regular file, got {_file_kind(info.st_mode)}"
+            )
+        cap = lim.MAX_SCENARIO_BYTES
+        if info.st_size > cap:
+            raise ScenarioError(
+                source, "", f"expected a file of at most {cap} bytes, got {info.st_size}"
+            )
+        chunks: list[bytes] = []
+        size = 0
+        while size <= cap:  # the file may grow while we read it
+            chunk = os.read(fd, cap + 1 - size)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        if size > cap:
+            raise ScenarioError(source, "", f"expected a file of at most {cap} bytes")
+    except OSError as exc:
+        raise ScenarioError(source, "", f"cannot read: {printable(str(exc))}") from None
+    finally:
+        os.close(fd)
+    data = b"".join(chunks)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(
+            source, "", f"expected UTF-8 text, got byte 0x{data[exc.start]:02x} at {exc.start}"
+        ) from None
 
 
 def load_scenario(path: str | Path) -> Scenario:
     """Load and validate the scenario file at ``path``."""
-    return parse_scenario(read_scenario_text(path), str(path))
+    return parse_scenario(read_scenario_text(path), printable(os.fspath(path)))

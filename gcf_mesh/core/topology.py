@@ -10,13 +10,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cached_property
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["Topology", "flat_adjacency", "grouped_adjacency"]
+__all__ = ["Topology", "flat_adjacency", "grouped_adjacency", "spanning_roots"]
 
 FloatArray = NDArray[np.float64]
 
@@ -77,54 +75,40 @@ class Topology:
         ev = np.linalg.eigvals(self.laplacian).astype(complex)
         return ev[np.lexsort((ev.imag.round(12), ev.real.round(12)))]
 
-    @cached_property
-    def _graph(self) -> Any:
-        import networkx as nx  # imported on first use: it is slow to import
-
-        g = nx.DiGraph()
-        g.add_nodes_from(range(self.size))
-        rows, cols = np.nonzero(self.adjacency)
-        # Edge j -> i: information flows from j to i.
-        g.add_edges_from(zip(cols.tolist(), rows.tolist(), strict=True))
-        return g
+    def successors(self) -> list[list[int]]:
+        """For each robot ``j``, the robots that hear it (``A[i, j] > 0``), ascending: the
+        graph as adjacency lists, built in one pass over the matrix's nonzero entries."""
+        out: list[list[int]] = [[] for _ in range(self.size)]
+        # Column-major order, so each list comes out sorted by receiver.
+        cols, rows = np.nonzero(self.adjacency.T)
+        for j, i in zip(cols.tolist(), rows.tolist(), strict=True):
+            out[j].append(i)
+        return out
 
     def neighbours(self, i: int) -> list[int]:
         """Indices of the robots robot ``i`` hears."""
         return [int(j) for j in np.flatnonzero(self.adjacency[i])]
 
     def roots(self) -> list[int]:
-        """Robots whose information reaches every other robot (roots of spanning trees)."""
-        # A plain breadth-first search: every robot process validates its scenario at start,
-        # and importing networkx for this would cost each of them about 0.1 s.
-        n = self.size
-        hears = [np.flatnonzero(self.adjacency[:, j]).tolist() for j in range(n)]  # j -> who
-        out = []
-        for root in range(n):
-            seen = {root}
-            frontier = [root]
-            while frontier:
-                nxt = [i for j in frontier for i in hears[j] if i not in seen]
-                seen.update(nxt)
-                frontier = nxt
-            if len(seen) == n:
-                out.append(root)
-        return out
+        """Robots whose information reaches every other robot (roots of spanning trees),
+        ascending; linear in robots and edges (:func:`spanning_roots`)."""
+        return spanning_roots(self.successors())
 
     def has_spanning_tree(self) -> bool:
         """True when the graph contains a directed spanning tree."""
         return self.size > 0 and bool(self.roots())
 
     def spanning_tree(self) -> list[tuple[int, int]]:
-        """Edges ``(from, to)`` of a breadth-first spanning tree from the first root.
+        """Edges ``(from, to)`` of a breadth-first spanning tree from the first root,
+        neighbours visited in ascending order.
 
         Raises ``ValueError`` when the graph has no spanning tree.
         """
-        roots = self.roots()
+        succ = self.successors()
+        roots = spanning_roots(succ)
         if not roots:
             raise ValueError("the graph has no directed spanning tree")
-        import networkx as nx
-
-        return [(int(u), int(v)) for u, v in nx.bfs_edges(self._graph, roots[0])]
+        return _bfs_edges(succ, roots[0])
 
     def leader(self) -> int:
         """The robot of largest out-degree (the paper's choice of leader); ties go to the
@@ -161,15 +145,11 @@ def grouped_adjacency(
     the whole formation is driven by its path.
     """
     a = np.zeros((n, n))
-    for members in groups:
-        for i in members:
-            for j in members:
-                if i != j:
-                    a[i, j] = 1.0
-    for i in group_leaders:
-        for j in group_leaders:
-            if i != j:
-                a[i, j] = 1.0
+    # Whole blocks at once: a flat group of 1,000 robots is a million entries.
+    for members in (*groups, group_leaders):
+        idx = np.asarray(members, dtype=np.intp)
+        a[np.ix_(idx, idx)] = 1.0
+    np.fill_diagonal(a, 0.0)
     a[path_leader, :] = 0.0
     return a
 
@@ -177,3 +157,73 @@ def grouped_adjacency(
 def flat_adjacency(members: Sequence[int], path_leader: int, n: int) -> FloatArray:
     """The ungrouped variant of the same robots: one group, every follower hears all others."""
     return grouped_adjacency([members], [path_leader], path_leader, n)
+
+
+def spanning_roots(successors: Sequence[Sequence[int]]) -> list[int]:
+    """The roots of a directed graph's spanning trees (the nodes that reach every node),
+    ascending, in time linear in nodes and edges.
+
+    ``successors[j]`` lists the nodes ``j``'s information reaches directly (``j -> i``).
+    The last node a depth-first search over the whole graph finishes lies in a source
+    component of the graph's condensation; if that node reaches everything, the roots are
+    exactly the nodes that reach it (found by one search over the reversed edges); if not,
+    no node reaches everything.
+    """
+    n = len(successors)
+    if n == 0:
+        return []
+    candidate = _last_finished(successors)
+    if len(_bfs_edges(successors, candidate)) != n - 1:
+        return []
+    predecessors: list[list[int]] = [[] for _ in range(n)]
+    for j, targets in enumerate(successors):
+        for i in targets:
+            predecessors[i].append(j)
+    reach = {candidate}
+    frontier = [candidate]
+    while frontier:
+        nxt = [j for i in frontier for j in predecessors[i] if j not in reach]
+        reach.update(nxt)
+        frontier = nxt
+    return sorted(reach)
+
+
+def _last_finished(successors: Sequence[Sequence[int]]) -> int:
+    """The node a depth-first search over every node finishes last (iterative: a chain of
+    10^5 robots must not hit Python's recursion limit)."""
+    n = len(successors)
+    seen = [False] * n
+    last = 0
+    for start in range(n):
+        if seen[start]:
+            continue
+        seen[start] = True
+        stack = [(start, iter(successors[start]))]
+        while stack:
+            node, it = stack[-1]
+            for nxt in it:
+                if not seen[nxt]:
+                    seen[nxt] = True
+                    stack.append((nxt, iter(successors[nxt])))
+                    break
+            else:
+                stack.pop()
+                last = node
+    return last
+
+
+def _bfs_edges(successors: Sequence[Sequence[int]], root: int) -> list[tuple[int, int]]:
+    """Edges ``(from, to)`` of the breadth-first tree from ``root``, in visiting order."""
+    seen = {root}
+    edges: list[tuple[int, int]] = []
+    frontier = [root]
+    while frontier:
+        nxt = []
+        for j in frontier:
+            for i in successors[j]:
+                if i not in seen:
+                    seen.add(i)
+                    edges.append((j, i))
+                    nxt.append(i)
+        frontier = nxt
+    return edges

@@ -108,7 +108,7 @@ CORPUS: list[tuple[str, str, str, str]] = [
         "square",
     ),
     ("negative limit", mutate(_set("robots.0.v_max", -1.0)), "robots[0].v_max", "> 0"),
-    ("dt <= 0", mutate(_set("time.dt", 0.0)), "time.dt", "> 0"),
+    ("dt <= 0", mutate(_set("time.dt", 0.0)), "time.dt", ">= 0.001"),
     ("tolerance <= 0", mutate(_set("convergence.tolerance", -0.1)), "convergence.tolerance", "> 0"),
     ("empty group", mutate(_set("groups.0.members", [])), "groups[0].members", "empty"),
     ("malformed YAML", "name: x\ntime: {dt: 0.05\n  duration: [\n", "line", "malformed YAML"),
