@@ -2,7 +2,8 @@
 
 Exit codes: 0 success (for runs: the formation converged), 1 a run that did not converge,
 2 bad input (a one-line message naming the file and the field; no traceback, no process
-started).
+started). Usage errors (a missing argument, an option that is not a number) are one line
+too: ``gcf-mesh: error: ...``.
 """
 
 from __future__ import annotations
@@ -19,13 +20,45 @@ import numpy as np
 import typer
 
 from gcf_mesh import __version__
+from gcf_mesh import limits as lim
 from gcf_mesh.errors import ScenarioError
-from gcf_mesh.pfc_scenario import PfcScenario, load_any_scenario
-from gcf_mesh.scenario import Scenario, load_scenario
+from gcf_mesh.pfc_scenario import PfcScenario, load_any_scenario, parse_any_scenario
+from gcf_mesh.scenario import RunSpec, Scenario, name_problem, parse_yaml, printable
 
 __all__ = ["app", "main"]
 
-app = typer.Typer(
+# typer's usage errors, whichever click it was built on (a vendored copy in typer >= 0.17).
+_CLICK_EXCEPTION: type[Exception] = next(
+    c for c in typer.BadParameter.__mro__ if c.__name__ == "ClickException"
+)
+
+
+class _App(typer.Typer):
+    """typer's app, with usage errors as one line on stderr, exit code 2 (typer draws them in
+    a box of several lines, which scripts and the one-line contract cannot use)."""
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        if kwargs.get("standalone_mode", True) is False:
+            return super().__call__(*args, **kwargs)
+        try:
+            code = super().__call__(*args, **{**kwargs, "standalone_mode": False})
+        except _CLICK_EXCEPTION as exc:
+            message = exc.format_message()  # type: ignore[attr-defined]
+            print(f"gcf-mesh: error: {_one_line(message)}", file=sys.stderr)
+            sys.exit(int(exc.exit_code))  # type: ignore[attr-defined]
+        except typer.Abort:
+            print("gcf-mesh: aborted", file=sys.stderr)
+            sys.exit(1)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+def _one_line(message: str) -> str:
+    """``message`` with line breaks and control characters escaped (a file name or a key
+    may hold them), so every error is exactly one line."""
+    return printable(message, limit=2000)
+
+
+app = _App(
     name="gcf-mesh",
     help="Grouping consistent formation control: simulate it, or run every robot as a process.",
     no_args_is_help=True,
@@ -49,15 +82,8 @@ TlsOpt = Annotated[
 
 
 def _fail(message: str) -> NoReturn:
-    typer.echo(f"gcf-mesh: error: {message}", err=True)
+    typer.echo(f"gcf-mesh: error: {_one_line(message)}", err=True)
     raise typer.Exit(EXIT_BAD_INPUT)
-
-
-def _load(path: Path) -> Scenario:
-    try:
-        return load_scenario(path)
-    except ScenarioError as err:
-        _fail(str(err))
 
 
 def _load_any(path: Path) -> Scenario | PfcScenario:
@@ -313,39 +339,73 @@ def up(
         ),
     ] = None,
     tls: TlsOpt = None,
+    insecure: Annotated[
+        bool,
+        typer.Option(
+            "--insecure",
+            help="Let --listen take a non-loopback endpoint without --users or --tls: "
+            "anyone who reaches it can then join, stop the run or forge the roster.",
+        ),
+    ] = False,
+    max_robots: Annotated[
+        int | None,
+        typer.Option(
+            "--max-robots",
+            help="Most robots the run may hold, joined robots included "
+            "(default: the scenario's robots + 20).",
+        ),
+    ] = None,
+    force: Annotated[
+        bool,
+        typer.Option(
+            "--force", help="Start more robot processes than this machine is judged to run."
+        ),
+    ] = False,
 ) -> None:
     """Run the scenario with every robot as its own process over Zenoh on loopback.
 
     Exit 0 if the formation converged, 1 if not, 2 on bad input, 3 if the run failed,
     130 if interrupted. The run is recorded to RUNS_DIR/RUN.mcap (--record to choose);
-    logs, mesh.json and summary.json go to RUNS_DIR/RUN/.
+    logs, mesh.json, summary.json and the scenario as validated (scenario.yaml, which
+    every process of the run reads) go to RUNS_DIR/RUN/. Nothing is created or started
+    until every check has passed.
     """
-    from gcf_mesh.keys import validate_run_name
-    from gcf_mesh.launch import default_run_name, run_up
+    from gcf_mesh.launch import default_run_name, machine_capacity, run_up
 
     s = _load_any(file)
     if clock is not None and clock not in ("realtime", "lockstep"):
         _fail(f"--clock: expected realtime or lockstep, got {clock!r}")
-    if time_scale is not None and not time_scale > 0:
-        _fail(f"--time-scale: expected a number > 0, got {time_scale}")
-    if seed is not None and seed < 0:
-        _fail(f"--seed: expected an integer >= 0, got {seed}")
-    name = run or default_run_name(s)
-    try:
-        validate_run_name(name)
-    except ValueError as exc:
-        _fail(f"--run: {exc}")
-    _check_security(users, sites, tls, listen or [])
-    path = file
+    if time_scale is not None and not lim.MIN_TIME_SCALE <= time_scale <= lim.MAX_TIME_SCALE:
+        _fail(
+            f"--time-scale: expected a number from {lim.MIN_TIME_SCALE:g} to "
+            f"{lim.MAX_TIME_SCALE:g}, got {time_scale:g}"
+        )
+    if seed is not None and not 0 <= seed <= lim.MAX_SEED:
+        _fail(f"--seed: expected an integer from 0 to {lim.MAX_SEED}, got {seed}")
     if clock is not None or time_scale is not None or seed is not None:
-        # The processes read the file: give them one with the overrides applied.
-        path = _overridden_copy(file, runs_dir / name, clock, time_scale, seed)
-        s = _load_any(path)
+        # Checked as a whole again: e.g. a faster clock may ask for too short a wall tick.
+        s = _overridden(s, clock, time_scale, seed)
+    name = run or default_run_name(s)
+    _check_run_name(name)
+    _check_security(users, sites, tls, listen or [])
+    if listen and not insecure:
+        _check_listen(listen, users is not None, tls is not None)
+    if max_robots is not None and not len(s.robots) <= max_robots <= lim.MAX_ROBOTS:
+        _fail(
+            f"--max-robots: expected from the scenario's {len(s.robots)} robots to "
+            f"{lim.MAX_ROBOTS}, got {max_robots}"
+        )
+    capacity, why = machine_capacity(s)
+    if len(s.robots) > capacity and not force:
+        _fail(
+            f"{s.source}: robots: {len(s.robots)} robot processes are more than this machine "
+            f"runs ({why}); --force starts them anyway"
+        )
     code = run_up(
         s,
-        path,
         name,
         runs_dir,
+        max_robots=max_robots,
         headless=headless,
         as_json=as_json,
         join_listen=listen or (),
@@ -356,6 +416,74 @@ def up(
         echo=typer.echo,
     )
     raise typer.Exit(code)
+
+
+def _check_run_name(name: str) -> None:
+    """Exit 2 unless ``name`` is a run name (:func:`~gcf_mesh.scenario.name_problem`)."""
+    problem = name_problem(name, lim.MAX_RUN_NAME_LENGTH)
+    if problem is not None:
+        _fail(f"--run: {problem}, got {printable(repr(name), 80)}")
+
+
+def _overridden(
+    s: RunSpec, clock: str | None, time_scale: float | None, seed: int | None
+) -> Scenario | PfcScenario:
+    """The scenario with ``up``'s clock, time scale and seed options applied to its text,
+    validated again as a whole."""
+    import yaml
+
+    data = parse_yaml(s.text, s.source)
+    if clock is not None or time_scale is not None:
+        section = data.get("clock")
+        section = dict(section) if isinstance(section, dict) else {}
+        if clock is not None:
+            section["mode"] = clock
+        if time_scale is not None:
+            section["time_scale"] = time_scale
+        data["clock"] = section
+    if seed is not None:
+        data["seed"] = seed
+    text = yaml.safe_dump(data, sort_keys=False)
+    try:
+        return parse_any_scenario(text, f"{s.source} (with the options of up)")
+    except ScenarioError as err:
+        _fail(str(err))
+
+
+def _is_loopback(endpoint: str) -> bool:
+    """True for an endpoint ``PROTO/HOST:PORT`` on 127.0.0.0/8, ::1 or localhost."""
+    import ipaddress
+
+    host = endpoint.split("/", 1)[-1].rsplit(":", 1)[0].strip("[]")
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:  # a host name: it may resolve to anything
+        return False
+
+
+def listen_problem(endpoints: list[str], users: bool, tls: bool) -> str | None:
+    """Why listening on ``endpoints`` would let anyone in, or None: a non-loopback
+    endpoint needs authentication (``--users``) or mutual TLS (``--tls``, on a ``tls/`` or
+    ``quic/`` endpoint)."""
+    for ep in endpoints:
+        if _is_loopback(ep) or users:
+            continue
+        if tls and ep.split("/", 1)[0] in ("tls", "quic"):
+            continue
+        need = "--users FILE or a tls/ endpoint" if tls else "--users FILE or --tls DIR"
+        return (
+            f"--listen {ep}: without credentials anyone who reaches it can stop the run or "
+            f"forge the roster; add {need}, or --insecure to listen openly anyway"
+        )
+    return None
+
+
+def _check_listen(endpoints: list[str], users: bool, tls: bool) -> None:
+    problem = listen_problem(endpoints, users, tls)
+    if problem is not None:
+        _fail(problem)
 
 
 def _check_security(
@@ -418,6 +546,13 @@ def router(
         Path | None, typer.Option("--password-file", help="Its password, first line.")
     ] = None,
     tls: TlsOpt = None,
+    insecure: Annotated[
+        bool,
+        typer.Option(
+            "--insecure",
+            help="Let --listen take a non-loopback endpoint without --users or --tls.",
+        ),
+    ] = False,
 ) -> None:
     """A site's router: robots at this site connect here, and it links to the routers at
     --connect (one router per site, routers connected). With --users, robots must
@@ -425,18 +560,16 @@ def router(
     mesh's router (this needs a tls/ uplink, --tls and --trust-cn: see deploy/README.md).
     --user and --password-file (or $GCF_MESH_PASSWORD) are what it presents upstream.
     """
-    from gcf_mesh.keys import validate_run_name
     from gcf_mesh.nodes.router import serve
     from gcf_mesh.security import PASSWORD_ENV, pki_folder, read_users, router_overrides
 
     _check_security(users, None, tls, [*listen, *(connect or [])])
+    if not insecure:
+        _check_listen(listen, users is not None, tls is not None)
     if run is not None:
         if users is None:
             _fail("--run needs --users (access control is for authenticated robots)")
-        try:
-            validate_run_name(run)
-        except ValueError as exc:
-            _fail(f"--run: {exc}")
+        _check_run_name(run)
     login = None
     if user is not None:
         if password_file is not None:
@@ -605,13 +738,13 @@ def recover(
     )
 
 
-def _floats(option: str, text: str) -> list[float]:
+def _floats(option: str, text: str, high: float) -> list[float]:
     try:
         values = [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
         _fail(f"{option}: expected comma-separated numbers, got {text!r}")
-    if not values or any(not (v >= 0) for v in values):
-        _fail(f"{option}: expected numbers >= 0, got {text!r}")
+    if not values or any(not (0 <= v <= high) for v in values):
+        _fail(f"{option}: expected numbers from 0 to {high:g}, got {text!r}")
     return values
 
 
@@ -640,26 +773,25 @@ def sweep(
     import numpy as np
 
     from gcf_mesh.analysis.plots import plot_heatmap
-    from gcf_mesh.sweep import run_sweep, write_csv
+    from gcf_mesh.sweep import point_files, run_sweep, write_csv
 
-    is_pfc = isinstance(_load_any(file), PfcScenario)
+    base = _load_any(file)
+    is_pfc = isinstance(base, PfcScenario)
     if is_pfc and robots is not None:
         _fail("--robots: generated scenarios are GCF; a PFC file sweeps latency and loss only")
     if is_pfc and law not in (None, "pfc"):
         _fail(f"--law: a PFC file runs law pfc only, got {law!r}")
     law = law or ("pfc" if is_pfc else "gcf")
-    latencies = _floats("--latency", latency)
-    losses = _floats("--loss", loss)
-    if any(x > 1 for x in losses):
-        _fail(f"--loss: expected rates <= 1, got {loss!r}")
+    latencies = _floats("--latency", latency, lim.MAX_LATENCY)
+    losses = _floats("--loss", loss, 1.0)
     counts: list[int | None] = [None]
     if robots is not None:
         try:
             ints = [int(x) for x in robots.split(",") if x.strip()]
         except ValueError:
             _fail(f"--robots: expected comma-separated integers, got {robots!r}")
-        if not ints or any(c < 2 for c in ints):
-            _fail(f"--robots: expected integers >= 2, got {robots!r}")
+        if not ints or any(not 2 <= c <= lim.MAX_ROBOTS for c in ints):
+            _fail(f"--robots: expected integers from 2 to {lim.MAX_ROBOTS}, got {robots!r}")
         counts = list(ints)
     laws = [x.strip() for x in law.split(",") if x.strip()]
     if not is_pfc and (not laws or any(x not in ("gcf", "kanayama") for x in laws)):
@@ -671,7 +803,21 @@ def sweep(
             yield from bar
 
     try:
-        points = run_sweep(file.read_text(), laws, counts, latencies, losses, progress)
+        # Every point's scenario is built and checked before the first run starts.
+        files = point_files(base.text, laws, counts, latencies, losses)
+    except ScenarioError as err:
+        _fail(str(err))
+    from gcf_mesh.launch import machine_capacity
+
+    for f in files:
+        capacity, why = machine_capacity(f.scenario)
+        if len(f.scenario.robots) > capacity:
+            _fail(
+                f"--robots: {len(f.scenario.robots)} robot processes are more than this "
+                f"machine runs ({why})"
+            )
+    try:
+        points = run_sweep(files, progress)
     except RuntimeError as exc:
         typer.echo(f"gcf-mesh: error: {exc}", err=True)
         raise typer.Exit(3) from None
@@ -803,12 +949,7 @@ def robot(
     except ValueError as exc:
         _fail(str(exc))
     if run is not None:
-        from gcf_mesh.keys import validate_run_name
-
-        try:
-            validate_run_name(run)
-        except ValueError as exc:
-            _fail(f"--run: {exc}")
+        _check_run_name(run)
     stop = StopFlag()
     try:
         transport = ZenohTransport.connect(connect, overrides)
@@ -850,26 +991,6 @@ def robot(
         raise typer.Exit(EXIT_INTERRUPTED)
     if node.removed:
         raise typer.Exit(EXIT_RUNTIME)
-
-
-def _overridden_copy(
-    file: Path, run_dir: Path, clock: str | None, time_scale: float | None, seed: int | None
-) -> Path:
-    import yaml
-
-    data = yaml.safe_load(file.read_text())
-    if clock is not None or time_scale is not None:
-        section = data.setdefault("clock", {})
-        if clock is not None:
-            section["mode"] = clock
-        if time_scale is not None:
-            section["time_scale"] = time_scale
-    if seed is not None:
-        data["seed"] = seed
-    run_dir.mkdir(parents=True, exist_ok=True)
-    out = run_dir / file.name
-    out.write_text(yaml.safe_dump(data, sort_keys=False))
-    return out
 
 
 def _fmt_time(t: object) -> str:

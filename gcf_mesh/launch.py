@@ -8,6 +8,11 @@ never hang at exit, and forking is safe). Children stay in the launcher's proces
 leaves an orphan. On SIGINT or SIGTERM the launcher stops the supervisor (which tells
 the nodes to stop and writes its summary), then robots and plant, then the router, and kills
 whatever is left after :data:`SHUTDOWN_GRACE` seconds.
+
+Every process of the run reads the scenario the launcher validated, written to
+``RUN_DIR/scenario.yaml``, not the user's file again (it could have changed, or be a pipe).
+The launcher keeps only the latest line of each kind the supervisor prints, so its memory
+does not grow with the run's length.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -29,12 +34,21 @@ from typing import IO, Any
 from gcf_mesh.nodes.runtime import PARENT_ENV
 from gcf_mesh.scenario import RunSpec
 
-__all__ = ["EXIT_INTERRUPTED", "EXIT_RUNTIME", "Mesh", "run_up"]
+__all__ = ["EXIT_INTERRUPTED", "EXIT_RUNTIME", "Mesh", "machine_capacity", "run_up"]
 
 SHUTDOWN_GRACE = 4.0  # s between SIGTERM and SIGKILL; the whole teardown stays under 5 s
 ROUTER_TIMEOUT = 15.0  # s to wait for the router to listen
 EXIT_RUNTIME = 3
 EXIT_INTERRUPTED = 130
+
+# What a robot process costs (README, "Distributed runtime"): 4-6 % of a core at 20 Hz and
+# about 52 MB RSS. Measured on 2 cores: 50 robots ran at 0.64 x real time with 93 % of
+# deadlines met, 100 at 0.04 x, so a core carries about 25 robots at 20 Hz.
+ROBOTS_PER_CORE = 25
+ROBOT_RATE = 20.0  # Hz of wall-clock ticks at which ROBOTS_PER_CORE was measured
+ROBOT_RSS_MB = 60.0  # per robot process, with a margin
+MESH_RSS_MB = 400.0  # router, plant, supervisor and launcher together (about 300 at 100 robots)
+MEMORY_SHARE = 0.8  # of the memory available now that a run may take
 
 
 @dataclass
@@ -53,12 +67,57 @@ def _piped(child: Child) -> IO[bytes]:
     return child.proc.stdout
 
 
+def _usable_cores() -> int:
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
+
+
+def _available_bytes() -> float | None:
+    """Memory available to new processes now (Linux's MemAvailable), or None if unknown."""
+    with contextlib.suppress(OSError, ValueError), open("/proc/meminfo") as f:
+        for line in f:
+            if line.startswith("MemAvailable:"):
+                return float(line.split()[1]) * 1024.0
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        return float(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    return None
+
+
+def machine_capacity(
+    scenario: RunSpec, cores: int | None = None, available: float | None = None
+) -> tuple[int, str]:
+    """How many robot processes this machine runs for ``scenario``, and why (one phrase).
+
+    CPU: :data:`ROBOTS_PER_CORE` per usable core at 20 Hz of wall-clock ticks, fewer in
+    proportion at a faster wall rate (``time_scale / dt`` in realtime); lockstep counts as
+    20 Hz (its start-up must still fit the supervisor's start-up timeout). Memory:
+    :data:`ROBOT_RSS_MB` per robot out of :data:`MEMORY_SHARE` of the ``available`` bytes,
+    less :data:`MESH_RSS_MB` for the other processes. ``cores`` and ``available`` default to
+    this machine's.
+    """
+    cores = _usable_cores() if cores is None else cores
+    available = _available_bytes() if available is None else available
+    rate = ROBOT_RATE
+    if scenario.clock.mode == "realtime":
+        rate = max(ROBOT_RATE, scenario.clock.time_scale / scenario.dt)
+    per_core = ROBOTS_PER_CORE * ROBOT_RATE / rate
+    by_cpu = max(1, int(per_core * cores))
+    why = f"{cores} cores x {per_core:.3g} robots at {rate:g} Hz"
+    limit = by_cpu
+    if available is not None:
+        mb = available / 2**20
+        by_memory = max(0, int((MEMORY_SHARE * mb - MESH_RSS_MB) / ROBOT_RSS_MB))
+        why += f"; {mb / 1024:.1f} GB available, {ROBOT_RSS_MB:g} MB each"
+        limit = min(limit, by_memory)
+    return limit, f"{why}: at most {limit}"
+
+
 @dataclass
 class Mesh:
     """The processes of one run, started by :meth:`start` and ended by :meth:`shutdown`."""
 
     scenario: RunSpec
-    scenario_path: Path
     run: str
     run_dir: Path
     recording: Path = Path("run.mcap")
@@ -73,9 +132,17 @@ class Mesh:
     join_endpoints: list[str] = field(default_factory=list)
     node_config: Path | None = None
     denials_file: Path | None = None
-    lines: list[dict[str, Any]] = field(default_factory=list)
+    max_robots: int | None = None
     summary: dict[str, Any] | None = None
+    # The latest line of each type the supervisor printed (status, event, ...): all the
+    # launcher shows. Keeping every line grew the launcher by 1.6 MB/min at 30 robots.
+    _latest: dict[str, dict[str, Any]] = field(default_factory=dict)
     _lock: threading.Lock = field(default_factory=threading.Lock)
+
+    @property
+    def scenario_path(self) -> Path:
+        """The validated scenario every process of the run reads."""
+        return self.run_dir / "scenario.yaml"
 
     def _spawn(
         self,
@@ -101,16 +168,14 @@ class Mesh:
         return child
 
     def _node_args(self) -> list[str]:
+        # OPTION=VALUE: a value such as a runs folder named "-x" cannot read as an option.
         args = [
-            "--scenario",
-            str(self.scenario_path),
-            "--run",
-            self.run,
-            "--connect",
-            self.endpoint,
+            f"--scenario={self.scenario_path}",
+            f"--run={self.run}",
+            f"--connect={self.endpoint}",
         ]
         if self.node_config is not None:
-            args += ["--zenoh-config", str(self.node_config)]
+            args.append(f"--zenoh-config={self.node_config}")
         return args
 
     def _secure(self) -> tuple[list[str], dict[str, str]]:
@@ -159,7 +224,8 @@ class Mesh:
     def start(self) -> None:
         """Start the router, then supervisor, plant and robots."""
         (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
-        listen = [a for ep in (self.listen, *self.join_listen) for a in ("--listen", ep)]
+        self.scenario_path.write_text(self.scenario.text, encoding="utf-8")
+        listen = [f"--listen={ep}" for ep in (self.listen, *self.join_listen)]
         extra, env = self._secure()
         router = self._spawn(
             "router", "gcf_mesh.nodes.router", [*listen, *extra], pipe=True, env=env
@@ -172,19 +238,16 @@ class Mesh:
             "gcf_mesh.nodes.supervisor",
             [
                 *self._node_args(),
-                "--summary",
-                str(self.run_dir / "summary.json"),
-                "--record",
-                str(self.recording),
+                f"--summary={self.summary_path}",
+                f"--record={self.recording}",
+                *([] if self.max_robots is None else [f"--max-robots={self.max_robots}"]),
             ],
             pipe=True,
         )
         threading.Thread(target=self._read_supervisor, args=(sup,), daemon=True).start()
         self._spawn("plant", "gcf_mesh.nodes.plant", self._node_args())
         for rid in self.scenario.ids:
-            self._spawn(
-                f"robot-{rid}", "gcf_mesh.nodes.robot", [*self._node_args(), "--id", str(rid)]
-            )
+            self._spawn(f"robot-{rid}", "gcf_mesh.nodes.robot", [*self._node_args(), f"--id={rid}"])
         # Where to reach the running mesh, for users' own Zenoh clients and for tests.
         info = {
             "run": self.run,
@@ -218,23 +281,56 @@ class Mesh:
             raise RuntimeError("the zenoh router did not start listening")
         return result[0]
 
+    @property
+    def summary_path(self) -> Path:
+        return self.run_dir / "summary.json"
+
     def _read_supervisor(self, sup: Child) -> None:
-        for raw in _piped(sup):
+        self.read_lines(_piped(sup))
+
+    def read_lines(self, stream: Iterable[bytes]) -> None:
+        """Take the supervisor's JSON lines from ``stream`` until it ends, keeping the
+        latest of each type (and the summary)."""
+        for raw in stream:
             try:
                 line = json.loads(raw)
             except ValueError:
                 continue
+            if not isinstance(line, dict):
+                continue
+            kind = line.get("type")
             with self._lock:
-                self.lines.append(line)
-                if line.get("type") == "summary":
+                self._latest[str(kind)] = line
+                if kind == "summary":
                     self.summary = line
 
     def supervisor(self) -> Child:
         return next(c for c in self.children if c.name == "supervisor")
 
     def latest(self, kind: str) -> dict[str, Any] | None:
+        """The supervisor's latest line of type ``kind`` (e.g. ``status``), or None."""
         with self._lock:
-            return next((ln for ln in reversed(self.lines) if ln.get("type") == kind), None)
+            return self._latest.get(kind)
+
+    def complete_summary(self) -> dict[str, Any] | None:
+        """The supervisor's summary with what only the launcher knows (endpoints; the
+        router's denial counts), also written to ``summary.json``, or None if the
+        supervisor printed none."""
+        summary = self.summary
+        if summary is None:
+            return None
+        summary["endpoint"] = self.endpoint
+        summary["join_endpoints"] = self.join_endpoints
+        if self.denials_file is not None:
+            with contextlib.suppress(OSError, ValueError):
+                summary["denied"] = json.loads(self.denials_file.read_text())
+        # The supervisor wrote its own summary.json before the router stopped counting;
+        # replace it whole (write, then rename) so it never reads half-written.
+        with contextlib.suppress(OSError):
+            tmp = self.summary_path.with_name(self.summary_path.name + ".tmp")
+            tmp.write_text(json.dumps(summary, indent=2))
+            os.replace(tmp, self.summary_path)
+        return summary
 
     def shutdown(self) -> None:
         """End every process: the supervisor first (it tells the nodes to stop and writes its
@@ -335,10 +431,10 @@ def print_summary(summary: dict[str, Any], echo: Callable[[str], None]) -> None:
 
 def run_up(
     scenario: RunSpec,
-    scenario_path: Path,
     run: str,
     runs_dir: Path,
     *,
+    max_robots: int | None = None,
     headless: bool,
     as_json: bool,
     listen: str = "tcp/127.0.0.1:0",
@@ -351,10 +447,10 @@ def run_up(
 ) -> int:
     """Run a scenario as processes; returns the exit code (0 converged, 1 not, 3 runtime
     failure, 130 interrupted). The run is recorded to ``record`` (default
-    ``runs_dir/<run>.mcap``)."""
+    ``runs_dir/<run>.mcap``); ``max_robots`` caps its membership (the supervisor's default
+    when None)."""
     mesh = Mesh(
         scenario,
-        scenario_path,
         run,
         runs_dir / run,
         recording=record or runs_dir / f"{run}.mcap",
@@ -363,6 +459,7 @@ def run_up(
         users_file=users_file,
         sites_file=sites_file,
         tls_dir=tls_dir,
+        max_robots=max_robots,
     )
     interrupted = threading.Event()
 
@@ -399,13 +496,7 @@ def run_up(
     deadline = time.time() + 1.0
     while mesh.summary is None and time.time() < deadline:
         time.sleep(0.02)
-    summary = mesh.summary
-    if summary is not None:
-        summary["endpoint"] = mesh.endpoint
-        summary["join_endpoints"] = mesh.join_endpoints
-        if mesh.denials_file is not None:
-            with contextlib.suppress(OSError, ValueError):
-                summary["denied"] = json.loads(mesh.denials_file.read_text())
+    summary = mesh.complete_summary()
     if summary is None:
         print(
             "gcf-mesh: error: the supervisor ended without a summary; logs in "

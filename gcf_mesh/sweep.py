@@ -23,8 +23,10 @@ from typing import Any
 import yaml
 
 from gcf_mesh.generate import generated_yaml
+from gcf_mesh.pfc_scenario import parse_any_scenario
+from gcf_mesh.scenario import RunSpec, parse_yaml
 
-__all__ = ["SweepPoint", "run_sweep"]
+__all__ = ["PointFile", "SweepPoint", "point_files", "run_sweep"]
 
 
 @dataclass(frozen=True)
@@ -38,12 +40,26 @@ class SweepPoint:
     ticks: int
 
 
-def _point_file(
-    base_text: str, tmp: Path, law: str, robots: int | None, latency: float, loss: float
-) -> Path:
-    data = yaml.safe_load(generated_yaml(robots) if robots is not None else base_text)
+@dataclass(frozen=True)
+class PointFile:
+    """One grid point's scenario: its YAML ``text``, already validated as ``scenario``."""
+
+    law: str
+    robots: int | None
+    latency: float
+    loss: float
+    text: str
+    scenario: RunSpec
+
+    @property
+    def name(self) -> str:
+        return f"{self.law}-{self.robots}-{self.latency:g}-{self.loss:g}.yaml"
+
+
+def _point_text(base_text: str, law: str, robots: int | None, latency: float, loss: float) -> str:
+    data = parse_yaml(generated_yaml(robots) if robots is not None else base_text, "<sweep>")
     if robots is not None:  # keep the file's time and tolerance on generated scenarios
-        base = yaml.safe_load(base_text)
+        base = parse_yaml(base_text, "<sweep>")
         for key in ("time", "convergence"):
             if key in base:
                 data[key] = base[key]
@@ -52,27 +68,39 @@ def _point_file(
         data.setdefault("controller", {})["law"] = law
     jitter = latency / 5.0
     data["network"] = {"default": {"latency": latency, "jitter": jitter, "loss": loss}}
-    path = tmp / f"{law}-{robots}-{latency:g}-{loss:g}.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
+    return yaml.safe_dump(data, sort_keys=False)
 
 
-def run_sweep(
+def point_files(
     base_text: str,
     laws: Sequence[str],
     robots: Sequence[int | None],
     latencies: Sequence[float],
     losses: Sequence[float],
+) -> list[PointFile]:
+    """Every combination's scenario, validated (a :class:`~gcf_mesh.errors.ScenarioError`
+    names the first point that is not), so no run starts for a grid that cannot finish.
+    Jitter is a fifth of the latency at every point."""
+    out = []
+    for law, n, latency, loss in itertools.product(laws, robots, latencies, losses):
+        text = _point_text(base_text, law, n, latency, loss)
+        where = f"<sweep point law {law}, robots {n}, latency {latency:g}, loss {loss:g}>"
+        out.append(PointFile(law, n, latency, loss, text, parse_any_scenario(text, where)))
+    return out
+
+
+def run_sweep(
+    points: Sequence[PointFile],
     progress: Callable[[Iterable[Any]], Iterable[Any]] = lambda it: it,
 ) -> list[SweepPoint]:
-    """Run every combination; ``progress`` wraps the iteration (e.g. a progress bar).
-    Jitter is a fifth of the latency at every point."""
-    combos = list(itertools.product(laws, robots, latencies, losses))
-    points = []
+    """Run every point of :func:`point_files`; ``progress`` wraps the iteration (e.g. a
+    progress bar)."""
+    results = []
     with tempfile.TemporaryDirectory() as tmp_dir:
         tmp = Path(tmp_dir)
-        for law, n, latency, loss in progress(combos):
-            path = _point_file(base_text, tmp, law, n, latency, loss)
+        for point in progress(points):
+            path = tmp / point.name
+            path.write_text(point.text)
             proc = subprocess.run(
                 [
                     sys.executable,
@@ -98,18 +126,18 @@ def run_sweep(
                     f"run {path.name} failed ({proc.returncode}): "
                     f"{(proc.stderr or proc.stdout).strip()[-500:]}"
                 )
-            points.append(
+            results.append(
                 SweepPoint(
-                    law,
-                    n,
-                    latency,
-                    loss,
+                    point.law,
+                    point.robots,
+                    point.latency,
+                    point.loss,
                     bool(s["converged"]),
                     s["convergence_time"],
                     int(s["ticks"]),
                 )
             )
-    return points
+    return results
 
 
 def write_csv(points: Sequence[SweepPoint], path: Path) -> None:

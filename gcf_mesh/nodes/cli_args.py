@@ -10,8 +10,9 @@ from typing import Any
 
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.keys import validate_run_name
+from gcf_mesh.limits import MAX_RUN_NAME_LENGTH
 from gcf_mesh.pfc_scenario import load_any_scenario
-from gcf_mesh.scenario import RunSpec
+from gcf_mesh.scenario import RunSpec, name_problem
 from gcf_mesh.transport.base import TransportError
 
 __all__ = ["node_parser", "open_transport", "scenario_or_exit"]
@@ -19,9 +20,13 @@ __all__ = ["node_parser", "open_transport", "scenario_or_exit"]
 
 def _run_name(value: str) -> str:
     try:
-        return validate_run_name(value)
+        validate_run_name(value)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+    problem = name_problem(value, MAX_RUN_NAME_LENGTH)
+    if problem is not None:
+        raise argparse.ArgumentTypeError(problem)
+    return value
 
 
 def node_parser(
@@ -47,7 +52,8 @@ def node_parser(
 
 
 def scenario_or_exit(path: str) -> RunSpec:
-    """Load the scenario, or print the one-line error and exit with code 2."""
+    """Load the scenario (under ``gcf-mesh up``, the copy the launcher validated and wrote
+    to ``RUN_DIR/scenario.yaml``), or print the one-line error and exit with code 2."""
     try:
         return load_any_scenario(path)
     except ScenarioError as err:
