@@ -208,3 +208,31 @@ def await_join(proc: Any, what: str, timeout: float = 40.0) -> tuple[str, list[s
         what,
     )
     return str(line), lines
+
+
+def run_started(u: Up, timeout: float = 60.0) -> float:
+    """The wall time of a running GCF mesh's time zero, from its first roster (published
+    from the start on): tests that act "t seconds into the run" sleep from there, so that a
+    slow start on a loaded machine does not move their action before the start."""
+    from gcf_mesh import keys
+    from gcf_mesh.messages import Roster, decode
+    from gcf_mesh.transport.zenoh_transport import ZenohTransport
+
+    mesh = u.mesh()
+    got: list[float] = []
+
+    def on_roster(key: str, payload: bytes) -> None:
+        with contextlib.suppress(ValueError):
+            got.append(decode(payload, Roster).start_wall)
+
+    watcher = ZenohTransport.connect([mesh["endpoint"]])
+    try:
+        watcher.subscribe(keys.roster(mesh["run"]), on_roster)
+        return float(wait_for(lambda: got[:1], timeout, "the run to start")[0])
+    finally:
+        watcher.close()
+
+
+def sleep_until(wall: float) -> None:
+    """Sleep until the wall clock reads ``wall`` (at once if it has passed)."""
+    time.sleep(max(0.0, wall - time.time()))

@@ -16,12 +16,12 @@ import pytest
 
 from gcf_mesh.analysis.analyze import analyze_file
 from gcf_mesh.recording.reader import read_recording
-from tests.integration.conftest import await_join, scenario_file
+from tests.integration.conftest import await_join, run_started, scenario_file, sleep_until
 
 pytestmark = pytest.mark.integration
 
 FIG12 = "fig12_grouped.yaml"  # groups a: 1 (path leader), 4, 5; b: 2, 6, 7; c: 3, 8, 9
-KILL_AFTER = 9.0  # s wall after mesh.json: about t = 14 s of simulation, near convergence
+KILL_AT = 7.0  # s wall after the start: t = 14 s of simulation (time scale 2), near convergence
 
 
 def _drill(up: Any, tmp_path: Path, name: str) -> Any:
@@ -70,7 +70,7 @@ def _check_after(summary: dict[str, Any] | None, err: str, rc: int, gone: list[i
 def test_robots_killed_mid_run(up: Any, tmp_path: Path, who: str, gone: list[int]) -> None:
     u = _drill(up, tmp_path, f"kill-{who}")
     pids = u.mesh()["pids"]
-    time.sleep(KILL_AFTER)
+    sleep_until(run_started(u) + KILL_AT)
     for rid in gone:
         _kill(pids[f"robot-{rid}"])
     rc, summary, err = u.finish()
@@ -84,7 +84,7 @@ def test_robots_killed_mid_run(up: Any, tmp_path: Path, who: str, gone: list[int
 def test_a_joined_robot_killed_mid_run(up: Any, robots: Any, tmp_path: Path) -> None:
     u = _drill(up, tmp_path, "kill-joined")
     mesh = u.mesh()
-    time.sleep(3.0)  # the run has started: joins are answered from then on
+    run_started(u)  # joins are answered from then on
     joined = robots("--connect", mesh["join_endpoints"][0], "--run", mesh["run"], "--id", "20")
     line, _ = await_join(joined, "robot 20 to join")
     assert "as robot 20" in line, line
