@@ -26,6 +26,7 @@ import json
 import math
 import sys
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -72,6 +73,7 @@ AHEAD = 1.0  # s of run time a message's tick may be ahead of the supervisor's c
 JOIN_RATE = 2.0  # joins admitted per second at most, on average ...
 JOIN_BURST = 4.0  # ... and at most this many at once
 EXTRA_MEMBERS = 20  # default --max-robots: the scenario's robots and this many joined
+EVENTS_KEPT = 1000  # events the summary lists (the newest)
 
 
 class Supervisor:
@@ -112,7 +114,8 @@ class Supervisor:
         self.stale = {i: 0 for i in self.ids}
         self.alive: set[str] = set()
         self.lost: list[int] = []
-        self.events: list[dict[str, Any]] = []
+        # The summary keeps the newest events (every one is printed and recorded).
+        self.events: deque[dict[str, Any]] = deque(maxlen=EVENTS_KEPT)
         self.stopping = False  # once the stop is sent, vanishing tokens are expected
         # Membership (GCF, realtime): the formation now, its roster version, join replies.
         self.current = scenario
@@ -121,7 +124,7 @@ class Supervisor:
         self.replies: dict[str, object] = {}
         self.joins: dict[int, dict[str, Any]] = {}
         self.gone_ids: set[int] = set()
-        self.membership_log: list[str] = []
+        self.membership_log: deque[str] = deque(maxlen=5)  # the live table's latest changes
         self.start_wall: float | None = None
         self.last_roster = 0.0
 
@@ -570,7 +573,7 @@ class Supervisor:
                 for i in m.robots
                 if i in m.followers
             },
-            "membership": self.membership_log[-5:],
+            "membership": list(self.membership_log),
             "rates": rates,
             "dropped": dropped,
             "malformed": self._malformed(),
@@ -617,7 +620,7 @@ class Supervisor:
             "lost": self.lost,
             "joins": {str(rid): info for rid, info in self.joins.items()},
             "members": list(self.current.ids),
-            "events": self.events,
+            "events": list(self.events),
             "pose_digest": m.digest,
             "final_poses": {str(i): list(p) for i, p in m.final.items()},
         }

@@ -11,6 +11,7 @@ from typing import Any
 import pytest
 
 from gcf_mesh import keys
+from gcf_mesh.limits import MAX_TICK
 from gcf_mesh.messages import JoinRequest, LinkReport, PlantPose, RobotState, VelocityCommand
 from gcf_mesh.nodes import supervisor as sup_mod
 from gcf_mesh.nodes.runtime import StopFlag
@@ -73,11 +74,12 @@ def _measure(sup: Supervisor, ticks: range) -> None:
 
 @pytest.mark.parametrize("mode", ["realtime", "lockstep"])
 def test_a_far_future_pose_is_dropped_and_the_meter_carries_on(mode: str) -> None:
-    # Before: a pose of tick 2^40 made the meter skip every tick up to it (99 % CPU, no end).
+    # Before: a pose of tick 2^40 made the meter skip every tick up to it (99 % CPU, no end);
+    # the wire now refuses ticks beyond MAX_TICK, the supervisor any beyond its window.
     sup, _ = _supervisor(mode)
     _started(sup)
     for rid in sup.ids:
-        sup._handle(*_pose(rid, 2**40), time.time())
+        sup._handle(*_pose(rid, MAX_TICK), time.time())
     _measure(sup, range(5))
     assert sup.meter.next_tick == 5 and sup.meter.skipped == 0
     assert sup.rejected["out_of_window"] == len(sup.ids)
