@@ -259,11 +259,19 @@ class LinkStats:
     def from_dict(cls, data: dict[str, float | int]) -> LinkStats:
         """Rebuild from :meth:`as_dict` output, validating every field.
 
+        The statistics come from the network (a node's link report), so every one is bounded
+        and they must agree with each other: counts are ints in ``[0, MAX_COUNT]`` with
+        ``sent = delivered + dropped``; delays are finite, ``0 <= delay_max <= MAX_DELAY``
+        [s], ``delay_sum <= delivered * delay_max`` and ``delay_sq_sum <= delivered *
+        delay_max**2`` (up to rounding), so means and deviations computed from them are
+        finite.
+
         Raises
         ------
         ValueError
-            On a missing or unknown key, a count that is not a non-negative int, or a delay
-            statistic that is not a finite number >= 0. The message names the field.
+            On a missing or unknown key, a count that is not an int in range, a delay
+            statistic that is not a finite number >= 0, or statistics that contradict each
+            other. The message names the field.
         """
         expected = set(_COUNT_FIELDS) | set(_DELAY_FIELDS)
         missing = expected - data.keys()
@@ -275,15 +283,28 @@ class LinkStats:
         counts: dict[str, int] = {}
         for name in _COUNT_FIELDS:
             value = data[name]
-            if type(value) is not int or value < 0:
-                raise ValueError(f"{name} must be an int >= 0, got {value!r}")
+            if type(value) is not int or not 0 <= value <= MAX_COUNT:
+                raise ValueError(f"{name} must be an int in [0, {MAX_COUNT}], got {value!r}")
             counts[name] = value
         delays: dict[str, float] = {}
         for name in _DELAY_FIELDS:
             value = data[name]
-            if type(value) not in (int, float) or not (math.isfinite(value) and value >= 0):
+            if type(value) not in (int, float) or not 0 <= value <= _DELAY_BOUND:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
             delays[name] = float(value)
+        n, top = counts["delivered"], delays["delay_max"]
+        slack = 1.0 + _ROUNDING
+        if top > MAX_DELAY:
+            raise ValueError(f"delay_max must be at most {MAX_DELAY:g} s, got {top!r}")
+        if delays["delay_sum"] > n * top * slack:
+            raise ValueError(
+                f"delay_sum must be at most delivered * delay_max, got {delays['delay_sum']!r}"
+            )
+        if delays["delay_sq_sum"] > n * top * top * slack:
+            raise ValueError(
+                "delay_sq_sum must be at most delivered * delay_max**2, got "
+                f"{delays['delay_sq_sum']!r}"
+            )
         if counts["delivered"] + counts["dropped"] != counts["sent"]:
             raise ValueError(
                 f"sent must equal delivered + dropped, got sent={counts['sent']}, "
@@ -310,6 +331,19 @@ class LinkStats:
 
 _COUNT_FIELDS = ("sent", "delivered", "dropped")
 _DELAY_FIELDS = ("delay_sum", "delay_sq_sum", "delay_max")
+
+MAX_COUNT = 2**53
+"""Largest message count a link's statistics may hold (exact in a float64)."""
+
+MAX_DELAY = 1e9
+"""s: largest delay a link's statistics may report (``gcf_mesh.limits.MAX_STAMP``; scenarios
+keep latencies far below it)."""
+
+# Any finite float (the sums are bounded through delay_max); the comparison also refuses NaN.
+_DELAY_BOUND = 1.7976931348623157e308
+# Relative rounding of sums of up to MAX_COUNT non-negative terms, far above what float
+# summation loses in practice (about sqrt(n) ulps).
+_ROUNDING = 1e-6
 
 
 class LinkModel:

@@ -69,15 +69,11 @@ def join_mesh(
     started = time.time() if started is None else started
     inbox = Inbox(Counters())
     pattern = keys.roster(run) if run is not None else keys.roster_any_run()
-    listening = [True]  # the subscription outlives the join (no unsubscribe): it goes quiet
-    on_roster = inbox.callback(Roster)
-    transport.subscribe(
-        pattern, lambda key, payload: on_roster(key, payload) if listening[0] else None
-    )
+    subscription = transport.subscribe(pattern, inbox.callback(Roster))
     try:
         return _ask(transport, inbox, want, stop, run, timeout, started)
     finally:
-        listening[0] = False
+        subscription.close()  # the robot's node follows the roster from here
 
 
 def _ask(
@@ -111,8 +107,11 @@ def _ask(
             if isinstance(reply, str):
                 raise JoinError(f"run {name!r} refused the join: {reply}")
             if isinstance(reply, int) and not isinstance(reply, bool):
-                base = parse_scenario(msg.scenario, f"<roster of {name}>")
-                scenario = decode_members(base, msg.members)
+                try:
+                    base = parse_scenario(msg.scenario, f"<roster of {name}>")
+                    scenario = decode_members(base, msg.members)
+                except ValueError:
+                    continue  # not a roster this robot can run (a forgery): the real one comes
                 if reply in scenario.ids:
                     clock = RunClock(msg.start_wall, msg.time_scale)
                     return Joined(name, reply, scenario, clock, msg.version)
@@ -121,9 +120,13 @@ def _ask(
                 raise JoinError(f"several runs are live ({', '.join(sorted(runs))}): give --run")
             chosen = next(iter(runs))
         if chosen is not None and now - last_ask >= ASK_PERIOD:
+            try:
+                request = JoinRequest(nonce=nonce, wall=now, started=started, want=want)
+            except ValueError as exc:  # what it asks for is more than the wire carries
+                raise JoinError(f"cannot ask to join: {exc}") from None
             if pub is None:
                 pub = transport.publisher(keys.join(chosen, nonce), command=True)
-            pub.put(encode(JoinRequest(nonce=nonce, wall=now, started=started, want=want)))
+            pub.put(encode(request))
             last_ask = now
         inbox.wait(0.05)
     raise JoinError("interrupted")
@@ -133,7 +136,7 @@ def run_joined(transport: Transport, joined: Joined, stop: StopFlag) -> RobotNod
     """Run the robot it was made until the run stops; returns the node (its counters)."""
     node = RobotNode(joined.scenario, joined.robot_id, transport, joined.run, stop)
     if node.roster is not None:
-        node.roster.version = joined.roster_version
+        node.roster.start_at(joined.roster_version)
 
     def on_supervisor(key: str, alive: bool) -> None:
         if not alive:  # the run is over (or its supervisor died): so is this robot's part

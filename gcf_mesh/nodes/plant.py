@@ -6,7 +6,20 @@ per control tick on ``gcf/<run>/plant/<id>/pose``. A robot whose commands stop (
 ``controller.max_age``, or whose liveliness token is gone) is braked: its input is zero.
 Link emulation of the robot -> plant links is applied here, where commands are received.
 Robots that join a running GCF mesh enter the physics at their roster's effective tick, at
-the start pose the roster gives; robots that leave stop being integrated and published.
+the start pose the roster gives; robots that leave stop being integrated and published, and
+the plant lets go of everything it held for them (link, publisher, last command).
+
+Nothing received is trusted, as a motor controller would not trust its bus:
+
+* a command whose id is not its key's is malformed; one whose tick or stamp is outside the
+  window around the plant's clock (:func:`~gcf_mesh.nodes.runtime.message_window`) is
+  dropped and counted (``out_of_window``) before the link emulation, so it can neither
+  become the robot's latest command nor hold it for long;
+* every command is saturated to that robot's own ``v_max`` and ``omega_max`` (the
+  membership's, for a robot that joined);
+* a physics step that would make a pose non-finite or leave the wire's bounds
+  (``|x|, |y| <= MAX_COORDINATE``) keeps that robot's pose instead, and is counted
+  (``held``, in the plant's log).
 
 * **realtime**: physics step ``j`` covers ``[j, j+1] * physics_dt`` and runs on the run's
   clock with the commands that have arrived by its start; poses go out at ``k * dt``.
@@ -20,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -30,6 +44,7 @@ import numpy as np
 
 from gcf_mesh import keys
 from gcf_mesh.core.kinematics import rk4_step
+from gcf_mesh.limits import MAX_COORDINATE
 from gcf_mesh.messages import Control, PlantPose, Roster, VelocityCommand, encode
 from gcf_mesh.nodes.runtime import (
     Counters,
@@ -41,6 +56,7 @@ from gcf_mesh.nodes.runtime import (
     RunClock,
     StopFlag,
     die_with_parent,
+    message_window,
 )
 from gcf_mesh.scenario import RunSpec, Scenario
 from gcf_mesh.transport import Transport
@@ -62,8 +78,11 @@ class PlantNode:
         self.lockstep = scenario.clock.mode == "lockstep"
         self.ids = scenario.ids
         self.poses = scenario.start_poses()
+        self.limits = self._limits(scenario)
         self.counters = Counters()
         self.inbox = Inbox(self.counters)
+        self.window = message_window(scenario)
+        self.tick = 0  # the tick the plant is at (lockstep, and before the start)
         net, seed, dt = scenario.network, scenario.seed, scenario.dt
         self.links: dict[int, LinkIn[VelocityCommand]] = {
             i: LinkIn.create(f"robot/{i}->plant", net.link(i, "plant"), seed, dt) for i in self.ids
@@ -94,6 +113,19 @@ class PlantNode:
         self.loop_latency: list[float] = []
         transport.declare_token(keys.alive_plant(run))
 
+    @staticmethod
+    def _limits(s: RunSpec) -> np.ndarray:
+        """Every robot's ``(v_max [m/s], omega_max [rad/s])``, ``(2, N)`` in index order."""
+        return np.array([[r.v_max for r in s.robots], [r.omega_max for r in s.robots]])
+
+    def _now(self, wall: float, clock: RunClock | None) -> tuple[int, float]:
+        """The plant's tick and simulation time [s] when a message arrived at ``wall``: on
+        the run's clock (realtime), else the tick it is at."""
+        if clock is None:
+            return self.tick, self.tick * self.s.dt
+        now = clock.at(wall)
+        return math.floor(now / self.s.dt), now
+
     def _receive(self, key: str, msg: object, wall: float, clock: RunClock | None) -> None:
         if isinstance(msg, Control):
             if msg.command == "stop":
@@ -101,7 +133,9 @@ class PlantNode:
             return
         if isinstance(msg, Roster):
             if self.roster is not None:
-                self.roster.offer(msg)
+                # Before the start the run's clock is not known: no tick check.
+                now_tick = self._now(wall, clock)[0] if clock is not None else None
+                self.roster.offer(msg, now_tick, wall)
             return
         if not isinstance(msg, VelocityCommand):
             return
@@ -111,6 +145,10 @@ class PlantNode:
             return
         if rid not in self.ids:
             return  # a robot that is not (yet, or any more) a member
+        now_tick, now = self._now(wall, clock)
+        if not (self.window.tick(msg.tick, now_tick) and self.window.stamp(msg.stamp, now)):
+            self.inbox.count_out_of_window()
+            return
         self.heard[rid] = max(self.heard[rid], msg.tick)
         if self.loop_file is not None:
             sent = self.loop_sent.pop((msg.tick, rid), None)
@@ -132,7 +170,26 @@ class PlantNode:
             held = self.latest.get(rid)
             if held is not None and rid not in self.lost and (now - held.stamp <= self.s.max_age):
                 u[0, n], u[1, n] = held.v, held.omega
-        return u
+        # Saturated as a motor controller would: whatever the command, the robot's own limits.
+        return np.clip(u, -self.limits, self.limits)
+
+    def _step(self, u: np.ndarray, dt: float) -> None:
+        """Integrate every pose by ``dt`` [s]; a robot whose step would leave the bounds (or
+        not be finite) keeps its pose."""
+        new = rk4_step(self.poses, u, self.s.d, dt)
+        ok = np.isfinite(new).all(axis=0) & (np.abs(new[:2]) <= MAX_COORDINATE).all(axis=0)
+        if not ok.all():
+            kept = [self.ids[n] for n in np.flatnonzero(~ok)]
+            if not self.counters.held:
+                print(
+                    f"gcf-mesh plant: robot(s) {kept}: a step would leave the bounds "
+                    f"(|x|, |y| <= {MAX_COORDINATE:g} m, finite); their poses are kept",
+                    file=sys.stderr,
+                    flush=True,
+                )
+            self.counters.held += len(kept)
+            new[:, ~ok] = self.poses[:, ~ok]
+        self.poses = new
 
     def _publish_poses(self, tick: int, now: float) -> None:
         wall = time.time()
@@ -180,9 +237,10 @@ class PlantNode:
             for key, msg, wall in self.inbox.drain():
                 self._receive(key, msg, wall, clock)
             if step % sub == 0:
-                self._follow_roster(step // sub)
-                self._publish_poses(step // sub, t_j)
-            self.poses = rk4_step(self.poses, self._inputs(t_j, t_j), self.s.d, pdt)
+                self.tick = step // sub
+                self._follow_roster(self.tick)
+                self._publish_poses(self.tick, t_j)
+            self._step(self._inputs(t_j, t_j), pdt)
             self.counters.ticks += 1
             if time.time() > clock.wall_at(t_j + pdt):
                 self.counters.missed += 1
@@ -197,6 +255,8 @@ class PlantNode:
             return
         held = {rid: self.poses[:, n] for n, rid in enumerate(self.ids)}
         net, seed, dt, run = s.network, s.seed, s.dt, self.run
+        for rid in set(self.ids) - set(s.ids):
+            self._forget(rid)
         for r in s.robots:
             if r.id not in held:
                 held[r.id] = np.array(r.pose, dtype=float)
@@ -205,20 +265,36 @@ class PlantNode:
                     f"robot/{r.id}->plant", net.link(r.id, "plant"), seed, dt
                 )
                 self.links[r.id] = link
-                self.reporter.add(link)
+                self.reporter.add(link)  # a robot back with its id: its statistics go on
                 self.heard[r.id] = -1
                 self.pubs[r.id] = self.t.publisher(keys.plant_pose(run, r.id))
-        for rid in set(self.ids) - set(s.ids):
-            # Its link and publisher stay (statistics; a robot may rejoin with its id);
-            # its last command must not drive it if it does.
-            self.latest.pop(rid, None)
         self.s, self.ids = s, s.ids
+        self.limits = self._limits(s)
+        self.window = message_window(s)
+        self.lost.intersection_update(self.ids)
         self.poses = np.array([held[i] for i in self.ids], dtype=float).T
+
+    def _forget(self, rid: int) -> None:
+        """Let go of what the plant holds for robot ``rid``, which left: its link (its
+        statistics stay reported, a bounded number), publisher and last command, so that
+        robots coming and going (or admitted and abandoned) cannot grow the plant."""
+        link = self.links.pop(rid, None)
+        if link is not None:
+            self.reporter.retire(link)
+        pub = self.pubs.pop(rid, None)
+        close = getattr(pub, "close", None)
+        if callable(close):  # transports whose publishers hold resources release them
+            close()
+        self.latest.pop(rid, None)  # it must not drive it if it comes back
+        self.heard.pop(rid, None)
+        for sent in [k for k in self.loop_sent if k[1] == rid]:
+            del self.loop_sent[sent]
 
     def _lockstep(self) -> None:
         dt, pdt = self.s.dt, self.s.physics_dt
         tick = 0
         while not self.stop.is_set():
+            self.tick = tick
             self._publish_poses(tick, tick * dt)
             deadline = time.time() + LOCKSTEP_TIMEOUT
             while not self.stop.is_set():
@@ -234,7 +310,7 @@ class PlantNode:
                 break
             u = self._inputs(tick * dt, float(tick))
             for _ in range(self.s.substeps):
-                self.poses = rk4_step(self.poses, u, self.s.d, pdt)
+                self._step(u, pdt)
             self.counters.ticks += 1
             tick += 1
             self.reporter.tick()

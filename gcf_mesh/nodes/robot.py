@@ -19,12 +19,22 @@ used (and counted in the published ``stale_neighbours``); a follower with no fre
 neighbour (a PFC robot missing either ring neighbour), or any robot without a fresh pose,
 brakes (commands zero) until data returns.
 
+Nothing received is trusted: a pose or state whose id is not its key's is malformed; one
+whose tick or stamp is outside the window around the robot's clock
+(:func:`~gcf_mesh.nodes.runtime.message_window`) is dropped and counted (``out_of_window``)
+before it reaches the link emulation, so no message can pin a neighbour's state or the
+robot's pose. What it publishes is kept inside the wire's bounds (a control law that
+returns a non-finite value brakes instead). When a neighbour leaves the membership, the
+robot closes the subscription and liveliness watch it opened for it and forgets its link
+(its statistics stay reported, a bounded number of them).
+
 Run as ``python -m gcf_mesh.nodes.robot --scenario FILE --id N --run NAME --connect EP``.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -34,6 +44,7 @@ from numpy.typing import NDArray
 
 from gcf_mesh import keys
 from gcf_mesh.core.kinematics import rk4_step
+from gcf_mesh.limits import MAX_ANGLE, MAX_COORDINATE, MAX_SPEED, MAX_TURN_RATE
 from gcf_mesh.messages import Control, PlantPose, RobotState, Roster, VelocityCommand, encode
 from gcf_mesh.nodes.controllers import controller_for
 from gcf_mesh.nodes.runtime import (
@@ -46,15 +57,33 @@ from gcf_mesh.nodes.runtime import (
     RunClock,
     StopFlag,
     die_with_parent,
+    message_window,
 )
 from gcf_mesh.scenario import RunSpec, Scenario
 from gcf_mesh.transport import Transport
+from gcf_mesh.transport.base import Subscription
 
 __all__ = ["RobotNode", "main"]
 
 FloatArray = NDArray[np.float64]
 REPORT_PERIOD = 1.0  # s wall, between link reports
 LOCKSTEP_TIMEOUT = 10.0  # s wall to wait for a tick's messages before going on without them
+# What a state may carry (the wire's bounds), for clipping what the robot publishes.
+_POSE_BOUND = np.array([MAX_COORDINATE, MAX_COORDINATE, MAX_ANGLE])
+_INPUT_BOUND = np.array([MAX_SPEED, MAX_TURN_RATE])
+_FRAME_BOUND = np.array([MAX_ANGLE, MAX_SPEED, MAX_TURN_RATE])
+
+
+def _clip2(values: FloatArray, bound: FloatArray | float) -> tuple[float, float]:
+    """Two values clipped to ``+-bound``, as floats (what the wire carries)."""
+    a, b = np.clip(values, -bound, bound)
+    return float(a), float(b)
+
+
+def _clip3(values: FloatArray, bound: FloatArray) -> tuple[float, float, float]:
+    """Three values clipped to ``+-bound``, as floats."""
+    a, b, c = np.clip(values, -bound, bound)
+    return float(a), float(b), float(c)
 
 
 class RobotNode:
@@ -67,6 +96,8 @@ class RobotNode:
         self.lockstep = scenario.clock.mode == "lockstep"
         self.counters = Counters()
         self.inbox = Inbox(self.counters)
+        self.window = message_window(scenario)
+        self.tick = 0  # the tick the loop is at (lockstep, and before the start)
         self.neighbours = scenario.neighbours(robot_id)
         self.controller = controller_for(scenario, robot_id)
         self.slot = self.controller.slot
@@ -100,7 +131,8 @@ class RobotNode:
 
         t = transport
         t.subscribe(keys.plant_pose(run, robot_id), self.inbox.callback(PlantPose))
-        self.heard_from: set[int] = set()  # robots whose states this robot subscribed to
+        # Per neighbour: the subscription to its states and the watch of its token.
+        self.listening: dict[int, tuple[Subscription, Subscription]] = {}
         for j in self.neighbours:
             self._listen_to(j)
         t.subscribe(keys.control(run), self.inbox.callback(Control))
@@ -128,18 +160,31 @@ class RobotNode:
         )
 
     def _listen_to(self, j: int) -> None:
-        if j not in self.heard_from:
-            self.heard_from.add(j)
+        if j not in self.listening:
             on_state = self.inbox.callback(RobotState)
 
             def on_sample(key: str, payload: bytes) -> None:
-                # A former neighbour's states still arrive (the subscription stays, there is
-                # no undeclaring in the transport): drop them before decoding.
+                # A former neighbour's states may still be in flight after the subscription
+                # closes: drop them before decoding.
                 if j in self.state_links:
                     on_state(key, payload)
 
-            self.t.subscribe(keys.robot_state(self.run, j), on_sample)
-            self.t.watch_liveliness(keys.alive_robot(self.run, j), self.lost.on_liveliness)
+            self.listening[j] = (
+                self.t.subscribe(keys.robot_state(self.run, j), on_sample),
+                self.t.watch_liveliness(keys.alive_robot(self.run, j), self.lost.on_liveliness),
+            )
+
+    def _stop_listening_to(self, j: int) -> None:
+        """Release everything held for neighbour ``j`` (it left, or is no neighbour now):
+        its subscription and watch (each a Zenoh thread), its link and its data."""
+        for handle in self.listening.pop(j, ()):
+            handle.close()
+        link = self.state_links.pop(j, None)
+        if link is not None:
+            self.reporter.retire(link)
+        self.states.pop(j, None)
+        self.heard.pop(j, None)
+        self.lost.discard(j)
 
     def _follow_roster(self, tick: int) -> None:
         """Switch topology, slot and controller when a new membership's tick has come."""
@@ -158,22 +203,29 @@ class RobotNode:
             self.stop.set()
             return
         self.s = s
+        self.window = message_window(s)
         new = s.neighbours(self.id)
+        for j in set(self.neighbours) - set(new):
+            self._stop_listening_to(j)
         for j in new:
             if j not in self.state_links:
                 self.state_links[j] = link = self._state_link(j)
                 self.reporter.add(link)
                 self.heard[j] = -2
                 self._listen_to(j)
-        for j in set(self.neighbours) - set(new):
-            self.state_links.pop(j)
-            self.states.pop(j, None)
-            self.heard.pop(j, None)
         self.neighbours = new
         self.controller = controller_for(s, self.id, self.controller)
         self.slot = self.controller.slot
 
     # --- receiving --------------------------------------------------------------------------
+
+    def _now(self, wall: float, clock: RunClock | None) -> tuple[int, float]:
+        """The robot's tick and simulation time [s] when a message arrived at ``wall``: on
+        the run's clock (realtime), else the tick its loop is at."""
+        if clock is None or self.lockstep:
+            return self.tick, self.tick * self.s.dt
+        now = clock.at(wall)
+        return math.floor(now / self.s.dt), now
 
     def _receive(self, key: str, msg: object, wall: float, clock: RunClock | None) -> None:
         if isinstance(msg, Control):
@@ -182,11 +234,18 @@ class RobotNode:
             return
         if isinstance(msg, Roster):
             if self.roster is not None:
-                self.roster.offer(msg)
+                # Before the start of a realtime run the clock is not known: no tick check.
+                known = clock is not None or self.lockstep
+                self.roster.offer(msg, self._now(wall, clock)[0] if known else None, wall)
             return
+        if isinstance(msg, (PlantPose, RobotState)):
+            now_tick, now = self._now(wall, clock)
         if isinstance(msg, PlantPose):
             if msg.robot_id != self.id:
                 self.inbox.count_malformed()
+                return
+            if not (self.window.tick(msg.tick, now_tick) and self.window.stamp(msg.stamp, now)):
+                self.inbox.count_out_of_window()
                 return
             if self.lockstep:
                 self.pose_ticks.add(msg.tick)
@@ -202,6 +261,13 @@ class RobotNode:
                 return
             if j not in self.state_links:
                 return  # a robot that was a neighbour before the membership changed
+            # A state's stamp is its estimate's, which may be old: only its future is bounded.
+            if not (
+                (msg.tick < 0 or self.window.tick(msg.tick, now_tick))
+                and self.window.stamp(msg.stamp, now, oldest=False)
+            ):
+                self.inbox.count_out_of_window()
+                return
             self.heard[j] = max(self.heard[j], msg.tick)
             if msg.tick < 0:
                 # Start announcements are set-up data, re-sent until the run starts: they
@@ -257,8 +323,11 @@ class RobotNode:
             fresh = [st for j, st in sorted(self.states.items()) if now - st.stamp <= s.max_age]
             stale = len(self.neighbours) - len(fresh)
             result = self.controller.compute(pose, self.cmd, fresh, now)
-            if result is not None:
+            # A law that returns a non-finite value (it cannot, from data inside the wire's
+            # bounds) brakes rather than publish it.
+            if result is not None and all(np.isfinite(part).all() for part in result):
                 u, frame, reference = result
+                u = np.clip(u, -_INPUT_BOUND, _INPUT_BOUND)
                 estimate = (now, frame, reference)
         if estimate is not None:
             self.estimate = estimate
@@ -314,11 +383,13 @@ class RobotNode:
                     tick=tick,
                     stamp=stamp,
                     wall=wall,
-                    pose=(float(pose[0]), float(pose[1]), float(pose[2])),
-                    inputs=(float(inputs[0]), float(inputs[1])),
-                    reference=(float(reference[0]), float(reference[1])),
-                    formation=(float(frame[0]), float(frame[1]), float(frame[2])),
-                    slot=(float(self.slot[0]), float(self.slot[1])),
+                    # Inside the wire's bounds whatever the estimate (a formation far out can
+                    # extrapolate beyond them): receivers would refuse the state otherwise.
+                    pose=_clip3(pose, _POSE_BOUND),
+                    inputs=_clip2(inputs, _INPUT_BOUND),
+                    reference=_clip2(reference, MAX_COORDINATE),
+                    formation=_clip3(frame, _FRAME_BOUND),
+                    slot=_clip2(np.asarray(self.slot, dtype=float), MAX_COORDINATE),
                     stale_neighbours=stale,
                 )
             )
@@ -362,6 +433,7 @@ class RobotNode:
         dt = self.s.dt
         tick = first_tick
         while not self.stop.is_set():
+            self.tick = tick
             t_k = tick * dt
             # Sleep to the tick, then take what came: arrival times are stamped in the
             # callbacks, so waking for every message would only burn CPU.
@@ -388,6 +460,7 @@ class RobotNode:
     def _lockstep(self) -> None:
         tick = 0
         while not self.stop.is_set():
+            self.tick = tick
             deadline = time.time() + LOCKSTEP_TIMEOUT
             while not self.stop.is_set():
                 for key, msg, wall in self.inbox.drain():
@@ -402,7 +475,8 @@ class RobotNode:
                 self.inbox.wait(0.05)
             if self.stop.is_set():
                 break
-            self.pose_ticks.discard(tick)
+            # Ticks up to this one are done (a late pose of an earlier one is no use).
+            self.pose_ticks = {k for k in self.pose_ticks if k > tick}
             self._deliver(float(tick))
             self.step(tick, tick * self.s.dt)
             self.counters.ticks += 1

@@ -1,7 +1,34 @@
 """What every node process shares: stopping on signals, an inbox for transport callbacks,
-the run's clock, link emulation on what a node receives, and its counters.
+the run's clock, the window of ticks a node accepts, link emulation on what a node
+receives, and its counters.
 
 Nothing here imports zenoh: nodes are written against :class:`~gcf_mesh.transport.Transport`.
+
+**Windows** (:func:`in_window`, :func:`message_window`). A pose, command or state carries
+the tick it belongs to, and receivers keep the newest; without a bound one message with a
+far-future tick would win forever. So every receiver drops, and counts
+(``out_of_window``), a message whose tick or stamp is outside a window around its own clock,
+before it reaches the link emulation (a forgery must not shift a link's seeded random
+stream or its statistics):
+
+* **behind**: ``ceil((max_age + worst link delay) / dt) + WINDOW_MARGIN`` ticks. Nothing is
+  used once older than ``max_age`` (states go stale, poses and commands brake), so what is
+  dropped here would never have been used; the emulated delay is added after this check,
+  but is allowed for anyway, so that the same window also fits a receiver that checks
+  after its delay line.
+* **ahead**, realtime: ``ceil(max_age / dt) + WINDOW_MARGIN`` ticks. On one host a sender's
+  tick is never ahead of the receiver's clock at arrival (it is computed at or after its
+  start); across hosts the clocks may differ. Robots warn when theirs and the plant's
+  differ by more than ``max_age / 2``, so two hosts the warning does not fire for are at most
+  ``max_age`` apart, and data from a clock further ahead is as unusable as data ``max_age``
+  old.
+* **ahead**, lockstep: ``LOCKSTEP_AHEAD`` (1) tick: a robot computes tick ``k`` only after
+  the plant's pose ``k``, and the plant integrates tick ``k`` only after every robot's
+  command ``k``, so no two nodes are more than one tick apart.
+
+Stamps are held to the same window in seconds (``ticks * dt``), except that a state's
+stamp may be arbitrarily old (a robot without fresh data repeats its last estimate with
+that estimate's stamp): only its future is bounded.
 """
 
 from __future__ import annotations
@@ -19,21 +46,36 @@ from typing import Any, Generic, TypeVar
 from gcf_mesh.keys import parse_robot_id
 from gcf_mesh.membership import decode_members
 from gcf_mesh.messages import LinkReport, Message, Roster, WireError, decode, encode
-from gcf_mesh.netem import DelayLine, LinkConfig, LinkModel
-from gcf_mesh.scenario import Scenario
+from gcf_mesh.netem import DelayLine, LinkConfig, LinkModel, LinkStats
+from gcf_mesh.scenario import NetworkSpec, RunSpec, Scenario
 from gcf_mesh.transport.base import Publisher
 
 __all__ = [
+    "JITTER_SPAN",
+    "LOCKSTEP_AHEAD",
     "PARENT_ENV",
+    "RETIRED_LINKS",
+    "ROSTER_FORGET",
+    "ROSTER_LEAD",
+    "ROSTER_LEAD_TICKS",
+    "ROSTER_PENDING",
+    "ROSTER_SLACK",
+    "WINDOW_MARGIN",
     "Counters",
     "Inbox",
     "LinkIn",
     "LostRobots",
     "Reporter",
+    "RosterFollower",
     "RunClock",
     "StopFlag",
+    "Window",
     "die_with_parent",
     "emit",
+    "in_window",
+    "message_window",
+    "roster_lead",
+    "worst_delay",
 ]
 
 M = TypeVar("M", bound=Message)
@@ -73,6 +115,92 @@ class Counters:
     ticks: int = 0  # ticks computed (a robot publishes one command and one state per tick)
     missed: int = 0  # ticks that came due and were skipped or finished late
     skipped: int = 0  # ticks that came due while the node was still late: not computed
+    out_of_window: int = 0  # messages whose tick or stamp was outside the window (in_window)
+    held: int = 0  # plant: physics steps that kept a pose instead of leaving the bounds
+
+
+# --- Windows ---------------------------------------------------------------------------------
+
+WINDOW_MARGIN = 2
+"""ticks added to every window: a message's arrival is rounded down to the receiver's tick,
+and a sender computes a tick for a while after it begins."""
+
+LOCKSTEP_AHEAD = 1
+"""ticks a lockstep message may be ahead of its receiver (see the module docstring)."""
+
+JITTER_SPAN = 4.0
+"""A link's worst delay counts ``latency + JITTER_SPAN * jitter`` for normal jitter (its
+standard deviation; ``jitter`` is the half-width of uniform jitter)."""
+
+
+def in_window(tick: int, now_tick: int, behind: int, ahead: int) -> bool:
+    """Whether ``tick`` is within ``[now_tick - behind, now_tick + ahead]`` (all in control
+    ticks): the one rule every node applies to the ticks and stamps it receives."""
+    return now_tick - behind <= tick <= now_tick + ahead
+
+
+def worst_delay(network: NetworkSpec) -> float:
+    """The longest delay [s] any link of ``network`` emulates (its default or an override),
+    counting ``JITTER_SPAN`` standard deviations of normal jitter."""
+    configs = [network.default, *network.overrides.values()]
+    return max(
+        c.latency + (JITTER_SPAN if c.jitter_dist == "normal" else 1.0) * c.jitter for c in configs
+    )
+
+
+@dataclass(frozen=True)
+class Window:
+    """How far [ticks] a received message may be behind and ahead of the receiver's tick;
+    ``dt`` [s] converts stamps."""
+
+    behind: int
+    ahead: int
+    dt: float
+
+    def tick(self, tick: int, now_tick: int) -> bool:
+        """Whether a message of ``tick`` is in the window at the receiver's ``now_tick``."""
+        return in_window(tick, now_tick, self.behind, self.ahead)
+
+    def stamp(self, stamp: float, now: float, oldest: bool = True) -> bool:
+        """Whether a stamp [s] is in the window at the receiver's simulation time ``now``
+        [s]; ``oldest=False`` bounds only the future (a state's stamp may be old)."""
+        if stamp > now + self.ahead * self.dt:
+            return False
+        return not oldest or stamp >= now - self.behind * self.dt
+
+
+def message_window(spec: RunSpec) -> Window:
+    """The window a node of ``spec``'s run holds poses, commands and states to (see the
+    module docstring for why these sizes)."""
+    dt = spec.dt
+    behind = math.ceil((spec.max_age + worst_delay(spec.network)) / dt) + WINDOW_MARGIN
+    if spec.clock.mode == "lockstep":
+        return Window(behind, LOCKSTEP_AHEAD, dt)
+    return Window(behind, math.ceil(spec.max_age / dt) + WINDOW_MARGIN, dt)
+
+
+ROSTER_LEAD_TICKS = 10
+"""ticks: a membership change applies at least this many ticks after it is decided ..."""
+
+ROSTER_LEAD = 0.5
+"""s wall: ... and at least this long (the supervisor's ``JOIN_LEAD``)."""
+
+ROSTER_SLACK = 2.0
+"""s wall a roster's effective tick may be further ahead than its lead (the supervisor's own
+clock may run ahead of the run's by its message window, changes queue behind each other)."""
+
+ROSTER_FORGET = 3.5
+"""s wall: a roster version not re-sent for this long (the supervisor re-sends its current
+one every second) gives way to a lower version that keeps arriving."""
+
+ROSTER_PENDING = 16
+"""Most membership changes a node holds waiting for their tick (each is a whole scenario)."""
+
+
+def roster_lead(spec: RunSpec) -> int:
+    """Ticks between deciding a membership change and applying it:
+    ``max(ROSTER_LEAD_TICKS, ceil(ROSTER_LEAD * time_scale / dt))``."""
+    return max(ROSTER_LEAD_TICKS, math.ceil(ROSTER_LEAD * spec.clock.time_scale / spec.dt))
 
 
 class Inbox:
@@ -107,6 +235,11 @@ class Inbox:
         """Count one malformed message found by the main loop (the callbacks count theirs)."""
         with self._lock:
             self._counters.malformed += 1
+
+    def count_out_of_window(self) -> None:
+        """Count one message dropped for its tick or stamp (see :func:`in_window`)."""
+        with self._lock:
+            self._counters.out_of_window += 1
 
     def push(self, key: str, item: object) -> None:
         """Queue something other than a decoded message (e.g. a liveliness change)."""
@@ -147,6 +280,10 @@ class RunClock:
 
     def now(self) -> float:
         return (time.time() - self.start_wall) * self.time_scale
+
+    def at(self, wall: float) -> float:
+        """Simulation time [s] at wall time ``wall`` [s] (e.g. a message's arrival)."""
+        return (wall - self.start_wall) * self.time_scale
 
     def wall_at(self, t: float) -> float:
         return self.start_wall + t / self.time_scale
@@ -196,9 +333,18 @@ class LinkIn(Generic[T]):
         return self.line.pop_due(now)
 
 
+RETIRED_LINKS = 256
+"""Links of robots that left whose statistics a node keeps reporting (the newest); older
+ones are forgotten, so robots coming and going cannot grow a node's memory or reports."""
+
+
 class Reporter:
     """Publishes a node's statistics (:class:`LinkReport`) at most once per ``period`` [s
-    wall], and whenever forced (on the way out)."""
+    wall], and whenever forced (on the way out).
+
+    A link of a robot that left is :meth:`retire`-d: its statistics stay in the reports (at
+    most :data:`RETIRED_LINKS` of them), and carry on if a link of that name is added again.
+    """
 
     def __init__(
         self,
@@ -208,23 +354,47 @@ class Reporter:
         counters: Counters,
         period: float = 1.0,
     ) -> None:
-        self._pub, self._node, self._links = publisher, node, list(links)
+        self._pub, self._node = publisher, node
+        self._links: dict[str, LinkIn[Any]] = {}
+        self._retired: dict[str, LinkStats] = {}
         self._counters, self._period, self._last = counters, period, 0.0
+        for link in links:
+            self.add(link)
 
     def add(self, link: LinkIn[Any]) -> None:
         """Report ``link`` too (a link to a robot that joined)."""
-        self._links.append(link)
+        old = self._retired.pop(link.name, None)
+        if old is not None:
+            link.model.stats.merge(old)
+        self._links[link.name] = link
+
+    def retire(self, link: LinkIn[Any]) -> None:
+        """Stop holding ``link`` (its robot left); its statistics stay reported."""
+        if self._links.get(link.name) is link:
+            del self._links[link.name]
+            self._retired.pop(link.name, None)
+            self._retired[link.name] = link.model.stats
+            while len(self._retired) > RETIRED_LINKS:
+                del self._retired[next(iter(self._retired))]  # the oldest (dicts keep order)
+
+    @property
+    def links(self) -> dict[str, LinkIn[Any]]:
+        """The links reported live, by name."""
+        return dict(self._links)
 
     def report(self) -> LinkReport:
         c = self._counters
+        links = {name: stats.as_dict() for name, stats in self._retired.items()}
+        links.update((name, ln.model.stats.as_dict()) for name, ln in self._links.items())
         return LinkReport(
             node=self._node,
             wall=time.time(),
-            links={ln.name: ln.model.stats.as_dict() for ln in self._links},
+            links=links,
             malformed=c.malformed,
             ticks=c.ticks,
             skipped=c.skipped,
             missed=c.missed,
+            out_of_window=c.out_of_window,
         )
 
     def tick(self, force: bool = False) -> None:
@@ -241,29 +411,72 @@ class RosterFollower:
     ``tick`` (the newest of those whose tick has come, once), else None. Rosters wait in
     version order, so a change that follows another before the first applied takes effect
     after it, as at the supervisor. A roster that does not decode counts as malformed.
+
+    Rules against a roster that would lock the real supervisor's out (one with an absurd
+    version or effective tick):
+
+    * **Effective tick**: one more than ``roster_lead + ROSTER_SLACK`` (as ticks) plus the
+      message window's ``ahead`` beyond the node's own tick is dropped and counted
+      (``out_of_window``): the supervisor never schedules a change further ahead. Past
+      ticks are fine (the supervisor re-sends its current roster every second).
+    * **Version**: a newer version wins, as before; but a version is believed only while it
+      is re-sent. If the version this node holds has not arrived again for
+      ``ROSTER_FORGET`` seconds while a lower one arrives, the held one was not the
+      supervisor's (it re-sends its current roster every second): it is forgotten, with
+      every change it brought that is still waiting, and the lower one is taken.
+    * A change that is not later than one still waiting supersedes it, and at most
+      ``ROSTER_PENDING`` changes wait, so a flood of rosters holds bounded memory.
     """
 
-    def __init__(self, base: Scenario, counters: Counters) -> None:
+    def __init__(self, base: Scenario, counters: Counters, version: int = 0) -> None:
         self.base, self._counters = base, counters
-        self.version = 0
-        self._pending: list[tuple[int, Scenario]] = []
+        self.version = version
+        self._seen = time.time()  # wall time the held version last arrived
+        self._pending: list[tuple[int, int, Scenario]] = []  # (tick, version, scenario)
+        window = message_window(base)
+        self.ahead = (
+            roster_lead(base)
+            + math.ceil(ROSTER_SLACK * base.clock.time_scale / base.dt)
+            + window.ahead
+        )
 
-    def offer(self, msg: Roster) -> None:
-        if msg.version <= self.version or not msg.members:
+    def start_at(self, version: int, wall: float | None = None) -> None:
+        """Hold ``version`` as seen at ``wall`` (a robot that joined with that roster)."""
+        self.version = version
+        self._seen = time.time() if wall is None else wall
+
+    def offer(self, msg: Roster, now_tick: int | None = None, wall: float | None = None) -> None:
+        """Take ``msg`` (arrived at ``wall`` [s], the node at ``now_tick``; None: the clock
+        is not known yet, its tick is not checked)."""
+        wall = time.time() if wall is None else wall
+        if now_tick is not None and msg.effective_tick > now_tick + self.ahead:
+            self._counters.out_of_window += 1
+            return
+        if not msg.members:
+            return
+        if msg.version == self.version:
+            self._seen = wall
+            return
+        if msg.version < self.version and wall - self._seen <= ROSTER_FORGET:
             return
         try:
             scenario = decode_members(self.base, msg.members)
         except ValueError:
             self._counters.malformed += 1
             return
-        self.version = msg.version
-        self._pending.append((msg.effective_tick, scenario))
+        if msg.version < self.version:
+            # The held version was not re-sent: forget it and whatever it queued.
+            self._pending = [p for p in self._pending if p[1] < msg.version]
+        self.version, self._seen = msg.version, wall
+        self._pending = [p for p in self._pending if p[0] < msg.effective_tick]
+        self._pending.append((msg.effective_tick, msg.version, scenario))
+        del self._pending[:-ROSTER_PENDING]
 
     def due(self, tick: int) -> Scenario | None:
-        ready = [s for at, s in self._pending if at <= tick]
+        ready = [s for at, _, s in self._pending if at <= tick]
         if not ready:
             return None
-        self._pending = [(at, s) for at, s in self._pending if at > tick]
+        self._pending = [p for p in self._pending if p[0] > tick]
         return ready[-1]
 
 

@@ -45,7 +45,7 @@ REPORT = LinkReport(
     node="robot_3",
     wall=1.7e9,
     links={
-        "1->3": {
+        "robot/1->robot/3": {
             "sent": 10,
             "delivered": 9,
             "dropped": 1,
@@ -53,7 +53,7 @@ REPORT = LinkReport(
             "delay_sq_sum": 0.03,
             "delay_max": 0.07,
         },
-        "2->3": {
+        "robot/2->robot/3": {
             "sent": 0,
             "delivered": 0,
             "dropped": 0,
@@ -252,11 +252,17 @@ MALFORMED: dict[str, tuple[bytes, str]] = {
     "unknown control command": (_pack(_raw(CONTROL, command="pause")), "command"),
     "empty node name": (_pack(_raw(REPORT, node="")), "node"),
     "links not a map": (_pack(_raw(REPORT, links=[1, 2])), "links"),
-    "links row not a map": (_pack(_raw(REPORT, links={"a": 3})), "links"),
-    "links value a string": (_pack(_raw(REPORT, links={"a": {"sent": "x"}})), "links"),
-    "links row missing stats": (_pack(_raw(REPORT, links={"a": {"sent": 1}})), "links"),
-    "links value nan": (_pack(_raw(REPORT, links={"a": {"delay_sum": math.nan}})), "links"),
-    "links value bool": (_pack(_raw(REPORT, links={"a": {"sent": True}})), "links"),
+    "links row not a map": (_pack(_raw(REPORT, links={"robot/1->plant": 3})), "links"),
+    "links value a string": (_pack(_raw(REPORT, links={"robot/1->plant": {"sent": "x"}})), "links"),
+    "links row missing stats": (
+        _pack(_raw(REPORT, links={"robot/1->plant": {"sent": 1}})),
+        "links",
+    ),
+    "links value nan": (
+        _pack(_raw(REPORT, links={"robot/1->plant": {"delay_sum": math.nan}})),
+        "links",
+    ),
+    "links value bool": (_pack(_raw(REPORT, links={"robot/1->plant": {"sent": True}})), "links"),
     "binary where string": (_pack(_raw(REPORT, node=b"robot_3")), "node"),
     "ext type where float": (_pack(_raw(CMD, omega=msgpack.ExtType(5, b"abc"))), "omega"),
     "timestamp ext where float": (
@@ -265,7 +271,7 @@ MALFORMED: dict[str, tuple[bytes, str]] = {
     ),
     "huge nested structure": (_deeply_nested(100_000), "msgpack"),
     "huge nested field": (
-        _pack(_raw(REPORT, links={"a": {"b": [[[[[[[[[[[1]]]]]]]]]]]}})),
+        _pack(_raw(REPORT, links={"robot/1->plant": {"b": [[[[[[[[[[[1]]]]]]]]]]]}})),
         "links",
     ),
     "huge map": (_pack({**_raw(CONTROL), **{f"k{i}": i for i in range(50_000)}}), "unknown"),
@@ -280,9 +286,10 @@ def test_malformed_payloads_raise_wire_error(name: str) -> None:
         decode(data)
 
 
-def test_biggest_msgpack_int_is_a_finite_float() -> None:
-    decoded = decode(_pack(_raw(CMD, omega=2**64 - 1)), VelocityCommand)
-    assert decoded.omega == float(2**64 - 1)
+def test_biggest_msgpack_int_is_refused_by_its_bound_not_by_an_overflow() -> None:
+    with pytest.raises(WireError, match="omega"):
+        decode(_pack(_raw(CMD, omega=2**64 - 1)), VelocityCommand)
+    assert decode(_pack(_raw(CMD, omega=-2)), VelocityCommand).omega == -2.0
 
 
 def test_corpus_is_big_enough() -> None:

@@ -107,6 +107,7 @@ def test_robot_brakes_without_a_pose() -> None:
 
 def test_robot_ignores_stale_neighbours_and_counts_them() -> None:
     h = Harness()
+    h.node.tick = 20  # lockstep: the robot is at tick 20
     h.put(
         keys.plant_pose("r", 1),
         PlantPose(robot_id=1, seq=1, tick=20, stamp=1.0, wall=0.0, pose=(-5.0, 0.0, 0.0)),
