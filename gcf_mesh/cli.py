@@ -43,8 +43,10 @@ class _App(typer.Typer):
         try:
             code = super().__call__(*args, **{**kwargs, "standalone_mode": False})
         except _CLICK_EXCEPTION as exc:
-            message = exc.format_message()  # type: ignore[attr-defined]
-            print(f"gcf-mesh: error: {_one_line(message)}", file=sys.stderr)
+            # Bare `gcf-mesh` printed the help already (as typer does, nothing more).
+            if type(exc).__name__ != "NoArgsIsHelpError":
+                message = exc.format_message()  # type: ignore[attr-defined]
+                print(f"gcf-mesh: error: {_one_line(message)}", file=sys.stderr)
             sys.exit(int(exc.exit_code))  # type: ignore[attr-defined]
         except typer.Abort:
             print("gcf-mesh: aborted", file=sys.stderr)

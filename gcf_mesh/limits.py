@@ -116,8 +116,8 @@ MAX_TICKS = 10**7
 """Most control ticks in a run (``duration / dt``)."""
 
 MAX_ROBOT_TICKS = 5 * 10**6
-"""Most ``robots x ticks`` in a run: ``sim`` keeps every tick of every robot, about 100-300
-bytes each, so this bounds its memory near 1.5 GB."""
+"""Most ``robots x ticks`` in a run: ``sim`` keeps every tick of every robot, about 75 bytes
+each, so this bounds its memory near 400 MB."""
 
 MIN_TIME_SCALE = 1e-3
 """Slowest realtime clock (simulated seconds per wall second)."""

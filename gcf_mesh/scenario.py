@@ -827,6 +827,7 @@ def read_clock(top: _Node, dt: float) -> ClockSpec:
 
 _INT_TAG = "tag:yaml.org,2002:int"
 _MERGE_TAG = "tag:yaml.org,2002:merge"
+_TIMESTAMP_TAG = "tag:yaml.org,2002:timestamp"
 
 
 class _TooDeep(Exception):
@@ -873,12 +874,19 @@ def _check_nodes(loader: _Loader, root: yaml.Node, source: str) -> None:
             continue
         seen.add(id(node))
         if isinstance(node, yaml.ScalarNode):
+            if node.tag == _TIMESTAMP_TAG:
+                try:  # built now (and cached) so that an impossible date names its field
+                    loader.construct_object(node)
+                except (ValueError, OverflowError) as exc:
+                    raise ScenarioError(
+                        source, path or "(top level)", f"expected a valid date: {exc}"
+                    ) from None
             if node.tag == _INT_TAG and len(node.value) > lim.MAX_INT_DIGITS:
                 raise ScenarioError(
                     source,
                     path or "(top level)",
-                    f"expected an integer of at most {lim.MAX_INT_DIGITS} digits, got "
-                    f"{len(node.value)}",
+                    f"expected an integer of at most {lim.MAX_INT_DIGITS} digits, got one "
+                    f"of {len(node.value)} characters",
                 )
         elif isinstance(node, yaml.SequenceNode):
             stack.extend((item, f"{path}[{i}]") for i, item in enumerate(node.value))
@@ -911,8 +919,9 @@ def parse_yaml(text: str, source: str) -> Any:
     :data:`~gcf_mesh.limits.MAX_YAML_DEPTH` and integers longer than
     :data:`~gcf_mesh.limits.MAX_INT_DIGITS`.
     """
-    loader = _Loader(text)
+    loader: _Loader | None = None
     try:
+        loader = _Loader(text)
         node = loader.get_single_node()
         if node is None:
             return None
@@ -921,6 +930,8 @@ def parse_yaml(text: str, source: str) -> Any:
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "YAML"
+        if isinstance(exc, yaml.reader.ReaderError):
+            where = f"character {exc.position + 1}"
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise ScenarioError(source, where, f"malformed YAML: {printable(problem)}") from None
     except _TooDeep as exc:
@@ -935,7 +946,8 @@ def parse_yaml(text: str, source: str) -> Any:
         # A scalar the resolver matched but Python cannot build (a timestamp 2001-13-45).
         raise ScenarioError(source, "YAML", f"malformed YAML: {printable(str(exc))}") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def read_name(top: _Node) -> tuple[str, str, int]:

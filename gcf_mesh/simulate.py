@@ -178,14 +178,41 @@ def simulate(scenario: Scenario) -> SimResult:
     )
 
 
+_MEASURE_CHUNK = 20_000
+"""Follower-ticks measured at once: the error functions make a dozen temporaries per
+sample, so whole runs at once would triple sim's memory (scenarios allow
+:data:`~gcf_mesh.limits.MAX_ROBOT_TICKS` robot-ticks)."""
+
+
 def measure(
     scenario: Scenario, times: FloatArray, poses: FloatArray, inputs: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``e_f`` ``(T, M)``, Lyapunov ``V`` ``(T, M)`` and true slot points ``(T, M, 2)`` of a run
-    given its ``poses`` ``(T, 3, N)`` and ``inputs`` ``(T, 2, N)``, all ticks at once."""
+    given its ``poses`` ``(T, 3, N)`` and ``inputs`` ``(T, 2, N)``, in chunks of ticks."""
     n = poses.shape[2]
     lead = scenario.index(scenario.path_leader)
     fol = np.array([i for i in range(n) if i != lead], dtype=np.intp)
+    t_count, m = times.size, fol.size
+    e_f = np.empty((t_count, m))
+    v_lyap = np.empty((t_count, m))
+    points = np.empty((t_count, m, 2))
+    step = max(1, _MEASURE_CHUNK // max(m, 1))
+    for a in range(0, t_count, step):
+        b = min(t_count, a + step)
+        e_f[a:b], v_lyap[a:b], points[a:b] = _measure(
+            scenario, fol, lead, times[a:b], poses[a:b], inputs[a:b]
+        )
+    return e_f, v_lyap, points
+
+
+def _measure(
+    scenario: Scenario,
+    fol: NDArray[np.intp],
+    lead: int,
+    times: FloatArray,
+    poses: FloatArray,
+    inputs: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     t_count, m = times.size, fol.size
     slots = np.tile(scenario.slot_array()[fol], (t_count, 1))
     leader_poses = np.repeat(poses[:, :, lead].T, m, axis=1)
