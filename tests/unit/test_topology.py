@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from gcf_mesh.core.topology import Topology, flat_adjacency, grouped_adjacency
+from gcf_mesh.core.topology import Topology, flat_adjacency, grouped_adjacency, spanning_roots
 
 # Eq. 16: row i lists whom robot i hears; robot 5 (index 4) hears nobody.
 EQ16 = [
@@ -307,3 +307,89 @@ def test_flat_adjacency_with_leader_not_at_zero() -> None:
     expected[2] = 0
     np.testing.assert_array_equal(a, expected)
     assert Topology(a).roots() == [2]
+
+
+# --------------------------------------------------------------------------- linear time
+
+
+def _brute_roots(a: np.ndarray) -> list[int]:
+    """Every node's own breadth-first search (the quadratic definition)."""
+    n = a.shape[0]
+    out = []
+    for root in range(n):
+        seen, frontier = {root}, [root]
+        while frontier:
+            frontier = [i for j in frontier for i in np.flatnonzero(a[:, j]) if i not in seen]
+            seen.update(frontier)
+        if len(seen) == n:
+            out.append(root)
+    return out
+
+
+def test_roots_equal_the_definition_on_random_graphs() -> None:
+    rng = np.random.default_rng(10)
+    for _ in range(400):
+        n = int(rng.integers(1, 12))
+        a = (rng.random((n, n)) < rng.uniform(0.05, 0.6)).astype(float)
+        np.fill_diagonal(a, 0.0)
+        t = Topology(a)
+        assert t.roots() == _brute_roots(a)
+        if t.roots():
+            edges = t.spanning_tree()
+            assert len(edges) == n - 1 and reaches_all(edges, t.roots()[0], n)
+            assert all(a[v, u] > 0 for u, v in edges)
+
+
+def test_grouped_adjacency_equals_its_definition() -> None:
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        n = int(rng.integers(2, 30))
+        order = rng.permutation(n).tolist()
+        cuts = sorted(rng.choice(np.arange(1, n), size=min(3, n - 1), replace=False).tolist())
+        groups = [g for g in np.split(np.array(order), cuts) if len(g)]
+        leaders = [int(g[0]) for g in groups]
+        expected = np.zeros((n, n))
+        for members in [*groups, leaders]:
+            for i in members:
+                for j in members:
+                    if i != j:
+                        expected[i, j] = 1.0
+        expected[leaders[0], :] = 0.0
+        np.testing.assert_array_equal(
+            grouped_adjacency([g.tolist() for g in groups], leaders, leaders[0], n), expected
+        )
+
+
+N_LARGE = 200_000
+
+
+@pytest.mark.timeout(120)
+def test_spanning_roots_are_linear_in_the_graph() -> None:
+    """200,000 robots: a per-node search (the old check, N^2: 4 * 10^10 steps, hours)
+    could not finish under the timeout; the linear one takes about a second per graph."""
+    chain = [[j + 1] for j in range(N_LARGE - 1)] + [[]]  # 0 -> 1 -> ... -> N-1
+    assert spanning_roots(chain) == [0]
+    ring = [[(j + 1) % N_LARGE] for j in range(N_LARGE)]  # every node is a root
+    assert spanning_roots(ring) == list(range(N_LARGE))
+    # Grouped as Eq. 15 (followers hearing only their leader, to keep it small): the path
+    # leader 0 hears nobody; 400 group leaders hear each other and their 499 followers.
+    size = 500
+    leaders = list(range(0, N_LARGE, size))
+    succ: list[list[int]] = [[] for _ in range(N_LARGE)]
+    for g in leaders:
+        succ[g] += [h for h in leaders if h not in (g, 0)] + list(range(g + 1, g + size))
+        for f in range(g + 1, g + size):
+            if g != 0:
+                succ[f].append(g)
+    assert spanning_roots(succ) == [0]
+    split = [*chain[: N_LARGE // 2 - 1], [], *chain[N_LARGE // 2 :]]  # two halves: no root
+    assert spanning_roots(split) == []
+
+
+def test_a_scenario_of_the_most_robots_validates() -> None:
+    """MAX_ROBOTS in one flat group (10^6 edges) loads, its spanning tree checked."""
+    from gcf_mesh.generate import generated_scenario
+    from gcf_mesh.limits import MAX_ROBOTS
+
+    s = generated_scenario(MAX_ROBOTS, group_size=MAX_ROBOTS, duration=1.0, mode="flat")
+    assert len(s.robots) == MAX_ROBOTS and s.topology.roots() == [s.index(s.path_leader)]
