@@ -574,39 +574,45 @@ def _stats_table(name: str, value: object) -> dict[str, dict[str, float | int]]:
     return table
 
 
-def _tree(name: str, value: object, max_nodes: int, max_depth: int, max_text: int) -> None:
-    """Bound a free-form structure whose receiver checks its meaning: at most ``max_nodes``
-    values, ``max_depth`` levels, strings of at most ``max_text`` characters, string keys,
-    finite numbers; nothing but maps, arrays, strings, numbers, bools and nil."""
-    todo: list[tuple[object, int]] = [(value, 0)]
-    seen = 0
-    while todo:
-        item, depth = todo.pop()
-        seen += 1
-        if seen > max_nodes:
+def _tree(name: str, value: object, max_nodes: int, max_depth: int, max_text: int) -> object:
+    """A free-form structure whose receiver checks its meaning, bounded: at most
+    ``max_nodes`` values, ``max_depth`` levels, strings of at most ``max_text`` characters,
+    string keys, finite numbers; nothing but maps, arrays, strings, numbers, bools and nil.
+    Returns it as decode gives it (arrays as tuples, numbers as Python ints and floats)."""
+    budget = [max_nodes]
+
+    def walk(item: object, depth: int) -> object:
+        budget[0] -= 1
+        if budget[0] < 0:
             raise ValueError(f"{name} holds more than {max_nodes} values")
         kind = type(item)
         if kind is str:
             if len(item) > max_text:  # type: ignore[arg-type]
                 raise ValueError(f"{name} holds a string longer than {max_text} characters")
-        elif kind is float:
-            _as_float(name, item)
-        elif kind is int or kind is bool or item is None:
-            if kind is int and abs(item) > 2**64:  # type: ignore[arg-type]
+            return item
+        if kind is bool or item is None:
+            return item
+        if isinstance(item, numbers.Integral) and not isinstance(item, bool):
+            if abs(int(item)) > 2**64:
                 raise ValueError(f"{name} holds an int out of range")
-        elif kind in (tuple, list, dict):
+            return int(item)
+        if isinstance(item, numbers.Real) and not isinstance(item, bool):
+            return _as_float(name, item)
+        if isinstance(item, (tuple, list, dict)):
             if depth >= max_depth:
                 raise ValueError(f"{name} is nested deeper than {max_depth} levels")
-            if kind is dict:
-                for key in item:  # type: ignore[attr-defined]
+            if isinstance(item, dict):
+                out = {}
+                for key, v in item.items():
                     if type(key) is not str:
                         raise ValueError(f"{name} map keys must be strings, got {_describe(key)}")
-                    todo.append((key, depth + 1))
-                todo.extend((v, depth + 1) for v in item.values())  # type: ignore[attr-defined]
-            else:
-                todo.extend((v, depth + 1) for v in item)  # type: ignore[attr-defined]
-        else:
-            raise ValueError(f"{name} holds a {kind.__name__}")
+                    walk(key, depth + 1)
+                    out[key] = walk(v, depth + 1)
+                return out
+            return tuple(walk(v, depth + 1) for v in item)
+        raise ValueError(f"{name} holds a {kind.__name__}")
+
+    return walk(value, 0)
 
 
 def _map(name: str, value: object) -> dict[str, object]:
@@ -618,17 +624,14 @@ def _map(name: str, value: object) -> dict[str, object]:
 
 
 def _members(name: str, value: object) -> dict[str, object]:
-    table = _map(name, value)
-    _tree(name, table, _MEMBER_NODES, 4, MAX_NAME)
-    return table
+    return _tree(name, _map(name, value), _MEMBER_NODES, 4, MAX_NAME)  # type: ignore[return-value]
 
 
 def _want(name: str, value: object) -> dict[str, object]:
     table = _map(name, value)
     if len(table) > _WANT_KEYS:
         raise ValueError(f"{name} must have at most {_WANT_KEYS} entries, got {len(table)}")
-    _tree(name, table, 4 * _WANT_KEYS + 1, 2, MAX_NAME)
-    return table
+    return _tree(name, table, 4 * _WANT_KEYS + 1, 2, MAX_NAME)  # type: ignore[return-value]
 
 
 def _replies(name: str, value: object) -> dict[str, object]:

@@ -176,7 +176,8 @@ class PlantNode:
     def _step(self, u: np.ndarray, dt: float) -> None:
         """Integrate every pose by ``dt`` [s]; a robot whose step would leave the bounds (or
         not be finite) keeps its pose."""
-        new = rk4_step(self.poses, u, self.s.d, dt)
+        with np.errstate(invalid="ignore", over="ignore"):  # such a step is caught below
+            new = rk4_step(self.poses, u, self.s.d, dt)
         ok = np.isfinite(new).all(axis=0) & (np.abs(new[:2]) <= MAX_COORDINATE).all(axis=0)
         if not ok.all():
             kept = [self.ids[n] for n in np.flatnonzero(~ok)]

@@ -163,10 +163,11 @@ class Window:
 
     def stamp(self, stamp: float, now: float, oldest: bool = True) -> bool:
         """Whether a stamp [s] is in the window at the receiver's simulation time ``now``
-        [s]; ``oldest=False`` bounds only the future (a state's stamp may be old)."""
-        if stamp > now + self.ahead * self.dt:
+        [s], give or take half a tick (stamps are ``tick * dt`` in floating point);
+        ``oldest=False`` bounds only the future (a state's stamp may be old)."""
+        if stamp > now + (self.ahead + 0.5) * self.dt:
             return False
-        return not oldest or stamp >= now - self.behind * self.dt
+        return not oldest or stamp >= now - (self.behind + 0.5) * self.dt
 
 
 def message_window(spec: RunSpec) -> Window:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -67,7 +68,25 @@ REPORT = LinkReport(
     missed=1,
     skipped=0,
 )
-ALL: list[Message] = [STATE, CMD, POSE, CONTROL, REPORT]
+JOIN = JoinRequest(
+    nonce="host-12-0a1b2c3d",
+    wall=1.7e9,
+    started=1.7e9 - 2.0,
+    want={"id": 7, "group": "left", "slot": [-1.0, 2.0], "v_max": 1.5},
+)
+ROSTER = Roster(
+    version=3,
+    effective_tick=120,
+    start_wall=1.7e9,
+    time_scale=2.0,
+    scenario="name: demo\n",
+    members={
+        "robots": [[1, "all", [0.0, 0.0], [0.0, 0.0, 0.0], 1.0, 0.2]],
+        "groups": [["all", 1, "", 1.5]],
+    },
+    replies={"host-12-0a1b2c3d": 7, "host-13-ffff": "the run is full"},
+)
+ALL: list[Message] = [STATE, CMD, POSE, CONTROL, REPORT, JOIN, ROSTER]
 
 
 def _raw(msg: Message, **changes: Any) -> dict[str, Any]:
@@ -276,6 +295,90 @@ MALFORMED: dict[str, tuple[bytes, str]] = {
     ),
     "huge map": (_pack({**_raw(CONTROL), **{f"k{i}": i for i in range(50_000)}}), "unknown"),
     "big negative int id": (_pack(_raw(CMD, robot_id=-(2**63))), "robot_id"),
+    # Bounds (gcf_mesh.limits and the wire's own): finite is not enough.
+    "huge speed": (_pack(_raw(CMD, vel=1.7e308)), "vel"),
+    "speed just over MAX_SPEED": (_pack(_raw(CMD, vel=-100.0001)), "vel"),
+    "turn rate over MAX_TURN_RATE": (_pack(_raw(CMD, omega=101)), "omega"),
+    "far-future command tick": (_pack(_raw(CMD, tick=2**40)), "tick"),
+    "command tick -1": (_pack(_raw(CMD, tick=-1)), "tick"),
+    "far-future state tick": (_pack(_raw(STATE, tick=2**40)), "tick"),
+    "far-future pose tick": (_pack(_raw(POSE, tick=2**31)), "tick"),
+    "stamp beyond MAX_STAMP": (_pack(_raw(POSE, stamp=-1.1e9)), "stamp"),
+    "coordinate beyond MAX_COORDINATE": (_pack(_raw(POSE, pose=[1e6 + 1, 0.0, 0.0])), r"pose\[0\]"),
+    "angle beyond MAX_ANGLE": (_pack(_raw(STATE, pose=[0.0, 0.0, 2e6])), r"pose\[2\]"),
+    "reference beyond the bounds": (_pack(_raw(STATE, reference=[0.0, -1e7])), "reference"),
+    "formation speed too high": (_pack(_raw(STATE, formation=[0.0, 1e3, 0.0])), "formation"),
+    "inputs turn rate too high": (_pack(_raw(STATE, inputs=[0.0, -1e3])), "inputs"),
+    "slot beyond the bounds": (_pack(_raw(STATE, slot=[1e300, 0.0])), "slot"),
+    "state tick below -1": (_pack(_raw(STATE, tick=-2)), "tick"),
+    "negative wall": (_pack(_raw(CMD, wall=-1.0)), "wall"),
+    "wall after 2106": (_pack(_raw(CONTROL, wall=2.0**33)), "wall"),
+    "seq beyond MAX_COUNT": (_pack(_raw(CMD, seq=2**60)), "seq"),
+    "stale count beyond any robot count": (_pack(_raw(STATE, stale_neighbours=2**40)), "stale"),
+    "node name with a slash": (_pack(_raw(REPORT, node="robot/3")), "node"),
+    "node name too long": (_pack(_raw(REPORT, node="r" * 65)), "node"),
+    "link name made up": (
+        _pack(_raw(REPORT, links={"a->b": REPORT.links["robot/1->robot/3"]})),
+        "links",
+    ),
+    "link id out of range": (
+        _pack(_raw(REPORT, links={"robot/9999999999->plant": REPORT.links["robot/1->robot/3"]})),
+        "links",
+    ),
+    "too many links": (
+        _pack(
+            _raw(
+                REPORT,
+                links={
+                    f"robot/{i}->plant": REPORT.links["robot/2->robot/3"] for i in range(1, 4098)
+                },
+            )
+        ),
+        "links",
+    ),
+    "delays inconsistent": (
+        _pack(
+            _raw(
+                REPORT,
+                links={"robot/1->plant": {**REPORT.links["robot/1->robot/3"], "delay_max": 0.01}},
+            )
+        ),
+        "delay_sum",
+    ),
+    "counter beyond MAX_COUNT": (_pack(_raw(REPORT, malformed=2**64 - 1)), "malformed"),
+    "out_of_window negative": (_pack(_raw(REPORT, out_of_window=-1)), "out_of_window"),
+    "nonce with a wildcard": (_pack(_raw(JOIN, nonce="a/*")), "nonce"),
+    "want with too many keys": (_pack(_raw(JOIN, want={f"k{i}": 1 for i in range(9)})), "want"),
+    "want nested": (_pack(_raw(JOIN, want={"slot": [[1.0, 2.0]]})), "want"),
+    "want with nan": (_pack(_raw(JOIN, want={"v_max": math.nan})), "want"),
+    "want with a long name": (_pack(_raw(JOIN, want={"group": "g" * 65})), "want"),
+    "want with bytes": (_pack(_raw(JOIN, want={"group": b"g"})), "want"),
+    "join started before 1970": (_pack(_raw(JOIN, started=-5.0)), "started"),
+    "roster version beyond MAX_COUNT": (_pack(_raw(ROSTER, version=2**62)), "version"),
+    "roster effective tick far ahead": (
+        _pack(_raw(ROSTER, effective_tick=2**40)),
+        "effective_tick",
+    ),
+    "roster time scale 0": (_pack(_raw(ROSTER, time_scale=0.0)), "time_scale"),
+    "roster time scale 1e9": (_pack(_raw(ROSTER, time_scale=1e9)), "time_scale"),
+    "roster scenario too long": (_pack(_raw(ROSTER, scenario="#" * 1_000_001)), "scenario"),
+    "roster scenario empty": (_pack(_raw(ROSTER, scenario="")), "scenario"),
+    "roster members too many": (
+        _pack(_raw(ROSTER, members={"robots": [[i, "a"] for i in range(12_000)]})),
+        "members",
+    ),
+    "roster members nested deep": (_pack(_raw(ROSTER, members={"robots": [[[[[1]]]]]})), "members"),
+    "roster members long name": (_pack(_raw(ROSTER, members={"groups": [["g" * 65]]})), "members"),
+    "roster members inf": (_pack(_raw(ROSTER, members={"robots": [[math.inf]]})), "members"),
+    "roster replies too many": (
+        _pack(_raw(ROSTER, replies={f"n{i}": 1 for i in range(257)})),
+        "replies",
+    ),
+    "roster reply id 0": (_pack(_raw(ROSTER, replies={"n": 0})), "replies"),
+    "roster reply a list": (_pack(_raw(ROSTER, replies={"n": [1]})), "replies"),
+    "roster reason too long": (_pack(_raw(ROSTER, replies={"n": "x" * 1025})), "replies"),
+    "roster reply key not a key chunk": (_pack(_raw(ROSTER, replies={"a b": 3})), "replies"),
+    "payload over MAX_PAYLOAD": (b"\xc4" + b"\x00" * (4 * 2**20), "limit"),
 }
 
 
@@ -349,3 +452,76 @@ def test_fuzz_mutated_valid_messages() -> None:
             data = data[: int(rng.integers(0, len(data)))]
         seen.add(_outcome(bytes(data)))
     assert seen == {"refused", "decoded"}
+
+
+# --- Bounds at construction, and compatible extension -----------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"v": 1.7e308}, "v"),
+        ({"v": 100.5}, "v"),
+        ({"omega": -1e3}, "omega"),
+        ({"tick": 2**40}, "tick"),
+        ({"tick": -1}, "tick"),
+        ({"stamp": 2e9}, "stamp"),
+        ({"wall": -0.5}, "wall"),
+        ({"seq": 2**60}, "seq"),
+    ],
+)
+def test_a_sender_cannot_build_what_receivers_refuse(kwargs: dict[str, Any], field: str) -> None:
+    fields = {"robot_id": 3, "seq": 7, "tick": 40, "stamp": 2.0, "wall": 1.7e9, "v": 0.2}
+    with pytest.raises(ValueError, match=field):
+        VelocityCommand(**{**fields, "omega": 0.0, **kwargs})
+
+
+def test_free_form_tables_are_normalised_as_decode_gives_them() -> None:
+    # Lists in a roster's members or a join's wants become tuples at construction, so a
+    # message built by its sender equals what its receivers decode.
+    assert decode(encode(ROSTER)) == ROSTER
+    assert ROSTER.members["robots"] == ((1, "all", (0.0, 0.0), (0.0, 0.0, 0.0), 1.0, 0.2),)
+    assert decode(encode(JOIN)) == JOIN
+
+
+def test_out_of_window_travels_only_when_not_zero() -> None:
+    # Receivers that predate the field keep reading the reports of nodes that drop nothing.
+    payload = msgpack.unpackb(encode(REPORT))
+    assert "out_of_window" not in payload
+    assert decode(_pack(payload), LinkReport).out_of_window == 0
+    counted = dataclasses.replace(REPORT, out_of_window=5)
+    assert msgpack.unpackb(encode(counted))["out_of_window"] == 5
+    assert decode(encode(counted)) == counted
+
+
+def test_the_largest_legitimate_roster_fits_the_wire() -> None:
+    # MAX_ROBOTS members in as many groups, with a scenario of MAX_SCENARIO_BYTES, decodes.
+    from gcf_mesh.limits import MAX_ROBOTS, MAX_SCENARIO_BYTES
+    from gcf_mesh.messages import MAX_PAYLOAD
+
+    big = Roster(
+        version=2**40,
+        effective_tick=2**31 - 1,
+        start_wall=1.7e9,
+        time_scale=100.0,
+        scenario="#" * MAX_SCENARIO_BYTES,
+        members={
+            "robots": [
+                [2**31 - 1 - i, "g" * 64, [1e6, -1e6], [1e6, -1e6, 3.14], 100.0, 100.0]
+                for i in range(MAX_ROBOTS)
+            ],
+            "groups": [["g" * 64, 2**31 - 1 - i, "triangle", 1e6] for i in range(MAX_ROBOTS)],
+        },
+        replies={f"{'h' * 40}-{i}": "r" * 1024 for i in range(256)},
+    )
+    data = encode(big)
+    assert len(data) <= MAX_PAYLOAD
+    assert decode(data) == big
+
+
+def test_link_reports_have_room_for_every_member_and_the_retired() -> None:
+    from gcf_mesh.limits import MAX_ROBOTS
+    from gcf_mesh.messages import MAX_LINKS
+    from gcf_mesh.nodes.runtime import RETIRED_LINKS
+
+    assert MAX_LINKS >= MAX_ROBOTS + RETIRED_LINKS + 1

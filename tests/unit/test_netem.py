@@ -294,12 +294,29 @@ def test_stats_round_trip_through_dict() -> None:
         ({"delay_max": -0.1}, "delay_max"),
         ({"extra": 1}, "extra"),
         ({"sent": 3}, "sent"),
+        # From the network, so bounded and consistent (means and deviations stay finite).
+        ({"sent": 2**60, "delivered": 2**60 - 1}, "sent"),
+        ({"delay_max": 1e10, "delay_sum": 1e10, "delay_sq_sum": 1e20}, "delay_max"),
+        ({"delay_max": math.inf}, "delay_max"),
+        ({"delay_max": 0.1, "delay_sum": 0.5}, "delay_sum"),
+        ({"delay_max": 0.1, "delay_sum": 0.1, "delay_sq_sum": 1.0}, "delay_sq_sum"),
+        ({"delay_sq_sum": 1.7e308}, "delay_sq_sum"),
     ],
 )
 def test_stats_from_dict_validates(change: dict[str, float | int], field: str) -> None:
     data = {**LinkStats(sent=2, delivered=1, dropped=1).as_dict(), **change}
     with pytest.raises(ValueError, match=field):
         LinkStats.from_dict(data)
+
+
+def test_stats_of_a_real_link_pass_their_own_checks() -> None:
+    # Sums of many rounded delays stay within the consistency checks' rounding allowance,
+    # even where they are tight (every delay the largest: a constant latency).
+    for config in (LinkConfig(latency=0.07), LinkConfig(latency=0.05, jitter=0.03)):
+        model = LinkModel(config, 1, "a->b")
+        for _ in range(50_000):
+            model.decide()
+        assert LinkStats.from_dict(model.stats.as_dict()) == model.stats
 
 
 def test_stats_from_dict_missing_field() -> None:

@@ -3,17 +3,37 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from gcf_mesh import keys
-from gcf_mesh.messages import PlantPose, RobotState, VelocityCommand, decode, encode
+from gcf_mesh.membership import encode_members, plan_join
+from gcf_mesh.messages import PlantPose, RobotState, Roster, VelocityCommand, decode, encode
 from gcf_mesh.netem import LinkConfig
+from gcf_mesh.nodes.plant import PlantNode
 from gcf_mesh.nodes.robot import RobotNode
-from gcf_mesh.nodes.runtime import Counters, Inbox, LinkIn, StopFlag
-from gcf_mesh.scenario import ClockSpec, load_scenario
+from gcf_mesh.nodes.runtime import (
+    LOCKSTEP_AHEAD,
+    RETIRED_LINKS,
+    ROSTER_FORGET,
+    ROSTER_PENDING,
+    WINDOW_MARGIN,
+    Counters,
+    Inbox,
+    LinkIn,
+    Reporter,
+    RosterFollower,
+    RunClock,
+    StopFlag,
+    in_window,
+    message_window,
+    roster_lead,
+)
+from gcf_mesh.scenario import ClockSpec, NetworkSpec, Scenario, load_scenario
 from gcf_mesh.transport import MemoryBus, MemoryTransport
 from gcf_mesh.transport.memory import key_matches
 
@@ -183,3 +203,368 @@ def test_robot_without_a_pose_repeats_its_last_estimate_not_zeros() -> None:
     # age it out), never a reference at the origin stamped "now".
     assert state.reference == (x, y) and state.formation == (th, 0.0, 0.0)
     assert state.stamp == -h.s.dt
+
+
+# --- Windows: what a node accepts around its own clock ------------------------------------
+
+FIG12 = Path(__file__).resolve().parents[2] / "configs" / "fig12_grouped.yaml"
+
+
+def test_in_window_is_inclusive_on_both_sides() -> None:
+    assert in_window(10, 10, 0, 0)
+    assert in_window(7, 10, 3, 1) and in_window(11, 10, 3, 1)
+    assert not in_window(6, 10, 3, 1) and not in_window(12, 10, 3, 1)
+    assert not in_window(2**40, 10, 3, 1)
+
+
+def test_message_window_sizes() -> None:
+    s = load_scenario(FIG12)  # realtime, dt 0.05 s, max_age 0.5 s, ideal links
+    w = message_window(s)
+    assert (w.behind, w.ahead) == (10 + WINDOW_MARGIN, 10 + WINDOW_MARGIN)
+    # A link's worst delay widens what may be behind: 0.1 s + 4 x 0.02 s is 4 ticks.
+    slow = dataclasses.replace(
+        s, network=NetworkSpec(LinkConfig(latency=0.1, jitter=0.02), {(2, 6): LinkConfig()})
+    )
+    assert message_window(slow).behind == math.ceil((0.5 + 0.18) / 0.05) + WINDOW_MARGIN
+    assert message_window(slow).ahead == w.ahead
+    # Lockstep: a robot and the plant are never more than a tick apart.
+    lock = dataclasses.replace(s, clock=ClockSpec("lockstep", 1.0))
+    assert message_window(lock).ahead == LOCKSTEP_AHEAD == 1
+    # Stamps: a state's may be old (a repeated estimate), not in the future.
+    assert w.stamp(-1e6, 10.0, oldest=False) and not w.stamp(-1e6, 10.0)
+    assert w.stamp(10.0 + w.ahead * w.dt, 10.0)
+    assert not w.stamp(10.0 + (w.ahead + 1) * w.dt, 10.0)
+    assert not w.stamp(10.0 - (w.behind + 1) * w.dt, 10.0)
+
+
+class RealtimeRig:
+    """A node of Fig. 12 (realtime) on an in-memory bus, 5 s into its run."""
+
+    def __init__(self) -> None:
+        self.s = load_scenario(FIG12)
+        self.bus = MemoryBus()
+        self.feed = MemoryTransport(self.bus)
+        self.clock = RunClock(start_wall=1_000.0, time_scale=1.0)
+        self.now = 5.0  # s of run time "now"
+        self.tick = 100
+
+    def deliver(
+        self, node: PlantNode | RobotNode, key: str, msg: object, at: float | None = None
+    ) -> None:
+        """Put ``msg`` on the bus; the node receives it as if it arrived at run time ``at``."""
+        self.feed.put(key, encode(msg))  # type: ignore[arg-type]
+        wall = self.clock.start_wall + (self.now if at is None else at)
+        for k, m, _ in node.inbox.drain():
+            node._receive(k, m, wall, self.clock)
+
+    def cmd(
+        self, rid: int, tick: int, v: float = 0.5, omega: float = 0.1, **kw: Any
+    ) -> VelocityCommand:
+        fields = {"seq": tick, "stamp": tick * self.s.dt, "wall": 1_005.0, **kw}
+        return VelocityCommand(robot_id=rid, tick=tick, v=v, omega=omega, **fields)
+
+    def state(self, j: int, tick: int, stamp: float | None = None) -> RobotState:
+        x, y = self.s.slots[j]
+        return RobotState(
+            robot_id=j,
+            seq=max(tick, 0),
+            tick=tick,
+            stamp=tick * self.s.dt if stamp is None else stamp,
+            wall=1_005.0,
+            pose=(x, y, 0.0),
+            inputs=(1.0, 0.0),
+            reference=(x, y),
+            formation=(0.0, 1.0, 0.0),
+            slot=(x, y),
+            stale_neighbours=0,
+        )
+
+    def plant(self) -> PlantNode:
+        return PlantNode(self.s, MemoryTransport(self.bus), "r", StopFlag(install=False))
+
+    def robot(self, rid: int) -> RobotNode:
+        return RobotNode(self.s, rid, MemoryTransport(self.bus), "r", StopFlag(install=False))
+
+
+def test_plant_drops_and_counts_commands_outside_its_window() -> None:
+    rig = RealtimeRig()
+    plant = rig.plant()
+    key = keys.robot_cmd("r", 6)
+    ahead = plant.window.ahead
+    for forged in (
+        rig.cmd(6, 2**31 - 1),  # far future: would drive robot 6 for the rest of the run
+        rig.cmd(6, rig.tick + ahead + 1),  # just beyond the window
+        rig.cmd(6, rig.tick - plant.window.behind - 1),  # older than anything usable
+        rig.cmd(6, rig.tick, stamp=1e8),  # a stamp that would never age out
+    ):
+        rig.deliver(plant, key, forged)
+    assert plant.counters.out_of_window == 4 and plant.counters.malformed == 0
+    # None reached the link emulation (its statistics and random stream are untouched).
+    assert plant.links[6].model.stats.sent == 0
+    assert plant.heard[6] == -1
+    plant._inputs(rig.now, rig.now)
+    assert 6 not in plant.latest
+    # The real command, and one at the edge of the window, are taken.
+    rig.deliver(plant, key, rig.cmd(6, rig.tick, v=0.7))
+    rig.deliver(plant, key, rig.cmd(6, rig.tick + ahead, v=0.3))
+    u = plant._inputs(rig.now, rig.now)
+    assert plant.counters.out_of_window == 4
+    assert plant.latest[6].tick == rig.tick + ahead
+    assert u[0, plant.ids.index(6)] == 0.3
+
+
+def test_a_command_at_the_edge_of_the_window_wins_only_until_the_clock_passes_it() -> None:
+    rig = RealtimeRig()
+    plant = rig.plant()
+    key = keys.robot_cmd("r", 6)
+    forged_tick = rig.tick + plant.window.ahead
+    rig.deliver(plant, key, rig.cmd(6, forged_tick, v=2.0, omega=2.0))
+    for k in range(rig.tick, forged_tick + 3):
+        rig.now = k * rig.s.dt
+        rig.deliver(plant, key, rig.cmd(6, k, v=0.1, omega=0.0))
+        u = plant._inputs(rig.now + 1e-6, rig.now + 1e-6)  # arrivals are rounded wall times
+    assert plant.latest[6].tick == forged_tick + 2  # the real commands took over
+    assert u[0, plant.ids.index(6)] == 0.1
+
+
+def test_plant_saturates_every_command_to_the_robots_own_limits() -> None:
+    rig = RealtimeRig()
+    plant = rig.plant()
+    leader = rig.s.robots[rig.s.index(1)]
+    follower = rig.s.robots[rig.s.index(6)]
+    rig.deliver(plant, keys.robot_cmd("r", 1), rig.cmd(1, rig.tick, v=99.0, omega=-99.0))
+    rig.deliver(plant, keys.robot_cmd("r", 6), rig.cmd(6, rig.tick, v=-99.0, omega=99.0))
+    u = plant._inputs(rig.now, rig.now)
+    n1, n6 = plant.ids.index(1), plant.ids.index(6)
+    assert (u[0, n1], u[1, n1]) == (leader.v_max, -leader.omega_max)
+    assert (u[0, n6], u[1, n6]) == (-follower.v_max, follower.omega_max)
+
+
+def test_plant_keeps_a_pose_rather_than_leave_the_bounds() -> None:
+    from gcf_mesh.limits import MAX_COORDINATE
+
+    rig = RealtimeRig()
+    plant = rig.plant()
+    n = plant.ids.index(6)
+    plant.poses[:, n] = (MAX_COORDINATE - 0.01, 0.0, 0.0)
+    u = np.zeros((2, len(plant.ids)))
+    u[0, n] = 2.0  # 0.1 m in one step: beyond the bounds
+    before = plant.poses.copy()
+    plant._step(u, 0.05)
+    assert np.array_equal(plant.poses[:, n], before[:, n]) and plant.counters.held == 1
+    u[0, n], u[0, 0] = 0.0, np.inf  # a non-finite input (none can arrive) is not integrated
+    plant._step(u, 0.05)
+    assert np.isfinite(plant.poses).all() and plant.counters.held == 2
+    assert plant.poses[0, 0] == before[0, 0]
+
+
+def _roster(s: Scenario, version: int, tick: int) -> Roster:
+    return Roster(
+        version=version,
+        effective_tick=tick,
+        start_wall=1_000.0,
+        time_scale=1.0,
+        scenario=s.text,
+        members=encode_members(s),
+        replies={},
+    )
+
+
+def test_plant_lets_go_of_a_robot_that_left() -> None:
+    rig = RealtimeRig()
+    plant = rig.plant()
+    subscribers = len(rig.bus.subscribers)
+    joined = plan_join(rig.s, group="b")
+    rid = joined.robot_id
+    rig.deliver(plant, keys.roster("r"), _roster(joined.scenario, 1, rig.tick))
+    plant._follow_roster(rig.tick)
+    assert rid in plant.ids and rid in plant.links and rid in plant.pubs
+    rig.deliver(plant, keys.robot_cmd("r", rid), rig.cmd(rid, rig.tick))
+    plant._inputs(rig.now, rig.now)
+    assert rid in plant.latest
+    rig.deliver(plant, keys.roster("r"), _roster(rig.s, 2, rig.tick + 1))
+    plant._follow_roster(rig.tick + 1)
+    assert rid not in plant.ids
+    for held in (plant.links, plant.pubs, plant.latest, plant.heard):
+        assert rid not in held
+    assert set(plant.reporter.links) == {f"robot/{i}->plant" for i in rig.s.ids}
+    # Its statistics are still reported, and carry on if it comes back with its id.
+    report = plant.reporter.report()
+    assert report.links[f"robot/{rid}->plant"]["sent"] == 1
+    assert len(rig.bus.subscribers) == subscribers
+    rig.deliver(plant, keys.roster("r"), _roster(joined.scenario, 3, rig.tick + 2))
+    plant._follow_roster(rig.tick + 2)
+    rig.deliver(plant, keys.robot_cmd("r", rid), rig.cmd(rid, rig.tick + 2))
+    assert plant.reporter.report().links[f"robot/{rid}->plant"]["sent"] == 2
+
+
+def test_robot_drops_and_counts_states_and_poses_outside_its_window() -> None:
+    rig = RealtimeRig()
+    robot = rig.robot(6)
+    w = robot.window
+    pose = PlantPose(
+        robot_id=6, seq=1, tick=rig.tick, stamp=rig.now, wall=1_005.0, pose=(1.0, 2.0, 0.0)
+    )
+    for forged in (
+        dataclasses.replace(pose, tick=2**31 - 1),
+        dataclasses.replace(pose, tick=rig.tick + w.ahead + 1),
+        dataclasses.replace(pose, stamp=rig.now + 100.0),
+        dataclasses.replace(pose, stamp=rig.now - 100.0),
+    ):
+        rig.deliver(robot, keys.plant_pose("r", 6), forged)
+    for forged_state in (
+        rig.state(7, 2**31 - 1),
+        rig.state(7, rig.tick - w.behind - 1),
+        rig.state(7, rig.tick, stamp=rig.now + 60.0),
+        rig.state(7, -1, stamp=rig.now + 60.0),
+    ):
+        rig.deliver(robot, keys.robot_state("r", 7), forged_state)
+    assert robot.counters.out_of_window == 8 and robot.counters.malformed == 0
+    assert robot.pose_link.model.stats.sent == 0 and robot.state_links[7].model.stats.sent == 0
+    robot._deliver(rig.now)
+    assert robot.pose is None and 7 not in robot.states
+    # A state whose estimate is old (a robot repeating its last one) is not out of window.
+    rig.deliver(robot, keys.robot_state("r", 7), rig.state(7, rig.tick, stamp=-0.05))
+    rig.deliver(robot, keys.plant_pose("r", 6), pose)
+    robot._deliver(rig.now)
+    assert robot.counters.out_of_window == 8
+    assert robot.states[7].tick == rig.tick and robot.pose == pose
+
+
+def test_a_far_future_state_cannot_pin_a_neighbour() -> None:
+    rig = RealtimeRig()
+    robot = rig.robot(6)
+    key = keys.robot_state("r", 7)
+    rig.deliver(robot, key, rig.state(7, 2**31 - 1))  # dropped
+    edge = rig.tick + robot.window.ahead  # the furthest a forgery gets: a few ticks
+    rig.deliver(robot, key, rig.state(7, edge))
+    for k in range(rig.tick, edge + 2):
+        rig.now = k * rig.s.dt
+        rig.deliver(robot, key, rig.state(7, k))
+        robot._deliver(rig.now)
+    assert robot.states[7].tick == edge + 1
+
+
+def test_robot_lets_go_of_a_neighbour_that_left() -> None:
+    rig = RealtimeRig()
+    robot = rig.robot(6)  # hears 2 and 7; a newcomer in group b is heard too
+    subscribers, watchers = len(rig.bus.subscribers), len(rig.bus.watchers)
+    joined = plan_join(rig.s, group="b")
+    rid = joined.robot_id
+    rig.deliver(robot, keys.roster("r"), _roster(joined.scenario, 1, rig.tick))
+    robot._follow_roster(rig.tick)
+    assert rid in robot.neighbours and rid in robot.listening
+    assert len(rig.bus.subscribers) == subscribers + 1 and len(rig.bus.watchers) == watchers + 1
+    rig.deliver(robot, keys.robot_state("r", rid), _state_of(joined.scenario, rid, rig.tick))
+    robot._deliver(rig.now)
+    assert rid in robot.states
+    rig.deliver(robot, keys.roster("r"), _roster(rig.s, 2, rig.tick + 1))
+    robot._follow_roster(rig.tick + 1)
+    assert rid not in robot.neighbours
+    assert len(rig.bus.subscribers) == subscribers and len(rig.bus.watchers) == watchers
+    for held in (robot.listening, robot.state_links, robot.states, robot.heard):
+        assert rid not in held
+    assert f"robot/{rid}->robot/6" not in robot.reporter.links
+    assert f"robot/{rid}->robot/6" in robot.reporter.report().links  # statistics stay
+    # A state of the robot that left, still in flight, is dropped before decoding.
+    rig.deliver(robot, keys.robot_state("r", rid), _state_of(joined.scenario, rid, rig.tick))
+    assert rid not in robot.states and robot.counters.malformed == 0
+
+
+def _state_of(s: Scenario, j: int, tick: int) -> RobotState:
+    x, y = s.slots[j]
+    return RobotState(
+        robot_id=j,
+        seq=tick,
+        tick=tick,
+        stamp=tick * s.dt,
+        wall=1_005.0,
+        pose=(x, y, 0.0),
+        inputs=(1.0, 0.0),
+        reference=(x, y),
+        formation=(0.0, 1.0, 0.0),
+        slot=(x, y),
+        stale_neighbours=0,
+    )
+
+
+# --- Rosters ---------------------------------------------------------------------------------
+
+
+def test_a_roster_far_ahead_of_the_clock_is_dropped_and_counted() -> None:
+    s = load_scenario(FIG12)
+    counters = Counters()
+    follower = RosterFollower(s, counters)
+    one = plan_join(s).scenario
+    follower.offer(_roster(one, 5, 2**31 - 1), now_tick=100, wall=0.0)
+    assert counters.out_of_window == 1 and follower.version == 0
+    # The supervisor's own change (at most its lead and slack ahead) is taken.
+    follower.offer(_roster(one, 5, 100 + roster_lead(s)), now_tick=100, wall=0.0)
+    assert follower.version == 5 and follower.due(100 + roster_lead(s)) is not None
+    assert follower.ahead >= roster_lead(s) + message_window(s).ahead
+
+
+def test_an_absurd_roster_version_gives_way_to_the_supervisors_re_sends() -> None:
+    s = load_scenario(FIG12)
+    counters = Counters()
+    follower = RosterFollower(s, counters)
+    real = plan_join(s).scenario
+    forged = plan_join(real).scenario
+    follower.offer(_roster(real, 1, 100), now_tick=100, wall=0.0)
+    assert follower.due(100) is not None
+    follower.offer(_roster(forged, 2**40, 110), now_tick=100, wall=1.0)  # locks out v1 ...
+    assert follower.version == 2**40
+    for wall in (2.0, 3.0, 4.0):  # ... while it is fresh (it was never re-sent)
+        follower.offer(_roster(real, 1, 100), now_tick=100, wall=wall)
+        assert follower.version == 2**40
+    follower.offer(_roster(real, 1, 100), now_tick=100, wall=1.0 + ROSTER_FORGET + 0.1)
+    assert follower.version == 1
+    back = follower.due(105)  # the forged change, still waiting, is gone with it
+    assert back is not None and back.ids == real.ids
+    assert follower.due(200) is None
+    # The supervisor's next change is followed as ever.
+    follower.offer(_roster(forged, 2, 210), now_tick=200, wall=6.0)
+    assert follower.due(210) is not None and follower.version == 2
+    assert counters.malformed == 0
+
+
+def test_a_roster_version_that_is_re_sent_holds() -> None:
+    s = load_scenario(FIG12)
+    follower = RosterFollower(s, Counters())
+    one = plan_join(s).scenario
+    follower.offer(_roster(one, 7, 100), now_tick=100, wall=0.0)
+    for wall in range(1, 20):  # re-sent every second, as the supervisor does
+        follower.offer(_roster(one, 7, 100), now_tick=100, wall=float(wall))
+        follower.offer(_roster(s, 3, 100), now_tick=100, wall=float(wall) + 0.5)  # stale
+    assert follower.version == 7
+
+
+def test_waiting_roster_changes_are_bounded_and_never_reverted() -> None:
+    s = load_scenario(FIG12)
+    follower = RosterFollower(s, Counters())
+    one, two = plan_join(s).scenario, plan_join(plan_join(s).scenario).scenario
+    follower.offer(_roster(one, 1, 150), now_tick=100, wall=0.0)
+    follower.offer(_roster(two, 2, 120), now_tick=100, wall=0.0)  # newer, due earlier
+    first = follower.due(130)
+    assert first is not None and first.ids == two.ids
+    assert follower.due(160) is None  # the older change, superseded, never comes back
+    for v in range(3, 3 + 3 * ROSTER_PENDING):
+        follower.offer(_roster(one if v % 2 else two, v, 100 + v), now_tick=100, wall=0.0)
+    assert len(follower._pending) <= ROSTER_PENDING
+
+
+def test_reporter_keeps_a_bounded_number_of_retired_links() -> None:
+    class Sink:
+        def put(self, payload: bytes) -> None:
+            pass
+
+    reporter = Reporter(Sink(), "plant", [], Counters())
+    for i in range(1, RETIRED_LINKS + 50):
+        link: LinkIn[int] = LinkIn.create(f"robot/{i}->plant", LinkConfig(), seed=1, dt=0.05)
+        reporter.add(link)
+        link.offer_at_tick(0, 0, 0)
+        reporter.retire(link)
+    report = reporter.report()
+    assert len(report.links) == RETIRED_LINKS and not reporter.links
+    assert f"robot/{RETIRED_LINKS + 49}->plant" in report.links  # the newest are kept
+    assert "robot/1->plant" not in report.links
