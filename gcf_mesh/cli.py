@@ -488,6 +488,18 @@ def _check_listen(endpoints: list[str], users: bool, tls: bool) -> None:
         _fail(problem)
 
 
+def _check_regular(option: str, path: Path) -> None:
+    """Exit 2 unless ``path`` is a regular file (a named pipe would block the read)."""
+    import stat
+
+    try:
+        mode = path.stat().st_mode
+    except OSError as exc:
+        _fail(f"{option}: {path}: cannot read: {exc.strerror or exc}")
+    if not stat.S_ISREG(mode):
+        _fail(f"{option}: {path}: expected a regular file")
+
+
 def _check_security(
     users: Path | None, sites: Path | None, tls: Path | None, endpoints: list[str]
 ) -> None:
@@ -496,6 +508,7 @@ def _check_security(
 
     for option, path, names in (("--users", users, None), ("--sites", sites, SITE_USER)):
         if path is not None:
+            _check_regular(option, path)
             try:
                 read_users(path) if names is None else read_users(path, names)
             except ValueError as exc:
@@ -575,7 +588,11 @@ def router(
     login = None
     if user is not None:
         if password_file is not None:
-            lines = password_file.read_text(encoding="utf-8").splitlines()
+            _check_regular("--password-file", password_file)
+            try:
+                lines = password_file.read_text(encoding="utf-8").splitlines()
+            except (OSError, UnicodeDecodeError) as exc:
+                _fail(f"--password-file: {password_file}: cannot read: {exc}")
             password = lines[0] if lines else ""
         else:
             password = os.environ.get(PASSWORD_ENV, "")

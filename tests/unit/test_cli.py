@@ -1,11 +1,22 @@
-"""The command line as users call it: real subprocesses, real exit codes and outputs."""
+"""The command line as users call it: real subprocesses, real exit codes and outputs; and, in
+process, the checks `up` and `router` make before they start anything."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from gcf_mesh import launch
+from gcf_mesh.cli import app, listen_problem
+from gcf_mesh.generate import generated_yaml
+from gcf_mesh.pfc_scenario import load_any_scenario
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 FIG8 = CONFIGS / "fig08_triangle_column.yaml"
@@ -84,3 +95,192 @@ def test_certs_writes_a_test_pki(tmp_path: Path) -> None:
         "robot-7.pem",
         "robot-7-key.pem",
     }
+
+
+# --- In process: the checks `up` and `router` make before anything starts -----------------
+
+
+def cli(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    """``gcf-mesh ARGS`` in this process (the object the script calls)."""
+    with pytest.raises(SystemExit) as info:
+        app(list(args), prog_name="gcf-mesh")
+    out = capsys.readouterr()
+    code = info.value.code
+    return (code if isinstance(code, int) else 1), out.out, out.err
+
+
+@pytest.fixture
+def started(monkeypatch: pytest.MonkeyPatch) -> list[dict[str, Any]]:
+    """Replaces run_up (and the router's serve): records what would have started."""
+    calls: list[dict[str, Any]] = []
+
+    def fake_run_up(scenario: Any, run: str, runs_dir: Path, **kwargs: Any) -> int:
+        calls.append({"scenario": scenario, "run": run, "runs_dir": runs_dir, **kwargs})
+        return 0
+
+    def fake_serve(listen: Any, connect: Any, overrides: Any, denials: Any) -> int:
+        calls.append({"listen": listen, "overrides": overrides})
+        return 0
+
+    import gcf_mesh.nodes.router
+
+    monkeypatch.setattr(launch, "run_up", fake_run_up)
+    monkeypatch.setattr(gcf_mesh.nodes.router, "serve", fake_serve)
+    return calls
+
+
+def refused(code: int, out: str, err: str, *words: str) -> None:
+    assert code == 2, (code, out, err)
+    assert len(err.splitlines()) == 1 and err.startswith("gcf-mesh: error: "), err
+    for w in words:
+        assert w in err, err
+
+
+@pytest.mark.parametrize(
+    ("endpoints", "users", "tls", "ok"),
+    [
+        (["tcp/127.0.0.1:7447"], False, False, True),
+        (["tcp/127.3.2.1:0"], False, False, True),
+        (["tcp/[::1]:7447", "udp/localhost:7447"], False, False, True),
+        (["tcp/0.0.0.0:7447"], False, False, False),
+        (["tcp/[::]:7447"], False, False, False),
+        (["tcp/192.168.1.5:7447"], False, False, False),
+        (["tcp/robots.example.org:7447"], False, False, False),
+        (["tcp/127.0.0.1:1", "tcp/10.0.0.1:7447"], False, False, False),
+        (["tcp/0.0.0.0:7447"], True, False, True),
+        (["tls/0.0.0.0:7447", "quic/0.0.0.0:7448"], False, True, True),
+        (["tcp/0.0.0.0:7447"], False, True, False),  # --tls guards tls/ endpoints only
+    ],
+)
+def test_listen_needs_credentials_off_loopback(
+    endpoints: list[str], users: bool, tls: bool, ok: bool
+) -> None:
+    problem = listen_problem(endpoints, users, tls)
+    assert (problem is None) == ok, problem
+    if problem is not None:
+        assert "--insecure" in problem and "--users" in problem
+
+
+def test_up_refuses_an_open_listen_unless_insecure(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], started: list[dict[str, Any]]
+) -> None:
+    runs = tmp_path / "runs"
+    base = ["up", str(FIG8), "--headless", "--runs-dir", str(runs), "--listen"]
+    refused(*cli(capsys, *base, "tcp/0.0.0.0:7447"), "--insecure", "tcp/0.0.0.0:7447")
+    assert not runs.exists() and not started
+    code, _, err = cli(capsys, *base, "tcp/0.0.0.0:7447", "--insecure")
+    assert code == 0, err
+    assert started[-1]["join_listen"] == ["tcp/0.0.0.0:7447"]
+    users = tmp_path / "robots.txt"
+    users.write_text("robot-7:secret\n")
+    code, _, err = cli(capsys, *base, "tcp/0.0.0.0:7447", "--users", str(users))
+    assert code == 0, err
+    code, _, err = cli(capsys, *base, "tcp/127.0.0.1:7447")
+    assert code == 0, err
+
+
+def test_router_refuses_an_open_listen_unless_insecure(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], started: list[dict[str, Any]]
+) -> None:
+    refused(*cli(capsys, "router", "--listen", "tcp/0.0.0.0:7447"), "--insecure")
+    assert not started
+    code, _, err = cli(capsys, "router", "--listen", "tcp/0.0.0.0:7447", "--insecure")
+    assert code == 0 and started, err
+    code, _, err = cli(capsys, "router", "--listen", "tcp/127.0.0.1:7447")
+    assert code == 0, err
+    users = tmp_path / "robots.txt"
+    users.write_text("robot-7:secret\n")
+    code, _, err = cli(capsys, "router", "--listen", "tcp/0.0.0.0:7447", "--users", str(users))
+    assert code == 0, err
+
+
+def test_credential_files_must_be_regular_files(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], started: list[dict[str, Any]]
+) -> None:
+    import os
+
+    fifo = tmp_path / "users.fifo"
+    os.mkfifo(fifo)
+    refused(*cli(capsys, "up", str(FIG8), "--users", str(fifo)), "--users", "regular file")
+    assert not started
+
+
+def test_machine_capacity_rule() -> None:
+    s = load_any_scenario(FIG8)  # realtime, 20 Hz
+    gb = 2.0**30
+    assert launch.machine_capacity(s, cores=2, available=24 * gb)[0] == 50
+    assert launch.machine_capacity(s, cores=8, available=24 * gb)[0] == 200
+    # Memory: 80 % of 1 GB less 400 MB for the rest, 60 MB a robot.
+    limit, why = launch.machine_capacity(s, cores=64, available=1 * gb)
+    assert limit == int((0.8 * 1024 - 400) / 60) and "GB available" in why
+    # A faster wall clock (time_scale 2: 40 Hz) halves what a core carries.
+    fast = dataclasses.replace(s, clock=dataclasses.replace(s.clock, time_scale=2.0))
+    assert launch.machine_capacity(fast, cores=2, available=24 * gb)[0] == 25
+    lock = dataclasses.replace(s, clock=dataclasses.replace(s.clock, mode="lockstep"))
+    assert launch.machine_capacity(lock, cores=2, available=24 * gb)[0] == 50
+
+
+def test_up_refuses_more_robots_than_the_machine_runs_unless_forced(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    started: list[dict[str, Any]],
+) -> None:
+    monkeypatch.setattr(launch, "_usable_cores", lambda: 1)
+    monkeypatch.setattr(launch, "_available_bytes", lambda: 24 * 2.0**30)
+    path = tmp_path / "g30.yaml"
+    path.write_text(generated_yaml(30))
+    runs = tmp_path / "runs"
+    args = ["up", str(path), "--headless", "--runs-dir", str(runs)]
+    refused(*cli(capsys, *args), "30 robot processes", "at most 25", "--force")
+    assert not runs.exists() and not started
+    code, _, err = cli(capsys, *args, "--force")
+    assert code == 0 and len(started[-1]["scenario"].robots) == 30, err
+
+
+def test_up_max_robots(capsys: pytest.CaptureFixture[str], started: list[dict[str, Any]]) -> None:
+    refused(*cli(capsys, "up", str(FIG8), "--max-robots", "4"), "--max-robots", "5 robots")
+    refused(*cli(capsys, "up", str(FIG8), "--max-robots", "1001"), "--max-robots", "1000")
+    assert not started
+    assert cli(capsys, "up", str(FIG8), "--max-robots", "25")[0] == 0
+    assert started[-1]["max_robots"] == 25
+    assert cli(capsys, "up", str(FIG8))[0] == 0
+    assert started[-1]["max_robots"] is None  # the supervisor's own default
+
+
+def test_up_options_are_validated_with_the_scenario(
+    capsys: pytest.CaptureFixture[str], started: list[dict[str, Any]]
+) -> None:
+    # 20 Hz at 60 x real time would be a 0.8 ms wall-clock tick.
+    refused(*cli(capsys, "up", str(FIG8), "--time-scale", "60"), "clock.time_scale")
+    refused(*cli(capsys, "up", str(FIG8), "--time-scale", "1e9"), "--time-scale")
+    refused(*cli(capsys, "up", str(FIG8), "--seed", "-1"), "--seed")
+    refused(*cli(capsys, "up", str(FIG8), "--seed", str(2**64)), "--seed")
+    refused(*cli(capsys, "up", str(FIG8), "--clock", "fast"), "--clock")
+    assert not started
+    code, _, err = cli(capsys, "up", str(FIG8), "--seed", "5", "--clock", "lockstep")
+    assert code == 0, err
+    s = started[-1]["scenario"]
+    assert s.seed == 5 and s.clock.mode == "lockstep"
+    # What the processes will read is the scenario as overridden and validated.
+    assert yaml.safe_load(s.text)["seed"] == 5
+
+
+@pytest.mark.parametrize(
+    "name", ["--run=-h", "--run=--help", "--run=.x", "--run=a/b", "--run=" + "r" * 101]
+)
+def test_up_run_names_cannot_look_like_options(
+    capsys: pytest.CaptureFixture[str], started: list[dict[str, Any]], name: str
+) -> None:
+    refused(*cli(capsys, "up", str(FIG8), name), "--run")
+    assert not started
+
+
+def test_default_run_name_of_the_longest_scenario_name_is_valid(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], started: list[dict[str, Any]]
+) -> None:
+    path = tmp_path / "long.yaml"
+    path.write_text(FIG8.read_text().replace("name: fig08-triangle-column", "name: " + "n" * 64))
+    code, _, err = cli(capsys, "up", str(path))
+    assert code == 0, err
+    assert started[-1]["run"].startswith("n" * 64 + "-")

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 import yaml
 
+from gcf_mesh.cli import app
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.pfc_scenario import is_pfc_file
 from gcf_mesh.scenario import load_scenario, parse_scenario
@@ -180,20 +181,21 @@ def test_corpus_is_big_enough() -> None:
 @pytest.mark.parametrize(
     ("text", "field"), [(c[1], c[2]) for c in CORPUS], ids=[c[0] for c in CORPUS]
 )
-def test_cli_exits_2_with_one_line(tmp_path: Path, text: str, field: str) -> None:
+def test_cli_exits_2_with_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, field: str
+) -> None:
+    # In process, through the app object the gcf-mesh script calls (the corpus in
+    # test_scenario_corpus.py also runs a few through real processes).
     bad = tmp_path / "bad scenario.yaml"
     bad.write_text(text)
-    proc = subprocess.run(
-        [sys.executable, "-m", "gcf_mesh", "validate", str(bad)],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr
+    with pytest.raises(SystemExit) as info:
+        app(["validate", str(bad)], prog_name="gcf-mesh")
+    out = capsys.readouterr()
+    assert info.value.code == 2
+    lines = out.err.strip().splitlines()
+    assert len(lines) == 1, out.err
     assert str(bad) in lines[0] and field in lines[0]
-    assert "Traceback" not in proc.stderr and proc.stdout == ""
+    assert "Traceback" not in out.err and out.out == ""
 
 
 def test_file_not_found(tmp_path: Path) -> None:
