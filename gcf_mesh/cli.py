@@ -71,7 +71,10 @@ app = _App(
 EXIT_NOT_CONVERGED = 1
 EXIT_BAD_INPUT = 2
 
-ScenarioArg = Annotated[Path, typer.Argument(help="Scenario YAML file.", show_default=False)]
+# readable=False: the reader itself reports an unreadable file, in the one-line format.
+ScenarioArg = Annotated[
+    Path, typer.Argument(help="Scenario YAML file.", show_default=False, readable=False)
+]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON.")]
 TlsOpt = Annotated[
     Path | None,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import os
+import shutil
 import subprocess
 import sys
 from collections.abc import Callable
@@ -584,13 +585,19 @@ def test_real_process_refuses_in_one_line(tmp_path: Path, case: Case) -> None:
     assert_one_line_error(proc.returncode, proc.stdout, proc.stderr, path, case)
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root reads any file")
-def test_unreadable_file_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_unreadable_file_is_one_line(tmp_path: Path) -> None:
+    """typer's own check of the argument used to answer with a boxed usage message."""
     path = tmp_path / "secret.yaml"
     path.write_text(gcf())
     path.chmod(0)
-    code, _, err = cli(capsys, "validate", str(path))
-    assert code == 2 and len(err.splitlines()) == 1 and "cannot read" in err, err
+    command = [sys.executable, "-m", "gcf_mesh", "validate", str(path)]
+    if os.geteuid() == 0:  # root reads any file: ask as nobody
+        if shutil.which("setpriv") is None:
+            pytest.skip("running as root without setpriv")
+        command = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", *command]
+    proc = subprocess.run(command, capture_output=True, text=True, timeout=60, cwd="/")
+    case = Case("unreadable", "", "", "cannot read: Permission denied")
+    assert_one_line_error(proc.returncode, proc.stdout, proc.stderr, path, case)
 
 
 @pytest.mark.parametrize(
