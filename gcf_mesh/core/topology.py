@@ -78,12 +78,12 @@ class Topology:
     def successors(self) -> list[list[int]]:
         """For each robot ``j``, the robots that hear it (``A[i, j] > 0``), ascending: the
         graph as adjacency lists, built in one pass over the matrix's nonzero entries."""
-        out: list[list[int]] = [[] for _ in range(self.size)]
-        # Column-major order, so each list comes out sorted by receiver.
-        cols, rows = np.nonzero(self.adjacency.T)
-        for j, i in zip(cols.tolist(), rows.tolist(), strict=True):
-            out[j].append(i)
-        return out
+        # Row-major over A^T: grouped by sender j, each group sorted by receiver i.
+        senders, receivers = np.nonzero(self.adjacency.T)
+        ends = np.cumsum(np.bincount(senders, minlength=self.size)).tolist()
+        flat = receivers.tolist()
+        # [0, *ends] has one start more than there are ends: zip stops at the last end.
+        return [flat[a:b] for a, b in zip([0, *ends], ends, strict=False)]
 
     def neighbours(self, i: int) -> list[int]:
         """Indices of the robots robot ``i`` hears."""
