@@ -122,7 +122,8 @@ def scale(counts: list[int], duration: float) -> list[dict[str, Any]]:
             path = Path(tmp) / f"scale{n}.yaml"
             path.write_text(generated_yaml(n, duration=duration))
             runs = Path(tmp) / "runs"
-            proc = _up(path, runs, f"scale{n}")
+            # --force: the benchmark measures beyond what up allows on this machine too.
+            proc = _up(path, runs, f"scale{n}", extra=("--force",))
             mesh = _mesh(runs, f"scale{n}")
             pids = {name: int(pid) for name, pid in mesh["pids"].items()}
             first: dict[str, tuple[float, float]] = {}

@@ -33,6 +33,7 @@ from typing import Any
 
 from gcf_mesh import keys
 from gcf_mesh.analysis.meter import meter_for
+from gcf_mesh.limits import MAX_ROBOTS
 from gcf_mesh.membership import (
     JoinPlan,
     decode_members,
@@ -103,7 +104,9 @@ class Supervisor:
         # Dropped, not measured: what no node of this run could have sent (ticks outside the
         # window around the run's clock, ids that are not members, unknown stats senders).
         self.rejected = {"out_of_window": 0, "not_member": 0, "unknown_node": 0}
-        self.max_robots = max_robots if max_robots is not None else len(self.ids) + EXTRA_MEMBERS
+        self.max_robots = (
+            max_robots if max_robots is not None else min(len(self.ids) + EXTRA_MEMBERS, MAX_ROBOTS)
+        )
         self.join_tokens = JOIN_BURST
         self.join_refill = time.time()
         self.joins_rate_limited = 0

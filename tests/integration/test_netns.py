@@ -82,7 +82,7 @@ def test_robot_in_another_namespace_joins_over_tcp(
         time={"duration": 40.0},
         clock={"mode": "realtime", "time_scale": 2.0},
     )
-    u = up(path, "--listen", f"tcp/{host}:0", run="netns")
+    u = up(path, "--listen", f"tcp/{host}:0", "--insecure", run="netns")
     mesh = u.mesh()
     (endpoint,) = mesh["join_endpoints"]
     assert endpoint.startswith(f"tcp/{host}:"), endpoint
