@@ -42,14 +42,16 @@ def _kill(pid: int) -> None:
 def _check_after(summary: dict[str, Any] | None, err: str, rc: int, gone: list[int]) -> None:
     """Exit 0, every robot in ``gone`` lost and left, the rest converged, the recording
     analysed to the live figures."""
-    assert rc == 0, err
     assert summary is not None, err
+    # What happened, should it fail: the events and every robot's figures.
+    story = json.dumps({"events": summary["events"], "robots": summary["robots"]}, default=str)
+    assert rc == 0, err + story
     events = [(e["event"], e.get("robot")) for e in summary["events"]]
     for rid in gone:
         assert ("robot_lost", rid) in events, events
         assert ("robot_left", rid) in events, events
         assert rid not in summary["members"]
-    assert summary["converged"], json.dumps(summary["events"])
+    assert summary["converged"], story
     assert summary["stopped_by"] == "duration"
     leader = 1
     for rid in summary["members"]:
