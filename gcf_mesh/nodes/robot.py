@@ -244,6 +244,10 @@ class RobotNode:
             if msg.robot_id != self.id:
                 self.inbox.count_malformed()
                 return
+            if clock is not None and not self.lockstep:
+                # Before the window: poses from a clock too far off are dropped by it, and
+                # the warning says why.
+                self._check_clock(msg, wall)
             if not (self.window.tick(msg.tick, now_tick) and self.window.stamp(msg.stamp, now)):
                 self.inbox.count_out_of_window()
                 return
@@ -251,7 +255,6 @@ class RobotNode:
                 self.pose_ticks.add(msg.tick)
                 self.pose_link.offer_at_tick(msg, msg.tick, min_ticks=0)
             elif clock is not None:
-                self._check_clock(msg, wall)
                 self.pose_link.offer_at_time(msg, (wall - clock.start_wall) * clock.time_scale)
             return
         if isinstance(msg, RobotState):
@@ -289,7 +292,8 @@ class RobotNode:
             self.clock_warned = True
             print(
                 f"gcf-mesh robot {self.id}: warning: this clock and the plant's differ by "
-                f"{skew:+.3f} s (more than max_age / 2); synchronise them (NTP, chrony)",
+                f"{skew:+.3f} s (more than max_age / 2; beyond max_age their messages are "
+                "dropped as out of window); synchronise them (NTP, chrony)",
                 file=sys.stderr,
                 flush=True,
             )
