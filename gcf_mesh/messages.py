@@ -72,6 +72,7 @@ __all__ = [
     "WireError",
     "decode",
     "encode",
+    "short_reason",
 ]
 
 SCHEMA_VERSION = 1
@@ -754,6 +755,14 @@ def _validate(msg: Message) -> None:
         if normal is not value:
             # Frozen dataclasses may set their own fields while being initialised.
             object.__setattr__(msg, name, normal)
+
+
+def short_reason(text: str) -> str:
+    """``text`` as a :class:`Roster` reply can carry it: cut to ``MAX_REASON`` characters
+    (with an ellipsis), never empty. A refusal reason quotes what was asked for and can be
+    long; a roster that cannot be built would take its sender down."""
+    text = text or "refused"
+    return text if len(text) <= MAX_REASON else text[: MAX_REASON - 3] + "..."
 
 
 # --- Encoding and decoding -------------------------------------------------------------------

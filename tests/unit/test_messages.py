@@ -525,3 +525,13 @@ def test_link_reports_have_room_for_every_member_and_the_retired() -> None:
     from gcf_mesh.nodes.runtime import RETIRED_LINKS
 
     assert MAX_LINKS >= MAX_ROBOTS + RETIRED_LINKS + 1
+
+
+def test_short_reason_fits_a_roster_reply() -> None:
+    from gcf_mesh.messages import MAX_REASON, short_reason
+
+    long = "no group 'x'; groups are " + ", ".join("g" * 64 for _ in range(1000))
+    assert len(short_reason(long)) == MAX_REASON and short_reason(long).endswith("...")
+    assert short_reason("the run is full") == "the run is full" and short_reason("")
+    roster = dataclasses.replace(ROSTER, replies={"n": short_reason(long)})
+    assert decode(encode(roster)) == roster
