@@ -7,7 +7,8 @@ per control tick on ``gcf/<run>/plant/<id>/pose``. A robot whose commands stop (
 Link emulation of the robot -> plant links is applied here, where commands are received.
 Robots that join a running GCF mesh enter the physics at their roster's effective tick, at
 the start pose the roster gives; robots that leave stop being integrated and published, and
-the plant lets go of everything it held for them (link, publisher, last command).
+the plant lets go of what it held for them (link, last command; their pose publishers are
+kept, a bounded number, for robots back with the id).
 
 Nothing received is trusted, as a motor controller would not trust its bus:
 
@@ -60,6 +61,7 @@ from gcf_mesh.nodes.runtime import (
 )
 from gcf_mesh.scenario import RunSpec, Scenario
 from gcf_mesh.transport import Transport
+from gcf_mesh.transport.base import Publisher
 
 __all__ = ["PlantNode", "main"]
 
@@ -68,6 +70,7 @@ LOOP_STATS_ENV = "GCF_MESH_LOOP_STATS"
 """If set, the plant writes every pose -> command loop latency [s] to this JSON file on exit
 (``tools/bench_runtime.py loop`` uses it)."""
 LOCKSTEP_TIMEOUT = 10.0  # s wall to wait for a tick's commands before braking the missing
+SPARE_PUBLISHERS = 64  # pose publishers of robots that left, kept for robots back with the id
 
 
 class PlantNode:
@@ -97,9 +100,10 @@ class PlantNode:
         if isinstance(scenario, Scenario) and not self.lockstep:
             self.roster = RosterFollower(scenario, self.counters)
             transport.subscribe(keys.roster(run), self.inbox.callback(Roster))
-        self.pubs = {
+        self.pubs: dict[int, Publisher] = {
             i: transport.publisher(keys.plant_pose(run, i), command=self.lockstep) for i in self.ids
         }
+        self.spare_pubs: dict[int, Publisher] = {}  # of robots that left, the newest
         self.reporter = Reporter(
             transport.publisher(keys.link_stats(run, "plant")),
             "plant",
@@ -268,7 +272,10 @@ class PlantNode:
                 self.links[r.id] = link
                 self.reporter.add(link)  # a robot back with its id: its statistics go on
                 self.heard[r.id] = -1
-                self.pubs[r.id] = self.t.publisher(keys.plant_pose(run, r.id))
+                spare = self.spare_pubs.pop(r.id, None)
+                if spare is None:
+                    spare = self.t.publisher(keys.plant_pose(run, r.id))
+                self.pubs[r.id] = spare
         self.s, self.ids = s, s.ids
         self.limits = self._limits(s)
         self.window = message_window(s)
@@ -277,15 +284,23 @@ class PlantNode:
 
     def _forget(self, rid: int) -> None:
         """Let go of what the plant holds for robot ``rid``, which left: its link (its
-        statistics stay reported, a bounded number), publisher and last command, so that
-        robots coming and going (or admitted and abandoned) cannot grow the plant."""
+        statistics stay reported, a bounded number), last command and pose publisher (kept
+        among the newest ``SPARE_PUBLISHERS``), so that robots coming and going (or admitted
+        and abandoned) cannot grow the plant."""
         link = self.links.pop(rid, None)
         if link is not None:
             self.reporter.retire(link)
         pub = self.pubs.pop(rid, None)
-        close = getattr(pub, "close", None)
-        if callable(close):  # transports whose publishers hold resources release them
-            close()
+        if pub is not None:
+            # Kept for a while: the supervisor gives the id of an admission that never came
+            # to the next newcomer, so phantoms come and go under a few ids. The transport
+            # holds a publisher until it is closed (if it can be) or the session ends.
+            self.spare_pubs[rid] = pub
+            while len(self.spare_pubs) > SPARE_PUBLISHERS:
+                oldest = self.spare_pubs.pop(next(iter(self.spare_pubs)))
+                close = getattr(oldest, "close", None)
+                if callable(close):
+                    close()
         self.latest.pop(rid, None)  # it must not drive it if it comes back
         self.heard.pop(rid, None)
         for sent in [k for k in self.loop_sent if k[1] == rid]:

@@ -392,10 +392,31 @@ def test_plant_lets_go_of_a_robot_that_left() -> None:
     report = plant.reporter.report()
     assert report.links[f"robot/{rid}->plant"]["sent"] == 1
     assert len(rig.bus.subscribers) == subscribers
+    spare = plant.spare_pubs[rid]
     rig.deliver(plant, keys.roster("r"), _roster(joined.scenario, 3, rig.tick + 2))
     plant._follow_roster(rig.tick + 2)
     rig.deliver(plant, keys.robot_cmd("r", rid), rig.cmd(rid, rig.tick + 2))
     assert plant.reporter.report().links[f"robot/{rid}->plant"]["sent"] == 2
+    assert plant.pubs[rid] is spare and not plant.spare_pubs  # its publisher, reused
+
+
+def test_plant_keeps_a_bounded_number_of_spare_publishers() -> None:
+    from gcf_mesh.nodes.plant import SPARE_PUBLISHERS
+
+    rig = RealtimeRig()
+    plant = rig.plant()
+    s = rig.s
+    for n in range(SPARE_PUBLISHERS + 10):  # newcomers with new ids, each gone again
+        joined = plan_join(s, robot_id=100 + n)
+        tick = rig.tick + 2 * n
+        rig.now = tick * s.dt
+        rig.deliver(plant, keys.roster("r"), _roster(joined.scenario, 2 * n + 1, tick))
+        plant._follow_roster(tick)
+        rig.deliver(plant, keys.roster("r"), _roster(s, 2 * n + 2, tick + 1))
+        plant._follow_roster(tick + 1)
+    assert plant.counters.out_of_window == 0
+    assert len(plant.spare_pubs) == SPARE_PUBLISHERS and set(plant.pubs) == set(s.ids)
+    assert len(plant.links) == len(s.ids)
 
 
 def test_robot_drops_and_counts_states_and_poses_outside_its_window() -> None:
