@@ -7,7 +7,8 @@ Nothing here imports zenoh: nodes are written against :class:`~gcf_mesh.transpor
 **Windows** (:func:`in_window`, :func:`message_window`). A pose, command or state carries
 the tick it belongs to, and receivers keep the newest; without a bound one message with a
 far-future tick would win forever. So every receiver drops, and counts
-(``out_of_window``), a message whose tick or stamp is outside a window around its own clock,
+(``out_of_window``), a message whose tick or stamp is outside a window around its own clock
+(realtime: the run's clock at the message's arrival; lockstep: the tick the node is at),
 before it reaches the link emulation (a forgery must not shift a link's seeded random
 stream or its statistics):
 
@@ -26,8 +27,8 @@ stream or its statistics):
   the plant's pose ``k``, and the plant integrates tick ``k`` only after every robot's
   command ``k``, so no two nodes are more than one tick apart.
 
-Stamps are held to the same window in seconds (``ticks * dt``), except that a state's
-stamp may be arbitrarily old (a robot without fresh data repeats its last estimate with
+Stamps are held to the same window in seconds (``ticks * dt``, give or take half a tick
+of rounding), except that a state's stamp may be arbitrarily old (a robot without fresh data repeats its last estimate with
 that estimate's stamp): only its future is bounded.
 """
 
