@@ -28,8 +28,8 @@ stream or its statistics):
   command ``k``, so no two nodes are more than one tick apart.
 
 Stamps are held to the same window in seconds (``ticks * dt``, give or take half a tick
-of rounding), except that a state's stamp may be arbitrarily old (a robot without fresh data repeats its last estimate with
-that estimate's stamp): only its future is bounded.
+of rounding), except that a state's stamp may be arbitrarily old (a robot without fresh
+data repeats its last estimate with that estimate's stamp): only its future is bounded.
 """
 
 from __future__ import annotations
