@@ -161,7 +161,9 @@ class Supervisor:
             self.alive.add(name)
             return
         self.alive.discard(name)
-        if self.stopping:
+        if self.stopping or self.stop.is_set():
+            # Ctrl-C reaches every process at once: tokens vanish because the run ends, and
+            # re-planning for each would only delay the summary past the launcher's grace.
             return
         rid = keys.parse_robot_id(key)
         if rid is not None and rid in self.current.ids:
@@ -659,6 +661,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     scenario = scenario_or_exit(args.scenario)
+    if isinstance(scenario, Scenario) and scenario.clock.mode == "realtime":
+        # Re-planning a departure assigns slots with scipy: import it now, not in the
+        # middle of the run when the first robot leaves (it takes a noticeable while).
+        import scipy.optimize  # noqa: F401
     die_with_parent()
     stop = StopFlag()
     try:

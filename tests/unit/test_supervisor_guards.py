@@ -186,3 +186,15 @@ def test_a_lost_robot_is_not_reported_silent() -> None:
     sup._check_silent()
     assert 4 not in [e["robot"] for e in lines if e.get("event") == "robot_silent"]
     assert isinstance(sup.current, Scenario) and 4 not in sup.current.ids
+
+
+def test_tokens_that_go_with_a_ctrl_c_are_not_re_planned() -> None:
+    # Ctrl-C reaches every process at once: re-planning each vanishing robot (importing
+    # scipy on the way) once made the supervisor miss the launcher's grace and its summary.
+    sup, lines = _supervisor()
+    _started(sup)
+    sup.stop.set()
+    for rid in (4, 5, 6):
+        sup._handle(keys.alive_robot(RUN, rid), _Liveliness(False), time.time())
+    assert sup.current.ids == sup.ids and sup.version == 0
+    assert not [e for e in lines if e.get("event") in ("robot_lost", "robot_left")]
