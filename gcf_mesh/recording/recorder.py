@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 from typing import IO, Any
 
+from mcap.data_stream import RecordBuilder
 from mcap.writer import CompressionType, Writer
 
 from gcf_mesh import __version__
@@ -58,6 +59,26 @@ def _edges(spec: RunSpec) -> list[tuple[int, int]]:
     return [(spec.ids[j], spec.ids[i]) for i, j in zip(*spec.adjacency.nonzero(), strict=True)]
 
 
+class _PackedRecord:
+    """A summary record kept as the bytes it will be written as.
+
+    mcap's writer holds one ``ChunkIndex`` per chunk until :meth:`Writer.finish` writes the
+    summary, each with a dict of every channel in the chunk: with a chunk a second and four
+    channels a robot that is megabytes an hour (measured by ``tools/soak.py``). Its bytes
+    are about a seventh of that; the file is the same, message indexes included (Foxglove's
+    indexed reader needs them)."""
+
+    __slots__ = ("data",)
+
+    def __init__(self, record: Any) -> None:
+        builder = RecordBuilder()
+        record.write(builder)
+        self.data: bytes = builder.end()  # type: ignore[no-untyped-call]
+
+    def write(self, stream: RecordBuilder) -> None:
+        stream.write(self.data)
+
+
 def _quat_z(theta: float) -> dict[str, float]:
     return {"x": 0.0, "y": 0.0, "z": math.sin(theta / 2.0), "w": math.cos(theta / 2.0)}
 
@@ -72,6 +93,7 @@ class Recorder:
         self.flush_period = flush_period
         self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed in close()
         self._w = Writer(self._file, compression=CompressionType.ZSTD)
+        self._packed = 0  # chunk indexes packed so far
         self._w.start(profile="", library=f"gcf-mesh/{__version__}")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -145,6 +167,17 @@ class Recorder:
         self._w.flush()  # type: ignore[no-untyped-call]
         self._file.flush()
         self._last_flush = time.time()
+        self._pack_chunk_indexes()
+
+    def _pack_chunk_indexes(self) -> None:
+        """Keep the writer's chunk indexes as bytes (see :class:`_PackedRecord`); the list
+        is the writer's private one, so an mcap without it is simply left as it is."""
+        indexes = getattr(self._w, "_Writer__chunk_indices", None)
+        if not isinstance(indexes, list):
+            return
+        for n in range(self._packed, len(indexes)):
+            indexes[n] = _PackedRecord(indexes[n])
+        self._packed = len(indexes)
 
     def close(self) -> None:
         """Write the index and close; idempotent."""

@@ -6,6 +6,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -253,3 +254,36 @@ def test_members_leaving_and_joining_are_recorded_not_a_crash(tmp_path: Path, wh
     assert last == {f"robot_{i}" for i in after.ids}, "the last /tf has the members of its tick"
     first = {t["child_frame_id"] for t in tf[0]["transforms"]}
     assert first == {f"robot_{i}" for i in s.ids}
+
+
+def test_chunk_indexes_are_packed_and_the_file_keeps_every_index(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The writer's per-chunk indexes grew the supervisor by megabytes an hour (soak): they
+    # are kept as bytes now, and the file must be exactly as indexed as before.
+    from gcf_mesh.recording import recorder as recorder_mod
+
+    def summary_of(path: Path) -> Any:
+        with open(path, "rb") as f:
+            summary = make_reader(f).get_summary()
+        assert summary is not None
+        return summary
+
+    packed_path, plain_path = tmp_path / "packed.mcap", tmp_path / "plain.mcap"
+    rec, _ = record_sim(packed_path, 300, flush_period=0.0, close=False)
+    held = rec._w._Writer__chunk_indices  # type: ignore[attr-defined]
+    assert len(held) > 10 and all(isinstance(i, recorder_mod._PackedRecord) for i in held)
+    rec.close()
+    monkeypatch.setattr(recorder_mod.Recorder, "_pack_chunk_indexes", lambda self: None)
+    record_sim(plain_path, 300, flush_period=0.0, close=False)[0].close()
+    packed, plain = summary_of(packed_path), summary_of(plain_path)
+    assert len(packed.chunk_indexes) == len(plain.chunk_indexes) > 10
+    for a, b in zip(packed.chunk_indexes, plain.chunk_indexes, strict=True):
+        assert a.message_index_offsets and len(a.message_index_offsets) == len(
+            b.message_index_offsets
+        )
+        assert (a.chunk_length, a.message_index_length) == (b.chunk_length, b.message_index_length)
+    with open(packed_path, "rb") as f:
+        assert sum(1 for _ in make_reader(f).iter_messages()) == sum(
+            packed.statistics.channel_message_counts.values()
+        )
