@@ -51,6 +51,7 @@ from gcf_mesh.messages import (
     Roster,
     VelocityCommand,
     encode,
+    short_reason,
 )
 from gcf_mesh.netem import LinkStats
 from gcf_mesh.nodes.runtime import Counters, Inbox, StopFlag, die_with_parent, emit
@@ -245,7 +246,9 @@ class Supervisor:
         return True
 
     def _reply(self, nonce: str, answer: int | str) -> None:
-        self.replies[nonce] = answer
+        # A reason quotes the request (an unknown group lists the groups): cut to what a
+        # roster can carry, or building the roster would refuse it.
+        self.replies[nonce] = short_reason(answer) if isinstance(answer, str) else answer
         while len(self.replies) > REPLIES_REMEMBERED:
             del self.replies[next(iter(self.replies))]  # the oldest (dicts keep order)
 
@@ -616,6 +619,7 @@ class Supervisor:
                     "missed": r.missed,
                     "skipped": r.skipped,
                     "malformed": r.malformed,
+                    "out_of_window": r.out_of_window,
                 }
                 for name, r in sorted(self.reports.items())
             },

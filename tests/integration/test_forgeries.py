@@ -277,11 +277,6 @@ def test_every_forgery_is_counted_by_the_node_it_was_aimed_at(forged: dict[str, 
         assert summary["nodes"][name]["malformed"] >= 2 * N, name
 
 
-@pytest.mark.xfail(
-    reason="the supervisor's summary 'nodes' does not carry the nodes' out_of_window counts "
-    "(LinkReport.out_of_window) yet: gcf_mesh/nodes/supervisor.py _finish",
-    strict=True,
-)
 def test_the_summary_counts_what_each_node_dropped_out_of_window(forged: dict[str, Any]) -> None:
     nodes = forged["summary"]["nodes"]
     assert nodes["plant"]["out_of_window"] >= N

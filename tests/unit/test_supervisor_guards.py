@@ -198,3 +198,11 @@ def test_tokens_that_go_with_a_ctrl_c_are_not_re_planned() -> None:
         sup._handle(keys.alive_robot(RUN, rid), _Liveliness(False), time.time())
     assert sup.current.ids == sup.ids and sup.version == 0
     assert not [e for e in lines if e.get("event") in ("robot_lost", "robot_left")]
+
+
+def test_a_refusal_too_long_for_the_roster_is_cut_not_a_crash() -> None:
+    sup, _ = _supervisor()
+    _started(sup)
+    sup._reply("n", "no group 'x'; groups are " + ", ".join(f"g{i}" for i in range(2000)))
+    sup._publish_roster()  # built a Roster: it refuses reasons longer than it carries
+    assert isinstance(sup.replies["n"], str) and len(sup.replies["n"]) < 2000
