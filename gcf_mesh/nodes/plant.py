@@ -244,7 +244,13 @@ class PlantNode:
             if step % sub == 0:
                 self.tick = step // sub
                 self._follow_roster(self.tick)
-                self._publish_poses(self.tick, t_j)
+                if self.tick >= int(clock.now() / self.s.dt):
+                    self._publish_poses(self.tick, t_j)
+                else:
+                    # Late by a whole control tick: integrate on (the physics must not
+                    # fall behind) but shed the poses nobody can use any more, or a lagging
+                    # plant stays late and its queues grow. Counted as skipped.
+                    self.counters.skipped += 1
             self._step(self._inputs(t_j, t_j), pdt)
             self.counters.ticks += 1
             if time.time() > clock.wall_at(t_j + pdt):
