@@ -11,7 +11,8 @@ plant's poses, stops the run, and reports.
 * Owns the membership of a GCF run under the realtime clock: admits robots that ask to join
   (``gcf-mesh robot --connect``, :mod:`gcf_mesh.membership` assigns id, group and slot),
   re-plans when a robot leaves or is lost, and publishes the :class:`Roster` (once a second
-  and on every change, effective ``JOIN_LEAD_TICKS`` ticks later) that every node builds its
+  and on every change, effective :func:`~gcf_mesh.nodes.runtime.roster_lead` ticks later)
+  that every node builds its
   topology from. Joins and leaves go to the events, the live table and ``/membership``.
 * Writes JSON lines to stdout (``status`` twice a second, ``event``, and one ``summary``
   at the end), which ``gcf-mesh up`` reads; the summary also goes to ``--summary FILE``.
@@ -23,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from collections import deque
@@ -54,7 +54,16 @@ from gcf_mesh.messages import (
     short_reason,
 )
 from gcf_mesh.netem import LinkStats
-from gcf_mesh.nodes.runtime import Counters, Inbox, StopFlag, die_with_parent, emit
+from gcf_mesh.nodes.runtime import (
+    ROSTER_LEAD,
+    Counters,
+    Inbox,
+    StopFlag,
+    die_with_parent,
+    emit,
+    message_window,
+    roster_lead,
+)
 from gcf_mesh.recording.recorder import Recorder
 from gcf_mesh.scenario import RunSpec, Scenario
 from gcf_mesh.transport import Transport
@@ -65,13 +74,12 @@ STATUS_PERIOD = 0.5  # s wall
 START_LEAD = 0.3  # s wall between the start command and the run's time zero (realtime)
 ROSTER_PERIOD = 1.0  # s wall between roster re-sends
 ROSTER_MIN_GAP = 0.2  # s wall: repeated join requests re-send the roster at most this often
-JOIN_LEAD = 0.5  # s wall (and at least 10 ticks) between deciding a change and applying it
+JOIN_LEAD = ROSTER_LEAD  # s wall (and some ticks) between deciding a change and applying it
 JOIN_TOKEN_TIMEOUT = 5.0  # s wall for an admitted robot's liveliness token to appear
 IN_FORMATION_HOLD = 1.0  # s a newcomer stays inside the tolerance before it counts as in formation
 REPLIES_KEPT = 64  # join answers the roster carries (the newest)
 REPLIES_REMEMBERED = 1024  # join answers kept to recognise repeats (the newest)
 OVERRUN = 2.0  # s wall past the run's duration after which a realtime run stops regardless
-AHEAD = 1.0  # s of run time a message's tick may be ahead of the supervisor's clock (realtime)
 JOIN_RATE = 2.0  # joins admitted per second at most, on average ...
 JOIN_BURST = 4.0  # ... and at most this many at once
 EXTRA_MEMBERS = 20  # default --max-robots: the scenario's robots and this many joined
@@ -105,6 +113,7 @@ class Supervisor:
         # Dropped, not measured: what no node of this run could have sent (ticks outside the
         # window around the run's clock, ids that are not members, unknown stats senders).
         self.rejected = {"out_of_window": 0, "not_member": 0, "unknown_node": 0}
+        self.window = message_window(scenario)
         self.max_robots = (
             max_robots if max_robots is not None else min(len(self.ids) + EXTRA_MEMBERS, MAX_ROBOTS)
         )
@@ -299,7 +308,7 @@ class Supervisor:
         """Make ``scenario`` the membership from a few ticks on; returns that tick."""
         self.current = scenario
         self.version += 1
-        lead = max(10, math.ceil(JOIN_LEAD * self.s.clock.time_scale / self.s.dt))
+        lead = roster_lead(self.s)
         # Never earlier than the last change: changes apply in the order they were made.
         self.effective_tick = max(self._tick_now() + lead, self.effective_tick)
         self.meter.change(self.effective_tick, scenario)
@@ -389,13 +398,13 @@ class Supervisor:
 
     def _in_window(self, tick: int) -> bool:
         """Whether a pose, command or state of ``tick`` can be this run's: not beyond the
-        run's last tick (lockstep), not more than ``AHEAD`` s of wall time ahead of the
-        run's clock (realtime). Older ticks are harmless (the meter ignores ticks it has
-        measured), but a far-future one would make the meter skip every tick up to it."""
+        run's last tick (lockstep), not further ahead of the run's clock than every node's
+        window allows (realtime, :func:`~gcf_mesh.nodes.runtime.message_window`). Older
+        ticks are harmless (the meter ignores ticks it has measured), but a far-future one
+        would make the meter skip every tick up to it."""
         if self.s.clock.mode != "realtime":
             return tick <= self.s.steps + 1
-        ahead = math.ceil(AHEAD * self.s.clock.time_scale / self.s.dt)
-        return tick <= self._tick_now() + ahead
+        return tick <= self._tick_now() + self.window.ahead
 
     def _is_member(self, rid: int) -> bool:
         """A member now, or in the membership being measured (one that just left)."""

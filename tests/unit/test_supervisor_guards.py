@@ -87,9 +87,11 @@ def test_a_far_future_pose_is_dropped_and_the_meter_carries_on(mode: str) -> Non
 
 def test_ticks_within_the_window_are_accepted() -> None:
     sup, _ = _supervisor()
-    _started(sup, ago=2.0)  # the clock is at tick 40; a second ahead is tick 60
-    sup._handle(*_pose(2, 55), time.time())
-    sup._handle(*_pose(2, 70), time.time())
+    _started(sup, ago=2.0)  # the clock is at tick 40
+    ahead = sup.window.ahead
+    assert ahead >= 10, "max_age (0.5 s) ahead, at least"
+    sup._handle(*_pose(2, 40 + ahead), time.time())
+    sup._handle(*_pose(2, 40 + ahead + 5), time.time())
     assert sup.rejected["out_of_window"] == 1
 
 
@@ -125,7 +127,8 @@ def _ask(sup: Supervisor, nonce: str) -> None:
     sup._handle(keys.join(RUN, nonce), msg, time.time())
 
 
-def test_a_join_flood_is_rate_limited() -> None:
+def test_a_join_flood_is_rate_limited(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(sup_mod, "JOIN_RATE", 0.0)  # the burst only, however slow this runs
     sup, _ = _supervisor()
     _started(sup)
     for n in range(100):
