@@ -28,7 +28,7 @@ import numpy as np
 
 from gcf_mesh.core.formations import shape_slots
 from gcf_mesh.core.topology import flat_adjacency, grouped_adjacency
-from gcf_mesh.messages import MAX_ROBOT_ID
+from gcf_mesh.limits import MAX_COORDINATE, MAX_ROBOT_ID, MAX_SPEED, MAX_TURN_RATE
 from gcf_mesh.scenario import Group, Robot, Scenario
 
 __all__ = [
@@ -45,7 +45,6 @@ __all__ = [
 ]
 
 FREE_RADIUS = 0.5  # m, half the spacing used for groups without a shape
-MAX_COORDINATE = 1e6  # m: slots and poses asked for beyond this are refused
 
 
 class MembershipError(ValueError):
@@ -314,10 +313,10 @@ def parse_want(doc: dict[str, object]) -> dict[str, object]:
         out["slot"] = _floats(doc["slot"], 2, "slot")
     if "pose" in doc:
         out["pose"] = _floats(doc["pose"], 3, "pose")
-    for key in ("v_max", "omega_max"):
+    for key, most in (("v_max", MAX_SPEED), ("omega_max", MAX_TURN_RATE)):
         if key in doc:
             (value,) = _floats([doc[key]], 1, key)
-            if value <= 0:
-                raise ValueError(f"{key} must be > 0, got {value}")
+            if not 0 < value <= most:
+                raise ValueError(f"{key} must be in (0, {most:g}], got {value}")
             out[key] = value
     return out

@@ -183,3 +183,11 @@ def test_secrets_are_owner_only_even_over_an_old_file(tmp_path: Path) -> None:
     fresh = write_secret(tmp_path / "new" / "a.json", "{}")
     assert stat.S_IMODE(fresh.stat().st_mode) == 0o600
     assert stat.S_IMODE(fresh.parent.stat().st_mode) == 0o700
+
+
+@pytest.mark.parametrize(
+    "want", [{"v_max": 1e6}, {"omega_max": 101.0}, {"v_max": 0.0}, {"v_max": float("nan")}]
+)
+def test_a_joiner_cannot_ask_for_limits_beyond_the_wire(want: dict[str, object]) -> None:
+    with pytest.raises(ValueError, match="must be"):
+        parse_want(want)
