@@ -300,13 +300,10 @@ class PlantNode:
         if pub is not None:
             # Kept for a while: the supervisor gives the id of an admission that never came
             # to the next newcomer, so phantoms come and go under a few ids. The transport
-            # holds a publisher until it is closed (if it can be) or the session ends.
+            # holds a publisher until it is closed or the session ends.
             self.spare_pubs[rid] = pub
             while len(self.spare_pubs) > SPARE_PUBLISHERS:
-                oldest = self.spare_pubs.pop(next(iter(self.spare_pubs)))
-                close = getattr(oldest, "close", None)
-                if callable(close):
-                    close()
+                self.spare_pubs.pop(next(iter(self.spare_pubs))).close()
         self.latest.pop(rid, None)  # it must not drive it if it comes back
         self.heard.pop(rid, None)
         for sent in [k for k in self.loop_sent if k[1] == rid]:

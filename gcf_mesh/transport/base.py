@@ -32,6 +32,10 @@ class Publisher(Protocol):
 
     def put(self, payload: bytes) -> None: ...
 
+    def close(self) -> None:
+        """Undeclare the publisher (later puts raise :class:`TransportError`); idempotent."""
+        ...
+
 
 class Subscription(Protocol):
     """What :meth:`Transport.subscribe` and :meth:`Transport.watch_liveliness` return:

@@ -38,9 +38,15 @@ class MemoryBus:
 class _MemoryPublisher:
     def __init__(self, transport: MemoryTransport, key: str) -> None:
         self._transport, self._key = transport, key
+        self._closed = False
 
     def put(self, payload: bytes) -> None:
+        if self._closed:
+            raise TransportError("put on a closed publisher")
         self._transport.put(self._key, payload)
+
+    def close(self) -> None:
+        self._closed = True
 
 
 class _MemorySubscription:

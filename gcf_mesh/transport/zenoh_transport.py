@@ -90,14 +90,26 @@ def _open(conf: zenoh.Config) -> zenoh.Session:
 
 
 class _ZenohPublisher:
-    def __init__(self, pub: zenoh.Publisher) -> None:
-        self._pub = pub
+    def __init__(self, pub: zenoh.Publisher, held: list[object]) -> None:
+        self._pub: zenoh.Publisher | None = pub
+        self._held = held
 
     def put(self, payload: bytes) -> None:
+        if self._pub is None:
+            raise TransportError("put on a closed publisher")
         try:
             self._pub.put(payload)
         except zenoh.ZError as exc:
             raise TransportError(f"put failed: {exc}") from None
+
+    def close(self) -> None:
+        if self._pub is None:
+            return
+        pub, self._pub = self._pub, None
+        if pub in self._held:
+            self._held.remove(pub)
+        with contextlib.suppress(zenoh.ZError):  # a closing session releases it anyway
+            pub.undeclare()  # type: ignore[no-untyped-call]
 
 
 class _ZenohSubscription:
@@ -150,7 +162,7 @@ class ZenohTransport:
                 reliability=zenoh.Reliability.RELIABLE,
             )
         self._held.append(pub)
-        return _ZenohPublisher(pub)
+        return _ZenohPublisher(pub, self._held)
 
     def subscribe(self, key: str, callback: SampleCallback) -> _ZenohSubscription:
         def on_sample(sample: zenoh.Sample) -> None:
