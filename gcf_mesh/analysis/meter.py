@@ -14,7 +14,10 @@ never came). The command used is the leader's for ``k``, else the last one used 
 command that arrives after its tick was measured is ignored, live and offline alike, so the
 two agree unless a command arrived more than ``WAIT_TICKS`` late). A tick that
 misses a pose (realtime poses are telemetry: Zenoh drops them under load rather than slow
-the plant) is skipped, and counted, once a tick ``WAIT_TICKS`` later is complete. PFC has no
+the plant) is skipped, and counted, once a tick ``WAIT_TICKS`` later is complete (or, in
+realtime, should no tick ever complete again, once poses ``STALL_TICKS`` later exist: a member
+whose poses the plant never sends; lockstep loses no pose and its membership is fixed). A
+single pose cannot make the meter skip real ticks. PFC has no
 leader: a PFC tick is measured as soon as its poses are in.
 """
 
@@ -35,12 +38,23 @@ from gcf_mesh.core.pfc import alpha_errors, pfc_error, polar
 from gcf_mesh.pfc_scenario import PfcScenario
 from gcf_mesh.scenario import RunSpec, Scenario
 
-__all__ = ["WAIT_TICKS", "FormationMeter", "RingMeter", "TickMeter", "TickRow", "meter_for"]
+__all__ = [
+    "STALL_TICKS",
+    "WAIT_TICKS",
+    "FormationMeter",
+    "RingMeter",
+    "TickMeter",
+    "TickRow",
+    "meter_for",
+]
 
 FloatArray = NDArray[np.float64]
 
 WAIT_TICKS = 10
-"""Complete ticks after which a tick is measured without its leader command."""
+"""Complete ticks after which a tick is measured without its leader command, or skipped."""
+
+STALL_TICKS = 10 * WAIT_TICKS
+"""Ticks of poses after which an incomplete tick is skipped even though none completes."""
 
 
 @dataclass(frozen=True)
@@ -116,6 +130,7 @@ class TickMeter:
         self._floor = 0  # the formation's convergence is no earlier than sample _floor
         self._max_complete = -1
         self._max_seen = -1
+        self._stalls = scenario.clock.mode == "realtime"  # see the module docstring
         self._digest = hashlib.sha256()
         self._apply(scenario)
 
@@ -196,8 +211,13 @@ class TickMeter:
             if self._ready(k, leader_alive):
                 self.next_tick += 1
                 return self._measure(k)
-            # Poses WAIT_TICKS later exist and this tick still lacks one: it never will.
-            if not self._complete(k) and self._max_seen >= k + WAIT_TICKS:
+            # A tick WAIT_TICKS later is complete and this one still lacks a pose: it never
+            # will. (Any pose seen later would do too, but then a single forged pose of a
+            # later tick would make the meter skip every real tick up to it.)
+            if not self._complete(k) and (
+                self._max_complete >= k + WAIT_TICKS
+                or (self._stalls and self._max_seen >= k + STALL_TICKS)
+            ):
                 self._poses.pop(k, None)
                 self._cmds.pop(k, None)
                 self.skipped += 1

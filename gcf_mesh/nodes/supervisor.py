@@ -197,12 +197,15 @@ class Supervisor:
 
     # --- membership -------------------------------------------------------------------------
 
-    def _tick_now(self) -> int:
-        """The control tick the run's clock is at (realtime), never behind the meter."""
+    def _clock_tick(self) -> int:
+        """The control tick of the run's clock (realtime; 0 before the start)."""
         if self.start_wall is None:
             return 0
-        sim = max(0.0, time.time() - self.start_wall) * self.s.clock.time_scale
-        return max(int(sim / self.s.dt), self.meter.next_tick)
+        return int(max(0.0, time.time() - self.start_wall) * self.s.clock.time_scale / self.s.dt)
+
+    def _tick_now(self) -> int:
+        """The control tick the run's clock is at (realtime), never behind the meter."""
+        return max(self._clock_tick(), self.meter.next_tick)
 
     def _join(self, key: str, msg: JoinRequest, wall: float) -> None:
         if key.rsplit("/", 1)[-1] != msg.nonce:
@@ -404,7 +407,9 @@ class Supervisor:
         would make the meter skip every tick up to it."""
         if self.s.clock.mode != "realtime":
             return tick <= self.s.steps + 1
-        return tick <= self._tick_now() + self.window.ahead
+        # The clock alone, not the meter's tick: what the meter accepted must not move the
+        # window on (one forgery after another would walk it into the future).
+        return tick <= self._clock_tick() + self.window.ahead
 
     def _is_member(self, rid: int) -> bool:
         """A member now, or in the membership being measured (one that just left)."""

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcf_mesh.analysis.meter import WAIT_TICKS, FormationMeter
+from gcf_mesh.analysis.meter import STALL_TICKS, WAIT_TICKS, FormationMeter
 from gcf_mesh.core.formations import slots_to_world
 from gcf_mesh.membership import plan_join, plan_leave
 from gcf_mesh.scenario import Scenario, load_scenario
@@ -78,13 +78,14 @@ def test_a_member_whose_poses_never_come_does_not_stop_the_meter() -> None:
     # The plant never integrates the newcomer: its ticks lack one pose each.
     lead = np.array([0.0, 0.0, 0.0])
     world = slots_to_world(lead, s.slot_array())
-    for k in range(10, 10 + 3 * WAIT_TICKS):
+    assert s.clock.mode == "realtime"
+    for k in range(10, 10 + STALL_TICKS + WAIT_TICKS):
         for n, rid in enumerate(s.ids):
             meter.add_pose(k, rid, (float(world[n, 0]), float(world[n, 1]), 0.0))
         meter.add_leader_cmd(k, 0.0, 0.0)
         meter.pop_ready()
-    assert meter.skipped == 2 * WAIT_TICKS
-    assert meter.next_tick == 10 + 2 * WAIT_TICKS
+    assert meter.skipped == WAIT_TICKS
+    assert meter.next_tick == 10 + WAIT_TICKS
 
 
 def test_incremental_report_equals_the_core_definitions_and_needs_no_history() -> None:

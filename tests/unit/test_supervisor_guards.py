@@ -209,3 +209,17 @@ def test_a_refusal_too_long_for_the_roster_is_cut_not_a_crash() -> None:
     sup._reply("n", "no group 'x'; groups are " + ", ".join(f"g{i}" for i in range(2000)))
     sup._publish_roster()  # built a Roster: it refuses reasons longer than it carries
     assert isinstance(sup.replies["n"], str) and len(sup.replies["n"]) < 2000
+
+
+@pytest.mark.parametrize("mode", ["realtime", "lockstep"])
+def test_a_forged_pose_inside_the_window_skips_no_real_tick(mode: str) -> None:
+    # One pose of a later tick, accepted, once made the meter skip every incomplete tick
+    # up to it; and with the window following the meter, forgeries walked it onward.
+    sup, _ = _supervisor(mode)
+    _started(sup, ago=1.0)  # realtime: the clock is at tick 20, as far as the real ticks go
+    forged = 20 + sup.window.ahead if mode == "realtime" else sup.s.steps
+    for n in range(20):
+        sup._handle(*_pose(2, forged + n), time.time())
+        # The real tick n, its poses arriving one by one after the forgeries.
+        _measure(sup, range(n, n + 1))
+    assert sup.meter.next_tick == 20 and sup.meter.skipped == 0
