@@ -279,6 +279,10 @@ class LinkReport:
         Messages this node dropped because their tick or stamp was outside the window around
         its own clock (:func:`gcf_mesh.nodes.runtime.in_window`), likewise; default 0. It
         travels only when not 0, so reports stay readable by receivers that predate it.
+    overflow : int, optional
+        Messages this node dropped, oldest first, because its main loop fell so far behind
+        that its inbox was full (:class:`gcf_mesh.nodes.runtime.Inbox`), likewise; default
+        0, and optional on the wire like ``out_of_window``.
     """
 
     TYPE: ClassVar[str] = "links"
@@ -290,6 +294,7 @@ class LinkReport:
     missed: int
     skipped: int
     out_of_window: int = 0
+    overflow: int = 0
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -685,6 +690,7 @@ _CHECKS: dict[type, dict[str, _Check]] = {
         "missed": _count,
         "skipped": _count,
         "out_of_window": _count,
+        "overflow": _count,
     },
     JoinRequest: {"nonce": _chunk, "wall": _wall, "started": _wall, "want": _want},
     Roster: {
@@ -701,7 +707,7 @@ _CHECKS: dict[type, dict[str, _Check]] = {
 # Fields that may be absent on the wire (and are left out when at their default), so that
 # adding one keeps the schema version: older senders omit it, older receivers never see it
 # unless it matters.
-_OPTIONAL: dict[type, dict[str, object]] = {LinkReport: {"out_of_window": 0}}
+_OPTIONAL: dict[type, dict[str, object]] = {LinkReport: {"out_of_window": 0, "overflow": 0}}
 
 _ENVELOPE = frozenset({"v", "t"})
 # Wire keys of fields whose names are taken by the envelope.

@@ -118,6 +118,7 @@ class Counters:
     skipped: int = 0  # ticks that came due while the node was still late: not computed
     out_of_window: int = 0  # messages whose tick or stamp was outside the window (in_window)
     held: int = 0  # plant: physics steps that kept a pose instead of leaving the bounds
+    overflow: int = 0  # messages dropped (the oldest) from a full inbox: the node fell behind
 
 
 # --- Windows ---------------------------------------------------------------------------------
@@ -205,15 +206,23 @@ def roster_lead(spec: RunSpec) -> int:
     return max(ROSTER_LEAD_TICKS, math.ceil(ROSTER_LEAD * spec.clock.time_scale / spec.dt))
 
 
+INBOX_LIMIT = 20_000
+"""Decoded messages an inbox holds at most (seconds of a 50-robot run's traffic): a node
+whose loop falls behind drops the oldest, counted as ``overflow``, instead of growing."""
+
+
 class Inbox:
     """Decoded messages from transport callbacks, for the node's main loop.
 
     The callbacks only decode and append (never block), so a slow main loop cannot freeze
-    the session. A malformed payload is dropped and counted, never raised.
+    the session. A malformed payload is dropped and counted, never raised. At most
+    ``limit`` messages wait: beyond, the oldest go (a late node wants the newest), counted in
+    ``overflow``. What the node pushes itself (liveliness changes) is never dropped.
     """
 
-    def __init__(self, counters: Counters) -> None:
-        self._queue: deque[tuple[str, Any, float]] = deque()
+    def __init__(self, counters: Counters, limit: int = INBOX_LIMIT) -> None:
+        self._queue: deque[tuple[str, Any, float]] = deque(maxlen=limit)
+        self._own: deque[tuple[str, Any, float]] = deque()  # pushed: few, never dropped
         self._event = threading.Event()
         self._counters = counters
         self._lock = threading.Lock()
@@ -228,6 +237,9 @@ class Inbox:
                 with self._lock:
                     self._counters.malformed += 1
                 return
+            if len(self._queue) == self._queue.maxlen:
+                with self._lock:
+                    self._counters.overflow += 1
             self._queue.append((key, msg, time.time()))
             self._event.set()
 
@@ -245,14 +257,20 @@ class Inbox:
 
     def push(self, key: str, item: object) -> None:
         """Queue something other than a decoded message (e.g. a liveliness change)."""
-        self._queue.append((key, item, time.time()))
+        self._own.append((key, item, time.time()))
         self._event.set()
 
     def drain(self) -> Iterator[tuple[str, Any, float]]:
-        """Everything received so far: ``(key, message, wall time of arrival)``."""
+        """What was received when called: ``(key, message, wall time of arrival)``, the
+        node's own items first. Only that many: under a flood, the loop gets back to its
+        clock and its stop flag between drains instead of draining for ever."""
         self._event.clear()
-        while self._queue:
-            yield self._queue.popleft()
+        for queue in (self._own, self._queue):
+            for _ in range(len(queue)):
+                try:
+                    yield queue.popleft()
+                except IndexError:  # dropped by overflow meanwhile
+                    return
 
     def wait(self, seconds: float) -> bool:
         """Wait up to ``seconds`` for something new; True if something arrived."""
@@ -397,6 +415,7 @@ class Reporter:
             skipped=c.skipped,
             missed=c.missed,
             out_of_window=c.out_of_window,
+            overflow=c.overflow,
         )
 
     def tick(self, force: bool = False) -> None:

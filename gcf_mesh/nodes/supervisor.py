@@ -599,6 +599,7 @@ class Supervisor:
             "rates": rates,
             "dropped": dropped,
             "malformed": self._malformed(),
+            "overflow": self.counters.overflow,
         }
 
     def _malformed(self) -> int:
@@ -634,11 +635,14 @@ class Supervisor:
                     "skipped": r.skipped,
                     "malformed": r.malformed,
                     "out_of_window": r.out_of_window,
+                    "overflow": r.overflow,
                 }
                 for name, r in sorted(self.reports.items())
             },
             "malformed": self._malformed(),
             "rejected": dict(self.rejected),
+            # Messages the supervisor itself had no time for (its inbox full: it fell behind).
+            "overflow": self.counters.overflow,
             "joins_rate_limited": self.joins_rate_limited,
             "lost": self.lost,
             "joins": {str(rid): info for rid, info in self.joins.items()},

@@ -589,3 +589,43 @@ def test_reporter_keeps_a_bounded_number_of_retired_links() -> None:
     assert len(report.links) == RETIRED_LINKS and not reporter.links
     assert f"robot/{RETIRED_LINKS + 49}->plant" in report.links  # the newest are kept
     assert "robot/1->plant" not in report.links
+
+
+def test_a_full_inbox_drops_the_oldest_counts_them_and_keeps_its_own_items() -> None:
+    counters = Counters()
+    inbox = Inbox(counters, limit=5)
+    cb = inbox.callback(PlantPose)
+    inbox.push("alive", "token")
+    for k in range(12):
+        pose = PlantPose(robot_id=1, seq=k, tick=k, stamp=0.0, wall=0.0, pose=(0.0, 0.0, 0.0))
+        cb("k", encode(pose))
+    got = list(inbox.drain())
+    assert got[0][1] == "token"
+    assert [m.tick for _, m, _ in got[1:]] == [7, 8, 9, 10, 11], "the newest"
+    assert counters.overflow == 7
+    # The node reports it.
+    report = Reporter(_Sink(), "robot-1", [], counters).report()
+    assert decode(encode(report)).overflow == 7  # type: ignore[union-attr]
+
+
+def test_drain_stops_at_what_was_there_when_it_began() -> None:
+    # Under a flood faster than the loop, an endless drain never let the loop see its stop.
+    inbox = Inbox(Counters())
+    cb = inbox.callback(PlantPose)
+    pose = encode(PlantPose(robot_id=1, seq=0, tick=0, stamp=0.0, wall=0.0, pose=(0, 0, 0)))
+    for _ in range(3):
+        cb("k", pose)
+    seen = 0
+    for _ in inbox.drain():
+        seen += 1
+        cb("k", pose)  # more arrives while the loop works
+    assert seen == 3
+    assert len(list(inbox.drain())) == 3
+
+
+class _Sink:
+    def put(self, payload: bytes) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
