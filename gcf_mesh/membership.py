@@ -275,6 +275,12 @@ def decode_members(base: Scenario, doc: dict[str, object]) -> Scenario:
         x, y = _floats(row[2], 2, "slot")
         px, py, pth = _floats(row[3], 3, "pose")
         v_max, w_max = _floats(row[4:6], 2, "limits")
+        if not (0 < v_max <= MAX_SPEED and 0 < w_max <= MAX_TURN_RATE):
+            # A limit of 0 or below would have the plant clip every command to it.
+            raise ValueError(
+                f"member {rid}: limits must be in (0, {MAX_SPEED:g}] m/s and "
+                f"(0, {MAX_TURN_RATE:g}] rad/s, got {v_max}, {w_max}"
+            )
         members.append(Member(rid, row[1], (x, y), (px, py, pth), v_max, w_max))
     ids = [m.id for m in members]
     if len(set(ids)) != len(ids) or base.path_leader not in ids:
@@ -287,6 +293,8 @@ def decode_members(base: Scenario, doc: dict[str, object]) -> Scenario:
         if not isinstance(name, str) or not isinstance(shape, str):
             raise ValueError(f"malformed group {row!r}")
         (spacing_f,) = _floats([spacing], 1, "spacing")
+        if not spacing_f > 0:
+            raise ValueError(f"group {name!r}: spacing must be > 0, got {spacing_f}")
         inside = tuple(m.id for m in members if m.group == name)
         if _positive_id(leader, "group leader") not in inside:
             raise ValueError(f"group {name!r}: leader {leader} is not a member")

@@ -128,7 +128,7 @@ def _parse_pfc(top: _Node, text: str) -> PfcScenario:
     r0 = spiral.number("r0", gt=0, le=lim.MAX_COORDINATE)
     growth = spiral.number("growth", ge=0, le=lim.MAX_COORDINATE)
     spiral.done()
-    max_age = pfc.number("max_age", 0.5, gt=0, le=lim.MAX_AGE)
+    max_age = pfc.number("max_age", 0.5, ge=dt, le=lim.MAX_AGE)  # see scenario.py
     # The ring's outermost target point over the whole run, inside the wire's coordinates.
     reach = max(abs(tx), abs(ty)) + math.hypot(vx, vy) * duration + r0 + 2 * math.pi * growth
     if reach > lim.MAX_COORDINATE:

@@ -1092,7 +1092,9 @@ def _build(top: _Node, text: str) -> Scenario:
         k_theta=gains.number("k_theta", **gain),
         k_a=gains.number("k_a", 0.5, **split),
         k_b=gains.number("k_b", 0.5, **split),
-        max_age=ctl.number("max_age", 0.5, gt=0, le=lim.MAX_AGE),
+        # At least a control period: a state is a tick old when it is used, so a shorter
+        # max_age would have every robot (and the plant) find everything stale under up.
+        max_age=ctl.number("max_age", 0.5, ge=dt, le=lim.MAX_AGE),
     )
     if abs(controller.k_a + controller.k_b - 1.0) > 1e-9:
         raise gains.error(

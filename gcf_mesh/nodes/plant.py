@@ -175,7 +175,8 @@ class PlantNode:
             if held is not None and rid not in self.lost and (now - held.stamp <= self.s.max_age):
                 u[0, n], u[1, n] = held.v, held.omega
         # Saturated as a motor controller would: whatever the command, the robot's own limits.
-        return np.clip(u, -self.limits, self.limits)
+        # abs: a limit is a magnitude (a negative one would drive the robot, not bound it).
+        return np.clip(u, -np.abs(self.limits), np.abs(self.limits))
 
     def _step(self, u: np.ndarray, dt: float) -> None:
         """Integrate every pose by ``dt`` [s]; a robot whose step would leave the bounds (or

@@ -286,9 +286,11 @@ class RobotNode:
 
     def _check_clock(self, msg: PlantPose, wall: float) -> None:
         """Warn once if this host's clock and the plant's disagree by more than half of
-        ``max_age``: the run's time is wall-clock based, so commands would arrive stale."""
+        ``max_age`` of run time: the run's time is wall-clock based, so commands would
+        arrive stale."""
         skew = wall - msg.wall  # transit latency included: an upper bound on the offset
-        if not self.clock_warned and abs(skew) > self.s.max_age / 2:
+        # max_age is run time: a wall-clock offset counts time_scale times as much.
+        if not self.clock_warned and abs(skew) * self.s.clock.time_scale > self.s.max_age / 2:
             self.clock_warned = True
             print(
                 f"gcf-mesh robot {self.id}: warning: this clock and the plant's differ by "

@@ -84,6 +84,7 @@ JOIN_RATE = 2.0  # joins admitted per second at most, on average ...
 JOIN_BURST = 4.0  # ... and at most this many at once
 EXTRA_MEMBERS = 20  # default --max-robots: the scenario's robots and this many joined
 EVENTS_KEPT = 1000  # events the summary lists (the newest)
+SILENT_FLOOR = 0.5  # s wall: the shortest silence reported as robot_silent
 
 
 class Supervisor:
@@ -289,9 +290,9 @@ class Supervisor:
             return str(exc)
         return plan
 
-    def _leave(self, rid: int, wall: float, reuse_id: bool = False) -> None:
-        """Re-plan without robot ``rid``; ``reuse_id`` lets a later newcomer have its id (an
-        admission that never came), so phantoms do not use up ids and columns."""
+    def _leave(self, rid: int, wall: float) -> None:
+        """Re-plan without robot ``rid``; its id is not given again (a robot that was slow
+        to come could still start with it)."""
         current = self.current
         if not isinstance(current, Scenario) or self.s.clock.mode != "realtime":
             return
@@ -301,8 +302,7 @@ class Supervisor:
             self._event("no_replan", robot=rid, reason=str(exc))
             return
         group = current.group_of(rid).name
-        if not reuse_id:
-            self.gone_ids.add(rid)
+        self.gone_ids.add(rid)
         tick = self._change(after)
         self._membership("leave", rid, tick, wall, group, None)
         self._event("robot_left", robot=rid, group=group, tick=tick)
@@ -358,7 +358,11 @@ class Supervisor:
             elif time.time() - info["admitted_wall"] > JOIN_TOKEN_TIMEOUT + JOIN_LEAD:
                 self._event("join_abandoned", robot=rid, reason="no liveliness token")
                 del self.joins[rid]  # nothing of it is kept: it never was there
-                self._leave(rid, time.time(), reuse_id=True)
+                # Should it still ask, it is told so; should it come anyway, it is not listed.
+                for nonce, answer in self.replies.items():
+                    if answer == rid:
+                        self.replies[nonce] = "admission expired: no liveliness token in time"
+                self._leave(rid, time.time())
 
     def _check_silent(self) -> None:
         """Report a robot whose states stopped for ``max_age`` while its token lives (hung,
@@ -366,7 +370,8 @@ class Supervisor:
         if self.s.clock.mode != "realtime" or self.start_wall is None:
             return
         now = time.time()
-        limit = self.s.max_age / self.s.clock.time_scale
+        # Not less than SILENT_FLOOR of wall time: a loaded machine delays states that much.
+        limit = max(self.s.max_age / self.s.clock.time_scale, SILENT_FLOOR)
         if now - self.start_wall < limit:
             return
         for rid in self.current.ids:

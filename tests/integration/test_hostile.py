@@ -86,6 +86,7 @@ def test_a_join_flood_is_rate_limited_and_leaves_nothing_behind(up: Any, tmp_pat
     sleep_until(run_started(u) + 2.0)
     before = _threads(robot_pid), _threads(plant_pid)
     flood = ZenohTransport.connect([endpoint])
+    began = time.time()
     try:
         for n in range(100):  # 100 phantoms at 20 a second, none of which ever comes
             pub = flood.publisher(keys.join(run, f"phantom{n}"), command=True)
@@ -95,17 +96,22 @@ def test_a_join_flood_is_rate_limited_and_leaves_nothing_behind(up: Any, tmp_pat
             time.sleep(0.05)
     finally:
         flood.close()
+    flooded = time.time() - began
+
     # Every admission is abandoned 5.5 s after it was made: then nothing may be left.
-    time.sleep(12.0)
-    after = _threads(robot_pid), _threads(plant_pid)
+    def released() -> tuple[int, int] | None:
+        now = _threads(robot_pid), _threads(plant_pid)
+        return now if now[0] <= before[0] + 2 and now[1] <= before[1] + 2 else None
+
+    after = wait_for(released, 30.0, "the robot's and the plant's threads to be released")
     rc, summary, err = u.finish()
     assert rc == 0, err
     assert summary is not None and summary["converged"]
     assert summary["members"] == list(range(1, 10))
     joined = [e["robot"] for e in summary["events"] if e["event"] == "robot_joined"]
-    assert 0 < len(joined) <= 4 + 2 * 5 + 1, "at most the burst and 2 a second were admitted"
+    assert 0 < len(joined) <= 4 + 2 * flooded + 1, "at most the burst and 2 a second"
     assert summary["joins_rate_limited"] >= 100 - len(joined) - 5
-    assert after[0] <= before[0] + 2 and after[1] <= before[1] + 2, (before, after)
+    assert after is not None
 
 
 def test_an_authenticated_robot_cannot_stop_the_run_or_rewrite_the_roster(

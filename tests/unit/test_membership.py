@@ -191,3 +191,23 @@ def test_secrets_are_owner_only_even_over_an_old_file(tmp_path: Path) -> None:
 def test_a_joiner_cannot_ask_for_limits_beyond_the_wire(want: dict[str, object]) -> None:
     with pytest.raises(ValueError, match="must be"):
         parse_want(want)
+
+
+@pytest.mark.parametrize(("col", "value"), [(4, -5.0), (4, 0.0), (5, 1e3), (4, 1e6)])
+def test_a_roster_cannot_give_a_robot_limits_that_drive_it(col: int, value: float) -> None:
+    # A negative v_max once had the plant clip every command to -5 m/s: driven backwards.
+    s = load_scenario(CONFIGS / "fig12_grouped.yaml")
+    doc = encode_members(s)
+    robots = [list(r) for r in doc["robots"]]  # type: ignore[union-attr]
+    robots[1][col] = value
+    with pytest.raises(ValueError, match="limits must be in"):
+        decode_members(s, {**doc, "robots": robots})
+
+
+def test_a_roster_group_needs_a_positive_spacing() -> None:
+    s = load_scenario(CONFIGS / "fig12_grouped.yaml")
+    doc = encode_members(s)
+    groups = [list(g) for g in doc["groups"]]  # type: ignore[union-attr]
+    groups[0][3] = -1.0
+    with pytest.raises(ValueError, match="spacing must be > 0"):
+        decode_members(s, {**doc, "groups": groups})

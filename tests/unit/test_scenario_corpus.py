@@ -318,6 +318,8 @@ CASES: list[Case] = [
     ),
     Case("k_y infinite", gcf().replace("k_y: 1.0", "k_y: .inf"), "controller.gains.k_y", "finite"),
     Case("max_age 1e6", gcf(controller__max_age=1e6), "controller.max_age", "<= 60"),
+    # Validated once, then under up every state was stale and the run could not converge.
+    Case("max_age below dt", gcf(controller__max_age=1e-4), "controller.max_age", ">= 0.05"),
     Case(
         "spacing 1e308",
         gcf(groups__0__formation__spacing=1e308),

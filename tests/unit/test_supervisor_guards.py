@@ -149,8 +149,11 @@ def test_the_membership_is_capped(monkeypatch: pytest.MonkeyPatch) -> None:
     assert len(refused) == 3 and "the run is full: 11 robots" in refused[0]["reason"]
 
 
-def test_an_abandoned_admission_gives_its_id_back(monkeypatch: pytest.MonkeyPatch) -> None:
-    # Phantoms (admitted, never there) must not use up ids, columns and subscriptions.
+def test_an_abandoned_admission_is_released_and_its_answer_withdrawn(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Phantoms (admitted, never there) must not keep what they took; a robot that was only
+    # slow and asks again is told its admission expired (its id is not given to another).
     monkeypatch.setattr(sup_mod, "JOIN_TOKEN_TIMEOUT", 0.0)
     monkeypatch.setattr(sup_mod, "JOIN_LEAD", 0.0)
     sup, lines = _supervisor()
@@ -161,8 +164,9 @@ def test_an_abandoned_admission_gives_its_id_back(monkeypatch: pytest.MonkeyPatc
         sup._abandon_silent_joins()
         assert sup.current.ids == sup.ids
     joined = [e["robot"] for e in lines if e.get("event") == "robot_joined"]
-    assert joined == [10, 10, 10]
-    assert sup.joins == {} and sup.gone_ids == set()
+    assert joined == [10, 11, 12]
+    assert sup.joins == {}
+    assert all("admission expired" in str(sup.replies[f"ghost{n}"]) for n in range(3))
 
 
 def test_a_robot_whose_states_stop_is_reported_silent_then_heard() -> None:
@@ -171,7 +175,7 @@ def test_a_robot_whose_states_stop_is_reported_silent_then_heard() -> None:
     now = time.time()
     for rid in sup.ids:
         sup._handle(*_state(rid, 90), now)
-    sup.heard[4] = now - 1.0  # more than max_age (0.5 s) ago, its token alive
+    sup.heard[4] = now - 1.0  # more than max_age (0.5 s, SILENT_FLOOR) ago, its token alive
     sup._check_silent()
     silent = [e["robot"] for e in lines if e.get("event") == "robot_silent"]
     assert silent == [4]
