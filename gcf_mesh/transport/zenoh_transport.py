@@ -89,44 +89,32 @@ def _open(conf: zenoh.Config) -> zenoh.Session:
         raise TransportError(f"cannot open a zenoh session: {exc}") from None
 
 
-class _ZenohPublisher:
-    def __init__(self, pub: zenoh.Publisher, held: list[object]) -> None:
-        self._pub: zenoh.Publisher | None = pub
-        self._held = held
+class _Declared:
+    """Something declared on the session (a publisher, a subscriber); :meth:`close`
+    undeclares it, which for a subscriber also ends its callback thread. Idempotent."""
 
+    def __init__(self, entity: Any, held: list[object]) -> None:
+        self._entity: Any = entity
+        self._held = held  # the session's references, which keep zenoh from undeclaring it
+
+    def close(self) -> None:
+        if self._entity is None:
+            return
+        entity, self._entity = self._entity, None
+        if entity in self._held:
+            self._held.remove(entity)
+        with contextlib.suppress(zenoh.ZError):  # a closing session releases it anyway
+            entity.undeclare()
+
+
+class _ZenohPublisher(_Declared):
     def put(self, payload: bytes) -> None:
-        if self._pub is None:
+        if self._entity is None:
             raise TransportError("put on a closed publisher")
         try:
-            self._pub.put(payload)
+            self._entity.put(payload)
         except zenoh.ZError as exc:
             raise TransportError(f"put failed: {exc}") from None
-
-    def close(self) -> None:
-        if self._pub is None:
-            return
-        pub, self._pub = self._pub, None
-        if pub in self._held:
-            self._held.remove(pub)
-        with contextlib.suppress(zenoh.ZError):  # a closing session releases it anyway
-            pub.undeclare()  # type: ignore[no-untyped-call]
-
-
-class _ZenohSubscription:
-    """A declared subscriber; :meth:`close` undeclares it (and ends its callback thread)."""
-
-    def __init__(self, sub: Any, held: list[object]) -> None:
-        self._sub, self._held = sub, held
-
-    def close(self) -> None:
-        if self._sub is None:
-            return
-        sub, self._sub = self._sub, None
-        if sub in self._held:
-            self._held.remove(sub)
-        # A closing or closed session has nothing left to release.
-        with contextlib.suppress(zenoh.ZError):
-            sub.undeclare()
 
 
 class ZenohTransport:
@@ -164,24 +152,24 @@ class ZenohTransport:
         self._held.append(pub)
         return _ZenohPublisher(pub, self._held)
 
-    def subscribe(self, key: str, callback: SampleCallback) -> _ZenohSubscription:
+    def subscribe(self, key: str, callback: SampleCallback) -> _Declared:
         def on_sample(sample: zenoh.Sample) -> None:
             callback(str(sample.key_expr), sample.payload.to_bytes())
 
         sub = self._session.declare_subscriber(key, on_sample)
         self._held.append(sub)
-        return _ZenohSubscription(sub, self._held)
+        return _Declared(sub, self._held)
 
     def declare_token(self, key: str) -> None:
         self._held.append(self._session.liveliness().declare_token(key))
 
-    def watch_liveliness(self, key: str, callback: LivelinessCallback) -> _ZenohSubscription:
+    def watch_liveliness(self, key: str, callback: LivelinessCallback) -> _Declared:
         def on_sample(sample: zenoh.Sample) -> None:
             callback(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
 
         sub = self._session.liveliness().declare_subscriber(key, on_sample, history=True)
         self._held.append(sub)
-        return _ZenohSubscription(sub, self._held)
+        return _Declared(sub, self._held)
 
     def close(self) -> None:
         if not self._session.is_closed():
