@@ -26,29 +26,10 @@ import yaml
 
 from gcf_mesh.cli import app
 from gcf_mesh.generate import generated_yaml
+from tests.unit.test_scenario import BASE  # the smallest valid GCF scenario
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
-BASE: dict[str, Any] = {
-    "name": "base",
-    "time": {"dt": 0.05, "duration": 5.0},
-    "convergence": {"tolerance": 0.1},
-    "robots": [
-        {"id": 1, "pose": [0.0, 0.0, 0.0]},
-        {"id": 2, "pose": [-1.0, 1.0, 0.0]},
-        {"id": 3, "pose": [-1.0, -1.0, 0.0]},
-    ],
-    "groups": [
-        {
-            "name": "g",
-            "leader": 1,
-            "members": [1, 2, 3],
-            "formation": {"shape": "wedge", "spacing": 1.0},
-        }
-    ],
-    "leader": {"path": {"type": "line", "v": 0.5}},
-    "controller": {"law": "gcf", "gains": {"k_x": 1.0, "k_y": 1.0, "k_theta": 0.5}},
-}
 PFC_BASE: dict[str, Any] = yaml.safe_load((CONFIGS / "fig13_spiral_pfc.yaml").read_text())
 
 _DELETE = object()
