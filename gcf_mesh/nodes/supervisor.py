@@ -476,7 +476,8 @@ class Supervisor:
         """Measure ready ticks one by one; stop at the first after which the run is done
         (so that the end does not depend on how messages were batched) and say why."""
         leader_alive = f"robot/{self.meter.leader}" in self.alive
-        while (row := self.meter.pop_next(leader_alive)) is not None:
+        # Until a stop: a supervisor far behind has many ticks ready, and Ctrl-C must not wait.
+        while not self.stop.is_set() and (row := self.meter.pop_next(leader_alive)) is not None:
             if self.recorder is not None:
                 self.recorder.tick(row, time.time())
             self._check_newcomers()
@@ -528,6 +529,8 @@ class Supervisor:
         while not self.stop.is_set():
             for key, msg, wall in self.inbox.drain():
                 self._handle(key, msg, wall)
+                if self.stop.is_set():  # a backlog must not keep a Ctrl-C waiting
+                    break
             done = self._measure_ready_ticks()
             if time.time() - self.last_roster >= ROSTER_PERIOD:
                 self._publish_roster()
@@ -553,10 +556,16 @@ class Supervisor:
         self.stopping = True
         self.control.put(encode(Control(command="stop", stamp=self._t(), wall=time.time())))
         # Collect the last link reports the nodes send as they stop.
+        # Only those: the run is over, and an overloaded supervisor's backlog of poses and
+        # states would otherwise hold the summary past the launcher's grace (measured at
+        # 50 robots: the summary was lost).
         until = time.time() + 0.5
         while time.time() < until:
             for key, msg, wall in self.inbox.drain():
-                self._handle(key, msg, wall)
+                if isinstance(msg, (LinkReport, _Liveliness)):
+                    self._handle(key, msg, wall)
+                if time.time() >= until:
+                    break
             self.inbox.wait(0.05)
         return self._finish(stopped_by)
 

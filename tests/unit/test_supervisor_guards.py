@@ -227,3 +227,22 @@ def test_a_forged_pose_inside_the_window_skips_no_real_tick(mode: str) -> None:
         # The real tick n, its poses arriving one by one after the forgeries.
         _measure(sup, range(n, n + 1))
     assert sup.meter.next_tick == 20 and sup.meter.skipped == 0
+
+
+def test_a_stop_is_not_kept_waiting_by_a_backlog_of_ticks() -> None:
+    # An overloaded supervisor (50 robots here) had hundreds of ticks ready at Ctrl-C and
+    # measured them all past the launcher's grace: the summary and the file's index were lost.
+    sup, _ = _supervisor()
+    _started(sup, ago=5.0)
+    lead = sup.meter.leader
+    assert lead is not None
+    for k in range(50):
+        for rid in sup.ids:
+            sup._handle(*_pose(rid, k), time.time())
+        cmd = VelocityCommand(robot_id=lead, seq=k, tick=k, stamp=k * 0.05, wall=0, v=0, omega=0)
+        sup._handle(keys.robot_cmd(RUN, lead), cmd, time.time())
+    sup.stop.set()
+    sup._measure_ready_ticks()
+    assert sup.meter.next_tick == 0
+    summary = sup._finish("interrupt")
+    assert summary["stopped_by"] == "interrupt" and summary["overflow"] == 0
