@@ -170,6 +170,9 @@ class Supervisor:
             )
         if alive:
             self.alive.add(name)
+            rid = keys.parse_robot_id(key)
+            if rid is not None:  # silent from now on, not since the start (a newcomer)
+                self.heard[rid] = max(self.heard.get(rid, wall), wall)
             return
         self.alive.discard(name)
         if self.stopping or self.stop.is_set():

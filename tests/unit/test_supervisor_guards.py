@@ -12,6 +12,7 @@ import pytest
 
 from gcf_mesh import keys
 from gcf_mesh.limits import MAX_TICK
+from gcf_mesh.membership import plan_join
 from gcf_mesh.messages import JoinRequest, LinkReport, PlantPose, RobotState, VelocityCommand
 from gcf_mesh.nodes import supervisor as sup_mod
 from gcf_mesh.nodes.runtime import StopFlag
@@ -246,3 +247,16 @@ def test_a_stop_is_not_kept_waiting_by_a_backlog_of_ticks() -> None:
     assert sup.meter.next_tick == 0
     summary = sup._finish("interrupt")
     assert summary["stopped_by"] == "interrupt" and summary["overflow"] == 0
+
+
+def test_a_newcomer_is_not_silent_before_its_first_state() -> None:
+    sup, lines = _supervisor()
+    _started(sup, ago=5.0)
+    now = time.time()
+    for rid in sup.ids:
+        sup._handle(*_state(rid, 90), now)
+    # A robot that joins now: its token first, its states a tick later.
+    sup._handle(keys.alive_robot(RUN, 42), _Liveliness(True), time.time())
+    sup.current = plan_join(sup.current, robot_id=42, group="a").scenario  # type: ignore[arg-type]
+    sup._check_silent()
+    assert not [e for e in lines if e.get("event") == "robot_silent"]
