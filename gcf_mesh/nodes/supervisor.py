@@ -558,15 +558,13 @@ class Supervisor:
             self.inbox.wait(0.02)
         self.stopping = True
         self.control.put(encode(Control(command="stop", stamp=self._t(), wall=time.time())))
-        # Collect the last link reports the nodes send as they stop.
-        # Only those: the run is over, and an overloaded supervisor's backlog of poses and
-        # states would otherwise hold the summary past the launcher's grace (measured at
-        # 50 robots: the summary was lost).
+        # Collect (and record) what the nodes send as they stop, their last link reports
+        # among it, for half a second: no more, or an overloaded supervisor's backlog would
+        # hold the summary past the launcher's grace (measured at 50 robots: it was lost).
         until = time.time() + 0.5
         while time.time() < until:
             for key, msg, wall in self.inbox.drain():
-                if isinstance(msg, (LinkReport, _Liveliness)):
-                    self._handle(key, msg, wall)
+                self._handle(key, msg, wall)
                 if time.time() >= until:
                     break
             self.inbox.wait(0.05)

@@ -62,9 +62,9 @@ def test_recorded_run_matches_what_was_published(up: Any, tmp_path: Path) -> Non
         cmds = [m["tick"] for m in msgs[f"/robot_{rid}/cmd"]]
         states = [m["tick"] for m in msgs[f"/robot_{rid}/state"] if m["tick"] >= 0]
         # Nothing lost on the way to the recorder: every message published, in order, once.
-        # (The plant never skips a tick; a robot that woke a tick late skips it, counted.)
-        assert poses == list(range(len(poses)))
-        assert len(poses) == nodes["plant"]["ticks"]
+        # (A plant a whole tick late, or a robot that woke a tick late, skips it, counted.)
+        assert poses == sorted(set(poses)) and poses[0] == 0
+        assert len(poses) + nodes["plant"]["skipped"] == nodes["plant"]["ticks"]
         assert cmds == sorted(set(cmds)) and cmds == states
         assert len(cmds) == nodes[f"robot-{rid}"]["ticks"]
         assert len(cmds) + nodes[f"robot-{rid}"]["skipped"] >= cmds[-1] + 1
