@@ -1006,7 +1006,8 @@ def robot(
         transport.close()
     typer.echo(
         f"robot {rid}: {node.counters.ticks} ticks, {node.counters.missed} missed, "
-        f"{node.counters.malformed} malformed dropped",
+        f"{node.counters.malformed} malformed and {node.counters.out_of_window} out-of-window "
+        "messages dropped",
         err=True,
     )
     if stop.signalled:
