@@ -77,6 +77,32 @@ class Up:
         return self.proc.returncode, summary, err
 
 
+def launch_up(runs: Path, scenario: Path, run_name: str, *args: str) -> Up:
+    """``gcf-mesh up FILE --headless --json --runs-dir RUNS --run NAME ARGS`` in a session
+    of its own (its process group holds everything it starts)."""
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "gcf_mesh",
+            "up",
+            str(scenario),
+            "--headless",
+            "--json",
+            "--runs-dir",
+            str(runs),
+            "--run",
+            run_name,
+            *args,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    return Up(proc, runs, run_name)
+
+
 @pytest.fixture
 def up(tmp_path: Path) -> Iterator[Any]:
     """Start ``gcf-mesh up FILE --headless --json ...``; the launcher's whole process group
@@ -84,29 +110,7 @@ def up(tmp_path: Path) -> Iterator[Any]:
     started: list[Up] = []
 
     def start(scenario: Path, *args: str, run: str = "t") -> Up:
-        run_name = f"{run}-{os.getpid()}-{len(started)}"
-        runs = tmp_path / "runs"
-        proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "gcf_mesh",
-                "up",
-                str(scenario),
-                "--headless",
-                "--json",
-                "--runs-dir",
-                str(runs),
-                "--run",
-                run_name,
-                *args,
-            ],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            start_new_session=True,
-        )
-        u = Up(proc, runs, run_name)
+        u = launch_up(tmp_path / "runs", scenario, f"{run}-{os.getpid()}-{len(started)}", *args)
         started.append(u)
         return u
 

@@ -45,7 +45,14 @@ from gcf_mesh.messages import (
 from gcf_mesh.recording.reader import read_recording
 from gcf_mesh.scenario import Scenario, load_scenario
 from gcf_mesh.transport.zenoh_transport import ZenohTransport
-from tests.integration.conftest import Up, group_alive, run_started, scenario_file, sleep_until
+from tests.integration.conftest import (
+    Up,
+    group_alive,
+    launch_up,
+    run_started,
+    scenario_file,
+    sleep_until,
+)
 
 pytestmark = pytest.mark.integration
 
@@ -54,28 +61,7 @@ FAR = 2**31 - 1  # the largest tick the wire carries: valid, and far outside any
 
 
 def _launch(tmp: Path, scenario: Path, run: str) -> Up:
-    runs = tmp / "runs"
-    name = f"{run}-{os.getpid()}"
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "gcf_mesh",
-            "up",
-            str(scenario),
-            "--headless",
-            "--json",
-            "--runs-dir",
-            str(runs),
-            "--run",
-            name,
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-    return Up(proc, runs, name)
+    return launch_up(tmp / "runs", scenario, f"{run}-{os.getpid()}")
 
 
 def _end(proc: subprocess.Popen[str]) -> None:
