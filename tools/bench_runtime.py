@@ -1,10 +1,19 @@
 """Benchmarks of the distributed runtime (``gcf-mesh up``) on this machine.
 
-Usage: ``.venv/bin/python tools/bench_runtime.py {scale,loop,startup,all} [options]``
+Usage: ``.venv/bin/python tools/bench_runtime.py {scale,loop,startup,all} [options]``;
+``all --counts 25 50 100 --json out.json --markdown out.md`` gives every figure and the
+README's tables in one command.
 
-* ``scale``: N robot processes (default 10 25 50 100) at 20 Hz control, realtime: share of
-  control deadlines met, CPU of the whole mesh, RSS per robot process. Targets: 100 robots
-  with >= 99 % of deadlines met, RSS <= 50 MB per robot process.
+* ``scale``: N robot processes (default 10 25 50 100) at 20 Hz control, realtime, recording
+  on: share of control deadlines met, simulated seconds per wall second, the supervisor's
+  own figures (realtime factor, lag p99, overloaded, the recorder's drops; from
+  ``summary.json``, absent before the supervisor reports them), CPU per process kind, peak
+  RSS per process. Then, for the same N in the same run, the bare-Zenoh floor
+  (``--no-floor`` skips it): N zenoh-python clients of one router with the robots' traffic
+  (a state and a command per tick, the states of the group's other members, one pose each
+  from a plant-like client that hears every command; a monitor hears everything, as the
+  supervisor does; :func:`bench_zenoh_modes.floor`). Issue 11 targets: 100 robots with >= 99 %
+  of deadlines met and >= 0.99 simulated s per wall s, RSS <= 40 MB per robot process.
 * ``loop``: plant pose -> robot command -> plant, p50 and p99, in lockstep (each robot
   computes as soon as its pose arrives), and, in the same run, a bare zenoh-python ping-pong
   of 64 B between two client processes through the same kind of router. Target: p50 ratio
@@ -12,12 +21,15 @@ Usage: ``.venv/bin/python tools/bench_runtime.py {scale,loop,startup,all} [optio
 * ``startup``: ``gcf-mesh up`` invoked -> every robot live, 20 robots. Target: <= 3 s.
 
 Every figure comes from real processes on 127.0.0.1; the machine is shared and noisy, so
-compare figures measured side by side in one run.
+compare figures measured side by side in one run (each row carries the 1-minute load
+average). Every process the bench starts is in a process group it kills when done, on
+Ctrl-C and on SIGTERM too.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -28,6 +40,8 @@ import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+from bench_zenoh_modes import _group_members, floor  # tools/ is on sys.path when run
 
 from gcf_mesh.generate import generated_yaml
 
@@ -86,97 +100,249 @@ def _up(
     )
 
 
+def _kill_group(proc: subprocess.Popen[str], grace: float = 5.0) -> None:
+    """End the process group of ``proc`` (``up`` and every node it started): SIGTERM, then
+    SIGKILL after ``grace``; then SIGKILL whatever is left in the group."""
+    if proc.poll() is None:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(proc.pid, signal.SIGTERM)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(grace)
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    for pid in _group_members({proc.pid}):
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.kill(pid, signal.SIGKILL)
+
+
 def _finish(proc: subprocess.Popen[str], timeout: float) -> dict[str, Any]:
     try:
         proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        pass
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-    out_file = Path(proc.args[proc.args.index("--runs-dir") + 1])  # type: ignore[index,union-attr]
-    run = proc.args[proc.args.index("--run") + 1]  # type: ignore[index,union-attr]
+        _kill_group(proc, grace=0.0)
+    argv = [str(a) for a in proc.args]  # type: ignore[union-attr]
+    out_file = Path(argv[argv.index("--runs-dir") + 1])
+    run = argv[argv.index("--run") + 1]
     try:
         return dict(json.loads((out_file / f"{run}.out").read_text()))
     except ValueError:
+        with contextlib.suppress(OSError, ValueError):
+            return dict(json.loads((out_file / run / "summary.json").read_text()))
         err = (out_file / f"{run}.err").read_text()
         raise SystemExit(f"up failed ({proc.returncode}): {err[-2000:]}") from None
 
 
-def _mesh(runs: Path, run: str, timeout: float = 120.0) -> dict[str, Any]:
+def _mesh(
+    proc: subprocess.Popen[str], runs: Path, run: str, timeout: float = 120.0
+) -> dict[str, Any]:
     path = runs / run / "mesh.json"
     deadline = time.time() + timeout
-    while time.time() < deadline:
+    while time.time() < deadline and proc.poll() is None:
         if path.exists():
-            try:
+            with contextlib.suppress(ValueError):
                 return dict(json.loads(path.read_text()))
-            except ValueError:
-                pass
         time.sleep(0.1)
-    raise SystemExit("the mesh never started")
+    err = runs / f"{run}.err"
+    raise SystemExit(f"the mesh never started: {err.read_text()[-2000:] if err.exists() else ''}")
 
 
-def scale(counts: list[int], duration: float) -> list[dict[str, Any]]:
-    rows = []
-    for n in counts:
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / f"scale{n}.yaml"
-            path.write_text(generated_yaml(n, duration=duration))
-            runs = Path(tmp) / "runs"
-            # --force: the benchmark measures beyond what up allows on this machine too.
-            proc = _up(path, runs, f"scale{n}", extra=("--force",))
-            mesh = _mesh(runs, f"scale{n}")
-            pids = {name: int(pid) for name, pid in mesh["pids"].items()}
-            first: dict[str, tuple[float, float]] = {}
-            last: dict[str, tuple[float, float]] = {}
-            peak: dict[str, float] = {}
-            started = None
-            began = time.time()
-            interrupted = False
-            while proc.poll() is None:
-                now = time.time()
-                # An overloaded mesh runs slower than real time: end it after a bound.
-                if not interrupted and now - began > 60.0 + 3.0 * duration:
-                    proc.send_signal(signal.SIGINT)
-                    interrupted = True
+WARMUP = 2.0  # s after the run's time zero before CPU is measured
+SAMPLE = 1.0  # s between CPU/RSS samples of every process
+WATCH = 0.2  # s between checks for the first robot gone (the run's end)
+
+
+def _kind(name: str) -> str:
+    return "robot" if name.startswith("robot-") else name
+
+
+def _cores(
+    rounds: list[tuple[float, dict[str, float]]], t0: float, t1: float
+) -> tuple[dict[str, float], float]:
+    """CPU cores per process between the first sample at or after ``t0`` and the last at or
+    before ``t1`` (a process counts only if it is in both), and that span [s]."""
+    inside = [r for r in rounds if t0 <= r[0] <= t1]
+    if len(inside) < 2:
+        return {}, 0.0
+    (ta, a), (tb, b) = inside[0], inside[-1]
+    return {k: (b[k] - a[k]) / (tb - ta) for k in a if k in b}, tb - ta
+
+
+def _plant_pace(recording: str | None, start_wall: float) -> float | None:
+    """Simulated seconds per wall second of the plant, from the recording: the simulated time
+    ``t`` of the leader's last recorded pose over the wall time since the run's time zero at
+    which the plant published it (the MCAP's publish time). None without a recording."""
+    if not recording:
+        return None
+    last: tuple[float, float] | None = None
+    with contextlib.suppress(Exception), open(recording, "rb") as f:
+        from mcap.reader import make_reader
+
+        for _, _, msg in make_reader(f).iter_messages(topics=["/robot_1/pose"]):
+            t = float(json.loads(msg.data)["t"])
+            if last is None or t > last[0]:
+                last = (t, msg.publish_time / 1e9 - start_wall)
+    if last is None or last[1] <= 0:
+        return None
+    return last[0] / last[1]
+
+
+def _run_mesh(n: int, duration: float, tmp: Path) -> dict[str, Any]:
+    """One ``up`` of a generated N-robot realtime scenario (recording on): its figures."""
+    path = tmp / f"scale{n}.yaml"
+    path.write_text(generated_yaml(n, duration=duration))
+    runs = tmp / "runs"
+    run = f"scale{n}"
+    load_before = os.getloadavg()
+    # --force: the benchmark measures beyond what up allows on this machine too.
+    proc = _up(path, runs, run, extra=("--force",))
+    try:
+        mesh = _mesh(proc, runs, run)
+        pids = {name: int(pid) for name, pid in mesh["pids"].items()}
+        pids["launcher"] = proc.pid
+        watch = [pid for name, pid in pids.items() if name.startswith("robot-")][:5]
+        rounds: list[tuple[float, dict[str, float]]] = []
+        peak: dict[str, float] = {}
+        first_gone: float | None = None
+        began = time.time()
+        next_sample = began
+        interrupted = False
+        while proc.poll() is None:
+            now = time.time()
+            # An overloaded mesh runs slower than real time: end it after a bound.
+            if not interrupted and now - began > 60.0 + 3.0 * duration:
+                proc.send_signal(signal.SIGINT)
+                interrupted = True
+            if first_gone is None and any(_proc_sample(pid) is None for pid in watch):
+                first_gone = now
+            if now >= next_sample:
+                cpu: dict[str, float] = {}
                 for name, pid in pids.items():
                     sample = _proc_sample(pid)
                     if sample is None:
                         continue
+                    cpu[name] = sample[0]
                     peak[name] = max(peak.get(name, 0.0), sample[1])
-                    if started is not None and now - started > 3.0:
-                        first.setdefault(name, (now, sample[0]))
-                        last[name] = (now, sample[0])
-                if started is None and (runs / f"scale{n}" / "logs").exists():
-                    started = now
-                time.sleep(0.5)
-            summary = _finish(proc, 60.0)
-            ended = time.time()
-            start_wall = next(e["start_wall"] for e in summary["events"] if e["event"] == "started")
-        robots = [v for k, v in summary["nodes"].items() if k.startswith("robot-")]
-        ticks = sum(r["ticks"] + r["skipped"] for r in robots)  # ticks that came due
-        missed = sum(r["missed"] for r in robots)
-        cpu = sum((last[k][1] - first[k][1]) for k in last if k in first)
-        span = max((last[k][0] - first[k][0]) for k in last if k in first)
-        robot_rss = sorted(v for k, v in peak.items() if k.startswith("robot-"))
-        rows.append(
-            {
-                "robots": n,
-                "deadlines_met": 1.0 - missed / max(ticks, 1),
-                "ticks": ticks,
-                "cpu_cores": cpu / span if span > 0 else float("nan"),
-                "rss_robot_median_mb": statistics.median(robot_rss),
-                "rss_robot_max_mb": robot_rss[-1],
-                "rss_plant_mb": peak.get("plant"),
-                "rss_supervisor_mb": peak.get("supervisor"),
-                "rss_router_mb": peak.get("router"),
-                "plant_missed": summary["nodes"].get("plant", {}).get("missed"),
-                "converged": summary["converged"],
-                "stopped_by": summary["stopped_by"],
-                # Simulated seconds per wall second from the start: < 1 means overloaded.
-                "sim_per_wall": summary["t_end"] / max(ended - start_wall, 1e-9),
-            }
-        )
-        print(json.dumps(rows[-1]), flush=True)
+                rounds.append((now, cpu))
+                next_sample = now + SAMPLE
+            time.sleep(WATCH)
+        ended = time.time()
+        summary = _finish(proc, 60.0)
+    finally:
+        _kill_group(proc)
+    load_after = os.getloadavg()
+    full = dict(summary)
+    with contextlib.suppress(OSError, ValueError):
+        full.update(json.loads((runs / run / "summary.json").read_text()))
+    start_wall = next(
+        (e["start_wall"] for e in full.get("events", []) if e.get("event") == "started"), None
+    )
+    stop_seen = min(first_gone or ended, ended)
+    cores: dict[str, float] = {}
+    span = 0.0
+    if start_wall is not None:
+        cores, span = _cores(rounds, start_wall + WARMUP, min(stop_seen, start_wall + duration))
+    robot_cores = sorted(v for k, v in cores.items() if k.startswith("robot-"))
+    robots = [v for k, v in full.get("nodes", {}).items() if k.startswith("robot-")]
+    ticks = sum(r["ticks"] + r["skipped"] for r in robots)  # ticks that came due
+    missed = sum(r["missed"] for r in robots)
+    robot_rss = sorted(v for k, v in peak.items() if k.startswith("robot-"))
+    recorder = full.get("recorder")
+    t_end = float(full.get("t_end", 0.0))
+    return {
+        "robots": n,
+        "deadlines_met": 1.0 - missed / max(ticks, 1),
+        "ticks": ticks,
+        # Simulated seconds per wall second, from the run's time zero to the first robot
+        # process seen gone (within WATCH s; so it includes the stop's latency, some 0.1-0.4
+        # s): < 1 means overloaded.
+        "sim_per_wall": t_end / max(stop_seen - start_wall, 1e-9) if start_wall else None,
+        # The same, of the plant alone (its last pose's publish time, from the recording).
+        "sim_per_wall_plant": (
+            _plant_pace(full.get("recording"), start_wall) if start_wall else None
+        ),
+        "t_end": t_end,
+        "mesh_cores_total": sum(cores.values()) if cores else None,
+        "mesh_cores_per_robot": statistics.fmean(robot_cores) if robot_cores else None,
+        "mesh_cores_per_robot_max": robot_cores[-1] if robot_cores else None,
+        "mesh_cores": {
+            kind: sum(v for k, v in cores.items() if _kind(k) == kind)
+            for kind in ("robot", "plant", "supervisor", "router", "launcher")
+        },
+        "cpu_window_s": span,
+        "rss_robot_median_mb": statistics.median(robot_rss) if robot_rss else None,
+        "rss_robot_max_mb": robot_rss[-1] if robot_rss else None,
+        "rss_plant_mb": peak.get("plant"),
+        "rss_supervisor_mb": peak.get("supervisor"),
+        "rss_router_mb": peak.get("router"),
+        "plant_missed": full.get("nodes", {}).get("plant", {}).get("missed"),
+        "converged": full.get("converged"),
+        "stopped_by": full.get("stopped_by"),
+        "bench_interrupted": interrupted,
+        # The supervisor's own figures (summary.json; None before it reports them).
+        "sup_realtime_factor": full.get("realtime_factor"),
+        "sup_lag_p99_ticks": full.get("lag_p99_ticks"),
+        "sup_overloaded": full.get("overloaded"),
+        "sup_recorder": recorder,
+        "recorder_dropped": recorder.get("dropped") if isinstance(recorder, dict) else None,
+        "load_avg_1min": [round(load_before[0], 2), round(load_after[0], 2)],
+    }
+
+
+def _ratio(a: float | None, b: float | None) -> float | None:
+    return a / b if a is not None and b else None
+
+
+def scale(
+    counts: list[int],
+    duration: float,
+    floor_on: bool = True,
+    floor_window: float | None = None,
+) -> list[dict[str, Any]]:
+    """Per N: the mesh, then (unless ``floor_on`` is off) the bare-Zenoh floor of the same N
+    right after it (``tools/bench_zenoh_modes.py``, robot-like traffic)."""
+    rows = []
+    for n in counts:
+        with tempfile.TemporaryDirectory() as tmp:
+            row = _run_mesh(n, duration, Path(tmp))
+        if floor_on:
+            time.sleep(1.0)  # let the sockets of the mesh close
+            load = os.getloadavg()[0]
+            window = floor_window or duration
+            fl = floor(n, window=window)
+            roles = fl["roles"]
+            robot = roles.get("robot", {})
+            per_client = robot.get("cpu_cores_per_process")
+            row.update(
+                {
+                    "floor_cores_total": fl["cpu_cores"],
+                    "floor_cores_per_client": per_client,
+                    "floor_cores": {
+                        "robot": robot.get("cpu_cores"),
+                        "plant": roles.get("plant", {}).get("cpu_cores"),
+                        "monitor": roles.get("monitor", {}).get("cpu_cores"),
+                        "router": fl["router_cpu_cores"],
+                    },
+                    "floor_delivered": fl["delivered"],
+                    "floor_delivered_robot": robot.get("delivered"),
+                    "floor_sent": fl["sent"],
+                    "floor_rss_client_median_mb": robot.get("rss_median_mb"),
+                    "floor_rss_plant_mb": roles.get("plant", {}).get("rss_median_mb"),
+                    "floor_rss_router_mb": fl["router_rss_mb"],
+                    "floor_window_s": window,
+                    "floor_connected_s": fl["connected_s"],
+                    "floor_notes": fl["notes"],
+                    "floor_load_avg_1min": [round(load, 2), round(os.getloadavg()[0], 2)],
+                    "ratio_cores_robot_over_floor": _ratio(row["mesh_cores_per_robot"], per_client),
+                    "ratio_cores_total_over_floor": _ratio(
+                        row["mesh_cores_total"], fl["cpu_cores"]
+                    ),
+                }
+            )
+        rows.append(row)
+        print(json.dumps(row), flush=True)
     return rows
 
 
@@ -285,21 +451,224 @@ def startup(n: int, repeat: int) -> dict[str, Any]:
     return row
 
 
+def _f(value: Any, spec: str, unit: str = "") -> str:
+    if value is None or (isinstance(value, float) and value != value):
+        return "-"
+    return format(value, spec) + unit
+
+
+def _pc(value: Any) -> str:
+    return "-" if value is None else f"{100 * value:.1f} %"
+
+
+def _gap(
+    measured: float | None, target: float, higher_is_better: bool, fmt: str, unit: str = ""
+) -> str:
+    if measured is None:
+        return "not measured"
+    ok = measured >= target if higher_is_better else measured <= target
+    if ok:
+        return "**met**"
+    return f"**missed** by {format(abs(measured - target), fmt)}{unit}"
+
+
+def markdown(report: dict[str, Any]) -> str:
+    """README tables of a report (the JSON that ``--json`` writes)."""
+    out: list[str] = []
+    cmd = report["command"]
+    rows = report.get("scale") or []
+    if rows:
+        out += [
+            f"`{cmd}` (realtime, 20 Hz, generated scenarios in groups of 5, recording on; "
+            "the floor, run right after each mesh: the same N as bare zenoh-python clients of "
+            "one router with the robots' traffic, `tools/bench_zenoh_modes.py --traffic "
+            "robots`). 1-minute load average before / after each run in the last column.",
+            "",
+            "Real time:",
+            "",
+            "| robots | control deadlines met | simulated s per wall s: run / plant "
+            "| supervisor: realtime "
+            "factor | lag p99 [ticks] | overloaded | recorder dropped | stopped by | load |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in rows:
+            out.append(
+                f"| {r['robots']} | {_pc(r['deadlines_met'])} | {_f(r['sim_per_wall'], '.3f')} "
+                f"/ {_f(r.get('sim_per_wall_plant'), '.3f')} "
+                f"| {_f(r['sup_realtime_factor'], '.3f')} | {_f(r['sup_lag_p99_ticks'], 'g')} "
+                f"| {_f(r['sup_overloaded'], '')} | {_f(r['recorder_dropped'], 'd')} "
+                f"| {r['stopped_by']} | {r['load_avg_1min'][0]:.1f} / "
+                f"{r['load_avg_1min'][1]:.1f} |"
+            )
+        out += [
+            "",
+            "CPU (cores = CPU seconds per wall second over the run, from 2 s after its time "
+            "zero; mesh: robots + plant + supervisor + router + launcher; floor: robot "
+            "clients + plant + monitor + router):",
+            "",
+            "| robots | mesh, total | floor, total | per robot process | per floor client "
+            "| robot / floor | mesh plant / supervisor / router | floor plant / monitor / "
+            "router | floor delivered | floor load |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in rows:
+            mc, fc = r["mesh_cores"], r.get("floor_cores") or {}
+            out.append(
+                f"| {r['robots']} | {_f(r['mesh_cores_total'], '.2f')} "
+                f"| {_f(r.get('floor_cores_total'), '.2f')} "
+                f"| {_f(r['mesh_cores_per_robot'], '.3f')} "
+                f"| {_f(r.get('floor_cores_per_client'), '.3f')} "
+                f"| {_f(r.get('ratio_cores_robot_over_floor'), '.1f', 'x')} "
+                f"| {_f(mc.get('plant'), '.2f')} / {_f(mc.get('supervisor'), '.2f')} / "
+                f"{_f(mc.get('router'), '.2f')} "
+                f"| {_f(fc.get('plant'), '.2f')} / {_f(fc.get('monitor'), '.2f')} / "
+                f"{_f(fc.get('router'), '.2f')} | {_pc(r.get('floor_delivered'))} "
+                f"| {_f((r.get('floor_load_avg_1min') or [None])[0], '.1f')} |"
+            )
+        out += [
+            "",
+            "Memory (peak RSS):",
+            "",
+            "| robots | per robot, median / max | per floor client, median | plant / "
+            "supervisor / router | floor router |",
+            "|---|---|---|---|---|",
+        ]
+        for r in rows:
+            out.append(
+                f"| {r['robots']} | {_f(r['rss_robot_median_mb'], '.1f')} / "
+                f"{_f(r['rss_robot_max_mb'], '.1f')} MB "
+                f"| {_f(r.get('floor_rss_client_median_mb'), '.1f', ' MB')} "
+                f"| {_f(r['rss_plant_mb'], '.0f')} / {_f(r['rss_supervisor_mb'], '.0f')} / "
+                f"{_f(r['rss_router_mb'], '.0f')} MB "
+                f"| {_f(r.get('floor_rss_router_mb'), '.0f', ' MB')} |"
+            )
+    lp = report.get("loop")
+    if lp:
+        out += [
+            "",
+            f"`{report['loop_command']}` (lockstep, 2 robots; bare ping-pong of 64 B between "
+            "two clients of a router, same run; load "
+            f"{lp['load_avg_1min'][0]:.1f} / {lp['load_avg_1min'][1]:.1f}):",
+            "",
+            "| | p50 | p99 |",
+            "|---|---|---|",
+            f"| plant pose -> robot command -> plant | {lp['loop_p50_ms']:.2f} ms "
+            f"| {lp['loop_p99_ms']:.2f} ms |",
+            f"| bare zenoh-python ping-pong | {lp['pingpong_p50_ms']:.2f} ms "
+            f"| {lp['pingpong_p99_ms']:.2f} ms |",
+            f"| ratio | {lp['ratio_p50']:.2f}x | {lp['ratio_p99']:.2f}x |",
+        ]
+    big = max(rows, key=lambda r: r["robots"]) if rows else None
+    if big or lp:
+        out += [
+            "",
+            "Issue 11 targets" + (f" ({big['robots']} robots)" if big else "") + ":",
+            "",
+            "| target | measured | bare-Zenoh floor | gap |",
+            "|---|---|---|---|",
+        ]
+    if big:
+        pace = next(
+            (
+                big.get(k)
+                for k in ("sup_realtime_factor", "sim_per_wall_plant", "sim_per_wall")
+                if big.get(k) is not None
+            ),
+            None,
+        )
+        out += [
+            f"| control deadlines met >= 99 % | {_pc(big['deadlines_met'])} | - | "
+            f"{_gap(big['deadlines_met'] * 100, 99.0, True, '.1f', ' points')} |",
+            f"| simulated s per wall s >= 0.99 | run {_f(big['sim_per_wall'], '.3f')}, "
+            f"plant {_f(big.get('sim_per_wall_plant'), '.3f')}, "
+            f"supervisor {_f(big['sup_realtime_factor'], '.3f')} | - | "
+            f"{_gap(pace, 0.99, True, '.3f')} |",
+            f"| RSS per robot process <= 40 MB | {_f(big['rss_robot_median_mb'], '.1f')} MB "
+            f"median, {_f(big['rss_robot_max_mb'], '.1f')} max "
+            f"| {_f(big.get('floor_rss_client_median_mb'), '.1f', ' MB')} "
+            f"| {_gap(big['rss_robot_max_mb'], 40.0, False, '.1f', ' MB')} |",
+            f"| CPU (no target; what the floor needs) | "
+            f"{_f(big['mesh_cores_total'], '.2f')} cores, "
+            f"{_f(big['mesh_cores_per_robot'], '.3f')} per robot "
+            f"| {_f(big.get('floor_cores_total'), '.2f')} cores, "
+            f"{_f(big.get('floor_cores_per_client'), '.3f')} per client "
+            f"| {_f(big.get('ratio_cores_robot_over_floor'), '.1f', 'x')} per process |",
+        ]
+    if lp:
+        out.append(
+            f"| loop p50 <= 1.5x bare ping-pong | {lp['loop_p50_ms']:.2f} ms "
+            f"| {lp['pingpong_p50_ms']:.2f} ms "
+            f"| {_gap(lp['ratio_p50'], 1.5, False, '.2f', 'x')} ({lp['ratio_p50']:.2f}x) |"
+        )
+    st = report.get("startup")
+    if st:
+        out += [
+            "",
+            f"`startup`: {st['robots']} robots, {st['runs']} runs: best "
+            f"{st['startup_best_s']:.2f} s, median {st['startup_median_s']:.2f} s "
+            "(target <= 3 s).",
+        ]
+    return "\n".join(out) + "\n"
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("what", choices=("scale", "loop", "startup", "all"))
     parser.add_argument("--counts", type=int, nargs="+", default=[10, 25, 50, 100])
     parser.add_argument("--duration", type=float, default=20.0, help="scale: seconds per run")
+    parser.add_argument(
+        "--no-floor",
+        dest="floor",
+        action="store_false",
+        help="scale: skip the bare-Zenoh floor of each N",
+    )
+    parser.add_argument(
+        "--floor-window", type=float, default=None, help="scale: floor's window [s] (duration)"
+    )
     parser.add_argument("--ticks", type=int, default=2000, help="loop: lockstep ticks")
     parser.add_argument("--samples", type=int, default=2000, help="loop: ping-pong samples")
     parser.add_argument("--repeat", type=int, default=3, help="startup: runs")
+    parser.add_argument("--json", type=Path, default=None, help="write every figure here")
+    parser.add_argument("--markdown", type=Path, default=None, help="write README tables here")
     args = parser.parse_args()
+    # SIGINT (even when started in the background, where it is ignored) and SIGTERM end the
+    # bench like a Ctrl-C: every finally kills what it started.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    here = "python tools/bench_runtime.py"
+    report: dict[str, Any] = {
+        "command": f"{here} scale --counts {' '.join(map(str, args.counts))} "
+        f"--duration {args.duration:g}" + ("" if args.floor else " --no-floor"),
+        "loop_command": f"{here} loop --ticks {args.ticks} --samples {args.samples}",
+        "argv": sys.argv[1:],
+        "cpus": os.cpu_count(),
+        "load_avg_start": os.getloadavg(),
+        "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+    }
+
+    def save() -> None:
+        report["load_avg_end"] = os.getloadavg()
+        if args.json is not None:
+            args.json.write_text(json.dumps(report, indent=2))
+        if args.markdown is not None:
+            args.markdown.write_text(markdown(report))
+
     if args.what in ("loop", "all"):
-        loop(args.ticks, args.samples)
+        load = os.getloadavg()[0]
+        report["loop"] = loop(args.ticks, args.samples)
+        report["loop"]["load_avg_1min"] = [round(load, 2), round(os.getloadavg()[0], 2)]
+        save()
     if args.what in ("startup", "all"):
-        startup(20, args.repeat)
+        report["startup"] = startup(20, args.repeat)
+        save()
     if args.what in ("scale", "all"):
-        scale(args.counts, args.duration)
+        report["scale"] = []
+        for n in args.counts:  # one N at a time: a Ctrl-C keeps the rows measured so far
+            report["scale"] += scale([n], args.duration, args.floor, args.floor_window)
+            save()
+    save()
+    if args.markdown is None:
+        print(markdown(report))
     return 0
 
 

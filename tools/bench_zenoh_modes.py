@@ -44,7 +44,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import astuple, dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
@@ -103,6 +103,76 @@ def _die_with_parent() -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)
 
 
+ROLES = ("ring", "robot", "plant", "monitor")
+
+
+@dataclass(frozen=True)
+class Traffic:
+    """Message sizes [bytes] of the robot-like traffic (``--traffic robots``): about what a
+    gcf-mesh robot's state and command and the plant's pose encode to."""
+
+    state: int = 230
+    cmd: int = 130
+    pose: int = 120
+    group_size: int = 5
+
+
+def plan(
+    role: str, run: str, index: int, count: int, fanout: int, payload: int, traffic: Traffic
+) -> tuple[list[str], list[tuple[str, int, str]], int]:
+    """What one worker does each tick: (keys it subscribes to, publishers as (key, bytes,
+    ``data`` or ``command``), messages it expects per tick). Pure: the parent uses it too.
+
+    * ``ring``: publishes ``payload`` on ``n/<i>``, hears ``i+1 .. i+fanout mod N``.
+    * ``robot``: publishes its state (``data``: drop when congested) and command
+      (``command``: block, express, interactive-high, as gcf-mesh's commands), hears the
+      states of the others of its group (groups of ``group_size`` consecutive indices, as
+      :func:`gcf_mesh.generate.generated_yaml` forms them) and its own pose.
+    * ``plant``: publishes one pose per robot (``count`` = robots), hears every command.
+    * ``monitor``: hears everything of the run (a supervisor that only counts).
+    """
+    base = f"bench/{run}"
+    if role == "ring":
+        subs = [f"{base}/n/{(index + k) % count}" for k in range(1, fanout + 1)]
+        return subs, [(f"{base}/n/{index}", payload, "data")], fanout
+    if role == "robot":
+        first = index // traffic.group_size * traffic.group_size
+        group = range(first, min(first + traffic.group_size, count))
+        subs = [f"{base}/robot/{j}/state" for j in group if j != index]
+        subs.append(f"{base}/plant/{index}/pose")
+        pubs = [
+            (f"{base}/robot/{index}/state", traffic.state, "data"),
+            (f"{base}/robot/{index}/cmd", traffic.cmd, "command"),
+        ]
+        return subs, pubs, len(subs)
+    if role == "plant":
+        pubs = [(f"{base}/plant/{j}/pose", traffic.pose, "data") for j in range(count)]
+        return [f"{base}/robot/*/cmd"], pubs, count
+    if role == "monitor":
+        return [f"{base}/**"], [], 3 * count
+    raise ValueError(f"unknown role {role!r}")
+
+
+def _declare_publisher(session: Any, key: str, kind: str) -> Any:
+    """A publisher with gcf-mesh's QoS (:class:`gcf_mesh.transport.ZenohTransport`)."""
+    import zenoh
+
+    if kind == "command":
+        return session.declare_publisher(
+            key,
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            priority=zenoh.Priority.INTERACTIVE_HIGH,
+            express=True,
+            reliability=zenoh.Reliability.RELIABLE,
+        )
+    return session.declare_publisher(
+        key,
+        congestion_control=zenoh.CongestionControl.DROP,
+        priority=zenoh.Priority.DATA,
+        reliability=zenoh.Reliability.RELIABLE,
+    )
+
+
 def worker_main(argv: Sequence[str]) -> int:
     """One process of the benchmark; see the module docstring. Protocol on stdout:
     ``OPEN``, ``CONNECTED``, ``RESULT <json>`` or ``OPENFAIL <reason>``; on stdin:
@@ -117,6 +187,10 @@ def worker_main(argv: Sequence[str]) -> int:
     p.add_argument("--rate", type=float, default=20.0)
     p.add_argument("--fanout", type=int, default=4)
     p.add_argument("--payload", type=int, default=100)
+    p.add_argument("--role", choices=ROLES, default="ring")
+    p.add_argument(
+        "--sizes", type=int, nargs=4, default=None, metavar=("STATE", "CMD", "POSE", "GROUP")
+    )
     p.add_argument("--deadline", type=float, required=True, help="wall time to give up at")
     args = p.parse_args(argv)
 
@@ -163,19 +237,17 @@ def worker_main(argv: Sequence[str]) -> int:
                 window[:] = [float(parts[1]), float(parts[2])]
         stop.set()  # EOF: the parent is gone
 
+    traffic = Traffic(*args.sizes) if args.sizes else Traffic()
+    sub_keys, pub_specs, per_tick = plan(
+        args.role, args.run, args.index, n, args.fanout, args.payload, traffic
+    )
     with session:
-        subs = [
-            session.declare_subscriber(f"bench/{args.run}/n/{(args.index + k) % n}", on_sample)
-            for k in range(1, args.fanout + 1)
+        subs = [session.declare_subscriber(key, on_sample) for key in sub_keys]
+        pubs = [
+            (_declare_publisher(session, key, kind), bytes(size)) for key, size, kind in pub_specs
         ]
-        pub = session.declare_publisher(
-            f"bench/{args.run}/n/{args.index}",
-            congestion_control=zenoh.CongestionControl.DROP,
-            reliability=zenoh.Reliability.RELIABLE,
-        )
         _emit("OPEN")
         threading.Thread(target=read_stdin, daemon=True).start()
-        payload = bytes(args.payload)
         period = 1.0 / args.rate
         connected = False
         sent = skipped = 0
@@ -205,7 +277,8 @@ def worker_main(argv: Sequence[str]) -> int:
                 result = {
                     "index": args.index,
                     "received": got,
-                    "expected": round(args.fanout * args.rate * span),
+                    "expected": round(per_tick * args.rate * span),
+                    "role": args.role,
                     "sent": sent - start[1],
                     "skipped_ticks": skipped,
                     "cpu_s": round(cpu, 4),
@@ -216,7 +289,8 @@ def worker_main(argv: Sequence[str]) -> int:
                 _emit("RESULT " + json.dumps(result))
                 break
             if now >= next_pub:
-                pub.put(payload)
+                for pub, payload in pubs:
+                    pub.put(payload)
                 sent += 1
                 next_pub += period
                 if now > next_pub + period:  # fell behind: skip missed ticks, as a robot would
@@ -228,7 +302,7 @@ def worker_main(argv: Sequence[str]) -> int:
             if window:
                 wake.append(window[0] if start is None else window[1])
             stop.wait(max(0.0, min(wake) - time.time()))
-        del subs
+        del subs, pubs
     return 0
 
 
@@ -317,6 +391,7 @@ def _worker_cmd(
     listen: str | None,
     connect: Sequence[str],
     deadline: float,
+    role: str = "ring",
 ) -> list[str]:
     cmd = [
         PY,
@@ -338,12 +413,35 @@ def _worker_cmd(
         str(args.payload),
         "--deadline",
         f"{deadline:.3f}",
+        "--role",
+        role,
+        "--sizes",
+        *(str(x) for x in astuple(_traffic(args))),
     ]
     if listen is not None:
         cmd += ["--listen", listen]
     for ep in connect:
         cmd += ["--connect", ep]
     return cmd
+
+
+def _traffic(args: argparse.Namespace) -> Traffic:
+    return Traffic(
+        getattr(args, "state_bytes", Traffic.state),
+        getattr(args, "cmd_bytes", Traffic.cmd),
+        getattr(args, "pose_bytes", Traffic.pose),
+        getattr(args, "group_size", Traffic.group_size),
+    )
+
+
+def _roles(n: int, args: argparse.Namespace) -> list[tuple[str, str, int]]:
+    """The clients of a case as (name, role, index)."""
+    if getattr(args, "traffic", "ring") != "robots":
+        return [(f"c{i}", "ring", i) for i in range(n)]
+    roles = [(f"r{i}", "robot", i) for i in range(n)] + [("plant", "plant", 0)]
+    if getattr(args, "monitor", True):
+        roles.append(("monitor", "monitor", 0))
+    return roles
 
 
 def _tail(path: Path, chars: int = 600) -> str:
@@ -407,7 +505,13 @@ def _send(child: Child, line: str) -> None:
 
 
 def run_case(mode: str, n: int, args: argparse.Namespace) -> dict[str, Any]:
-    """One mode at one N: returns the figures for the table (and the raw results)."""
+    """One mode at one N: returns the figures for the table (and the raw results).
+
+    ``args.traffic`` ``robots`` (router mode only): N robot-like clients, a plant-like
+    client and (``args.monitor``, default on) a monitor; see :func:`plan`."""
+    traffic = getattr(args, "traffic", "ring")
+    if traffic == "robots" and mode != "router":
+        raise ValueError("robot-like traffic is measured with a router only")
     case = Case(mode, n, args.window)
     run = f"{mode}{n}_{os.getpid()}_{int(time.time() * 1000) % 10**8}"
     tmp = Path(tempfile.mkdtemp(prefix=f"bench_zm_{mode}{n}_"))
@@ -442,9 +546,11 @@ def run_case(mode: str, n: int, args: argparse.Namespace) -> dict[str, Any]:
                         raise RuntimeError(f"router died: {_tail(router.err_path)}")
             if not endpoint:
                 raise RuntimeError("router printed no LISTEN line")
-            for i in range(n):
-                cmd = _worker_cmd(case, args, run, i, "client", None, [endpoint], deadline_wall)
-                case.children.append(_spawn(case, f"c{i}", cmd, tmp))
+            for name, role, i in _roles(n, args):
+                cmd = _worker_cmd(
+                    case, args, run, i, "client", None, [endpoint], deadline_wall, role
+                )
+                case.children.append(_spawn(case, name, cmd, tmp))
         else:
             ports = _reserve_ports(n)
             for i in range(n):
@@ -507,19 +613,21 @@ def run_case(mode: str, n: int, args: argparse.Namespace) -> dict[str, Any]:
                 last_report = time.monotonic()
                 done = sum(c.state == "connected" for c in case.children)
                 print(
-                    f"  [{mode} N={n}] {done}/{n} connected after {last_report - t0:.0f} s",
+                    f"  [{mode} N={n}] {done}/{len(case.children)} connected "
+                    f"after {last_report - t0:.0f} s",
                     file=sys.stderr,
                     flush=True,
                 )
         n_connected = sum(c.state == "connected" for c in case.children)
-        if n_connected == n:
+        if n_connected == len(case.children):
             connected_at = time.monotonic() - t0
         else:
             states: dict[str, int] = {}
             for c in case.children:
                 states[c.state] = states.get(c.state, 0) + 1
             case.notes.append(
-                f"only {n_connected}/{n} connected by {connect_until - t0:.0f} s ({states})"
+                f"only {n_connected}/{len(case.children)} connected "
+                f"by {connect_until - t0:.0f} s ({states})"
             )
             failed = [c for c in case.children if c.state == "failed"]
             if failed:
@@ -564,23 +672,60 @@ def run_case(mode: str, n: int, args: argparse.Namespace) -> dict[str, Any]:
     if left:
         case.notes.append(f"{left} processes remained after teardown (killed)")
 
+    traffic_sizes = _traffic(args)
+
+    def expected_of(role: str, i: int) -> int:  # missing processes count as 0
+        per_tick: int = plan(role, run, i, n, args.fanout, args.payload, traffic_sizes)[2]
+        span: float = args.rate * args.window
+        return round(per_tick * span)
+
+    roles = _roles(n, args)
+    by_role: dict[str, dict[str, Any]] = {}
+    for child, (_, role, i) in zip(case.children, roles, strict=False):
+        agg = by_role.setdefault(
+            role, {"processes": 0, "received": 0, "expected": 0, "sent": 0, "cpu": 0.0, "rss": []}
+        )
+        agg["processes"] += 1
+        agg["expected"] += expected_of(role, i)
+        if child.result is not None:
+            agg["received"] += child.result["received"]
+            agg["sent"] += child.result["sent"]
+            agg["cpu"] += child.result["cpu_s"]
+            agg["rss"].append(child.result["rss_peak_mb"])
+    ticks = round(args.rate * args.window)
+    roles_out = {
+        role: {
+            "processes": a["processes"],
+            "delivered": a["received"] / a["expected"] if a["expected"] else None,
+            "sent": a["sent"] / (ticks * a["processes"]),
+            "cpu_cores": a["cpu"] / args.window,
+            "cpu_cores_per_process": a["cpu"] / args.window / a["processes"],
+            "rss_median_mb": statistics.median(a["rss"]) if a["rss"] else None,
+            "rss_max_mb": max(a["rss"]) if a["rss"] else None,
+        }
+        for role, a in by_role.items()
+    }
+    main = "robot" if traffic == "robots" else "ring"
     results = [c.result for c in case.children if c.result is not None]
     received = sum(r["received"] for r in results)
-    expected = round(args.fanout * args.rate * args.window) * n  # missing processes count as 0
-    sent = sum(r["sent"] for r in results)
+    expected = sum(a["expected"] for a in by_role.values())
+    sent = by_role[main]["sent"]
     cpu = sum(r["cpu_s"] for r in results) + router_cpu
-    rss = [r["rss_peak_mb"] for r in results]
+    rss = by_role[main]["rss"]
     return {
         "mode": mode,
+        "traffic": traffic,
+        "roles": roles_out,
         "n": n,
         "results": len(results),
         "connected_s": connected_at,
         "delivered": received / expected if expected else 0.0,
-        "sent": sent / (round(args.rate * args.window) * n),
+        "sent": sent / (ticks * n),
         "cpu_cores": cpu / args.window,
         "router_cpu_cores": router_cpu / args.window if mode == "router" else None,
         "rss_median_mb": statistics.median(rss) if rss else None,
         "router_rss_mb": router_rss if mode == "router" else None,
+        "load_avg": os.getloadavg()[0],
         "min_peers": min((r["peers"] for r in results), default=None),
         "short_of_full_mesh_at_start": sum(r["peers"] < n - 1 for r in results)
         if mode == "peer"
@@ -617,6 +762,34 @@ def table(rows: Sequence[dict[str, Any]], window: float) -> str:
     return "\n".join(lines)
 
 
+def floor(
+    n: int,
+    window: float = 10.0,
+    warmup: float = 2.0,
+    rate: float = 20.0,
+    traffic: Traffic | None = None,
+    monitor: bool = True,
+) -> dict[str, Any]:
+    """The bare-Zenoh floor of a gcf-mesh run of ``n`` robots: :func:`run_case` with the
+    robot-like traffic (N robot clients, a plant, a monitor unless ``monitor`` is off) of one
+    router. For ``tools/bench_runtime.py scale``."""
+    t = traffic or Traffic()
+    args = argparse.Namespace(
+        window=window,
+        warmup=warmup,
+        rate=rate,
+        fanout=4,
+        payload=100,
+        traffic="robots",
+        monitor=monitor,
+        state_bytes=t.state,
+        cmd_bytes=t.cmd,
+        pose_bytes=t.pose,
+        group_size=t.group_size,
+    )
+    return run_case("router", n, args)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == [WORKER]:
@@ -629,8 +802,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--rate", type=float, default=20.0, help="publish rate [Hz]")
     p.add_argument("--fanout", type=int, default=4, help="neighbours each process hears")
     p.add_argument("--payload", type=int, default=100, help="payload size [bytes]")
+    p.add_argument(
+        "--traffic",
+        choices=("ring", "robots"),
+        default="ring",
+        help="ring: the above; robots: gcf-mesh's pattern (robot, plant, monitor clients; "
+        "router mode only), the floor of tools/bench_runtime.py scale",
+    )
+    p.add_argument("--no-monitor", dest="monitor", action="store_false", help="robots: no monitor")
+    p.add_argument("--state-bytes", type=int, default=Traffic.state)
+    p.add_argument("--cmd-bytes", type=int, default=Traffic.cmd)
+    p.add_argument("--pose-bytes", type=int, default=Traffic.pose)
+    p.add_argument("--group-size", type=int, default=Traffic.group_size)
     p.add_argument("--json", type=Path, default=None, help="also write the rows here")
     args = p.parse_args(argv)
+    # Ctrl-C, SIGINT in the background and SIGTERM: run_case's finally kills every child.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    if args.traffic == "robots":
+        args.modes = ["router"]
     rows: list[dict[str, Any]] = []
     for n in args.counts:
         if n < 2:
