@@ -676,6 +676,8 @@ def _plot_analysis(a: Any, out: Path) -> None:
 
 
 def _print_analysis(r: dict[str, Any]) -> None:
+    from gcf_mesh.analysis.pace import pace_line
+
     torn = " (torn file: read up to the tear)" if r["torn"] else ""
     typer.echo(
         f"{r['file']}{torn}: scenario {r['scenario']}, {r['ticks']} ticks, "
@@ -717,6 +719,8 @@ def _print_analysis(r: dict[str, Any]) -> None:
         f"formation converged at {_fmt_time(r['convergence_time'])}"
         + ("" if live is None else f" (live: {_fmt_time(live)})")
     )
+    pace = pace_line(r)
+    typer.echo(pace if pace is not None else "real time: not recorded (no node reports)")
 
 
 def _print_compare(reports: list[dict[str, Any]]) -> None:

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from gcf_mesh.analysis.pace import pace_line
 from gcf_mesh.nodes.runtime import PARENT_ENV
 from gcf_mesh.scenario import RunSpec
 
@@ -383,6 +384,15 @@ def _table(status: dict[str, Any], scenario: RunSpec) -> str:
         f"cmd {rates.get('cmd', 0):.0f}  dropped {status.get('dropped', 0)}  "
         f"malformed {status.get('malformed', 0)}"
     )
+    factor, lag = status.get("realtime_factor"), status.get("lag_ticks")
+    if scenario.clock.mode == "realtime" and factor is not None:
+        met = status.get("deadlines_met")
+        head += (
+            f"\nreal time x{factor:.2f}  deadlines met "
+            + ("-" if met is None else f"{100 * met:.1f} %")
+            + f"  supervisor lag {'-' if lag is None else lag} ticks"
+            + ("  OVERLOADED: not real time" if status.get("overloaded") else "")
+        )
     rows = [
         head,
         f"{'robot':>6} {'group':>6} {'e_f [m]':>9} {'converged':>10} {'stale':>6} {'alive':>6}",
@@ -427,6 +437,15 @@ def print_summary(summary: dict[str, Any], echo: Callable[[str], None]) -> None:
         if t is not None
         else "formation did NOT converge within the run"
     )
+    recorder = summary.get("recorder")
+    if recorder is not None:
+        echo(
+            f"recording: {recorder['written']} records written, {recorder['dropped']} dropped"
+            + (f"; the recorder failed: {recorder['error']}" if recorder.get("error") else "")
+        )
+    line = pace_line(summary)
+    if line is not None:
+        echo(line)  # last: whether the figures above are those of a real-time run
 
 
 def run_up(

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from gcf_mesh.analysis.meter import TickMeter, meter_for
+from gcf_mesh.analysis.pace import deadlines_met, overload_reasons
 from gcf_mesh.membership import decode_members
 from gcf_mesh.pfc_scenario import parse_any_scenario
 from gcf_mesh.recording.reader import Recording, read_recording
@@ -56,6 +57,29 @@ class Analysis:
             "links": self._links(),
             "nodes": self._nodes(),
             "message_counts": self.rec.counts,
+            **self._pace(live),
+        }
+
+    def _pace(self, live: dict[str, Any] | None) -> dict[str, Any]:
+        """Whether the run kept real time (:mod:`gcf_mesh.analysis.pace`): the deadlines from
+        the recorded node counters, the factor and the lag as the supervisor measured them
+        live (they are wall-clock figures no recording can recompute); None where the file
+        has no summary (torn) or predates these fields."""
+        live = live or {}
+        realtime = self.s.clock.mode == "realtime"
+        factor = live.get("realtime_factor")
+        deadlines = deadlines_met(self._nodes())
+        dropped = int((live.get("recorder") or {}).get("dropped", 0))
+        reasons = overload_reasons(
+            realtime, factor, deadlines, int(live.get("overflow", 0)), dropped
+        )
+        return {
+            "mode": self.s.clock.mode,
+            "realtime_factor": factor,
+            "deadlines_met": deadlines,
+            "lag_p99_ticks": live.get("lag_p99_ticks"),
+            "overloaded": bool(reasons) if factor is not None or deadlines is not None else None,
+            "overload_reasons": reasons,
         }
 
     def _links(self) -> dict[str, dict[str, Any]]:

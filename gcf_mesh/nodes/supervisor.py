@@ -33,6 +33,7 @@ from typing import Any
 
 from gcf_mesh import keys
 from gcf_mesh.analysis.meter import meter_for
+from gcf_mesh.analysis.pace import Pace
 from gcf_mesh.limits import MAX_ROBOTS
 from gcf_mesh.membership import (
     JoinPlan,
@@ -64,6 +65,7 @@ from gcf_mesh.nodes.runtime import (
     message_window,
     roster_lead,
 )
+from gcf_mesh.recording.background import BackgroundRecorder
 from gcf_mesh.recording.recorder import Recorder
 from gcf_mesh.scenario import RunSpec, Scenario
 from gcf_mesh.transport import Transport
@@ -98,7 +100,7 @@ class Supervisor:
         stop: StopFlag,
         out: Callable[[dict[str, Any]], None] = lambda line: emit(json.dumps(line)),
         startup_timeout: float = 60.0,
-        recorder: Recorder | None = None,
+        recorder: BackgroundRecorder | None = None,
         max_robots: int | None = None,
     ) -> None:
         self.s, self.t, self.run, self.stop, self.out = scenario, transport, run, stop, out
@@ -108,6 +110,8 @@ class Supervisor:
         self.ids = scenario.ids
         self.meter = meter_for(scenario, history=False)  # memory must not grow with the run
         self.recorder = recorder
+        self.pace = Pace(scenario.dt, scenario.clock.time_scale, scenario.clock.mode == "realtime")
+        self.overload_said = False  # the "overloaded" event goes out once
         self.converged_at: float | None = None
         self.reports: dict[str, LinkReport] = {}
         self.rates = {"pose": 0, "state": 0, "cmd": 0}
@@ -447,6 +451,8 @@ class Supervisor:
             return
         elif isinstance(msg, PlantPose):
             self.rates["pose"] += 1
+            realtime = self.s.clock.mode == "realtime"
+            self.pace.saw_pose(msg.tick, wall, self._clock_tick() if realtime else None)
             self.meter.add_pose(msg.tick, msg.robot_id, msg.pose)
             if rec is not None:
                 rec.pose(msg, wall)
@@ -481,6 +487,7 @@ class Supervisor:
         leader_alive = f"robot/{self.meter.leader}" in self.alive
         # Until a stop: a supervisor far behind has many ticks ready, and Ctrl-C must not wait.
         while not self.stop.is_set() and (row := self.meter.pop_next(leader_alive)) is not None:
+            self.pace.measured(row.tick)
             if self.recorder is not None:
                 self.recorder.tick(row, time.time())
             self._check_newcomers()
@@ -527,6 +534,7 @@ class Supervisor:
         self.control.put(encode(Control(command="start", stamp=0.0, wall=start_wall)))
         self._event("started", start_wall=start_wall, mode=self.s.clock.mode)
         self.start_wall = start_wall
+        self.pace.start(start_wall)
         self._publish_roster()
         last_status = 0.0
         while not self.stop.is_set():
@@ -615,7 +623,40 @@ class Supervisor:
             "dropped": dropped,
             "malformed": self._malformed(),
             "overflow": self.counters.overflow,
+            **self._pace_status(),
         }
+
+    def _pace_status(self) -> dict[str, Any]:
+        """The live table's pace: the factor over the last status window, the lag now, the
+        deadlines so far; says once, as an event, that the run is overloaded."""
+        report = self.pace.report(self._node_counts(), self.counters.overflow, self._rec_dropped())
+        if report["overload_reasons"] and not self.overload_said:
+            self.overload_said = True
+            self._event("overloaded", reasons=report["overload_reasons"])
+        lag = max(0, self.pace.newest.tick - (self.meter.next_tick - 1))
+        return {
+            "realtime_factor": self.pace.window_factor(),
+            "lag_ticks": lag if self.meter.times else None,
+            "deadlines_met": report["deadlines_met"],
+            "overloaded": report["overloaded"],
+        }
+
+    def _node_counts(self) -> dict[str, dict[str, int]]:
+        """Every node's latest counters, by name."""
+        return {
+            name: {
+                "ticks": r.ticks,
+                "missed": r.missed,
+                "skipped": r.skipped,
+                "malformed": r.malformed,
+                "out_of_window": r.out_of_window,
+                "overflow": r.overflow,
+            }
+            for name, r in sorted(self.reports.items())
+        }
+
+    def _rec_dropped(self) -> int:
+        return 0 if self.recorder is None else sum(self.recorder.dropped.values())
 
     def _malformed(self) -> int:
         return self.counters.malformed + sum(r.malformed for r in self.reports.values())
@@ -643,17 +684,7 @@ class Supervisor:
             "tolerance": self.s.tolerance,
             "robots": m.robot_report(),
             "links": links,
-            "nodes": {
-                name: {
-                    "ticks": r.ticks,
-                    "missed": r.missed,
-                    "skipped": r.skipped,
-                    "malformed": r.malformed,
-                    "out_of_window": r.out_of_window,
-                    "overflow": r.overflow,
-                }
-                for name, r in sorted(self.reports.items())
-            },
+            "nodes": self._node_counts(),
             "malformed": self._malformed(),
             "rejected": dict(self.rejected),
             # Messages the supervisor itself had no time for (its inbox full: it fell behind).
@@ -665,9 +696,12 @@ class Supervisor:
             "events": list(self.events),
             "pose_digest": m.digest,
             "final_poses": {str(i): list(p) for i, p in m.final.items()},
+            # Whether the run kept real time (gcf_mesh.analysis.pace), and the recorder's counts.
+            **self.pace.report(self._node_counts(), self.counters.overflow, self._rec_dropped()),
         }
         if self.recorder is not None:
             summary["recording"] = str(self.recorder.path)
+            summary["recorder"] = self.recorder.stats()
             self.recorder.summary(summary, time.time())
         self.out(summary)
         return summary
@@ -705,7 +739,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     die_with_parent()
     stop = StopFlag()
     try:
-        recorder = Recorder(args.record, scenario, args.run) if args.record else None
+        recorder = (
+            BackgroundRecorder(Recorder(args.record, scenario, args.run)) if args.record else None
+        )
     except OSError as exc:
         print(f"gcf-mesh supervisor: error: cannot record to {args.record}: {exc}", file=sys.stderr)
         return 3

@@ -32,7 +32,8 @@ from gcf_mesh.scenario import RunSpec, Scenario
 __all__ = ["Recorder", "git_revision"]
 
 LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
-SCENE_PERIOD = 0.1  # s of simulation between scene updates (the poses go out every tick)
+SCENE_PERIOD = 0.1  # s of simulation between scene updates (the poses go out every tick) ...
+SCENE_ENTITY_RATE = 200.0  # ... up to 20 robots; beyond, about this many entities a second
 
 
 def git_revision() -> str:
@@ -83,6 +84,33 @@ def _quat_z(theta: float) -> dict[str, float]:
     return {"x": 0.0, "y": 0.0, "z": math.sin(theta / 2.0), "w": math.cos(theta / 2.0)}
 
 
+def _num(x: float) -> str:
+    """``x`` as JSON writes it (``repr``); refused if not finite, as ``json.dumps`` with
+    ``allow_nan=False`` refuses it."""
+    if not math.isfinite(x):
+        raise ValueError(f"a recorded number must be finite, got {x!r}")
+    return repr(x)
+
+
+def _time_json(wall: float) -> str:
+    """:func:`~gcf_mesh.recording.schemas.to_time` of ``wall`` [s], as JSON."""
+    sec, nsec = divmod(_ns(wall), 1_000_000_000)
+    return f'{{"sec":{sec},"nsec":{nsec}}}'
+
+
+def _quat_json(theta: float) -> str:
+    """:func:`_quat_z` as JSON."""
+    return f'{{"x":0.0,"y":0.0,"z":{math.sin(theta / 2.0)!r},"w":{math.cos(theta / 2.0)!r}}}'
+
+
+def scene_period(robots: int) -> float:
+    """Seconds of simulation between ``/scene`` updates for ``robots`` robots:
+    :data:`SCENE_PERIOD`, longer for large teams so that the scene costs about
+    :data:`SCENE_ENTITY_RATE` entities a second (``/tf`` moves the robots every tick, the
+    scene only adds targets, labels and edges: a viewer needs it far less often)."""
+    return max(SCENE_PERIOD, robots / SCENE_ENTITY_RATE)
+
+
 class Recorder:
     """Writes one run to ``path``; call :meth:`close` on every path out."""
 
@@ -100,7 +128,6 @@ class Recorder:
         self.counts: dict[str, int] = {}
         self._last_flush = time.time()
         self._closed = False
-        self._scene_every = max(1, round(SCENE_PERIOD / scenario.dt))
         self._edges_of: tuple[RunSpec, list[tuple[int, int]]] = (scenario, _edges(scenario))
         now = _ns(time.time())
         name = Path(scenario.source).name
@@ -150,16 +177,36 @@ class Recorder:
         publish_wall: float | None = None,
     ) -> None:
         """One JSON message on ``topic``."""
+        self.write_json(
+            topic,
+            schema,
+            json.dumps(obj, separators=(",", ":"), allow_nan=False).encode(),
+            wall,
+            publish_wall,
+        )
+
+    def write_json(
+        self,
+        topic: str,
+        schema: str,
+        data: bytes,
+        wall: float,
+        publish_wall: float | None = None,
+    ) -> None:
+        """One message on ``topic`` that is JSON already (the high-rate topics' fast path)."""
         if self._closed:
             return
         ch = self._channel(topic, schema)
-        data = json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
         log = _ns(wall)
         self._w.add_message(
             ch, log_time=log, data=data, publish_time=_ns(publish_wall) if publish_wall else log
         )
         self.counts[topic] = self.counts.get(topic, 0) + 1
-        if time.time() - self._last_flush >= self.flush_period:
+        self.flush_if_due()
+
+    def flush_if_due(self) -> None:
+        """Flush if ``flush_period`` has passed since the last flush."""
+        if not self._closed and time.time() - self._last_flush >= self.flush_period:
             self.flush()
 
     def flush(self) -> None:
@@ -189,104 +236,89 @@ class Recorder:
 
     # --- what the supervisor records ---------------------------------------------------------
 
+    # The topics written for every message and every tick are formatted directly, not built
+    # as dicts for json.dumps (three times faster; tests/unit/test_record_encoding.py checks
+    # the bytes equal json.dumps of the documented records). Every number they carry is
+    # finite: the wire's bounds guarantee it for messages, :func:`_num` checks the rest.
+
     def pose(self, msg: PlantPose, wall: float) -> None:
         x, y, th = msg.pose
-        self.write(
+        self.write_json(
             f"/robot_{msg.robot_id}/pose",
             "gcf_mesh.Pose2D",
-            {
-                "timestamp": to_time(_ns(wall)),
-                "t": msg.stamp,
-                "tick": msg.tick,
-                "robot_id": msg.robot_id,
-                "x": x,
-                "y": y,
-                "theta": th,
-            },
+            (
+                f'{{"timestamp":{_time_json(wall)},"t":{msg.stamp!r},"tick":{msg.tick},'
+                f'"robot_id":{msg.robot_id},"x":{x!r},"y":{y!r},"theta":{th!r}}}'
+            ).encode(),
             wall,
             msg.wall,
         )
 
     def state(self, msg: RobotState, wall: float) -> None:
-        self.write(
+        (x, y, th), (v, w), (rx, ry), (ft, fv, fw), (sx, sy) = (
+            msg.pose,
+            msg.inputs,
+            msg.reference,
+            msg.formation,
+            msg.slot,
+        )
+        self.write_json(
             f"/robot_{msg.robot_id}/state",
             "gcf_mesh.RobotState",
-            {
-                "timestamp": to_time(_ns(wall)),
-                "t": msg.stamp,
-                "tick": msg.tick,
-                "robot_id": msg.robot_id,
-                "pose": dict(zip(("x", "y", "theta"), msg.pose, strict=True)),
-                "inputs": {"v": msg.inputs[0], "omega": msg.inputs[1]},
-                "reference": {"x": msg.reference[0], "y": msg.reference[1]},
-                "formation": dict(zip(("theta", "v", "omega"), msg.formation, strict=True)),
-                "slot": {"x": msg.slot[0], "y": msg.slot[1]},
-                "stale_neighbours": msg.stale_neighbours,
-            },
+            (
+                f'{{"timestamp":{_time_json(wall)},"t":{msg.stamp!r},"tick":{msg.tick},'
+                f'"robot_id":{msg.robot_id},"pose":{{"x":{x!r},"y":{y!r},"theta":{th!r}}},'
+                f'"inputs":{{"v":{v!r},"omega":{w!r}}},"reference":{{"x":{rx!r},"y":{ry!r}}},'
+                f'"formation":{{"theta":{ft!r},"v":{fv!r},"omega":{fw!r}}},'
+                f'"slot":{{"x":{sx!r},"y":{sy!r}}},"stale_neighbours":{msg.stale_neighbours}}}'
+            ).encode(),
             wall,
             msg.wall,
         )
 
     def cmd(self, msg: VelocityCommand, wall: float) -> None:
-        self.write(
+        self.write_json(
             f"/robot_{msg.robot_id}/cmd",
             "gcf_mesh.VelocityCommand",
-            {
-                "timestamp": to_time(_ns(wall)),
-                "t": msg.stamp,
-                "tick": msg.tick,
-                "robot_id": msg.robot_id,
-                "v": msg.v,
-                "omega": msg.omega,
-            },
+            (
+                f'{{"timestamp":{_time_json(wall)},"t":{msg.stamp!r},"tick":{msg.tick},'
+                f'"robot_id":{msg.robot_id},"v":{msg.v!r},"omega":{msg.omega!r}}}'
+            ).encode(),
             wall,
             msg.wall,
         )
 
     def tick(self, row: TickRow, wall: float) -> None:
-        """``e_f`` and ``V`` of every follower, ``/tf`` and (every 0.1 s) ``/scene``."""
-        stamp = to_time(_ns(wall))
+        """``e_f`` and ``V`` of every follower, ``/tf``, and ``/scene`` every
+        :func:`scene_period` of simulation."""
+        stamp = _time_json(wall)
+        tolerance = self.s.tolerance
         for m, rid in enumerate(row.followers):
             e = float(row.e_f[m])
-            self.write(
+            self.write_json(
                 f"/robot_{rid}/e_f",
                 "gcf_mesh.FormationError",
-                {
-                    "timestamp": stamp,
-                    "t": row.t,
-                    "tick": row.tick,
-                    "robot_id": rid,
-                    "e_f": e,
-                    "abs_e_f": abs(e),
-                    "lyapunov": float(row.lyapunov[m]),
-                    "converged": abs(e) < self.s.tolerance,
-                },
+                (
+                    f'{{"timestamp":{stamp},"t":{row.t!r},"tick":{row.tick},"robot_id":{rid},'
+                    f'"e_f":{_num(e)},"abs_e_f":{_num(abs(e))},'
+                    f'"lyapunov":{_num(float(row.lyapunov[m]))},'
+                    f'"converged":{"true" if abs(e) < tolerance else "false"}}}'
+                ).encode(),
                 wall,
             )
-        ids = row.ids  # the membership of this tick: robots join and leave
-        self.write(
-            "/tf",
-            "foxglove.FrameTransforms",
-            {
-                "transforms": [
-                    {
-                        "timestamp": stamp,
-                        "parent_frame_id": "world",
-                        "child_frame_id": f"robot_{rid}",
-                        "translation": {
-                            "x": float(row.poses[0, n]),
-                            "y": float(row.poses[1, n]),
-                            "z": 0.0,
-                        },
-                        "rotation": _quat_z(float(row.poses[2, n])),
-                    }
-                    for n, rid in enumerate(ids)
-                ]
-            },
-            wall,
+        poses = row.poses
+        transforms = ",".join(
+            f'{{"timestamp":{stamp},"parent_frame_id":"world","child_frame_id":"robot_{rid}",'
+            f'"translation":{{"x":{_num(float(poses[0, n]))},"y":{_num(float(poses[1, n]))},'
+            f'"z":0.0}},"rotation":{_quat_json(float(poses[2, n]))}}}'
+            for n, rid in enumerate(row.ids)  # the membership of this tick
         )
-        if row.tick % self._scene_every == 0:
-            self.write("/scene", "foxglove.SceneUpdate", self._scene(row, stamp), wall)
+        self.write_json(
+            "/tf", "foxglove.FrameTransforms", f'{{"transforms":[{transforms}]}}'.encode(), wall
+        )
+        every = max(1, round(scene_period(len(row.ids)) / self.s.dt))
+        if row.tick % every == 0:
+            self.write("/scene", "foxglove.SceneUpdate", self._scene(row, to_time(_ns(wall))), wall)
 
     def _edges(self, spec: RunSpec) -> list[tuple[int, int]]:
         if self._edges_of[0] is not spec:  # the membership changed: so did the topology

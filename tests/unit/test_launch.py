@@ -125,3 +125,56 @@ def test_children_read_the_validated_copy(
     assert ("--max-robots=25" in sup_args) == (max_robots == 25)
     assert not any(a.startswith("--max-robots") for _, _, args in spawned[2:] for a in args)
     assert json.loads((run_dir / "mesh.json").read_text())["pids"]["plant"] == 1003
+
+
+def _summary(**pace: Any) -> dict[str, Any]:
+    return {
+        "run": "r",
+        "mode": "realtime",
+        "seed": 0,
+        "stopped_by": "duration",
+        "t_end": 10.0,
+        "robots": {},
+        "links": {},
+        "nodes": {},
+        "malformed": 0,
+        "lost": [],
+        "convergence_time": 4.0,
+        "recorder": {"written": 10, "dropped": 0, "error": None},
+        **pace,
+    }
+
+
+def test_the_last_line_of_up_says_whether_the_run_was_real_time() -> None:
+    lines: list[str] = []
+    launch.print_summary(
+        _summary(
+            overloaded=True,
+            overload_reasons=["robots met 91.9 % of their control deadlines (floor 99 %)"],
+        ),
+        lines.append,
+    )
+    assert lines[-1].startswith("NOT real time: robots met 91.9 %")
+    assert lines[-2] == "recording: 10 records written, 0 dropped"
+    lines.clear()
+    launch.print_summary(
+        _summary(overloaded=False, realtime_factor=1.0, deadlines_met=1.0, lag_p99_ticks=0),
+        lines.append,
+    )
+    assert lines[-1].startswith("real time kept: 1.00 x real time")
+
+
+def test_the_live_table_shows_the_pace() -> None:
+    s = load_scenario(CONFIGS / "fig08_triangle_column.yaml")
+    status = {
+        "t": 3.0,
+        "robots": {},
+        "realtime_factor": 0.71,
+        "lag_ticks": 4,
+        "deadlines_met": 0.93,
+        "overloaded": True,
+    }
+    head = launch._table(status, s).splitlines()[1]
+    assert head == (
+        "real time x0.71  deadlines met 93.0 %  supervisor lag 4 ticks  OVERLOADED: not real time"
+    )

@@ -1,0 +1,226 @@
+"""The recorder's fast path for its high-rate topics writes, byte for byte, what
+``json.dumps`` writes for the documented records (the reference below, the shapes of
+``gcf_mesh.recording.schemas``), read back from a real MCAP file."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mcap.reader import make_reader
+
+from gcf_mesh.analysis.meter import FormationMeter, TickRow
+from gcf_mesh.limits import MAX_ANGLE, MAX_COORDINATE, MAX_SPEED, MAX_TURN_RATE
+from gcf_mesh.messages import PlantPose, RobotState, VelocityCommand
+from gcf_mesh.recording.recorder import Recorder, scene_period
+from gcf_mesh.recording.schemas import to_time
+from gcf_mesh.scenario import load_scenario
+
+FIG8 = Path(__file__).resolve().parents[2] / "configs" / "fig08_triangle_column.yaml"
+
+
+def _dumps(obj: dict[str, Any]) -> bytes:
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _ts(wall: float) -> dict[str, int]:
+    return to_time(int(wall * 1e9))
+
+
+def _quat(theta: float) -> dict[str, float]:
+    return {"x": 0.0, "y": 0.0, "z": math.sin(theta / 2.0), "w": math.cos(theta / 2.0)}
+
+
+def pose_record(m: PlantPose, wall: float) -> dict[str, Any]:
+    x, y, th = m.pose
+    return {
+        "timestamp": _ts(wall),
+        "t": m.stamp,
+        "tick": m.tick,
+        "robot_id": m.robot_id,
+        "x": x,
+        "y": y,
+        "theta": th,
+    }
+
+
+def state_record(m: RobotState, wall: float) -> dict[str, Any]:
+    return {
+        "timestamp": _ts(wall),
+        "t": m.stamp,
+        "tick": m.tick,
+        "robot_id": m.robot_id,
+        "pose": dict(zip(("x", "y", "theta"), m.pose, strict=True)),
+        "inputs": {"v": m.inputs[0], "omega": m.inputs[1]},
+        "reference": {"x": m.reference[0], "y": m.reference[1]},
+        "formation": dict(zip(("theta", "v", "omega"), m.formation, strict=True)),
+        "slot": {"x": m.slot[0], "y": m.slot[1]},
+        "stale_neighbours": m.stale_neighbours,
+    }
+
+
+def cmd_record(m: VelocityCommand, wall: float) -> dict[str, Any]:
+    return {
+        "timestamp": _ts(wall),
+        "t": m.stamp,
+        "tick": m.tick,
+        "robot_id": m.robot_id,
+        "v": m.v,
+        "omega": m.omega,
+    }
+
+
+def tick_records(row: TickRow, wall: float, tolerance: float) -> list[tuple[str, dict[str, Any]]]:
+    out = []
+    for m, rid in enumerate(row.followers):
+        e = float(row.e_f[m])
+        out.append(
+            (
+                f"/robot_{rid}/e_f",
+                {
+                    "timestamp": _ts(wall),
+                    "t": row.t,
+                    "tick": row.tick,
+                    "robot_id": rid,
+                    "e_f": e,
+                    "abs_e_f": abs(e),
+                    "lyapunov": float(row.lyapunov[m]),
+                    "converged": abs(e) < tolerance,
+                },
+            )
+        )
+    transforms = [
+        {
+            "timestamp": _ts(wall),
+            "parent_frame_id": "world",
+            "child_frame_id": f"robot_{rid}",
+            "translation": {"x": float(row.poses[0, n]), "y": float(row.poses[1, n]), "z": 0.0},
+            "rotation": _quat(float(row.poses[2, n])),
+        }
+        for n, rid in enumerate(row.ids)
+    ]
+    out.append(("/tf", {"transforms": transforms}))
+    return out
+
+
+coord = st.floats(-MAX_COORDINATE, MAX_COORDINATE, allow_nan=False)
+angle = st.floats(-MAX_ANGLE, MAX_ANGLE, allow_nan=False)
+speed = st.floats(-MAX_SPEED, MAX_SPEED, allow_nan=False)
+turn = st.floats(-MAX_TURN_RATE, MAX_TURN_RATE, allow_nan=False)
+stamp = st.floats(0.0, 1e6, allow_nan=False)
+tick = st.integers(-1, 10**7)
+rid = st.integers(1, 2**31 - 1)
+wall = st.floats(1.0, 4e9, allow_nan=False)
+
+poses = st.builds(
+    PlantPose,
+    robot_id=rid,
+    seq=st.integers(0, 10**6),
+    tick=st.integers(0, 10**7),
+    stamp=stamp,
+    wall=wall,
+    pose=st.tuples(coord, coord, angle),
+)
+states = st.builds(
+    RobotState,
+    robot_id=rid,
+    seq=st.integers(0, 10**6),
+    tick=tick,
+    stamp=stamp,
+    wall=wall,
+    pose=st.tuples(coord, coord, angle),
+    inputs=st.tuples(speed, turn),
+    reference=st.tuples(coord, coord),
+    formation=st.tuples(angle, speed, turn),
+    slot=st.tuples(coord, coord),
+    stale_neighbours=st.integers(0, 1000),
+)
+cmds = st.builds(
+    VelocityCommand,
+    robot_id=rid,
+    seq=st.integers(0, 10**6),
+    tick=st.integers(0, 10**7),
+    stamp=stamp,
+    wall=wall,
+    v=speed,
+    omega=turn,
+)
+
+
+def _read(path: Path) -> list[tuple[str, bytes]]:
+    with open(path, "rb") as f:
+        return [(c.topic, m.data) for _, c, m in make_reader(f).iter_messages(log_time_order=False)]
+
+
+@settings(max_examples=25, deadline=None)
+@given(items=st.lists(st.tuples(st.one_of(poses, states, cmds), wall), min_size=1, max_size=20))
+def test_messages_are_written_as_json_dumps_writes_them(tmp_path_factory: Any, items: Any) -> None:
+    path = tmp_path_factory.mktemp("enc") / "run.mcap"
+    rec = Recorder(path, load_scenario(FIG8), "unit")
+    expected = []
+    for msg, w in items:
+        if isinstance(msg, PlantPose):
+            rec.pose(msg, w)
+            expected.append((f"/robot_{msg.robot_id}/pose", _dumps(pose_record(msg, w))))
+        elif isinstance(msg, RobotState):
+            rec.state(msg, w)
+            expected.append((f"/robot_{msg.robot_id}/state", _dumps(state_record(msg, w))))
+        else:
+            rec.cmd(msg, w)
+            expected.append((f"/robot_{msg.robot_id}/cmd", _dumps(cmd_record(msg, w))))
+    rec.close()
+    got = [(t, d) for t, d in _read(path) if t.startswith("/robot_")]
+    assert got == expected
+
+
+def _rows(n: int) -> tuple[Any, list[TickRow]]:
+    s = load_scenario(FIG8)
+    meter = FormationMeter(s)
+    rng = np.random.default_rng(n)
+    rows = []
+    for k in range(n):
+        for i in s.ids:
+            meter.add_pose(k, i, tuple(float(v) for v in rng.uniform(-50, 50, 3)))
+        meter.add_leader_cmd(k, 1.0, 0.05)
+        rows += meter.pop_ready()
+    return s, rows
+
+
+def test_measured_ticks_are_written_as_json_dumps_writes_them(tmp_path: Path) -> None:
+    s, rows = _rows(12)
+    path = tmp_path / "ticks.mcap"
+    rec = Recorder(path, s, "unit")
+    expected = []
+    for row in rows:
+        w = 1000.0 + row.t
+        rec.tick(row, w)
+        expected += [(t, _dumps(r)) for t, r in tick_records(row, w, s.tolerance)]
+    rec.close()
+    got = [(t, d) for t, d in _read(path) if t == "/tf" or t.endswith("/e_f")]
+    assert got == expected
+    # The scene goes out every scene_period of simulation: 0.1 s at fig 8's 5 robots.
+    scenes = [t for t, _ in _read(path) if t == "/scene"]
+    assert len(scenes) == len([r for r in rows if r.tick % round(0.1 / s.dt) == 0])
+
+
+def test_a_non_finite_measurement_is_refused_as_json_dumps_refuses_it(tmp_path: Path) -> None:
+    s, rows = _rows(1)
+    row = rows[0]
+    row.e_f[0] = math.nan
+    rec = Recorder(tmp_path / "nan.mcap", s, "unit")
+    with pytest.raises(ValueError, match="finite"):
+        rec.tick(row, 1000.0)
+    rec.close()
+
+
+def test_the_scene_is_decimated_for_large_teams() -> None:
+    assert scene_period(5) == pytest.approx(0.1)
+    assert scene_period(20) == pytest.approx(0.1)
+    assert scene_period(100) == pytest.approx(0.5)  # 200 entities a second, as at 20 robots
+    assert scene_period(1000) == pytest.approx(5.0)
