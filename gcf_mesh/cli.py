@@ -375,7 +375,7 @@ def up(
     every process of the run reads) go to RUNS_DIR/RUN/. Nothing is created or started
     until every check has passed.
     """
-    from gcf_mesh.launch import default_run_name, machine_capacity, run_up
+    from gcf_mesh.launch import default_run_name, load_warning, machine_capacity, run_up
 
     s = _load_any(file)
     if clock is not None and clock not in ("realtime", "lockstep"):
@@ -406,6 +406,9 @@ def up(
             f"{s.source}: robots: {len(s.robots)} robot processes are more than this machine "
             f"runs ({why}); --force starts them anyway"
         )
+    warning = load_warning(s)
+    if warning is not None:
+        typer.echo(f"gcf-mesh: warning: {warning}", err=True)
     code = run_up(
         s,
         name,

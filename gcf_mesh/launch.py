@@ -35,18 +35,29 @@ from gcf_mesh.analysis.pace import pace_line
 from gcf_mesh.nodes.runtime import PARENT_ENV
 from gcf_mesh.scenario import RunSpec
 
-__all__ = ["EXIT_INTERRUPTED", "EXIT_RUNTIME", "Mesh", "machine_capacity", "run_up"]
+__all__ = [
+    "EXIT_INTERRUPTED",
+    "EXIT_RUNTIME",
+    "Mesh",
+    "cpu_estimate",
+    "load_warning",
+    "machine_capacity",
+    "run_up",
+]
 
 SHUTDOWN_GRACE = 4.0  # s between SIGTERM and SIGKILL; the whole teardown stays under 5 s
 ROUTER_TIMEOUT = 15.0  # s to wait for the router to listen
 EXIT_RUNTIME = 3
 EXIT_INTERRUPTED = 130
 
-# What a robot process costs (README, "Distributed runtime"): 4-6 % of a core at 20 Hz and
-# about 52 MB RSS. Measured on 2 cores: 50 robots ran at 0.64 x real time with 93 % of
-# deadlines met, 100 at 0.04 x, so a core carries about 25 robots at 20 Hz.
-ROBOTS_PER_CORE = 25
-ROBOT_RATE = 20.0  # Hz of wall-clock ticks at which ROBOTS_PER_CORE was measured
+# What a run costs, per robot and control tick (README, "Distributed runtime": measured with
+# tools/bench_runtime.py scale at 20 Hz on 2 cores): CPU seconds in the robot's own process
+# (every thread), and its share of the plant, the supervisor (recording on) and the router.
+ROBOT_TICK_CPU = 1.2e-3  # s
+MESH_TICK_CPU = 0.45e-3  # s
+MESH_IDLE_CORES = 0.05  # router, plant and supervisor with no robot
+LOCKSTEP_RATE = 20.0  # Hz a lockstep run is counted at (it runs as fast as the CPU allows)
+TIGHT_SHARE = 0.75  # of the cores: beyond, wake-ups come late and deadlines are missed
 ROBOT_RSS_MB = 60.0  # per robot process, with a margin
 MESH_RSS_MB = 400.0  # router, plant, supervisor and launcher together (about 300 at 100 robots)
 MEMORY_SHARE = 0.8  # of the memory available now that a run may take
@@ -85,26 +96,36 @@ def _available_bytes() -> float | None:
     return None
 
 
+def _wall_rate(scenario: RunSpec) -> float:
+    """Control ticks a second of wall time per robot (``time_scale / dt`` in realtime)."""
+    if scenario.clock.mode == "realtime":
+        return scenario.clock.time_scale / scenario.dt
+    return LOCKSTEP_RATE
+
+
+def cpu_estimate(scenario: RunSpec, robots: int | None = None) -> float:
+    """Cores a run of ``scenario`` needs (``robots`` processes; default the scenario's):
+    ``robots x rate x (ROBOT_TICK_CPU + MESH_TICK_CPU) + MESH_IDLE_CORES``."""
+    n = len(scenario.robots) if robots is None else robots
+    return n * _wall_rate(scenario) * (ROBOT_TICK_CPU + MESH_TICK_CPU) + MESH_IDLE_CORES
+
+
 def machine_capacity(
     scenario: RunSpec, cores: int | None = None, available: float | None = None
 ) -> tuple[int, str]:
     """How many robot processes this machine runs for ``scenario``, and why (one phrase).
 
-    CPU: :data:`ROBOTS_PER_CORE` per usable core at 20 Hz of wall-clock ticks, fewer in
-    proportion at a faster wall rate (``time_scale / dt`` in realtime); lockstep counts as
-    20 Hz (its start-up must still fit the supervisor's start-up timeout). Memory:
+    CPU: as many as :func:`cpu_estimate` fits in the usable cores. Memory:
     :data:`ROBOT_RSS_MB` per robot out of :data:`MEMORY_SHARE` of the ``available`` bytes,
     less :data:`MESH_RSS_MB` for the other processes. ``cores`` and ``available`` default to
     this machine's.
     """
     cores = _usable_cores() if cores is None else cores
     available = _available_bytes() if available is None else available
-    rate = ROBOT_RATE
-    if scenario.clock.mode == "realtime":
-        rate = max(ROBOT_RATE, scenario.clock.time_scale / scenario.dt)
-    per_core = ROBOTS_PER_CORE * ROBOT_RATE / rate
-    by_cpu = max(1, int(per_core * cores))
-    why = f"{cores} cores x {per_core:.3g} robots at {rate:g} Hz"
+    rate = _wall_rate(scenario)
+    per_robot = cpu_estimate(scenario, 1) - MESH_IDLE_CORES
+    by_cpu = max(1, int((cores - MESH_IDLE_CORES) / per_robot))
+    why = f"{cores} cores, {100 * per_robot:.2g} % of a core a robot at {rate:g} Hz"
     limit = by_cpu
     if available is not None:
         mb = available / 2**20
@@ -112,6 +133,23 @@ def machine_capacity(
         why += f"; {mb / 1024:.1f} GB available, {ROBOT_RSS_MB:g} MB each"
         limit = min(limit, by_memory)
     return limit, f"{why}: at most {limit}"
+
+
+def load_warning(scenario: RunSpec, cores: int | None = None) -> str | None:
+    """What ``gcf-mesh up`` says before a realtime run that will not keep real time on
+    this machine, or may not (over :data:`TIGHT_SHARE` of its cores); None if it fits."""
+    if scenario.clock.mode != "realtime":
+        return None  # lockstep waits for every robot: slower, never wrong
+    cores = _usable_cores() if cores is None else cores
+    need = cpu_estimate(scenario)
+    if need <= TIGHT_SHARE * cores:
+        return None
+    verdict = "will not keep" if need > cores else "may not keep"
+    return (
+        f"{scenario.source}: {len(scenario.robots)} robots at {_wall_rate(scenario):g} Hz need "
+        f"about {need:.1f} of this machine's {cores} cores: the run {verdict} real time "
+        "(its summary will say whether it did)"
+    )
 
 
 @dataclass

@@ -15,7 +15,7 @@ import yaml
 
 from gcf_mesh import launch
 from gcf_mesh.cli import app, listen_problem
-from gcf_mesh.generate import generated_yaml
+from gcf_mesh.generate import generated_scenario, generated_yaml
 from gcf_mesh.pfc_scenario import load_any_scenario
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -208,16 +208,34 @@ def test_credential_files_must_be_regular_files(
 def test_machine_capacity_rule() -> None:
     s = load_any_scenario(FIG8)  # realtime, 20 Hz
     gb = 2.0**30
-    assert launch.machine_capacity(s, cores=2, available=24 * gb)[0] == 50
-    assert launch.machine_capacity(s, cores=8, available=24 * gb)[0] == 200
+    per_robot = 20.0 * (launch.ROBOT_TICK_CPU + launch.MESH_TICK_CPU)  # cores
+    two = launch.machine_capacity(s, cores=2, available=24 * gb)[0]
+    assert two == int((2 - launch.MESH_IDLE_CORES) / per_robot)
+    # What the estimate says of that many robots: they fit in two cores, one more does not.
+    assert launch.cpu_estimate(s, two) <= 2.0 < launch.cpu_estimate(s, two + 1)
+    assert launch.machine_capacity(s, cores=8, available=24 * gb)[0] > 4 * two
     # Memory: 80 % of 1 GB less 400 MB for the rest, 60 MB a robot.
     limit, why = launch.machine_capacity(s, cores=64, available=1 * gb)
     assert limit == int((0.8 * 1024 - 400) / 60) and "GB available" in why
     # A faster wall clock (time_scale 2: 40 Hz) halves what a core carries.
     fast = dataclasses.replace(s, clock=dataclasses.replace(s.clock, time_scale=2.0))
-    assert launch.machine_capacity(fast, cores=2, available=24 * gb)[0] == 25
+    assert launch.machine_capacity(fast, cores=2, available=24 * gb)[0] in (two // 2, two // 2 + 1)
     lock = dataclasses.replace(s, clock=dataclasses.replace(s.clock, mode="lockstep"))
-    assert launch.machine_capacity(lock, cores=2, available=24 * gb)[0] == 50
+    assert launch.machine_capacity(lock, cores=2, available=24 * gb)[0] == two
+
+
+def test_up_warns_before_a_run_that_may_not_keep_real_time() -> None:
+    s = load_any_scenario(FIG8)
+    assert launch.load_warning(s, cores=2) is None  # 5 robots
+    per_robot = launch.cpu_estimate(s, 1) - launch.MESH_IDLE_CORES
+    n = int((1.75 - launch.MESH_IDLE_CORES) / per_robot)  # 80-90 % of two cores
+    many = dataclasses.replace(s, robots=s.robots[:1] * n)  # only the count matters here
+    tight = launch.load_warning(many, cores=2)
+    assert tight is not None and "may not keep real time" in tight, tight
+    assert f"{launch.cpu_estimate(many):.1f} of this machine's 2 cores" in tight
+    assert "will not keep real time" in (launch.load_warning(many, cores=1) or "")
+    lock = dataclasses.replace(many, clock=dataclasses.replace(s.clock, mode="lockstep"))
+    assert launch.load_warning(lock, cores=1) is None  # lockstep waits: never late
 
 
 def test_up_refuses_more_robots_than_the_machine_runs_unless_forced(
@@ -232,10 +250,13 @@ def test_up_refuses_more_robots_than_the_machine_runs_unless_forced(
     path.write_text(generated_yaml(30))
     runs = tmp_path / "runs"
     args = ["up", str(path), "--headless", "--runs-dir", str(runs)]
-    refused(*cli(capsys, *args), "30 robot processes", "at most 25", "--force")
+    limit = launch.machine_capacity(generated_scenario(30), cores=1)[0]
+    assert limit < 30
+    refused(*cli(capsys, *args), "30 robot processes", f"at most {limit}", "--force")
     assert not runs.exists() and not started
     code, _, err = cli(capsys, *args, "--force")
     assert code == 0 and len(started[-1]["scenario"].robots) == 30, err
+    assert "the run will not keep real time" in err  # forced: said before the start
 
 
 def test_up_max_robots(capsys: pytest.CaptureFixture[str], started: list[dict[str, Any]]) -> None:
