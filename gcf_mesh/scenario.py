@@ -14,6 +14,7 @@ import re
 import stat
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Literal
 
@@ -199,14 +200,22 @@ class RunSpec:
         """How old [s] a pose or neighbour state may be and still be used."""
         raise NotImplementedError
 
-    @property
+    # Cached (the spec is frozen): the supervisor asks for every message it receives.
+    @cached_property
     def ids(self) -> tuple[int, ...]:
         """Robot ids in index order."""
         return tuple(r.id for r in self.robots)
 
+    @cached_property
+    def _indices(self) -> dict[int, int]:
+        return {rid: i for i, rid in enumerate(self.ids)}
+
     def index(self, robot_id: int) -> int:
-        """Index of the robot with ``robot_id``."""
-        return self.ids.index(robot_id)
+        """Index of the robot with ``robot_id`` (``ValueError`` if there is none)."""
+        try:
+            return self._indices[robot_id]
+        except KeyError:
+            raise ValueError(f"{robot_id} is not a robot of {self.name}") from None
 
     @property
     def topology(self) -> Topology:

@@ -191,7 +191,11 @@ class TickMeter:
 
     def _complete(self, tick: int) -> bool:
         poses = self._poses.get(tick)
-        return poses is not None and all(i in poses for i in self._ids_at(tick))
+        if poses is None:
+            return False
+        ids = self._ids_at(tick)
+        # Counting first: asked at every pose, the full check runs about once a tick.
+        return len(poses) >= len(ids) and all(i in poses for i in ids)
 
     def _ready(self, tick: int, leader_alive: bool) -> bool:
         if not self._complete(tick):

@@ -241,7 +241,8 @@ class Inbox:
                 with self._lock:
                     self._counters.overflow += 1
             self._queue.append((key, msg, time.time()))
-            self._event.set()
+            if not self._event.is_set():  # under a burst, no lock taken for every message
+                self._event.set()
 
         return on_sample
 
