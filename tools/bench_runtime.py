@@ -41,7 +41,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from bench_zenoh_modes import _group_members, floor  # tools/ is on sys.path when run
+from bench_zenoh_modes import _group_members, floor, smaps_mb  # tools/ is on sys.path
 
 from gcf_mesh.generate import generated_yaml
 
@@ -151,6 +151,7 @@ def _mesh(
 
 WARMUP = 2.0  # s after the run's time zero before CPU is measured
 SAMPLE = 1.0  # s between CPU/RSS samples of every process
+MEM_SAMPLE = 5.0  # s between PSS/USS samples (smaps_rollup) of every process
 WATCH = 0.2  # s between checks for the first robot gone (the run's end)
 
 
@@ -208,6 +209,9 @@ def _run_mesh(n: int, duration: float, tmp: Path) -> dict[str, Any]:
         first_gone: float | None = None
         began = time.time()
         next_sample = began
+        next_mem = began + MEM_SAMPLE
+        pss: dict[str, float] = {}
+        uss: dict[str, float] = {}
         interrupted = False
         while proc.poll() is None:
             now = time.time()
@@ -227,6 +231,13 @@ def _run_mesh(n: int, duration: float, tmp: Path) -> dict[str, Any]:
                     peak[name] = max(peak.get(name, 0.0), sample[1])
                 rounds.append((now, cpu))
                 next_sample = now + SAMPLE
+            if now >= next_mem:
+                for name, pid in pids.items():
+                    mem = smaps_mb(pid)
+                    if mem is not None:
+                        pss[name] = max(pss.get(name, 0.0), mem[0])
+                        uss[name] = max(uss.get(name, 0.0), mem[1])
+                next_mem = now + MEM_SAMPLE
             time.sleep(WATCH)
         ended = time.time()
         summary = _finish(proc, 60.0)
@@ -249,6 +260,8 @@ def _run_mesh(n: int, duration: float, tmp: Path) -> dict[str, Any]:
     ticks = sum(r["ticks"] + r["skipped"] for r in robots)  # ticks that came due
     missed = sum(r["missed"] for r in robots)
     robot_rss = sorted(v for k, v in peak.items() if k.startswith("robot-"))
+    robot_pss = [v for k, v in pss.items() if k.startswith("robot-")]
+    robot_uss = [v for k, v in uss.items() if k.startswith("robot-")]
     recorder = full.get("recorder")
     t_end = float(full.get("t_end", 0.0))
     return {
@@ -274,6 +287,10 @@ def _run_mesh(n: int, duration: float, tmp: Path) -> dict[str, Any]:
         "cpu_window_s": span,
         "rss_robot_median_mb": statistics.median(robot_rss) if robot_rss else None,
         "rss_robot_max_mb": robot_rss[-1] if robot_rss else None,
+        # Shared library pages (zenoh's, libpython's, numpy's: some 30 MB) count in full in
+        # every process's RSS; PSS divides them among their users, USS leaves them out.
+        "pss_robot_median_mb": statistics.median(robot_pss) if robot_pss else None,
+        "uss_robot_median_mb": statistics.median(robot_uss) if robot_uss else None,
         "rss_plant_mb": peak.get("plant"),
         "rss_supervisor_mb": peak.get("supervisor"),
         "rss_router_mb": peak.get("router"),
@@ -329,6 +346,8 @@ def scale(
                     "floor_delivered_robot": robot.get("delivered"),
                     "floor_sent": fl["sent"],
                     "floor_rss_client_median_mb": robot.get("rss_median_mb"),
+                    "floor_pss_client_median_mb": robot.get("pss_median_mb"),
+                    "floor_uss_client_median_mb": robot.get("uss_median_mb"),
                     "floor_rss_plant_mb": roles.get("plant", {}).get("rss_median_mb"),
                     "floor_rss_router_mb": fl["router_rss_mb"],
                     "floor_window_s": window,
@@ -401,6 +420,58 @@ def _pingpong(samples: int) -> list[float]:
             if p is not None:
                 p.terminate()
                 p.wait(10)
+
+
+_PROBE = r"""
+import sys, time
+for module in sys.argv[2:]:
+    __import__(module)
+import zenoh
+from gcf_mesh.transport.zenoh_transport import client_config
+with zenoh.open(client_config([sys.argv[1]])) as s:
+    sub = s.declare_subscriber("bench/probe/*", lambda smp: None)
+    pub = s.declare_publisher("bench/probe/x")
+    for _ in range(20):
+        pub.put(b"x" * 230)
+        time.sleep(0.05)
+    hwm = next(l for l in open("/proc/self/status") if l.startswith("VmHWM:")).split()[1]
+    print(int(hwm) / 1024.0)
+"""
+
+# What a robot process's memory is made of: a client session that publishes and subscribes,
+# after importing nothing else, numpy, or what ``gcf_mesh.nodes.robot`` imports.
+PROBES = {
+    "zenoh_client": [],
+    "zenoh_client_numpy": ["numpy"],
+    "zenoh_client_robot_imports": ["gcf_mesh.nodes.robot"],
+}
+
+
+def rss_probe() -> dict[str, Any]:
+    """Peak RSS [MB] of one zenoh-python client process per entry of :data:`PROBES`."""
+    router = subprocess.Popen(
+        [PY, "-m", "gcf_mesh.nodes.router", "--listen", "tcp/127.0.0.1:0"],
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        assert router.stdout is not None
+        endpoint = router.stdout.readline().split()[1]
+        row: dict[str, Any] = {}
+        for name, modules in PROBES.items():
+            out = subprocess.run(
+                [PY, "-c", _PROBE, endpoint, *modules],
+                capture_output=True,
+                text=True,
+                timeout=60,
+                start_new_session=True,
+            )
+            row[f"rss_{name}_mb"] = float(out.stdout.split()[-1]) if out.stdout else None
+    finally:
+        _kill_group(router, grace=3.0)
+    print(json.dumps(row), flush=True)
+    return row
 
 
 def _pct(xs: list[float], q: float) -> float:
@@ -486,14 +557,16 @@ def markdown(report: dict[str, Any]) -> str:
             "",
             "Real time:",
             "",
-            "| robots | control deadlines met | simulated s per wall s: run / plant "
+            "| robots | control deadlines met | floor: ticks kept "
+            "| simulated s per wall s: run / plant "
             "| supervisor: realtime "
             "factor | lag p99 [ticks] | overloaded | recorder dropped | stopped by | load |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in rows:
             out.append(
-                f"| {r['robots']} | {_pc(r['deadlines_met'])} | {_f(r['sim_per_wall'], '.3f')} "
+                f"| {r['robots']} | {_pc(r['deadlines_met'])} | {_pc(r.get('floor_sent'))} "
+                f"| {_f(r['sim_per_wall'], '.3f')} "
                 f"/ {_f(r.get('sim_per_wall_plant'), '.3f')} "
                 f"| {_f(r['sup_realtime_factor'], '.3f')} | {_f(r['sup_lag_p99_ticks'], 'g')} "
                 f"| {_f(r['sup_overloaded'], '')} | {_f(r['recorder_dropped'], 'd')} "
@@ -527,21 +600,37 @@ def markdown(report: dict[str, Any]) -> str:
             )
         out += [
             "",
-            "Memory (peak RSS):",
+            "Memory (RSS: peak; PSS = shared pages divided among their users, USS = private "
+            "pages only: the largest of samples every 5 s):",
             "",
-            "| robots | per robot, median / max | per floor client, median | plant / "
-            "supervisor / router | floor router |",
-            "|---|---|---|---|---|",
+            "| robots | RSS per robot, median / max | RSS per floor client, median "
+            "| PSS / USS per robot, median | PSS / USS per floor client, median "
+            "| plant / supervisor / router | floor router |",
+            "|---|---|---|---|---|---|---|",
         ]
         for r in rows:
             out.append(
                 f"| {r['robots']} | {_f(r['rss_robot_median_mb'], '.1f')} / "
                 f"{_f(r['rss_robot_max_mb'], '.1f')} MB "
                 f"| {_f(r.get('floor_rss_client_median_mb'), '.1f', ' MB')} "
+                f"| {_f(r.get('pss_robot_median_mb'), '.1f')} / "
+                f"{_f(r.get('uss_robot_median_mb'), '.1f')} MB "
+                f"| {_f(r.get('floor_pss_client_median_mb'), '.1f')} / "
+                f"{_f(r.get('floor_uss_client_median_mb'), '.1f')} MB "
                 f"| {_f(r['rss_plant_mb'], '.0f')} / {_f(r['rss_supervisor_mb'], '.0f')} / "
                 f"{_f(r['rss_router_mb'], '.0f')} MB "
                 f"| {_f(r.get('floor_rss_router_mb'), '.0f', ' MB')} |"
             )
+    probe = report.get("rss_probe")
+    if probe:
+        out += [
+            "",
+            "What a robot process's memory is made of (`rss`: peak RSS of one zenoh-python "
+            "client that publishes and subscribes, after importing nothing else / numpy / what "
+            "`gcf_mesh.nodes.robot` imports): "
+            + " / ".join(_f(probe.get(f"rss_{k}_mb"), ".1f", " MB") for k in PROBES)
+            + ".",
+        ]
     lp = report.get("loop")
     if lp:
         out += [
@@ -577,7 +666,8 @@ def markdown(report: dict[str, Any]) -> str:
             None,
         )
         out += [
-            f"| control deadlines met >= 99 % | {_pc(big['deadlines_met'])} | - | "
+            f"| control deadlines met >= 99 % | {_pc(big['deadlines_met'])} "
+            f"| {_pc(big.get('floor_sent'))} of ticks kept | "
             f"{_gap(big['deadlines_met'] * 100, 99.0, True, '.1f', ' points')} |",
             f"| simulated s per wall s >= 0.99 | run {_f(big['sim_per_wall'], '.3f')}, "
             f"plant {_f(big.get('sim_per_wall_plant'), '.3f')}, "
@@ -585,8 +675,13 @@ def markdown(report: dict[str, Any]) -> str:
             f"{_gap(pace, 0.99, True, '.3f')} |",
             f"| RSS per robot process <= 40 MB | {_f(big['rss_robot_median_mb'], '.1f')} MB "
             f"median, {_f(big['rss_robot_max_mb'], '.1f')} max "
-            f"| {_f(big.get('floor_rss_client_median_mb'), '.1f', ' MB')} "
-            f"| {_gap(big['rss_robot_max_mb'], 40.0, False, '.1f', ' MB')} |",
+            f"| {_f(big.get('floor_rss_client_median_mb'), '.1f', ' MB')}"
+            + (
+                f" (+ numpy {_f(probe.get('rss_zenoh_client_numpy_mb'), '.1f', ' MB')})"
+                if probe
+                else ""
+            )
+            + f" | {_gap(big['rss_robot_max_mb'], 40.0, False, '.1f', ' MB')} |",
             f"| CPU (no target; what the floor needs) | "
             f"{_f(big['mesh_cores_total'], '.2f')} cores, "
             f"{_f(big['mesh_cores_per_robot'], '.3f')} per robot "
@@ -613,7 +708,7 @@ def markdown(report: dict[str, Any]) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=("scale", "loop", "startup", "all"))
+    parser.add_argument("what", choices=("scale", "loop", "startup", "rss", "all"))
     parser.add_argument("--counts", type=int, nargs="+", default=[10, 25, 50, 100])
     parser.add_argument("--duration", type=float, default=20.0, help="scale: seconds per run")
     parser.add_argument(
@@ -660,6 +755,9 @@ def main() -> int:
         save()
     if args.what in ("startup", "all"):
         report["startup"] = startup(20, args.repeat)
+        save()
+    if args.what in ("rss", "all"):
+        report["rss_probe"] = rss_probe()
         save()
     if args.what in ("scale", "all"):
         report["scale"] = []

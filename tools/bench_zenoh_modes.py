@@ -77,6 +77,20 @@ def _vm_hwm_mb(pid: int | str = "self") -> float:
     return 0.0
 
 
+def smaps_mb(pid: int | str = "self") -> tuple[float, float] | None:
+    """(PSS, USS) [MB] of a process from ``smaps_rollup``: its resident memory with shared
+    pages divided among their users, and the memory only it uses (private pages). RSS counts
+    every shared library page in full in every process. None if unreadable."""
+    try:
+        fields = {}
+        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines()[1:]:
+            key, _, rest = line.partition(":")
+            fields[key] = int(rest.split()[0])
+        return fields["Pss"] / 1024.0, (fields["Private_Clean"] + fields["Private_Dirty"]) / 1024.0
+    except (OSError, KeyError, ValueError, IndexError):
+        return None
+
+
 def _cpu_self() -> float:
     """CPU seconds (user + system, all threads) of this process so far."""
     ru = resource.getrusage(resource.RUSAGE_SELF)
@@ -283,6 +297,8 @@ def worker_main(argv: Sequence[str]) -> int:
                     "skipped_ticks": skipped,
                     "cpu_s": round(cpu, 4),
                     "rss_peak_mb": round(_vm_hwm_mb(), 2),
+                    "pss_mb": round((smaps_mb() or (0.0, 0.0))[0], 2),
+                    "uss_mb": round((smaps_mb() or (0.0, 0.0))[1], 2),
                     "peers": peers_at_start,
                     "routers": len(list(session.info.routers_zid())),
                 }
@@ -683,7 +699,17 @@ def run_case(mode: str, n: int, args: argparse.Namespace) -> dict[str, Any]:
     by_role: dict[str, dict[str, Any]] = {}
     for child, (_, role, i) in zip(case.children, roles, strict=False):
         agg = by_role.setdefault(
-            role, {"processes": 0, "received": 0, "expected": 0, "sent": 0, "cpu": 0.0, "rss": []}
+            role,
+            {
+                "processes": 0,
+                "received": 0,
+                "expected": 0,
+                "sent": 0,
+                "cpu": 0.0,
+                "rss": [],
+                "pss": [],
+                "uss": [],
+            },
         )
         agg["processes"] += 1
         agg["expected"] += expected_of(role, i)
@@ -692,6 +718,8 @@ def run_case(mode: str, n: int, args: argparse.Namespace) -> dict[str, Any]:
             agg["sent"] += child.result["sent"]
             agg["cpu"] += child.result["cpu_s"]
             agg["rss"].append(child.result["rss_peak_mb"])
+            agg["pss"].append(child.result.get("pss_mb", 0.0))
+            agg["uss"].append(child.result.get("uss_mb", 0.0))
     ticks = round(args.rate * args.window)
     roles_out = {
         role: {
@@ -702,6 +730,8 @@ def run_case(mode: str, n: int, args: argparse.Namespace) -> dict[str, Any]:
             "cpu_cores_per_process": a["cpu"] / args.window / a["processes"],
             "rss_median_mb": statistics.median(a["rss"]) if a["rss"] else None,
             "rss_max_mb": max(a["rss"]) if a["rss"] else None,
+            "pss_median_mb": statistics.median(a["pss"]) if a["pss"] else None,
+            "uss_median_mb": statistics.median(a["uss"]) if a["uss"] else None,
         }
         for role, a in by_role.items()
     }
