@@ -1,14 +1,14 @@
 """The plant emulator: the only place physics happens.
 
 One process integrates every robot's kinematics (Eq. 19, RK4 at ``time.physics_dt``) from
-the latest command each robot sent (zero-order hold) and publishes every robot's pose once
-per control tick on ``gcf/<run>/plant/<id>/pose``. A robot whose commands stop (older than
-``controller.max_age``, or whose liveliness token is gone) is braked: its input is zero.
-Link emulation of the robot -> plant links is applied here, where commands are received.
-Robots that join a running GCF mesh enter the physics at their roster's effective tick, at
-the start pose the roster gives; robots that leave stop being integrated and published, and
-the plant lets go of what it held for them (link, last command; their pose publishers are
-kept, a bounded number, for robots back with the id).
+the commands the robots send, each held until the next takes over (zero-order hold), and
+publishes every robot's pose once per control tick on ``gcf/<run>/plant/<id>/pose``. A robot
+whose commands stop (older than ``controller.max_age``, or whose liveliness token is gone)
+is braked: its input is zero. Link emulation of the robot -> plant links is applied here,
+where commands are received. Robots that join a running GCF mesh enter the physics at their
+roster's effective tick, at the start pose the roster gives; robots that leave stop being
+integrated and published, and the plant lets go of what it held for them (link, last
+command; their pose publishers are kept, a bounded number, for robots back with the id).
 
 Nothing received is trusted, as a motor controller would not trust its bus:
 
@@ -22,10 +22,22 @@ Nothing received is trusted, as a motor controller would not trust its bus:
   (``|x|, |y| <= MAX_COORDINATE``) keeps that robot's pose instead, and is counted
   (``held``, in the plant's log).
 
-* **realtime**: physics step ``j`` covers ``[j, j+1] * physics_dt`` and runs on the run's
-  clock with the commands that have arrived by its start; poses go out at ``k * dt``.
+* **realtime**: a command takes effect at its delivery time on the run's clock: its arrival
+  (stamped by the transport callback) plus its link's emulated delay. Between deliveries a
+  robot's input is constant; a physics step ``[j, j+1] * physics_dt`` in which a delivery
+  changes a robot's latest command is split there, for that robot only, each piece one RK4
+  step with the newest command delivered by the piece's start (braked if older than
+  ``max_age`` at that start, or if the robot's token was gone at the last tick). The plant
+  wakes once per control tick ``k``, takes what has arrived, integrates lazily up to
+  ``k * dt`` and publishes pose ``k``; everything delivered by ``k * dt`` has arrived by
+  then (a delivery is never earlier than an arrival), so no command's effect depends on
+  whether the plant or the robot woke first, and a plant that wakes late still applies
+  every command from its own time. (Only a command stamped in a callback in the
+  microseconds between the plant's taking what came and its integrating takes effect
+  where the integration has got to.)
 * **lockstep**: pose ``k`` goes out, then the plant waits for every live robot's command for
-  tick ``k`` before integrating to tick ``k + 1``.
+  tick ``k`` before integrating to tick ``k + 1``, every physics step with the commands of
+  tick ``k`` (unchanged: it reproduces ``gcf-mesh sim``).
 
 Run as ``python -m gcf_mesh.nodes.plant --scenario FILE --run NAME --connect EP``.
 """
@@ -86,6 +98,7 @@ class PlantNode:
         self.inbox = Inbox(self.counters)
         self.window = message_window(scenario)
         self.tick = 0  # the tick the plant is at (lockstep, and before the start)
+        self.step = 0  # realtime: physics steps integrated (the physics is at step * physics_dt)
         net, seed, dt = scenario.network, scenario.seed, scenario.dt
         self.links: dict[int, LinkIn[VelocityCommand]] = {
             i: LinkIn.create(f"robot/{i}->plant", net.link(i, "plant"), seed, dt) for i in self.ids
@@ -163,27 +176,49 @@ class PlantNode:
         else:
             self.links[rid].offer_at_time(msg, (wall - clock.start_wall) * clock.time_scale)
 
-    def _inputs(self, now: float, due: float) -> np.ndarray:
-        """Held inputs ``(2, N)`` at ``now`` [s]; ``due`` is what the delay lines release."""
+    def _take(self, rid: int, cmd: VelocityCommand) -> bool:
+        """Make ``cmd`` robot ``rid``'s latest command if it is newer (by tick) than the one
+        held; True if it was."""
+        old = self.latest.get(rid)
+        if old is None or cmd.tick > old.tick:
+            self.latest[rid] = cmd
+            return True
+        return False
+
+    def _held(self, now: float | np.ndarray, lost: set[int] | frozenset[int]) -> np.ndarray:
+        """Inputs ``(2, N)`` from the commands held at ``now`` [s] (one time, or one per
+        robot): zero for a robot without one, in ``lost``, or whose command is older than
+        ``max_age``; saturated to every robot's limits."""
+        at = np.broadcast_to(np.asarray(now, dtype=float), (len(self.ids),))
         u = np.zeros((2, len(self.ids)))
         for n, rid in enumerate(self.ids):
-            for cmd in self.links[rid].due(due):
-                old = self.latest.get(rid)
-                if old is None or cmd.tick > old.tick:
-                    self.latest[rid] = cmd
             held = self.latest.get(rid)
-            if held is not None and rid not in self.lost and (now - held.stamp <= self.s.max_age):
+            if held is not None and rid not in lost and (at[n] - held.stamp <= self.s.max_age):
                 u[0, n], u[1, n] = held.v, held.omega
         # Saturated as a motor controller would: whatever the command, the robot's own limits.
         # abs: a limit is a magnitude (a negative one would drive the robot, not bound it).
         return np.clip(u, -np.abs(self.limits), np.abs(self.limits))
 
-    def _step(self, u: np.ndarray, dt: float) -> None:
-        """Integrate every pose by ``dt`` [s]; a robot whose step would leave the bounds (or
-        not be finite) keeps its pose."""
+    def _inputs(self, now: float, due: float) -> np.ndarray:
+        """Held inputs ``(2, N)`` at ``now`` [s]; ``due`` is what the delay lines release."""
+        for rid in self.ids:
+            for cmd in self.links[rid].due(due):
+                self._take(rid, cmd)
+        return self._held(now, self.lost)
+
+    def _step(self, u: np.ndarray, dt: float | np.ndarray) -> None:
+        """Integrate every pose by ``dt`` [s] (one step, or one per robot: a robot whose step
+        is 0 is left as it is); a robot whose step would leave the bounds (or not be finite)
+        keeps its pose."""
         with np.errstate(invalid="ignore", over="ignore"):  # such a step is caught below
-            new = rk4_step(self.poses, u, self.s.d, dt)
+            # rk4_step broadcasts its step as it does the inputs: an (N,) array of steps
+            # gives each robot its own (tests/unit/test_plant_timing.py checks it).
+            new = rk4_step(self.poses, u, self.s.d, dt)  # type: ignore[arg-type]
         ok = np.isfinite(new).all(axis=0) & (np.abs(new[:2]) <= MAX_COORDINATE).all(axis=0)
+        if isinstance(dt, np.ndarray):
+            idle = dt == 0.0
+            new[:, idle] = self.poses[:, idle]
+            ok |= idle
         if not ok.all():
             kept = [self.ids[n] for n in np.flatnonzero(~ok)]
             if not self.counters.held:
@@ -196,6 +231,55 @@ class PlantNode:
             self.counters.held += len(kept)
             new[:, ~ok] = self.poses[:, ~ok]
         self.poses = new
+
+    def _integrate_to(self, step: int, lost: frozenset[int]) -> None:
+        """Realtime: integrate the physics from where it is (``self.step``) to physics step
+        ``step``, i.e. to ``step * physics_dt`` [s] (see :meth:`_substep`)."""
+        pdt = self.s.physics_dt
+        while self.step < step:
+            self._substep(self.step * pdt, (self.step + 1) * pdt, lost)
+            self.step += 1
+
+    def _substep(self, t_a: float, t_b: float, lost: frozenset[int]) -> None:
+        """Realtime: integrate physics step ``[t_a, t_b]`` [s] with every command taking
+        effect at its delivery time (arrival plus the link's delay).
+
+        Over ``[t_a, t_b]`` a robot's input is piecewise constant: the step is split at each
+        delivery inside ``(t_a, t_b)`` that changes the robot's latest command, and every
+        piece ``[s, e]`` is one RK4 step with the latest command delivered by ``s``
+        (braked if older than ``max_age`` at ``s``, or if the robot is in ``lost``). A
+        robot's pieces depend only on its own deliveries; all robots' i-th pieces are one
+        vectorised step."""
+        if not self.ids:
+            return
+        starts: list[list[float]] = []  # per robot: the times its pieces start (t_a first)
+        switches: list[list[VelocityCommand]] = []  # the command taking effect at each
+        for rid in self.ids:
+            line = self.links[rid].line
+            for cmd in line.pop_due(t_a):
+                self._take(rid, cmd)
+            times: list[float] = [t_a]
+            cmds: list[VelocityCommand] = []
+            newest = self.latest.get(rid)
+            while (at := line.next_due()) is not None and at < t_b:
+                for cmd in line.pop_due(at):
+                    if newest is None or cmd.tick > newest.tick:
+                        if times[-1] == at:  # two at once: the newer one
+                            cmds[-1] = cmd
+                        else:
+                            times.append(at)
+                            cmds.append(cmd)
+                        newest = cmd
+            starts.append(times)
+            switches.append(cmds)
+        for piece in range(max(len(t) for t in starts)):
+            now = np.array([t[min(piece, len(t) - 1)] for t in starts])
+            end = np.array([t[piece + 1] if piece + 1 < len(t) else t_b for t in starts])
+            h = np.where([piece < len(t) for t in starts], end - now, 0.0)
+            self._step(self._held(now, lost), h)
+            for rid, taking in zip(self.ids, switches, strict=True):
+                if piece < len(taking):
+                    self.latest[rid] = taking[piece]
 
     def _publish_poses(self, tick: int, now: float) -> None:
         wall = time.time()
@@ -232,31 +316,36 @@ class PlantNode:
             Path(self.loop_file).write_text(json.dumps(self.loop_latency))
 
     def _realtime(self, clock: RunClock) -> None:
-        pdt, sub = self.s.physics_dt, self.s.substeps
-        step = 0
+        dt, sub = self.s.dt, self.s.substeps
+        tick = 0
+        lost: frozenset[int] = frozenset()  # robots braked as lost, as of the last tick
         while not self.stop.is_set():
-            t_j = step * pdt
+            t_k = tick * dt
             # Sleep to the tick, then take what came: arrival times are stamped in the
-            # callbacks, so waking for every message would only burn CPU.
-            if self.stop.wait(clock.wall_at(t_j) - time.time()):
+            # callbacks, so waking for every message would only burn CPU; and the physics
+            # is integrated only now, up to t_k, so that every command delivered by t_k
+            # takes effect at its own delivery time.
+            if self.stop.wait(clock.wall_at(t_k) - time.time()):
                 break
             for key, msg, wall in self.inbox.drain():
                 self._receive(key, msg, wall, clock)
-            if step % sub == 0:
-                self.tick = step // sub
-                self._follow_roster(self.tick)
-                if self.tick >= int(clock.now() / self.s.dt):
-                    self._publish_poses(self.tick, t_j)
-                else:
-                    # Late by a whole control tick: integrate on (the physics must not
-                    # fall behind) but shed the poses nobody can use any more, or a lagging
-                    # plant stays late and its queues grow. Counted as skipped.
-                    self.counters.skipped += 1
-            self._step(self._inputs(t_j, t_j), pdt)
-            self.counters.ticks += 1
-            if time.time() > clock.wall_at(t_j + pdt):
-                self.counters.missed += 1
-            step += 1
+            self._integrate_to(tick * sub, lost)
+            self.tick = tick
+            self._follow_roster(tick)
+            lost = frozenset(self.lost)
+            if tick >= int(clock.now() / dt):
+                self._publish_poses(tick, t_k)
+            else:
+                # Late by a whole control tick: integrate on (the physics must not fall
+                # behind) but shed the poses nobody can use any more, or a lagging plant
+                # stays late and its queues grow. Counted as skipped.
+                self.counters.skipped += 1
+            # Counted in physics steps, a control tick's worth per tick handled (its steps
+            # are integrated when the next tick comes), as when the plant stepped ahead.
+            self.counters.ticks += sub
+            if time.time() > clock.wall_at(t_k + dt):
+                self.counters.missed += sub
+            tick += 1
             self.reporter.tick()
         self.reporter.tick(force=True)
 
