@@ -171,6 +171,25 @@ def _cores(
     return {k: (b[k] - a[k]) / (tb - ta) for k in a if k in b}, tb - ta
 
 
+def _start_wall(summary: dict[str, Any]) -> float | None:
+    """The run's time zero (wall): the ``started`` event of the summary, or of the recording
+    when the summary's events (the newest 1000) no longer hold it."""
+    for e in summary.get("events", []):
+        if e.get("event") == "started":
+            return float(e["start_wall"])
+    recording = summary.get("recording")
+    if not recording:
+        return None
+    with contextlib.suppress(Exception), open(recording, "rb") as f:
+        from mcap.reader import make_reader
+
+        for _, _, msg in make_reader(f).iter_messages(topics=["/events"]):
+            event = json.loads(msg.data)
+            if event.get("event") == "started":
+                return float(event["detail"]["start_wall"])
+    return None
+
+
 def _plant_pace(recording: str | None, start_wall: float) -> float | None:
     """Simulated seconds per wall second of the plant, from the recording: the simulated time
     ``t`` of the leader's last recorded pose over the wall time since the run's time zero at
@@ -247,9 +266,7 @@ def _run_mesh(n: int, duration: float, tmp: Path) -> dict[str, Any]:
     full = dict(summary)
     with contextlib.suppress(OSError, ValueError):
         full.update(json.loads((runs / run / "summary.json").read_text()))
-    start_wall = next(
-        (e["start_wall"] for e in full.get("events", []) if e.get("event") == "started"), None
-    )
+    start_wall = _start_wall(full)
     stop_seen = min(first_gone or ended, ended)
     cores: dict[str, float] = {}
     span = 0.0
@@ -657,22 +674,24 @@ def markdown(report: dict[str, Any]) -> str:
             "|---|---|---|---|",
         ]
     if big:
-        pace = next(
-            (
-                big.get(k)
-                for k in ("sup_realtime_factor", "sim_per_wall_plant", "sim_per_wall")
-                if big.get(k) is not None
-            ),
-            None,
-        )
         out += [
             f"| control deadlines met >= 99 % | {_pc(big['deadlines_met'])} "
             f"| {_pc(big.get('floor_sent'))} of ticks kept | "
             f"{_gap(big['deadlines_met'] * 100, 99.0, True, '.1f', ' points')} |",
-            f"| simulated s per wall s >= 0.99 | run {_f(big['sim_per_wall'], '.3f')}, "
-            f"plant {_f(big.get('sim_per_wall_plant'), '.3f')}, "
-            f"supervisor {_f(big['sup_realtime_factor'], '.3f')} | - | "
-            f"{_gap(pace, 0.99, True, '.3f')} |",
+            f"| simulated s per wall s >= 0.99 | plant {_f(big.get('sim_per_wall_plant'), '.3f')}"
+            f"; run {_f(big['sim_per_wall'], '.3f')} (the supervisor measured "
+            f"{_f(big['t_end'], '.2f')} s); supervisor's realtime factor "
+            f"{_f(big['sup_realtime_factor'], '.3f')} | - | "
+            + "; ".join(
+                f"{label}: {_gap(big.get(key), 0.99, True, '.3f')}"
+                for label, key in (
+                    ("plant", "sim_per_wall_plant"),
+                    ("run", "sim_per_wall"),
+                    ("supervisor", "sup_realtime_factor"),
+                )
+                if big.get(key) is not None
+            )
+            + " |",
             f"| RSS per robot process <= 40 MB | {_f(big['rss_robot_median_mb'], '.1f')} MB "
             f"median, {_f(big['rss_robot_max_mb'], '.1f')} max "
             f"| {_f(big.get('floor_rss_client_median_mb'), '.1f', ' MB')}"
