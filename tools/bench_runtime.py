@@ -674,6 +674,13 @@ def markdown(report: dict[str, Any]) -> str:
             "|---|---|---|---|",
         ]
     if big:
+        numpy_mb = (
+            probe["rss_zenoh_client_numpy_mb"] - probe["rss_zenoh_client_mb"]
+            if probe
+            and probe.get("rss_zenoh_client_numpy_mb") is not None
+            and probe.get("rss_zenoh_client_mb") is not None
+            else None
+        )
         out += [
             f"| control deadlines met >= 99 % | {_pc(big['deadlines_met'])} "
             f"| {_pc(big.get('floor_sent'))} of ticks kept | "
@@ -695,11 +702,7 @@ def markdown(report: dict[str, Any]) -> str:
             f"| RSS per robot process <= 40 MB | {_f(big['rss_robot_median_mb'], '.1f')} MB "
             f"median, {_f(big['rss_robot_max_mb'], '.1f')} max "
             f"| {_f(big.get('floor_rss_client_median_mb'), '.1f', ' MB')}"
-            + (
-                f" (+ numpy {_f(probe.get('rss_zenoh_client_numpy_mb'), '.1f', ' MB')})"
-                if probe
-                else ""
-            )
+            + (f" (numpy adds {_f(numpy_mb, '.1f', ' MB')})" if numpy_mb is not None else "")
             + f" | {_gap(big['rss_robot_max_mb'], 40.0, False, '.1f', ' MB')} |",
             f"| CPU (no target; what the floor needs) | "
             f"{_f(big['mesh_cores_total'], '.2f')} cores, "
