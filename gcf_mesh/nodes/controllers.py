@@ -5,6 +5,12 @@ Each controller returns the command and the estimate the robot publishes for its
 neighbours (formation frame ``(theta_F, v_F, omega_F)`` and reference point), or None when
 it cannot act (a follower with no fresh neighbour, a PFC robot missing a ring neighbour):
 the robot then brakes.
+
+Everything here is in plain floats (:meth:`Controller.tick`). GCF and Kanayama run the
+scalar fast path of :mod:`gcf_mesh.core.scalar` (one robot's tick without numpy, which
+costs microseconds per operation on arrays of one robot); it agrees with the numpy
+reference of :mod:`gcf_mesh.core.control` to rounding, a unit test checks it. PFC runs the
+numpy core (:meth:`PfcController.compute`).
 """
 
 from __future__ import annotations
@@ -15,16 +21,11 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from gcf_mesh.core.control import (
-    LeaderLaw,
-    consensus_reference,
-    extrapolate,
-    follower_inputs,
-    slot_velocity,
-)
-from gcf_mesh.core.kinematics import point_velocity, rk4_step, saturate
+from gcf_mesh.core import scalar
+from gcf_mesh.core.control import LeaderLaw
+from gcf_mesh.core.kinematics import rk4_step, saturate
 from gcf_mesh.core.pfc import create_pfc_law, ring_point_velocity, unicycle_inputs
-from gcf_mesh.laws import build_leader_law, build_tracking_law
+from gcf_mesh.laws import build_leader_law
 from gcf_mesh.messages import RobotState
 from gcf_mesh.pfc_scenario import PfcScenario
 from gcf_mesh.scenario import RunSpec, Scenario
@@ -33,7 +34,17 @@ __all__ = ["Controller", "GcfController", "PfcController", "controller_for"]
 
 FloatArray = NDArray[np.float64]
 Result = tuple[FloatArray, FloatArray, FloatArray]
-"""``(u (2,), frame (3,), reference (2,))``."""
+"""``(u (2,), frame (3,), reference (2,))``: what :meth:`PfcController.compute` returns."""
+
+Pose = tuple[float, float, float]
+"""``(x [m], y [m], theta [rad])``."""
+
+Inputs = tuple[float, float]
+"""``(v [m/s], omega [rad/s])``."""
+
+Tick = tuple[Inputs, scalar.Frame, tuple[float, float]]
+"""``((v, omega), (theta_F, v_F, omega_F), (x_ref, y_ref))``: the saturated command, the
+formation-frame estimate and the reference point [m] a robot publishes."""
 
 
 class Controller(Protocol):
@@ -42,60 +53,81 @@ class Controller(Protocol):
 
     slot: tuple[float, float]
 
-    def compute(
-        self, pose: FloatArray, applied: FloatArray, fresh: Sequence[RobotState], now: float
-    ) -> Result | None:
-        """This tick's result from ``pose`` ``(3, 1)`` (at ``now`` [s]), the command being
-        applied ``(2,)`` and the fresh neighbour states (in id order)."""
+    def tick(
+        self, pose: Pose, applied: Inputs, fresh: Sequence[RobotState], now: float
+    ) -> Tick | None:
+        """This tick's result from ``pose`` (at ``now`` [s]), the command being applied and
+        the fresh neighbour states (in id order); None: cannot act (brake)."""
         ...
 
 
 class GcfController:
     """GCF or Kanayama: the path leader follows its path, followers run the consensus
-    (Eq. 13) and track their virtual leader (Eq. 28)."""
+    (Eq. 13) and track their virtual leader (Eq. 28), on the scalar fast path
+    (:mod:`gcf_mesh.core.scalar`). The path laws of :mod:`gcf_mesh.core.control` are
+    scalar already and are called as they are."""
 
     def __init__(self, s: Scenario, robot_id: int, path: LeaderLaw | None = None) -> None:
         self.s = s
         row = s.adjacency[s.index(robot_id)]
         self.weights = {j: float(row[s.index(j)]) for j in s.neighbours(robot_id)}
         x, y = s.slots[robot_id]
-        self.slot = (x, y)
+        self.slot = (float(x), float(y))
         self.is_leader = robot_id == s.path_leader
         robot = s.robots[s.index(robot_id)]
-        self.v_max, self.w_max = robot.v_max, robot.omega_max
-        self.law = build_tracking_law(s)
+        self.v_max, self.w_max = float(robot.v_max), float(robot.omega_max)
+        self.d = float(s.d)
+        self.by_reference = s.controller.consensus == "reference"
+        self.law = _scalar_tracking_law(s)
         # A path law may keep state (waypoints): one that is running is carried over.
         self.path = path if path is not None else build_leader_law(s)
 
-    def compute(
-        self, pose: FloatArray, applied: FloatArray, fresh: Sequence[RobotState], now: float
-    ) -> Result | None:
+    def tick(
+        self, pose: Pose, applied: Inputs, fresh: Sequence[RobotState], now: float
+    ) -> Tick | None:
+        v_max, w_max = self.v_max, self.w_max
         if self.is_leader:
-            u = np.array(self.path(pose[:, 0], now))
-            u = saturate(u.reshape(2, 1), self.v_max, self.w_max)[:, 0]
-            return u, np.array([pose[2, 0], u[0], u[1]]), pose[:2, 0].copy()
+            v, w = self.path(np.array(pose), now)
+            u = (scalar.clip(float(v), v_max), scalar.clip(float(w), w_max))
+            return u, (pose[2], u[0], u[1]), (pose[0], pose[1])
         if not fresh:
             return None
-        s, d = self.s, self.s.d
-        k = len(fresh)
-        frames = np.array([st.formation for st in fresh], dtype=float).T
-        slots = np.array([st.slot for st in fresh], dtype=float)
-        if s.controller.consensus == "reference":
-            points = np.array([st.reference for st in fresh], dtype=float)
-            vel = slot_velocity(frames, slots, d)
-        else:
-            poses = np.array([st.pose for st in fresh], dtype=float).T
-            inputs = np.array([st.inputs for st in fresh], dtype=float).T
-            points = poses[:2].T.copy()
-            vel = point_velocity(poses[2], inputs[0], inputs[1], d).T
-        age = np.array([now - st.stamp for st in fresh])
-        points, frames = extrapolate(points, vel, frames, age)
-        weights = np.array([[self.weights[st.robot_id] for st in fresh]]).reshape(1, k)
-        own = np.array(self.slot).reshape(1, 2)
-        ref = consensus_reference(weights, points, slots, frames, own, d)
-        u, _ = follower_inputs(pose, ref, self.law, d)
-        u = saturate(u, self.v_max, self.w_max)[:, 0]
-        return u, ref.frames[:, 0], ref.points[0]
+        d, weights, wrap = self.d, self.weights, scalar.wrap_angle
+        sources: list[scalar.Source] = []
+        for st in fresh:
+            frame = st.formation
+            slot_x, slot_y = st.slot
+            if self.by_reference:
+                x, y = st.reference
+                vx, vy = scalar.slot_velocity(frame, slot_x, slot_y, d)
+            else:
+                x, y, theta = st.pose
+                vx, vy = scalar.point_velocity(theta, st.inputs[0], st.inputs[1], d)
+            age = now - st.stamp
+            sources.append(
+                (
+                    weights[st.robot_id],
+                    x + vx * age,
+                    y + vy * age,
+                    slot_x,
+                    slot_y,
+                    wrap(frame[0] + frame[2] * age),
+                    frame[1],
+                    frame[2],
+                )
+            )
+        (v, w), frame_out, reference = scalar.follower_inputs(
+            pose, sources, self.slot[0], self.slot[1], self.law, d
+        )
+        return (scalar.clip(v, v_max), scalar.clip(w, w_max)), frame_out, reference
+
+
+def _scalar_tracking_law(s: Scenario) -> scalar.ScalarLaw:
+    """The scalar twin of :func:`gcf_mesh.laws.build_tracking_law`."""
+    c = s.controller
+    if c.law == "gcf":
+        return scalar.scalar_gcf_law(c.k_x, c.k_y, c.k_theta, c.k_a, c.k_b, s.d)
+    return scalar.scalar_kanayama_law(c.k_x, c.k_y, c.k_theta)
 
 
 class PfcController:
@@ -115,9 +147,26 @@ class PfcController:
         self.v_max, self.w_max = robot.v_max, robot.omega_max
         self.law = create_pfc_law(s.k_r, s.k_theta)
 
+    def tick(
+        self, pose: Pose, applied: Inputs, fresh: Sequence[RobotState], now: float
+    ) -> Tick | None:
+        result = self.compute(
+            np.array(pose, dtype=float).reshape(3, 1), np.array(applied, dtype=float), fresh, now
+        )
+        if result is None:
+            return None
+        u, frame, reference = result
+        return (
+            (float(u[0]), float(u[1])),
+            (float(frame[0]), float(frame[1]), float(frame[2])),
+            (float(reference[0]), float(reference[1])),
+        )
+
     def compute(
         self, pose: FloatArray, applied: FloatArray, fresh: Sequence[RobotState], now: float
     ) -> Result | None:
+        """This tick's result from ``pose`` ``(3, 1)`` (at ``now`` [s]), the command being
+        applied ``(2,)`` and the fresh neighbour states (in id order), in numpy."""
         by_id = {st.robot_id: st for st in fresh}
         if self.behind not in by_id or self.ahead not in by_id:
             return None

@@ -28,6 +28,14 @@ returns a non-finite value brakes instead). When a neighbour leaves the membersh
 robot closes the subscription and liveliness watch it opened for it and forgets its link
 (its statistics stay reported, a bounded number of them).
 
+What a tick costs: a GCF or Kanayama robot computes its tick in plain floats
+(:mod:`gcf_mesh.core.scalar`, equal to the numpy core to rounding), and a realtime robot
+decodes its pose and its neighbours' states in its loop rather than in the transport's
+callback threads (:class:`_RobotInbox`). ``tools/bench_robot_cost.py`` measures a robot
+process's CPU per tick beside a bare zenoh-python client doing the same publish/subscribe.
+Zenoh's runtime is left at its defaults (``ZENOH_RUNTIME`` with one worker per pool saved
+no measurable CPU in a busy robot).
+
 Run as ``python -m gcf_mesh.nodes.robot --scenario FILE --id N --run NAME --connect EP``.
 """
 
@@ -36,18 +44,29 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import threading
 import time
-from collections.abc import Sequence
-
-import numpy as np
-from numpy.typing import NDArray
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
 
 from gcf_mesh import keys
-from gcf_mesh.core.kinematics import rk4_step
+from gcf_mesh.core.scalar import clip, rk4_pose
 from gcf_mesh.limits import MAX_ANGLE, MAX_COORDINATE, MAX_SPEED, MAX_TURN_RATE
-from gcf_mesh.messages import Control, PlantPose, RobotState, Roster, VelocityCommand, encode
-from gcf_mesh.nodes.controllers import controller_for
+from gcf_mesh.messages import (
+    Control,
+    Message,
+    PlantPose,
+    RobotState,
+    Roster,
+    VelocityCommand,
+    WireError,
+    decode,
+    encode,
+)
+from gcf_mesh.nodes.controllers import Inputs, Pose, controller_for
 from gcf_mesh.nodes.runtime import (
+    INBOX_LIMIT,
     Counters,
     Inbox,
     LinkIn,
@@ -65,25 +84,82 @@ from gcf_mesh.transport.base import Subscription
 
 __all__ = ["RobotNode", "main"]
 
-FloatArray = NDArray[np.float64]
 REPORT_PERIOD = 1.0  # s wall, between link reports
 LOCKSTEP_TIMEOUT = 10.0  # s wall to wait for a tick's messages before going on without them
-# What a state may carry (the wire's bounds), for clipping what the robot publishes.
-_POSE_BOUND = np.array([MAX_COORDINATE, MAX_COORDINATE, MAX_ANGLE])
-_INPUT_BOUND = np.array([MAX_SPEED, MAX_TURN_RATE])
-_FRAME_BOUND = np.array([MAX_ANGLE, MAX_SPEED, MAX_TURN_RATE])
+Estimate = tuple[float, tuple[float, float, float], tuple[float, float]]
+"""``(stamp [s], formation frame (theta_F, v_F, omega_F), reference point [m])``."""
 
 
-def _clip2(values: FloatArray, bound: FloatArray | float) -> tuple[float, float]:
-    """Two values clipped to ``+-bound``, as floats (what the wire carries)."""
-    a, b = np.clip(values, -bound, bound)
-    return float(a), float(b)
+def _clip_pose(p: Sequence[float]) -> tuple[float, float, float]:
+    """A pose inside the wire's bounds (what a state may carry)."""
+    return clip(p[0], MAX_COORDINATE), clip(p[1], MAX_COORDINATE), clip(p[2], MAX_ANGLE)
 
 
-def _clip3(values: FloatArray, bound: FloatArray) -> tuple[float, float, float]:
-    """Three values clipped to ``+-bound``, as floats."""
-    a, b, c = np.clip(values, -bound, bound)
-    return float(a), float(b), float(c)
+def _clip_inputs(u: Sequence[float]) -> tuple[float, float]:
+    """``(v, omega)`` inside the wire's bounds."""
+    return clip(u[0], MAX_SPEED), clip(u[1], MAX_TURN_RATE)
+
+
+def _clip_point(p: Sequence[float]) -> tuple[float, float]:
+    """A point (or slot) inside the wire's bounds."""
+    return clip(p[0], MAX_COORDINATE), clip(p[1], MAX_COORDINATE)
+
+
+def _clip_frame(f: Sequence[float]) -> tuple[float, float, float]:
+    """A formation frame inside the wire's bounds."""
+    return clip(f[0], MAX_ANGLE), clip(f[1], MAX_SPEED), clip(f[2], MAX_TURN_RATE)
+
+
+def _finite(*values: float) -> bool:
+    return all(map(math.isfinite, values))
+
+
+class _RobotInbox(Inbox):
+    """The robot's :class:`~gcf_mesh.nodes.runtime.Inbox`, which also takes payloads
+    undecoded (:meth:`raw_callback`) and decodes them when drained, in the main loop.
+
+    A realtime robot's per-tick traffic (its pose, its neighbours' states) comes that way:
+    its callbacks only append, so each transport thread holds the interpreter for a moment
+    rather than for a decode, and the loop decodes a tick's messages one after another.
+    Measured (``tools/bench_robot_cost.py``, 10 robots), that costs a robot process about a
+    fifth less CPU per tick than decoding in the callbacks. Raw items do not wake :meth:`wait`
+    (the realtime loop sleeps to its tick, not to its messages); they are drained after the
+    decoded ones, a malformed one is counted when drained, and at most ``limit`` of them
+    wait (the oldest go first, counted in ``overflow``), as in the decoded queue.
+    """
+
+    def __init__(self, counters: Counters, limit: int = INBOX_LIMIT) -> None:
+        super().__init__(counters, limit)
+        self._raw: deque[tuple[str, bytes, float, type[Message]]] = deque(maxlen=limit)
+        self._raw_counters = counters
+        self._raw_lock = threading.Lock()
+
+    def raw_callback(self, expected: type[Message]) -> Callable[[str, bytes], None]:
+        """A transport callback that queues payloads (of class ``expected``) undecoded."""
+        queue, clock = self._raw, time.time
+
+        def on_sample(key: str, payload: bytes) -> None:
+            if len(queue) == queue.maxlen:
+                with self._raw_lock:
+                    self._raw_counters.overflow += 1
+            queue.append((key, payload, clock(), expected))
+
+        return on_sample
+
+    def drain(self) -> Iterator[tuple[str, Any, float]]:
+        yield from super().drain()
+        queue = self._raw
+        for _ in range(len(queue)):
+            try:
+                key, payload, wall, expected = queue.popleft()
+            except IndexError:  # dropped by overflow meanwhile
+                return
+            try:
+                msg = decode(payload, expected)
+            except WireError:
+                self.count_malformed()
+                continue
+            yield key, msg, wall
 
 
 class RobotNode:
@@ -95,12 +171,12 @@ class RobotNode:
         self.s, self.id, self.t, self.run, self.stop = scenario, robot_id, transport, run, stop
         self.lockstep = scenario.clock.mode == "lockstep"
         self.counters = Counters()
-        self.inbox = Inbox(self.counters)
+        self.inbox = _RobotInbox(self.counters)
         self.window = message_window(scenario)
         self.tick = 0  # the tick the loop is at (lockstep, and before the start)
         self.neighbours = scenario.neighbours(robot_id)
         self.controller = controller_for(scenario, robot_id)
-        self.slot = self.controller.slot
+        self._set_slot(self.controller.slot)
         robot = scenario.robots[scenario.index(robot_id)]
         net, seed, dt = scenario.network, scenario.seed, scenario.dt
         self.pose_link: LinkIn[PlantPose] = LinkIn.create(
@@ -116,21 +192,20 @@ class RobotNode:
         self.pose_ticks: set[int] = set()
         self.heard: dict[int, int] = dict.fromkeys(self.neighbours, -2)
         self.lost = LostRobots()
-        self.cmd = np.zeros(2)
+        self.cmd: Inputs = (0.0, 0.0)
         self.seq = 0
         self.removed = False  # the roster dropped this robot
         self.clock_warned = False
-        self.start_pose = np.array(robot.pose, dtype=float)
+        x0, y0, theta0 = (float(v) for v in robot.pose)
+        self.start_pose: Pose = (x0, y0, theta0)
         # The last estimate (stamp [s], formation frame, reference point) this robot made:
         # at first what its start announcement says.
-        self.estimate: tuple[float, FloatArray, FloatArray] = (
-            -scenario.dt,
-            np.array([self.start_pose[2], 0.0, 0.0]),
-            self.start_pose[:2].copy(),
-        )
+        self.estimate: Estimate = (-scenario.dt, (theta0, 0.0, 0.0), (x0, y0))
+        # Which neighbour a state key belongs to (saves parsing every state's key).
+        self.state_keys: dict[str, int] = {}
 
         t = transport
-        t.subscribe(keys.plant_pose(run, robot_id), self.inbox.callback(PlantPose))
+        t.subscribe(keys.plant_pose(run, robot_id), self._callback(PlantPose))
         # Per neighbour: the subscription to its states and the watch of its token.
         self.listening: dict[int, tuple[Subscription, Subscription]] = {}
         for j in self.neighbours:
@@ -159,9 +234,22 @@ class RobotNode:
             f"robot/{j}->robot/{self.id}", s.network.link(j, self.id), s.seed, s.dt
         )
 
+    def _callback(self, expected: type[Message]) -> Callable[[str, bytes], None]:
+        """The callback for a pose or a state: decoded by the loop in a realtime run, in the
+        callback in lockstep (whose loop waits for each message)."""
+        if self.lockstep:
+            return self.inbox.callback(expected)
+        return self.inbox.raw_callback(expected)
+
+    def _set_slot(self, slot: tuple[float, float]) -> None:
+        self.slot = slot
+        self.slot_wire = _clip_point(slot)  # as published: inside the wire's bounds
+
     def _listen_to(self, j: int) -> None:
         if j not in self.listening:
-            on_state = self.inbox.callback(RobotState)
+            key = keys.robot_state(self.run, j)
+            self.state_keys[key] = j
+            on_state = self._callback(RobotState)
 
             def on_sample(key: str, payload: bytes) -> None:
                 # A former neighbour's states may still be in flight after the subscription
@@ -170,7 +258,7 @@ class RobotNode:
                     on_state(key, payload)
 
             self.listening[j] = (
-                self.t.subscribe(keys.robot_state(self.run, j), on_sample),
+                self.t.subscribe(key, on_sample),
                 self.t.watch_liveliness(keys.alive_robot(self.run, j), self.lost.on_liveliness),
             )
 
@@ -179,6 +267,7 @@ class RobotNode:
         its subscription and watch (each a Zenoh thread), its link and its data."""
         for handle in self.listening.pop(j, ()):
             handle.close()
+        self.state_keys.pop(keys.robot_state(self.run, j), None)
         link = self.state_links.pop(j, None)
         if link is not None:
             self.reporter.retire(link)
@@ -215,7 +304,7 @@ class RobotNode:
                 self._listen_to(j)
         self.neighbours = new
         self.controller = controller_for(s, self.id, self.controller)
-        self.slot = self.controller.slot
+        self._set_slot(self.controller.slot)
 
     # --- receiving --------------------------------------------------------------------------
 
@@ -228,61 +317,70 @@ class RobotNode:
         return math.floor(now / self.s.dt), now
 
     def _receive(self, key: str, msg: object, wall: float, clock: RunClock | None) -> None:
+        # The frequent kinds first: a neighbour's state, then the plant's pose.
+        if isinstance(msg, RobotState):
+            self._receive_state(key, msg, wall, clock)
+            return
+        if isinstance(msg, PlantPose):
+            self._receive_pose(msg, wall, clock)
+            return
         if isinstance(msg, Control):
             if msg.command == "stop":
                 self.stop.set()
             return
-        if isinstance(msg, Roster):
-            if self.roster is not None:
-                # Before the start of a realtime run the clock is not known: no tick check.
-                known = clock is not None or self.lockstep
-                self.roster.offer(msg, self._now(wall, clock)[0] if known else None, wall)
+        if isinstance(msg, Roster) and self.roster is not None:
+            # Before the start of a realtime run the clock is not known: no tick check.
+            known = clock is not None or self.lockstep
+            self.roster.offer(msg, self._now(wall, clock)[0] if known else None, wall)
+
+    def _receive_pose(self, msg: PlantPose, wall: float, clock: RunClock | None) -> None:
+        now_tick, now = self._now(wall, clock)
+        if msg.robot_id != self.id:
+            self.inbox.count_malformed()
             return
-        if isinstance(msg, (PlantPose, RobotState)):
-            now_tick, now = self._now(wall, clock)
-        if isinstance(msg, PlantPose):
-            if msg.robot_id != self.id:
-                self.inbox.count_malformed()
-                return
-            if clock is not None and not self.lockstep:
-                # Before the window: poses from a clock too far off are dropped by it, and
-                # the warning says why.
-                self._check_clock(msg, wall)
-            if not (self.window.tick(msg.tick, now_tick) and self.window.stamp(msg.stamp, now)):
-                self.inbox.count_out_of_window()
-                return
-            if self.lockstep:
-                self.pose_ticks.add(msg.tick)
-                self.pose_link.offer_at_tick(msg, msg.tick, min_ticks=0)
-            elif clock is not None:
-                self.pose_link.offer_at_time(msg, (wall - clock.start_wall) * clock.time_scale)
+        if clock is not None and not self.lockstep:
+            # Before the window: poses from a clock too far off are dropped by it, and
+            # the warning says why.
+            self._check_clock(msg, wall)
+        if not (self.window.tick(msg.tick, now_tick) and self.window.stamp(msg.stamp, now)):
+            self.inbox.count_out_of_window()
             return
-        if isinstance(msg, RobotState):
-            j = msg.robot_id
-            if keys.parse_robot_id(key) != j:
-                self.inbox.count_malformed()
-                return
-            if j not in self.state_links:
-                return  # a robot that was a neighbour before the membership changed
-            # A state's stamp is its estimate's, which may be old: only its future is bounded.
-            if not (
-                (msg.tick < 0 or self.window.tick(msg.tick, now_tick))
-                and self.window.stamp(msg.stamp, now, oldest=False)
-            ):
-                self.inbox.count_out_of_window()
-                return
-            self.heard[j] = max(self.heard[j], msg.tick)
-            if msg.tick < 0:
-                # Start announcements are set-up data, re-sent until the run starts: they
-                # bypass emulation so that how often they were repeated changes nothing.
-                if j not in self.states:
-                    self.states[j] = msg
-                return
-            if self.lockstep:
-                self.state_links[j].offer_at_tick(msg, msg.tick, min_ticks=1)
-            elif clock is not None:
-                arrival = (wall - clock.start_wall) * clock.time_scale
-                self.state_links[j].offer_at_time(msg, arrival)
+        if self.lockstep:
+            self.pose_ticks.add(msg.tick)
+            self.pose_link.offer_at_tick(msg, msg.tick, min_ticks=0)
+        elif clock is not None:
+            self.pose_link.offer_at_time(msg, (wall - clock.start_wall) * clock.time_scale)
+
+    def _receive_state(
+        self, key: str, msg: RobotState, wall: float, clock: RunClock | None
+    ) -> None:
+        now_tick, now = self._now(wall, clock)
+        j = msg.robot_id
+        key_id = self.state_keys.get(key)
+        if (key_id if key_id is not None else keys.parse_robot_id(key)) != j:
+            self.inbox.count_malformed()
+            return
+        link = self.state_links.get(j)
+        if link is None:
+            return  # a robot that was a neighbour before the membership changed
+        # A state's stamp is its estimate's, which may be old: only its future is bounded.
+        if not (
+            (msg.tick < 0 or self.window.tick(msg.tick, now_tick))
+            and self.window.stamp(msg.stamp, now, oldest=False)
+        ):
+            self.inbox.count_out_of_window()
+            return
+        self.heard[j] = max(self.heard[j], msg.tick)
+        if msg.tick < 0:
+            # Start announcements are set-up data, re-sent until the run starts: they
+            # bypass emulation so that how often they were repeated changes nothing.
+            if j not in self.states:
+                self.states[j] = msg
+            return
+        if self.lockstep:
+            link.offer_at_tick(msg, msg.tick, min_ticks=1)
+        elif clock is not None:
+            link.offer_at_time(msg, (wall - clock.start_wall) * clock.time_scale)
 
     def _check_clock(self, msg: PlantPose, wall: float) -> None:
         """Warn once if this host's clock and the plant's disagree by more than half of
@@ -314,27 +412,29 @@ class RobotNode:
 
     def step(self, tick: int, now: float) -> None:
         """Compute and publish this tick's command and state (``now`` [s] simulation time)."""
-        s, d = self.s, self.s.d
+        s = self.s
+        max_age = s.max_age
         stale = 0
-        if self.pose is None or now - self.pose.stamp > s.max_age:
-            pose: FloatArray | None = None
-        else:
-            pose = np.array(self.pose.pose, dtype=float).reshape(3, 1)
+        pose: Pose | None = None
+        if self.pose is not None and now - self.pose.stamp <= max_age:
+            pose = self.pose.pose
             age = now - self.pose.stamp
             if age > 0:
-                pose = rk4_step(pose, self.cmd.reshape(2, 1), d, age)
-        u = np.zeros(2)
-        estimate: tuple[float, FloatArray, FloatArray] | None = None  # stamp, frame, reference
+                x, y, theta = pose
+                pose = rk4_pose(x, y, theta, self.cmd[0], self.cmd[1], s.d, age)
+        u: Inputs = (0.0, 0.0)
+        estimate: Estimate | None = None
         if pose is not None:
-            fresh = [st for j, st in sorted(self.states.items()) if now - st.stamp <= s.max_age]
+            fresh = [st for _, st in sorted(self.states.items()) if now - st.stamp <= max_age]
             stale = len(self.neighbours) - len(fresh)
-            result = self.controller.compute(pose, self.cmd, fresh, now)
+            result = self.controller.tick(pose, self.cmd, fresh, now)
             # A law that returns a non-finite value (it cannot, from data inside the wire's
             # bounds) brakes rather than publish it.
-            if result is not None and all(np.isfinite(part).all() for part in result):
-                u, frame, reference = result
-                u = np.clip(u, -_INPUT_BOUND, _INPUT_BOUND)
-                estimate = (now, frame, reference)
+            if result is not None:
+                (v, w), frame, reference = result
+                if _finite(v, w, *frame, *reference):
+                    u = _clip_inputs((v, w))
+                    estimate = (now, frame, reference)
         if estimate is not None:
             self.estimate = estimate
         # Without a new estimate (no pose, or no fresh neighbour) the robot brakes and
@@ -342,7 +442,7 @@ class RobotNode:
         # it out after max_age instead of taking it for news.
         stamp, frame, reference = self.estimate
         self.cmd = u
-        shown = pose[:, 0] if pose is not None else self.start_pose
+        shown = pose if pose is not None else self.start_pose
         self.seq += 1
         wall = time.time()
         self._put_state(self.seq, tick, stamp, wall, shown, u, reference, frame, stale)
@@ -354,8 +454,8 @@ class RobotNode:
                     tick=tick,
                     stamp=now,
                     wall=wall,
-                    v=float(u[0]),
-                    omega=float(u[1]),
+                    v=u[0],
+                    omega=u[1],
                 )
             )
         )
@@ -365,8 +465,10 @@ class RobotNode:
     def announce(self) -> None:
         """Publish the start announcement (tick -1): start pose, zero velocity, own heading."""
         pose = self.start_pose
-        frame = np.array([pose[2], 0.0, 0.0])
-        self._put_state(0, -1, -self.s.dt, time.time(), pose, np.zeros(2), pose[:2], frame, 0)
+        frame = (pose[2], 0.0, 0.0)
+        self._put_state(
+            0, -1, -self.s.dt, time.time(), pose, (0.0, 0.0), (pose[0], pose[1]), frame, 0
+        )
 
     def _put_state(
         self,
@@ -374,13 +476,14 @@ class RobotNode:
         tick: int,
         stamp: float,
         wall: float,
-        pose: FloatArray,
-        inputs: FloatArray,
-        reference: FloatArray,
-        frame: FloatArray,
+        pose: Sequence[float],
+        inputs: Sequence[float],
+        reference: Sequence[float],
+        frame: Sequence[float],
         stale: int,
     ) -> None:
-        """Publish a state: pose ``(3,)``, inputs ``(2,)``, reference ``(2,)``, frame ``(3,)``."""
+        """Publish a state: pose ``(x, y, theta)``, inputs ``(v, omega)``, reference point
+        ``(x, y)``, frame ``(theta_F, v_F, omega_F)``."""
         self.state_pub.put(
             encode(
                 RobotState(
@@ -391,11 +494,11 @@ class RobotNode:
                     wall=wall,
                     # Inside the wire's bounds whatever the estimate (a formation far out can
                     # extrapolate beyond them): receivers would refuse the state otherwise.
-                    pose=_clip3(pose, _POSE_BOUND),
-                    inputs=_clip2(inputs, _INPUT_BOUND),
-                    reference=_clip2(reference, MAX_COORDINATE),
-                    formation=_clip3(frame, _FRAME_BOUND),
-                    slot=_clip2(np.asarray(self.slot, dtype=float), MAX_COORDINATE),
+                    pose=_clip_pose(pose),
+                    inputs=_clip_inputs(inputs),
+                    reference=_clip_point(reference),
+                    formation=_clip_frame(frame),
+                    slot=self.slot_wire,
                     stale_neighbours=stale,
                 )
             )
