@@ -31,10 +31,11 @@ robot closes the subscription and liveliness watch it opened for it and forgets 
 What a tick costs: a GCF or Kanayama robot computes its tick in plain floats
 (:mod:`gcf_mesh.core.scalar`, equal to the numpy core to rounding), and a realtime robot
 decodes its pose and its neighbours' states in its loop rather than in the transport's
-callback threads (:class:`_RobotInbox`). ``tools/bench_robot_cost.py`` measures a robot
-process's CPU per tick beside a bare zenoh-python client doing the same publish/subscribe.
-Zenoh's runtime is left at its defaults (``ZENOH_RUNTIME`` with one worker per pool saved
-no measurable CPU in a busy robot).
+callback threads (:class:`_RobotInbox`); its Zenoh runtime has one thread per pool
+(:data:`ZENOH_RUNTIME`, set by :func:`main`, the process ``gcf-mesh up`` starts, unless
+the environment sets ``ZENOH_RUNTIME``).
+``tools/bench_robot_cost.py`` measures a robot process's CPU per tick beside a bare
+zenoh-python client doing the same publish/subscribe.
 
 Run as ``python -m gcf_mesh.nodes.robot --scenario FILE --id N --run NAME --connect EP``.
 """
@@ -43,6 +44,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import threading
 import time
@@ -82,7 +84,16 @@ from gcf_mesh.scenario import RunSpec, Scenario
 from gcf_mesh.transport import Transport
 from gcf_mesh.transport.base import Subscription
 
-__all__ = ["RobotNode", "main"]
+__all__ = ["ZENOH_RUNTIME", "RobotNode", "main"]
+
+ZENOH_RUNTIME = (
+    "(app:(worker_threads:1),acc:(worker_threads:1),tx:(max_blocking_threads:1),"
+    "rx:(worker_threads:1),net:(worker_threads:1))"
+)
+"""Zenoh's runtime pools for a robot process, one thread each (``ZENOH_RUNTIME``): a robot
+puts two small messages and gets a handful per tick, which one thread per pool serves.
+Measured (``tools/bench_robot_cost.py``, 10 robots, three runs each way): a robot process
+costs about 4 % less CPU per tick than with Zenoh's defaults, and has one thread fewer."""
 
 REPORT_PERIOD = 1.0  # s wall, between link reports
 LOCKSTEP_TIMEOUT = 10.0  # s wall to wait for a tick's messages before going on without them
@@ -607,6 +618,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     die_with_parent()
     stop = StopFlag()
+    # Before the session opens (Zenoh reads it when its runtime starts); a user's own wins.
+    os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)
     transport = open_transport(args)
     try:
         node = RobotNode(scenario, args.id, transport, args.run, stop)
