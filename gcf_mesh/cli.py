@@ -953,6 +953,7 @@ def robot(
 
     from gcf_mesh.launch import EXIT_INTERRUPTED, EXIT_RUNTIME
     from gcf_mesh.nodes.join import JoinError, join_mesh, run_joined
+    from gcf_mesh.nodes.robot import ZENOH_RUNTIME as ROBOT_ZENOH_RUNTIME
     from gcf_mesh.nodes.runtime import StopFlag
     from gcf_mesh.security import ROBOT_USER, USER_ENV, client_overrides
     from gcf_mesh.transport import TransportError
@@ -980,6 +981,8 @@ def robot(
     if run is not None:
         _check_run_name(run)
     stop = StopFlag()
+    # A robot's runtime pools, as up's robots have them (a user's own setting wins).
+    os.environ.setdefault("ZENOH_RUNTIME", ROBOT_ZENOH_RUNTIME)
     try:
         transport = ZenohTransport.connect(connect, overrides)
     except TransportError as exc:

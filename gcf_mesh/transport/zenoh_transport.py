@@ -23,6 +23,10 @@ __all__ = ["ZenohTransport", "client_config", "open_router", "router_config"]
 
 _QUIET = {
     "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}, "delay": 0},
+    # Zenoh's shared-memory transport maps a segment of /dev/shm into every process (17 MB
+    # of each robot's RSS at 20 robots, measured); gcf-mesh's messages are a few hundred
+    # bytes, which it never pays for.
+    "transport": {"shared_memory": {"enabled": False}},
 }
 
 

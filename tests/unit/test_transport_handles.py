@@ -68,3 +68,22 @@ def test_a_closed_zenoh_publisher_refuses_puts(zenoh_pair: ZenohTransport) -> No
     pub.close()
     with pytest.raises(TransportError, match="closed publisher"):
         pub.put(b"y")
+
+
+def _shm_maps() -> int:
+    with open("/proc/self/maps") as f:
+        return sum("/dev/shm" in line for line in f)
+
+
+def test_zenoh_sessions_map_no_shared_memory_segment(zenoh_pair: ZenohTransport) -> None:
+    # Zenoh's shared-memory transport maps a /dev/shm segment into every process that
+    # opens a session (about 17 MB of each robot's RSS at 20 robots); gcf-mesh turns it off.
+    got: list[bytes] = []
+    zenoh_pair.subscribe("shm/test", lambda k, p: got.append(p))
+    pub = zenoh_pair.publisher("shm/test")
+    deadline = time.time() + 5.0
+    while not got and time.time() < deadline:
+        pub.put(b"x" * 4096)
+        time.sleep(0.05)
+    assert got, "the session delivered nothing"
+    assert _shm_maps() == 0
