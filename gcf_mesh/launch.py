@@ -56,6 +56,12 @@ EXIT_INTERRUPTED = 130
 ROBOT_TICK_CPU = 1.2e-3  # s
 MESH_TICK_CPU = 0.45e-3  # s
 MESH_IDLE_CORES = 0.05  # router, plant and supervisor with no robot
+# On one machine the plant (the world) and the supervisor (the instrument) come before the
+# robots: when the CPU runs short, robots miss deadlines (counted, reported as overload)
+# rather than the physics falling behind its clock or the measurement behind the physics.
+# Measured at 100 robots on 2 cores (README): with robots at nice 5 the supervisor measured
+# 2.7 s of a 20 s run, at nice 10 13.9 s (robots then met 68 % of their deadlines, not 93 %).
+ROBOT_NICE = 10
 LOCKSTEP_RATE = 20.0  # Hz a lockstep run is counted at (it runs as fast as the CPU allows)
 TIGHT_SHARE = 0.75  # of the cores: beyond, wake-ups come late and deadlines are missed
 ROBOT_RSS_MB = 60.0  # per robot process, with a margin
@@ -286,7 +292,11 @@ class Mesh:
         threading.Thread(target=self._read_supervisor, args=(sup,), daemon=True).start()
         self._spawn("plant", "gcf_mesh.nodes.plant", self._node_args())
         for rid in self.scenario.ids:
-            self._spawn(f"robot-{rid}", "gcf_mesh.nodes.robot", [*self._node_args(), f"--id={rid}"])
+            self._spawn(
+                f"robot-{rid}",
+                "gcf_mesh.nodes.robot",
+                [*self._node_args(), f"--id={rid}", f"--nice={ROBOT_NICE}"],
+            )
         # Where to reach the running mesh, for users' own Zenoh clients and for tests.
         info = {
             "run": self.run,
@@ -478,7 +488,7 @@ def print_summary(summary: dict[str, Any], echo: Callable[[str], None]) -> None:
     recorder = summary.get("recorder")
     if recorder is not None:
         echo(
-            f"recording: {recorder['written']} records written, {recorder['dropped']} dropped"
+            f"recording: {recorder['queued']} records, {recorder['dropped']} dropped"
             + (f"; the recorder failed: {recorder['error']}" if recorder.get("error") else "")
         )
     line = pace_line(summary)

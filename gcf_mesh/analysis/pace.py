@@ -11,14 +11,16 @@ measures, each against a floor:
 * **deadlines met**: the share of robot control ticks that came due and ran on time (the
   robots' own ``ticks``, ``skipped`` and ``missed`` counters, from their link reports).
   Floor :data:`DEADLINES_FLOOR`.
-* **supervisor lag**: for every measured tick, the newest tick the plant has published
-  (as received, never beyond the run's clock: a forged pose cannot inflate it) minus that
-  tick. Reported as p99 and max [ticks]; it delays the live figures, not the run's, so it
-  is reported but is no reason by itself.
+* **supervisor lag**: for every measured tick, the newest tick the plant has published (as
+  it arrived at the supervisor, before its loop got to it; never beyond the run's clock, or
+  in lockstep its last tick, so a forged pose cannot inflate it) minus that tick. Reported
+  as p99 and max [ticks]. Up to :data:`LAG_LIMIT` it only delays the live figures.
 
-A run is **overloaded** when a floor is not met, or when data was lost for want of time
-(the supervisor's inbox or its recorder dropped messages). In lockstep nothing has a
-deadline: the factor is simulated seconds per wall second, and a run is never overloaded.
+A run is **overloaded** when a floor is not met, when the supervisor's lag (p99) exceeds
+:data:`LAG_LIMIT` seconds of ticks, when the supervisor measured less of the run than it
+lasted, or when data was lost for want of time (the supervisor's inbox or its recorder
+dropped messages). In lockstep nothing has a deadline: the factor is simulated seconds per
+wall second, and a run is never overloaded.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ __all__ = [
 
 REALTIME_FACTOR_FLOOR = 0.95
 DEADLINES_FLOOR = 0.99
+LAG_LIMIT = 1.0  # s of simulation the supervisor's measurement may trail the plant (p99)
 
 
 def deadlines_met(nodes: Mapping[str, Mapping[str, Any]]) -> float | None:
@@ -59,8 +62,13 @@ def overload_reasons(
     deadlines: float | None,
     overflow: int = 0,
     recorder_dropped: int = 0,
+    lag_p99: int | None = None,
+    lag_limit: int | None = None,
+    measured: tuple[float, float] | None = None,
 ) -> list[str]:
-    """Why a run was not real time, in words (empty: it was, or it is lockstep)."""
+    """Why a run was not real time, in words (empty: it was, or it is lockstep).
+    ``lag_p99`` and ``lag_limit`` are ticks; ``measured`` is ``(seconds the supervisor
+    measured, seconds the run lasted)``."""
     if not realtime:
         return []
     reasons = []
@@ -72,6 +80,14 @@ def overload_reasons(
         reasons.append(
             f"robots met {100 * deadlines:.1f} % of their control deadlines "
             f"(floor {100 * DEADLINES_FLOOR:g} %)"
+        )
+    if lag_p99 is not None and lag_limit is not None and lag_p99 > lag_limit:
+        reasons.append(
+            f"the supervisor measured {lag_p99} ticks behind the plant (p99; limit {lag_limit})"
+        )
+    if measured is not None and measured[0] < measured[1] - 1e-9:
+        reasons.append(
+            f"the supervisor measured {measured[0]:.2f} s of the run's {measured[1]:.2f} s"
         )
     if overflow:
         reasons.append(f"the supervisor dropped {overflow} messages it had no time for")
@@ -103,11 +119,11 @@ class Pace:
         self.start_wall = start_wall
         self._window = _Mark(0, start_wall)
 
-    def saw_pose(self, tick: int, wall: float, clock_tick: int | None) -> None:
-        """A plant pose of ``tick`` arrived at ``wall``; ``clock_tick`` is the run's clock
-        tick then (realtime), which the plant cannot be ahead of."""
-        if clock_tick is not None:
-            tick = min(tick, clock_tick + 1)
+    def saw_pose(self, tick: int, wall: float, limit: int) -> None:
+        """A plant pose of ``tick`` arrived at ``wall``; ``limit`` is the latest tick the
+        plant can have published (the run's clock tick + 1 in realtime, its last tick in
+        lockstep). Called from the transport's thread: one assignment, no lock."""
+        tick = min(tick, limit)
         if tick > self.newest.tick:
             self.newest = _Mark(tick, wall)
 
@@ -135,17 +151,36 @@ class Pace:
         """The ``q`` quantile of the lag [ticks] over the measured ticks (None if none)."""
         return _quantile(self.lags.items(), q)
 
+    @property
+    def lag_limit(self) -> int:
+        """:data:`LAG_LIMIT` in ticks."""
+        return math.ceil(LAG_LIMIT / self.dt - 1e-9)
+
     def report(
-        self, nodes: Mapping[str, Mapping[str, Any]], overflow: int, recorder_dropped: int
+        self,
+        nodes: Mapping[str, Mapping[str, Any]],
+        overflow: int,
+        recorder_dropped: int,
+        measured: tuple[float, float] | None = None,
     ) -> dict[str, Any]:
         """The summary's fields: ``realtime_factor``, ``deadlines_met``, ``lag_p99_ticks``,
-        ``lag_max_ticks``, ``overloaded`` and ``overload_reasons``."""
-        factor, deadlines = self.factor(), deadlines_met(nodes)
-        reasons = overload_reasons(self.realtime, factor, deadlines, overflow, recorder_dropped)
+        ``lag_max_ticks``, ``overloaded`` and ``overload_reasons`` (``measured``: seconds
+        measured and seconds the run lasted, at its end)."""
+        factor, deadlines, lag = self.factor(), deadlines_met(nodes), self.lag_quantile(0.99)
+        reasons = overload_reasons(
+            self.realtime,
+            factor,
+            deadlines,
+            overflow,
+            recorder_dropped,
+            lag,
+            self.lag_limit,
+            measured,
+        )
         return {
             "realtime_factor": factor,
             "deadlines_met": deadlines,
-            "lag_p99_ticks": self.lag_quantile(0.99),
+            "lag_p99_ticks": lag,
             "lag_max_ticks": max(self.lags) if self.lags else None,
             "overloaded": bool(reasons),
             "overload_reasons": reasons,

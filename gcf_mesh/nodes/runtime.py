@@ -227,8 +227,15 @@ class Inbox:
         self._counters = counters
         self._lock = threading.Lock()
 
-    def callback(self, expected: type[Message] | None = None) -> Callable[[str, bytes], None]:
-        """A transport callback that decodes payloads (of class ``expected``) into the inbox."""
+    def callback(
+        self,
+        expected: type[Message] | None = None,
+        seen: Callable[[Any, float], None] | None = None,
+    ) -> Callable[[str, bytes], None]:
+        """A transport callback that decodes payloads (of class ``expected``) into the inbox;
+        ``seen(message, arrival wall time)`` is called first, on the transport's thread (it
+        must be quick and must not block), for what must be known before the loop gets to
+        it (the supervisor's pace)."""
 
         def on_sample(key: str, payload: bytes) -> None:
             try:
@@ -237,10 +244,13 @@ class Inbox:
                 with self._lock:
                     self._counters.malformed += 1
                 return
+            wall = time.time()
+            if seen is not None:
+                seen(msg, wall)
             if len(self._queue) == self._queue.maxlen:
                 with self._lock:
                     self._counters.overflow += 1
-            self._queue.append((key, msg, time.time()))
+            self._queue.append((key, msg, wall))
             if not self._event.is_set():  # under a burst, no lock taken for every message
                 self._event.set()
 

@@ -146,7 +146,9 @@ class Supervisor:
         self.start_wall: float | None = None
         self.last_roster = 0.0
 
-        transport.subscribe(keys.plant_all_poses(run), self.inbox.callback(PlantPose))
+        transport.subscribe(
+            keys.plant_all_poses(run), self.inbox.callback(PlantPose, self._saw_pose)
+        )
         transport.subscribe(keys.robot_all_cmds(run), self.inbox.callback(VelocityCommand))
         transport.subscribe(keys.robot_all_states(run), self.inbox.callback(RobotState))
         transport.subscribe(keys.link_stats_all(run), self.inbox.callback(LinkReport))
@@ -155,6 +157,15 @@ class Supervisor:
         self.control = transport.publisher(keys.control(run), command=True)
         self.roster_pub = transport.publisher(keys.roster(run), command=True)
         transport.declare_token(keys.alive_supervisor(run))
+
+    def _saw_pose(self, msg: PlantPose, wall: float) -> None:
+        """A plant pose arrived (on the transport's thread, before the loop handles it: the
+        pace counts what the plant published, not what the loop has got to). Only the
+        plant's own keys and ticks the run's clock allows move it (see :class:`Pace`)."""
+        if self.start_wall is None:
+            return
+        realtime = self.s.clock.mode == "realtime"
+        self.pace.saw_pose(msg.tick, wall, self._clock_tick() + 1 if realtime else self.s.steps)
 
     # --- liveliness -------------------------------------------------------------------------
 
@@ -451,8 +462,6 @@ class Supervisor:
             return
         elif isinstance(msg, PlantPose):
             self.rates["pose"] += 1
-            realtime = self.s.clock.mode == "realtime"
-            self.pace.saw_pose(msg.tick, wall, self._clock_tick() if realtime else None)
             self.meter.add_pose(msg.tick, msg.robot_id, msg.pose)
             if rec is not None:
                 rec.pose(msg, wall)
@@ -697,7 +706,13 @@ class Supervisor:
             "pose_digest": m.digest,
             "final_poses": {str(i): list(p) for i, p in m.final.items()},
             # Whether the run kept real time (gcf_mesh.analysis.pace), and the recorder's counts.
-            **self.pace.report(self._node_counts(), self.counters.overflow, self._rec_dropped()),
+            **self.pace.report(
+                self._node_counts(),
+                self.counters.overflow,
+                self._rec_dropped(),
+                # A run that ran its course was measured to its end, or the figures are short.
+                (self._t(), self.s.duration) if stopped_by == "duration" else None,
+            ),
         }
         if self.recorder is not None:
             summary["recording"] = str(self.recorder.path)

@@ -88,8 +88,9 @@ class BackgroundRecorder:
         self._put("summary", False, summary, wall)
 
     def stats(self) -> dict[str, Any]:
-        """What was queued, written and dropped (by kind), the deepest the queue was, and
-        the writer's error if it failed."""
+        """What was queued, written so far and dropped (by kind), the deepest the queue
+        was, and the writer's error if it failed. Everything queued is written by
+        :meth:`close` (unless the writer fails): asked before, ``written`` may lag."""
         return {
             "queued": self.queued,
             "written": self.written,

@@ -15,6 +15,7 @@ from typing import Any
 import pytest
 
 from gcf_mesh.analysis.analyze import analyze_file
+from gcf_mesh.launch import ROBOT_NICE
 from gcf_mesh.recording.reader import read_recording
 from tests.integration.conftest import run_started, scenario_file, sleep_until
 
@@ -28,8 +29,14 @@ def test_a_starved_robot_makes_the_run_say_it_was_not_real_time(up: Any, tmp_pat
         tmp_path, FIG8, "starved", time={"duration": 10.0}, clock={"mode": "realtime"}
     )
     u = up(path, run="starved")
-    pid = u.mesh()["pids"]["robot-3"]
-    sleep_until(run_started(u) + 3.0)
+    pids = u.mesh()["pids"]
+    pid = pids["robot-3"]
+    started = run_started(u)  # every robot is live: each lowered its priority first
+    # The world and the instrument come first: robots run at a lower CPU priority.
+    assert os.getpriority(os.PRIO_PROCESS, pid) == ROBOT_NICE
+    assert os.getpriority(os.PRIO_PROCESS, pids["plant"]) == 0
+    assert os.getpriority(os.PRIO_PROCESS, pids["supervisor"]) == 0
+    sleep_until(started + 3.0)
     os.kill(pid, signal.SIGSTOP)
     try:
         time.sleep(1.5)  # 30 control ticks of one robot: 6 % of the run's deadlines

@@ -140,7 +140,7 @@ def _summary(**pace: Any) -> dict[str, Any]:
         "malformed": 0,
         "lost": [],
         "convergence_time": 4.0,
-        "recorder": {"written": 10, "dropped": 0, "error": None},
+        "recorder": {"queued": 10, "written": 8, "dropped": 0, "error": None},
         **pace,
     }
 
@@ -155,7 +155,7 @@ def test_the_last_line_of_up_says_whether_the_run_was_real_time() -> None:
         lines.append,
     )
     assert lines[-1].startswith("NOT real time: robots met 91.9 %")
-    assert lines[-2] == "recording: 10 records written, 0 dropped"
+    assert lines[-2] == "recording: 10 records, 0 dropped"
     lines.clear()
     launch.print_summary(
         _summary(overloaded=False, realtime_factor=1.0, deadlines_met=1.0, lag_p99_ticks=0),

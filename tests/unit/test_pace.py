@@ -12,30 +12,35 @@ def test_a_plant_on_its_clock_runs_at_factor_one() -> None:
     p = Pace(dt=0.05, time_scale=1.0, realtime=True)
     p.start(100.0)
     for k in range(1, 201):
-        p.saw_pose(k, 100.0 + 0.05 * k + 0.001, clock_tick=k)
+        p.saw_pose(k, 100.0 + 0.05 * k + 0.001, limit=k + 1)
     assert p.factor() == pytest.approx(1.0, abs=1e-3)
 
 
 def test_a_plant_at_half_speed_and_a_time_scale() -> None:
     p = Pace(dt=0.05, time_scale=2.0, realtime=True)
     p.start(0.0)
-    p.saw_pose(100, 2.5, clock_tick=200)  # 5 s of simulation in 2.5 s: at scale 2, on time
+    p.saw_pose(100, 2.5, limit=201)  # 5 s of simulation in 2.5 s: at scale 2, on time
     assert p.factor() == pytest.approx(1.0)
-    p.saw_pose(150, 5.0, clock_tick=400)  # 7.5 s in 5 s at scale 2: three quarters
+    p.saw_pose(150, 5.0, limit=401)  # 7.5 s in 5 s at scale 2: three quarters
     assert p.factor() == pytest.approx(0.75)
     assert p.window_factor() == pytest.approx(0.75)  # the first window: since the start
-    p.saw_pose(160, 6.0, clock_tick=480)
+    p.saw_pose(160, 6.0, limit=481)
     assert p.window_factor() == pytest.approx(0.25)  # 0.5 s of simulation in 1 s at scale 2
 
 
 def test_a_forged_far_future_pose_moves_neither_the_factor_nor_the_lag() -> None:
     p = Pace(dt=0.05, time_scale=1.0, realtime=True)
     p.start(0.0)
-    p.saw_pose(10, 0.5, clock_tick=10)
-    p.saw_pose(10**6, 0.51, clock_tick=10)  # clamped to the clock
+    p.saw_pose(10, 0.5, limit=11)
+    p.saw_pose(10**6, 0.51, limit=11)  # clamped to the clock
     assert p.newest.tick == 11
     p.measured(10)
     assert p.lag_quantile(0.99) == 1
+
+
+def test_the_lag_limit_is_a_second_of_ticks() -> None:
+    assert Pace(dt=0.05, time_scale=1.0, realtime=True).lag_limit == 20
+    assert Pace(dt=0.1, time_scale=2.0, realtime=True).lag_limit == 10
 
 
 def test_lag_quantiles() -> None:
@@ -43,7 +48,7 @@ def test_lag_quantiles() -> None:
     p.start(0.0)
     assert p.lag_quantile(0.99) is None
     for k in range(1000):
-        p.saw_pose(k + (30 if k == 500 else 1), 0.0, clock_tick=None)
+        p.saw_pose(k + (30 if k == 500 else 1), 0.0, limit=10**9)
         p.measured(k)
     # One behind the newest pose, but after the jump at 500: 30 behind, then 29, ..., 2 as
     # the newest stays put (971 ticks at lag 1, one at each of 2..30). The 990th is 20.
@@ -68,6 +73,14 @@ def test_overload_reasons_and_words() -> None:
     assert len(reasons) == 4
     assert "0.62 x real time" in reasons[0] and "91.9 %" in reasons[1]
     assert overload_reasons(False, 0.1, 0.0, overflow=5) == []  # lockstep has no deadlines
+    # The supervisor's measurement: more than a second behind, or short of the run.
+    assert overload_reasons(True, 1.0, 1.0, lag_p99=20, lag_limit=20) == []
+    late = overload_reasons(True, 1.0, 1.0, lag_p99=21, lag_limit=20, measured=(2.35, 20.0))
+    assert late == [
+        "the supervisor measured 21 ticks behind the plant (p99; limit 20)",
+        "the supervisor measured 2.35 s of the run's 20.00 s",
+    ]
+    assert overload_reasons(True, 1.0, 1.0, measured=(20.0, 20.0)) == []
     summary = {"mode": "realtime", "overloaded": True, "overload_reasons": reasons}
     line = pace_line(summary)
     assert line is not None and line.startswith("NOT real time: the plant ran at 0.62")
