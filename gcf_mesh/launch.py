@@ -51,19 +51,20 @@ EXIT_RUNTIME = 3
 EXIT_INTERRUPTED = 130
 
 # What a run costs, per robot and control tick (README, "Distributed runtime": measured with
-# tools/bench_runtime.py scale at 20 Hz on 2 cores): CPU seconds in the robot's own process
-# (every thread), and its share of the plant, the supervisor (recording on) and the router.
-ROBOT_TICK_CPU = 1.2e-3  # s
-MESH_TICK_CPU = 0.45e-3  # s
-MESH_IDLE_CORES = 0.05  # router, plant and supervisor with no robot
+# tools/bench_runtime.py scale at 20 Hz on 2 cores, 25 and 50 robots): CPU seconds in the
+# robot's own process (every thread), and its share of the plant, the supervisor (recording
+# on) and the router, which also cost MESH_IDLE_CORES whatever the team.
+ROBOT_TICK_CPU = 1.15e-3  # s (0.022-0.023 cores a robot at 20 Hz)
+MESH_TICK_CPU = 0.26e-3  # s (plant + supervisor + router: 0.36 cores at 25, 0.49 at 50)
+MESH_IDLE_CORES = 0.23
+LOCKSTEP_RATE = 20.0  # Hz a lockstep run is counted at (it runs as fast as the CPU allows)
+TIGHT_SHARE = 0.75  # of the cores: beyond, wake-ups come late and deadlines are missed
 # On one machine the plant (the world) and the supervisor (the instrument) come before the
 # robots: when the CPU runs short, robots miss deadlines (counted, reported as overload)
 # rather than the physics falling behind its clock or the measurement behind the physics.
 # Measured at 100 robots on 2 cores (README): with robots at nice 5 the supervisor measured
 # 2.7 s of a 20 s run, at nice 10 13.9 s (robots then met 68 % of their deadlines, not 93 %).
 ROBOT_NICE = 10
-LOCKSTEP_RATE = 20.0  # Hz a lockstep run is counted at (it runs as fast as the CPU allows)
-TIGHT_SHARE = 0.75  # of the cores: beyond, wake-ups come late and deadlines are missed
 ROBOT_RSS_MB = 60.0  # per robot process, with a margin
 MESH_RSS_MB = 400.0  # router, plant, supervisor and launcher together (about 300 at 100 robots)
 MEMORY_SHARE = 0.8  # of the memory available now that a run may take
