@@ -109,6 +109,8 @@ class Analysis:
                 "missed": msg["missed"],
                 "skipped": msg["skipped"],
                 "malformed": msg["malformed"],
+                # Absent in recordings made before these counters were recorded.
+                **{k: msg[k] for k in ("out_of_window", "overflow") if k in msg},
             }
         return dict(sorted(last.items()))
 

@@ -457,6 +457,8 @@ class Recorder:
                 "missed": report.missed,
                 "skipped": report.skipped,
                 "malformed": report.malformed,
+                "out_of_window": report.out_of_window,
+                "overflow": report.overflow,
             },
             wall,
             report.wall,

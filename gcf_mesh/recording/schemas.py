@@ -1329,9 +1329,18 @@ _NODE_STATS = _closed(
         "missed": _integer("Ticks due that were skipped or finished late", minimum=0),
         "skipped": _integer("Ticks due while the node was late, never computed", minimum=0),
         "malformed": _integer("Messages the node dropped as malformed so far", minimum=0),
+        "out_of_window": _integer(
+            "Messages dropped for a tick or stamp outside the node's window; absent in "
+            "recordings older than this field",
+            minimum=0,
+        ),
+        "overflow": _integer(
+            "Messages the node's full inbox dropped; absent in older recordings", minimum=0
+        ),
     },
     title="gcf_mesh.NodeStats",
     description="A node's cumulative tick and drop counters",
+    optional=("out_of_window", "overflow"),
 )
 
 _EVENT = _closed(

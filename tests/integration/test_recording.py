@@ -57,6 +57,8 @@ def test_recorded_run_matches_what_was_published(up: Any, tmp_path: Path) -> Non
     assert mcap == u.runs_dir / f"{u.run}.mcap"
     msgs, schemas = _messages(mcap)
     nodes = {m["node"]: m for m in msgs["/nodes"]}  # the last report of each node
+    for name, counts in summary["nodes"].items():  # the same reports, every counter
+        assert {k: nodes[name][k] for k in counts} == counts, name
     for rid in range(1, 6):
         poses = [m["tick"] for m in msgs[f"/robot_{rid}/pose"]]
         cmds = [m["tick"] for m in msgs[f"/robot_{rid}/cmd"]]

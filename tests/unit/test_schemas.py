@@ -32,7 +32,11 @@ OURS = (
     "gcf_mesh.Summary",
     "gcf_mesh.Membership",
 )
-OPTIONAL = {"gcf_mesh.Event": {"t", "robot_id"}, "gcf_mesh.Membership": {"group", "slot"}}
+OPTIONAL = {
+    "gcf_mesh.Event": {"t", "robot_id"},
+    "gcf_mesh.Membership": {"group", "slot"},
+    "gcf_mesh.NodeStats": {"out_of_window", "overflow"},  # absent in older recordings
+}
 
 # Sizes of the source files (schemas/jsonschema/<Name>.json in foxglove/schemas at the commits
 # named in schemas.py), which are ``JSON.stringify(schema, null, 2) + "\n"``.
