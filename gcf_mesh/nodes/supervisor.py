@@ -150,7 +150,9 @@ class Supervisor:
             keys.plant_all_poses(run), self.inbox.callback(PlantPose, self._saw_pose)
         )
         transport.subscribe(keys.robot_all_cmds(run), self.inbox.callback(VelocityCommand))
-        transport.subscribe(keys.robot_all_states(run), self.inbox.callback(RobotState))
+        transport.subscribe(
+            keys.robot_all_states(run), self.inbox.callback(RobotState, self._saw_state)
+        )
         transport.subscribe(keys.link_stats_all(run), self.inbox.callback(LinkReport))
         transport.subscribe(keys.join_all(run), self.inbox.callback(JoinRequest))
         transport.watch_liveliness(keys.alive_all(run), self._on_alive)
@@ -166,6 +168,13 @@ class Supervisor:
             return
         realtime = self.s.clock.mode == "realtime"
         self.pace.saw_pose(msg.tick, wall, self._clock_tick() + 1 if realtime else self.s.steps)
+
+    def _saw_state(self, msg: RobotState, wall: float) -> None:
+        """A robot's state arrived (the transport's thread): it is heard now, however far
+        behind the loop is (a backlog must not make every robot look silent). Only robots
+        already known (their token seen) are tracked, so forged ids take no memory."""
+        if msg.robot_id in self.heard:
+            self.heard[msg.robot_id] = wall
 
     # --- liveliness -------------------------------------------------------------------------
 
@@ -474,7 +483,7 @@ class Supervisor:
         elif isinstance(msg, RobotState):
             self.rates["state"] += 1
             self.stale[msg.robot_id] = msg.stale_neighbours
-            self.heard[msg.robot_id] = wall
+            self.heard[msg.robot_id] = max(self.heard.get(msg.robot_id, wall), wall)
             if msg.robot_id in self.silent:
                 self.silent.discard(msg.robot_id)
                 self._event("robot_heard", robot=msg.robot_id)

@@ -13,7 +13,14 @@ import pytest
 from gcf_mesh import keys
 from gcf_mesh.limits import MAX_TICK
 from gcf_mesh.membership import plan_join
-from gcf_mesh.messages import JoinRequest, LinkReport, PlantPose, RobotState, VelocityCommand
+from gcf_mesh.messages import (
+    JoinRequest,
+    LinkReport,
+    PlantPose,
+    RobotState,
+    VelocityCommand,
+    encode,
+)
 from gcf_mesh.nodes import supervisor as sup_mod
 from gcf_mesh.nodes.runtime import StopFlag
 from gcf_mesh.nodes.supervisor import Supervisor, _Liveliness
@@ -184,6 +191,22 @@ def test_a_robot_whose_states_stop_is_reported_silent_then_heard() -> None:
     assert [e["robot"] for e in lines if e.get("event") == "robot_silent"] == [4], "once"
     sup._handle(*_state(4, 91), time.time())
     assert [e["robot"] for e in lines if e.get("event") == "robot_heard"] == [4]
+
+
+def test_a_robot_is_heard_when_its_state_arrives_not_when_the_loop_gets_to_it() -> None:
+    # An overloaded supervisor's loop trails its inbox: the states waiting in it were heard.
+    sup, lines = _supervisor()
+    _started(sup, ago=5.0)
+    sup.heard = {rid: time.time() - 1.0 for rid in sup.ids}  # silent for a second...
+    for rid in sup.ids:
+        key, msg = _state(rid, 90)
+        sup.t.put(key, encode(msg))  # ... until now: arrived, not handled yet
+    sup._check_silent()
+    assert [e for e in lines if e.get("event") == "robot_silent"] == []
+    # A forged state of an id never seen alive takes no place.
+    key, msg = _state(999, 90)
+    sup.t.put(keys.robot_state(RUN, 999), encode(msg))
+    assert 999 not in sup.heard
 
 
 def test_a_lost_robot_is_not_reported_silent() -> None:
