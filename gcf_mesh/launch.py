@@ -425,6 +425,20 @@ def _split_endpoints(endpoints: Sequence[str], join_listen: Sequence[str]) -> tu
     return own, (others if join_listen else [own])
 
 
+def _pace(status: dict[str, Any], scenario: RunSpec) -> str | None:
+    """The live pace of a realtime run (None before it is known, and in lockstep)."""
+    factor, lag = status.get("realtime_factor"), status.get("lag_ticks")
+    if scenario.clock.mode != "realtime" or factor is None:
+        return None
+    met = status.get("deadlines_met")
+    return (
+        f"real time x{factor:.2f}  deadlines met "
+        + ("-" if met is None else f"{100 * met:.1f} %")
+        + f"  supervisor lag {'-' if lag is None else lag} ticks"
+        + ("  OVERLOADED: not real time" if status.get("overloaded") else "")
+    )
+
+
 def _table(status: dict[str, Any], scenario: RunSpec) -> str:
     rates = status.get("rates", {})
     head = (
@@ -433,15 +447,9 @@ def _table(status: dict[str, Any], scenario: RunSpec) -> str:
         f"cmd {rates.get('cmd', 0):.0f}  dropped {status.get('dropped', 0)}  "
         f"malformed {status.get('malformed', 0)}"
     )
-    factor, lag = status.get("realtime_factor"), status.get("lag_ticks")
-    if scenario.clock.mode == "realtime" and factor is not None:
-        met = status.get("deadlines_met")
-        head += (
-            f"\nreal time x{factor:.2f}  deadlines met "
-            + ("-" if met is None else f"{100 * met:.1f} %")
-            + f"  supervisor lag {'-' if lag is None else lag} ticks"
-            + ("  OVERLOADED: not real time" if status.get("overloaded") else "")
-        )
+    pace = _pace(status, scenario)
+    if pace is not None:
+        head += "\n" + pace
     rows = [
         head,
         f"{'robot':>6} {'group':>6} {'e_f [m]':>9} {'converged':>10} {'stale':>6} {'alive':>6}",
@@ -553,8 +561,10 @@ def run_up(
                 if tty:
                     sys.stdout.write("\x1b[H\x1b[2J" + _table(status, scenario) + "\n")
                     sys.stdout.flush()
-                elif time.time() - last_draw > 2.0:
-                    echo(_table(status, scenario).splitlines()[0])
+                elif time.time() - last_draw > 2.0:  # a log, not a screen: one line
+                    pace = _pace(status, scenario)
+                    line = _table(status, scenario).splitlines()[0]
+                    echo(line if pace is None else f"{line}  |  {pace}")
                     last_draw = time.time()
     finally:
         mesh.shutdown()
