@@ -70,6 +70,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
+from soak import rss_mb  # tools/ is on sys.path
+
 PY = sys.executable
 HZ = os.sysconf("SC_CLK_TCK")
 WORKER = "_worker"
@@ -295,16 +297,6 @@ def threads_cpu(pid: int) -> dict[str, float] | None:
     # Threads that ended (and rounding: each thread's time is counted in clock ticks).
     out["other"] = out["total"] - out["main"] - out["python"] - out["zenoh"]
     return out
-
-
-def rss_mb(pid: int) -> float | None:
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return None
 
 
 class Proc:
