@@ -174,6 +174,8 @@ def _cores(
 def _start_wall(summary: dict[str, Any]) -> float | None:
     """The run's time zero (wall): the ``started`` event of the summary, or of the recording
     when the summary's events (the newest 1000) no longer hold it."""
+    if summary.get("start_wall") is not None:  # summaries since issue 11 carry it
+        return float(summary["start_wall"])
     for e in summary.get("events", []):
         if e.get("event") == "started":
             return float(e["start_wall"])

@@ -693,6 +693,9 @@ class Supervisor:
             "mode": self.s.clock.mode,
             "seed": self.s.seed,
             "stopped_by": stopped_by,
+            # The run's time zero (wall clock): also in the "started" event, which a long
+            # run's newest EVENTS_KEPT events may no longer hold.
+            "start_wall": self.start_wall,
             "converged": overall is not None,
             "convergence_time": overall,
             "ticks": len(m.times),

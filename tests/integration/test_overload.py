@@ -45,6 +45,7 @@ def test_a_starved_robot_makes_the_run_say_it_was_not_real_time(up: Any, tmp_pat
     rc, summary, err = u.finish()
     assert summary is not None, err
     assert rc in (0, 1), err  # the run ends as any run does: converged or not
+    assert summary["start_wall"] == pytest.approx(started, abs=1e-6)  # time zero, kept
     assert summary["overloaded"] is True
     assert summary["deadlines_met"] < 0.99
     assert any("control deadlines" in r for r in summary["overload_reasons"])
