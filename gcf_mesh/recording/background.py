@@ -41,7 +41,7 @@ class BackgroundRecorder:
         self.recorder = recorder
         self.path: Path = recorder.path
         self.limit = limit
-        self._queue: deque[tuple[str, tuple[Any, ...]]] = deque()
+        self._queue: deque[tuple[str, tuple[Any, ...], dict[str, Any]]] = deque()
         self._closing = threading.Event()
         self.queued = 0
         self.written = 0
@@ -79,7 +79,7 @@ class BackgroundRecorder:
         self._put("event", False, kind, wall, t, robot_id, detail)
 
     def membership(self, *args: Any, **kwargs: Any) -> None:
-        self._put("membership", False, *args, kwargs)
+        self._put("membership", False, *args, **kwargs)
 
     def log(self, level: str, message: str, wall: float) -> None:
         self._put("log", False, level, message, wall)
@@ -107,14 +107,14 @@ class BackgroundRecorder:
         self._closing.set()
         self._thread.join(CLOSE_TIMEOUT)
 
-    def _put(self, kind: str, droppable: bool, *args: Any) -> None:
+    def _put(self, kind: str, droppable: bool, *args: Any, **kwargs: Any) -> None:
         if self._closing.is_set() or self.error is not None:
             self.dropped[kind] += 1
             return
         if droppable and len(self._queue) >= self.limit:
             self.dropped[kind] += 1
             return
-        self._queue.append((kind, args))
+        self._queue.append((kind, args, kwargs))
         self.queued += 1
         self.peak = max(self.peak, len(self._queue))
 
@@ -126,8 +126,8 @@ class BackgroundRecorder:
             while True:
                 closing = self._closing.is_set()  # read first: then the queue is complete
                 while self._queue:
-                    kind, args = self._queue.popleft()
-                    self._write(kind, args)
+                    kind, args, kwargs = self._queue.popleft()
+                    getattr(self.recorder, kind)(*args, **kwargs)
                     self.written += 1
                 if closing:
                     break
@@ -145,11 +145,3 @@ class BackgroundRecorder:
                 self.recorder.close()
             except Exception as exc:
                 self.error = self.error or f"{type(exc).__name__}: {exc}"
-
-    def _write(self, kind: str, args: tuple[Any, ...]) -> None:
-        rec = self.recorder
-        if kind == "membership":
-            *positional, kwargs = args
-            rec.membership(*positional, **kwargs)
-        else:
-            getattr(rec, kind)(*args)

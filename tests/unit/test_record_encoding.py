@@ -16,11 +16,11 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 
 from gcf_mesh.analysis.meter import FormationMeter, TickRow
-from gcf_mesh.limits import MAX_ANGLE, MAX_COORDINATE, MAX_SPEED, MAX_TURN_RATE
 from gcf_mesh.messages import PlantPose, RobotState, VelocityCommand
 from gcf_mesh.recording.recorder import Recorder, scene_period
 from gcf_mesh.recording.schemas import to_time
 from gcf_mesh.scenario import load_scenario
+from tests.unit.test_wire_properties import MESSAGES
 
 FIG8 = Path(__file__).resolve().parents[2] / "configs" / "fig08_triangle_column.yaml"
 
@@ -109,48 +109,9 @@ def tick_records(row: TickRow, wall: float, tolerance: float) -> list[tuple[str,
     return out
 
 
-coord = st.floats(-MAX_COORDINATE, MAX_COORDINATE, allow_nan=False)
-angle = st.floats(-MAX_ANGLE, MAX_ANGLE, allow_nan=False)
-speed = st.floats(-MAX_SPEED, MAX_SPEED, allow_nan=False)
-turn = st.floats(-MAX_TURN_RATE, MAX_TURN_RATE, allow_nan=False)
-stamp = st.floats(0.0, 1e6, allow_nan=False)
-tick = st.integers(-1, 10**7)
-rid = st.integers(1, 2**31 - 1)
+# The wire's own strategies (every bound, absurd values included): what decoding can yield.
+poses, states, cmds = (MESSAGES[k] for k in (PlantPose, RobotState, VelocityCommand))
 wall = st.floats(1.0, 4e9, allow_nan=False)
-
-poses = st.builds(
-    PlantPose,
-    robot_id=rid,
-    seq=st.integers(0, 10**6),
-    tick=st.integers(0, 10**7),
-    stamp=stamp,
-    wall=wall,
-    pose=st.tuples(coord, coord, angle),
-)
-states = st.builds(
-    RobotState,
-    robot_id=rid,
-    seq=st.integers(0, 10**6),
-    tick=tick,
-    stamp=stamp,
-    wall=wall,
-    pose=st.tuples(coord, coord, angle),
-    inputs=st.tuples(speed, turn),
-    reference=st.tuples(coord, coord),
-    formation=st.tuples(angle, speed, turn),
-    slot=st.tuples(coord, coord),
-    stale_neighbours=st.integers(0, 1000),
-)
-cmds = st.builds(
-    VelocityCommand,
-    robot_id=rid,
-    seq=st.integers(0, 10**6),
-    tick=st.integers(0, 10**7),
-    stamp=stamp,
-    wall=wall,
-    v=speed,
-    omega=turn,
-)
 
 
 def _read(path: Path) -> list[tuple[str, bytes]]:
