@@ -12,18 +12,18 @@ import json
 import os
 import re
 import sys
-from dataclasses import replace
 from pathlib import Path
-from typing import Annotated, Any, Literal, NoReturn, cast
+from typing import Annotated, Any, NoReturn
 
 import numpy as np
 import typer
 
 from gcf_mesh import __version__
 from gcf_mesh import limits as lim
+from gcf_mesh.analysis.report import converged_line, fmt_time, robot_table
 from gcf_mesh.errors import ScenarioError
-from gcf_mesh.pfc_scenario import PfcScenario, load_any_scenario, parse_any_scenario
-from gcf_mesh.scenario import RunSpec, Scenario, name_problem, parse_yaml, printable
+from gcf_mesh.laws import formation, formation_laws, law_of, load_scenario, with_options
+from gcf_mesh.scenario import RunSpec, name_problem, printable
 
 __all__ = ["app", "main"]
 
@@ -91,10 +91,29 @@ def _fail(message: str) -> NoReturn:
     raise typer.Exit(EXIT_BAD_INPUT)
 
 
-def _load_any(path: Path) -> Scenario | PfcScenario:
-    """A GCF or PFC scenario (a file with a ``pfc`` section)."""
+def _load_any(path: Path) -> RunSpec:
+    """The scenario of any law (:func:`gcf_mesh.laws.load_scenario`); exit 2 if malformed."""
     try:
-        return load_any_scenario(path)
+        return load_scenario(path)
+    except ScenarioError as err:
+        _fail(str(err))
+
+
+def _check_law_options(law: str | None, consensus: str | None) -> None:
+    """Exit 2 naming ``--law`` or ``--consensus`` if it names no such thing."""
+    from gcf_mesh.core.control import CONSENSUS_MODES
+
+    if law is not None and law not in formation_laws():
+        _fail(f"--law: expected one of {', '.join(formation_laws())}, got {law!r}")
+    if consensus is not None and consensus not in CONSENSUS_MODES:
+        _fail(f"--consensus: expected one of {', '.join(CONSENSUS_MODES)}, got {consensus!r}")
+
+
+def _options(spec: RunSpec, **options: Any) -> RunSpec:
+    """``spec`` with command-line options applied (:func:`gcf_mesh.laws.with_options`);
+    exit 2 naming the option's field if they make it invalid."""
+    try:
+        return with_options(spec, **options)
     except ScenarioError as err:
         _fail(str(err))
 
@@ -118,12 +137,13 @@ def _root(
 def validate(file: ScenarioArg) -> None:
     """Check a scenario file; exit 2 with the bad field named if it is malformed."""
     s = _load_any(file)
-    if isinstance(s, PfcScenario):
-        typer.echo(f"{file}: ok: scenario {s.name!r}, {len(s.robots)} robots on a ring, pfc law")
+    f = formation(s)
+    if f is None:
+        typer.echo(f"{file}: ok: scenario {s.name!r}, {len(s.robots)} robots, {s.law} law")
         return
     typer.echo(
-        f"{file}: ok: scenario {s.name!r}, {len(s.robots)} robots in {len(s.groups)} group(s), "
-        f"{s.topology_mode} topology, {s.controller.law} law, path leader {s.path_leader}"
+        f"{file}: ok: scenario {s.name!r}, {len(s.robots)} robots in {len(f.groups)} group(s), "
+        f"{f.topology_mode} topology, {s.law} law, path leader {f.path_leader}"
     )
 
 
@@ -138,7 +158,7 @@ def topology(file: ScenarioArg, as_json: JsonOpt = False) -> None:
     topo = s.topology
     ids = s.ids
     eig = topo.eigenvalues()
-    gcf = s if isinstance(s, Scenario) else None
+    gcf = formation(s)
     info: dict[str, Any] = {
         "robots": list(ids),
         "mode": gcf.topology_mode if gcf else "ring",
@@ -200,31 +220,25 @@ def sim(
 ) -> None:
     """Run the in-process reference simulator; exit 0 if the formation converged, else 1.
 
-    A file with a ``pfc`` section runs the PFC baseline instead (``--law`` and
-    ``--consensus`` do not apply to it).
+    ``--law`` runs a formation scenario under another formation law (its own default
+    gains where the file's are another law's); ``--consensus`` is GCF's and Kanayama's.
     """
-    from gcf_mesh.simulate import simulate
-
-    loaded = _load_any(file)
-    if isinstance(loaded, PfcScenario):
-        _sim_pfc(loaded, as_json, plot)
-        return
-
-    s = _with_overrides(loaded, law, consensus)
-    result = simulate(s)
+    _check_law_options(law, consensus)
+    spec = _options(_load_any(file), law=law, consensus=consensus)
+    result = law_of(spec).simulate(spec)
     summary = result.summary()
     if plot is not None:
         from gcf_mesh.analysis.plots import plot_run
 
         plot_run(
             plot,
-            s.name,
+            spec.name,
             result.times,
             result.poses,
-            s.ids,
-            result.follower_ids,
-            result.e_f,
-            s.tolerance,
+            spec.ids,
+            result.measured,
+            result.error,
+            spec.tolerance,
             result.convergence_time,
         )
     if as_json:
@@ -235,67 +249,6 @@ def sim(
             typer.echo(f"plot: {plot}")
     if result.convergence_time is None:
         raise typer.Exit(EXIT_NOT_CONVERGED)
-
-
-def _sim_pfc(s: PfcScenario, as_json: bool, plot: Path | None) -> None:
-    from gcf_mesh.pfc_sim import simulate_pfc
-
-    result = simulate_pfc(s)
-    summary = result.summary()
-    if plot is not None:
-        from gcf_mesh.analysis.plots import plot_run
-
-        ids = tuple(r.id for r in s.robots)
-        plot_run(
-            plot,
-            s.name,
-            result.times,
-            result.poses,
-            ids,
-            ids,
-            result.error,
-            s.tolerance,
-            result.convergence_time,
-        )
-    if as_json:
-        typer.echo(json.dumps(summary, indent=2))
-    else:
-        typer.echo(
-            f"scenario {s.name}: law pfc, tolerance {s.tolerance} m, "
-            f"{summary['duration']:.1f} s simulated"
-        )
-        typer.echo(
-            f"{'robot':>6} {'converged at':>13} {'final error [m]':>16} {'peak error [m]':>15}"
-        )
-        for rid, r in summary["robots"].items():
-            typer.echo(
-                f"{rid:>6} {_fmt_time(r['convergence_time']):>13} "
-                f"{r['final_error']:>16.4f} {r['peak_error']:>15.3f}"
-            )
-        t = summary["convergence_time"]
-        typer.echo(
-            f"formation converged at {_fmt_time(t)}"
-            if t is not None
-            else "formation did NOT converge within the run"
-        )
-    if result.convergence_time is None:
-        raise typer.Exit(EXIT_NOT_CONVERGED)
-
-
-def _with_overrides(s: Scenario, law: str | None, consensus: str | None) -> Scenario:
-    """The scenario with its controller's law or consensus mode replaced from the command line."""
-    from gcf_mesh.core.control import CONSENSUS_MODES
-
-    if law is not None and law not in ("gcf", "kanayama"):
-        _fail(f"--law: expected gcf or kanayama, got {law!r}")
-    if consensus is not None and consensus not in CONSENSUS_MODES:
-        _fail(f"--consensus: expected one of {', '.join(CONSENSUS_MODES)}, got {consensus!r}")
-    ctl = replace(
-        s.controller,
-        law=cast(Literal["gcf", "kanayama"], law or s.controller.law),
-        consensus=cast(Literal["reference", "position"], consensus or s.controller.consensus),
-    )
-    return replace(s, controller=ctl)
 
 
 @app.command()
@@ -315,6 +268,10 @@ def up(
     ] = None,
     seed: Annotated[
         int | None, typer.Option("--seed", help="Override the scenario's seed.")
+    ] = None,
+    law: Annotated[
+        str | None,
+        typer.Option("--law", help="Run under another formation law: gcf, kanayama, lpsi."),
     ] = None,
     record: Annotated[
         Path | None, typer.Option("--record", help="MCAP file (default RUNS_DIR/RUN.mcap).")
@@ -387,9 +344,9 @@ def up(
         )
     if seed is not None and not 0 <= seed <= lim.MAX_SEED:
         _fail(f"--seed: expected an integer from 0 to {lim.MAX_SEED}, got {seed}")
-    if clock is not None or time_scale is not None or seed is not None:
-        # Checked as a whole again: e.g. a faster clock may ask for too short a wall tick.
-        s = _overridden(s, clock, time_scale, seed)
+    _check_law_options(law, None)
+    # Checked as a whole again: e.g. a faster clock may ask for too short a wall tick.
+    s = _options(s, law=law, clock=clock, time_scale=time_scale, seed=seed)
     name = run or default_run_name(s)
     _check_run_name(name)
     _check_security(users, sites, tls, listen or [])
@@ -431,31 +388,6 @@ def _check_run_name(name: str) -> None:
     problem = name_problem(name, lim.MAX_RUN_NAME_LENGTH)
     if problem is not None:
         _fail(f"--run: {problem}, got {printable(repr(name), 80)}")
-
-
-def _overridden(
-    s: RunSpec, clock: str | None, time_scale: float | None, seed: int | None
-) -> Scenario | PfcScenario:
-    """The scenario with ``up``'s clock, time scale and seed options applied to its text,
-    validated again as a whole."""
-    import yaml
-
-    data = parse_yaml(s.text, s.source)
-    if clock is not None or time_scale is not None:
-        section = data.get("clock")
-        section = dict(section) if isinstance(section, dict) else {}
-        if clock is not None:
-            section["mode"] = clock
-        if time_scale is not None:
-            section["time_scale"] = time_scale
-        data["clock"] = section
-    if seed is not None:
-        data["seed"] = seed
-    text = yaml.safe_dump(data, sort_keys=False)
-    try:
-        return parse_any_scenario(text, f"{s.source} (with the options of up)")
-    except ScenarioError as err:
-        _fail(str(err))
 
 
 def _is_loopback(endpoint: str) -> bool:
@@ -686,17 +618,8 @@ def _print_analysis(r: dict[str, Any]) -> None:
         f"{r['file']}{torn}: scenario {r['scenario']}, {r['ticks']} ticks, "
         f"t_end {r['t_end']:.2f} s, tolerance {r['tolerance']} m"
     )
-    typer.echo(
-        f"{'robot':>6} {'converged at':>13} {'final |e_f|':>12} {'peak |e_f|':>11} "
-        f"{'V increases':>12}"
-    )
-    for rid, x in r["robots"].items():
-        fin = "-" if x["final_e_f"] is None else f"{abs(x['final_e_f']):.4f}"
-        pk = "-" if x["peak_abs_e_f"] is None else f"{x['peak_abs_e_f']:.3f}"
-        typer.echo(
-            f"{rid:>6} {_fmt_time(x['convergence_time']):>13} {fin:>12} {pk:>11} "
-            f"{x['lyapunov_increases']:>12}"
-        )
+    for line in robot_table(r["robots"]):
+        typer.echo(line)
     if r["links"]:
         typer.echo(f"{'link':>22} {'latency cfg/meas [ms]':>22} {'loss cfg/meas':>15} {'sent':>7}")
         for name, x in r["links"].items():
@@ -719,8 +642,8 @@ def _print_analysis(r: dict[str, Any]) -> None:
     )
     live = r["live_convergence_time"]
     typer.echo(
-        f"formation converged at {_fmt_time(r['convergence_time'])}"
-        + ("" if live is None else f" (live: {_fmt_time(live)})")
+        f"formation converged at {fmt_time(r['convergence_time'])}"
+        + ("" if live is None else f" (live: {fmt_time(live)})")
     )
     pace = pace_line(r)
     typer.echo(pace if pace is not None else "real time: not recorded (no node reports)")
@@ -739,7 +662,7 @@ def _print_compare(reports: list[dict[str, Any]]) -> None:
         loss = f"{dropped / sent:.3f}" if sent else "-"
         typer.echo(
             f"{Path(r['file']).name[-32:]:>32} {r['scenario'][-24:]:>24} {r['ticks']:>6} "
-            f"{_fmt_time(r['convergence_time']):>13} {loss:>10} {missed:>7} {v_up:>8}"
+            f"{fmt_time(r['convergence_time']):>13} {loss:>10} {missed:>7} {v_up:>8}"
         )
 
 
@@ -790,7 +713,8 @@ def sweep(
     law: Annotated[
         str | None,
         typer.Option(
-            help="Laws, comma-separated: gcf, kanayama (default gcf; pfc for a PFC file)."
+            help="Laws, comma-separated: gcf, kanayama, lpsi (default: the file's law; a "
+            "PFC file runs pfc only)."
         ),
     ] = None,
     out: Annotated[Path, typer.Option(help="Folder for sweep.csv and heatmaps.")] = Path(
@@ -805,12 +729,13 @@ def sweep(
     from gcf_mesh.sweep import point_files, run_sweep, write_csv
 
     base = _load_any(file)
-    is_pfc = isinstance(base, PfcScenario)
-    if is_pfc and robots is not None:
-        _fail("--robots: generated scenarios are GCF; a PFC file sweeps latency and loss only")
-    if is_pfc and law not in (None, "pfc"):
-        _fail(f"--law: a PFC file runs law pfc only, got {law!r}")
-    law = law or ("pfc" if is_pfc else "gcf")
+    replans = formation(base) is not None
+    if not replans and robots is not None:
+        _fail(
+            f"--robots: generated scenarios are of the formation task; a {base.law} file "
+            "sweeps latency and loss only"
+        )
+    law = law or base.law
     latencies = _floats("--latency", latency, lim.MAX_LATENCY)
     losses = _floats("--loss", loss, 1.0)
     counts: list[int | None] = [None]
@@ -823,8 +748,9 @@ def sweep(
             _fail(f"--robots: expected integers from 2 to {lim.MAX_ROBOTS}, got {robots!r}")
         counts = list(ints)
     laws = [x.strip() for x in law.split(",") if x.strip()]
-    if not is_pfc and (not laws or any(x not in ("gcf", "kanayama") for x in laws)):
-        _fail(f"--law: expected gcf and/or kanayama, got {law!r}")
+    allowed = formation_laws() if replans else (base.law,)
+    if not laws or any(x not in allowed for x in laws):
+        _fail(f"--law: expected one or more of {', '.join(allowed)}, got {law!r}")
     total = len(laws) * len(counts) * len(latencies) * len(losses)
 
     def progress(items: Any) -> Any:
@@ -872,7 +798,7 @@ def sweep(
     for p in points:
         typer.echo(
             f"  {p.law:>8} robots {p.robots or '-':>4} latency {p.latency:>5g} s "
-            f"loss {p.loss:>4g}: {_fmt_time(p.convergence_time)}"
+            f"loss {p.loss:>4g}: {fmt_time(p.convergence_time)}"
         )
 
 
@@ -1026,31 +952,15 @@ def robot(
         raise typer.Exit(EXIT_RUNTIME)
 
 
-def _fmt_time(t: object) -> str:
-    return "never" if t is None else f"{float(t):.2f} s"  # type: ignore[arg-type]
-
-
 def _print_sim(summary: dict[str, Any]) -> None:
+    topology = f", topology {summary['topology']}" if "topology" in summary else ""
     typer.echo(
-        f"scenario {summary['scenario']}: law {summary['law']}, topology "
-        f"{summary['topology']}, tolerance {summary['tolerance']} m, "
-        f"{summary['duration']:.1f} s simulated"
+        f"scenario {summary['scenario']}: law {summary['law']}{topology}, tolerance "
+        f"{summary['tolerance']} m, {summary['duration']:.1f} s simulated"
     )
-    typer.echo(
-        f"{'robot':>6} {'converged at':>13} {'final e_f [m]':>14} {'peak |e_f| [m]':>15} "
-        f"{'V increases':>12}"
-    )
-    for rid, r in summary["robots"].items():
-        typer.echo(
-            f"{rid:>6} {_fmt_time(r['convergence_time']):>13} {r['final_e_f']:>14.4f} "
-            f"{r['peak_abs_e_f']:>15.3f} {r['lyapunov_increases']:>12}"
-        )
-    t = summary["convergence_time"]
-    typer.echo(
-        f"formation converged at {_fmt_time(t)}"
-        if t is not None
-        else "formation did NOT converge within the run"
-    )
+    for line in robot_table(summary["robots"]):
+        typer.echo(line)
+    typer.echo(converged_line(summary["convergence_time"]))
 
 
 def main() -> None:

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import yaml
 
-from gcf_mesh.scenario import Scenario, parse_scenario
+from gcf_mesh.laws import parse_formation
+from gcf_mesh.scenario import Scenario
 
 __all__ = ["generated_scenario", "generated_yaml"]
 
@@ -16,7 +17,7 @@ def generated_scenario(
 ) -> Scenario:
     """A valid scenario with ``n`` robots (ids 1..n), robots scattered behind the leader."""
     text = generated_yaml(n, group_size, duration, seed, mode)
-    return parse_scenario(text, f"<generated {n}>")
+    return parse_formation(text, f"<generated {n}>")
 
 
 def generated_yaml(

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from gcf_mesh.analysis.pace import pace_line
+from gcf_mesh.analysis.report import converged_line, robot_table
 from gcf_mesh.nodes.runtime import PARENT_ENV
 from gcf_mesh.scenario import RunSpec
 
@@ -473,12 +474,8 @@ def print_summary(summary: dict[str, Any], echo: Callable[[str], None]) -> None:
         f"run {summary['run']} ({summary['mode']}, seed {summary['seed']}): "
         f"stopped by {summary['stopped_by']} at t = {summary['t_end']:.2f} s"
     )
-    echo(f"{'robot':>6} {'converged at':>13} {'final e_f [m]':>14} {'peak |e_f| [m]':>15}")
-    for rid, r in summary["robots"].items():
-        t = "never" if r["convergence_time"] is None else f"{r['convergence_time']:.2f} s"
-        fe = "-" if r["final_e_f"] is None else f"{r['final_e_f']:.4f}"
-        pk = "-" if r["peak_abs_e_f"] is None else f"{r['peak_abs_e_f']:.3f}"
-        echo(f"{rid:>6} {t:>13} {fe:>14} {pk:>15}")
+    for row in robot_table(summary["robots"]):
+        echo(row)
     sent = sum(int(s["sent"]) for s in summary["links"].values())
     dropped = sum(int(s["dropped"]) for s in summary["links"].values())
     missed = sum(n["missed"] for n in summary["nodes"].values())
@@ -488,12 +485,7 @@ def print_summary(summary: dict[str, Any], echo: Callable[[str], None]) -> None:
         f"{ticks}; malformed messages dropped {summary['malformed']}; lost robots "
         f"{summary['lost'] or 'none'}"
     )
-    t = summary["convergence_time"]
-    echo(
-        f"formation converged at {t:.2f} s"
-        if t is not None
-        else "formation did NOT converge within the run"
-    )
+    echo(converged_line(summary["convergence_time"]))
     recorder = summary.get("recorder")
     if recorder is not None:
         echo(

@@ -12,7 +12,7 @@ import math
 import os
 import re
 import stat
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
@@ -23,7 +23,6 @@ import yaml
 from numpy.typing import NDArray
 
 from gcf_mesh import limits as lim
-from gcf_mesh.core.control import CONSENSUS_MODES
 from gcf_mesh.core.formations import SHAPES, assign_slots, shape_slots, slots_to_world
 from gcf_mesh.core.topology import Topology, flat_adjacency, grouped_adjacency
 from gcf_mesh.errors import ScenarioError
@@ -32,7 +31,9 @@ from gcf_mesh.netem import GilbertElliott, LinkConfig
 __all__ = [
     "CirclePath",
     "ClockSpec",
+    "ControllerReader",
     "ControllerSpec",
+    "Fields",
     "GoalPath",
     "Group",
     "LinePath",
@@ -42,11 +43,13 @@ __all__ = [
     "RunSpec",
     "Scenario",
     "WaypointPath",
-    "load_scenario",
+    "formation_from_data",
     "name_problem",
-    "parse_scenario",
+    "parse_yaml",
     "printable",
-    "scenario_from_data",
+    "read_max_age",
+    "read_robots",
+    "read_scenario_text",
 ]
 
 PLANT = "plant"
@@ -127,18 +130,22 @@ PathSpec = CirclePath | LinePath | GoalPath | WaypointPath
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """Tracking law (``gcf`` = Eq. 28, or ``kanayama``), what the consensus averages (see
-    :data:`gcf_mesh.core.control.CONSENSUS_MODES`), the gains, and how old [s] a
-    neighbour's state may be before a robot stops using it."""
+    """What every law's controller section gives: the law's name and how old [s] a pose or
+    neighbour state may be before a robot stops using it. Each law extends it with its gains
+    (:mod:`gcf_mesh.laws`)."""
 
-    law: Literal["gcf", "kanayama"]
-    consensus: Literal["reference", "position"]
-    k_x: float
-    k_y: float
-    k_theta: float
-    k_a: float
-    k_b: float
+    law: str
     max_age: float
+
+    def metadata(self) -> dict[str, str]:
+        """Law-specific ``key: value`` strings a recording's metadata carries."""
+        return {}
+
+
+ControllerReader = Callable[["Fields", float, float], ControllerSpec]
+"""``read(section, dt, d)``: a formation law's ``controller`` section (its ``law`` key
+already read) as its :class:`ControllerSpec`; ``dt`` [s] is the control period and ``d``
+[m] the robots' off-axis distance (Eq. 19), for a law that needs one."""
 
 
 @dataclass(frozen=True)
@@ -189,16 +196,17 @@ class RunSpec:
     adjacency: NDArray[np.float64]
     network: NetworkSpec
     clock: ClockSpec
+    controller: ControllerSpec
 
     @property
     def law(self) -> str:
-        """The formation law's name (``gcf``, ``kanayama``, ``pfc``)."""
-        raise NotImplementedError
+        """The formation law's name (a key of :data:`gcf_mesh.laws.LAWS`)."""
+        return self.controller.law
 
     @property
     def max_age(self) -> float:
         """How old [s] a pose or neighbour state may be and still be used."""
-        raise NotImplementedError
+        return self.controller.max_age
 
     # Cached (the spec is frozen): the supervisor asks for every message it receives.
     @cached_property
@@ -252,15 +260,6 @@ class Scenario(RunSpec):
     path: PathSpec
     slots: Mapping[int, tuple[float, float]]
     topology_mode: Literal["grouped", "flat", "explicit"]
-    controller: ControllerSpec
-
-    @property
-    def law(self) -> str:
-        return self.controller.law
-
-    @property
-    def max_age(self) -> float:
-        return self.controller.max_age
 
     def group_of(self, robot_id: int) -> Group:
         """The group ``robot_id`` belongs to."""
@@ -274,7 +273,7 @@ class Scenario(RunSpec):
 # --- Reading YAML with field paths ---------------------------------------------------------
 
 
-class _Node:
+class Fields:
     """A mapping from the YAML file, with its field path, that tracks which keys were read."""
 
     def __init__(self, source: str, path: str, data: Any) -> None:
@@ -302,11 +301,11 @@ class _Node:
             raise self.error(key, "is required")
         return None if default is ... else default
 
-    def node(self, key: str) -> _Node:
-        return _Node(self.source, self._field(key), self.raw(key))
+    def node(self, key: str) -> Fields:
+        return Fields(self.source, self._field(key), self.raw(key))
 
-    def opt_node(self, key: str) -> _Node:
-        return _Node(self.source, self._field(key), self.raw(key, {}))
+    def opt_node(self, key: str) -> Fields:
+        return Fields(self.source, self._field(key), self.raw(key, {}))
 
     def seq(self, key: str, default: Any = ...) -> list[Any]:
         value = self.raw(key, default)
@@ -486,7 +485,7 @@ def _vector(
     return tuple(out)
 
 
-def _items(parent: _Node, key: str, default: Any = ...) -> Iterator[tuple[str, Any]]:
+def _items(parent: Fields, key: str, default: Any = ...) -> Iterator[tuple[str, Any]]:
     for i, item in enumerate(parent.seq(key, default)):
         yield f"{parent._field(key)}[{i}]", item
 
@@ -497,7 +496,7 @@ def _items(parent: _Node, key: str, default: Any = ...) -> Iterator[tuple[str, A
 _POSE_LIMITS = (lim.MAX_COORDINATE, lim.MAX_COORDINATE, lim.MAX_ANGLE)
 
 
-def _robots(top: _Node) -> tuple[Robot, ...]:
+def read_robots(top: Fields) -> tuple[Robot, ...]:
     defaults = top.opt_node("robot_defaults")
     v_max = defaults.number("v_max", 1.0, gt=0, le=lim.MAX_SPEED)
     omega_max = defaults.number("omega_max", 1.0, gt=0, le=lim.MAX_TURN_RATE)
@@ -510,7 +509,7 @@ def _robots(top: _Node) -> tuple[Robot, ...]:
     robots: list[Robot] = []
     seen: set[int] = set()
     for where, item in _items(top, "robots"):
-        node = _Node(top.source, where, item)
+        node = Fields(top.source, where, item)
         rid = node.integer("id", ge=1, le=lim.MAX_ROBOT_ID)
         if rid in seen:
             raise node.error("id", f"duplicate robot id {rid}")
@@ -570,13 +569,13 @@ def check_run_size(
     return farthest
 
 
-def _groups(top: _Node, ids: set[int]) -> tuple[list[Group], list[_Node]]:
+def _groups(top: Fields, ids: set[int]) -> tuple[list[Group], list[Fields]]:
     groups: list[Group] = []
-    formations: list[_Node] = []
+    formations: list[Fields] = []
     owner: dict[int, str] = {}
     names: set[str] = set()
     for where, item in _items(top, "groups"):
-        node = _Node(top.source, where, item)
+        node = Fields(top.source, where, item)
         name = node.name("name", f"group{len(groups) + 1}")
         if name in names:
             raise node.error("name", f"duplicate group name {name!r}")
@@ -604,7 +603,7 @@ def _groups(top: _Node, ids: set[int]) -> tuple[list[Group], list[_Node]]:
         formations.append(
             node.node("formation")
             if len(members) > 1 or node.has("formation")
-            else _Node(top.source, f"{where}.formation", {"slots": {}})
+            else Fields(top.source, f"{where}.formation", {"slots": {}})
         )
         node.done()
     if not groups:
@@ -616,7 +615,7 @@ def _groups(top: _Node, ids: set[int]) -> tuple[list[Group], list[_Node]]:
 
 
 def _formation(
-    node: _Node,
+    node: Fields,
     anchor: int,
     followers: Sequence[int],
     starts: Mapping[int, tuple[float, float]],
@@ -626,7 +625,7 @@ def _formation(
     slots: dict[int, tuple[float, float]] = {}
     if node.has("parts"):
         for where, item in _items(node, "parts"):
-            part = _Node(node.source, where, item)
+            part = Fields(node.source, where, item)
             slots.update(_shape(part, anchor, None, starts, anchor_pose))
     elif node.has("slots"):
         raw = node.raw("slots")
@@ -655,7 +654,7 @@ def _formation(
     return slots
 
 
-def _check_slots(node: _Node, slots: Mapping[int, tuple[float, float]], farthest: float) -> None:
+def _check_slots(node: Fields, slots: Mapping[int, tuple[float, float]], farthest: float) -> None:
     """Every slot, and every reference point a slot makes (the path leader's position, at
     most ``farthest`` m from the origin, plus the slot turned any way), within the
     coordinates the wire carries."""
@@ -670,7 +669,7 @@ def _check_slots(node: _Node, slots: Mapping[int, tuple[float, float]], farthest
 
 
 def _shape(
-    node: _Node,
+    node: Fields,
     anchor: int,
     default_members: list[int] | None,
     starts: Mapping[int, tuple[float, float]],
@@ -700,7 +699,7 @@ def _shape(
     return {rid: (float(x), float(y)) for rid, (x, y) in zip(members, slots, strict=True)}
 
 
-def _path(node: _Node) -> PathSpec:
+def _path(node: Fields) -> PathSpec:
     kind = node.string("type", choices=("circle", "line", "goal", "waypoints"))
     spec: PathSpec
     speed = {"ge": -lim.MAX_SPEED, "le": lim.MAX_SPEED}
@@ -734,7 +733,7 @@ def _path(node: _Node) -> PathSpec:
     return spec
 
 
-def _link(node: _Node, base: LinkConfig) -> LinkConfig:
+def _link(node: Fields, base: LinkConfig) -> LinkConfig:
     burst: GilbertElliott | None = base.burst
     if node.has("burst"):
         b = node.node("burst")
@@ -755,13 +754,13 @@ def _link(node: _Node, base: LinkConfig) -> LinkConfig:
 
 
 def read_network(
-    top: _Node, ids: set[int], adjacency: NDArray[np.float64], index: Mapping[int, int]
+    top: Fields, ids: set[int], adjacency: NDArray[np.float64], index: Mapping[int, int]
 ) -> NetworkSpec:
     net = top.opt_node("network")
     default = _link(net.opt_node("default"), LinkConfig())
     overrides: dict[tuple[int | str, int | str], LinkConfig] = {}
     for where, item in _items(net, "links", []):
-        node = _Node(top.source, where, item)
+        node = Fields(top.source, where, item)
         ends: list[int | str] = []
         for key in ("from", "to"):
             value = node.raw(key)
@@ -780,7 +779,7 @@ def read_network(
     return NetworkSpec(default, overrides)
 
 
-def read_time(top: _Node) -> tuple[float, float, float]:
+def read_time(top: Fields) -> tuple[float, float, float]:
     """The ``time`` section: ``dt``, ``physics_dt`` (a divisor of dt) and ``duration`` [s]."""
     time = top.node("time")
     dt = time.number("dt", ge=lim.MIN_DT, le=lim.MAX_DT)
@@ -805,7 +804,7 @@ def read_time(top: _Node) -> tuple[float, float, float]:
     return dt, physics_dt, duration
 
 
-def read_convergence(top: _Node) -> tuple[float, float | None]:
+def read_convergence(top: Fields) -> tuple[float, float | None]:
     """The ``convergence`` section: ``tolerance`` [m] and the optional ``hold`` [s]."""
     conv = top.node("convergence")
     tolerance = conv.number("tolerance", gt=0, le=lim.MAX_COORDINATE)
@@ -815,7 +814,7 @@ def read_convergence(top: _Node) -> tuple[float, float | None]:
     return tolerance, hold
 
 
-def read_clock(top: _Node, dt: float) -> ClockSpec:
+def read_clock(top: Fields, dt: float) -> ClockSpec:
     """The optional ``clock`` section; a realtime clock may not tick faster than
     :data:`~gcf_mesh.limits.MIN_WALL_TICK` of wall time (``dt / time_scale``)."""
     clk = top.opt_node("clock")
@@ -837,6 +836,13 @@ def read_clock(top: _Node, dt: float) -> ClockSpec:
 _INT_TAG = "tag:yaml.org,2002:int"
 _MERGE_TAG = "tag:yaml.org,2002:merge"
 _TIMESTAMP_TAG = "tag:yaml.org,2002:timestamp"
+
+
+def read_max_age(node: Fields, dt: float) -> float:
+    """``max_age`` [s], how old a pose or neighbour state may be and still be used: at least
+    a control period, since a state is a tick old when it is used, so a shorter max_age would
+    have every robot (and the plant) find everything stale under ``up``."""
+    return node.number("max_age", 0.5, ge=dt, le=lim.MAX_AGE)
 
 
 class _TooDeep(Exception):
@@ -959,7 +965,7 @@ def parse_yaml(text: str, source: str) -> Any:
             loader.dispose()
 
 
-def read_name(top: _Node) -> tuple[str, str, int]:
+def read_name(top: Fields) -> tuple[str, str, int]:
     """``name`` (checked), ``description`` and ``seed``."""
     return (
         top.name("name"),
@@ -971,16 +977,16 @@ def read_name(top: _Node) -> tuple[str, str, int]:
 # --- The whole file ------------------------------------------------------------------------
 
 
-def parse_scenario(text: str, source: str = "<scenario>") -> Scenario:
-    """Parse and validate scenario YAML ``text``; ``source`` names it in errors."""
-    return scenario_from_data(parse_yaml(text, source), text, source)
-
-
-def scenario_from_data(data: Any, text: str, source: str) -> Scenario:
-    """The scenario of ``data``, the YAML ``text`` already parsed by :func:`parse_yaml`."""
-    top = _Node(source, "", data)
+def formation_from_data(
+    data: Any, text: str, source: str, controllers: Mapping[str, ControllerReader]
+) -> Scenario:
+    """The formation scenario of ``data`` (the YAML ``text`` already parsed by
+    :func:`parse_yaml`), its ``controller`` section read by the reader of the law it names
+    (``controllers``: law name -> reader; :func:`gcf_mesh.laws.parse_scenario` passes every
+    formation law's)."""
+    top = Fields(source, "", data)
     try:
-        return _build(top, text)
+        return _build(top, text, controllers)
     except ValueError as exc:
         if isinstance(exc, ScenarioError):
             raise
@@ -988,14 +994,14 @@ def scenario_from_data(data: Any, text: str, source: str) -> Scenario:
         raise ScenarioError(source, "", printable(str(exc))) from None
 
 
-def _build(top: _Node, text: str) -> Scenario:
+def _build(top: Fields, text: str, controllers: Mapping[str, ControllerReader]) -> Scenario:
     src = top.source
     name, description, seed = read_name(top)
     dt, physics_dt, duration = read_time(top)
     tolerance, hold = read_convergence(top)
 
     d = top.number("d", 0.01, ge=0, le=lim.MAX_AXLE_OFFSET)
-    robots = _robots(top)
+    robots = read_robots(top)
     farthest = check_run_size(src, robots, d, dt, duration)
     ids = {r.id for r in robots}
     index = {r.id: i for i, r in enumerate(robots)}
@@ -1088,28 +1094,8 @@ def _build(top: _Node, text: str) -> Scenario:
         )
 
     ctl = top.node("controller")
-    law = ctl.string("law", choices=("gcf", "kanayama"))
-    consensus = ctl.string("consensus", "reference", choices=CONSENSUS_MODES)
-    gains = ctl.node("gains")
-    gain = {"gt": 0, "le": lim.MAX_GAIN}
-    split = {"ge": lim.MIN_GAIN_SPLIT, "le": 1.0}
-    controller = ControllerSpec(
-        law=law,  # type: ignore[arg-type]
-        consensus=consensus,  # type: ignore[arg-type]
-        k_x=gains.number("k_x", **gain),
-        k_y=gains.number("k_y", **gain),
-        k_theta=gains.number("k_theta", **gain),
-        k_a=gains.number("k_a", 0.5, **split),
-        k_b=gains.number("k_b", 0.5, **split),
-        # At least a control period: a state is a tick old when it is used, so a shorter
-        # max_age would have every robot (and the plant) find everything stale under up.
-        max_age=ctl.number("max_age", 0.5, ge=dt, le=lim.MAX_AGE),
-    )
-    if abs(controller.k_a + controller.k_b - 1.0) > 1e-9:
-        raise gains.error(
-            "k_b", f"expected k_a + k_b = 1, got {controller.k_a:g} + {controller.k_b:g}"
-        )
-    gains.done()
+    law = ctl.string("law", choices=tuple(controllers))
+    controller = controllers[law](ctl, dt, d)
     ctl.done()
 
     network = read_network(top, ids, adjacency, index)
@@ -1201,8 +1187,3 @@ def read_scenario_text(path: str | Path) -> str:
         raise ScenarioError(
             source, "", f"expected UTF-8 text, got byte 0x{data[exc.start]:02x} at {exc.start}"
         ) from None
-
-
-def load_scenario(path: str | Path) -> Scenario:
-    """Load and validate the scenario file at ``path``."""
-    return parse_scenario(read_scenario_text(path), printable(os.fspath(path)))

@@ -3,8 +3,9 @@
 Every point is one distributed run in lockstep (``gcf-mesh up --clock lockstep``), so link
 emulation is real and the result does not depend on the machine's load; the same seed at
 every point, so points differ only in what is swept. With ``--robots``, scenarios are
-generated (:mod:`gcf_mesh.generate`: groups of five) instead of read from the file. A PFC
-file sweeps as law ``pfc`` (its own file only: generated scenarios are GCF).
+generated (:mod:`gcf_mesh.generate`: groups of five) instead of read from the file. A law
+point of a formation file runs that law (:func:`gcf_mesh.laws.set_law`); a PFC file sweeps
+as law ``pfc`` (its own file only: generated scenarios are of the formation task).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from typing import Any
 import yaml
 
 from gcf_mesh.generate import generated_yaml
-from gcf_mesh.pfc_scenario import parse_any_scenario
+from gcf_mesh.laws import formation_laws, parse_scenario, set_law
 from gcf_mesh.scenario import RunSpec, parse_yaml
 
 __all__ = ["PointFile", "SweepPoint", "point_files", "run_sweep"]
@@ -64,8 +65,8 @@ def _point_text(base_text: str, law: str, robots: int | None, latency: float, lo
             if key in base:
                 data[key] = base[key]
     data["clock"] = {"mode": "lockstep"}
-    if law != "pfc":  # a PFC file has no controller section
-        data.setdefault("controller", {})["law"] = law
+    if law in formation_laws():  # a file of another task runs its own law only
+        set_law(data, law)
     jitter = latency / 5.0
     data["network"] = {"default": {"latency": latency, "jitter": jitter, "loss": loss}}
     return yaml.safe_dump(data, sort_keys=False)
@@ -85,7 +86,7 @@ def point_files(
     for law, n, latency, loss in itertools.product(laws, robots, latencies, losses):
         text = _point_text(base_text, law, n, latency, loss)
         where = f"<sweep point law {law}, robots {n}, latency {latency:g}, loss {loss:g}>"
-        out.append(PointFile(law, n, latency, loss, text, parse_any_scenario(text, where)))
+        out.append(PointFile(law, n, latency, loss, text, parse_scenario(text, where)))
     return out
 
 

@@ -18,8 +18,8 @@ import time
 from pathlib import Path
 
 from gcf_mesh.analysis.analyze import analyze_file
-from gcf_mesh.analysis.meter import FormationMeter
 from gcf_mesh.generate import generated_scenario
+from gcf_mesh.laws.gcf.meter import FormationMeter
 from gcf_mesh.messages import PlantPose, RobotState, VelocityCommand
 from gcf_mesh.recording.reader import read_recording
 from gcf_mesh.recording.recorder import Recorder

@@ -393,7 +393,7 @@ def _per_tick(rows: list[dict[str, Any]]) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     import gcf_mesh
     from gcf_mesh.generate import generated_yaml
-    from gcf_mesh.scenario import parse_scenario
+    from gcf_mesh.laws import parse_scenario
 
     n = args.robots
     tag = f"rc{os.getpid()}_{int(time.time() * 1000) % 10**8}"

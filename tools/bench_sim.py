@@ -12,7 +12,7 @@ import argparse
 import time
 
 from gcf_mesh.generate import generated_scenario
-from gcf_mesh.simulate import simulate
+from gcf_mesh.laws.gcf.simulate import simulate
 
 TARGETS = {10: 1000.0, 100: 200.0}
 

@@ -2,7 +2,7 @@
 
 The scenario comes from the file's attachment; ``e_f``, ``V`` and the convergence times are
 recomputed from the recorded plant poses and the path leader's commands with the
-supervisor's own meter (:func:`~gcf_mesh.analysis.meter.meter_for`), over the ticks the
+supervisor's own meter (the law's, :attr:`gcf_mesh.laws.base.Law.meter`), over the ticks the
 supervisor measured (all complete ticks of a torn file), so they equal the live figures.
 """
 
@@ -14,12 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from gcf_mesh.analysis.meter import TickMeter, meter_for
 from gcf_mesh.analysis.pace import deadlines_met, overload_reasons
+from gcf_mesh.laws import formation, law_of, parse_scenario
+from gcf_mesh.measurement import TickMeter
 from gcf_mesh.membership import decode_members
-from gcf_mesh.pfc_scenario import parse_any_scenario
 from gcf_mesh.recording.reader import Recording, read_recording
-from gcf_mesh.scenario import PLANT, RunSpec, Scenario
+from gcf_mesh.scenario import PLANT, RunSpec
 
 __all__ = ["Analysis", "analyze_file"]
 
@@ -139,12 +139,13 @@ def analyze_file(path: str | Path) -> Analysis:
     if not texts:
         raise ValueError(f"{path}: no scenario attachment: not a gcf-mesh recording")
     name, data = texts[0]
-    scenario = parse_any_scenario(data.decode(), f"{path}:{name}")
-    meter = meter_for(scenario)
-    if isinstance(scenario, Scenario):
+    scenario = parse_scenario(data.decode(), f"{path}:{name}")
+    meter = law_of(scenario).meter(scenario, True)
+    planned = formation(scenario)
+    if planned is not None:
         # Robots that joined or left: the membership from each change's tick on, as live.
         for msg in rec.messages.get("/membership", []):
-            meter.change(int(msg["tick"]), decode_members(scenario, msg["members"]))
+            meter.change(int(msg["tick"]), decode_members(planned, msg["members"]))
     live = rec.messages.get("/gcf/summary", [])
     limit = int(live[-1]["summary"]["last_tick"]) + 1 if live else math.inf
     for topic, msgs in rec.messages.items():

@@ -32,19 +32,26 @@ rigid formation's by the leader's heading relative to the formation, which the t
 ``e_f`` of :mod:`gcf_mesh.core.metrics` measures as it is.
 
 Shapes: poses ``(3, N)``, inputs ``(2, N)``, everything else ``(N,)`` (one entry per
-leader-follower pair); angles in radians, lengths in metres.
+leader-follower pair); angles in radians, lengths in metres. :func:`lpsi_inputs_one` is one
+pair's inputs in plain floats (a robot process's fast path), equal to :func:`lpsi_inputs`
+to rounding (a unit test holds it to 1e-12).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gcf_mesh.core.kinematics import wrap_angle
+from gcf_mesh.core.scalar import wrap_angle as wrap_one
 
 __all__ = [
     "lpsi_inputs",
+    "lpsi_inputs_one",
     "lpsi_rates",
+    "lpsi_value",
     "separation_bearing",
     "slot_separation_bearing",
 ]
@@ -118,3 +125,43 @@ def lpsi_rates(
     dl = v_f * np.cos(gamma) + d * w_f * np.sin(gamma) - v_l * np.cos(psi)
     dpsi = (v_l * np.sin(psi) - v_f * np.sin(gamma) + d * w_f * np.cos(gamma) - sep * w_l) / sep
     return dl, dpsi
+
+
+def lpsi_value(
+    leader: ArrayLike, follower: ArrayLike, l_d: ArrayLike, psi_d: ArrayLike, d: float
+) -> FloatArray:
+    """The law's Lyapunov candidate ``V = (l - l_d)^2 / 2 + l_d^2 wrap(psi - psi_d)^2 / 2``
+    [m^2] ``(N,)``: under the linearised dynamics ``V' = -a1 (l - l_d)^2 - a2 l_d^2
+    (psi - psi_d)^2 <= 0``, so a sampled increase is saturation, delay or the zero-order
+    hold at work."""
+    sep, psi, _ = separation_bearing(leader, follower, d)
+    ld = np.asarray(l_d, dtype=float)
+    bearing = wrap_angle(psi - np.asarray(psi_d, dtype=float))
+    return 0.5 * (sep - ld) ** 2 + 0.5 * ld**2 * bearing**2
+
+
+def lpsi_inputs_one(
+    leader: tuple[float, float, float],
+    leader_inputs: tuple[float, float],
+    follower: tuple[float, float, float],
+    l_d: float,
+    psi_d: float,
+    a1: float,
+    a2: float,
+    d: float,
+) -> tuple[float, float]:
+    """:func:`lpsi_inputs` for one pair, in floats: ``(v, omega)`` unsaturated."""
+    if d <= 0.0:
+        raise ValueError(f"l-psi needs the off-axis distance d > 0, got {d}")
+    xl, yl, th_l = leader
+    v_l, w_l = leader_inputs
+    dx = follower[0] - (xl - d * math.cos(th_l))
+    dy = follower[1] - (yl - d * math.sin(th_l))
+    sep = math.hypot(dx, dy)
+    psi = wrap_one(math.atan2(dy, dx) - th_l)
+    gamma = wrap_one(th_l + psi - follower[2])
+    bearing_error = wrap_one(psi_d - psi) if sep > MIN_SEPARATION else 0.0
+    rho = a1 * (l_d - sep) + v_l * math.cos(psi)
+    sigma = a2 * sep * bearing_error - v_l * math.sin(psi) + sep * w_l
+    c, s = math.cos(gamma), math.sin(gamma)
+    return rho * c - sigma * s, (rho * s + sigma * c) / d

@@ -10,8 +10,8 @@ from typing import Any
 
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.keys import validate_run_name
+from gcf_mesh.laws import load_scenario
 from gcf_mesh.limits import MAX_RUN_NAME_LENGTH
-from gcf_mesh.pfc_scenario import load_any_scenario
 from gcf_mesh.scenario import RunSpec, name_problem
 from gcf_mesh.transport.base import TransportError
 
@@ -55,7 +55,7 @@ def scenario_or_exit(path: str) -> RunSpec:
     """Load the scenario (under ``gcf-mesh up``, the copy the launcher validated and wrote
     to ``RUN_DIR/scenario.yaml``), or print the one-line error and exit with code 2."""
     try:
-        return load_any_scenario(path)
+        return load_scenario(path)
     except ScenarioError as err:
         print(f"gcf-mesh: error: {err}", file=sys.stderr)
         raise SystemExit(2) from None

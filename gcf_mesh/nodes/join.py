@@ -22,11 +22,12 @@ from dataclasses import dataclass
 from typing import Any
 
 from gcf_mesh import keys
+from gcf_mesh.laws import parse_formation
 from gcf_mesh.membership import decode_members
 from gcf_mesh.messages import JoinRequest, Roster, encode
 from gcf_mesh.nodes.robot import RobotNode
 from gcf_mesh.nodes.runtime import Counters, Inbox, RunClock, StopFlag
-from gcf_mesh.scenario import Scenario, parse_scenario
+from gcf_mesh.scenario import Scenario
 from gcf_mesh.transport import Transport
 
 __all__ = ["JoinError", "Joined", "join_mesh", "run_joined"]
@@ -108,7 +109,7 @@ def _ask(
                 raise JoinError(f"run {name!r} refused the join: {reply}")
             if isinstance(reply, int) and not isinstance(reply, bool):
                 try:
-                    base = parse_scenario(msg.scenario, f"<roster of {name}>")
+                    base = parse_formation(msg.scenario, f"<roster of {name}>")
                     scenario = decode_members(base, msg.members)
                 except ValueError:
                     continue  # not a roster this robot can run (a forgery): the real one comes

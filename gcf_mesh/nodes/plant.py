@@ -57,6 +57,7 @@ import numpy as np
 
 from gcf_mesh import keys
 from gcf_mesh.core.kinematics import rk4_step
+from gcf_mesh.laws import formation
 from gcf_mesh.limits import MAX_COORDINATE
 from gcf_mesh.messages import Control, PlantPose, Roster, VelocityCommand, encode
 from gcf_mesh.nodes.runtime import (
@@ -71,7 +72,7 @@ from gcf_mesh.nodes.runtime import (
     die_with_parent,
     message_window,
 )
-from gcf_mesh.scenario import RunSpec, Scenario
+from gcf_mesh.scenario import RunSpec
 from gcf_mesh.transport import Transport
 from gcf_mesh.transport.base import Publisher
 
@@ -110,8 +111,9 @@ class PlantNode:
         transport.subscribe(keys.control(run), self.inbox.callback(Control))
         transport.watch_liveliness(keys.alive_robots(run), self.lost.on_liveliness)
         self.roster: RosterFollower | None = None
-        if isinstance(scenario, Scenario) and not self.lockstep:
-            self.roster = RosterFollower(scenario, self.counters)
+        planned = formation(scenario)
+        if planned is not None and not self.lockstep:
+            self.roster = RosterFollower(planned, self.counters)
             transport.subscribe(keys.roster(run), self.inbox.callback(Roster))
         self.pubs: dict[int, Publisher] = {
             i: transport.publisher(keys.plant_pose(run, i), command=self.lockstep) for i in self.ids

@@ -54,6 +54,8 @@ from typing import Any
 
 from gcf_mesh import keys
 from gcf_mesh.core.scalar import clip, rk4_pose
+from gcf_mesh.laws import formation, law_of
+from gcf_mesh.laws.base import Inputs, Pose
 from gcf_mesh.limits import MAX_ANGLE, MAX_COORDINATE, MAX_SPEED, MAX_TURN_RATE
 from gcf_mesh.messages import (
     Control,
@@ -66,7 +68,6 @@ from gcf_mesh.messages import (
     decode,
     encode,
 )
-from gcf_mesh.nodes.controllers import Inputs, Pose, controller_for
 from gcf_mesh.nodes.runtime import (
     INBOX_LIMIT,
     Counters,
@@ -80,7 +81,7 @@ from gcf_mesh.nodes.runtime import (
     die_with_parent,
     message_window,
 )
-from gcf_mesh.scenario import RunSpec, Scenario
+from gcf_mesh.scenario import RunSpec
 from gcf_mesh.transport import Transport
 from gcf_mesh.transport.base import Subscription
 
@@ -186,7 +187,8 @@ class RobotNode:
         self.window = message_window(scenario)
         self.tick = 0  # the tick the loop is at (lockstep, and before the start)
         self.neighbours = scenario.neighbours(robot_id)
-        self.controller = controller_for(scenario, robot_id)
+        self.law = law_of(scenario)
+        self.controller = self.law.controller(scenario, robot_id, None)
         self._set_slot(self.controller.slot)
         robot = scenario.robots[scenario.index(robot_id)]
         net, seed, dt = scenario.network, scenario.seed, scenario.dt
@@ -223,8 +225,9 @@ class RobotNode:
             self._listen_to(j)
         t.subscribe(keys.control(run), self.inbox.callback(Control))
         self.roster: RosterFollower | None = None
-        if isinstance(scenario, Scenario) and not self.lockstep:
-            self.roster = RosterFollower(scenario, self.counters)
+        planned = formation(scenario)
+        if planned is not None and not self.lockstep:
+            self.roster = RosterFollower(planned, self.counters)
             t.subscribe(keys.roster(run), self.inbox.callback(Roster))
         self.state_pub = t.publisher(keys.robot_state(run, robot_id), command=self.lockstep)
         self.cmd_pub = t.publisher(keys.robot_cmd(run, robot_id), command=True)
@@ -314,7 +317,7 @@ class RobotNode:
                 self.heard[j] = -2
                 self._listen_to(j)
         self.neighbours = new
-        self.controller = controller_for(s, self.id, self.controller)
+        self.controller = self.law.controller(s, self.id, self.controller)
         self._set_slot(self.controller.slot)
 
     # --- receiving --------------------------------------------------------------------------

@@ -32,8 +32,8 @@ from pathlib import Path
 from typing import Any
 
 from gcf_mesh import keys
-from gcf_mesh.analysis.meter import meter_for
 from gcf_mesh.analysis.pace import Pace
+from gcf_mesh.laws import formation, law_of
 from gcf_mesh.limits import MAX_ROBOTS
 from gcf_mesh.membership import (
     JoinPlan,
@@ -67,7 +67,7 @@ from gcf_mesh.nodes.runtime import (
 )
 from gcf_mesh.recording.background import BackgroundRecorder
 from gcf_mesh.recording.recorder import Recorder
-from gcf_mesh.scenario import RunSpec, Scenario
+from gcf_mesh.scenario import RunSpec
 from gcf_mesh.transport import Transport
 
 __all__ = ["Supervisor", "main"]
@@ -108,7 +108,8 @@ class Supervisor:
         self.counters = Counters()
         self.inbox = Inbox(self.counters)
         self.ids = scenario.ids
-        self.meter = meter_for(scenario, history=False)  # memory must not grow with the run
+        # Memory must not grow with the run: no per-tick history.
+        self.meter = law_of(scenario).meter(scenario, False)
         self.recorder = recorder
         self.pace = Pace(scenario.dt, scenario.clock.time_scale, scenario.clock.mode == "realtime")
         self.overload_said = False  # the "overloaded" event goes out once
@@ -294,9 +295,9 @@ class Supervisor:
 
     def _admit(self, msg: JoinRequest) -> JoinPlan | str:
         """The plan that admits ``msg``'s robot, or why it cannot be admitted."""
-        current = self.current
-        if not isinstance(current, Scenario):
-            return "robots can join GCF runs only"
+        current = formation(self.current)
+        if current is None:
+            return f"robots cannot join {self.current.law} runs (the law has no groups to join)"
         if self.s.clock.mode != "realtime":
             return "robots can join realtime runs only (a lockstep run waits for a fixed set)"
         if self.stopping:
@@ -320,8 +321,8 @@ class Supervisor:
     def _leave(self, rid: int, wall: float) -> None:
         """Re-plan without robot ``rid``; its id is not given again (a robot that was slow
         to come could still start with it)."""
-        current = self.current
-        if not isinstance(current, Scenario) or self.s.clock.mode != "realtime":
+        current = formation(self.current)
+        if current is None or self.s.clock.mode != "realtime":
             return
         try:
             after = plan_leave(current, rid)
@@ -350,15 +351,17 @@ class Supervisor:
     ) -> None:
         words = "joined" if kind == "join" else "left"
         self.membership_log.append(f"t {tick * self.s.dt:.2f} s: robot {rid} {words} group {group}")
-        if self.recorder is not None and isinstance(self.current, Scenario):
+        current = formation(self.current)
+        if self.recorder is not None and current is not None:
             self.recorder.membership(
-                kind, rid, tick, self.version, encode_members(self.current), wall, group, slot
+                kind, rid, tick, self.version, encode_members(current), wall, group, slot
             )
 
     def _publish_roster(self) -> None:
         if self.start_wall is None:
             return
-        members = encode_members(self.current) if isinstance(self.current, Scenario) else {}
+        current = formation(self.current)
+        members = encode_members(current) if current is not None else {}
         self.roster_pub.put(
             encode(
                 Roster(
@@ -613,7 +616,7 @@ class Supervisor:
     def _status(self, window: float) -> dict[str, Any]:
         per, overall = self.convergence()
         m = self.meter
-        current = self.current if isinstance(self.current, Scenario) else None
+        current = formation(self.current)
         rates = {k: (self.rates[k] - self.rate_window[k]) / max(window, 1e-9) for k in self.rates}
         self.rate_window = dict(self.rates)
         dropped = sum(
@@ -759,7 +762,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     scenario = scenario_or_exit(args.scenario)
-    if isinstance(scenario, Scenario) and scenario.clock.mode == "realtime":
+    if formation(scenario) is not None and scenario.clock.mode == "realtime":
         # Re-planning a departure assigns slots with scipy: import it now, not in the
         # middle of the run when the first robot leaves (it takes a noticeable while).
         import scipy.optimize  # noqa: F401

@@ -21,7 +21,7 @@ from collections import Counter, deque
 from pathlib import Path
 from typing import Any
 
-from gcf_mesh.analysis.meter import TickRow
+from gcf_mesh.measurement import TickRow
 from gcf_mesh.messages import LinkReport, PlantPose, RobotState, VelocityCommand
 from gcf_mesh.recording.recorder import Recorder
 

@@ -23,11 +23,12 @@ from mcap.data_stream import RecordBuilder
 from mcap.writer import CompressionType, Writer
 
 from gcf_mesh import __version__
-from gcf_mesh.analysis.meter import TickRow
+from gcf_mesh.laws import formation
+from gcf_mesh.measurement import TickRow
 from gcf_mesh.messages import LinkReport, PlantPose, RobotState, VelocityCommand
 from gcf_mesh.netem import LinkStats
 from gcf_mesh.recording.schemas import schema_bytes, to_time
-from gcf_mesh.scenario import RunSpec, Scenario
+from gcf_mesh.scenario import RunSpec
 
 __all__ = ["Recorder", "git_revision"]
 
@@ -140,6 +141,7 @@ class Recorder:
             media_type="application/yaml",
             data=scenario.text.encode(),
         )
+        planned = formation(scenario)
         metadata = {
             "run": run,
             "scenario": scenario.name,
@@ -148,11 +150,9 @@ class Recorder:
             "git_revision": git_revision(),
             "clock": scenario.clock.mode,
             "law": scenario.law,
-            "topology": "ring",
+            "topology": planned.topology_mode if planned is not None else "ring",
+            **scenario.controller.metadata(),
         }
-        if isinstance(scenario, Scenario):
-            metadata["consensus"] = scenario.controller.consensus
-            metadata["topology"] = scenario.topology_mode
         self._w.add_metadata("gcf_mesh", metadata)
 
     # --- low level ---------------------------------------------------------------------------

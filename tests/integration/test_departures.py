@@ -56,7 +56,7 @@ def _check_after(summary: dict[str, Any] | None, err: str, rc: int, gone: list[i
     leader = 1
     for rid in summary["members"]:
         if rid != leader:
-            final = summary["robots"][str(rid)]["final_e_f"]
+            final = summary["robots"][str(rid)]["error"]
             assert abs(final) < summary["tolerance"], (rid, final)
     left = [m for m in read_recording(summary["recording"]).messages["/membership"]]
     assert sorted(m["robot_id"] for m in left if m["event"] == "leave") == sorted(gone)

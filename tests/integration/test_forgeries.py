@@ -31,6 +31,7 @@ import numpy as np
 import pytest
 
 from gcf_mesh import keys
+from gcf_mesh.laws import load_scenario
 from gcf_mesh.membership import encode_members
 from gcf_mesh.messages import (
     JoinRequest,
@@ -43,7 +44,7 @@ from gcf_mesh.messages import (
     encode,
 )
 from gcf_mesh.recording.reader import read_recording
-from gcf_mesh.scenario import Scenario, load_scenario
+from gcf_mesh.scenario import Scenario
 from gcf_mesh.transport.zenoh_transport import ZenohTransport
 from tests.integration.conftest import (
     Up,
@@ -237,7 +238,7 @@ def test_the_forged_robots_did_not_fly_off(forged: dict[str, Any]) -> None:
             if m["tick"] in lead
         ]
         assert max(gap) < 20.0, (rid, max(gap))
-        final = summary["robots"][str(rid)]["final_e_f"]
+        final = summary["robots"][str(rid)]["error"]
         assert final is not None and abs(final) <= s.tolerance, (rid, final)
 
 

@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 
 from gcf_mesh import keys
+from gcf_mesh.laws import load_scenario
 from gcf_mesh.membership import encode_members, plan_leave
 from gcf_mesh.messages import Control, JoinRequest, Roster, encode
 from gcf_mesh.recording.reader import read_recording
-from gcf_mesh.scenario import load_scenario
 from gcf_mesh.transport.zenoh_transport import ZenohTransport
 from tests.integration.conftest import (
     await_join,

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from gcf_mesh.analysis.analyze import analyze_file
-from gcf_mesh.pfc_scenario import load_pfc_scenario
-from gcf_mesh.pfc_sim import simulate_pfc
+from gcf_mesh.laws import load_scenario
+from gcf_mesh.laws.pfc.simulate import simulate_pfc
 from gcf_mesh.recording.reader import read_recording
 from tests.integration.conftest import scenario_file
 
@@ -27,7 +27,7 @@ def test_pfc_lockstep_with_ideal_network_matches_the_simulator(up: Any, tmp_path
     rc, summary, err = u.finish()
     assert rc == 0, err
     assert summary is not None and summary["converged"] and summary["stopped_by"] == "hold"
-    s = load_pfc_scenario(path)
+    s = load_scenario(path)
     r = simulate_pfc(s)
     assert summary["convergence_time"] == pytest.approx(r.convergence_time)
     tick = summary["ticks"] - 1

@@ -31,7 +31,8 @@ import pytest
 from mcap.reader import make_reader
 from scipy.optimize import least_squares
 
-from gcf_mesh.scenario import RunSpec, load_scenario
+from gcf_mesh.laws import load_scenario
+from gcf_mesh.scenario import RunSpec
 from tests.integration.conftest import scenario_file
 
 pytestmark = pytest.mark.integration

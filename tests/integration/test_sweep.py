@@ -9,10 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from gcf_mesh.pfc_scenario import load_pfc_scenario
-from gcf_mesh.pfc_sim import simulate_pfc
-from gcf_mesh.scenario import load_scenario
-from gcf_mesh.simulate import simulate
+from gcf_mesh.laws import load_scenario
+from gcf_mesh.laws.gcf.simulate import simulate
+from gcf_mesh.laws.pfc.simulate import simulate_pfc
 from tests.integration.conftest import CONFIGS, scenario_file
 
 pytestmark = pytest.mark.integration
@@ -70,7 +69,7 @@ def test_sweep_a_pfc_file(tmp_path: Path) -> None:
     with open(out / "sweep.csv") as f:
         rows = {float(r["latency_s"]): r for r in csv.DictReader(f)}
     assert set(rows) == {0.0, 0.05} and {r["law"] for r in rows.values()} == {"pfc"}
-    t_sim = simulate_pfc(load_pfc_scenario(path)).convergence_time
+    t_sim = simulate_pfc(load_scenario(path)).convergence_time
     assert t_sim is not None
     assert float(rows[0.0]["convergence_time_s"]) == pytest.approx(t_sim)
     assert (out / "heatmap-pfc.png").read_bytes()[:4] == b"\x89PNG"

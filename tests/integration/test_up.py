@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gcf_mesh.scenario import load_scenario
-from gcf_mesh.simulate import simulate
+from gcf_mesh.laws import load_scenario
+from gcf_mesh.laws.gcf.simulate import simulate
 from tests.integration.conftest import CONFIGS, group_alive, port_is_closed, scenario_file
 
 pytestmark = pytest.mark.integration

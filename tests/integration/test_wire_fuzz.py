@@ -27,6 +27,7 @@ import pytest
 import yaml
 
 from gcf_mesh import keys
+from gcf_mesh.laws import load_scenario
 from gcf_mesh.membership import encode_members
 from gcf_mesh.messages import (
     Control,
@@ -41,7 +42,7 @@ from gcf_mesh.messages import (
     decode,
     encode,
 )
-from gcf_mesh.scenario import Scenario, load_scenario
+from gcf_mesh.scenario import Scenario
 from gcf_mesh.transport.zenoh_transport import ZenohTransport
 from tests.integration.conftest import CONFIGS, run_started, scenario_file, sleep_until
 

@@ -11,11 +11,11 @@ from typing import Any
 
 import pytest
 
+from gcf_mesh.laws import load_scenario
 from gcf_mesh.messages import PlantPose
 from gcf_mesh.recording.background import BackgroundRecorder
 from gcf_mesh.recording.reader import read_recording
 from gcf_mesh.recording.recorder import Recorder
-from gcf_mesh.scenario import load_scenario
 
 FIG8 = Path(__file__).resolve().parents[2] / "configs" / "fig08_triangle_column.yaml"
 

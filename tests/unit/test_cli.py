@@ -16,7 +16,7 @@ import yaml
 from gcf_mesh import launch
 from gcf_mesh.cli import app, listen_problem
 from gcf_mesh.generate import generated_scenario, generated_yaml
-from gcf_mesh.pfc_scenario import load_any_scenario
+from gcf_mesh.laws import load_scenario
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 FIG8 = CONFIGS / "fig08_triangle_column.yaml"
@@ -206,7 +206,7 @@ def test_credential_files_must_be_regular_files(
 
 
 def test_machine_capacity_rule() -> None:
-    s = load_any_scenario(FIG8)  # realtime, 20 Hz
+    s = load_scenario(FIG8)  # realtime, 20 Hz
     gb = 2.0**30
     per_robot = 20.0 * (launch.ROBOT_TICK_CPU + launch.MESH_TICK_CPU)  # cores
     two = launch.machine_capacity(s, cores=2, available=24 * gb)[0]
@@ -225,7 +225,7 @@ def test_machine_capacity_rule() -> None:
 
 
 def test_up_warns_before_a_run_that_may_not_keep_real_time() -> None:
-    s = load_any_scenario(FIG8)
+    s = load_scenario(FIG8)
     assert launch.load_warning(s, cores=2) is None  # 5 robots
     per_robot = launch.cpu_estimate(s, 1) - launch.MESH_IDLE_CORES
     n = int((1.75 - launch.MESH_IDLE_CORES) / per_robot)  # 80-90 % of two cores

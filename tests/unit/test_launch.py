@@ -13,7 +13,7 @@ import pytest
 
 from gcf_mesh import launch
 from gcf_mesh.launch import Mesh
-from gcf_mesh.scenario import load_scenario
+from gcf_mesh.laws import load_scenario
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from gcf_mesh.core.formations import shape_slots
+from gcf_mesh.laws import load_scenario
 from gcf_mesh.membership import (
     MembershipError,
     decode_members,
@@ -17,7 +18,7 @@ from gcf_mesh.membership import (
     plan_leave,
 )
 from gcf_mesh.messages import Roster, decode, encode
-from gcf_mesh.scenario import Scenario, load_scenario
+from gcf_mesh.scenario import Scenario
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 

@@ -8,10 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcf_mesh.analysis.meter import STALL_TICKS, WAIT_TICKS, FormationMeter
 from gcf_mesh.core.formations import slots_to_world
+from gcf_mesh.laws import load_scenario
+from gcf_mesh.laws.gcf.meter import FormationMeter
+from gcf_mesh.measurement import STALL_TICKS, WAIT_TICKS
 from gcf_mesh.membership import plan_join, plan_leave
-from gcf_mesh.scenario import Scenario, load_scenario
+from gcf_mesh.scenario import Scenario
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 DT = 0.05
@@ -111,8 +113,8 @@ def test_incremental_report_equals_the_core_definitions_and_needs_no_history() -
     report = full.robot_report()
     for col, rid in enumerate(full.robots):
         mine = errors[:, col][~np.isnan(errors[:, col])]
-        assert report[str(rid)]["final_e_f"] == mine[-1]
-        assert report[str(rid)]["peak_abs_e_f"] == np.abs(mine).max()
+        assert report[str(rid)]["error"] == mine[-1]
+        assert report[str(rid)]["peak_error"] == np.abs(mine).max()
         expected = sum(
             int(lyapunov_increases(values[a:b, col : col + 1])[0]) for a, b in ((0, 60), (60, 120))
         )

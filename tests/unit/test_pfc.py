@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcf_mesh.analysis.meter import RingMeter
 from gcf_mesh.core.kinematics import point_velocity, saturate
 from gcf_mesh.core.pfc import (
     alpha_errors,
@@ -24,10 +23,11 @@ from gcf_mesh.core.pfc import (
     spiral_layout,
     unicycle_inputs,
 )
+from gcf_mesh.laws import load_scenario, parse_scenario
+from gcf_mesh.laws.pfc.controller import PfcController
+from gcf_mesh.laws.pfc.meter import RingMeter
+from gcf_mesh.laws.pfc.simulate import simulate_pfc
 from gcf_mesh.messages import RobotState
-from gcf_mesh.nodes.controllers import PfcController
-from gcf_mesh.pfc_scenario import load_pfc_scenario, parse_pfc_scenario
-from gcf_mesh.pfc_sim import simulate_pfc
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
@@ -118,11 +118,11 @@ def test_pfc_error_and_polar() -> None:
 
 
 def test_fig13_converges_on_unicycles() -> None:
-    s = load_pfc_scenario(CONFIGS / "fig13_spiral_pfc.yaml")
+    s = load_scenario(CONFIGS / "fig13_spiral_pfc.yaml")
     r = simulate_pfc(s)
     t = r.convergence_time
     assert t is not None and t < s.duration - 5
-    assert np.all(np.abs(r.radius_error[-1]) < 0.01)
+    assert np.all(np.abs(r.traces["radius_error"][-1]) < 0.01)
     # Order preservation (the reference's Definition 1): the ring order never changes.
     for k in range(0, len(r.times), 50):
         _, theta = polar(r.poses[k, :2].T, np.array(s.target))
@@ -135,27 +135,25 @@ def test_fig13_converges_on_unicycles() -> None:
 def test_pfc_scenario_errors_name_the_field() -> None:
     text = (CONFIGS / "fig13_spiral_pfc.yaml").read_text()
     with pytest.raises(ValueError, match=r"pfc\.k_r"):
-        parse_pfc_scenario(text.replace("k_r: 1.0", "k_r: -1.0"), "x.yaml")
+        parse_scenario(text.replace("k_r: 1.0", "k_r: -1.0"), "x.yaml")
     with pytest.raises(ValueError, match=r"pfc\.spiral\.r0"):
-        parse_pfc_scenario(text.replace("r0: 1.5", "r0: 0"), "x.yaml")
+        parse_scenario(text.replace("r0: 1.5", "r0: 0"), "x.yaml")
     with pytest.raises(ValueError, match=r"pfc\.colour"):
-        parse_pfc_scenario(
-            text.replace("  k_theta: 1.0", "  k_theta: 1.0\n  colour: red"), "x.yaml"
-        )
+        parse_scenario(text.replace("  k_theta: 1.0", "  k_theta: 1.0\n  colour: red"), "x.yaml")
 
 
 def test_pfc_scenario_network_names_only_ring_edges() -> None:
     text = (CONFIGS / "fig13_spiral_pfc.yaml").read_text()
-    s = parse_pfc_scenario(text, "x.yaml")
+    s = parse_scenario(text, "x.yaml")
     behind, ahead = s.ring_neighbours(1)
     far = next(i for i in s.ids if i not in (1, behind, ahead))
     ok = text + f"network:\n  links:\n    - {{from: {ahead}, to: 1, latency: 0.1}}\n"
-    assert parse_pfc_scenario(ok, "x.yaml").network.link(ahead, 1).latency == 0.1
+    assert parse_scenario(ok, "x.yaml").network.link(ahead, 1).latency == 0.1
     bad = text + f"network:\n  links:\n    - {{from: {far}, to: 1, latency: 0.1}}\n"
     with pytest.raises(ValueError, match=r"network\.links\[0\]\.to.*does not hear"):
-        parse_pfc_scenario(bad, "x.yaml")
+        parse_scenario(bad, "x.yaml")
     with pytest.raises(ValueError, match=r"clock\.mode"):
-        parse_pfc_scenario(text + "clock: {mode: warp}\n", "x.yaml")
+        parse_scenario(text + "clock: {mode: warp}\n", "x.yaml")
 
 
 def test_ring_adjacency_hears_ahead_and_behind() -> None:
@@ -163,7 +161,7 @@ def test_ring_adjacency_hears_ahead_and_behind() -> None:
     a = ring_adjacency(order)
     assert a.sum(axis=1).tolist() == [2.0] * 4 and np.array_equal(a, a.T)
     assert a[0, 2] == a[0, 3] == 1 and a[0, 1] == 0  # robot 0 sits between 2 and 3
-    s = load_pfc_scenario(CONFIGS / "fig13_spiral_pfc.yaml")
+    s = load_scenario(CONFIGS / "fig13_spiral_pfc.yaml")
     for rid in s.ids:
         assert set(s.neighbours(rid)) == set(s.ring_neighbours(rid))
 
@@ -171,7 +169,7 @@ def test_ring_adjacency_hears_ahead_and_behind() -> None:
 def test_a_robot_computes_its_own_step_from_its_two_neighbours() -> None:
     # PfcController (one robot process, the 3-robot ring) must give exactly what the whole
     # ring step gives that robot, on arbitrary poses and inputs.
-    s = load_pfc_scenario(CONFIGS / "fig13_spiral_pfc.yaml")
+    s = load_scenario(CONFIGS / "fig13_spiral_pfc.yaml")
     rng = np.random.default_rng(3)
     n = len(s.robots)
     poses = np.vstack((rng.uniform(-6, 6, (2, n)), rng.uniform(-3, 3, n)))
@@ -213,7 +211,7 @@ def _state(rid: int, pose: np.ndarray, inputs: np.ndarray, stamp: float) -> Robo
 
 
 def test_ring_meter_measures_what_the_simulator_does() -> None:
-    s = load_pfc_scenario(CONFIGS / "fig13_spiral_pfc.yaml")
+    s = load_scenario(CONFIGS / "fig13_spiral_pfc.yaml")
     r = simulate_pfc(s)
     meter = RingMeter(s)
     for k in range(0, 400):

@@ -8,10 +8,11 @@ import time
 from pathlib import Path
 
 from gcf_mesh import keys
+from gcf_mesh.laws import load_scenario
 from gcf_mesh.messages import PlantPose, decode
 from gcf_mesh.nodes.plant import PlantNode
 from gcf_mesh.nodes.runtime import RunClock, StopFlag
-from gcf_mesh.scenario import ClockSpec, load_scenario
+from gcf_mesh.scenario import ClockSpec
 from gcf_mesh.transport import MemoryBus, MemoryTransport
 
 FIG9 = Path(__file__).resolve().parents[2] / "configs" / "fig09_triangle.yaml"

@@ -17,11 +17,12 @@ import pytest
 
 from gcf_mesh import keys
 from gcf_mesh.core.kinematics import rk4_step
+from gcf_mesh.laws import load_scenario
 from gcf_mesh.messages import VelocityCommand, encode
 from gcf_mesh.netem import LinkConfig
 from gcf_mesh.nodes.plant import PlantNode
 from gcf_mesh.nodes.runtime import RunClock, StopFlag
-from gcf_mesh.scenario import ClockSpec, NetworkSpec, Scenario, load_scenario
+from gcf_mesh.scenario import ClockSpec, NetworkSpec, Scenario
 from gcf_mesh.transport import MemoryBus, MemoryTransport
 
 FIG8 = Path(__file__).resolve().parents[2] / "configs" / "fig08_triangle_column.yaml"

@@ -15,11 +15,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 
-from gcf_mesh.analysis.meter import FormationMeter, TickRow
+from gcf_mesh.laws import load_scenario
+from gcf_mesh.laws.gcf.meter import FormationMeter
+from gcf_mesh.measurement import TickRow
 from gcf_mesh.messages import PlantPose, RobotState, VelocityCommand
 from gcf_mesh.recording.recorder import Recorder, scene_period
 from gcf_mesh.recording.schemas import to_time
-from gcf_mesh.scenario import load_scenario
 from tests.unit.test_wire_properties import MESSAGES
 
 FIG8 = Path(__file__).resolve().parents[2] / "configs" / "fig08_triangle_column.yaml"

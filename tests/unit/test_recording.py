@@ -13,12 +13,12 @@ import pytest
 from mcap.reader import make_reader
 
 from gcf_mesh.analysis.analyze import analyze_file
-from gcf_mesh.analysis.meter import FormationMeter
+from gcf_mesh.laws import load_scenario
+from gcf_mesh.laws.gcf.meter import FormationMeter
+from gcf_mesh.laws.gcf.simulate import simulate
 from gcf_mesh.messages import PlantPose, VelocityCommand
 from gcf_mesh.recording.reader import read_recording, recover
 from gcf_mesh.recording.recorder import Recorder
-from gcf_mesh.scenario import load_scenario
-from gcf_mesh.simulate import simulate
 
 FIG8 = Path(__file__).resolve().parents[2] / "configs" / "fig08_triangle_column.yaml"
 
@@ -143,7 +143,7 @@ def test_values_are_finite_json(tmp_path: Path) -> None:
 
 
 def test_meter_skips_a_tick_that_lost_a_pose() -> None:
-    from gcf_mesh.analysis.meter import WAIT_TICKS
+    from gcf_mesh.measurement import WAIT_TICKS
 
     s = load_scenario(FIG8)
     meter = FormationMeter(s)

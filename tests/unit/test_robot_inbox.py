@@ -10,11 +10,12 @@ from typing import Any
 import pytest
 
 from gcf_mesh import keys
+from gcf_mesh.laws import load_scenario
 from gcf_mesh.messages import Control, PlantPose, RobotState, encode
 from gcf_mesh.nodes import robot as robot_module
 from gcf_mesh.nodes.robot import ZENOH_RUNTIME, RobotNode, _RobotInbox
 from gcf_mesh.nodes.runtime import Counters, RunClock, StopFlag
-from gcf_mesh.scenario import ClockSpec, load_scenario
+from gcf_mesh.scenario import ClockSpec
 from gcf_mesh.transport import MemoryBus, MemoryTransport
 
 FIG8 = Path(__file__).resolve().parents[2] / "configs" / "fig08_triangle_column.yaml"

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from gcf_mesh import keys
+from gcf_mesh.laws import load_scenario
 from gcf_mesh.membership import encode_members, plan_join
 from gcf_mesh.messages import PlantPose, RobotState, Roster, VelocityCommand, decode, encode
 from gcf_mesh.netem import LinkConfig
@@ -33,7 +34,7 @@ from gcf_mesh.nodes.runtime import (
     message_window,
     roster_lead,
 )
-from gcf_mesh.scenario import ClockSpec, NetworkSpec, Scenario, load_scenario
+from gcf_mesh.scenario import ClockSpec, NetworkSpec, Scenario
 from gcf_mesh.transport import MemoryBus, MemoryTransport
 from gcf_mesh.transport.memory import key_matches
 
@@ -155,7 +156,7 @@ def test_robot_counts_forged_sender() -> None:
 
 
 def test_robot_follows_like_the_simulator_at_tick_zero() -> None:
-    from gcf_mesh.simulate import simulate
+    from gcf_mesh.laws.gcf.simulate import simulate
 
     h = Harness()
     for j in (2, 3, 4, 5):

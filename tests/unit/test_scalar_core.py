@@ -30,10 +30,10 @@ from gcf_mesh.core.control import (
 )
 from gcf_mesh.core.kinematics import point_velocity, rk4_step, saturate, wrap_angle
 from gcf_mesh.generate import generated_yaml
-from gcf_mesh.laws import build_leader_law
+from gcf_mesh.laws import parse_scenario
+from gcf_mesh.laws.formation import build_leader_law
+from gcf_mesh.laws.gcf.controller import GcfController
 from gcf_mesh.messages import RobotState
-from gcf_mesh.nodes.controllers import GcfController
-from gcf_mesh.scenario import parse_scenario
 
 TOL = 1e-12
 SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -20,8 +20,7 @@ import yaml
 
 from gcf_mesh.cli import app
 from gcf_mesh.errors import ScenarioError
-from gcf_mesh.pfc_scenario import is_pfc_file
-from gcf_mesh.scenario import load_scenario, parse_scenario
+from gcf_mesh.laws import load_scenario, parse_scenario
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
@@ -212,11 +211,11 @@ def test_file_not_found(tmp_path: Path) -> None:
     assert proc.stderr.strip() == f"gcf-mesh: error: {missing}: file not found"
 
 
-GCF_FILES = sorted(p for p in CONFIGS.glob("*.yaml") if not is_pfc_file(p.read_text()))
+GCF_FILES = sorted(p for p in CONFIGS.glob("*.yaml") if load_scenario(p).law != "pfc")
 
 
 def test_every_shipped_file_is_gcf_or_pfc() -> None:
-    pfc = [p.name for p in CONFIGS.glob("*.yaml") if is_pfc_file(p.read_text())]
+    pfc = [p.name for p in CONFIGS.glob("*.yaml") if load_scenario(p).law == "pfc"]
     assert pfc == ["fig13_spiral_pfc.yaml"]
     assert len(GCF_FILES) >= 9
 

@@ -513,12 +513,13 @@ def _forbid_starting(monkeypatch: pytest.MonkeyPatch) -> None:
     def started(*args: Any, **kwargs: Any) -> Any:
         raise Started(f"started {args!r}")
 
-    import gcf_mesh.launch
-    import gcf_mesh.pfc_sim
-    import gcf_mesh.simulate
+    import dataclasses
 
-    monkeypatch.setattr(gcf_mesh.simulate, "simulate", started)
-    monkeypatch.setattr(gcf_mesh.pfc_sim, "simulate_pfc", started)
+    import gcf_mesh.launch
+    from gcf_mesh.laws import LAWS
+
+    for name, law in LAWS.items():
+        monkeypatch.setitem(LAWS, name, dataclasses.replace(law, simulate=started))
     monkeypatch.setattr(gcf_mesh.launch, "run_up", started)
     monkeypatch.setattr(subprocess, "Popen", started)
 

@@ -18,10 +18,11 @@ from hypothesis import strategies as st
 from hypothesis.control import currently_in_test_context
 
 from gcf_mesh.errors import ScenarioError
-from gcf_mesh.pfc_scenario import PfcScenario, parse_any_scenario
-from gcf_mesh.pfc_sim import simulate_pfc
+from gcf_mesh.laws import parse_scenario
+from gcf_mesh.laws.gcf.simulate import simulate
+from gcf_mesh.laws.pfc.scenario import PfcScenario
+from gcf_mesh.laws.pfc.simulate import simulate_pfc
 from gcf_mesh.scenario import Scenario
-from gcf_mesh.simulate import simulate
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
@@ -127,7 +128,7 @@ def _note(what: str) -> None:
 def load_or_refuse(text: str) -> Scenario | PfcScenario | None:
     """The scenario, or None after checking the refusal is a proper one."""
     try:
-        s = parse_any_scenario(text, "prop.yaml")
+        s = parse_scenario(text, "prop.yaml")
     except ScenarioError as err:
         _note("refused")
         assert err.source == "prop.yaml"
@@ -147,8 +148,8 @@ def runs_a_few_ticks(s: Scenario | PfcScenario) -> None:
         assert np.all(np.isfinite(r.poses)) and np.all(np.isfinite(r.error))
     else:
         result = simulate(short)
-        assert np.all(np.isfinite(result.poses)) and np.all(np.isfinite(result.e_f))
-        assert np.all(np.isfinite(result.lyapunov))
+        assert np.all(np.isfinite(result.poses)) and np.all(np.isfinite(result.error))
+        assert np.all(np.isfinite(result.value))
 
 
 def dump(doc: Any) -> str:

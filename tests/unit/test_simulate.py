@@ -9,12 +9,11 @@ import numpy as np
 import pytest
 
 from gcf_mesh.core.kinematics import rk4_step
-from gcf_mesh.pfc_scenario import is_pfc_file
-from gcf_mesh.scenario import load_scenario
-from gcf_mesh.simulate import simulate
+from gcf_mesh.laws import load_scenario
+from gcf_mesh.laws.gcf.simulate import simulate
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
-SHIPPED = sorted(p for p in CONFIGS.glob("*.yaml") if not is_pfc_file(p.read_text()))
+SHIPPED = sorted(p for p in CONFIGS.glob("*.yaml") if load_scenario(p).law != "pfc")
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
@@ -26,10 +25,10 @@ def test_every_shipped_scenario_converges(path: Path) -> None:
     # Converged means the formation holds to the end: every follower inside the tolerance
     # from t on, and the run went on for a while after it did.
     after = r.times >= t
-    assert np.all(np.abs(r.e_f[after]) < s.tolerance)
+    assert np.all(np.abs(r.error[after]) < s.tolerance)
     assert t < r.times[-1] - 2.0
     # Initially the formation is not formed: this is not a trivially converged case.
-    assert np.abs(r.e_f[0]).max() > 10 * s.tolerance
+    assert np.abs(r.error[0]).max() > 10 * s.tolerance
 
 
 def test_same_scenario_gives_identical_runs() -> None:

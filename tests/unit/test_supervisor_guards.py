@@ -11,6 +11,7 @@ from typing import Any
 import pytest
 
 from gcf_mesh import keys
+from gcf_mesh.laws import load_scenario
 from gcf_mesh.limits import MAX_TICK
 from gcf_mesh.membership import plan_join
 from gcf_mesh.messages import (
@@ -24,7 +25,7 @@ from gcf_mesh.messages import (
 from gcf_mesh.nodes import supervisor as sup_mod
 from gcf_mesh.nodes.runtime import StopFlag
 from gcf_mesh.nodes.supervisor import Supervisor, _Liveliness
-from gcf_mesh.scenario import ClockSpec, Scenario, load_scenario
+from gcf_mesh.scenario import ClockSpec, Scenario
 from gcf_mesh.transport import MemoryBus, MemoryTransport
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"

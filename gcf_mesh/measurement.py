@@ -1,7 +1,9 @@
 """Measuring a formation from a stream of poses and the path leader's commands.
 
-:class:`FormationMeter` measures GCF (and Kanayama) runs, :class:`RingMeter` PFC runs;
-:func:`meter_for` picks the one for a scenario.
+:class:`TickMeter` does everything but the law's own error: each law's meter subclasses it
+(its ``meter`` in :mod:`gcf_mesh.laws`) and says what is measured in ``_configure`` and
+``_evaluate``. It is its own module because the supervisor, the recorder and ``analyze`` all
+use it.
 
 The supervisor feeds it live; ``gcf-mesh analyze`` feeds it the poses and commands recorded
 in an MCAP file. Both therefore compute ``e_f`` (Eq. 32), the Lyapunov function (Eq. 29) and
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import hashlib
 import struct
+from abc import ABC, abstractmethod
 from array import array
 from dataclasses import dataclass
 from typing import Any
@@ -32,20 +35,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gcf_mesh.core.formations import slots_to_world
-from gcf_mesh.core.metrics import formation_error, lyapunov, slot_errors
-from gcf_mesh.core.pfc import alpha_errors, pfc_error, polar
-from gcf_mesh.pfc_scenario import PfcScenario
-from gcf_mesh.scenario import RunSpec, Scenario
+from gcf_mesh.scenario import RunSpec
 
 __all__ = [
     "STALL_TICKS",
     "WAIT_TICKS",
-    "FormationMeter",
-    "RingMeter",
     "TickMeter",
     "TickRow",
-    "meter_for",
+    "robot_summary",
+    "sample_time",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -55,6 +53,23 @@ WAIT_TICKS = 10
 
 STALL_TICKS = 10 * WAIT_TICKS
 """Ticks of poses after which an incomplete tick is skipped even though none completes."""
+
+
+def sample_time(t: float | None) -> float | None:
+    """A sample time without the float noise of ``k * dt`` (1 us resolution)."""
+    return None if t is None else round(t, 6)
+
+
+def robot_summary(
+    convergence: float | None, error: float | None, peak: float | None, increases: int
+) -> dict[str, Any]:
+    """One robot's entry of a summary: the same keys for every law, live or in process."""
+    return {
+        "convergence_time": sample_time(convergence),
+        "error": error,
+        "peak_error": peak,
+        "lyapunov_increases": increases,
+    }
 
 
 @dataclass(frozen=True)
@@ -78,7 +93,7 @@ class TickRow:
     spec: RunSpec
 
 
-class TickMeter:
+class TickMeter(ABC):
     """Turns poses (and leader commands) into measured ticks, in tick order; subclasses
     say what is measured in :meth:`_configure` and :meth:`_evaluate`.
 
@@ -283,13 +298,13 @@ class TickMeter:
             k, t, self.ids, self.followers, e_f, v, arr, targets, self._cmd, self.leader, self.s
         )
 
+    @abstractmethod
     def _configure(self, scenario: RunSpec) -> tuple[tuple[int, ...], int | None]:
         """Prepare to measure ``scenario``; return its followers and leader."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _evaluate(self, poses: FloatArray, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``e_f`` ``(M,)``, ``V`` ``(M,)`` and targets ``(2, N)`` from poses ``(3, N)``."""
-        raise NotImplementedError
 
     # --- results ----------------------------------------------------------------------------
 
@@ -335,16 +350,14 @@ class TickMeter:
         return max(self._outside.get(robot_id, -1) + 1, self._first[robot_id])
 
     def robot_report(self) -> dict[str, dict[str, Any]]:
-        """Per robot of :attr:`robots`: convergence time, final and peak ``|e_f|`` [m] over
-        its own samples, and how often its ``V`` grew (Eq. 31 says never)."""
+        """Per robot of :attr:`robots` (:func:`robot_summary`): its
+        convergence time, final error and peak ``|error|`` [m] over its own samples, and how
+        often its ``V`` grew."""
         per, _ = self.convergence()
         return {
-            str(rid): {
-                "convergence_time": per[rid],
-                "final_e_f": self._final.get(rid),
-                "peak_abs_e_f": self._peak.get(rid),
-                "lyapunov_increases": self._increases.get(rid, 0),
-            }
+            str(rid): robot_summary(
+                per[rid], self._final.get(rid), self._peak.get(rid), self._increases.get(rid, 0)
+            )
             for rid in self.robots
         }
 
@@ -359,67 +372,3 @@ class TickMeter:
             return per, None
         floor = self.times[self._floor] if self._floor else 0.0
         return per, max([floor, *(t for t in now if t is not None)])
-
-
-class FormationMeter(TickMeter):
-    """GCF: ``e_f`` (Eq. 32) and ``V`` (Eq. 29) of every follower against its true slot,
-    built from the path leader's pose and command."""
-
-    def _configure(self, scenario: RunSpec) -> tuple[tuple[int, ...], int | None]:
-        if not isinstance(scenario, Scenario):
-            raise TypeError("FormationMeter measures GCF scenarios")
-        self._gcf = scenario
-        self._lead = scenario.index(scenario.path_leader)
-        followers = tuple(i for n, i in enumerate(scenario.ids) if n != self._lead)
-        self._fol = np.array([scenario.index(i) for i in followers], dtype=np.intp)
-        self._all_slots = scenario.slot_array()
-        self._slots = self._all_slots[self._fol]
-        return followers, scenario.path_leader
-
-    def _evaluate(self, poses: FloatArray, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        s, m = self._gcf, len(self.followers)
-        lead = poses[:, self._lead]
-        err = slot_errors(
-            np.tile(lead[:, None], (1, m)),
-            np.tile(np.array(self._cmd)[:, None], (1, m)),
-            poses[:, self._fol],
-            self._slots,
-            s.d,
-        )
-        c = s.controller
-        targets = slots_to_world(lead, self._all_slots).T
-        return formation_error(err), lyapunov(err, t, c.k_theta, c.k_y, s.d), targets
-
-
-class RingMeter(TickMeter):
-    """PFC: every robot's error ``sqrt((r - R)^2 + (R Delta_alpha)^2)`` [m] (see
-    :mod:`gcf_mesh.core.pfc`); ``V`` is ``e^2 / 2``. A robot's target is on its circle
-    ``R_i`` at the angle its neighbours ask of it, ``theta_i - Delta_alpha_i``."""
-
-    def _configure(self, scenario: RunSpec) -> tuple[tuple[int, ...], int | None]:
-        if not isinstance(scenario, PfcScenario):
-            raise TypeError("RingMeter measures PFC scenarios")
-        self._pfc = scenario
-        self._back = np.argsort(scenario.order)  # ring order -> index order
-        return scenario.ids, None
-
-    def _evaluate(self, poses: FloatArray, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        s = self._pfc
-        centre = s.centre(t)
-        ring = poses[:, s.order]
-        r, theta = polar(ring[:2].T, centre)
-        dalpha, _, _ = alpha_errors(theta, np.zeros_like(theta), s.gaps)
-        e = pfc_error(r, s.radii, dalpha)
-        goal = theta - dalpha
-        targets = centre[:, None] + s.radii * np.vstack((np.cos(goal), np.sin(goal)))
-        return e[self._back], 0.5 * e[self._back] ** 2, targets[:, self._back]
-
-
-def meter_for(scenario: RunSpec, history: bool = True) -> TickMeter:
-    """The meter that measures ``scenario``'s formation law (see :class:`TickMeter` for
-    ``history``)."""
-    if isinstance(scenario, PfcScenario):
-        return RingMeter(scenario, history)
-    if isinstance(scenario, Scenario):
-        return FormationMeter(scenario, history)
-    raise TypeError(f"no meter for {type(scenario).__name__}")

@@ -18,9 +18,8 @@ ring edges and plant links.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
-from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,30 +28,20 @@ from gcf_mesh import limits as lim
 from gcf_mesh.core.pfc import ring_adjacency, ring_order, spiral_layout
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.scenario import (
+    ControllerSpec,
+    Fields,
     RunSpec,
-    Scenario,
-    _Node,
-    _robots,
     check_run_size,
-    parse_yaml,
-    printable,
     read_clock,
     read_convergence,
+    read_max_age,
     read_name,
     read_network,
-    read_scenario_text,
+    read_robots,
     read_time,
-    scenario_from_data,
 )
 
-__all__ = [
-    "PfcScenario",
-    "is_pfc_file",
-    "load_any_scenario",
-    "load_pfc_scenario",
-    "parse_any_scenario",
-    "parse_pfc_scenario",
-]
+__all__ = ["PfcScenario", "parse_pfc"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,15 +56,6 @@ class PfcScenario(RunSpec):
     order: NDArray[np.intp]
     radii: NDArray[np.float64]
     gaps: NDArray[np.float64]
-    stale_after: float
-
-    @property
-    def law(self) -> str:
-        return "pfc"
-
-    @property
-    def max_age(self) -> float:
-        return self.stale_after
 
     def ring_position(self, robot_id: int) -> int:
         """Where robot ``robot_id`` is on the ring (an index into ``order``)."""
@@ -94,28 +74,18 @@ class PfcScenario(RunSpec):
         return np.array(self.target) + np.array(self.target_velocity) * t
 
 
-def is_pfc_file(text: str) -> bool:
-    """True for YAML whose top level has a ``pfc`` section (False for text that is not a
-    scenario at all: parsing it reports why)."""
-    try:
-        data = parse_yaml(text, "")
-    except ScenarioError:
-        return False
-    return isinstance(data, dict) and "pfc" in data
+def parse_pfc(data: Any, text: str, source: str) -> PfcScenario:
+    """The PFC scenario of ``data`` (the YAML ``text``, parsed)."""
+    return _parse_pfc(Fields(source, "", data), text)
 
 
-def parse_pfc_scenario(text: str, source: str = "<pfc scenario>") -> PfcScenario:
-    """Parse and validate PFC scenario YAML ``text``."""
-    return _parse_pfc(_Node(source, "", parse_yaml(text, source)), text)
-
-
-def _parse_pfc(top: _Node, text: str) -> PfcScenario:
+def _parse_pfc(top: Fields, text: str) -> PfcScenario:
     source = top.source
     name, description, seed = read_name(top)
     dt, physics_dt, duration = read_time(top)
     tolerance, hold = read_convergence(top)
     d = top.number("d", 0.01, ge=lim.MIN_PFC_AXLE_OFFSET, le=lim.MAX_AXLE_OFFSET)
-    robots = _robots(top)
+    robots = read_robots(top)
     if len(robots) < 2:
         raise top.error("robots", "a PFC ring needs at least 2 robots")
     check_run_size(source, robots, d, dt, duration)
@@ -128,7 +98,7 @@ def _parse_pfc(top: _Node, text: str) -> PfcScenario:
     r0 = spiral.number("r0", gt=0, le=lim.MAX_COORDINATE)
     growth = spiral.number("growth", ge=0, le=lim.MAX_COORDINATE)
     spiral.done()
-    max_age = pfc.number("max_age", 0.5, ge=dt, le=lim.MAX_AGE)  # see scenario.py
+    max_age = read_max_age(pfc, dt)
     # The ring's outermost target point over the whole run, inside the wire's coordinates.
     reach = max(abs(tx), abs(ty)) + math.hypot(vx, vy) * duration + r0 + 2 * math.pi * growth
     if reach > lim.MAX_COORDINATE:
@@ -181,24 +151,5 @@ def _parse_pfc(top: _Node, text: str) -> PfcScenario:
         order=order,
         radii=radii,
         gaps=gaps,
-        stale_after=max_age,
+        controller=ControllerSpec(law="pfc", max_age=max_age),
     )
-
-
-def load_pfc_scenario(path: str | Path) -> PfcScenario:
-    """Load and validate the PFC scenario file at ``path``."""
-    return parse_pfc_scenario(read_scenario_text(path), printable(os.fspath(path)))
-
-
-def parse_any_scenario(text: str, source: str) -> Scenario | PfcScenario:
-    """A GCF or, for YAML with a ``pfc`` section, a PFC scenario (the YAML parsed once)."""
-    data = parse_yaml(text, source)
-    if isinstance(data, dict) and "pfc" in data:
-        return _parse_pfc(_Node(source, "", data), text)
-    return scenario_from_data(data, text, source)
-
-
-def load_any_scenario(path: str | Path) -> Scenario | PfcScenario:
-    """Load the GCF or PFC scenario file at ``path`` (read once, see
-    :func:`~gcf_mesh.scenario.read_scenario_text`)."""
-    return parse_any_scenario(read_scenario_text(path), printable(os.fspath(path)))

@@ -1,0 +1,42 @@
+"""The per-robot result table that ``sim``, ``up`` and ``analyze`` print: one printer for
+every law's summary (:class:`~gcf_mesh.laws.base.Run` and the live meter give the same
+keys, :func:`gcf_mesh.measurement.robot_summary`)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+__all__ = ["converged_line", "fmt_time", "robot_table"]
+
+
+def fmt_time(t: object) -> str:
+    """A time [s] as ``"7.05 s"``, None as ``"never"``."""
+    return "never" if t is None else f"{float(t):.2f} s"  # type: ignore[arg-type]
+
+
+def _num(value: float | None, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def robot_table(robots: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """Lines of a table: robot, convergence time, final error, peak ``|error|`` [m] and how
+    often ``V`` grew. (The error of a formation law is the signed ``e_f`` of Eq. 32, PFC's
+    is a distance.)"""
+    lines = [
+        f"{'robot':>6} {'converged at':>13} {'final error [m]':>16} {'peak |error| [m]':>17} "
+        f"{'V increases':>12}"
+    ]
+    for rid, r in robots.items():
+        lines.append(
+            f"{rid:>6} {fmt_time(r['convergence_time']):>13} {_num(r['error'], '.4f'):>16} "
+            f"{_num(r['peak_error'], '.3f'):>17} {r['lyapunov_increases']:>12}"
+        )
+    return lines
+
+
+def converged_line(t: float | None) -> str:
+    """The last word on a run's formation."""
+    if t is None:
+        return "formation did NOT converge within the run"
+    return f"formation converged at {fmt_time(t)}"

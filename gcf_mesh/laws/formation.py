@@ -1,0 +1,161 @@
+"""What the laws of the leader-follower formation task (GCF, Kanayama, l-psi) share: the
+path leader's law (Eq. 14) from the scenario's ``leader.path``, and the measurement of a
+formation against its true slots (``e_f``, Eq. 32), live (:class:`SlotMeter`) and over a
+whole in-process run (:func:`measure_slots`), with each law's own Lyapunov candidate ``V``.
+
+The in-process simulators and every robot process build the path law here, so both run the
+same mathematics from the same file; the supervisor, ``analyze`` and ``sim`` measure with
+the same functions, so their figures agree.
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcf_mesh.core.control import (
+    LeaderLaw,
+    create_circle_path,
+    create_line_path,
+    create_waypoint_path,
+)
+from gcf_mesh.core.formations import slots_to_world
+from gcf_mesh.core.metrics import formation_error, slot_errors, true_reference
+from gcf_mesh.measurement import TickMeter
+from gcf_mesh.scenario import CirclePath, GoalPath, LinePath, RunSpec, Scenario, WaypointPath
+
+__all__ = [
+    "SlotMeter",
+    "Value",
+    "build_leader_law",
+    "followers_of",
+    "leader_indices",
+    "measure_slots",
+]
+
+FloatArray = NDArray[np.float64]
+
+Value = Callable[[FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.intp]], FloatArray]
+"""``value(errors (3, K), t (K,), followers (3, K), leaders (3, K), which (K,)) -> V (K,)``:
+a law's Lyapunov candidate for ``K`` follower samples, given their slot errors (Eq. 24
+against the true slot), the sample times [s], the followers' poses, the poses of their own
+leaders (:func:`leader_indices`) and which follower (``0..M-1``) each sample is."""
+
+
+def build_leader_law(scenario: Scenario) -> LeaderLaw:
+    """A fresh path law for the path leader (waypoint laws keep state: one per run)."""
+    p = scenario.path
+    if isinstance(p, CirclePath):
+        return create_circle_path(p.v, p.omega)
+    if isinstance(p, LinePath):
+        return create_line_path(p.v)
+    if isinstance(p, GoalPath):
+        return create_waypoint_path([p.point], p.m, p.k, p.k_heading, p.tolerance)
+    if not isinstance(p, WaypointPath):
+        raise TypeError(f"unknown leader path {p!r}")
+    return create_waypoint_path(list(p.points), p.m, p.k, p.k_heading, p.tolerance, p.loop)
+
+
+def followers_of(scenario: Scenario) -> NDArray[np.intp]:
+    """Indices of every robot but the path leader, in index order."""
+    lead = scenario.index(scenario.path_leader)
+    return np.array([i for i in range(len(scenario.robots)) if i != lead], dtype=np.intp)
+
+
+def leader_indices(scenario: Scenario, followers: NDArray[np.intp]) -> NDArray[np.intp]:
+    """The index of each follower's own leader: its group leader, or the path leader for a
+    group leader."""
+    out = []
+    for i in followers:
+        rid = scenario.ids[int(i)]
+        leader = scenario.group_of(rid).leader
+        out.append(scenario.index(scenario.path_leader if leader == rid else leader))
+    return np.array(out, dtype=np.intp)
+
+
+class SlotMeter(TickMeter):
+    """Every follower's ``e_f`` (Eq. 32) against its *true* slot, the virtual leader built
+    from the path leader's own pose and command (:func:`gcf_mesh.core.metrics.slot_errors`):
+    the yardstick of every law of the formation task; ``V`` is the law's (:meth:`_value`)."""
+
+    def _configure(self, scenario: RunSpec) -> tuple[tuple[int, ...], int | None]:
+        if not isinstance(scenario, Scenario):
+            raise TypeError(f"{type(self).__name__} measures formation scenarios")
+        self._formation = scenario
+        self._lead = scenario.index(scenario.path_leader)
+        self._fol = followers_of(scenario)
+        self._leaders = leader_indices(scenario, self._fol)
+        self._which = np.arange(self._fol.size, dtype=np.intp)
+        self._all_slots = scenario.slot_array()
+        self._slots = self._all_slots[self._fol]
+        return tuple(scenario.ids[int(i)] for i in self._fol), scenario.path_leader
+
+    def _evaluate(self, poses: FloatArray, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        s, m = self._formation, len(self.followers)
+        lead = poses[:, self._lead]
+        followers = poses[:, self._fol]
+        err = slot_errors(
+            np.tile(lead[:, None], (1, m)),
+            np.tile(np.array(self._cmd)[:, None], (1, m)),
+            followers,
+            self._slots,
+            s.d,
+        )
+        value = self._value(err, np.full(m, t), followers, poses[:, self._leaders], self._which)
+        targets = slots_to_world(lead, self._all_slots).T
+        return formation_error(err), value, targets
+
+    @abstractmethod
+    def _value(
+        self,
+        errors: FloatArray,
+        t: FloatArray,
+        followers: FloatArray,
+        leaders: FloatArray,
+        which: NDArray[np.intp],
+    ) -> FloatArray:
+        """``V`` of the followers (see :data:`Value`)."""
+
+
+MEASURE_CHUNK = 20_000
+"""Follower-ticks measured at once: the error functions make a dozen temporaries per
+sample, so whole runs at once would triple sim's memory (scenarios allow
+:data:`~gcf_mesh.limits.MAX_ROBOT_TICKS` robot-ticks)."""
+
+
+def measure_slots(
+    scenario: Scenario, times: FloatArray, poses: FloatArray, inputs: FloatArray, value: Value
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``e_f`` ``(T, M)``, ``V`` ``(T, M)`` and true slot points ``(T, M, 2)`` of a run
+    given its ``poses`` ``(T, 3, N)`` and ``inputs`` ``(T, 2, N)``, in chunks of ticks."""
+    lead = scenario.index(scenario.path_leader)
+    fol = followers_of(scenario)
+    leaders = leader_indices(scenario, fol)
+    t_count, m = times.size, fol.size
+    e_f = np.empty((t_count, m))
+    v = np.empty((t_count, m))
+    points = np.empty((t_count, m, 2))
+    slots_m = scenario.slot_array()[fol]
+    step = max(1, MEASURE_CHUNK // max(m, 1))
+    for a in range(0, t_count, step):
+        b = min(t_count, a + step)
+        count = b - a
+        chunk, chunk_in = poses[a:b], inputs[a:b]
+        slots = np.tile(slots_m, (count, 1))
+        leader_poses = np.repeat(chunk[:, :, lead].T, m, axis=1)
+        leader_inputs = np.repeat(chunk_in[:, :, lead].T, m, axis=1)
+        followers = chunk[:, :, fol].transpose(1, 0, 2).reshape(3, count * m)
+        own_leaders = chunk[:, :, leaders].transpose(1, 0, 2).reshape(3, count * m)
+        errors = slot_errors(leader_poses, leader_inputs, followers, slots, scenario.d)
+        which = np.tile(np.arange(m, dtype=np.intp), count)
+        v[a:b] = value(errors, np.repeat(times[a:b], m), followers, own_leaders, which).reshape(
+            count, m
+        )
+        e_f[a:b] = formation_error(errors).reshape(count, m)
+        points[a:b] = true_reference(leader_poses, leader_inputs, slots, scenario.d).points.reshape(
+            count, m, 2
+        )
+    return e_f, v, points

@@ -1,0 +1,34 @@
+"""GCF, the paper's law (consensus reference, Eq. 13, and tracking, Eq. 28), and its
+Kanayama tracking variant: one folder, two registered names (``gcf``, ``kanayama``)."""
+
+from __future__ import annotations
+
+from gcf_mesh.laws.base import Law
+from gcf_mesh.laws.gcf.controller import gcf_controller
+from gcf_mesh.laws.gcf.gains import read_gcf_controller
+from gcf_mesh.laws.gcf.meter import FormationMeter
+from gcf_mesh.laws.gcf.simulate import simulate
+
+__all__ = ["GCF", "KANAYAMA"]
+
+GCF = Law(
+    name="gcf",
+    title="grouping consistent formation: consensus reference (Eq. 13), GCF tracking (Eq. 28)",
+    section="controller",
+    controller=gcf_controller,
+    simulate=simulate,
+    meter=FormationMeter,
+    read_controller=read_gcf_controller,
+    replans=True,
+)
+
+KANAYAMA = Law(
+    name="kanayama",
+    title="consensus reference (Eq. 13), Kanayama's tracking law",
+    section="controller",
+    controller=gcf_controller,
+    simulate=simulate,
+    meter=FormationMeter,
+    read_controller=read_gcf_controller,
+    replans=True,
+)

@@ -1,0 +1,108 @@
+"""What a GCF or Kanayama robot process computes each tick, from its own pose and its
+neighbours' states; :class:`~gcf_mesh.nodes.robot.RobotNode` does the I/O and timing.
+
+It returns the command and the estimate the robot publishes for its neighbours (formation
+frame ``(theta_F, v_F, omega_F)`` and reference point), or None when it cannot act (a
+follower with no fresh neighbour): the robot then brakes.
+
+Everything here is in plain floats: the scalar fast path of :mod:`gcf_mesh.core.scalar`
+(one robot's tick without numpy, which costs microseconds per operation on arrays of one
+robot); it agrees with the numpy reference of :mod:`gcf_mesh.core.control` to rounding, a
+unit test checks it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from gcf_mesh.core import scalar
+from gcf_mesh.core.control import LeaderLaw
+from gcf_mesh.laws.base import Controller, Inputs, Pose, Tick
+from gcf_mesh.laws.formation import build_leader_law
+from gcf_mesh.laws.gcf.gains import GcfControllerSpec
+from gcf_mesh.messages import RobotState
+from gcf_mesh.scenario import RunSpec, Scenario
+
+__all__ = ["GcfController", "gcf_controller"]
+
+
+class GcfController:
+    """GCF or Kanayama: the path leader follows its path, followers run the consensus
+    (Eq. 13) and track their virtual leader (Eq. 28), on the scalar fast path
+    (:mod:`gcf_mesh.core.scalar`). The path laws of :mod:`gcf_mesh.core.control` are
+    scalar already and are called as they are."""
+
+    def __init__(self, s: Scenario, robot_id: int, path: LeaderLaw | None = None) -> None:
+        self.s = s
+        row = s.adjacency[s.index(robot_id)]
+        self.weights = {j: float(row[s.index(j)]) for j in s.neighbours(robot_id)}
+        x, y = s.slots[robot_id]
+        self.slot = (float(x), float(y))
+        self.is_leader = robot_id == s.path_leader
+        robot = s.robots[s.index(robot_id)]
+        self.v_max, self.w_max = float(robot.v_max), float(robot.omega_max)
+        self.d = float(s.d)
+        assert isinstance(s.controller, GcfControllerSpec)
+        self.by_reference = s.controller.consensus == "reference"
+        self.law = _scalar_tracking_law(s)
+        # A path law may keep state (waypoints): one that is running is carried over.
+        self.path = path if path is not None else build_leader_law(s)
+
+    def tick(
+        self, pose: Pose, applied: Inputs, fresh: Sequence[RobotState], now: float
+    ) -> Tick | None:
+        v_max, w_max = self.v_max, self.w_max
+        if self.is_leader:
+            v, w = self.path(np.array(pose), now)
+            u = (scalar.clip(float(v), v_max), scalar.clip(float(w), w_max))
+            return u, (pose[2], u[0], u[1]), (pose[0], pose[1])
+        if not fresh:
+            return None
+        d, weights, wrap = self.d, self.weights, scalar.wrap_angle
+        sources: list[scalar.Source] = []
+        for st in fresh:
+            frame = st.formation
+            slot_x, slot_y = st.slot
+            if self.by_reference:
+                x, y = st.reference
+                vx, vy = scalar.slot_velocity(frame, slot_x, slot_y, d)
+            else:
+                x, y, theta = st.pose
+                vx, vy = scalar.point_velocity(theta, st.inputs[0], st.inputs[1], d)
+            age = now - st.stamp
+            sources.append(
+                (
+                    weights[st.robot_id],
+                    x + vx * age,
+                    y + vy * age,
+                    slot_x,
+                    slot_y,
+                    wrap(frame[0] + frame[2] * age),
+                    frame[1],
+                    frame[2],
+                )
+            )
+        (v, w), frame_out, reference = scalar.follower_inputs(
+            pose, sources, self.slot[0], self.slot[1], self.law, d
+        )
+        return (scalar.clip(v, v_max), scalar.clip(w, w_max)), frame_out, reference
+
+
+def _scalar_tracking_law(s: Scenario) -> scalar.ScalarLaw:
+    """The scalar twin of :func:`gcf_mesh.laws.gcf.simulate.build_tracking_law`."""
+    c = s.controller
+    assert isinstance(c, GcfControllerSpec)
+    if c.law == "gcf":
+        return scalar.scalar_gcf_law(c.k_x, c.k_y, c.k_theta, c.k_a, c.k_b, s.d)
+    return scalar.scalar_kanayama_law(c.k_x, c.k_y, c.k_theta)
+
+
+def gcf_controller(s: RunSpec, robot_id: int, previous: Controller | None) -> Controller:
+    """Robot ``robot_id``'s controller (``previous``: the one it replaces when the
+    membership changes, whose path law carries on)."""
+    if not isinstance(s, Scenario):
+        raise TypeError("a GCF controller needs a formation scenario")
+    path = previous.path if isinstance(previous, GcfController) else None
+    return GcfController(s, robot_id, path)

@@ -1,0 +1,49 @@
+"""Measuring a GCF or Kanayama run, live or from a recording: ``e_f`` against the true
+slots (:class:`~gcf_mesh.laws.formation.SlotMeter`) and the paper's Lyapunov function."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcf_mesh.core.metrics import lyapunov
+from gcf_mesh.laws.formation import SlotMeter, Value
+from gcf_mesh.laws.gcf.gains import GcfControllerSpec
+from gcf_mesh.scenario import Scenario
+
+__all__ = ["FormationMeter", "paper_lyapunov"]
+
+FloatArray = NDArray[np.float64]
+
+
+def paper_lyapunov(scenario: Scenario) -> Value:
+    """Eq. 29 (signs restored) with the scenario's ``k_theta``, ``k_y`` and ``d``."""
+    c = scenario.controller
+    if not isinstance(c, GcfControllerSpec):
+        raise TypeError(f"{scenario.law} is not GCF or Kanayama")
+    k_theta, k_y, d = c.k_theta, c.k_y, scenario.d
+
+    def value(
+        errors: FloatArray,
+        t: FloatArray,
+        followers: FloatArray,
+        leaders: FloatArray,
+        which: NDArray[np.intp],
+    ) -> FloatArray:
+        return lyapunov(errors, t, k_theta, k_y, d)
+
+    return value
+
+
+class FormationMeter(SlotMeter):
+    """GCF and Kanayama: ``V`` is the paper's Eq. 29 with the scenario's gains."""
+
+    def _value(
+        self,
+        errors: FloatArray,
+        t: FloatArray,
+        followers: FloatArray,
+        leaders: FloatArray,
+        which: NDArray[np.intp],
+    ) -> FloatArray:
+        return paper_lyapunov(self._formation)(errors, t, followers, leaders, which)

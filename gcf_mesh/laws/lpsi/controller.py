@@ -1,0 +1,104 @@
+"""What an l-psi robot process computes each tick: the path leader follows its path; every
+other robot keeps its separation and bearing to its own leader (its group leader; a group
+leader's is the path leader), from the leader's latest state extrapolated to now."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from gcf_mesh.core import scalar
+from gcf_mesh.core.control import LeaderLaw
+from gcf_mesh.core.lpsi import lpsi_inputs_one, slot_separation_bearing
+from gcf_mesh.laws.base import Controller, Inputs, Pose, Tick
+from gcf_mesh.laws.formation import build_leader_law
+from gcf_mesh.laws.lpsi.gains import LpsiControllerSpec
+from gcf_mesh.messages import RobotState
+from gcf_mesh.scenario import RunSpec, Scenario
+
+__all__ = ["LpsiController", "leader_of", "lpsi_controller", "relative_slot"]
+
+
+def leader_of(s: Scenario, robot_id: int) -> int:
+    """The robot ``robot_id`` follows: its group leader, or the path leader for a group
+    leader (the path leader follows its path)."""
+    leader = s.group_of(robot_id).leader
+    return s.path_leader if leader == robot_id else leader
+
+
+def relative_slot(s: Scenario, robot_id: int) -> tuple[float, float]:
+    """Robot ``robot_id``'s slot relative to its leader's, in the formation frame [m]:
+    where l-psi holds it in its leader's frame."""
+    lead = leader_of(s, robot_id)
+    return (
+        s.slots[robot_id][0] - s.slots[lead][0],
+        s.slots[robot_id][1] - s.slots[lead][1],
+    )
+
+
+class LpsiController:
+    """One robot under l-psi (:mod:`gcf_mesh.core.lpsi`), in plain floats.
+
+    A follower uses only its leader's state: extrapolated by its age along the leader's
+    published inputs (its point at its velocity, its heading at its turn rate, as GCF's
+    consensus does), it gives the leader's pose and inputs to the law; without a fresh state
+    of its leader the follower brakes. It publishes its own heading and command as its frame
+    and, as its reference, the point its slot asks for."""
+
+    def __init__(self, s: Scenario, robot_id: int, path: LeaderLaw | None = None) -> None:
+        c = s.controller
+        if not isinstance(c, LpsiControllerSpec):
+            raise TypeError(f"{s.law} is not lpsi")
+        self.a1, self.a2, self.d = c.a1, c.a2, float(s.d)
+        x, y = s.slots[robot_id]
+        self.slot = (float(x), float(y))
+        self.is_leader = robot_id == s.path_leader
+        robot = s.robots[s.index(robot_id)]
+        self.v_max, self.w_max = float(robot.v_max), float(robot.omega_max)
+        self.leader = None if self.is_leader else leader_of(s, robot_id)
+        self.rel = relative_slot(s, robot_id) if not self.is_leader else (0.0, 0.0)
+        l_d, psi_d = slot_separation_bearing([self.rel], self.d)
+        self.l_d, self.psi_d = float(l_d[0]), float(psi_d[0])
+        # A path law may keep state (waypoints): one that is running is carried over.
+        self.path = path if path is not None else build_leader_law(s)
+
+    def tick(
+        self, pose: Pose, applied: Inputs, fresh: Sequence[RobotState], now: float
+    ) -> Tick | None:
+        v_max, w_max = self.v_max, self.w_max
+        if self.is_leader:
+            v, w = self.path(np.array(pose), now)
+            u = (scalar.clip(float(v), v_max), scalar.clip(float(w), w_max))
+            return u, (pose[2], u[0], u[1]), (pose[0], pose[1])
+        st = next((s for s in fresh if s.robot_id == self.leader), None)
+        if st is None:
+            return None
+        leader, inputs = extrapolated(st, now - st.stamp, self.d)
+        v, w = lpsi_inputs_one(leader, inputs, pose, self.l_d, self.psi_d, self.a1, self.a2, self.d)
+        u = (scalar.clip(v, v_max), scalar.clip(w, w_max))
+        c, s = math.cos(leader[2]), math.sin(leader[2])
+        target = (
+            leader[0] + c * self.rel[0] - s * self.rel[1],
+            leader[1] + s * self.rel[0] + c * self.rel[1],
+        )
+        return u, (pose[2], u[0], u[1]), target
+
+
+def extrapolated(st: RobotState, age: float, d: float) -> tuple[Pose, Inputs]:
+    """A state's pose ``age`` [s] on along its inputs (its point at its velocity, its
+    heading at its turn rate), and those inputs."""
+    x, y, th = st.pose
+    v, w = st.inputs
+    vx, vy = scalar.point_velocity(th, v, w, d)
+    return (x + vx * age, y + vy * age, scalar.wrap_angle(th + w * age)), (v, w)
+
+
+def lpsi_controller(s: RunSpec, robot_id: int, previous: Controller | None) -> Controller:
+    """Robot ``robot_id``'s controller (``previous``: the one it replaces when the
+    membership changes, whose path law carries on)."""
+    if not isinstance(s, Scenario):
+        raise TypeError("an l-psi controller needs a formation scenario")
+    path = previous.path if isinstance(previous, LpsiController) else None
+    return LpsiController(s, robot_id, path)
