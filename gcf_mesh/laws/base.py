@@ -89,6 +89,8 @@ class Law:
     * ``simulate(spec)``: the in-process reference run.
     * ``meter(spec, history)``: the measurement the supervisor and ``analyze`` feed.
     * ``replans``: the membership code may re-plan its scenario (robots joining, leaving).
+    * ``example``: a shipped scenario (``configs/``) it runs, under ``--law`` when that file
+      names another law: what the registry's own tests run for every law.
     """
 
     name: str
@@ -97,6 +99,7 @@ class Law:
     controller: Callable[[RunSpec, int, Controller | None], Controller]
     simulate: Callable[[RunSpec], Run]
     meter: Callable[[RunSpec, bool], TickMeter]
+    example: str
     read_controller: ControllerReader | None = None
     parse: Callable[[Any, str, str], RunSpec] | None = None
     replans: bool = False

@@ -693,6 +693,7 @@ class Supervisor:
             "type": "summary",
             "run": self.run,
             "scenario": self.s.name,
+            "law": self.s.law,
             "mode": self.s.clock.mode,
             "seed": self.s.seed,
             "stopped_by": stopped_by,

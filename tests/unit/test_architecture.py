@@ -69,3 +69,45 @@ def test_only_the_plot_module_imports_matplotlib() -> None:
         if "matplotlib" in _imports(p)
     }
     assert users == {"analysis/plots.py"}
+
+
+SCENARIO_TYPES = {"Scenario", "PfcScenario", "RunSpec"}
+
+
+def _isinstance_of_scenario_types(path: Path) -> list[int]:
+    """Lines of ``path`` that call ``isinstance(x, T)`` with a scenario type ``T``."""
+    lines = []
+    for n in ast.walk(ast.parse(path.read_text())):
+        if not (isinstance(n, ast.Call) and isinstance(n.func, ast.Name)):
+            continue
+        if n.func.id != "isinstance" or len(n.args) != 2:
+            continue
+        types = n.args[1].elts if isinstance(n.args[1], ast.Tuple) else [n.args[1]]
+        if any(isinstance(t, ast.Name) and t.id in SCENARIO_TYPES for t in types):
+            lines.append(n.lineno)
+    return lines
+
+
+def test_only_the_laws_ask_what_type_a_scenario_is() -> None:
+    """Everything outside ``gcf_mesh/laws/`` goes through the registry (``law_of``,
+    ``formation``): a new law needs no change there."""
+    found = {
+        p.relative_to(PACKAGE).as_posix(): lines
+        for p in PACKAGE.rglob("*.py")
+        if not p.relative_to(PACKAGE).as_posix().startswith("laws/")
+        and (lines := _isinstance_of_scenario_types(p))
+    }
+    assert found == {}
+
+
+def test_laws_do_not_import_each_other() -> None:
+    """A law's folder uses the shared layers (``laws/base.py``, ``laws/formation.py``, the
+    core, the scenario), never another law's folder: it can be added or removed alone."""
+    laws = PACKAGE / "laws"
+    folders = {p.name for p in laws.iterdir() if (p / "__init__.py").exists()}
+    for folder in folders:
+        for path in (laws / folder).glob("*.py"):
+            for module in _imports(path):
+                parts = module.split(".")
+                if parts[:2] == ["gcf_mesh", "laws"] and len(parts) > 2 and parts[2] in folders:
+                    assert parts[2] == folder, f"{path.name} imports {module}"

@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -19,7 +20,9 @@ from hypothesis import strategies as st
 from gcf_mesh.core.kinematics import point_velocity, rk4_step, wrap_angle
 from gcf_mesh.core.lpsi import (
     lpsi_inputs,
+    lpsi_inputs_one,
     lpsi_rates,
+    lpsi_value,
     separation_bearing,
     slot_separation_bearing,
 )
@@ -164,3 +167,37 @@ def test_point_velocity_matches_the_model_used_in_the_derivation() -> None:
     vel = point_velocity(np.array([0.7]), np.array([1.3]), np.array([0.4]), D)
     e, n = np.array([math.cos(0.7), math.sin(0.7)]), np.array([-math.sin(0.7), math.cos(0.7)])
     assert np.allclose(vel[:, 0], 1.3 * e + D * 0.4 * n, atol=1e-15)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    coord, coord, angle, coord, coord, angle, speed, speed,
+    st.floats(0.0, 5.0), angle, st.floats(0.1, 5.0), st.floats(0.1, 5.0),
+)  # fmt: skip
+def test_one_pair_in_floats_equals_the_array_law(
+    xl: float, yl: float, thl: float, xf: float, yf: float, thf: float, vl: float, wl: float,
+    l_d: float, psi_d: float, a1: float, a2: float,
+) -> None:  # fmt: skip
+    """The robot process's fast path (:func:`lpsi_inputs_one`) is the reference's arithmetic
+    (:func:`lpsi_inputs`) to 1e-12."""
+    want = lpsi_inputs(
+        pose(xl, yl, thl), np.array([[vl], [wl]]), pose(xf, yf, thf), [l_d], [psi_d], a1, a2, D
+    )[:, 0]
+    got = lpsi_inputs_one((xl, yl, thl), (vl, wl), (xf, yf, thf), l_d, psi_d, a1, a2, D)
+    scale = 1.0 + float(np.abs(want).max())
+    assert abs(got[0] - want[0]) <= 1e-12 * scale
+    assert abs(got[1] - want[1]) <= 1e-12 * scale
+
+
+def test_value_is_zero_on_the_slot_and_falls_under_the_law() -> None:
+    leader = pose(0.0, 0.0, 0.0)
+    l_d, psi_d = slot_separation_bearing([[-1.0, -1.0]], D)
+    on_slot = pose(-1.0, -1.0, 0.0)
+    assert lpsi_value(leader, on_slot, l_d, psi_d, D)[0] == pytest.approx(0.0, abs=1e-20)
+    follower, u_l = pose(-3.0, 2.0, -0.5), np.array([[0.5], [0.2]])
+    v = [lpsi_value(leader, follower, l_d, psi_d, D)[0]]
+    for _ in range(200):
+        u_f = lpsi_inputs(leader, u_l, follower, l_d, psi_d, 1.5, 2.0, D)
+        leader, follower = rk4_step(leader, u_l, D, 1e-4), rk4_step(follower, u_f, D, 1e-4)
+        v.append(lpsi_value(leader, follower, l_d, psi_d, D)[0])
+    assert all(b < a for a, b in itertools.pairwise(v))

@@ -18,6 +18,7 @@ GCF = Law(
     controller=gcf_controller,
     simulate=simulate,
     meter=FormationMeter,
+    example="fig08_triangle_column.yaml",
     read_controller=read_gcf_controller,
     replans=True,
 )
@@ -29,6 +30,7 @@ KANAYAMA = Law(
     controller=gcf_controller,
     simulate=simulate,
     meter=FormationMeter,
+    example="fig08_triangle_column.yaml",
     read_controller=read_gcf_controller,
     replans=True,
 )

@@ -19,6 +19,7 @@ LPSI = Law(
     controller=lpsi_controller,
     simulate=simulate_lpsi,
     meter=LpsiMeter,
+    example="fig08_triangle_column.yaml",
     read_controller=read_lpsi_controller,
     replans=True,
 )

@@ -18,5 +18,6 @@ PFC = Law(
     controller=pfc_controller,
     simulate=simulate_pfc,
     meter=RingMeter,
+    example="fig13_spiral_pfc.yaml",
     parse=parse_pfc,
 )
