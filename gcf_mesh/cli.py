@@ -21,7 +21,13 @@ import typer
 from gcf_mesh import __version__
 from gcf_mesh import limits as lim
 from gcf_mesh.analysis.report import converged_line, fmt_time, robot_table
-from gcf_mesh.errors import ScenarioError
+from gcf_mesh.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_INTERRUPTED,
+    EXIT_NOT_CONVERGED,
+    EXIT_RUNTIME,
+    ScenarioError,
+)
 from gcf_mesh.laws import formation, formation_laws, law_of, load_scenario, with_options
 from gcf_mesh.scenario import RunSpec, name_problem, printable
 
@@ -50,7 +56,7 @@ class _App(typer.Typer):
             sys.exit(int(exc.exit_code))  # type: ignore[attr-defined]
         except typer.Abort:
             print("gcf-mesh: aborted", file=sys.stderr)
-            sys.exit(1)
+            sys.exit(EXIT_INTERRUPTED)
         sys.exit(code if isinstance(code, int) else 0)
 
 
@@ -68,8 +74,6 @@ app = _App(
     pretty_exceptions_enable=False,
 )
 
-EXIT_NOT_CONVERGED = 1
-EXIT_BAD_INPUT = 2
 
 # readable=False: the reader itself reports an unreadable file, in the one-line format.
 ScenarioArg = Annotated[
@@ -775,7 +779,7 @@ def sweep(
         points = run_sweep(files, progress)
     except RuntimeError as exc:
         typer.echo(f"gcf-mesh: error: {exc}", err=True)
-        raise typer.Exit(3) from None
+        raise typer.Exit(EXIT_RUNTIME) from None
     write_csv(points, out / "sweep.csv")
     for lw in laws:
         for n in counts:
@@ -877,7 +881,6 @@ def robot(
     """
     import time
 
-    from gcf_mesh.launch import EXIT_INTERRUPTED, EXIT_RUNTIME
     from gcf_mesh.nodes.join import JoinError, join_mesh, run_joined
     from gcf_mesh.nodes.robot import ZENOH_RUNTIME as ROBOT_ZENOH_RUNTIME
     from gcf_mesh.nodes.runtime import StopFlag

@@ -33,12 +33,11 @@ from typing import IO, Any
 
 from gcf_mesh.analysis.pace import pace_line
 from gcf_mesh.analysis.report import converged_line, robot_table
+from gcf_mesh.errors import EXIT_INTERRUPTED, EXIT_RUNTIME
 from gcf_mesh.nodes.runtime import PARENT_ENV
 from gcf_mesh.scenario import RunSpec
 
 __all__ = [
-    "EXIT_INTERRUPTED",
-    "EXIT_RUNTIME",
     "Mesh",
     "cpu_estimate",
     "load_warning",
@@ -48,8 +47,6 @@ __all__ = [
 
 SHUTDOWN_GRACE = 4.0  # s between SIGTERM and SIGKILL; the whole teardown stays under 5 s
 ROUTER_TIMEOUT = 15.0  # s to wait for the router to listen
-EXIT_RUNTIME = 3
-EXIT_INTERRUPTED = 130
 
 # What a run costs, per robot and control tick (README, "Distributed runtime": measured with
 # tools/bench_runtime.py scale at 20 Hz on 2 cores, 25 and 50 robots): CPU seconds in the

@@ -28,6 +28,7 @@ import numpy as np
 
 from gcf_mesh.core.formations import shape_slots
 from gcf_mesh.core.topology import flat_adjacency, grouped_adjacency
+from gcf_mesh.errors import GcfMeshError
 from gcf_mesh.limits import MAX_COORDINATE, MAX_ROBOT_ID, MAX_SPEED, MAX_TURN_RATE
 from gcf_mesh.scenario import Group, Robot, Scenario
 
@@ -47,7 +48,7 @@ __all__ = [
 FREE_RADIUS = 0.5  # m, half the spacing used for groups without a shape
 
 
-class MembershipError(ValueError):
+class MembershipError(GcfMeshError, ValueError):
     """A join or leave that cannot be honoured; the message says why."""
 
 

@@ -1,12 +1,18 @@
 """Reproduce the paper's cases (Figs. 8-14, Table 1) and its two claims, in one command.
 
-Usage: ``.venv/bin/python tools/reproduce_paper.py [--out runs/reproduce] [--no-distributed]``
+Usage: ``.venv/bin/python tools/reproduce_paper.py [--out runs/reproduce] [--no-distributed]
+[--laws gcf,kanayama,lpsi | --laws ""]``
 
 Every case, GCF and PFC alike, runs in process (``gcf-mesh sim``) and distributed
 (``gcf-mesh up`` in lockstep, so the figures do not depend on how loaded the machine is),
 once with an ideal network and once with a realistic one (50 +- 10 ms latency and 10 % loss
 on every link). Writes ``table.md`` and one PNG per case to ``--out`` and prints the table;
 the claims are given as ratios of in-process and of realistic-network convergence times.
+
+Then every formation case (all but PFC's own) runs under each formation law of ``--laws``
+(``--law``: each law with its own gains, the same for every case, and the same tolerance):
+in process with an ideal network (which ``up`` in lockstep reproduces exactly, a test
+checks it) and distributed with the realistic network; ``laws.md`` holds that table.
 """
 
 from __future__ import annotations
@@ -49,14 +55,19 @@ def _cli(*args: str, timeout: float = 600.0) -> dict[str, Any]:
     return dict(json.loads(proc.stdout))
 
 
-def _distributed(path: Path, tmp: Path, network: dict[str, Any] | None) -> float | None:
+def _distributed(
+    path: Path, tmp: Path, network: dict[str, Any] | None, law: str | None = None
+) -> float | None:
     data = yaml.safe_load(path.read_text())
     data["clock"] = {"mode": "lockstep"}
     if network is not None:
         data["network"] = network
-    copy = tmp / f"{path.stem}-{'net' if network else 'ideal'}.yaml"
+    copy = tmp / f"{path.stem}-{'net' if network else 'ideal'}-{law or 'own'}.yaml"
     copy.write_text(yaml.safe_dump(data, sort_keys=False))
-    summary = _cli("up", str(copy), "--headless", "--json", "--runs-dir", str(tmp / "runs"))
+    options = ["--law", law] if law is not None else []
+    summary = _cli(
+        "up", str(copy), *options, "--headless", "--json", "--runs-dir", str(tmp / "runs")
+    )
     t = summary["convergence_time"]
     return None if t is None else float(t)
 
@@ -73,7 +84,11 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "reproduce")
     parser.add_argument("--no-distributed", action="store_true")
+    parser.add_argument(
+        "--laws", default="gcf,kanayama,lpsi", help="formation laws to compare ('' for none)"
+    )
     args = parser.parse_args()
+    laws = [x for x in args.laws.split(",") if x]
     args.out.mkdir(parents=True, exist_ok=True)
     rows: dict[str, dict[str, Any]] = {}
     with tempfile.TemporaryDirectory() as tmp_dir:
@@ -144,7 +159,31 @@ def main() -> int:
     table = "\n".join(lines) + "\n"
     (args.out / "table.md").write_text(table)
     print(table)
+    if laws:
+        compared = compare_laws(laws, args.out / "laws-runs", distributed=not args.no_distributed)
+        (args.out / "laws.md").write_text(compared)
+        print(compared)
     return 0
+
+
+def compare_laws(laws: list[str], runs: Path, distributed: bool) -> str:
+    """The table of every formation case under every law of ``laws``; the distributed runs
+    (scenario copies, logs, recordings) stay in ``runs``."""
+    head = " | ".join(f"{law}: `sim` / `up` 50 ms, 10 %" for law in laws)
+    lines = [f"| case | robots | paper | {head} |", "|---|---|---|" + "---|" * len(laws)]
+    runs.mkdir(parents=True, exist_ok=True)
+    for label, name, robots, paper in CASES:
+        path = CONFIGS / name
+        if "pfc" in yaml.safe_load(path.read_text()):
+            continue
+        cells = []
+        for law in laws:
+            sim = _cli("sim", str(path), "--law", law, "--json")["convergence_time"]
+            net = _distributed(path, runs, REALISTIC, law) if distributed else None
+            cells.append(f"{_fmt(sim)} / {_fmt(net) if distributed else '-'}")
+            print(f"{label}, {law}: sim {_fmt(sim)}, up 50 ms / 10 % {_fmt(net)}", flush=True)
+        lines.append(f"| {label} (`{name}`) | {robots} | {paper} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ Decisions where the paper is silent or ambiguous (also in the README's model sec
 * **What is averaged** (``x_j`` of Eq. 13) is selectable, see :data:`CONSENSUS_MODES`.
 * **Neighbour states** are extrapolated to the receiver's time with the sender's velocity
   (constant-velocity prediction), which removes the bias that a delay would cause.
-* **Eq. 28 signs** as restored in ``shared/gcf-model.md``: ``omega`` first, then ``v`` with
+* **Eq. 28 signs** as restored in ``docs/model.md``: ``omega`` first, then ``v`` with
   the term ``- k_theta theta_e omega_f``. Inputs are computed unsaturated, then saturated.
 """
 
@@ -198,7 +198,7 @@ def _positive(name: str, value: float) -> float:
 def create_gcf_law(
     k_x: float, k_y: float, k_theta: float, k_a: float, k_b: float, d: float
 ) -> TrackingLaw:
-    """The GCF tracking law, Eq. 28, signs as restored in ``shared/gcf-model.md``::
+    """The GCF tracking law, Eq. 28, signs as restored in ``docs/model.md``::
 
         omega_f = omega_v + v_v k_y k_a (y_e + d sin(theta_e) + k_theta theta_e)
                   + (k_b / k_a) sin(theta_e)

@@ -1,6 +1,6 @@
 """PFC, the paper's comparison method (its reference [2]): Xu, Tao, Xu and Xie, "Practical
 Formation Control for Multiple Anonymous Robots System with Unknown Nonlinear Disturbances",
-Appl. Sci. 2021, 11(19), 9170 (``shared/refs/``).
+Appl. Sci. 2021, 11(19), 9170 (restated in ``docs/model.md``, section 6).
 
 Point robots on a ring (each hears the robot ahead and the robot behind, Eq. 1-2), in polar
 coordinates about a target ``c``: radius ``r_i`` and polar angle ``theta_i``. Two critically

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from gcf_mesh.errors import ScenarioError
+from gcf_mesh.errors import EXIT_BAD_INPUT, EXIT_RUNTIME, ScenarioError
 from gcf_mesh.keys import validate_run_name
 from gcf_mesh.laws import load_scenario
 from gcf_mesh.limits import MAX_RUN_NAME_LENGTH
@@ -58,7 +58,7 @@ def scenario_or_exit(path: str) -> RunSpec:
         return load_scenario(path)
     except ScenarioError as err:
         print(f"gcf-mesh: error: {err}", file=sys.stderr)
-        raise SystemExit(2) from None
+        raise SystemExit(EXIT_BAD_INPUT) from None
 
 
 def open_transport(args: argparse.Namespace) -> Any:
@@ -72,4 +72,4 @@ def open_transport(args: argparse.Namespace) -> Any:
         return ZenohTransport.connect(args.connect, overrides)
     except TransportError as exc:
         print(f"gcf-mesh: error: {exc}", file=sys.stderr)
-        raise SystemExit(3) from None
+        raise SystemExit(EXIT_RUNTIME) from None

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from gcf_mesh import keys
+from gcf_mesh.errors import GcfMeshError
 from gcf_mesh.laws import parse_formation
 from gcf_mesh.membership import decode_members
 from gcf_mesh.messages import JoinRequest, Roster, encode
@@ -36,7 +37,7 @@ ASK_PERIOD = 0.5  # s wall between join requests
 DISCOVERY_WAIT = 1.5  # s wall to listen for rosters of other runs before choosing
 
 
-class JoinError(RuntimeError):
+class JoinError(GcfMeshError, RuntimeError):
     """No mesh to join, or the supervisor refused; the message says which."""
 
 

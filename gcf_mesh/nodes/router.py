@@ -1,10 +1,10 @@
 """The Zenoh router every other process of a run connects to as a client.
 
-Why a router with clients and not a peer mesh: measured on this 2-core machine (see
-``shared/design.md`` and the README's runtime section), N processes publishing at 10 Hz, all
-subscribed to all: a full peer mesh saturated both cores at N = 80 and dropped half the
-messages, while clients around one router used 0.93 cores with everything delivered. Access
-control (issue 6) also acts only on a router's clients.
+Why a router with clients and not a peer mesh: measured on this 2-core machine (see the
+README's runtime and benchmark sections, ``tools/bench_zenoh_modes.py``), N processes
+publishing at 10 Hz, all subscribed to all: a full peer mesh saturated both cores at N = 80
+and dropped half the messages, while clients around one router used 0.93 cores with
+everything delivered. Access control (issue 6) also acts only on a router's clients.
 
 Prints ``LISTEN <endpoint> ...`` once listening (the launcher reads it; with port 0 the
 kernel's choice is reported), then runs until SIGTERM or SIGINT.
@@ -28,6 +28,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from gcf_mesh.errors import EXIT_RUNTIME
 from gcf_mesh.nodes.denials import LOG_FILTER, DenialCounter
 from gcf_mesh.nodes.runtime import StopFlag, die_with_parent, emit
 from gcf_mesh.transport.base import TransportError
@@ -95,7 +96,7 @@ def serve(
         session, endpoints = open_router(router_config(listen, extra))
     except TransportError as exc:
         print(f"gcf-mesh router: error: {exc}", file=sys.stderr)
-        return 3
+        return EXIT_RUNTIME
     try:
         emit("LISTEN " + " ".join(endpoints))
         while not stop.wait(0.5):

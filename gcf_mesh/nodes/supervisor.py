@@ -33,6 +33,7 @@ from typing import Any
 
 from gcf_mesh import keys
 from gcf_mesh.analysis.pace import Pace
+from gcf_mesh.errors import EXIT_CONVERGED, EXIT_NOT_CONVERGED, EXIT_RUNTIME
 from gcf_mesh.laws import formation, law_of
 from gcf_mesh.limits import MAX_ROBOTS
 from gcf_mesh.membership import (
@@ -775,7 +776,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     except OSError as exc:
         print(f"gcf-mesh supervisor: error: cannot record to {args.record}: {exc}", file=sys.stderr)
-        return 3
+        return EXIT_RUNTIME
     try:
         transport = open_transport(args)
     except SystemExit:
@@ -801,8 +802,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.summary.parent.mkdir(parents=True, exist_ok=True)
         args.summary.write_text(json.dumps(summary, indent=2))
     if summary["stopped_by"] == "startup_timeout":
-        return 3
-    return 0 if summary["converged"] else 1
+        return EXIT_RUNTIME
+    return EXIT_CONVERGED if summary["converged"] else EXIT_NOT_CONVERGED
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """Zenoh behind the :class:`~gcf_mesh.transport.Transport` protocol. The only module that
 imports zenoh.
 
-Facts this relies on (``shared/design.md``, rechecked on zenoh 1.10.2): a process with an
+Facts this relies on (measured on zenoh 1.10.2; the README's runtime section): a process with an
 open session never exits, so every node closes it in ``finally``; multicast scouting is off
 and endpoints are explicit; every process but the router is a *client* of one router (a
 router with clients scales to 100 processes on two cores, a full peer mesh does not, and

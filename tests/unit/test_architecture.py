@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -111,3 +112,40 @@ def test_laws_do_not_import_each_other() -> None:
                 parts = module.split(".")
                 if parts[:2] == ["gcf_mesh", "laws"] and len(parts) > 2 and parts[2] in folders:
                     assert parts[2] == folder, f"{path.name} imports {module}"
+
+
+def test_every_error_raised_on_purpose_is_a_gcf_mesh_error() -> None:
+    from gcf_mesh.errors import GcfMeshError
+    from gcf_mesh.membership import MembershipError
+    from gcf_mesh.nodes.join import JoinError
+
+    assert issubclass(MembershipError, GcfMeshError) and issubclass(MembershipError, ValueError)
+    assert issubclass(JoinError, GcfMeshError) and issubclass(JoinError, RuntimeError)
+
+
+def test_exit_codes_are_defined_in_one_place() -> None:
+    """No module but ``errors.py`` spells an exit code as a number (``return 3``,
+    ``SystemExit(2)``, ``typer.Exit(130)``)."""
+    found = []
+    for p in PACKAGE.rglob("*.py"):
+        if p.name == "errors.py":
+            continue
+        for n in ast.walk(ast.parse(p.read_text())):
+            call = isinstance(n, ast.Call) and getattr(n.func, "attr", getattr(n.func, "id", ""))
+            if call in ("Exit", "SystemExit", "exit") and any(
+                isinstance(a, ast.Constant) and isinstance(a.value, int) and a.value for a in n.args
+            ):
+                found.append(f"{p.name}:{n.lineno}")
+    assert found == []
+
+
+def test_the_repository_cites_only_documents_it_holds() -> None:
+    """A clone is self-contained: nothing points into the workspace's ``shared/`` folder,
+    and every ``docs/...`` path cited exists."""
+    root = PACKAGE.parent
+    texts = [root / "README.md", *PACKAGE.rglob("*.py"), *(root / "tools").glob("*.py")]
+    for path in texts:
+        text = path.read_text()
+        assert "shared/" not in text, path
+        for cited in re.findall(r"docs/[\w./-]+\.md", text):
+            assert (root / cited).exists(), f"{path.name} cites {cited}"
