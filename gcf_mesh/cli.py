@@ -28,8 +28,9 @@ from gcf_mesh.errors import (
     EXIT_RUNTIME,
     ScenarioError,
 )
+from gcf_mesh.fields import name_problem, printable
 from gcf_mesh.laws import formation, formation_laws, law_of, load_scenario, with_options
-from gcf_mesh.scenario import RunSpec, name_problem, printable
+from gcf_mesh.scenario import RunSpec
 
 __all__ = ["app", "main"]
 
@@ -727,10 +728,7 @@ def sweep(
 ) -> None:
     """Convergence time over latency x loss (x robot count x law): lockstep runs, a CSV and
     one heatmap per law and robot count. A PFC file sweeps latency and loss as law pfc."""
-    import numpy as np
-
-    from gcf_mesh.analysis.plots import plot_heatmap
-    from gcf_mesh.sweep import point_files, run_sweep, write_csv
+    from gcf_mesh.sweep import point_files, run_sweep, write_csv, write_heatmaps
 
     base = _load_any(file)
     replans = formation(base) is not None
@@ -781,23 +779,7 @@ def sweep(
         typer.echo(f"gcf-mesh: error: {exc}", err=True)
         raise typer.Exit(EXIT_RUNTIME) from None
     write_csv(points, out / "sweep.csv")
-    for lw in laws:
-        for n in counts:
-            grid = np.full((len(latencies), len(losses)), np.nan)
-            for p in points:
-                if p.law == lw and p.robots == n and p.convergence_time is not None:
-                    grid[latencies.index(p.latency), losses.index(p.loss)] = p.convergence_time
-            name = f"heatmap-{lw}" + ("" if n is None else f"-{n}") + ".png"
-            plot_heatmap(
-                out / name,
-                f"{file.stem}: {lw}" + ("" if n is None else f", {n} robots"),
-                latencies,
-                losses,
-                grid,
-                "latency [s]",
-                "loss rate",
-                "convergence time [s]",
-            )
+    write_heatmaps(points, file.stem, out)
     typer.echo(f"{len(points)} runs; {out / 'sweep.csv'} and heatmaps in {out}")
     for p in points:
         typer.echo(
@@ -881,12 +863,8 @@ def robot(
     """
     import time
 
-    from gcf_mesh.nodes.join import JoinError, join_mesh, run_joined
-    from gcf_mesh.nodes.robot import ZENOH_RUNTIME as ROBOT_ZENOH_RUNTIME
-    from gcf_mesh.nodes.runtime import StopFlag
+    from gcf_mesh.nodes.join import join_session
     from gcf_mesh.security import ROBOT_USER, USER_ENV, client_overrides
-    from gcf_mesh.transport import TransportError
-    from gcf_mesh.transport.zenoh_transport import ZenohTransport
 
     started = time.time()
     want: dict[str, Any] = {}
@@ -909,50 +887,10 @@ def robot(
         _fail(str(exc))
     if run is not None:
         _check_run_name(run)
-    stop = StopFlag()
-    # A robot's runtime pools, as up's robots have them (a user's own setting wins).
-    os.environ.setdefault("ZENOH_RUNTIME", ROBOT_ZENOH_RUNTIME)
-    try:
-        transport = ZenohTransport.connect(connect, overrides)
-    except TransportError as exc:
-        # Zenoh says the same "Unable to connect" for a wrong password as for no router.
-        why = (
-            "the router refused the session or is unreachable: check the endpoint, the user "
-            "and password, and the certificates"
-            if overrides
-            else "no router answered (or it requires credentials)"
-        )
-        typer.echo(f"gcf-mesh robot: error: {' '.join(connect)}: {why} ({exc})", err=True)
-        raise typer.Exit(EXIT_RUNTIME) from None
-    try:
-        try:
-            joined = join_mesh(transport, want, stop, run, timeout, started)
-        except JoinError as exc:
-            if stop.is_set():
-                raise typer.Exit(EXIT_INTERRUPTED) from None
-            typer.echo(f"gcf-mesh robot: error: {exc}", err=True)
-            raise typer.Exit(EXIT_RUNTIME) from None
-        s = joined.scenario
-        rid = joined.robot_id
-        x, y = s.slots[rid]
-        typer.echo(
-            f"joined run {joined.run} as robot {rid}, group {s.group_of(rid).name}, "
-            f"slot ({x:g}, {y:g}) m, after {time.time() - started:.2f} s",
-            err=True,
-        )
-        node = run_joined(transport, joined, stop)
-    finally:
-        transport.close()
-    typer.echo(
-        f"robot {rid}: {node.counters.ticks} ticks, {node.counters.missed} missed, "
-        f"{node.counters.malformed} malformed and {node.counters.out_of_window} out-of-window "
-        "messages dropped",
-        err=True,
+    code = join_session(
+        connect, want, overrides, run, timeout, started, lambda line: typer.echo(line, err=True)
     )
-    if stop.signalled:
-        raise typer.Exit(EXIT_INTERRUPTED)
-    if node.removed:
-        raise typer.Exit(EXIT_RUNTIME)
+    raise typer.Exit(code)
 
 
 def _print_sim(summary: dict[str, Any]) -> None:

@@ -9,23 +9,27 @@ schema; ``configs/`` holds the paper's cases.
 from __future__ import annotations
 
 import math
-import os
-import re
-import stat
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
 from gcf_mesh import limits as lim
 from gcf_mesh.core.formations import SHAPES, assign_slots, shape_slots, slots_to_world
 from gcf_mesh.core.topology import Topology, flat_adjacency, grouped_adjacency
 from gcf_mesh.errors import ScenarioError
+from gcf_mesh.fields import (
+    Fields,
+    items_of,
+    kind_of,
+    printable,
+    read_number,
+    read_vector,
+    shown,
+)
 from gcf_mesh.netem import GilbertElliott, LinkConfig
 
 __all__ = [
@@ -33,7 +37,6 @@ __all__ = [
     "ClockSpec",
     "ControllerReader",
     "ControllerSpec",
-    "Fields",
     "GoalPath",
     "Group",
     "LinePath",
@@ -44,12 +47,8 @@ __all__ = [
     "Scenario",
     "WaypointPath",
     "formation_from_data",
-    "name_problem",
-    "parse_yaml",
-    "printable",
     "read_max_age",
     "read_robots",
-    "read_scenario_text",
 ]
 
 PLANT = "plant"
@@ -270,226 +269,6 @@ class Scenario(RunSpec):
         return np.array([self.slots[i] for i in self.ids], dtype=float)
 
 
-# --- Reading YAML with field paths ---------------------------------------------------------
-
-
-class Fields:
-    """A mapping from the YAML file, with its field path, that tracks which keys were read."""
-
-    def __init__(self, source: str, path: str, data: Any) -> None:
-        if not isinstance(data, dict):
-            raise ScenarioError(
-                source, path or "(top level)", f"expected a mapping, got {_kind(data)}"
-            )
-        self.source, self.path, self.data = source, path, data
-        self._used: set[str] = set()
-
-    def _field(self, key: str) -> str:
-        return _join(self.path, key)
-
-    def error(self, key: str, message: str) -> ScenarioError:
-        return ScenarioError(self.source, self._field(key), message)
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def raw(self, key: str, default: Any = ..., required: bool = True) -> Any:
-        self._used.add(key)
-        if key in self.data:
-            return self.data[key]
-        if default is ... and required:
-            raise self.error(key, "is required")
-        return None if default is ... else default
-
-    def node(self, key: str) -> Fields:
-        return Fields(self.source, self._field(key), self.raw(key))
-
-    def opt_node(self, key: str) -> Fields:
-        return Fields(self.source, self._field(key), self.raw(key, {}))
-
-    def seq(self, key: str, default: Any = ...) -> list[Any]:
-        value = self.raw(key, default)
-        if not isinstance(value, list):
-            raise self.error(key, f"expected a list, got {_kind(value)}")
-        return value
-
-    def number(
-        self,
-        key: str,
-        default: Any = ...,
-        *,
-        gt: float | None = None,
-        ge: float | None = None,
-        le: float | None = None,
-    ) -> float:
-        return _number(self.source, self._field(key), self.raw(key, default), gt=gt, ge=ge, le=le)
-
-    def integer(
-        self, key: str, default: Any = ..., *, ge: int | None = None, le: int | None = None
-    ) -> int:
-        value = self.raw(key, default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(key, f"expected an integer, got {_kind(value)}")
-        if ge is not None and value < ge:
-            raise self.error(key, f"expected an integer >= {ge}, got {value}")
-        if le is not None and value > le:
-            raise self.error(key, f"expected an integer <= {le}, got {value}")
-        return value
-
-    def string(
-        self,
-        key: str,
-        default: Any = ...,
-        choices: Sequence[str] | None = None,
-        max_length: int = lim.MAX_DESCRIPTION_LENGTH,
-    ) -> str:
-        value = self.raw(key, default)
-        if not isinstance(value, str):
-            raise self.error(key, f"expected a string, got {_kind(value)}")
-        if choices is not None and value not in choices:
-            raise self.error(key, f"expected one of {', '.join(choices)}; got {_show(value)}")
-        if len(value) > max_length:
-            raise self.error(key, f"expected at most {max_length} characters, got {len(value)}")
-        return value
-
-    def name(self, key: str, default: Any = ...) -> str:
-        """A name (see :func:`name_problem`)."""
-        value = self.string(key, default, max_length=lim.MAX_NAME_LENGTH)
-        problem = name_problem(value)
-        if problem is not None:
-            raise self.error(key, problem)
-        return value
-
-    def boolean(self, key: str, default: Any = ...) -> bool:
-        value = self.raw(key, default)
-        if not isinstance(value, bool):
-            raise self.error(key, f"expected true or false, got {_kind(value)}")
-        return value
-
-    def vector(
-        self, key: str, length: int, default: Any = ..., limit: float | Sequence[float] = math.inf
-    ) -> tuple[float, ...]:
-        return _vector(self.source, self._field(key), self.raw(key, default), length, limit)
-
-    def done(self) -> None:
-        """Reject keys that were never read: they are typos or unsupported options."""
-        for key in self.data:
-            if key not in self._used:
-                raise ScenarioError(self.source, self._field(_key_text(key)), "unknown key")
-
-
-def printable(text: str, limit: int = 300) -> str:
-    """``text`` on one line: control and line-break characters escaped (``\\n``), cut to
-    ``limit`` characters. Error messages quote file names, keys and values with it."""
-    out = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
-    return out if len(out) <= limit else out[:limit] + "..."
-
-
-def _show(value: Any) -> str:
-    """A user's value quoted in a message: its repr, on one line, at most 60 characters."""
-    return printable(repr(value), 60)
-
-
-def _key_text(key: Any) -> str:
-    return printable(str(key), 60)
-
-
-def _join(path: str, key: str) -> str:
-    if not key:
-        return path
-    return f"{path}.{key}" if path else key
-
-
-_NAME = re.compile(r"[A-Za-z0-9_.-]+")
-
-
-def name_problem(name: str, max_length: int = lim.MAX_NAME_LENGTH) -> str | None:
-    """What is wrong with ``name`` as a scenario, group or run name, or None.
-
-    A name is 1 to ``max_length`` ASCII letters, digits, ``_``, ``.`` and ``-``, and does not
-    start with ``-`` (a child process would read it as an option) or ``.`` (a hidden file,
-    or ``..``): it becomes a command-line argument, a file name and a Zenoh key chunk.
-    """
-    if not name:
-        return "expected a non-empty name"
-    if len(name) > max_length:
-        return f"expected a name of at most {max_length} characters, got {len(name)}"
-    if _NAME.fullmatch(name) is None:
-        return "expected letters, digits, '_', '.' or '-' only"
-    if name[0] in "-.":
-        return "expected a name that does not start with '-' or '.'"
-    return None
-
-
-def _kind(value: Any) -> str:
-    if value is None:
-        return "nothing (null)"
-    return {
-        bool: "a boolean",
-        int: "an integer",
-        float: "a number",
-        str: "a string",
-        list: "a list",
-        dict: "a mapping",
-    }.get(type(value), type(value).__name__)
-
-
-def _number(
-    source: str,
-    where: str,
-    value: Any,
-    *,
-    gt: float | None = None,
-    ge: float | None = None,
-    le: float | None = None,
-) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(source, where, f"expected a number, got {_kind(value)}")
-    x = float(value)
-    if not math.isfinite(x):
-        raise ScenarioError(source, where, f"expected a finite number, got {value}")
-    if gt is not None and not x > gt:
-        raise ScenarioError(source, where, f"expected a number > {gt:g}, got {x:g}")
-    if ge is not None and not x >= ge:
-        raise ScenarioError(source, where, f"expected a number >= {ge:g}, got {x:g}")
-    if le is not None and not x <= le:
-        raise ScenarioError(source, where, f"expected a number <= {le:g}, got {x:g}")
-    return x
-
-
-def _vector(
-    source: str,
-    where: str,
-    value: Any,
-    length: int,
-    limit: float | Sequence[float] = math.inf,
-) -> tuple[float, ...]:
-    """A list of ``length`` finite numbers, each within ``+-limit`` (one limit for all, or
-    one per component)."""
-    if not isinstance(value, list) or len(value) != length:
-        raise ScenarioError(
-            source,
-            where,
-            f"expected a list of {length} numbers, got {_kind(value)}"
-            + (f" of length {len(value)}" if isinstance(value, list) else ""),
-        )
-    limits = [limit] * length if isinstance(limit, (int, float)) else list(limit)
-    out = []
-    for i, (v, m) in enumerate(zip(value, limits, strict=True)):
-        x = _number(source, f"{where}[{i}]", v)
-        if abs(x) > m:
-            raise ScenarioError(
-                source, f"{where}[{i}]", f"expected a number within +-{m:g}, got {x:g}"
-            )
-        out.append(x)
-    return tuple(out)
-
-
-def _items(parent: Fields, key: str, default: Any = ...) -> Iterator[tuple[str, Any]]:
-    for i, item in enumerate(parent.seq(key, default)):
-        yield f"{parent._field(key)}[{i}]", item
-
-
 # --- Sections ------------------------------------------------------------------------------
 
 
@@ -508,7 +287,7 @@ def read_robots(top: Fields) -> tuple[Robot, ...]:
         )
     robots: list[Robot] = []
     seen: set[int] = set()
-    for where, item in _items(top, "robots"):
+    for where, item in items_of(top, "robots"):
         node = Fields(top.source, where, item)
         rid = node.integer("id", ge=1, le=lim.MAX_ROBOT_ID)
         if rid in seen:
@@ -574,7 +353,7 @@ def _groups(top: Fields, ids: set[int]) -> tuple[list[Group], list[Fields]]:
     formations: list[Fields] = []
     owner: dict[int, str] = {}
     names: set[str] = set()
-    for where, item in _items(top, "groups"):
+    for where, item in items_of(top, "groups"):
         node = Fields(top.source, where, item)
         name = node.name("name", f"group{len(groups) + 1}")
         if name in names:
@@ -587,7 +366,7 @@ def _groups(top: Fields, ids: set[int]) -> tuple[list[Group], list[Fields]]:
         for k, rid in enumerate(members_raw):
             at = f"{where}.members[{k}]"
             if isinstance(rid, bool) or not isinstance(rid, int):
-                raise ScenarioError(top.source, at, f"expected a robot id, got {_kind(rid)}")
+                raise ScenarioError(top.source, at, f"expected a robot id, got {kind_of(rid)}")
             if rid not in ids:
                 raise ScenarioError(top.source, at, f"robot {rid} is not in robots")
             if rid in owner:
@@ -624,18 +403,20 @@ def _formation(
     """Slots of ``followers`` relative to ``anchor`` from a formation section."""
     slots: dict[int, tuple[float, float]] = {}
     if node.has("parts"):
-        for where, item in _items(node, "parts"):
+        for where, item in items_of(node, "parts"):
             part = Fields(node.source, where, item)
             slots.update(_shape(part, anchor, None, starts, anchor_pose))
     elif node.has("slots"):
         raw = node.raw("slots")
         if not isinstance(raw, dict):
-            raise node.error("slots", f"expected a mapping of robot id to [x, y], got {_kind(raw)}")
+            raise node.error(
+                "slots", f"expected a mapping of robot id to [x, y], got {kind_of(raw)}"
+            )
         for rid, xy in raw.items():
-            where = f"{node._field('slots')}.{rid}"
+            where = f"{node.field('slots')}.{rid}"
             if isinstance(rid, bool) or not isinstance(rid, int) or rid not in followers:
                 raise ScenarioError(node.source, where, "expected a follower id of this group")
-            x, y = _vector(node.source, where, xy, 2, lim.MAX_COORDINATE)
+            x, y = read_vector(node.source, where, xy, 2, lim.MAX_COORDINATE)
             slots[rid] = (x, y)
     else:
         slots.update(_shape(node, anchor, list(followers), starts, anchor_pose))
@@ -683,7 +464,7 @@ def _shape(
         if isinstance(rid, bool) or not isinstance(rid, int) or rid == anchor:
             raise ScenarioError(
                 node.source,
-                f"{node._field('members')}[{k}]",
+                f"{node.field('members')}[{k}]",
                 "expected the id of a follower of this formation",
             )
         members.append(rid)
@@ -722,8 +503,8 @@ def _path(node: Fields) -> PathSpec:
             if len(node.seq("points")) > lim.MAX_WAYPOINTS:
                 raise node.error("points", f"expected at most {lim.MAX_WAYPOINTS} waypoints")
             pts = []
-            for where, item in _items(node, "points"):
-                x, y = _vector(node.source, where, item, 2, lim.MAX_COORDINATE)
+            for where, item in items_of(node, "points"):
+                x, y = read_vector(node.source, where, item, 2, lim.MAX_COORDINATE)
                 pts.append((x, y))
             if not pts:
                 raise node.error("points", "expected at least one waypoint")
@@ -759,13 +540,13 @@ def read_network(
     net = top.opt_node("network")
     default = _link(net.opt_node("default"), LinkConfig())
     overrides: dict[tuple[int | str, int | str], LinkConfig] = {}
-    for where, item in _items(net, "links", []):
+    for where, item in items_of(net, "links", []):
         node = Fields(top.source, where, item)
         ends: list[int | str] = []
         for key in ("from", "to"):
             value = node.raw(key)
             if value != PLANT and (type(value) is not int or value not in ids):
-                raise node.error(key, f"expected a robot id or {PLANT!r}, got {_show(value)}")
+                raise node.error(key, f"expected a robot id or {PLANT!r}, got {shown(value)}")
             ends.append(value)
         src, dst = ends
         if PLANT in ends:
@@ -833,136 +614,11 @@ def read_clock(top: Fields, dt: float) -> ClockSpec:
     return clock
 
 
-_INT_TAG = "tag:yaml.org,2002:int"
-_MERGE_TAG = "tag:yaml.org,2002:merge"
-_TIMESTAMP_TAG = "tag:yaml.org,2002:timestamp"
-
-
 def read_max_age(node: Fields, dt: float) -> float:
     """``max_age`` [s], how old a pose or neighbour state may be and still be used: at least
     a control period, since a state is a tick old when it is used, so a shorter max_age would
     have every robot (and the plant) find everything stale under ``up``."""
     return node.number("max_age", 0.5, ge=dt, le=lim.MAX_AGE)
-
-
-class _TooDeep(Exception):
-    def __init__(self, mark: Any) -> None:
-        self.mark = mark
-
-
-class _Loader(yaml.SafeLoader):
-    """PyYAML's safe loader, bounded: collections nested at most
-    :data:`~gcf_mesh.limits.MAX_YAML_DEPTH` deep (the composer recurses per level; 50,000
-    levels overflowed Python's stack), and YAML 1.2's exponent floats (``1e-3``), which
-    YAML 1.1 reads as strings."""
-
-    def __init__(self, text: str) -> None:
-        super().__init__(text)
-        self._depth = 0
-
-    def compose_node(self, parent: Any, index: Any) -> Any:
-        self._depth += 1
-        try:
-            if self._depth > lim.MAX_YAML_DEPTH:
-                raise _TooDeep(self.peek_event().start_mark)  # type: ignore[no-untyped-call]
-            return super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
-
-
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"),
-)
-
-
-def _check_nodes(loader: _Loader, root: yaml.Node, source: str) -> None:
-    """Refuse duplicate keys (YAML keeps the last one silently) and integers of more than
-    :data:`~gcf_mesh.limits.MAX_INT_DIGITS` characters (Python refuses to convert 4,300
-    digits), naming the field. Each node is visited once, so aliases cost nothing."""
-    seen: set[int] = set()
-    stack: list[tuple[yaml.Node, str]] = [(root, "")]
-    while stack:
-        node, path = stack.pop()
-        if id(node) in seen:
-            continue
-        seen.add(id(node))
-        if isinstance(node, yaml.ScalarNode):
-            if node.tag == _TIMESTAMP_TAG:
-                try:  # built now (and cached) so that an impossible date names its field
-                    loader.construct_object(node)
-                except (ValueError, OverflowError) as exc:
-                    raise ScenarioError(
-                        source, path or "(top level)", f"expected a valid date: {exc}"
-                    ) from None
-            if node.tag == _INT_TAG and len(node.value) > lim.MAX_INT_DIGITS:
-                raise ScenarioError(
-                    source,
-                    path or "(top level)",
-                    f"expected an integer of at most {lim.MAX_INT_DIGITS} digits, got one "
-                    f"of {len(node.value)} characters",
-                )
-        elif isinstance(node, yaml.SequenceNode):
-            stack.extend((item, f"{path}[{i}]") for i, item in enumerate(node.value))
-        elif isinstance(node, yaml.MappingNode):
-            keys: set[Any] = set()
-            for key_node, value_node in node.value:
-                field = path
-                if isinstance(key_node, yaml.ScalarNode) and key_node.tag != _MERGE_TAG:
-                    stack.append((key_node, path))
-                    if key_node.tag == _INT_TAG and len(key_node.value) > lim.MAX_INT_DIGITS:
-                        continue  # reported when the key's node is checked
-                    key = loader.construct_object(key_node)
-                    field = _join(path, _key_text(key))
-                    try:
-                        duplicate = key in keys
-                        keys.add(key)
-                    except TypeError:  # unhashable: the constructor reports it
-                        duplicate = False
-                    if duplicate:
-                        raise ScenarioError(source, field, "duplicate key")
-                else:
-                    stack.append((key_node, path))
-                stack.append((value_node, field))
-
-
-def parse_yaml(text: str, source: str) -> Any:
-    """``text`` as YAML; malformed YAML is a :class:`ScenarioError` with line and column.
-
-    Also errors: duplicate keys, nesting deeper than
-    :data:`~gcf_mesh.limits.MAX_YAML_DEPTH` and integers longer than
-    :data:`~gcf_mesh.limits.MAX_INT_DIGITS`.
-    """
-    loader: _Loader | None = None
-    try:
-        loader = _Loader(text)
-        node = loader.get_single_node()
-        if node is None:
-            return None
-        _check_nodes(loader, node, source)
-        return loader.construct_document(node)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "YAML"
-        if isinstance(exc, yaml.reader.ReaderError):
-            where = f"character {exc.position + 1}"
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ScenarioError(source, where, f"malformed YAML: {printable(problem)}") from None
-    except _TooDeep as exc:
-        raise ScenarioError(
-            source,
-            f"line {exc.mark.line + 1}, column {exc.mark.column + 1}",
-            f"expected YAML nested at most {lim.MAX_YAML_DEPTH} levels deep",
-        ) from None
-    except ScenarioError:
-        raise
-    except (ValueError, TypeError, OverflowError) as exc:
-        # A scalar the resolver matched but Python cannot build (a timestamp 2001-13-45).
-        raise ScenarioError(source, "YAML", f"malformed YAML: {printable(str(exc))}") from None
-    finally:
-        if loader is not None:
-            loader.dispose()
 
 
 def read_name(top: Fields) -> tuple[str, str, int]:
@@ -1015,7 +671,7 @@ def _build(top: Fields, text: str, controllers: Mapping[str, ControllerReader]) 
     explicit: NDArray[np.float64] | None = None
     if mode == "explicit":
         raw = topo.raw("adjacency")
-        where = f"{topo._field('adjacency')}"
+        where = f"{topo.field('adjacency')}"
         if (
             not isinstance(raw, list)
             or len(raw) != n
@@ -1027,7 +683,7 @@ def _build(top: Fields, text: str, controllers: Mapping[str, ControllerReader]) 
         explicit = np.array(
             [
                 [
-                    _number(src, f"{where}[{i}][{j}]", v, ge=0, le=lim.MAX_WEIGHT)
+                    read_number(src, f"{where}[{i}][{j}]", v, ge=0, le=lim.MAX_WEIGHT)
                     for j, v in enumerate(row)
                 ]
                 for i, row in enumerate(raw)
@@ -1126,64 +782,3 @@ def _build(top: Fields, text: str, controllers: Mapping[str, ControllerReader]) 
         network=network,
         clock=clock,
     )
-
-
-def _file_kind(mode: int) -> str:
-    for test, kind in (
-        (stat.S_ISDIR, "a directory"),
-        (stat.S_ISFIFO, "a named pipe"),
-        (stat.S_ISCHR, "a character device"),
-        (stat.S_ISBLK, "a block device"),
-        (stat.S_ISSOCK, "a socket"),
-    ):
-        if test(mode):
-            return kind
-    return "not a regular file"
-
-
-def read_scenario_text(path: str | Path) -> str:
-    """A scenario file's text, read once: a regular file (symlinks followed) of UTF-8 text,
-    at most :data:`~gcf_mesh.limits.MAX_SCENARIO_BYTES` bytes. Anything else (missing,
-    unreadable, a named pipe, a device, too big) is a :class:`ScenarioError`, raised before
-    reading more than the limit."""
-    source = printable(os.fspath(path))
-    try:
-        # O_NONBLOCK: opening a named pipe must not wait for a writer.
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
-    except FileNotFoundError:
-        raise ScenarioError(source, "", "file not found") from None
-    except (OSError, ValueError) as exc:
-        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        raise ScenarioError(source, "", f"cannot read: {printable(why)}") from None
-    try:
-        info = os.fstat(fd)
-        if not stat.S_ISREG(info.st_mode):
-            raise ScenarioError(
-                source, "", f"expected a regular file, got {_file_kind(info.st_mode)}"
-            )
-        cap = lim.MAX_SCENARIO_BYTES
-        if info.st_size > cap:
-            raise ScenarioError(
-                source, "", f"expected a file of at most {cap} bytes, got {info.st_size}"
-            )
-        chunks: list[bytes] = []
-        size = 0
-        while size <= cap:  # the file may grow while we read it
-            chunk = os.read(fd, cap + 1 - size)
-            if not chunk:
-                break
-            chunks.append(chunk)
-            size += len(chunk)
-        if size > cap:
-            raise ScenarioError(source, "", f"expected a file of at most {cap} bytes")
-    except OSError as exc:
-        raise ScenarioError(source, "", f"cannot read: {printable(str(exc))}") from None
-    finally:
-        os.close(fd)
-    data = b"".join(chunks)
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(
-            source, "", f"expected UTF-8 text, got byte 0x{data[exc.start]:02x} at {exc.start}"
-        ) from None

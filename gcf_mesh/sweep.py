@@ -23,11 +23,12 @@ from typing import Any
 
 import yaml
 
+from gcf_mesh.fields import parse_yaml
 from gcf_mesh.generate import generated_yaml
 from gcf_mesh.laws import formation_laws, parse_scenario, set_law
-from gcf_mesh.scenario import RunSpec, parse_yaml
+from gcf_mesh.scenario import RunSpec
 
-__all__ = ["PointFile", "SweepPoint", "point_files", "run_sweep"]
+__all__ = ["PointFile", "SweepPoint", "point_files", "run_sweep", "write_csv", "write_heatmaps"]
 
 
 @dataclass(frozen=True)
@@ -160,3 +161,34 @@ def write_csv(points: Sequence[SweepPoint], path: Path) -> None:
                     p.ticks,
                 ]
             )
+
+
+def write_heatmaps(points: Sequence[SweepPoint], title: str, out: Path) -> list[Path]:
+    """One convergence-time heatmap (latency x loss) per law and robot count of ``points``,
+    ``heatmap-LAW[-N].png`` in ``out``; a point that never converged is blank. Returns the
+    files written."""
+    import numpy as np
+
+    from gcf_mesh.analysis.plots import plot_heatmap
+
+    latencies = sorted({p.latency for p in points})
+    losses = sorted({p.loss for p in points})
+    written = []
+    for law, n in dict.fromkeys((p.law, p.robots) for p in points):
+        grid = np.full((len(latencies), len(losses)), np.nan)
+        for p in points:
+            if p.law == law and p.robots == n and p.convergence_time is not None:
+                grid[latencies.index(p.latency), losses.index(p.loss)] = p.convergence_time
+        path = out / (f"heatmap-{law}" + ("" if n is None else f"-{n}") + ".png")
+        plot_heatmap(
+            path,
+            f"{title}: {law}" + ("" if n is None else f", {n} robots"),
+            latencies,
+            losses,
+            grid,
+            "latency [s]",
+            "loss rate",
+            "convergence time [s]",
+        )
+        written.append(path)
+    return written

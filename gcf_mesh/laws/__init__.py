@@ -18,18 +18,12 @@ from pathlib import Path
 from typing import Any
 
 from gcf_mesh.errors import ScenarioError
+from gcf_mesh.fields import parse_yaml, printable, read_scenario_text
 from gcf_mesh.laws.base import Law
 from gcf_mesh.laws.gcf import GCF, KANAYAMA
 from gcf_mesh.laws.lpsi import LPSI
 from gcf_mesh.laws.pfc import PFC
-from gcf_mesh.scenario import (
-    RunSpec,
-    Scenario,
-    formation_from_data,
-    parse_yaml,
-    printable,
-    read_scenario_text,
-)
+from gcf_mesh.scenario import RunSpec, Scenario, formation_from_data
 
 __all__ = [
     "LAWS",

@@ -9,10 +9,11 @@ from pathlib import Path
 from typing import Any
 
 from gcf_mesh.errors import EXIT_BAD_INPUT, EXIT_RUNTIME, ScenarioError
+from gcf_mesh.fields import name_problem
 from gcf_mesh.keys import validate_run_name
 from gcf_mesh.laws import load_scenario
 from gcf_mesh.limits import MAX_RUN_NAME_LENGTH
-from gcf_mesh.scenario import RunSpec, name_problem
+from gcf_mesh.scenario import RunSpec
 from gcf_mesh.transport.base import TransportError
 
 __all__ = ["node_parser", "open_transport", "scenario_or_exit"]

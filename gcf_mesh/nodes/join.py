@@ -18,11 +18,12 @@ import re
 import secrets
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 from gcf_mesh import keys
-from gcf_mesh.errors import GcfMeshError
+from gcf_mesh.errors import EXIT_CONVERGED, EXIT_INTERRUPTED, EXIT_RUNTIME, GcfMeshError
 from gcf_mesh.laws import parse_formation
 from gcf_mesh.membership import decode_members
 from gcf_mesh.messages import JoinRequest, Roster, encode
@@ -31,7 +32,7 @@ from gcf_mesh.nodes.runtime import Counters, Inbox, RunClock, StopFlag
 from gcf_mesh.scenario import Scenario
 from gcf_mesh.transport import Transport
 
-__all__ = ["JoinError", "Joined", "join_mesh", "run_joined"]
+__all__ = ["JoinError", "Joined", "join_mesh", "join_session", "run_joined"]
 
 ASK_PERIOD = 0.5  # s wall between join requests
 DISCOVERY_WAIT = 1.5  # s wall to listen for rosters of other runs before choosing
@@ -148,3 +149,61 @@ def run_joined(transport: Transport, joined: Joined, stop: StopFlag) -> RobotNod
     first = max(0, int(joined.clock.now() / joined.scenario.dt))
     node.run_from(joined.clock, first)
     return node
+
+
+def join_session(
+    connect: list[str],
+    want: dict[str, Any],
+    overrides: dict[str, Any],
+    run: str | None,
+    timeout: float,
+    started: float,
+    echo: Callable[[str], None],
+) -> int:
+    """The whole of ``gcf-mesh robot``: connect to ``connect`` (with the credentials and
+    certificates of ``overrides``), join, run until the run ends; report on ``echo`` (one
+    line each); return the exit code (module docstring)."""
+    from gcf_mesh.nodes.robot import ZENOH_RUNTIME as ROBOT_ZENOH_RUNTIME
+    from gcf_mesh.transport import TransportError
+    from gcf_mesh.transport.zenoh_transport import ZenohTransport
+
+    stop = StopFlag()
+    # A robot's runtime pools, as up's robots have them (a user's own setting wins).
+    os.environ.setdefault("ZENOH_RUNTIME", ROBOT_ZENOH_RUNTIME)
+    try:
+        transport = ZenohTransport.connect(connect, overrides)
+    except TransportError as exc:
+        # Zenoh says the same "Unable to connect" for a wrong password as for no router.
+        why = (
+            "the router refused the session or is unreachable: check the endpoint, the user "
+            "and password, and the certificates"
+            if overrides
+            else "no router answered (or it requires credentials)"
+        )
+        echo(f"gcf-mesh robot: error: {' '.join(connect)}: {why} ({exc})")
+        return EXIT_RUNTIME
+    try:
+        try:
+            joined = join_mesh(transport, want, stop, run, timeout, started)
+        except JoinError as exc:
+            if stop.is_set():
+                return EXIT_INTERRUPTED
+            echo(f"gcf-mesh robot: error: {exc}")
+            return EXIT_RUNTIME
+        s, rid = joined.scenario, joined.robot_id
+        x, y = s.slots[rid]
+        echo(
+            f"joined run {joined.run} as robot {rid}, group {s.group_of(rid).name}, "
+            f"slot ({x:g}, {y:g}) m, after {time.time() - started:.2f} s"
+        )
+        node = run_joined(transport, joined, stop)
+    finally:
+        transport.close()
+    echo(
+        f"robot {rid}: {node.counters.ticks} ticks, {node.counters.missed} missed, "
+        f"{node.counters.malformed} malformed and {node.counters.out_of_window} out-of-window "
+        "messages dropped"
+    )
+    if stop.signalled:
+        return EXIT_INTERRUPTED
+    return EXIT_RUNTIME if node.removed else EXIT_CONVERGED

@@ -18,7 +18,8 @@ from typing import Literal
 
 from gcf_mesh import limits as lim
 from gcf_mesh.core.control import CONSENSUS_MODES
-from gcf_mesh.scenario import ControllerSpec, Fields, read_max_age
+from gcf_mesh.fields import Fields
+from gcf_mesh.scenario import ControllerSpec, read_max_age
 
 __all__ = ["DEFAULT_GAINS", "GcfControllerSpec", "read_gcf_controller"]
 

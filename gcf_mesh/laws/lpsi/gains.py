@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 from gcf_mesh import limits as lim
 from gcf_mesh.errors import ScenarioError
-from gcf_mesh.scenario import ControllerSpec, Fields, read_max_age
+from gcf_mesh.fields import Fields
+from gcf_mesh.scenario import ControllerSpec, read_max_age
 
 __all__ = ["DEFAULT_LPSI_GAINS", "LpsiControllerSpec", "read_lpsi_controller"]
 

@@ -27,9 +27,9 @@ from numpy.typing import NDArray
 from gcf_mesh import limits as lim
 from gcf_mesh.core.pfc import ring_adjacency, ring_order, spiral_layout
 from gcf_mesh.errors import ScenarioError
+from gcf_mesh.fields import Fields
 from gcf_mesh.scenario import (
     ControllerSpec,
-    Fields,
     RunSpec,
     check_run_size,
     read_clock,
