@@ -1,4 +1,9 @@
-"""Scenario files: YAML in, a frozen, validated :class:`Scenario` out.
+"""Scenario files: YAML in, a frozen, validated :class:`RunSpec` out.
+
+What every law's file has (robots, time, convergence, network, clock) is read here, and so
+is the leader-follower formation task (groups, leader, slots, topology) that GCF, Kanayama
+and l-psi share; each law reads its own section (:mod:`gcf_mesh.laws`), with the field reader
+of :mod:`gcf_mesh.fields`.
 
 Every problem raises :class:`~gcf_mesh.errors.ScenarioError` naming the file, the field (a
 path such as ``robots[2].pose``) and what was expected. Unknown keys are errors, so a typo
@@ -172,9 +177,10 @@ class NetworkSpec:
 @dataclass(frozen=True, eq=False)
 class RunSpec:
     """What every run needs whatever its formation law: robots, time, tolerance, the
-    communication graph, link emulation and clock. The plant, the launcher and the
-    recorder need nothing more; :class:`Scenario` (GCF) and
-    :class:`~gcf_mesh.pfc_scenario.PfcScenario` add their laws.
+    communication graph, link emulation, clock and the law's controller section. The plant,
+    the launcher and the recorder need nothing more; :class:`Scenario` (the formation task
+    of GCF, Kanayama and l-psi) and :class:`~gcf_mesh.laws.pfc.scenario.PfcScenario` add
+    what their laws need.
 
     Robot ``index`` is its position in :attr:`robots`; ``adjacency[i, j] > 0`` when robot
     ``i`` hears robot ``j``.
@@ -251,8 +257,8 @@ class RunSpec:
 
 @dataclass(frozen=True, eq=False)
 class Scenario(RunSpec):
-    """A validated GCF scenario: groups, the path leader and its path, every robot's slot
-    and the followers' controller."""
+    """A validated scenario of the leader-follower formation task: groups, the path leader
+    and its path, every robot's slot (its law's gains are in ``controller``)."""
 
     groups: tuple[Group, ...]
     path_leader: int

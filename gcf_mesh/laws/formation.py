@@ -10,12 +10,12 @@ the same functions, so their figures agree.
 
 from __future__ import annotations
 
-from abc import abstractmethod
 from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
+from gcf_mesh.core import scalar
 from gcf_mesh.core.control import (
     LeaderLaw,
     create_circle_path,
@@ -24,6 +24,7 @@ from gcf_mesh.core.control import (
 )
 from gcf_mesh.core.formations import slots_to_world
 from gcf_mesh.core.metrics import formation_error, slot_errors, true_reference
+from gcf_mesh.laws.base import Pose, Tick
 from gcf_mesh.measurement import TickMeter
 from gcf_mesh.scenario import CirclePath, GoalPath, LinePath, RunSpec, Scenario, WaypointPath
 
@@ -34,6 +35,7 @@ __all__ = [
     "followers_of",
     "leader_indices",
     "measure_slots",
+    "path_leader_tick",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -79,12 +81,21 @@ def leader_indices(scenario: Scenario, followers: NDArray[np.intp]) -> NDArray[n
 class SlotMeter(TickMeter):
     """Every follower's ``e_f`` (Eq. 32) against its *true* slot, the virtual leader built
     from the path leader's own pose and command (:func:`gcf_mesh.core.metrics.slot_errors`):
-    the yardstick of every law of the formation task; ``V`` is the law's (:meth:`_value`)."""
+    the yardstick of every law of the formation task; ``V`` is the law's, ``value_for``
+    builds it for a membership (``SlotMeter(spec, history, value_for=...)``, or a
+    :func:`functools.partial` of it as a law's ``meter``)."""
+
+    def __init__(
+        self, scenario: RunSpec, history: bool = True, *, value_for: Callable[[Scenario], Value]
+    ) -> None:
+        self._value_for = value_for
+        super().__init__(scenario, history)
 
     def _configure(self, scenario: RunSpec) -> tuple[tuple[int, ...], int | None]:
         if not isinstance(scenario, Scenario):
-            raise TypeError(f"{type(self).__name__} measures formation scenarios")
+            raise TypeError("a formation law's meter measures formation scenarios")
         self._formation = scenario
+        self._value = self._value_for(scenario)
         self._lead = scenario.index(scenario.path_leader)
         self._fol = followers_of(scenario)
         self._leaders = leader_indices(scenario, self._fol)
@@ -108,16 +119,14 @@ class SlotMeter(TickMeter):
         targets = slots_to_world(lead, self._all_slots).T
         return formation_error(err), value, targets
 
-    @abstractmethod
-    def _value(
-        self,
-        errors: FloatArray,
-        t: FloatArray,
-        followers: FloatArray,
-        leaders: FloatArray,
-        which: NDArray[np.intp],
-    ) -> FloatArray:
-        """``V`` of the followers (see :data:`Value`)."""
+
+def path_leader_tick(path: LeaderLaw, pose: Pose, now: float, v_max: float, w_max: float) -> Tick:
+    """The path leader's tick in a robot process: its path law (Eq. 14), saturated; it
+    publishes its own heading and command as the formation frame, its position as its
+    reference."""
+    v, w = path(np.array(pose), now)
+    u = (scalar.clip(float(v), v_max), scalar.clip(float(w), w_max))
+    return u, (pose[2], u[0], u[1]), (pose[0], pose[1])
 
 
 MEASURE_CHUNK = 20_000

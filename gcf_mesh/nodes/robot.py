@@ -1,8 +1,8 @@
 """One robot as one OS process.
 
 It hears its own pose from the plant and the states of its topology neighbours, nothing
-else; runs its control law (GCF, Kanayama or PFC, :mod:`gcf_mesh.nodes.controllers`) once
-per control tick; publishes its command to the plant and its state for its neighbours;
+else; runs its law's controller (:attr:`gcf_mesh.laws.base.Law.controller`) once per
+control tick; publishes its command to the plant and its state for its neighbours;
 holds a liveliness token.
 
 * **realtime**: ticks on the run's clock (``k * dt`` after the supervisor's start).

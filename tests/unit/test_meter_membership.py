@@ -1,4 +1,4 @@
-"""The formation meter when robots join and leave (gcf_mesh.analysis.meter.TickMeter.change):
+"""The formation meter when robots join and leave (gcf_mesh.measurement.TickMeter.change):
 convergence over each robot's own membership, and never before a robot that left was in."""
 
 from __future__ import annotations
@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 
 from gcf_mesh.core.formations import slots_to_world
-from gcf_mesh.laws import load_scenario
-from gcf_mesh.laws.gcf.meter import FormationMeter
-from gcf_mesh.measurement import STALL_TICKS, WAIT_TICKS
+from gcf_mesh.laws import LAWS, load_scenario
+from gcf_mesh.measurement import STALL_TICKS, WAIT_TICKS, TickMeter
 from gcf_mesh.membership import plan_join, plan_leave
 from gcf_mesh.scenario import Scenario
 
@@ -23,7 +22,7 @@ def _fig12() -> Scenario:
     return load_scenario(CONFIGS / "fig12_grouped.yaml")
 
 
-def _feed(meter: FormationMeter, s: Scenario, tick: int, off: dict[int, float]) -> None:
+def _feed(meter: TickMeter, s: Scenario, tick: int, off: dict[int, float]) -> None:
     """Tick ``tick``: the leader still at the origin, every robot on its slot, robots in
     ``off`` that many metres to the side."""
     lead = np.array([0.0, 0.0, 0.0])
@@ -37,7 +36,7 @@ def _feed(meter: FormationMeter, s: Scenario, tick: int, off: dict[int, float]) 
 
 def test_a_robot_that_leaves_outside_holds_the_formation_back_until_it_left() -> None:
     s = _fig12()
-    meter = FormationMeter(s)
+    meter = LAWS["gcf"].meter(s, True)
     after = plan_leave(s, 5)
     meter.change(100, after)
     for k in range(100):
@@ -52,7 +51,7 @@ def test_a_robot_that_leaves_outside_holds_the_formation_back_until_it_left() ->
 
 def test_a_robot_that_rejoins_with_its_id_starts_a_new_record() -> None:
     s = _fig12()
-    meter = FormationMeter(s)
+    meter = LAWS["gcf"].meter(s, True)
     gone = plan_leave(s, 5)
     back = plan_join(gone, robot_id=5, group="a").scenario
     meter.change(100, gone)
@@ -72,7 +71,7 @@ def test_a_robot_that_rejoins_with_its_id_starts_a_new_record() -> None:
 
 def test_a_member_whose_poses_never_come_does_not_stop_the_meter() -> None:
     s = _fig12()
-    meter = FormationMeter(s)
+    meter = LAWS["gcf"].meter(s, True)
     phantom = plan_join(s).scenario
     meter.change(10, phantom)
     for k in range(10):
@@ -99,7 +98,7 @@ def test_incremental_report_equals_the_core_definitions_and_needs_no_history() -
     s = _fig12()
     after = plan_leave(s, 5)
     rng = np.random.default_rng(3)
-    full, lean = FormationMeter(s), FormationMeter(s, history=False)
+    full, lean = LAWS["gcf"].meter(s, True), LAWS["gcf"].meter(s, False)
     for meter in (full, lean):
         meter.change(60, after)
     for k in range(120):

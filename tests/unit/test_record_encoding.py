@@ -15,8 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 
-from gcf_mesh.laws import load_scenario
-from gcf_mesh.laws.gcf.meter import FormationMeter
+from gcf_mesh.laws import LAWS, load_scenario
 from gcf_mesh.measurement import TickRow
 from gcf_mesh.messages import PlantPose, RobotState, VelocityCommand
 from gcf_mesh.recording.recorder import Recorder, scene_period
@@ -143,7 +142,7 @@ def test_messages_are_written_as_json_dumps_writes_them(tmp_path_factory: Any, i
 
 def _rows(n: int) -> tuple[Any, list[TickRow]]:
     s = load_scenario(FIG8)
-    meter = FormationMeter(s)
+    meter = LAWS["gcf"].meter(s, True)
     rng = np.random.default_rng(n)
     rows = []
     for k in range(n):

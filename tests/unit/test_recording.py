@@ -13,9 +13,9 @@ import pytest
 from mcap.reader import make_reader
 
 from gcf_mesh.analysis.analyze import analyze_file
-from gcf_mesh.laws import load_scenario
-from gcf_mesh.laws.gcf.meter import FormationMeter
+from gcf_mesh.laws import LAWS, load_scenario
 from gcf_mesh.laws.gcf.simulate import simulate
+from gcf_mesh.measurement import TickMeter
 from gcf_mesh.messages import PlantPose, VelocityCommand
 from gcf_mesh.recording.reader import read_recording, recover
 from gcf_mesh.recording.recorder import Recorder
@@ -32,12 +32,12 @@ def cli(*args: str) -> subprocess.CompletedProcess[str]:
 
 def record_sim(
     path: Path, ticks: int, flush_period: float = 1.0, close: bool = True
-) -> tuple[Recorder, FormationMeter]:
+) -> tuple[Recorder, TickMeter]:
     """Record the simulator's first ``ticks`` ticks as if they had come over the wire."""
     s = load_scenario(FIG8)
     r = simulate(s)
     rec = Recorder(path, s, "unit", flush_period=flush_period)
-    meter = FormationMeter(s)
+    meter = LAWS["gcf"].meter(s, True)
     lead = s.path_leader
     for k in range(ticks):
         wall = 1000.0 + k * s.dt
@@ -146,7 +146,7 @@ def test_meter_skips_a_tick_that_lost_a_pose() -> None:
     from gcf_mesh.measurement import WAIT_TICKS
 
     s = load_scenario(FIG8)
-    meter = FormationMeter(s)
+    meter = LAWS["gcf"].meter(s, True)
     pose = (0.0, 0.0, 0.0)
     for k in range(3 + WAIT_TICKS + 1):
         for rid in s.ids:
@@ -203,9 +203,7 @@ def test_meter_convergence_equals_the_core_definition(tmp_path: Path) -> None:
         assert overall == (None if None in want else max(t for t in want if t is not None))
 
 
-def _feed_members(
-    rec: Recorder, meter: FormationMeter, spec: object, ticks: range, leader: int
-) -> None:
+def _feed_members(rec: Recorder, meter: TickMeter, spec: object, ticks: range, leader: int) -> None:
     """Poses for ``spec``'s members at their start poses, and the leader's zero command."""
     from gcf_mesh.scenario import Scenario
 
@@ -242,7 +240,7 @@ def test_members_leaving_and_joining_are_recorded_not_a_crash(tmp_path: Path, wh
     }[who]()
     path = tmp_path / "run.mcap"
     rec = Recorder(path, s, "unit")
-    meter = FormationMeter(s)
+    meter = LAWS["gcf"].meter(s, True)
     meter.change(20, after)
     _feed_members(rec, meter, s, range(20), s.path_leader)
     _feed_members(rec, meter, after, range(20, 40), s.path_leader)

@@ -1,6 +1,6 @@
 """The scalar fast path (:mod:`gcf_mesh.core.scalar`) equals the numpy reference core to
 1e-12 on random inputs (hypothesis): each function, and a whole follower and leader tick of
-:class:`~gcf_mesh.nodes.controllers.GcfController` against the numpy pipeline it replaced.
+:class:`~gcf_mesh.laws.gcf.controller.GcfController` against the numpy pipeline it replaced.
 
 Where the reference is ill-conditioned (a consensus of headings that cancel, a reference
 at the threshold of being at rest or exactly across the formation heading, the square root

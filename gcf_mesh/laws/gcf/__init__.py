@@ -3,10 +3,14 @@ Kanayama tracking variant: one folder, two registered names (``gcf``, ``kanayama
 
 from __future__ import annotations
 
+from dataclasses import replace
+from functools import partial
+
 from gcf_mesh.laws.base import Law
+from gcf_mesh.laws.formation import SlotMeter
 from gcf_mesh.laws.gcf.controller import gcf_controller
 from gcf_mesh.laws.gcf.gains import read_gcf_controller
-from gcf_mesh.laws.gcf.meter import FormationMeter
+from gcf_mesh.laws.gcf.meter import paper_lyapunov
 from gcf_mesh.laws.gcf.simulate import simulate
 
 __all__ = ["GCF", "KANAYAMA"]
@@ -17,20 +21,12 @@ GCF = Law(
     section="controller",
     controller=gcf_controller,
     simulate=simulate,
-    meter=FormationMeter,
+    meter=partial(SlotMeter, value_for=paper_lyapunov),
     example="fig08_triangle_column.yaml",
     read_controller=read_gcf_controller,
     replans=True,
 )
 
-KANAYAMA = Law(
-    name="kanayama",
-    title="consensus reference (Eq. 13), Kanayama's tracking law",
-    section="controller",
-    controller=gcf_controller,
-    simulate=simulate,
-    meter=FormationMeter,
-    example="fig08_triangle_column.yaml",
-    read_controller=read_gcf_controller,
-    replans=True,
+KANAYAMA = replace(
+    GCF, name="kanayama", title="consensus reference (Eq. 13), Kanayama's tracking law"
 )

@@ -15,12 +15,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import numpy as np
-
 from gcf_mesh.core import scalar
 from gcf_mesh.core.control import LeaderLaw
 from gcf_mesh.laws.base import Controller, Inputs, Pose, Tick
-from gcf_mesh.laws.formation import build_leader_law
+from gcf_mesh.laws.formation import build_leader_law, path_leader_tick
 from gcf_mesh.laws.gcf.gains import GcfControllerSpec
 from gcf_mesh.messages import RobotState
 from gcf_mesh.scenario import RunSpec, Scenario
@@ -55,9 +53,7 @@ class GcfController:
     ) -> Tick | None:
         v_max, w_max = self.v_max, self.w_max
         if self.is_leader:
-            v, w = self.path(np.array(pose), now)
-            u = (scalar.clip(float(v), v_max), scalar.clip(float(w), w_max))
-            return u, (pose[2], u[0], u[1]), (pose[0], pose[1])
+            return path_leader_tick(self.path, pose, now, v_max, w_max)
         if not fresh:
             return None
         d, weights, wrap = self.d, self.weights, scalar.wrap_angle

@@ -1,5 +1,6 @@
-"""Measuring a GCF or Kanayama run, live or from a recording: ``e_f`` against the true
-slots (:class:`~gcf_mesh.laws.formation.SlotMeter`) and the paper's Lyapunov function."""
+"""GCF's and Kanayama's ``V``: the paper's Lyapunov function, beside ``e_f`` against the
+true slots that every formation law's meter measures
+(:class:`~gcf_mesh.laws.formation.SlotMeter`)."""
 
 from __future__ import annotations
 
@@ -7,11 +8,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcf_mesh.core.metrics import lyapunov
-from gcf_mesh.laws.formation import SlotMeter, Value
+from gcf_mesh.laws.formation import Value
 from gcf_mesh.laws.gcf.gains import GcfControllerSpec
 from gcf_mesh.scenario import Scenario
 
-__all__ = ["FormationMeter", "paper_lyapunov"]
+__all__ = ["paper_lyapunov"]
 
 FloatArray = NDArray[np.float64]
 
@@ -33,17 +34,3 @@ def paper_lyapunov(scenario: Scenario) -> Value:
         return lyapunov(errors, t, k_theta, k_y, d)
 
     return value
-
-
-class FormationMeter(SlotMeter):
-    """GCF and Kanayama: ``V`` is the paper's Eq. 29 with the scenario's gains."""
-
-    def _value(
-        self,
-        errors: FloatArray,
-        t: FloatArray,
-        followers: FloatArray,
-        leaders: FloatArray,
-        which: NDArray[np.intp],
-    ) -> FloatArray:
-        return paper_lyapunov(self._formation)(errors, t, followers, leaders, which)

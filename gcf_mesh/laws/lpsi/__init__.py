@@ -5,10 +5,13 @@ leader's is the path leader); the path leader follows its path."""
 
 from __future__ import annotations
 
+from functools import partial
+
 from gcf_mesh.laws.base import Law
+from gcf_mesh.laws.formation import SlotMeter
 from gcf_mesh.laws.lpsi.controller import lpsi_controller
 from gcf_mesh.laws.lpsi.gains import read_lpsi_controller
-from gcf_mesh.laws.lpsi.simulate import LpsiMeter, simulate_lpsi
+from gcf_mesh.laws.lpsi.simulate import lpsi_lyapunov, simulate_lpsi
 
 __all__ = ["LPSI"]
 
@@ -18,7 +21,7 @@ LPSI = Law(
     section="controller",
     controller=lpsi_controller,
     simulate=simulate_lpsi,
-    meter=LpsiMeter,
+    meter=partial(SlotMeter, value_for=lpsi_lyapunov),
     example="fig08_triangle_column.yaml",
     read_controller=read_lpsi_controller,
     replans=True,

@@ -7,13 +7,11 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numpy as np
-
 from gcf_mesh.core import scalar
 from gcf_mesh.core.control import LeaderLaw
 from gcf_mesh.core.lpsi import lpsi_inputs_one, slot_separation_bearing
 from gcf_mesh.laws.base import Controller, Inputs, Pose, Tick
-from gcf_mesh.laws.formation import build_leader_law
+from gcf_mesh.laws.formation import build_leader_law, path_leader_tick
 from gcf_mesh.laws.lpsi.gains import LpsiControllerSpec
 from gcf_mesh.messages import RobotState
 from gcf_mesh.scenario import RunSpec, Scenario
@@ -69,9 +67,7 @@ class LpsiController:
     ) -> Tick | None:
         v_max, w_max = self.v_max, self.w_max
         if self.is_leader:
-            v, w = self.path(np.array(pose), now)
-            u = (scalar.clip(float(v), v_max), scalar.clip(float(w), w_max))
-            return u, (pose[2], u[0], u[1]), (pose[0], pose[1])
+            return path_leader_tick(self.path, pose, now, v_max, w_max)
         st = next((s for s in fresh if s.robot_id == self.leader), None)
         if st is None:
             return None

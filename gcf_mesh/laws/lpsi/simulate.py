@@ -14,7 +14,6 @@ from gcf_mesh.core.kinematics import point_velocity, rk4_step, saturate, wrap_an
 from gcf_mesh.core.lpsi import lpsi_inputs, lpsi_value, slot_separation_bearing
 from gcf_mesh.laws.base import Run
 from gcf_mesh.laws.formation import (
-    SlotMeter,
     Value,
     build_leader_law,
     followers_of,
@@ -24,7 +23,7 @@ from gcf_mesh.laws.formation import (
 from gcf_mesh.laws.lpsi.gains import LpsiControllerSpec
 from gcf_mesh.scenario import RunSpec, Scenario
 
-__all__ = ["LpsiMeter", "simulate_lpsi", "slot_targets"]
+__all__ = ["lpsi_lyapunov", "simulate_lpsi", "slot_targets"]
 
 FloatArray = NDArray[np.float64]
 
@@ -58,20 +57,6 @@ def lpsi_lyapunov(s: Scenario) -> Value:
         return lpsi_value(leaders, followers, l_d[which], psi_d[which], d)
 
     return value
-
-
-class LpsiMeter(SlotMeter):
-    """``e_f`` against the true slots, as every formation law's; ``V`` is l-psi's own."""
-
-    def _value(
-        self,
-        errors: FloatArray,
-        t: FloatArray,
-        followers: FloatArray,
-        leaders: FloatArray,
-        which: NDArray[np.intp],
-    ) -> FloatArray:
-        return lpsi_lyapunov(self._formation)(errors, t, followers, leaders, which)
 
 
 def simulate_lpsi(spec: RunSpec) -> Run:
