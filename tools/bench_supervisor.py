@@ -74,6 +74,7 @@ def bench(robots: int, ticks: int, profile: bool) -> dict[str, float | int]:
         now = time.time()
         sup.start_wall = now - ticks * s.dt  # every tick below is in the run's past
         sup.pace.start(sup.start_wall)
+        sup.members.start(sup.start_wall)
         traffic = []
         for k in range(ticks):
             batch = []

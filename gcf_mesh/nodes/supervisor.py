@@ -8,12 +8,10 @@ plant's poses, stops the run, and reports.
   ``gcf-mesh sim``, and the convergence time.
 * Stops the run at ``time.duration``, or ``convergence.hold`` seconds after convergence.
 * Notices a robot whose liveliness token disappears and reports it at once.
-* Owns the membership of a GCF run under the realtime clock: admits robots that ask to join
-  (``gcf-mesh robot --connect``, :mod:`gcf_mesh.membership` assigns id, group and slot),
-  re-plans when a robot leaves or is lost, and publishes the :class:`Roster` (once a second
-  and on every change, effective :func:`~gcf_mesh.nodes.runtime.roster_lead` ticks later)
-  that every node builds its
-  topology from. Joins and leaves go to the events, the live table and ``/membership``.
+* Holds the run's membership (:class:`~gcf_mesh.nodes.members.Members`): under the
+  realtime clock it admits robots that ask to join, re-plans when a robot leaves or is
+  lost, and publishes the roster every node builds its topology from. Joins and leaves go
+  to the events, the live table and ``/membership``.
 * Writes JSON lines to stdout (``status`` twice a second, ``event``, and one ``summary``
   at the end), which ``gcf-mesh up`` reads; the summary also goes to ``--summary FILE``.
 
@@ -36,35 +34,24 @@ from gcf_mesh.analysis.pace import Pace
 from gcf_mesh.errors import EXIT_CONVERGED, EXIT_NOT_CONVERGED, EXIT_RUNTIME
 from gcf_mesh.laws import formation, law_of
 from gcf_mesh.limits import MAX_ROBOTS
-from gcf_mesh.membership import (
-    JoinPlan,
-    decode_members,
-    encode_members,
-    parse_want,
-    plan_join,
-    plan_leave,
-)
 from gcf_mesh.messages import (
     Control,
     JoinRequest,
     LinkReport,
     PlantPose,
     RobotState,
-    Roster,
     VelocityCommand,
     encode,
-    short_reason,
 )
 from gcf_mesh.netem import LinkStats
+from gcf_mesh.nodes.members import Members
 from gcf_mesh.nodes.runtime import (
-    ROSTER_LEAD,
     Counters,
     Inbox,
     StopFlag,
     die_with_parent,
     emit,
     message_window,
-    roster_lead,
 )
 from gcf_mesh.recording.background import BackgroundRecorder
 from gcf_mesh.recording.recorder import Recorder
@@ -75,16 +62,7 @@ __all__ = ["Supervisor", "main"]
 
 STATUS_PERIOD = 0.5  # s wall
 START_LEAD = 0.3  # s wall between the start command and the run's time zero (realtime)
-ROSTER_PERIOD = 1.0  # s wall between roster re-sends
-ROSTER_MIN_GAP = 0.2  # s wall: repeated join requests re-send the roster at most this often
-JOIN_LEAD = ROSTER_LEAD  # s wall (and some ticks) between deciding a change and applying it
-JOIN_TOKEN_TIMEOUT = 5.0  # s wall for an admitted robot's liveliness token to appear
-IN_FORMATION_HOLD = 1.0  # s a newcomer stays inside the tolerance before it counts as in formation
-REPLIES_KEPT = 64  # join answers the roster carries (the newest)
-REPLIES_REMEMBERED = 1024  # join answers kept to recognise repeats (the newest)
 OVERRUN = 2.0  # s wall past the run's duration after which a realtime run stops regardless
-JOIN_RATE = 2.0  # joins admitted per second at most, on average ...
-JOIN_BURST = 4.0  # ... and at most this many at once
 EXTRA_MEMBERS = 20  # default --max-robots: the scenario's robots and this many joined
 EVENTS_KEPT = 1000  # events the summary lists (the newest)
 SILENT_FLOOR = 0.5  # s wall: the shortest silence reported as robot_silent
@@ -121,12 +99,6 @@ class Supervisor:
         # window around the run's clock, ids that are not members, unknown stats senders).
         self.rejected = {"out_of_window": 0, "not_member": 0, "unknown_node": 0}
         self.window = message_window(scenario)
-        self.max_robots = (
-            max_robots if max_robots is not None else min(len(self.ids) + EXTRA_MEMBERS, MAX_ROBOTS)
-        )
-        self.join_tokens = JOIN_BURST
-        self.join_refill = time.time()
-        self.joins_rate_limited = 0
         self.nodes = {"plant", *(f"robot-{i}" for i in self.ids)}  # every member, ever
         self.heard: dict[int, float] = {}  # wall time each robot's latest state came
         self.silent: set[int] = set()
@@ -137,16 +109,7 @@ class Supervisor:
         # The summary keeps the newest events (every one is printed and recorded).
         self.events: deque[dict[str, Any]] = deque(maxlen=EVENTS_KEPT)
         self.stopping = False  # once the stop is sent, vanishing tokens are expected
-        # Membership (GCF, realtime): the formation now, its roster version, join replies.
-        self.current = scenario
-        self.version = 0
-        self.effective_tick = 0
-        self.replies: dict[str, object] = {}
-        self.joins: dict[int, dict[str, Any]] = {}
-        self.gone_ids: set[int] = set()
-        self.membership_log: deque[str] = deque(maxlen=5)  # the live table's latest changes
         self.start_wall: float | None = None
-        self.last_roster = 0.0
 
         transport.subscribe(
             keys.plant_all_poses(run), self.inbox.callback(PlantPose, self._saw_pose)
@@ -159,7 +122,18 @@ class Supervisor:
         transport.subscribe(keys.join_all(run), self.inbox.callback(JoinRequest))
         transport.watch_liveliness(keys.alive_all(run), self._on_alive)
         self.control = transport.publisher(keys.control(run), command=True)
-        self.roster_pub = transport.publisher(keys.roster(run), command=True)
+        self.members = Members(
+            scenario,
+            max_robots
+            if max_robots is not None
+            else min(len(self.ids) + EXTRA_MEMBERS, MAX_ROBOTS),
+            self.meter,
+            transport.publisher(keys.roster(run), command=True),
+            self._event,
+            self._tick_now,
+            self._admitted,
+            recorder,
+        )
         transport.declare_token(keys.alive_supervisor(run))
 
     def _saw_pose(self, msg: PlantPose, wall: float) -> None:
@@ -206,11 +180,11 @@ class Supervisor:
             # re-planning for each would only delay the summary past the launcher's grace.
             return
         rid = keys.parse_robot_id(key)
-        if rid is not None and rid in self.current.ids:
+        if rid is not None and rid in self.members.current.ids:
             if rid not in self.lost:
                 self.lost.append(rid)
             self._event("robot_lost", robot=rid, detected_wall=wall)
-            self._leave(rid, wall)
+            self.members.leave(rid, wall)
         elif name == "plant":
             self._event("plant_lost", detected_wall=wall)
 
@@ -225,7 +199,13 @@ class Supervisor:
             detail = {k: v for k, v in fields.items() if isinstance(v, (int, float, str, list))}
             self.recorder.event(kind, wall, self.meter.last_t, robot, detail)
 
-    # --- membership -------------------------------------------------------------------------
+    # --- membership (gcf_mesh.nodes.members) ---------------------------------------------------
+
+    def _admitted(self, rid: int) -> None:
+        """Robot ``rid`` was admitted: its node is one of the run's, and an id that left may
+        come back."""
+        self.nodes.add(f"robot-{rid}")
+        self.lost = [i for i in self.lost if i != rid]
 
     def _clock_tick(self) -> int:
         """The control tick of the run's clock (realtime; 0 before the start)."""
@@ -237,164 +217,6 @@ class Supervisor:
         """The control tick the run's clock is at (realtime), never behind the meter."""
         return max(self._clock_tick(), self.meter.next_tick)
 
-    def _join(self, key: str, msg: JoinRequest, wall: float) -> None:
-        if key.rsplit("/", 1)[-1] != msg.nonce:
-            self.inbox.count_malformed()
-            return
-        if msg.nonce in self.replies:  # a repeat: the roster answers it again (not too often)
-            if time.time() - self.last_roster >= ROSTER_MIN_GAP:
-                self._publish_roster()
-            return
-        if self.start_wall is None:
-            return  # before the start: it asks again
-        if not self._join_allowed():
-            self.joins_rate_limited += 1
-            return  # unanswered: a real robot asks again in 0.5 s
-        plan = self._admit(msg)
-        if isinstance(plan, str):
-            self._reply(msg.nonce, plan)
-            self._event("join_refused", nonce=msg.nonce, reason=plan)
-            self._publish_roster()
-            return
-        rid = plan.robot_id
-        self._reply(msg.nonce, rid)
-        self.nodes.add(f"robot-{rid}")
-        tick = self._change(plan.scenario)
-        self.lost = [i for i in self.lost if i != rid]  # an id that left may come back
-        new = plan.scenario
-        group, slot = new.group_of(rid).name, new.slots[rid]
-        self.joins[rid] = {
-            "group": group,
-            "slot": list(slot),
-            "tick": tick,
-            "started_wall": msg.started,
-            "request_wall": msg.wall,
-            "in_formation_t": None,
-            "connect_to_formation_s": None,
-            "admitted_wall": time.time(),
-        }
-        self._membership("join", rid, tick, wall, group, slot)
-        self._event("robot_joined", robot=rid, group=group, slot=list(slot), tick=tick)
-
-    def _join_allowed(self) -> bool:
-        """A token bucket: at most ``JOIN_BURST`` join decisions at once and ``JOIN_RATE``
-        a second on average, so a flood of requests cannot flood the membership."""
-        now = time.time()
-        self.join_tokens = min(JOIN_BURST, self.join_tokens + (now - self.join_refill) * JOIN_RATE)
-        self.join_refill = now
-        if self.join_tokens < 1.0:
-            return False
-        self.join_tokens -= 1.0
-        return True
-
-    def _reply(self, nonce: str, answer: int | str) -> None:
-        # A reason quotes the request (an unknown group lists the groups): cut to what a
-        # roster can carry, or building the roster would refuse it.
-        self.replies[nonce] = short_reason(answer) if isinstance(answer, str) else answer
-        while len(self.replies) > REPLIES_REMEMBERED:
-            del self.replies[next(iter(self.replies))]  # the oldest (dicts keep order)
-
-    def _admit(self, msg: JoinRequest) -> JoinPlan | str:
-        """The plan that admits ``msg``'s robot, or why it cannot be admitted."""
-        current = formation(self.current)
-        if current is None:
-            return f"robots cannot join {self.current.law} runs (the law has no groups to join)"
-        if self.s.clock.mode != "realtime":
-            return "robots can join realtime runs only (a lockstep run waits for a fixed set)"
-        if self.stopping:
-            return "the run is ending"
-        if len(current.ids) >= self.max_robots:
-            return f"the run is full: {self.max_robots} robots (gcf-mesh up --max-robots)"
-        try:
-            plan = plan_join(
-                current,
-                used_ids=sorted(self.gone_ids),
-                leader_pose=self.meter.final.get(current.path_leader),
-                **parse_want(msg.want),  # type: ignore[arg-type]
-            )
-            # What every node will rebuild from the roster must be what they can rebuild:
-            # a plan that would not survive the wire is refused here, not there.
-            decode_members(current, encode_members(plan.scenario))
-        except ValueError as exc:
-            return str(exc)
-        return plan
-
-    def _leave(self, rid: int, wall: float) -> None:
-        """Re-plan without robot ``rid``; its id is not given again (a robot that was slow
-        to come could still start with it)."""
-        current = formation(self.current)
-        if current is None or self.s.clock.mode != "realtime":
-            return
-        try:
-            after = plan_leave(current, rid)
-        except ValueError as exc:
-            self._event("no_replan", robot=rid, reason=str(exc))
-            return
-        group = current.group_of(rid).name
-        self.gone_ids.add(rid)
-        tick = self._change(after)
-        self._membership("leave", rid, tick, wall, group, None)
-        self._event("robot_left", robot=rid, group=group, tick=tick)
-
-    def _change(self, scenario: RunSpec) -> int:
-        """Make ``scenario`` the membership from a few ticks on; returns that tick."""
-        self.current = scenario
-        self.version += 1
-        lead = roster_lead(self.s)
-        # Never earlier than the last change: changes apply in the order they were made.
-        self.effective_tick = max(self._tick_now() + lead, self.effective_tick)
-        self.meter.change(self.effective_tick, scenario)
-        self._publish_roster()
-        return self.effective_tick
-
-    def _membership(
-        self, kind: str, rid: int, tick: int, wall: float, group: str, slot: Any
-    ) -> None:
-        words = "joined" if kind == "join" else "left"
-        self.membership_log.append(f"t {tick * self.s.dt:.2f} s: robot {rid} {words} group {group}")
-        current = formation(self.current)
-        if self.recorder is not None and current is not None:
-            self.recorder.membership(
-                kind, rid, tick, self.version, encode_members(current), wall, group, slot
-            )
-
-    def _publish_roster(self) -> None:
-        if self.start_wall is None:
-            return
-        current = formation(self.current)
-        members = encode_members(current) if current is not None else {}
-        self.roster_pub.put(
-            encode(
-                Roster(
-                    version=self.version,
-                    effective_tick=self.effective_tick,
-                    start_wall=self.start_wall,
-                    time_scale=self.s.clock.time_scale,
-                    scenario=self.s.text,
-                    members=members,
-                    replies=dict(list(self.replies.items())[-REPLIES_KEPT:]),
-                )
-            )
-        )
-        self.last_roster = time.time()
-
-    def _abandon_silent_joins(self) -> None:
-        """An admitted robot whose token never appeared (it died, or its credentials do not
-        allow the id it asked for) is removed again, or it would hold the formation back."""
-        for rid, info in list(self.joins.items()):
-            if info.get("token_seen") or rid not in self.current.ids:
-                continue
-            if f"robot/{rid}" in self.alive:
-                info["token_seen"] = True
-            elif time.time() - info["admitted_wall"] > JOIN_TOKEN_TIMEOUT + JOIN_LEAD:
-                self._event("join_abandoned", robot=rid, reason="no liveliness token")
-                del self.joins[rid]  # nothing of it is kept: it never was there
-                # Should it still ask, it is told so; should it come anyway, it is not listed.
-                for nonce, answer in self.replies.items():
-                    if answer == rid:
-                        self.replies[nonce] = "admission expired: no liveliness token in time"
-                self._leave(rid, time.time())
-
     def _check_silent(self) -> None:
         """Report a robot whose states stopped for ``max_age`` while its token lives (hung,
         frozen, its sends blocked); the plant brakes it, its commands being as old."""
@@ -405,29 +227,11 @@ class Supervisor:
         limit = max(self.s.max_age / self.s.clock.time_scale, SILENT_FLOOR)
         if now - self.start_wall < limit:
             return
-        for rid in self.current.ids:
+        for rid in self.members.current.ids:
             last = self.heard.get(rid, self.start_wall)
             if rid not in self.silent and f"robot/{rid}" in self.alive and now - last > limit:
                 self.silent.add(rid)
                 self._event("robot_silent", robot=rid, silent_for=now - last)
-
-    def _check_newcomers(self) -> None:
-        """Report each joined robot once it has stayed in the tolerance for a while."""
-        for rid, info in self.joins.items():
-            if info["in_formation_t"] is not None or self.start_wall is None:
-                continue
-            t = self.meter.robot_convergence(rid)
-            if t is None or self._t() - t < IN_FORMATION_HOLD:
-                continue
-            entered_wall = self.start_wall + t / self.s.clock.time_scale
-            info["in_formation_t"] = t
-            info["connect_to_formation_s"] = entered_wall - info["started_wall"]
-            self._event(
-                "robot_in_formation",
-                robot=rid,
-                in_formation_t=t,
-                connect_to_formation_s=info["connect_to_formation_s"],
-            )
 
     @property
     def expected(self) -> set[str]:
@@ -449,7 +253,7 @@ class Supervisor:
 
     def _is_member(self, rid: int) -> bool:
         """A member now, or in the membership being measured (one that just left)."""
-        return rid in self.current.ids or self.meter.expects(rid)
+        return rid in self.members.current.ids or self.meter.expects(rid)
 
     def _admissible(self, key: str, msg: PlantPose | VelocityCommand | RobotState) -> bool:
         """Count and refuse what no node of this run could have sent."""
@@ -494,7 +298,10 @@ class Supervisor:
             if rec is not None:
                 rec.state(msg, wall)
         elif isinstance(msg, JoinRequest):
-            self._join(key, msg, wall)
+            if key.rsplit("/", 1)[-1] != msg.nonce:
+                self.inbox.count_malformed()
+            else:
+                self.members.join(msg, wall)
         elif isinstance(msg, LinkReport):
             if msg.node != key.rsplit("/", 1)[-1] or msg.node not in self.nodes:
                 self.rejected["unknown_node"] += 1  # made up: not in the summary's nodes
@@ -512,7 +319,7 @@ class Supervisor:
             self.pace.measured(row.tick)
             if self.recorder is not None:
                 self.recorder.tick(row, time.time())
-            self._check_newcomers()
+            self.members.check_newcomers(self._t())
             _, overall = self.meter.convergence()
             if overall != self.converged_at:
                 self.converged_at = overall
@@ -557,7 +364,7 @@ class Supervisor:
         self._event("started", start_wall=start_wall, mode=self.s.clock.mode)
         self.start_wall = start_wall
         self.pace.start(start_wall)
-        self._publish_roster()
+        self.members.start(start_wall)
         last_status = 0.0
         while not self.stop.is_set():
             for key, msg, wall in self.inbox.drain():
@@ -565,9 +372,7 @@ class Supervisor:
                 if self.stop.is_set():  # a backlog must not keep a Ctrl-C waiting
                     break
             done = self._measure_ready_ticks()
-            if time.time() - self.last_roster >= ROSTER_PERIOD:
-                self._publish_roster()
-            self._abandon_silent_joins()
+            self.members.tick(self.alive)
             self._check_silent()
             if (
                 self.s.clock.mode == "realtime"
@@ -586,7 +391,7 @@ class Supervisor:
                 stopped_by = "interrupt" if self.stop.wait(0.2) else "plant_lost"
                 break
             self.inbox.wait(0.02)
-        self.stopping = True
+        self.stopping = self.members.stopping = True
         self.control.put(encode(Control(command="stop", stamp=self._t(), wall=time.time())))
         # Collect (and record) what the nodes send as they stop, their last link reports
         # among it, for half a second: no more, or an overloaded supervisor's backlog would
@@ -617,7 +422,7 @@ class Supervisor:
     def _status(self, window: float) -> dict[str, Any]:
         per, overall = self.convergence()
         m = self.meter
-        current = formation(self.current)
+        current = formation(self.members.current)
         rates = {k: (self.rates[k] - self.rate_window[k]) / max(window, 1e-9) for k in self.rates}
         self.rate_window = dict(self.rates)
         dropped = sum(
@@ -635,12 +440,12 @@ class Supervisor:
                     "stale": self.stale.get(i, 0),
                     "alive": f"robot/{i}" in self.alive,
                     "group": current.group_of(i).name if current and i in current.ids else None,
-                    "joined": i in self.joins,
+                    "joined": i in self.members.joins,
                 }
                 for i in m.robots
                 if i in m.followers
             },
-            "membership": list(self.membership_log),
+            "membership": list(self.members.log),
             "rates": rates,
             "dropped": dropped,
             "malformed": self._malformed(),
@@ -715,10 +520,10 @@ class Supervisor:
             "rejected": dict(self.rejected),
             # Messages the supervisor itself had no time for (its inbox full: it fell behind).
             "overflow": self.counters.overflow,
-            "joins_rate_limited": self.joins_rate_limited,
+            "joins_rate_limited": self.members.joins_rate_limited,
             "lost": self.lost,
-            "joins": {str(rid): info for rid, info in self.joins.items()},
-            "members": list(self.current.ids),
+            "joins": {str(rid): info for rid, info in self.members.joins.items()},
+            "members": list(self.members.current.ids),
             "events": list(self.events),
             "pose_digest": m.digest,
             "final_poses": {str(i): list(p) for i, p in m.final.items()},

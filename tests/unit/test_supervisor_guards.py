@@ -22,7 +22,7 @@ from gcf_mesh.messages import (
     VelocityCommand,
     encode,
 )
-from gcf_mesh.nodes import supervisor as sup_mod
+from gcf_mesh.nodes import members as members_mod
 from gcf_mesh.nodes.runtime import StopFlag
 from gcf_mesh.nodes.supervisor import Supervisor, _Liveliness
 from gcf_mesh.scenario import ClockSpec, Scenario
@@ -44,6 +44,7 @@ def _supervisor(mode: str = "realtime", **kw: Any) -> tuple[Supervisor, list[dic
 
 def _started(sup: Supervisor, ago: float = 0.0) -> None:
     sup.start_wall = time.time() - ago
+    sup.members.start(sup.start_wall)
     for name in sup.expected:
         sup._handle(f"gcf/{RUN}/alive/{name}", _Liveliness(True), time.time())
 
@@ -137,23 +138,23 @@ def _ask(sup: Supervisor, nonce: str) -> None:
 
 
 def test_a_join_flood_is_rate_limited(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(sup_mod, "JOIN_RATE", 0.0)  # the burst only, however slow this runs
+    monkeypatch.setattr(members_mod, "JOIN_RATE", 0.0)  # the burst only, however slow this runs
     sup, _ = _supervisor()
     _started(sup)
     for n in range(100):
         _ask(sup, f"n{n}")
-    admitted = len(sup.current.ids) - len(sup.ids)
-    assert admitted == int(sup_mod.JOIN_BURST)
-    assert sup.joins_rate_limited == 100 - admitted
+    admitted = len(sup.members.current.ids) - len(sup.ids)
+    assert admitted == int(members_mod.JOIN_BURST)
+    assert sup.members.joins_rate_limited == 100 - admitted
 
 
 def test_the_membership_is_capped(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(sup_mod, "JOIN_BURST", 1000.0)
+    monkeypatch.setattr(members_mod, "JOIN_BURST", 1000.0)
     sup, lines = _supervisor(max_robots=11)
     _started(sup)
     for n in range(5):
         _ask(sup, f"n{n}")
-    assert len(sup.current.ids) == 11
+    assert len(sup.members.current.ids) == 11
     refused = [e for e in lines if e.get("event") == "join_refused"]
     assert len(refused) == 3 and "the run is full: 11 robots" in refused[0]["reason"]
 
@@ -163,19 +164,19 @@ def test_an_abandoned_admission_is_released_and_its_answer_withdrawn(
 ) -> None:
     # Phantoms (admitted, never there) must not keep what they took; a robot that was only
     # slow and asks again is told its admission expired (its id is not given to another).
-    monkeypatch.setattr(sup_mod, "JOIN_TOKEN_TIMEOUT", 0.0)
-    monkeypatch.setattr(sup_mod, "JOIN_LEAD", 0.0)
+    monkeypatch.setattr(members_mod, "JOIN_TOKEN_TIMEOUT", 0.0)
+    monkeypatch.setattr(members_mod, "JOIN_LEAD", 0.0)
     sup, lines = _supervisor()
     _started(sup)
     for n in range(3):
         _ask(sup, f"ghost{n}")
         time.sleep(0.01)
-        sup._abandon_silent_joins()
-        assert sup.current.ids == sup.ids
+        sup.members.tick(sup.alive)
+        assert sup.members.current.ids == sup.ids
     joined = [e["robot"] for e in lines if e.get("event") == "robot_joined"]
     assert joined == [10, 11, 12]
-    assert sup.joins == {}
-    assert all("admission expired" in str(sup.replies[f"ghost{n}"]) for n in range(3))
+    assert sup.members.joins == {}
+    assert all("admission expired" in str(sup.members.replies[f"ghost{n}"]) for n in range(3))
 
 
 def test_a_robot_whose_states_stop_is_reported_silent_then_heard() -> None:
@@ -217,7 +218,7 @@ def test_a_lost_robot_is_not_reported_silent() -> None:
     sup.heard = {rid: time.time() - 10.0 for rid in sup.ids}
     sup._check_silent()
     assert 4 not in [e["robot"] for e in lines if e.get("event") == "robot_silent"]
-    assert isinstance(sup.current, Scenario) and 4 not in sup.current.ids
+    assert isinstance(sup.members.current, Scenario) and 4 not in sup.members.current.ids
 
 
 def test_tokens_that_go_with_a_ctrl_c_are_not_re_planned() -> None:
@@ -228,16 +229,16 @@ def test_tokens_that_go_with_a_ctrl_c_are_not_re_planned() -> None:
     sup.stop.set()
     for rid in (4, 5, 6):
         sup._handle(keys.alive_robot(RUN, rid), _Liveliness(False), time.time())
-    assert sup.current.ids == sup.ids and sup.version == 0
+    assert sup.members.current.ids == sup.ids and sup.members.version == 0
     assert not [e for e in lines if e.get("event") in ("robot_lost", "robot_left")]
 
 
 def test_a_refusal_too_long_for_the_roster_is_cut_not_a_crash() -> None:
     sup, _ = _supervisor()
     _started(sup)
-    sup._reply("n", "no group 'x'; groups are " + ", ".join(f"g{i}" for i in range(2000)))
-    sup._publish_roster()  # built a Roster: it refuses reasons longer than it carries
-    assert isinstance(sup.replies["n"], str) and len(sup.replies["n"]) < 2000
+    sup.members.reply("n", "no group 'x'; groups are " + ", ".join(f"g{i}" for i in range(2000)))
+    sup.members.publish()  # built a Roster: it refuses reasons longer than it carries
+    assert isinstance(sup.members.replies["n"], str) and len(sup.members.replies["n"]) < 2000
 
 
 @pytest.mark.parametrize("mode", ["realtime", "lockstep"])
@@ -281,6 +282,6 @@ def test_a_newcomer_is_not_silent_before_its_first_state() -> None:
         sup._handle(*_state(rid, 90), now)
     # A robot that joins now: its token first, its states a tick later.
     sup._handle(keys.alive_robot(RUN, 42), _Liveliness(True), time.time())
-    sup.current = plan_join(sup.current, robot_id=42, group="a").scenario  # type: ignore[arg-type]
+    sup.members.current = plan_join(sup.members.current, robot_id=42, group="a").scenario  # type: ignore[arg-type]
     sup._check_silent()
     assert not [e for e in lines if e.get("event") == "robot_silent"]

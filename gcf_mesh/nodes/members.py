@@ -1,0 +1,276 @@
+"""The supervisor's membership of a run: who is in which group and slot now, and how that
+changes.
+
+A law whose formation can be re-planned (:func:`gcf_mesh.laws.formation`), under the
+realtime clock: :class:`Members` admits robots that ask to join (``gcf-mesh robot
+--connect``; :mod:`gcf_mesh.membership` plans the id, group and slot), re-plans when a robot
+leaves or is lost, and publishes the :class:`~gcf_mesh.messages.Roster` (once a second and
+on every change, effective :func:`~gcf_mesh.nodes.runtime.roster_lead` ticks later) that
+every node builds its topology from. It answers join requests through the roster, limits
+their rate (a token bucket), takes back an admission whose robot never shows its token, and
+tells the meter, the recorder (``/membership``) and the events of every change. Any other
+run's membership is its scenario, and stays so.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+from gcf_mesh.laws import formation
+from gcf_mesh.measurement import TickMeter
+from gcf_mesh.membership import (
+    JoinPlan,
+    decode_members,
+    encode_members,
+    parse_want,
+    plan_join,
+    plan_leave,
+)
+from gcf_mesh.messages import JoinRequest, Roster, encode, short_reason
+from gcf_mesh.nodes.runtime import ROSTER_LEAD, roster_lead
+from gcf_mesh.recording.background import BackgroundRecorder
+from gcf_mesh.scenario import RunSpec
+from gcf_mesh.transport.base import Publisher
+
+__all__ = ["Members"]
+
+ROSTER_PERIOD = 1.0  # s wall between roster re-sends
+ROSTER_MIN_GAP = 0.2  # s wall: repeated join requests re-send the roster at most this often
+JOIN_LEAD = ROSTER_LEAD  # s wall (and some ticks) between deciding a change and applying it
+JOIN_TOKEN_TIMEOUT = 5.0  # s wall for an admitted robot's liveliness token to appear
+IN_FORMATION_HOLD = 1.0  # s a newcomer stays inside the tolerance before it counts as in formation
+REPLIES_KEPT = 64  # join answers the roster carries (the newest)
+REPLIES_REMEMBERED = 1024  # join answers kept to recognise repeats (the newest)
+JOIN_RATE = 2.0  # joins admitted per second at most, on average ...
+JOIN_BURST = 4.0  # ... and at most this many at once
+
+Event = Callable[..., None]
+"""``event(kind, robot=None, **fields)``: the supervisor's event (printed, kept, recorded)."""
+
+
+class Members:
+    """The membership of one run (see the module docstring).
+
+    ``tick_now()`` is the control tick the run's clock is at; ``admitted(rid)`` is called
+    when robot ``rid`` is admitted (the supervisor expects its node from then on).
+    """
+
+    def __init__(
+        self,
+        scenario: RunSpec,
+        max_robots: int,
+        meter: TickMeter,
+        roster_pub: Publisher,
+        event: Event,
+        tick_now: Callable[[], int],
+        admitted: Callable[[int], None],
+        recorder: BackgroundRecorder | None = None,
+    ) -> None:
+        self.s = scenario
+        self.max_robots = max_robots
+        self.meter, self.roster_pub, self.recorder = meter, roster_pub, recorder
+        self.event, self.tick_now, self.admitted = event, tick_now, admitted
+        self.current = scenario
+        self.version = 0
+        self.effective_tick = 0
+        self.replies: dict[str, object] = {}
+        self.joins: dict[int, dict[str, Any]] = {}
+        self.gone_ids: set[int] = set()
+        self.log: deque[str] = deque(maxlen=5)  # the live table's latest changes
+        self.start_wall: float | None = None
+        self.stopping = False
+        self.last_roster = 0.0
+        self.join_tokens = JOIN_BURST
+        self.join_refill = time.time()
+        self.joins_rate_limited = 0
+
+    def start(self, start_wall: float) -> None:
+        """The run started at ``start_wall``: the first roster goes out."""
+        self.start_wall = start_wall
+        self.publish()
+
+    def tick(self, alive: set[str]) -> None:
+        """Once a loop: re-send the roster when due; take back admissions whose robot never
+        showed its token (``alive``: the tokens held now)."""
+        if time.time() - self.last_roster >= ROSTER_PERIOD:
+            self.publish()
+        self._abandon_silent_joins(alive)
+
+    def join(self, msg: JoinRequest, wall: float) -> None:
+        """Answer a join request (its key already checked to be its nonce's)."""
+        if msg.nonce in self.replies:  # a repeat: the roster answers it again (not too often)
+            if time.time() - self.last_roster >= ROSTER_MIN_GAP:
+                self.publish()
+            return
+        if self.start_wall is None:
+            return  # before the start: it asks again
+        if not self._join_allowed():
+            self.joins_rate_limited += 1
+            return  # unanswered: a real robot asks again in 0.5 s
+        plan = self._admit(msg)
+        if isinstance(plan, str):
+            self.reply(msg.nonce, plan)
+            self.event("join_refused", nonce=msg.nonce, reason=plan)
+            self.publish()
+            return
+        rid = plan.robot_id
+        self.reply(msg.nonce, rid)
+        self.admitted(rid)
+        tick = self._change(plan.scenario)
+        new = plan.scenario
+        group, slot = new.group_of(rid).name, new.slots[rid]
+        self.joins[rid] = {
+            "group": group,
+            "slot": list(slot),
+            "tick": tick,
+            "started_wall": msg.started,
+            "request_wall": msg.wall,
+            "in_formation_t": None,
+            "connect_to_formation_s": None,
+            "admitted_wall": time.time(),
+        }
+        self._record("join", rid, tick, wall, group, slot)
+        self.event("robot_joined", robot=rid, group=group, slot=list(slot), tick=tick)
+
+    def leave(self, rid: int, wall: float) -> None:
+        """Re-plan without robot ``rid``; its id is not given again (a robot that was slow
+        to come could still start with it)."""
+        current = formation(self.current)
+        if current is None or self.s.clock.mode != "realtime":
+            return
+        try:
+            after = plan_leave(current, rid)
+        except ValueError as exc:
+            self.event("no_replan", robot=rid, reason=str(exc))
+            return
+        group = current.group_of(rid).name
+        self.gone_ids.add(rid)
+        tick = self._change(after)
+        self._record("leave", rid, tick, wall, group, None)
+        self.event("robot_left", robot=rid, group=group, tick=tick)
+
+    def check_newcomers(self, t: float) -> None:
+        """Report each joined robot once it has stayed in the tolerance for a while (``t``:
+        the newest measured time [s])."""
+        for rid, info in self.joins.items():
+            if info["in_formation_t"] is not None or self.start_wall is None:
+                continue
+            entered = self.meter.robot_convergence(rid)
+            if entered is None or t - entered < IN_FORMATION_HOLD:
+                continue
+            entered_wall = self.start_wall + entered / self.s.clock.time_scale
+            info["in_formation_t"] = entered
+            info["connect_to_formation_s"] = entered_wall - info["started_wall"]
+            self.event(
+                "robot_in_formation",
+                robot=rid,
+                in_formation_t=entered,
+                connect_to_formation_s=info["connect_to_formation_s"],
+            )
+
+    def reply(self, nonce: str, answer: int | str) -> None:
+        """Keep the answer to join request ``nonce`` (the roster carries the newest)."""
+        # A reason quotes the request (an unknown group lists the groups): cut to what a
+        # roster can carry, or building the roster would refuse it.
+        self.replies[nonce] = short_reason(answer) if isinstance(answer, str) else answer
+        while len(self.replies) > REPLIES_REMEMBERED:
+            del self.replies[next(iter(self.replies))]  # the oldest (dicts keep order)
+
+    def publish(self) -> None:
+        """Send the roster (after the start only)."""
+        if self.start_wall is None:
+            return
+        current = formation(self.current)
+        members = encode_members(current) if current is not None else {}
+        self.roster_pub.put(
+            encode(
+                Roster(
+                    version=self.version,
+                    effective_tick=self.effective_tick,
+                    start_wall=self.start_wall,
+                    time_scale=self.s.clock.time_scale,
+                    scenario=self.s.text,
+                    members=members,
+                    replies=dict(list(self.replies.items())[-REPLIES_KEPT:]),
+                )
+            )
+        )
+        self.last_roster = time.time()
+
+    # --- inside -----------------------------------------------------------------------------
+
+    def _join_allowed(self) -> bool:
+        """A token bucket: at most ``JOIN_BURST`` join decisions at once and ``JOIN_RATE``
+        a second on average, so a flood of requests cannot flood the membership."""
+        now = time.time()
+        self.join_tokens = min(JOIN_BURST, self.join_tokens + (now - self.join_refill) * JOIN_RATE)
+        self.join_refill = now
+        if self.join_tokens < 1.0:
+            return False
+        self.join_tokens -= 1.0
+        return True
+
+    def _admit(self, msg: JoinRequest) -> JoinPlan | str:
+        """The plan that admits ``msg``'s robot, or why it cannot be admitted."""
+        current = formation(self.current)
+        if current is None:
+            return f"robots cannot join {self.current.law} runs (the law has no groups to join)"
+        if self.s.clock.mode != "realtime":
+            return "robots can join realtime runs only (a lockstep run waits for a fixed set)"
+        if self.stopping:
+            return "the run is ending"
+        if len(current.ids) >= self.max_robots:
+            return f"the run is full: {self.max_robots} robots (gcf-mesh up --max-robots)"
+        try:
+            plan = plan_join(
+                current,
+                used_ids=sorted(self.gone_ids),
+                leader_pose=self.meter.final.get(current.path_leader),
+                **parse_want(msg.want),  # type: ignore[arg-type]
+            )
+            # What every node will rebuild from the roster must be what they can rebuild:
+            # a plan that would not survive the wire is refused here, not there.
+            decode_members(current, encode_members(plan.scenario))
+        except ValueError as exc:
+            return str(exc)
+        return plan
+
+    def _change(self, scenario: RunSpec) -> int:
+        """Make ``scenario`` the membership from a few ticks on; returns that tick."""
+        self.current = scenario
+        self.version += 1
+        lead = roster_lead(self.s)
+        # Never earlier than the last change: changes apply in the order they were made.
+        self.effective_tick = max(self.tick_now() + lead, self.effective_tick)
+        self.meter.change(self.effective_tick, scenario)
+        self.publish()
+        return self.effective_tick
+
+    def _record(self, kind: str, rid: int, tick: int, wall: float, group: str, slot: Any) -> None:
+        words = "joined" if kind == "join" else "left"
+        self.log.append(f"t {tick * self.s.dt:.2f} s: robot {rid} {words} group {group}")
+        current = formation(self.current)
+        if self.recorder is not None and current is not None:
+            self.recorder.membership(
+                kind, rid, tick, self.version, encode_members(current), wall, group, slot
+            )
+
+    def _abandon_silent_joins(self, alive: set[str]) -> None:
+        """An admitted robot whose token never appeared (it died, or its credentials do not
+        allow the id it asked for) is removed again, or it would hold the formation back."""
+        for rid, info in list(self.joins.items()):
+            if info.get("token_seen") or rid not in self.current.ids:
+                continue
+            if f"robot/{rid}" in alive:
+                info["token_seen"] = True
+            elif time.time() - info["admitted_wall"] > JOIN_TOKEN_TIMEOUT + JOIN_LEAD:
+                self.event("join_abandoned", robot=rid, reason="no liveliness token")
+                del self.joins[rid]  # nothing of it is kept: it never was there
+                # Should it still ask, it is told so; should it come anyway, it is not listed.
+                for nonce, answer in self.replies.items():
+                    if answer == rid:
+                        self.replies[nonce] = "admission expired: no liveliness token in time"
+                self.leave(rid, time.time())
