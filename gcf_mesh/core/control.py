@@ -1,5 +1,6 @@
 """Control laws: consensus reference (Eq. 13), virtual leader (Eq. 20-21), tracking error
-(Eq. 24), the GCF law (Eq. 28), Kanayama's law, and the leader's path law (Eq. 14).
+(Eq. 24), the GCF law (Eq. 28), Kanayama's law, and the leader's path laws (Eq. 14,
+defined in :mod:`gcf_mesh.core.paths` without numpy and re-exported here).
 
 Every law is a factory returning a pure function of arrays, in the style of the Robotarium
 simulator's ``create_*`` controllers.
@@ -28,17 +29,25 @@ Decisions where the paper is silent or ambiguous (also in the README's model sec
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from gcf_mesh.core.gains import check_gcf_gains, check_kanayama_gains
 from gcf_mesh.core.kinematics import point_velocity, wrap_angle
+from gcf_mesh.core.paths import (
+    LeaderLaw,
+    create_circle_path,
+    create_goal_path,
+    create_line_path,
+    create_waypoint_path,
+)
 
 __all__ = [
     "CONSENSUS_MODES",
+    "LeaderLaw",
     "Reference",
     "TrackingLaw",
     "consensus_reference",
@@ -70,9 +79,6 @@ leader's edges).
 
 TrackingLaw = Callable[[FloatArray, FloatArray, FloatArray], FloatArray]
 """``law(errors (3, M), v_v (M,), omega_v (M,)) -> inputs (2, M)``, unsaturated."""
-
-LeaderLaw = Callable[[FloatArray, float], tuple[float, float]]
-"""``path(pose (3,), t [s]) -> (v [m/s], omega [rad/s])``, unsaturated."""
 
 
 @dataclass(frozen=True)
@@ -189,12 +195,6 @@ def tracking_error(follower: FloatArray, virtual: FloatArray) -> FloatArray:
     return np.vstack((c * dx + s * dy, -s * dx + c * dy, wrap_angle(virtual[2] - follower[2])))
 
 
-def _positive(name: str, value: float) -> float:
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"gain {name} must be a finite number > 0, got {value}")
-    return float(value)
-
-
 def create_gcf_law(
     k_x: float, k_y: float, k_theta: float, k_a: float, k_b: float, d: float
 ) -> TrackingLaw:
@@ -206,14 +206,7 @@ def create_gcf_law(
 
     All gains > 0 and ``k_a + k_b = 1`` (``ValueError`` otherwise); ``d`` [m] >= 0.
     """
-    for name, value in (("k_x", k_x), ("k_y", k_y), ("k_theta", k_theta)):
-        _positive(name, value)
-    _positive("k_a", k_a)
-    _positive("k_b", k_b)
-    if abs(k_a + k_b - 1.0) > 1e-9:
-        raise ValueError(f"gains k_a + k_b must equal 1, got {k_a} + {k_b}")
-    if not (math.isfinite(d) and d >= 0):
-        raise ValueError(f"d must be a finite number >= 0, got {d}")
+    check_gcf_gains(k_x, k_y, k_theta, k_a, k_b, d)
     ratio = k_b / k_a
 
     def law(errors: FloatArray, v_v: FloatArray, omega_v: FloatArray) -> FloatArray:
@@ -232,8 +225,7 @@ def create_kanayama_law(k_x: float, k_y: float, k_theta: float) -> TrackingLaw:
     v     = v_v cos(theta_e) + k_x x_e
     omega = omega_v + v_v (k_y y_e + k_theta sin(theta_e))
     """
-    for name, value in (("k_x", k_x), ("k_y", k_y), ("k_theta", k_theta)):
-        _positive(name, value)
+    check_kanayama_gains(k_x, k_y, k_theta)
 
     def law(errors: FloatArray, v_v: FloatArray, omega_v: FloatArray) -> FloatArray:
         x_e, y_e, th_e = errors
@@ -252,70 +244,3 @@ def follower_inputs(
     virtual, v_v, omega_v = virtual_leader(ref, d)
     errors = tracking_error(poses, virtual)
     return law(errors, v_v, omega_v), errors
-
-
-# --- The leader (Eq. 14) -----------------------------------------------------------------
-
-
-def create_circle_path(v: float, omega: float) -> LeaderLaw:
-    """Constant ``v`` [m/s] and ``omega`` [rad/s]: a circle of radius ``v / omega``."""
-
-    def path(pose: FloatArray, t: float) -> tuple[float, float]:
-        return v, omega
-
-    return path
-
-
-def create_line_path(v: float) -> LeaderLaw:
-    """Straight ahead at ``v`` [m/s]."""
-    return create_circle_path(v, 0.0)
-
-
-def create_waypoint_path(
-    points: Sequence[tuple[float, float]],
-    m: float,
-    k: float,
-    k_heading: float,
-    tolerance: float,
-    loop: bool = False,
-) -> LeaderLaw:
-    """Eq. 14 on a unicycle through ``points`` [m] in turn.
-
-    Speed ``m + k D`` with ``D`` [m] the distance to the current target point, scaled by
-    ``max(cos(heading error), 0)`` so the leader turns before it drives off; turn rate
-    ``k_heading * heading error``. A target is passed when ``D < tolerance``; after the last
-    one the leader stops (or starts again when ``loop``). The coupling term
-    ``sum a_Ni r_Ni`` of Eq. 14 is zero here: the path leader hears nobody (row 5 of Eq. 16
-    is all zeros). The closure keeps which target is current, so create one per run.
-    """
-    if not points:
-        raise ValueError("a waypoint path needs at least one point")
-    targets = [(float(x), float(y)) for x, y in points]
-    state = {"index": 0}
-
-    def path(pose: FloatArray, t: float) -> tuple[float, float]:
-        # At most one pass over the targets: a loop whose targets all lie within tolerance
-        # of the leader would otherwise cycle for ever.
-        for _ in range(len(targets) + 1):
-            i = state["index"]
-            if i >= len(targets):
-                return 0.0, 0.0
-            gx, gy = targets[i]
-            dx, dy = gx - float(pose[0]), gy - float(pose[1])
-            dist = math.hypot(dx, dy)
-            if dist >= tolerance:
-                break
-            state["index"] = 0 if (loop and i + 1 == len(targets)) else i + 1
-        else:
-            return 0.0, 0.0
-        err = math.remainder(math.atan2(dy, dx) - float(pose[2]), 2.0 * math.pi)
-        return (m + k * dist) * max(math.cos(err), 0.0), k_heading * err
-
-    return path
-
-
-def create_goal_path(
-    point: tuple[float, float], m: float, k: float, k_heading: float, tolerance: float
-) -> LeaderLaw:
-    """Eq. 14 to a single goal point: a one-point :func:`create_waypoint_path`."""
-    return create_waypoint_path([point], m, k, k_heading, tolerance)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
-from gcf_mesh.core.control import create_gcf_law, create_kanayama_law
+from gcf_mesh.core.gains import check_gcf_gains, check_kanayama_gains
 
 __all__ = [
     "Frame",
@@ -197,7 +197,7 @@ def scalar_gcf_law(
 ) -> ScalarLaw:
     """Eq. 28 for one robot, :func:`gcf_mesh.core.control.create_gcf_law`'s formula (and
     its checks of the gains: ``ValueError`` likewise)."""
-    create_gcf_law(k_x, k_y, k_theta, k_a, k_b, d)  # the reference's checks of the gains
+    check_gcf_gains(k_x, k_y, k_theta, k_a, k_b, d)  # the reference's checks of the gains
     ratio = k_b / k_a
 
     def law(x_e: float, y_e: float, th_e: float, v_v: float, omega_v: float) -> tuple[float, float]:
@@ -213,7 +213,7 @@ def scalar_gcf_law(
 def scalar_kanayama_law(k_x: float, k_y: float, k_theta: float) -> ScalarLaw:
     """Kanayama's law for one robot, :func:`gcf_mesh.core.control.create_kanayama_law`'s
     formula (and checks)."""
-    create_kanayama_law(k_x, k_y, k_theta)
+    check_kanayama_gains(k_x, k_y, k_theta)
 
     def law(x_e: float, y_e: float, th_e: float, v_v: float, omega_v: float) -> tuple[float, float]:
         v = v_v * math.cos(th_e) + k_x * x_e

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from gcf_mesh.core.graph import bfs_edges, spanning_roots
+
 __all__ = ["Topology", "flat_adjacency", "grouped_adjacency", "spanning_roots"]
 
 FloatArray = NDArray[np.float64]
@@ -108,7 +110,7 @@ class Topology:
         roots = spanning_roots(succ)
         if not roots:
             raise ValueError("the graph has no directed spanning tree")
-        return _bfs_edges(succ, roots[0])
+        return bfs_edges(succ, roots[0])
 
     def leader(self) -> int:
         """The robot of largest out-degree (the paper's choice of leader); ties go to the
@@ -157,73 +159,3 @@ def grouped_adjacency(
 def flat_adjacency(members: Sequence[int], path_leader: int, n: int) -> FloatArray:
     """The ungrouped variant of the same robots: one group, every follower hears all others."""
     return grouped_adjacency([members], [path_leader], path_leader, n)
-
-
-def spanning_roots(successors: Sequence[Sequence[int]]) -> list[int]:
-    """The roots of a directed graph's spanning trees (the nodes that reach every node),
-    ascending, in time linear in nodes and edges.
-
-    ``successors[j]`` lists the nodes ``j``'s information reaches directly (``j -> i``).
-    The last node a depth-first search over the whole graph finishes lies in a source
-    component of the graph's condensation; if that node reaches everything, the roots are
-    exactly the nodes that reach it (found by one search over the reversed edges); if not,
-    no node reaches everything.
-    """
-    n = len(successors)
-    if n == 0:
-        return []
-    candidate = _last_finished(successors)
-    if len(_bfs_edges(successors, candidate)) != n - 1:
-        return []
-    predecessors: list[list[int]] = [[] for _ in range(n)]
-    for j, targets in enumerate(successors):
-        for i in targets:
-            predecessors[i].append(j)
-    reach = {candidate}
-    frontier = [candidate]
-    while frontier:
-        nxt = [j for i in frontier for j in predecessors[i] if j not in reach]
-        reach.update(nxt)
-        frontier = nxt
-    return sorted(reach)
-
-
-def _last_finished(successors: Sequence[Sequence[int]]) -> int:
-    """The node a depth-first search over every node finishes last (iterative: a chain of
-    10^5 robots must not hit Python's recursion limit)."""
-    n = len(successors)
-    seen = [False] * n
-    last = 0
-    for start in range(n):
-        if seen[start]:
-            continue
-        seen[start] = True
-        stack = [(start, iter(successors[start]))]
-        while stack:
-            node, it = stack[-1]
-            for nxt in it:
-                if not seen[nxt]:
-                    seen[nxt] = True
-                    stack.append((nxt, iter(successors[nxt])))
-                    break
-            else:
-                stack.pop()
-                last = node
-    return last
-
-
-def _bfs_edges(successors: Sequence[Sequence[int]], root: int) -> list[tuple[int, int]]:
-    """Edges ``(from, to)`` of the breadth-first tree from ``root``, in visiting order."""
-    seen = {root}
-    edges: list[tuple[int, int]] = []
-    frontier = [root]
-    while frontier:
-        nxt = []
-        for j in frontier:
-            for i in successors[j]:
-                if i not in seen:
-                    seen.add(i)
-                    edges.append((j, i))
-                    nxt.append(i)
-        frontier = nxt
-    return edges
