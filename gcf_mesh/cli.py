@@ -14,9 +14,8 @@ import re
 import sys
 from dataclasses import replace
 from pathlib import Path
-from typing import Annotated, Any, Literal, NoReturn, cast
+from typing import TYPE_CHECKING, Annotated, Any, Literal, NoReturn, cast
 
-import numpy as np
 import typer
 
 from gcf_mesh import __version__
@@ -24,6 +23,10 @@ from gcf_mesh import limits as lim
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.pfc_scenario import PfcScenario, load_any_scenario, parse_any_scenario
 from gcf_mesh.scenario import RunSpec, Scenario, name_problem, parse_yaml, printable
+
+if TYPE_CHECKING:
+    # Imported where used: `gcf-mesh robot --connect` runs a GCF robot, which needs no numpy.
+    import numpy as np
 
 __all__ = ["app", "main"]
 

@@ -17,6 +17,10 @@ Decisions:
   group leader leaves, its follower nearest to it takes its place (and its slot). When the
   path leader leaves, there is nothing left to measure the formation against: no re-plan.
 * Joins need a grouped or flat topology (an explicit matrix cannot say whom a newcomer hears).
+
+Every node decodes rosters (:func:`decode_members`, :func:`with_members`) in plain Python: a
+GCF robot process never imports numpy (the scenario builds its matrix only when asked).
+Planning a join or a leave, which only the supervisor does, imports numpy and scipy.
 """
 
 from __future__ import annotations
@@ -24,10 +28,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
-import numpy as np
-
-from gcf_mesh.core.formations import shape_slots
-from gcf_mesh.core.topology import flat_adjacency, grouped_adjacency
 from gcf_mesh.limits import MAX_COORDINATE, MAX_ROBOT_ID, MAX_SPEED, MAX_TURN_RATE
 from gcf_mesh.scenario import Group, Robot, Scenario
 
@@ -81,29 +81,16 @@ def members_of(s: Scenario) -> tuple[Member, ...]:
 
 
 def with_members(base: Scenario, members: Sequence[Member], groups: Sequence[Group]) -> Scenario:
-    """``base`` with its robots, groups, slots and topology replaced (Eq. 15 rebuilt)."""
-    robots = tuple(Robot(m.id, m.pose, m.v_max, m.omega_max) for m in members)
-    index = {m.id: n for n, m in enumerate(members)}
-    groups = tuple(g for g in groups if g.members)
-    n = len(robots)
-    if base.topology_mode == "flat":
-        adjacency = flat_adjacency(range(n), index[base.path_leader], n)
-    elif base.topology_mode == "grouped":
-        adjacency = grouped_adjacency(
-            [[index[m] for m in g.members] for g in groups],
-            [index[g.leader] for g in groups],
-            index[base.path_leader],
-            n,
-        )
-    else:
+    """``base`` with its robots, groups and slots replaced, so its topology (Eq. 15) with
+    them (the scenario derives it from its groups)."""
+    if base.topology_mode not in ("grouped", "flat"):
         raise MembershipError("robots can join only a grouped or flat topology")
-    adjacency.setflags(write=False)
+    robots = tuple(Robot(m.id, m.pose, m.v_max, m.omega_max) for m in members)
     return replace(
         base,
         robots=robots,
-        groups=groups,
+        groups=tuple(g for g in groups if g.members),
         slots={m.id: m.slot for m in members},
-        adjacency=adjacency,
     )
 
 
@@ -117,12 +104,15 @@ def _replan(
     """Slots of a shaped group's followers (and the newcomer ``new``) after a change."""
     if g.shape is None:
         return {}
+    import numpy as np
+    from scipy.optimize import linear_sum_assignment
+
+    from gcf_mesh.core.formations import shape_slots
+
     base = np.array(s.slots[g.leader])
     count = len(followers) + (new is not None)
     target = shape_slots(g.shape, count, g.spacing) + base
     old = np.array([s.slots[f] for f in followers], dtype=float).reshape(-1, 2)
-    from scipy.optimize import linear_sum_assignment
-
     cost = ((old[:, None, :] - target[None, :, :]) ** 2).sum(axis=2)
     rows, cols = linear_sum_assignment(cost)
     out = {
@@ -155,6 +145,8 @@ def plan_join(
     """
     if s.topology_mode == "explicit":
         raise MembershipError("robots can join only a grouped or flat topology")
+    import numpy as np
+
     taken = set(s.ids) | set(used_ids)
     if robot_id is not None and robot_id in s.ids:
         raise MembershipError(f"robot id {robot_id} is in use")
@@ -208,6 +200,8 @@ def plan_leave(s: Scenario, robot_id: int) -> Scenario:
         raise MembershipError(f"robot {robot_id} is not a member")
     if robot_id == s.path_leader:
         raise MembershipError("the path leader left: the formation has nothing to follow")
+    import numpy as np
+
     g = s.group_of(robot_id)
     rest = [m for m in g.members if m != robot_id]
     slots = dict(s.slots)

@@ -20,13 +20,11 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
-
-import numpy as np
-from numpy.typing import NDArray
+from typing import TYPE_CHECKING
 
 from gcf_mesh import limits as lim
-from gcf_mesh.core.pfc import ring_adjacency, ring_order, spiral_layout
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.scenario import (
     RunSpec,
@@ -45,6 +43,10 @@ from gcf_mesh.scenario import (
     scenario_from_data,
 )
 
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
 __all__ = [
     "PfcScenario",
     "is_pfc_file",
@@ -58,7 +60,10 @@ __all__ = [
 @dataclass(frozen=True, eq=False)
 class PfcScenario(RunSpec):
     """A validated PFC scenario; ``order`` is the ring (robot indices, counter-clockwise
-    about the target at the start), ``radii`` [m] and ``gaps`` [rad] in ring order."""
+    about the target at the start), ``radii`` [m] and ``gaps`` [rad] in ring order.
+
+    PFC runs the numpy core, so parsing one imports numpy; this module does not at import
+    (a GCF robot process imports it to tell the laws apart)."""
 
     target: tuple[float, float]
     target_velocity: tuple[float, float]
@@ -73,12 +78,23 @@ class PfcScenario(RunSpec):
     def law(self) -> str:
         return "pfc"
 
+    @cached_property
+    def adjacency(self) -> NDArray[np.float64]:
+        """The ring's graph (:func:`~gcf_mesh.core.pfc.ring_adjacency`), read-only."""
+        from gcf_mesh.core.pfc import ring_adjacency
+
+        a = ring_adjacency(self.order)
+        a.setflags(write=False)
+        return a
+
     @property
     def max_age(self) -> float:
         return self.stale_after
 
     def ring_position(self, robot_id: int) -> int:
         """Where robot ``robot_id`` is on the ring (an index into ``order``)."""
+        import numpy as np
+
         return int(np.flatnonzero(self.order == self.index(robot_id))[0])
 
     def ring_neighbours(self, robot_id: int) -> tuple[int, int]:
@@ -91,6 +107,8 @@ class PfcScenario(RunSpec):
 
     def centre(self, t: float) -> NDArray[np.float64]:
         """The target point ``(2,)`` [m] at time ``t`` [s]."""
+        import numpy as np
+
         return np.array(self.target) + np.array(self.target_velocity) * t
 
 
@@ -110,6 +128,10 @@ def parse_pfc_scenario(text: str, source: str = "<pfc scenario>") -> PfcScenario
 
 
 def _parse_pfc(top: _Node, text: str) -> PfcScenario:
+    import numpy as np
+
+    from gcf_mesh.core.pfc import ring_adjacency, ring_order, spiral_layout
+
     source = top.source
     name, description, seed = read_name(top)
     dt, physics_dt, duration = read_time(top)
@@ -149,7 +171,7 @@ def _parse_pfc(top: _Node, text: str) -> PfcScenario:
     ids = {r.id for r in robots}
     index = {r.id: i for i, r in enumerate(robots)}
     try:
-        network = read_network(top, ids, adjacency, index)
+        network = read_network(top, ids, lambda i, j: bool(adjacency[i, j] != 0), index)
     except ValueError as exc:
         if isinstance(exc, ScenarioError):
             raise
@@ -157,7 +179,6 @@ def _parse_pfc(top: _Node, text: str) -> PfcScenario:
     clock = read_clock(top, dt)
     top.done()
     radii, gaps = spiral_layout(len(robots), r0, growth)
-    adjacency.setflags(write=False)
     return PfcScenario(
         name=name,
         description=description,
@@ -171,7 +192,6 @@ def _parse_pfc(top: _Node, text: str) -> PfcScenario:
         hold=hold,
         d=d,
         robots=robots,
-        adjacency=adjacency,
         network=network,
         clock=clock,
         target=(tx, ty),

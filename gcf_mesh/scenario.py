@@ -12,22 +12,27 @@ import math
 import os
 import re
 import stat
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
-import numpy as np
 import yaml
-from numpy.typing import NDArray
 
 from gcf_mesh import limits as lim
-from gcf_mesh.core.control import CONSENSUS_MODES
-from gcf_mesh.core.formations import SHAPES, assign_slots, shape_slots, slots_to_world
-from gcf_mesh.core.topology import Topology, flat_adjacency, grouped_adjacency
+from gcf_mesh.core.assignment import PURE_MAX, min_cost_assignment
+from gcf_mesh.core.gains import CONSENSUS_MODES
+from gcf_mesh.core.graph import grouped_neighbours, spanning_roots
+from gcf_mesh.core.shapes import SHAPES, shape_points, world_points
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.netem import GilbertElliott, LinkConfig
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
+    from gcf_mesh.core.topology import Topology
 
 __all__ = [
     "CirclePath",
@@ -172,6 +177,10 @@ class RunSpec:
 
     Robot ``index`` is its position in :attr:`robots`; ``adjacency[i, j] > 0`` when robot
     ``i`` hears robot ``j``.
+
+    Nothing here imports numpy until an array is asked for (:attr:`adjacency`,
+    :meth:`start_poses`): a GCF robot process parses its scenario and finds whom it hears
+    (:meth:`neighbours`) without it, and saves numpy's memory (README, *Benchmarks*).
     """
 
     name: str
@@ -186,7 +195,6 @@ class RunSpec:
     hold: float | None
     d: float
     robots: tuple[Robot, ...]
-    adjacency: NDArray[np.float64]
     network: NetworkSpec
     clock: ClockSpec
 
@@ -218,17 +226,29 @@ class RunSpec:
             raise ValueError(f"{robot_id} is not a robot of {self.name}") from None
 
     @property
+    def adjacency(self) -> NDArray[np.float64]:
+        """The communication graph ``(N, N)`` (read-only), ``adjacency[i, j] > 0`` when
+        robot ``i`` hears robot ``j``."""
+        raise NotImplementedError
+
+    @property
     def topology(self) -> Topology:
         """The communication graph over robot indices."""
+        from gcf_mesh.core.topology import Topology
+
         return Topology(self.adjacency)
 
     def neighbours(self, robot_id: int) -> tuple[int, ...]:
         """Ids of the robots ``robot_id`` hears."""
+        import numpy as np
+
         i = self.index(robot_id)
         return tuple(self.robots[j].id for j in np.flatnonzero(self.adjacency[i]))
 
     def start_poses(self) -> NDArray[np.float64]:
         """Start poses ``(3, N)``."""
+        import numpy as np
+
         return np.array([r.pose for r in self.robots], dtype=float).T
 
     @property
@@ -245,7 +265,12 @@ class RunSpec:
 @dataclass(frozen=True, eq=False)
 class Scenario(RunSpec):
     """A validated GCF scenario: groups, the path leader and its path, every robot's slot
-    and the followers' controller."""
+    and the followers' controller.
+
+    The communication graph follows from the groups (Eq. 15, ``grouped`` or ``flat``) or is
+    the ``explicit`` matrix of the file (rows in index order; None otherwise); whom a robot
+    hears (:meth:`neighbours`, :meth:`weight`) is found without building the matrix.
+    """
 
     groups: tuple[Group, ...]
     path_leader: int
@@ -253,6 +278,7 @@ class Scenario(RunSpec):
     slots: Mapping[int, tuple[float, float]]
     topology_mode: Literal["grouped", "flat", "explicit"]
     controller: ControllerSpec
+    explicit: tuple[tuple[float, ...], ...] | None = None
 
     @property
     def law(self) -> str:
@@ -266,8 +292,44 @@ class Scenario(RunSpec):
         """The group ``robot_id`` belongs to."""
         return next(g for g in self.groups if robot_id in g.members)
 
+    def _block_args(self) -> tuple[list[list[int]], list[int], int]:
+        return _blocks(self.topology_mode, self.groups, self._indices, self.path_leader)
+
+    @cached_property
+    def adjacency(self) -> NDArray[np.float64]:
+        import numpy as np
+
+        from gcf_mesh.core.topology import grouped_adjacency
+
+        if self.explicit is not None:
+            a = np.array(self.explicit, dtype=float)
+        else:
+            a = grouped_adjacency(*self._block_args(), len(self.robots))
+        a.setflags(write=False)
+        return a
+
+    def neighbours(self, robot_id: int) -> tuple[int, ...]:
+        """Ids of the robots ``robot_id`` hears, in index order (the nonzero entries of its
+        row of :attr:`adjacency`)."""
+        i = self.index(robot_id)
+        if self.explicit is not None:
+            heard = [j for j, w in enumerate(self.explicit[i]) if w != 0]
+        else:
+            groups, leaders, lead = self._block_args()
+            heard = grouped_neighbours(groups, leaders, lead, i)
+        return tuple(self.robots[j].id for j in heard)
+
+    def weight(self, robot_id: int, neighbour: int) -> float:
+        """``a_ij``: the weight robot ``robot_id`` gives ``neighbour`` (0 if it does not hear
+        it), :attr:`adjacency`'s entry."""
+        if self.explicit is not None:
+            return self.explicit[self.index(robot_id)][self.index(neighbour)]
+        return 1.0 if neighbour in self.neighbours(robot_id) else 0.0
+
     def slot_array(self) -> NDArray[np.float64]:
         """Slots ``(N, 2)`` [m] in index order, formation frame, path leader at the origin."""
+        import numpy as np
+
         return np.array([self.slots[i] for i in self.ids], dtype=float)
 
 
@@ -647,12 +709,22 @@ def _formation(
             raise node.error("members" if node.has("parts") else "", f"robot {rid} has no slot")
     for rid in placed - set(followers):
         raise node.error("members", f"robot {rid} is not a follower of this formation")
-    pts = np.array([(0.0, 0.0), *slots.values()])
-    gaps = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
-    np.fill_diagonal(gaps, np.inf)
-    if pts.shape[0] > 1 and gaps.min() < 1e-6:
+    if _has_close_pair([(0.0, 0.0), *slots.values()], 1e-6):
         raise node.error("", "two robots were given the same slot")
     return slots
+
+
+def _has_close_pair(points: Sequence[tuple[float, float]], gap: float) -> bool:
+    """True when two of ``points`` [m] lie less than ``gap`` apart: a sweep along ``x``
+    (only points less than ``gap`` apart in ``x`` can be), near linear for a formation."""
+    pts = sorted(points)
+    for k, (x, y) in enumerate(pts):
+        for x2, y2 in pts[k + 1 :]:
+            if x2 - x >= gap:
+                break
+            if math.hypot(x2 - x, y2 - y) < gap:
+                return True
+    return False
 
 
 def _check_slots(node: _Node, slots: Mapping[int, tuple[float, float]], farthest: float) -> None:
@@ -692,12 +764,31 @@ def _shape(
         raise node.error("members", "a robot is listed twice")
     offset = node.vector("offset", 2, [0.0, 0.0], limit=lim.MAX_COORDINATE)
     assign = node.string("assign", "fixed", choices=("fixed", "optimal"))
-    slots = shape_slots(shape, len(members), spacing) + np.asarray(offset)
+    ox, oy = offset
+    slots = [(x + ox, y + oy) for x, y in shape_points(shape, len(members), spacing)]
     if assign == "optimal" and members:
-        world = slots_to_world(anchor_pose, slots)
-        perm = assign_slots(np.array([starts.get(m, (0.0, 0.0)) for m in members]), world)
-        slots = slots[perm]
+        positions = [starts.get(m, (0.0, 0.0)) for m in members]
+        perm = _assign(positions, world_points(anchor_pose, slots))
+        slots = [slots[k] for k in perm]
     return {rid: (float(x), float(y)) for rid, (x, y) in zip(members, slots, strict=True)}
+
+
+def _assign(
+    positions: Sequence[tuple[float, float]], targets: Sequence[tuple[float, float]]
+) -> list[int]:
+    """:func:`~gcf_mesh.core.formations.assign_slots`: robot ``k`` to target ``perm[k]``,
+    in plain Python for the formations a robot process parses (the same assignment,
+    :mod:`gcf_mesh.core.assignment`), with scipy for larger ones."""
+    if len(positions) > PURE_MAX:
+        from gcf_mesh.core.formations import assign_slots
+
+        return [int(k) for k in assign_slots(positions, targets)]
+    # The cost as assign_slots computes it: dx ** 2 + dy ** 2 (numpy squares by multiplying).
+    cost = [
+        [(px - tx) * (px - tx) + (py - ty) * (py - ty) for tx, ty in targets]
+        for px, py in positions
+    ]
+    return min_cost_assignment(cost)
 
 
 def _path(node: _Node) -> PathSpec:
@@ -755,8 +846,10 @@ def _link(node: _Node, base: LinkConfig) -> LinkConfig:
 
 
 def read_network(
-    top: _Node, ids: set[int], adjacency: NDArray[np.float64], index: Mapping[int, int]
+    top: _Node, ids: set[int], hears: Callable[[int, int], bool], index: Mapping[int, int]
 ) -> NetworkSpec:
+    """The ``network`` section; ``hears(i, j)``: robot index ``i`` hears index ``j`` (a
+    link between robots must be an edge of the topology)."""
     net = top.opt_node("network")
     default = _link(net.opt_node("default"), LinkConfig())
     overrides: dict[tuple[int | str, int | str], LinkConfig] = {}
@@ -772,7 +865,7 @@ def read_network(
         if PLANT in ends:
             if src == dst:
                 raise node.error("to", "a link joins two different nodes")
-        elif adjacency[index[int(dst)], index[int(src)]] == 0:
+        elif not hears(index[int(dst)], index[int(src)]):
             raise node.error("to", f"robot {dst} does not hear robot {src} in the topology")
         overrides[(src, dst)] = _link(node, default)
         node.done()
@@ -1006,7 +1099,7 @@ def _build(top: _Node, text: str) -> Scenario:
     topo = top.opt_node("topology")
     mode = topo.string("mode", "grouped", choices=("grouped", "flat", "explicit"))
     n = len(robots)
-    explicit: NDArray[np.float64] | None = None
+    explicit: tuple[tuple[float, ...], ...] | None = None
     if mode == "explicit":
         raw = topo.raw("adjacency")
         where = f"{topo._field('adjacency')}"
@@ -1018,16 +1111,14 @@ def _build(top: _Node, text: str) -> Scenario:
             raise ScenarioError(
                 src, where, f"expected a square {n} x {n} matrix (one row per robot)"
             )
-        explicit = np.array(
-            [
-                [
-                    _number(src, f"{where}[{i}][{j}]", v, ge=0, le=lim.MAX_WEIGHT)
-                    for j, v in enumerate(row)
-                ]
-                for i, row in enumerate(raw)
-            ]
+        explicit = tuple(
+            tuple(
+                _number(src, f"{where}[{i}][{j}]", v, ge=0, le=lim.MAX_WEIGHT)
+                for j, v in enumerate(row)
+            )
+            for i, row in enumerate(raw)
         )
-        if np.any(np.diag(explicit) != 0):
+        if any(explicit[i][i] != 0 for i in range(n)):
             raise ScenarioError(src, where, "expected a zero diagonal (no self loops)")
     elif topo.has("adjacency"):
         raise topo.error("adjacency", "is only allowed with mode: explicit")
@@ -1037,7 +1128,7 @@ def _build(top: _Node, text: str) -> Scenario:
     if leader_node.has("id"):
         path_leader = leader_node.integer("id", ge=1, le=lim.MAX_ROBOT_ID)
     elif explicit is not None:
-        path_leader = robots[Topology(explicit).leader()].id
+        path_leader = robots[_most_heard(explicit)].id
     else:
         path_leader = groups[0].leader
     if path_leader not in group_leaders:
@@ -1058,7 +1149,7 @@ def _build(top: _Node, text: str) -> Scenario:
     for gi, (group, fnode) in enumerate(zip(groups, formation_nodes, strict=True)):
         base = slots[group.leader]
         followers = [m for m in group.members if m != group.leader]
-        anchor_pose = (*slots_to_world(leader_pose, [base])[0], leader_pose[2])
+        anchor_pose = (*world_points(leader_pose, [base])[0], leader_pose[2])
         rel = _formation(fnode, group.leader, followers, starts, anchor_pose)
         shape = fnode.data.get("shape")
         if isinstance(shape, str) and "offset" not in fnode.data:  # validated just above
@@ -1067,25 +1158,23 @@ def _build(top: _Node, text: str) -> Scenario:
             slots[rid] = (base[0] + x, base[1] + y)
         _check_slots(fnode, {rid: slots[rid] for rid in rel}, farthest)
 
+    hears: Callable[[int, int], bool]
     if explicit is not None:
-        adjacency = explicit
-    else:
-        members_idx = [[index[m] for m in g.members] for g in groups]
-        if mode == "flat":
-            adjacency = flat_adjacency(range(n), index[path_leader], n)
-        else:
-            adjacency = grouped_adjacency(
-                members_idx, [index[g] for g in group_leaders], index[path_leader], n
+        rows = explicit
+        hears = lambda i, j: rows[i][j] != 0  # noqa: E731
+        # Eq. 15's graphs (grouped, flat) always have the tree: the path leader leads a
+        # group, every other group leader hears it and every follower its group's leader.
+        successors = [[i for i in range(n) if rows[i][j] != 0] for j in range(n)]
+        if index[path_leader] not in spanning_roots(successors):
+            raise ScenarioError(
+                src,
+                "topology.adjacency",
+                f"the topology has no directed spanning tree rooted "
+                f"at the path leader {path_leader}: some robot never hears it",
             )
-    topology = Topology(adjacency)
-    if index[path_leader] not in topology.roots():
-        where = "topology.adjacency" if explicit is not None else "groups"
-        raise ScenarioError(
-            src,
-            where,
-            f"the topology has no directed spanning tree rooted "
-            f"at the path leader {path_leader}: some robot never hears it",
-        )
+    else:
+        blocks, leaders, lead = _blocks(mode, groups, index, path_leader)
+        hears = lambda i, j: j in grouped_neighbours(blocks, leaders, lead, i)  # noqa: E731
 
     ctl = top.node("controller")
     law = ctl.string("law", choices=("gcf", "kanayama"))
@@ -1112,11 +1201,10 @@ def _build(top: _Node, text: str) -> Scenario:
     gains.done()
     ctl.done()
 
-    network = read_network(top, ids, adjacency, index)
+    network = read_network(top, ids, hears, index)
     clock = read_clock(top, dt)
     top.done()
 
-    adjacency.setflags(write=False)
     return Scenario(
         name=name,
         description=description,
@@ -1135,10 +1223,34 @@ def _build(top: _Node, text: str) -> Scenario:
         path=path,
         slots=slots,
         topology_mode=mode,  # type: ignore[arg-type]
-        adjacency=adjacency,
+        explicit=explicit,
         controller=controller,
         network=network,
         clock=clock,
+    )
+
+
+def _most_heard(rows: Sequence[Sequence[float]]) -> int:
+    """The index of largest out-degree (column sum), ties to the lowest:
+    :meth:`~gcf_mesh.core.topology.Topology.leader` of the matrix ``rows``."""
+    n = len(rows)
+    degrees = [sum(row[j] for row in rows) for j in range(n)]
+    return max(range(n), key=degrees.__getitem__)
+
+
+def _blocks(
+    mode: str, groups: Sequence[Group], index: Mapping[int, int], path_leader: int
+) -> tuple[list[list[int]], list[int], int]:
+    """A grouped or flat topology's graph as :func:`~gcf_mesh.core.topology.
+    grouped_adjacency` takes it: the groups' member indices, their leaders' indices and the
+    path leader's index (flat: one group of every robot, led by the path leader)."""
+    lead = index[path_leader]
+    if mode == "flat":
+        return [list(range(len(index)))], [lead], lead
+    return (
+        [[index[m] for m in g.members] for g in groups],
+        [index[g.leader] for g in groups],
+        lead,
     )
 
 

@@ -20,7 +20,8 @@ Decisions where the paper is silent or ambiguous (also in the README's model sec
   leader is faster than the leader and an inner one slower, and a slot ahead of the turn
   centre is headed across ``theta_F``, as rigid motion demands. Eq. 20's ``theta_d =
   theta_L`` holds when the formation goes straight.
-* **What is averaged** (``x_j`` of Eq. 13) is selectable, see :data:`CONSENSUS_MODES`.
+* **What is averaged** (``x_j`` of Eq. 13) is selectable, see :data:`CONSENSUS_MODES`
+  (defined in :mod:`gcf_mesh.core.gains` with the laws' other parameters).
 * **Neighbour states** are extrapolated to the receiver's time with the sender's velocity
   (constant-velocity prediction), which removes the bias that a delay would cause.
 * **Eq. 28 signs** as restored in ``shared/gcf-model.md``: ``omega`` first, then ``v`` with
@@ -35,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gcf_mesh.core.gains import check_gcf_gains, check_kanayama_gains
+from gcf_mesh.core.gains import CONSENSUS_MODES, check_gcf_gains, check_kanayama_gains
 from gcf_mesh.core.kinematics import point_velocity, wrap_angle
 from gcf_mesh.core.paths import (
     LeaderLaw,
@@ -65,17 +66,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-
-CONSENSUS_MODES = ("reference", "position")
-"""What a robot's neighbours contribute as ``x_j`` in Eq. 13.
-
-``reference``: the neighbour's own reference point (for the path leader, its position), so
-the consensus spreads the leader's state through the graph and every follower tracks the
-virtual leader that Eq. 20 builds from the leader; the paper's reading, and the default.
-``position``: the neighbour's measured position, so followers also keep formation relative to
-where their neighbours actually are (slower: the graph's common mode is only pulled by the
-leader's edges).
-"""
 
 TrackingLaw = Callable[[FloatArray, FloatArray, FloatArray], FloatArray]
 """``law(errors (3, M), v_v (M,), omega_v (M,)) -> inputs (2, M)``, unsaturated."""

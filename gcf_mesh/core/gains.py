@@ -1,12 +1,24 @@
-"""The checks of the tracking laws' gains, shared by the numpy laws of
-:mod:`gcf_mesh.core.control` and their scalar twins of :mod:`gcf_mesh.core.scalar` (which
-a robot process builds without importing numpy)."""
+"""The tracking laws' parameters: what the consensus may average, and the checks of the
+gains, shared by the numpy laws of :mod:`gcf_mesh.core.control` (which re-exports
+:data:`CONSENSUS_MODES`) and their scalar twins of :mod:`gcf_mesh.core.scalar`, so that a
+robot process and a scenario parser need no numpy for them."""
 
 from __future__ import annotations
 
 import math
 
-__all__ = ["check_gcf_gains", "check_kanayama_gains"]
+__all__ = ["CONSENSUS_MODES", "check_gcf_gains", "check_kanayama_gains"]
+
+CONSENSUS_MODES = ("reference", "position")
+"""What a robot's neighbours contribute as ``x_j`` in Eq. 13.
+
+``reference``: the neighbour's own reference point (for the path leader, its position), so
+the consensus spreads the leader's state through the graph and every follower tracks the
+virtual leader that Eq. 20 builds from the leader; the paper's reading, and the default.
+``position``: the neighbour's measured position, so followers also keep formation relative to
+where their neighbours actually are (slower: the graph's common mode is only pulled by the
+leader's edges).
+"""
 
 
 def _positive(name: str, value: float) -> float:

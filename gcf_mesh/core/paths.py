@@ -9,24 +9,33 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Union
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
 
 __all__ = [
     "LeaderLaw",
+    "PoseLike",
     "create_circle_path",
     "create_goal_path",
     "create_line_path",
     "create_waypoint_path",
 ]
 
-LeaderLaw = Callable[[Sequence[float], float], tuple[float, float]]
-"""``path(pose (x [m], y [m], theta [rad]), t [s]) -> (v [m/s], omega [rad/s])``,
-unsaturated; ``pose`` a tuple or a ``(3,)`` array."""
+PoseLike = Union[Sequence[float], "NDArray[np.float64]"]
+"""A pose ``(x [m], y [m], theta [rad])``: a tuple (a robot process) or a ``(3,)`` array
+(the simulator)."""
+
+LeaderLaw = Callable[[PoseLike, float], tuple[float, float]]
+"""``path(pose, t [s]) -> (v [m/s], omega [rad/s])``, unsaturated."""
 
 
 def create_circle_path(v: float, omega: float) -> LeaderLaw:
     """Constant ``v`` [m/s] and ``omega`` [rad/s]: a circle of radius ``v / omega``."""
 
-    def path(pose: Sequence[float], t: float) -> tuple[float, float]:
+    def path(pose: PoseLike, t: float) -> tuple[float, float]:
         return v, omega
 
     return path
@@ -59,7 +68,7 @@ def create_waypoint_path(
     targets = [(float(x), float(y)) for x, y in points]
     state = {"index": 0}
 
-    def path(pose: Sequence[float], t: float) -> tuple[float, float]:
+    def path(pose: PoseLike, t: float) -> tuple[float, float]:
         # At most one pass over the targets: a loop whose targets all lie within tolerance
         # of the leader would otherwise cycle for ever.
         for _ in range(len(targets) + 1):

@@ -18,9 +18,10 @@ import math
 # every robot process for one hash at start-up.
 from _blake2 import blake2b
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = [
     "Decision",
@@ -354,7 +355,9 @@ class LinkModel:
     uniform for the Bernoulli loss, one uniform for the burst loss, and one jitter variate for
     the delay. All four are used whether or not they matter, and they come from blocks drawn
     in a fixed layout, so the n-th decision of a link depends only on its seed, name and
-    configuration. An ideal link draws nothing at all.
+    configuration. An ideal link draws nothing at all, and its model never imports numpy:
+    the generator is made at the first draw (seeded as before, so the stream is the same),
+    so a robot of a scenario without link emulation runs without numpy.
 
     Parameters
     ----------
@@ -391,7 +394,7 @@ class LinkModel:
         self._ideal = config.ideal
         self._seed = seed
         self._link = link
-        self._rng = np.random.Generator(np.random.PCG64(link_seed(seed, link)))
+        self._rng: np.random.Generator | None = None  # made by the first _refill
         self._bad = False
         self._block: list[list[float]] = []
         self._delays: list[float] = []
@@ -419,6 +422,10 @@ class LinkModel:
         return self._bad
 
     def _refill(self) -> None:
+        import numpy as np
+
+        if self._rng is None:
+            self._rng = np.random.Generator(np.random.PCG64(link_seed(self._seed, self._link)))
         cfg = self._config
         self._block = self._rng.random((_BLOCK, 3)).tolist()
         if cfg.jitter_dist == "normal":

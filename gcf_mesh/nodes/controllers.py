@@ -10,30 +10,31 @@ Everything here is in plain floats (:meth:`Controller.tick`). GCF and Kanayama r
 scalar fast path of :mod:`gcf_mesh.core.scalar` (one robot's tick without numpy, which
 costs microseconds per operation on arrays of one robot); it agrees with the numpy
 reference of :mod:`gcf_mesh.core.control` to rounding, a unit test checks it. PFC runs the
-numpy core (:meth:`PfcController.compute`).
+numpy core (:meth:`PfcController.compute`), so only a PFC robot imports numpy (this module
+does not: a GCF robot process saves numpy's memory).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Protocol
-
-import numpy as np
-from numpy.typing import NDArray
+from typing import TYPE_CHECKING, Protocol
 
 from gcf_mesh.core import scalar
-from gcf_mesh.core.control import LeaderLaw
-from gcf_mesh.core.kinematics import rk4_step, saturate
-from gcf_mesh.core.pfc import create_pfc_law, ring_point_velocity, unicycle_inputs
+from gcf_mesh.core.paths import LeaderLaw
 from gcf_mesh.laws import build_leader_law
 from gcf_mesh.messages import RobotState
 from gcf_mesh.pfc_scenario import PfcScenario
 from gcf_mesh.scenario import RunSpec, Scenario
 
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
+    FloatArray = NDArray[np.float64]
+
 __all__ = ["Controller", "GcfController", "PfcController", "controller_for"]
 
-FloatArray = NDArray[np.float64]
-Result = tuple[FloatArray, FloatArray, FloatArray]
+Result = tuple["FloatArray", "FloatArray", "FloatArray"]
 """``(u (2,), frame (3,), reference (2,))``: what :meth:`PfcController.compute` returns."""
 
 Pose = tuple[float, float, float]
@@ -69,8 +70,7 @@ class GcfController:
 
     def __init__(self, s: Scenario, robot_id: int, path: LeaderLaw | None = None) -> None:
         self.s = s
-        row = s.adjacency[s.index(robot_id)]
-        self.weights = {j: float(row[s.index(j)]) for j in s.neighbours(robot_id)}
+        self.weights = {j: float(s.weight(robot_id, j)) for j in s.neighbours(robot_id)}
         x, y = s.slots[robot_id]
         self.slot = (float(x), float(y))
         self.is_leader = robot_id == s.path_leader
@@ -87,7 +87,7 @@ class GcfController:
     ) -> Tick | None:
         v_max, w_max = self.v_max, self.w_max
         if self.is_leader:
-            v, w = self.path(np.array(pose), now)
+            v, w = self.path(pose, now)
             u = (scalar.clip(float(v), v_max), scalar.clip(float(w), w_max))
             return u, (pose[2], u[0], u[1]), (pose[0], pose[1])
         if not fresh:
@@ -137,6 +137,8 @@ class PfcController:
     of the robot itself and the reference its own position."""
 
     def __init__(self, s: PfcScenario, robot_id: int) -> None:
+        from gcf_mesh.core.pfc import create_pfc_law
+
         self.s = s
         self.behind, self.ahead = s.ring_neighbours(robot_id)
         p, n = s.ring_position(robot_id), len(s.robots)
@@ -150,6 +152,8 @@ class PfcController:
     def tick(
         self, pose: Pose, applied: Inputs, fresh: Sequence[RobotState], now: float
     ) -> Tick | None:
+        import numpy as np
+
         result = self.compute(
             np.array(pose, dtype=float).reshape(3, 1), np.array(applied, dtype=float), fresh, now
         )
@@ -167,6 +171,11 @@ class PfcController:
     ) -> Result | None:
         """This tick's result from ``pose`` ``(3, 1)`` (at ``now`` [s]), the command being
         applied ``(2,)`` and the fresh neighbour states (in id order), in numpy."""
+        import numpy as np
+
+        from gcf_mesh.core.kinematics import rk4_step, saturate
+        from gcf_mesh.core.pfc import ring_point_velocity, unicycle_inputs
+
         by_id = {st.robot_id: st for st in fresh}
         if self.behind not in by_id or self.ahead not in by_id:
             return None
