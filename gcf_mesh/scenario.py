@@ -311,20 +311,16 @@ class Scenario(RunSpec):
     def neighbours(self, robot_id: int) -> tuple[int, ...]:
         """Ids of the robots ``robot_id`` hears, in index order (the nonzero entries of its
         row of :attr:`adjacency`)."""
-        i = self.index(robot_id)
-        if self.explicit is not None:
-            heard = [j for j, w in enumerate(self.explicit[i]) if w != 0]
-        else:
-            groups, leaders, lead = self._block_args()
-            heard = grouped_neighbours(groups, leaders, lead, i)
-        return tuple(self.robots[j].id for j in heard)
+        return tuple(self.weights(robot_id))
 
-    def weight(self, robot_id: int, neighbour: int) -> float:
-        """``a_ij``: the weight robot ``robot_id`` gives ``neighbour`` (0 if it does not hear
-        it), :attr:`adjacency`'s entry."""
+    def weights(self, robot_id: int) -> dict[int, float]:
+        """``a_ij`` of every robot ``j`` that ``robot_id`` hears, by id in index order: its
+        row of :attr:`adjacency` without the zeros (1 in Eq. 15's graphs)."""
+        i = self.index(robot_id)
+        ids = self.ids
         if self.explicit is not None:
-            return self.explicit[self.index(robot_id)][self.index(neighbour)]
-        return 1.0 if neighbour in self.neighbours(robot_id) else 0.0
+            return {ids[j]: w for j, w in enumerate(self.explicit[i]) if w != 0}
+        return dict.fromkeys((ids[j] for j in grouped_neighbours(*self._block_args(), i)), 1.0)
 
     def slot_array(self) -> NDArray[np.float64]:
         """Slots ``(N, 2)`` [m] in index order, formation frame, path leader at the origin."""

@@ -355,9 +355,10 @@ class LinkModel:
     uniform for the Bernoulli loss, one uniform for the burst loss, and one jitter variate for
     the delay. All four are used whether or not they matter, and they come from blocks drawn
     in a fixed layout, so the n-th decision of a link depends only on its seed, name and
-    configuration. An ideal link draws nothing at all, and its model never imports numpy:
-    the generator is made at the first draw (seeded as before, so the stream is the same),
-    so a robot of a scenario without link emulation runs without numpy.
+    configuration. An ideal link draws nothing at all, and its model never imports numpy
+    (a robot of a scenario without link emulation runs without it); an emulated link's
+    model imports numpy and makes its generator when it is built, not at its first message
+    (the import takes about 0.1 s: it would miss a control deadline in the run).
 
     Parameters
     ----------
@@ -394,7 +395,11 @@ class LinkModel:
         self._ideal = config.ideal
         self._seed = seed
         self._link = link
-        self._rng: np.random.Generator | None = None  # made by the first _refill
+        self._rng: np.random.Generator | None = None
+        if not self._ideal:
+            import numpy as np
+
+            self._rng = np.random.Generator(np.random.PCG64(link_seed(seed, link)))
         self._bad = False
         self._block: list[list[float]] = []
         self._delays: list[float] = []
@@ -424,8 +429,7 @@ class LinkModel:
     def _refill(self) -> None:
         import numpy as np
 
-        if self._rng is None:
-            self._rng = np.random.Generator(np.random.PCG64(link_seed(self._seed, self._link)))
+        assert self._rng is not None  # an emulated link's, made with the model
         cfg = self._config
         self._block = self._rng.random((_BLOCK, 3)).tolist()
         if cfg.jitter_dist == "normal":

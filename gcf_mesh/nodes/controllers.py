@@ -70,7 +70,7 @@ class GcfController:
 
     def __init__(self, s: Scenario, robot_id: int, path: LeaderLaw | None = None) -> None:
         self.s = s
-        self.weights = {j: float(s.weight(robot_id, j)) for j in s.neighbours(robot_id)}
+        self.weights = s.weights(robot_id)
         x, y = s.slots[robot_id]
         self.slot = (float(x), float(y))
         self.is_leader = robot_id == s.path_leader

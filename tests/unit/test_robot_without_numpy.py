@@ -163,9 +163,9 @@ def test_neighbours_and_weights_are_the_adjacency_matrix(config: str) -> None:
     a = s.adjacency
     assert not a.flags.writeable
     for i, rid in enumerate(s.ids):
-        assert s.neighbours(rid) == tuple(s.ids[j] for j in np.flatnonzero(a[i]))
-        for j, other in enumerate(s.ids):
-            assert s.weight(rid, other) == a[i, j]
+        row = np.flatnonzero(a[i])
+        assert s.neighbours(rid) == tuple(s.ids[j] for j in row)
+        assert s.weights(rid) == {s.ids[j]: a[i, j] for j in row}
 
 
 def test_grouped_neighbours_are_the_rows_of_grouped_adjacency() -> None:
