@@ -269,7 +269,7 @@ class Scenario(RunSpec):
 
     The communication graph follows from the groups (Eq. 15, ``grouped`` or ``flat``) or is
     the ``explicit`` matrix of the file (rows in index order; None otherwise); whom a robot
-    hears (:meth:`neighbours`, :meth:`weight`) is found without building the matrix.
+    hears (:meth:`neighbours`, :meth:`weights`) is found without building the matrix.
     """
 
     groups: tuple[Group, ...]

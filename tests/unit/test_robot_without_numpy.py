@@ -183,6 +183,22 @@ def test_grouped_neighbours_are_the_rows_of_grouped_adjacency() -> None:
             assert grouped_neighbours(groups, leaders, lead, i) == np.flatnonzero(a[i]).tolist()
 
 
+def test_eq15_graphs_always_reach_every_robot_from_the_path_leader() -> None:
+    """Why parsing checks the spanning tree of explicit matrices only: a grouped or flat
+    graph (the path leader leads a group) always has one rooted at the path leader."""
+    rng = random.Random(13)
+    for _ in range(300):
+        n = rng.randint(1, 25)
+        order = list(range(n))
+        rng.shuffle(order)
+        cuts = sorted(rng.sample(range(1, n), rng.randint(0, n - 1))) if n > 1 else []
+        groups = [order[a:b] for a, b in zip([0, *cuts], [*cuts, n], strict=True)]
+        leaders = [rng.choice(g) for g in groups]
+        lead = rng.choice(leaders)
+        for blocks, heads in ((groups, leaders), ([list(range(n))], [lead])):
+            assert lead in Topology(grouped_adjacency(blocks, heads, lead, n)).roots()
+
+
 def test_the_default_leader_of_an_explicit_matrix_is_topologys() -> None:
     rng = random.Random(3)
     for _ in range(500):
