@@ -81,8 +81,8 @@ def members_of(s: Scenario) -> tuple[Member, ...]:
 
 
 def with_members(base: Scenario, members: Sequence[Member], groups: Sequence[Group]) -> Scenario:
-    """``base`` with its robots, groups and slots replaced, so its topology (Eq. 15) with
-    them (the scenario derives it from its groups)."""
+    """``base`` with its robots, groups and slots replaced; its topology (Eq. 15) follows
+    from the new groups (the scenario derives it from them)."""
     if base.topology_mode not in ("grouped", "flat"):
         raise MembershipError("robots can join only a grouped or flat topology")
     robots = tuple(Robot(m.id, m.pose, m.v_max, m.omega_max) for m in members)
