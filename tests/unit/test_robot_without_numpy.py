@@ -112,17 +112,28 @@ def _roster(s: Scenario, version: int, tick: int) -> str:
 
 
 @pytest.mark.parametrize(
-    "config", ["fig09_triangle.yaml", "fig11_flat.yaml", "grouped20.yaml"]
-)  # optimal slot assignment; flat; groups of five
-def test_a_gcf_robot_process_never_imports_numpy(config: str) -> None:
-    base = load_scenario(CONFIGS / config)
-    assert base.law == "gcf" and base.clock.mode == "realtime"
+    ("config", "law"),
+    [
+        ("fig09_triangle.yaml", "gcf"),  # optimal slot assignment
+        ("fig11_flat.yaml", "gcf"),  # flat topology
+        ("grouped20.yaml", "gcf"),  # groups of five
+        ("fig12_grouped.yaml", "kanayama"),
+    ],
+)
+def test_a_gcf_robot_process_never_imports_numpy(config: str, law: str, tmp_path: Path) -> None:
+    text = (CONFIGS / config).read_text()
+    if law != "gcf":
+        text = text.replace("law: gcf", f"law: {law}")
+    path = tmp_path / config
+    path.write_text(text)
+    base = load_scenario(path)
+    assert base.law == law and base.clock.mode == "realtime"
     join = plan_join(base, group=base.groups[-1].name)
     grown = join.scenario
     leaver = next(r for r in grown.ids if r not in (grown.path_leader, join.robot_id))
     shrunk = plan_leave(grown, leaver)
     job = {
-        "config": str(CONFIGS / config),
+        "config": str(path),
         "rosters": [_roster(grown, 1, 10), _roster(shrunk, 2, 20)],
         "newcomer": join.robot_id,
         "heavy": HEAVY,
