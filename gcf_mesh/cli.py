@@ -13,9 +13,8 @@ import os
 import re
 import sys
 from pathlib import Path
-from typing import Annotated, Any, NoReturn
+from typing import TYPE_CHECKING, Annotated, Any, NoReturn
 
-import numpy as np
 import typer
 
 from gcf_mesh import __version__
@@ -31,6 +30,10 @@ from gcf_mesh.errors import (
 from gcf_mesh.fields import name_problem, printable
 from gcf_mesh.laws import formation, formation_laws, law_of, load_scenario, with_options
 from gcf_mesh.scenario import RunSpec
+
+if TYPE_CHECKING:
+    # Imported where used: `gcf-mesh robot --connect` runs a GCF robot, which needs no numpy.
+    import numpy as np
 
 __all__ = ["app", "main"]
 

@@ -36,14 +36,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcf_mesh.scenario import RunSpec
+from gcf_mesh.summary import robot_summary
 
 __all__ = [
     "STALL_TICKS",
     "WAIT_TICKS",
     "TickMeter",
     "TickRow",
-    "robot_summary",
-    "sample_time",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -53,23 +52,6 @@ WAIT_TICKS = 10
 
 STALL_TICKS = 10 * WAIT_TICKS
 """Ticks of poses after which an incomplete tick is skipped even though none completes."""
-
-
-def sample_time(t: float | None) -> float | None:
-    """A sample time without the float noise of ``k * dt`` (1 us resolution)."""
-    return None if t is None else round(t, 6)
-
-
-def robot_summary(
-    convergence: float | None, error: float | None, peak: float | None, increases: int
-) -> dict[str, Any]:
-    """One robot's entry of a summary: the same keys for every law, live or in process."""
-    return {
-        "convergence_time": sample_time(convergence),
-        "error": error,
-        "peak_error": peak,
-        "lyapunov_increases": increases,
-    }
 
 
 @dataclass(frozen=True)
@@ -350,7 +332,7 @@ class TickMeter(ABC):
         return max(self._outside.get(robot_id, -1) + 1, self._first[robot_id])
 
     def robot_report(self) -> dict[str, dict[str, Any]]:
-        """Per robot of :attr:`robots` (:func:`robot_summary`): its
+        """Per robot of :attr:`robots` (:func:`gcf_mesh.summary.robot_summary`): its
         convergence time, final error and peak ``|error|`` [m] over its own samples, and how
         often its ``V`` grew."""
         per, _ = self.convergence()

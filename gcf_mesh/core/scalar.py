@@ -19,9 +19,10 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
-from gcf_mesh.core.control import create_gcf_law, create_kanayama_law
+from gcf_mesh.core.gains import check_gcf_gains, check_kanayama_gains
 
 __all__ = [
+    "MIN_SEPARATION",
     "Frame",
     "Pose",
     "ScalarLaw",
@@ -30,6 +31,8 @@ __all__ = [
     "consensus_reference",
     "extrapolate_source",
     "follower_inputs",
+    "lpsi_inputs",
+    "lpsi_slot",
     "point_velocity",
     "rk4_pose",
     "saturate",
@@ -197,7 +200,7 @@ def scalar_gcf_law(
 ) -> ScalarLaw:
     """Eq. 28 for one robot, :func:`gcf_mesh.core.control.create_gcf_law`'s formula (and
     its checks of the gains: ``ValueError`` likewise)."""
-    create_gcf_law(k_x, k_y, k_theta, k_a, k_b, d)  # the reference's checks of the gains
+    check_gcf_gains(k_x, k_y, k_theta, k_a, k_b, d)  # the reference's checks of the gains
     ratio = k_b / k_a
 
     def law(x_e: float, y_e: float, th_e: float, v_v: float, omega_v: float) -> tuple[float, float]:
@@ -213,7 +216,7 @@ def scalar_gcf_law(
 def scalar_kanayama_law(k_x: float, k_y: float, k_theta: float) -> ScalarLaw:
     """Kanayama's law for one robot, :func:`gcf_mesh.core.control.create_kanayama_law`'s
     formula (and checks)."""
-    create_kanayama_law(k_x, k_y, k_theta)
+    check_kanayama_gains(k_x, k_y, k_theta)
 
     def law(x_e: float, y_e: float, th_e: float, v_v: float, omega_v: float) -> tuple[float, float]:
         v = v_v * math.cos(th_e) + k_x * x_e
@@ -242,3 +245,42 @@ def follower_inputs(
     virtual, v_v, omega_v = virtual_leader(ref_x, ref_y, vx, vy, frame[0], frame[2], d)
     x_e, y_e, th_e = tracking_error(pose, virtual)
     return law(x_e, y_e, th_e, v_v, omega_v), frame, (ref_x, ref_y)
+
+
+MIN_SEPARATION = 1e-9
+"""Below this separation [m] l-psi's bearing is undefined: the bearing term is left out (the
+follower's point sits on its leader's axle centre, which only a collision reaches)."""
+
+
+def lpsi_slot(slot_x: float, slot_y: float, d: float) -> tuple[float, float]:
+    """``(l_d [m], psi_d [rad])`` of a slot ``(slot_x, slot_y)`` [m] relative to the leader's
+    point in its frame: :func:`gcf_mesh.core.lpsi.slot_separation_bearing` for one slot."""
+    return math.hypot(slot_x + d, slot_y), math.atan2(slot_y, slot_x + d)
+
+
+def lpsi_inputs(
+    leader: tuple[float, float, float],
+    leader_inputs: tuple[float, float],
+    follower: tuple[float, float, float],
+    l_d: float,
+    psi_d: float,
+    a1: float,
+    a2: float,
+    d: float,
+) -> tuple[float, float]:
+    """:func:`gcf_mesh.core.lpsi.lpsi_inputs` (Desai's separation-bearing law) for one
+    leader-follower pair, in floats: ``(v, omega)`` unsaturated."""
+    if d <= 0.0:
+        raise ValueError(f"l-psi needs the off-axis distance d > 0, got {d}")
+    xl, yl, th_l = leader
+    v_l, w_l = leader_inputs
+    dx = follower[0] - (xl - d * math.cos(th_l))
+    dy = follower[1] - (yl - d * math.sin(th_l))
+    sep = math.hypot(dx, dy)
+    psi = wrap_angle(math.atan2(dy, dx) - th_l)
+    gamma = wrap_angle(th_l + psi - follower[2])
+    bearing_error = wrap_angle(psi_d - psi) if sep > MIN_SEPARATION else 0.0
+    rho = a1 * (l_d - sep) + v_l * math.cos(psi)
+    sigma = a2 * sep * bearing_error - v_l * math.sin(psi) + sep * w_l
+    c, s = math.cos(gamma), math.sin(gamma)
+    return rho * c - sigma * s, (rho * s + sigma * c) / d

@@ -10,7 +10,7 @@ its pure mathematics live in :mod:`gcf_mesh.core` (the reference every fast path
 against).
 
 Every law's in-process run is a :class:`Run` and every summary, in process or measured
-live, has the same shape (:func:`gcf_mesh.measurement.robot_summary`): per measured robot its
+live, has the same shape (:func:`gcf_mesh.summary.robot_summary`): per measured robot its
 ``convergence_time`` [s], final ``error`` and ``peak_error`` [m], and
 ``lyapunov_increases`` (the samples at which the law's own Lyapunov candidate ``V``
 grew), plus what a law adds in :attr:`Run.extras`.
@@ -22,16 +22,17 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
-import numpy as np
-from numpy.typing import NDArray
-
-from gcf_mesh.core.metrics import convergence_time, convergence_times, lyapunov_increases
-from gcf_mesh.measurement import robot_summary, sample_time
 from gcf_mesh.messages import RobotState
+from gcf_mesh.summary import robot_summary, sample_time
 
 if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
     from gcf_mesh.measurement import TickMeter
     from gcf_mesh.scenario import ControllerReader, RunSpec
+
+    FloatArray = NDArray[np.float64]
 
 __all__ = [
     "Controller",
@@ -42,8 +43,6 @@ __all__ = [
     "Run",
     "Tick",
 ]
-
-FloatArray = NDArray[np.float64]
 
 Pose = tuple[float, float, float]
 """``(x [m], y [m], theta [rad])``."""
@@ -129,24 +128,30 @@ class Run:
     @property
     def convergence_times(self) -> dict[int, float | None]:
         """Per measured robot: when its ``|error|`` entered the tolerance for good [s]."""
+        from gcf_mesh.core.metrics import convergence_times
+
         per = convergence_times(self.times, self.error, self.spec.tolerance)
         return dict(zip(self.measured, per, strict=True))
 
     @property
     def convergence_time(self) -> float | None:
         """The formation's convergence time [s], None if some robot never settles."""
+        from gcf_mesh.core.metrics import convergence_time
+
         return convergence_time(self.times, self.error, self.spec.tolerance)
 
     @property
     def lyapunov_increases(self) -> dict[int, int]:
         """Sampled steps at which ``V`` grew, per measured robot."""
+        from gcf_mesh.core.metrics import lyapunov_increases
+
         inc = lyapunov_increases(self.value)
         return {rid: int(n) for rid, n in zip(self.measured, inc, strict=True)}
 
     def summary(self) -> dict[str, Any]:
         """A JSON-ready summary (the shape of every law's, see the module docstring)."""
         per, inc = self.convergence_times, self.lyapunov_increases
-        final, peak = self.error[-1], np.abs(self.error).max(axis=0)
+        final, peak = self.error[-1], abs(self.error).max(axis=0)
         t = self.convergence_time
         return {
             "scenario": self.spec.name,

@@ -17,10 +17,10 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from gcf_mesh.core import scalar
 from gcf_mesh.core.kinematics import point_velocity, rk4_step, wrap_angle
 from gcf_mesh.core.lpsi import (
     lpsi_inputs,
-    lpsi_inputs_one,
     lpsi_rates,
     lpsi_value,
     separation_bearing,
@@ -178,13 +178,15 @@ def test_one_pair_in_floats_equals_the_array_law(
     xl: float, yl: float, thl: float, xf: float, yf: float, thf: float, vl: float, wl: float,
     l_d: float, psi_d: float, a1: float, a2: float,
 ) -> None:  # fmt: skip
-    """The robot process's fast path (:func:`lpsi_inputs_one`) is the reference's arithmetic
-    (:func:`lpsi_inputs`) to 1e-12."""
+    """The robot process's fast path (:func:`gcf_mesh.core.scalar.lpsi_inputs`) is the
+    reference's arithmetic (:func:`lpsi_inputs`) to 1e-12, and so is its slot."""
     want = lpsi_inputs(
         pose(xl, yl, thl), np.array([[vl], [wl]]), pose(xf, yf, thf), [l_d], [psi_d], a1, a2, D
     )[:, 0]
-    got = lpsi_inputs_one((xl, yl, thl), (vl, wl), (xf, yf, thf), l_d, psi_d, a1, a2, D)
+    got = scalar.lpsi_inputs((xl, yl, thl), (vl, wl), (xf, yf, thf), l_d, psi_d, a1, a2, D)
     scale = 1.0 + float(np.abs(want).max())
+    l_d1, psi_d1 = slot_separation_bearing([[xf, yf]], D)
+    assert scalar.lpsi_slot(xf, yf, D) == pytest.approx((l_d1[0], psi_d1[0]), abs=1e-12)
     assert abs(got[0] - want[0]) <= 1e-12 * scale
     assert abs(got[1] - want[1]) <= 1e-12 * scale
 

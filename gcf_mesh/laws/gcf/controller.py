@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from gcf_mesh.core import scalar
-from gcf_mesh.core.control import LeaderLaw
+from gcf_mesh.core.paths import LeaderLaw
 from gcf_mesh.laws.base import Controller, Inputs, Pose, Tick
 from gcf_mesh.laws.formation import build_leader_law, path_leader_tick
 from gcf_mesh.laws.gcf.gains import GcfControllerSpec
@@ -34,8 +34,7 @@ class GcfController:
 
     def __init__(self, s: Scenario, robot_id: int, path: LeaderLaw | None = None) -> None:
         self.s = s
-        row = s.adjacency[s.index(robot_id)]
-        self.weights = {j: float(row[s.index(j)]) for j in s.neighbours(robot_id)}
+        self.weights = s.weights(robot_id)
         x, y = s.slots[robot_id]
         self.slot = (float(x), float(y))
         self.is_leader = robot_id == s.path_leader

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from gcf_mesh import limits as lim
-from gcf_mesh.core.control import CONSENSUS_MODES
+from gcf_mesh.core.gains import CONSENSUS_MODES
 from gcf_mesh.fields import Fields
 from gcf_mesh.scenario import ControllerSpec, read_max_age
 

@@ -1,6 +1,6 @@
 """GCF's and Kanayama's ``V``: the paper's Lyapunov function, beside ``e_f`` against the
 true slots that every formation law's meter measures
-(:class:`~gcf_mesh.laws.formation.SlotMeter`)."""
+(:class:`~gcf_mesh.laws.slots.SlotMeter`)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcf_mesh.core.metrics import lyapunov
-from gcf_mesh.laws.formation import Value
 from gcf_mesh.laws.gcf.gains import GcfControllerSpec
+from gcf_mesh.laws.slots import Value
 from gcf_mesh.scenario import Scenario
 
 __all__ = ["paper_lyapunov"]

@@ -32,9 +32,10 @@ from gcf_mesh.core.control import (
 )
 from gcf_mesh.core.kinematics import point_velocity, rk4_step, saturate
 from gcf_mesh.laws.base import Run
-from gcf_mesh.laws.formation import build_leader_law, measure_slots
+from gcf_mesh.laws.formation import build_leader_law
 from gcf_mesh.laws.gcf.gains import GcfControllerSpec
 from gcf_mesh.laws.gcf.meter import paper_lyapunov
+from gcf_mesh.laws.slots import measure_slots
 from gcf_mesh.scenario import RunSpec, Scenario
 
 __all__ = ["build_tracking_law", "measure", "simulate"]

@@ -8,8 +8,7 @@ import math
 from collections.abc import Sequence
 
 from gcf_mesh.core import scalar
-from gcf_mesh.core.control import LeaderLaw
-from gcf_mesh.core.lpsi import lpsi_inputs_one, slot_separation_bearing
+from gcf_mesh.core.paths import LeaderLaw
 from gcf_mesh.laws.base import Controller, Inputs, Pose, Tick
 from gcf_mesh.laws.formation import build_leader_law, path_leader_tick
 from gcf_mesh.laws.lpsi.gains import LpsiControllerSpec
@@ -57,8 +56,7 @@ class LpsiController:
         self.v_max, self.w_max = float(robot.v_max), float(robot.omega_max)
         self.leader = None if self.is_leader else leader_of(s, robot_id)
         self.rel = relative_slot(s, robot_id) if not self.is_leader else (0.0, 0.0)
-        l_d, psi_d = slot_separation_bearing([self.rel], self.d)
-        self.l_d, self.psi_d = float(l_d[0]), float(psi_d[0])
+        self.l_d, self.psi_d = scalar.lpsi_slot(self.rel[0], self.rel[1], self.d)
         # A path law may keep state (waypoints): one that is running is carried over.
         self.path = path if path is not None else build_leader_law(s)
 
@@ -72,7 +70,9 @@ class LpsiController:
         if st is None:
             return None
         leader, inputs = extrapolated(st, now - st.stamp, self.d)
-        v, w = lpsi_inputs_one(leader, inputs, pose, self.l_d, self.psi_d, self.a1, self.a2, self.d)
+        v, w = scalar.lpsi_inputs(
+            leader, inputs, pose, self.l_d, self.psi_d, self.a1, self.a2, self.d
+        )
         u = (scalar.clip(v, v_max), scalar.clip(w, w_max))
         c, s = math.cos(leader[2]), math.sin(leader[2])
         target = (

@@ -13,14 +13,9 @@ from numpy.typing import NDArray
 from gcf_mesh.core.kinematics import point_velocity, rk4_step, saturate, wrap_angle
 from gcf_mesh.core.lpsi import lpsi_inputs, lpsi_value, slot_separation_bearing
 from gcf_mesh.laws.base import Run
-from gcf_mesh.laws.formation import (
-    Value,
-    build_leader_law,
-    followers_of,
-    leader_indices,
-    measure_slots,
-)
+from gcf_mesh.laws.formation import build_leader_law
 from gcf_mesh.laws.lpsi.gains import LpsiControllerSpec
+from gcf_mesh.laws.slots import Value, followers_of, leader_indices, measure_slots
 from gcf_mesh.scenario import RunSpec, Scenario
 
 __all__ = ["lpsi_lyapunov", "simulate_lpsi", "slot_targets"]

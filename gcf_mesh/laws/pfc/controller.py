@@ -1,23 +1,25 @@
-"""What a PFC robot process computes each tick: its own step of the ring law."""
+"""What a PFC robot process computes each tick: its own step of the ring law (numpy,
+imported when a PFC controller is built: only a PFC robot needs it)."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
-import numpy as np
-from numpy.typing import NDArray
-
-from gcf_mesh.core.kinematics import rk4_step, saturate
-from gcf_mesh.core.pfc import create_pfc_law, ring_point_velocity, unicycle_inputs
 from gcf_mesh.laws.base import Controller, Inputs, Pose, Tick
 from gcf_mesh.laws.pfc.scenario import PfcScenario
 from gcf_mesh.messages import RobotState
 from gcf_mesh.scenario import RunSpec
 
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
+    FloatArray = NDArray[np.float64]
+
 __all__ = ["PfcController", "pfc_controller"]
 
-FloatArray = NDArray[np.float64]
-Result = tuple[FloatArray, FloatArray, FloatArray]
+Result = tuple["FloatArray", "FloatArray", "FloatArray"]
 """``(u (2,), frame (3,), reference (2,))``: what :meth:`PfcController.compute` returns."""
 
 
@@ -28,6 +30,8 @@ class PfcController:
     of the robot itself and the reference its own position."""
 
     def __init__(self, s: PfcScenario, robot_id: int) -> None:
+        from gcf_mesh.core.pfc import create_pfc_law
+
         self.s = s
         self.behind, self.ahead = s.ring_neighbours(robot_id)
         p, n = s.ring_position(robot_id), len(s.robots)
@@ -41,6 +45,8 @@ class PfcController:
     def tick(
         self, pose: Pose, applied: Inputs, fresh: Sequence[RobotState], now: float
     ) -> Tick | None:
+        import numpy as np
+
         result = self.compute(
             np.array(pose, dtype=float).reshape(3, 1), np.array(applied, dtype=float), fresh, now
         )
@@ -58,6 +64,11 @@ class PfcController:
     ) -> Result | None:
         """This tick's result from ``pose`` ``(3, 1)`` (at ``now`` [s]), the command being
         applied ``(2,)`` and the fresh neighbour states (in id order), in numpy."""
+        import numpy as np
+
+        from gcf_mesh.core.kinematics import rk4_step, saturate
+        from gcf_mesh.core.pfc import ring_point_velocity, unicycle_inputs
+
         by_id = {st.robot_id: st for st in fresh}
         if self.behind not in by_id or self.ahead not in by_id:
             return None
