@@ -63,6 +63,7 @@ from gcf_mesh.nodes.runtime import (
     Counters,
     Inbox,
     LinkIn,
+    LockstepGate,
     LostRobots,
     Reporter,
     RosterFollower,
@@ -106,9 +107,24 @@ class PlantNode:
         self.latest: dict[int, VelocityCommand] = {}
         self.heard: dict[int, int] = dict.fromkeys(self.ids, -1)
         self.lost = LostRobots()
-        transport.subscribe(keys.robot_all_cmds(run), self.inbox.callback(VelocityCommand))
-        transport.subscribe(keys.control(run), self.inbox.callback(Control))
-        transport.watch_liveliness(keys.alive_robots(run), self.lost.on_liveliness)
+        # Lockstep: a tick is integrated (and the next poses published) in the callback that
+        # brings its last command.
+        self.gate: LockstepGate | None = None
+        if self.lockstep:
+            self.gate = LockstepGate(
+                self.inbox,
+                self.counters,
+                stop,
+                lambda key, msg, wall: self._receive(key, msg, wall, None),
+                self._lockstep_ready,
+                self._lockstep_tick,
+                LOCKSTEP_TIMEOUT,
+                self._lockstep_timed_out,
+            )
+        callback = self.inbox.callback if self.gate is None else self.gate.callback
+        transport.subscribe(keys.robot_all_cmds(run), callback(VelocityCommand))
+        transport.subscribe(keys.control(run), callback(Control))
+        transport.watch_liveliness(keys.alive_robots(run), self._on_liveliness)
         self.roster: RosterFollower | None = None
         if isinstance(scenario, Scenario) and not self.lockstep:
             self.roster = RosterFollower(scenario, self.counters)
@@ -129,6 +145,13 @@ class PlantNode:
         self.loop_sent: dict[tuple[int, int], float] = {}
         self.loop_latency: list[float] = []
         transport.declare_token(keys.alive_plant(run))
+
+    def _on_liveliness(self, key: str, alive: bool) -> None:
+        """A robot's token came or went; in lockstep a lost one may be all a tick was
+        waiting for."""
+        self.lost.on_liveliness(key, alive)
+        if self.gate is not None:
+            self.gate.poke()
 
     @staticmethod
     def _limits(s: RunSpec) -> np.ndarray:
@@ -400,30 +423,33 @@ class PlantNode:
             del self.loop_sent[sent]
 
     def _lockstep(self) -> None:
-        dt, pdt = self.s.dt, self.s.physics_dt
-        tick = 0
-        while not self.stop.is_set():
-            self.tick = tick
-            self._publish_poses(tick, tick * dt)
-            deadline = time.time() + LOCKSTEP_TIMEOUT
-            while not self.stop.is_set():
-                for key, msg, wall in self.inbox.drain():
-                    self._receive(key, msg, wall, None)
-                if all(self.heard[r] >= tick or r in self.lost for r in self.ids):
-                    break
-                if time.time() > deadline:
-                    self.counters.missed += 1
-                    break
-                self.inbox.wait(0.05)
-            if self.stop.is_set():
-                break
-            u = self._inputs(tick * dt, float(tick))
-            for _ in range(self.s.substeps):
-                self._step(u, pdt)
-            self.counters.ticks += 1
-            tick += 1
-            self.reporter.tick()
+        """Publish pose ``k``, wait for every live robot's command of tick ``k``, integrate to
+        ``k + 1``, publish pose ``k + 1``...: the waiting and integrating done in the transport
+        thread that brought the tick's last command
+        (:class:`~gcf_mesh.nodes.runtime.LockstepGate`), this thread only watching the stop
+        flag and the timeout."""
+        assert self.gate is not None
+        self.tick = 0
+        self.gate.run(first=lambda: self._publish_poses(0, 0.0))
         self.reporter.tick(force=True)
+
+    def _lockstep_ready(self) -> bool:
+        tick = self.tick
+        return all(self.heard[r] >= tick or r in self.lost for r in self.ids)
+
+    def _lockstep_timed_out(self) -> None:
+        self.counters.missed += 1  # braking the robots whose commands did not come
+
+    def _lockstep_tick(self) -> None:
+        dt, tick = self.s.dt, self.tick
+        u = self._inputs(tick * dt, float(tick))
+        for _ in range(self.s.substeps):
+            self._step(u, self.s.physics_dt)
+        self.counters.ticks += 1
+        self.tick = tick = tick + 1
+        self.reporter.tick()
+        if not self.stop.is_set():
+            self._publish_poses(tick, tick * dt)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -72,6 +72,7 @@ from gcf_mesh.nodes.runtime import (
     Counters,
     Inbox,
     LinkIn,
+    LockstepGate,
     LostRobots,
     Reporter,
     RosterFollower,
@@ -214,6 +215,19 @@ class RobotNode:
         self.estimate: Estimate = (-scenario.dt, (theta0, 0.0, 0.0), (x0, y0))
         # Which neighbour a state key belongs to (saves parsing every state's key).
         self.state_keys: dict[str, int] = {}
+        # Lockstep: ticks run in the callback that brings a tick's last input.
+        self.gate: LockstepGate | None = None
+        if self.lockstep:
+            self.gate = LockstepGate(
+                self.inbox,
+                self.counters,
+                stop,
+                lambda key, msg, wall: self._receive(key, msg, wall, None),
+                self._lockstep_ready,
+                self._lockstep_tick,
+                LOCKSTEP_TIMEOUT,
+                self._lockstep_timed_out,
+            )
 
         t = transport
         t.subscribe(keys.plant_pose(run, robot_id), self._callback(PlantPose))
@@ -221,7 +235,10 @@ class RobotNode:
         self.listening: dict[int, tuple[Subscription, Subscription]] = {}
         for j in self.neighbours:
             self._listen_to(j)
-        t.subscribe(keys.control(run), self.inbox.callback(Control))
+        t.subscribe(
+            keys.control(run),
+            self.gate.callback(Control) if self.gate else self.inbox.callback(Control),
+        )
         self.roster: RosterFollower | None = None
         if isinstance(scenario, Scenario) and not self.lockstep:
             self.roster = RosterFollower(scenario, self.counters)
@@ -246,11 +263,19 @@ class RobotNode:
         )
 
     def _callback(self, expected: type[Message]) -> Callable[[str, bytes], None]:
-        """The callback for a pose or a state: decoded by the loop in a realtime run, in the
-        callback in lockstep (whose loop waits for each message)."""
-        if self.lockstep:
-            return self.inbox.callback(expected)
+        """The callback for a pose or a state: decoded by the loop in a realtime run; in
+        lockstep decoded in the callback, which runs the tick if this was its last input
+        (:class:`~gcf_mesh.nodes.runtime.LockstepGate`)."""
+        if self.gate is not None:
+            return self.gate.callback(expected)
         return self.inbox.raw_callback(expected)
+
+    def _on_liveliness(self, key: str, alive: bool) -> None:
+        """A neighbour's token came or went; in lockstep a lost one may be all a tick was
+        waiting for."""
+        self.lost.on_liveliness(key, alive)
+        if self.gate is not None:
+            self.gate.poke()
 
     def _set_slot(self, slot: tuple[float, float]) -> None:
         self.slot = slot
@@ -270,7 +295,7 @@ class RobotNode:
 
             self.listening[j] = (
                 self.t.subscribe(key, on_sample),
-                self.t.watch_liveliness(keys.alive_robot(self.run, j), self.lost.on_liveliness),
+                self.t.watch_liveliness(keys.alive_robot(self.run, j), self._on_liveliness),
             )
 
     def _stop_listening_to(self, j: int) -> None:
@@ -456,7 +481,8 @@ class RobotNode:
         shown = pose if pose is not None else self.start_pose
         self.seq += 1
         wall = time.time()
-        self._put_state(self.seq, tick, stamp, wall, shown, u, reference, frame, stale)
+        # The command first: it is what the plant (in lockstep, the whole run) waits for;
+        # neighbours need this state only for their next tick.
         self.cmd_pub.put(
             encode(
                 VelocityCommand(
@@ -470,6 +496,7 @@ class RobotNode:
                 )
             )
         )
+        self._put_state(self.seq, tick, stamp, wall, shown, u, reference, frame, stale)
 
     # --- loops ------------------------------------------------------------------------------
 
@@ -578,31 +605,32 @@ class RobotNode:
         self.reporter.tick(force=True)
 
     def _lockstep(self) -> None:
-        tick = 0
-        while not self.stop.is_set():
-            self.tick = tick
-            deadline = time.time() + LOCKSTEP_TIMEOUT
-            while not self.stop.is_set():
-                for key, msg, wall in self.inbox.drain():
-                    self._receive(key, msg, wall, None)
-                if tick in self.pose_ticks and all(
-                    self.heard[j] >= tick - 1 or j in self.lost for j in self.neighbours
-                ):
-                    break
-                if time.time() > deadline:
-                    self.counters.missed += 1
-                    break
-                self.inbox.wait(0.05)
-            if self.stop.is_set():
-                break
-            # Ticks up to this one are done (a late pose of an earlier one is no use).
-            self.pose_ticks = {k for k in self.pose_ticks if k > tick}
-            self._deliver(float(tick))
-            self.step(tick, tick * self.s.dt)
-            self.counters.ticks += 1
-            tick += 1
-            self.reporter.tick()
+        """Tick ``self.tick`` = 0, 1, ... each once the plant's pose of that tick and every
+        live neighbour's state of the one before have arrived: in the transport thread that
+        brought the last of them (:class:`~gcf_mesh.nodes.runtime.LockstepGate`), this
+        thread only watching the stop flag and the timeout."""
+        assert self.gate is not None
+        self.gate.run()
         self.reporter.tick(force=True)
+
+    def _lockstep_ready(self) -> bool:
+        tick = self.tick
+        return tick in self.pose_ticks and all(
+            self.heard[j] >= tick - 1 or j in self.lost for j in self.neighbours
+        )
+
+    def _lockstep_timed_out(self) -> None:
+        self.counters.missed += 1  # going on without what did not come
+
+    def _lockstep_tick(self) -> None:
+        tick = self.tick
+        # Ticks up to this one are done (a late pose of an earlier one is no use).
+        self.pose_ticks = {k for k in self.pose_ticks if k > tick}
+        self._deliver(float(tick))
+        self.step(tick, tick * self.s.dt)
+        self.counters.ticks += 1
+        self.tick = tick + 1
+        self.reporter.tick()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -623,7 +651,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"gcf-mesh robot: error: robot {args.id} is not in {args.scenario}", file=sys.stderr)
         return 2
     die_with_parent()
-    if args.nice > 0:
+    if args.nice > 0 and scenario.clock.mode != "lockstep":
         os.nice(args.nice)
     stop = StopFlag()
     # Before the session opens (Zenoh reads it when its runtime starts); a user's own wins.

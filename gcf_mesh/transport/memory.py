@@ -1,9 +1,17 @@
-"""An in-memory transport for unit tests: synchronous delivery on one shared bus."""
+"""An in-memory transport for unit tests: synchronous delivery on one shared bus, or (with
+``MemoryBus(threaded=True)``) delivery in order on one thread of the bus's own, as Zenoh
+delivers: for nodes that publish from their callbacks (a lockstep node ticks where its last
+input arrives), which with synchronous delivery would run each other's callbacks inside
+their own, under their own locks."""
 
 from __future__ import annotations
 
+import queue
 import threading
+import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from gcf_mesh.transport.base import LivelinessCallback, SampleCallback, TransportError
 
@@ -33,6 +41,38 @@ class MemoryBus:
     watchers: list[tuple[str, LivelinessCallback]] = field(default_factory=list)
     tokens: list[str] = field(default_factory=list)
     lock: threading.RLock = field(default_factory=threading.RLock)
+    threaded: bool = False  # deliver on the bus's thread (see the module), not in put
+    _queue: queue.SimpleQueue[tuple[Callable[..., Any], tuple[Any, ...]] | None] = field(
+        default_factory=queue.SimpleQueue
+    )
+    _thread: threading.Thread | None = None
+
+    def deliver(self, callback: Callable[..., Any], *args: Any) -> None:
+        """Call ``callback(*args)``: now, or in order on the bus's thread if threaded."""
+        if not self.threaded:
+            callback(*args)
+            return
+        with self.lock:
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._run, daemon=True)
+                self._thread.start()
+        self._queue.put((callback, args))
+
+    def _run(self) -> None:
+        while (item := self._queue.get()) is not None:
+            callback, args = item
+            try:
+                callback(*args)
+            except Exception:  # as a Zenoh callback thread would: reported, delivery goes on
+                traceback.print_exc()
+
+    def stop(self) -> None:
+        """End the bus's delivery thread (threaded), after what is queued; idempotent."""
+        with self.lock:
+            thread, self._thread = self._thread, None
+        if thread is not None:
+            self._queue.put(None)
+            thread.join(10.0)
 
 
 class _MemoryPublisher:
@@ -74,7 +114,7 @@ class MemoryTransport:
         with self._bus.lock:
             targets = [cb for expr, cb in self._bus.subscribers if key_matches(expr, key)]
         for cb in targets:
-            cb(key, bytes(payload))
+            self._bus.deliver(cb, key, bytes(payload))
 
     def publisher(self, key: str, *, command: bool = False) -> _MemoryPublisher:
         self._check()
@@ -95,7 +135,7 @@ class MemoryTransport:
             watchers = [cb for expr, cb in self._bus.watchers if key_matches(expr, key)]
         self._mine.append(("token", key))
         for cb in watchers:
-            cb(key, True)
+            self._bus.deliver(cb, key, True)
 
     def watch_liveliness(self, key: str, callback: LivelinessCallback) -> _MemorySubscription:
         self._check()
@@ -106,7 +146,7 @@ class MemoryTransport:
         watch = ("watch", entry)
         self._mine.append(watch)
         for token in current:
-            callback(token, True)
+            self._bus.deliver(callback, token, True)
         return _MemorySubscription(self, watch)
 
     def _release(self, item: object) -> None:
@@ -137,4 +177,4 @@ class MemoryTransport:
         for key in vanished:
             for expr, cb in watchers:
                 if key_matches(expr, key):
-                    cb(key, False)
+                    self._bus.deliver(cb, key, False)
