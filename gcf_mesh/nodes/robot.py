@@ -651,7 +651,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"gcf-mesh robot: error: robot {args.id} is not in {args.scenario}", file=sys.stderr)
         return 2
     die_with_parent()
-    if args.nice > 0 and scenario.clock.mode != "lockstep":
+    if args.nice > 0:
         os.nice(args.nice)
     stop = StopFlag()
     # Before the session opens (Zenoh reads it when its runtime starts); a user's own wins.
