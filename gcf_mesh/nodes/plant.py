@@ -37,7 +37,9 @@ Nothing received is trusted, as a motor controller would not trust its bus:
   where the integration has got to.)
 * **lockstep**: pose ``k`` goes out, then the plant waits for every live robot's command for
   tick ``k`` before integrating to tick ``k + 1``, every physics step with the commands of
-  tick ``k`` (unchanged: it reproduces ``gcf-mesh sim``).
+  tick ``k`` (unchanged: it reproduces ``gcf-mesh sim``). The tick is integrated, and pose
+  ``k + 1`` published, in the transport thread that brought the last command
+  (:class:`~gcf_mesh.nodes.runtime.LockstepGate`), not by waking the plant's main thread.
 
 Run as ``python -m gcf_mesh.nodes.plant --scenario FILE --run NAME --connect EP``.
 """

@@ -7,7 +7,11 @@ holds a liveliness token.
 
 * **realtime**: ticks on the run's clock (``k * dt`` after the supervisor's start).
 * **lockstep**: tick ``k`` runs when the plant's pose for tick ``k`` has arrived and every live
-  neighbour's state for tick ``k - 1`` has, so the outcome does not depend on timing.
+  neighbour's state for tick ``k - 1`` has, so the outcome does not depend on timing. It runs
+  in the transport thread that brought the last of them
+  (:class:`~gcf_mesh.nodes.runtime.LockstepGate`): no hand-off to the main thread on the
+  plant -> robot -> plant loop. A tick puts its command before its state (the plant waits
+  for the command; neighbours need the state only for their next tick).
 
 In a realtime GCF run the robot follows the supervisor's roster: when robots join or leave,
 it switches to the new topology and slot at the roster's effective tick (subscribing to new

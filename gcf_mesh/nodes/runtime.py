@@ -1,6 +1,6 @@
 """What every node process shares: stopping on signals, an inbox for transport callbacks,
-the run's clock, the window of ticks a node accepts, link emulation on what a node
-receives, and its counters.
+the gate that runs a lockstep tick where its last input arrives, the run's clock, the window
+of ticks a node accepts, link emulation on what a node receives, and its counters.
 
 Nothing here imports zenoh: nodes are written against :class:`~gcf_mesh.transport.Transport`.
 
