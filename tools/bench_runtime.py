@@ -504,7 +504,7 @@ def loop(ticks: int, samples: int) -> dict[str, Any]:
         path.write_text(generated_yaml(2, duration=ticks * 0.05, clock="lockstep"))
         stats = Path(tmp) / "loop.json"
         proc = _up(path, Path(tmp) / "runs", "loop", env={"GCF_MESH_LOOP_STATS": str(stats)})
-        _finish(proc, 300.0)
+        summary = _finish(proc, 300.0)
         mesh_loop = [float(x) for x in json.loads(stats.read_text())]
     bare = _pingpong(samples)
     row = {
@@ -514,6 +514,9 @@ def loop(ticks: int, samples: int) -> dict[str, Any]:
         "pingpong_p99_ms": 1e3 * _pct(bare, 0.99),
         "loop_samples": len(mesh_loop),
         "pingpong_samples": len(bare),
+        # Lockstep's pace: simulated seconds per wall second (20 Hz ticks), the loop's
+        # throughput as the latency above is its delay.
+        "lockstep_sim_s_per_wall_s": summary.get("realtime_factor"),
     }
     row["ratio_p50"] = row["loop_p50_ms"] / row["pingpong_p50_ms"]
     row["ratio_p99"] = row["loop_p99_ms"] / row["pingpong_p99_ms"]
