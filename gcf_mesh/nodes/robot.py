@@ -10,8 +10,8 @@ holds a liveliness token.
   neighbour's state for tick ``k - 1`` has, so the outcome does not depend on timing. It runs
   in the transport thread that brought the last of them
   (:class:`~gcf_mesh.nodes.runtime.LockstepGate`): no hand-off to the main thread on the
-  plant -> robot -> plant loop. A tick puts its command before its state (the plant waits
-  for the command; neighbours need the state only for their next tick).
+  plant -> robot -> plant loop. A lockstep tick puts its command before its state (the plant
+  waits for the command; neighbours need the state only for their next tick).
 
 In a realtime GCF run the robot follows the supervisor's roster: when robots join or leave,
 it switches to the new topology and slot at the roster's effective tick (subscribing to new
@@ -485,22 +485,18 @@ class RobotNode:
         shown = pose if pose is not None else self.start_pose
         self.seq += 1
         wall = time.time()
-        # The command first: it is what the plant (in lockstep, the whole run) waits for;
-        # neighbours need this state only for their next tick.
-        self.cmd_pub.put(
-            encode(
-                VelocityCommand(
-                    robot_id=self.id,
-                    seq=self.seq,
-                    tick=tick,
-                    stamp=now,
-                    wall=wall,
-                    v=u[0],
-                    omega=u[1],
-                )
+        command = encode(
+            VelocityCommand(
+                robot_id=self.id, seq=self.seq, tick=tick, stamp=now, wall=wall, v=u[0], omega=u[1]
             )
         )
+        if self.lockstep:
+            # The command first: the plant, and so the whole run, waits for it; neighbours
+            # need this state only for their next tick. (Realtime keeps its order.)
+            self.cmd_pub.put(command)
         self._put_state(self.seq, tick, stamp, wall, shown, u, reference, frame, stale)
+        if not self.lockstep:
+            self.cmd_pub.put(command)
 
     # --- loops ------------------------------------------------------------------------------
 
