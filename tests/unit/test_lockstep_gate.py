@@ -14,13 +14,14 @@ import numpy as np
 import pytest
 
 from gcf_mesh import keys
+from gcf_mesh.laws import load_scenario
+from gcf_mesh.laws.gcf.simulate import simulate
 from gcf_mesh.messages import Control, PlantPose, encode
 from gcf_mesh.netem import LinkConfig
 from gcf_mesh.nodes.plant import PlantNode
 from gcf_mesh.nodes.robot import RobotNode
 from gcf_mesh.nodes.runtime import Counters, Inbox, LockstepGate, StopFlag
-from gcf_mesh.scenario import ClockSpec, NetworkSpec, load_scenario
-from gcf_mesh.simulate import simulate
+from gcf_mesh.scenario import ClockSpec, NetworkSpec
 from gcf_mesh.transport import MemoryBus, MemoryTransport
 
 FIG8 = Path(__file__).resolve().parents[2] / "configs" / "fig08_triangle_column.yaml"
