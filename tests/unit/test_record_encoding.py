@@ -9,6 +9,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+import jsonschema
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -16,9 +17,10 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 
 from gcf_mesh.analysis.meter import FormationMeter, TickRow
-from gcf_mesh.messages import PlantPose, RobotState, VelocityCommand
+from gcf_mesh.messages import LinkReport, PlantPose, RobotState, VelocityCommand
+from gcf_mesh.netem import LinkStats
 from gcf_mesh.recording.recorder import Recorder, scene_period
-from gcf_mesh.recording.schemas import to_time
+from gcf_mesh.recording.schemas import SCHEMAS, schema_bytes, to_time
 from gcf_mesh.scenario import load_scenario
 from tests.unit.test_wire_properties import MESSAGES
 
@@ -185,3 +187,57 @@ def test_the_scene_is_decimated_for_large_teams() -> None:
     assert scene_period(20) == pytest.approx(0.1)
     assert scene_period(100) == pytest.approx(0.5)  # 200 entities a second, as at 20 robots
     assert scene_period(1000) == pytest.approx(5.0)
+
+
+def test_every_message_validates_against_the_schema_of_its_channel(tmp_path: Path) -> None:
+    """Every record kind the recorder writes, against the schemas it ships (Foxglove's
+    official ones for /scene, /tf and /rosout): every field they require is there."""
+    s, rows = _rows(12)
+    path = tmp_path / "all.mcap"
+    rec = Recorder(path, s, "unit")
+    head: dict[str, Any] = {"seq": 3, "tick": 3, "stamp": 0.15, "wall": 1000.0}
+    rec.pose(PlantPose(robot_id=1, pose=(0.5, -1.0, 0.1), **head), 1000.0)
+    rec.state(
+        RobotState(
+            robot_id=2,
+            pose=(0.5, -1.0, 0.1),
+            inputs=(0.4, -0.2),
+            reference=(0.6, -1.1),
+            formation=(0.0, 0.5, 0.0),
+            slot=(-1.0, 0.5),
+            stale_neighbours=1,
+            **head,
+        ),
+        1000.0,
+    )
+    rec.cmd(VelocityCommand(robot_id=3, v=0.4, omega=-0.2, **head), 1000.0)
+    for row in rows:
+        rec.tick(row, 1000.0 + row.t)
+    stats = LinkStats(
+        sent=10, delivered=9, dropped=1, delay_sum=0.09, delay_sq_sum=0.001, delay_max=0.02
+    )
+    report = LinkReport(
+        node="robot-2",
+        wall=1001.0,
+        links={"robot/1->robot/2": stats.as_dict()},
+        malformed=0,
+        ticks=12,
+        missed=1,
+        skipped=0,
+        out_of_window=2,
+    )
+    rec.link_report(report, 1001.0)
+    rec.event("started", 1001.0)
+    rec.event("robot_lost", 1001.5, t=0.6, robot_id=2, detail={"age": 0.4})
+    rec.membership("join", 6, 12, 1, {"robots": []}, 1002.0, group="B", slot=(-2.0, 1.0))
+    rec.membership("leave", 6, 20, 2, {}, 1003.0)
+    rec.log("error", "a line", 1003.0)
+    rec.summary({"ticks": 12, "convergence_time": None}, 1004.0)
+    rec.close()
+    seen = set()
+    with open(path, "rb") as f:
+        for schema, _, message in make_reader(f).iter_messages():
+            assert schema is not None and schema.data == schema_bytes(schema.name)
+            jsonschema.Draft202012Validator(SCHEMAS[schema.name]).validate(json.loads(message.data))
+            seen.add(schema.name)
+    assert seen == set(SCHEMAS)
