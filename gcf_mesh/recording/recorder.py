@@ -26,7 +26,19 @@ from gcf_mesh import __version__
 from gcf_mesh.analysis.meter import TickRow
 from gcf_mesh.messages import LinkReport, PlantPose, RobotState, VelocityCommand
 from gcf_mesh.netem import LinkStats
-from gcf_mesh.recording.schemas import schema_bytes, to_time
+from gcf_mesh.recording.schemas import (
+    EVENT,
+    LINK_STATS,
+    MEMBERSHIP,
+    NODE_STATS,
+    SUMMARY,
+    EventSample,
+    LinkSample,
+    MembershipChange,
+    Record,
+    schema_bytes,
+    to_time,
+)
 from gcf_mesh.scenario import RunSpec, Scenario
 
 __all__ = ["Recorder", "git_revision"]
@@ -185,6 +197,18 @@ class Recorder:
             publish_wall,
         )
 
+    def write_record(
+        self,
+        topic: str,
+        record: Record,
+        source: Any,
+        wall: float,
+        publish_wall: float | None = None,
+    ) -> None:
+        """One ``gcf_mesh.*`` record of ``source`` on ``topic``, as its declaration maps it."""
+        obj = record.build(source, to_time(_ns(wall)))
+        self.write(topic, record.title, obj, wall, publish_wall)
+
     def write_json(
         self,
         topic: str,
@@ -237,9 +261,10 @@ class Recorder:
     # --- what the supervisor records ---------------------------------------------------------
 
     # The topics written for every message and every tick are formatted directly, not built
-    # as dicts for json.dumps (three times faster; tests/unit/test_record_encoding.py checks
-    # the bytes equal json.dumps of the documented records). Every number they carry is
-    # finite: the wire's bounds guarantee it for messages, :func:`_num` checks the rest.
+    # by their Record (schemas.py) for json.dumps (three times faster):
+    # tests/unit/test_record_encoding.py checks the bytes equal json.dumps of Record.build, so
+    # a field declared there and not here fails. Every number they carry is finite: the
+    # wire's bounds guarantee it for messages, :func:`_num` checks the rest.
 
     def pose(self, msg: PlantPose, wall: float) -> None:
         x, y, th = msg.pose
@@ -427,42 +452,10 @@ class Recorder:
         return {"deletions": [], "entities": entities}
 
     def link_report(self, report: LinkReport, wall: float) -> None:
-        stamp = to_time(_ns(wall))
         for name, raw in sorted(report.links.items()):
-            st = LinkStats.from_dict(raw)
-            self.write(
-                "/links",
-                "gcf_mesh.LinkStats",
-                {
-                    "timestamp": stamp,
-                    "node": report.node,
-                    "link": name,
-                    "sent": st.sent,
-                    "delivered": st.delivered,
-                    "dropped": st.dropped,
-                    "loss_rate": st.loss_rate,
-                    "mean_delay": st.mean_delay,
-                    "max_delay": st.delay_max,
-                },
-                wall,
-                report.wall,
-            )
-        self.write(
-            "/nodes",
-            "gcf_mesh.NodeStats",
-            {
-                "timestamp": stamp,
-                "node": report.node,
-                "ticks": report.ticks,
-                "missed": report.missed,
-                "skipped": report.skipped,
-                "malformed": report.malformed,
-                "out_of_window": report.out_of_window,
-                "overflow": report.overflow,
-            },
-            wall,
-            report.wall,
-        )
+            sample = LinkSample(report.node, name, LinkStats.from_dict(raw))
+            self.write_record("/links", LINK_STATS, sample, wall, report.wall)
+        self.write_record("/nodes", NODE_STATS, report, wall, report.wall)
 
     def event(
         self,
@@ -473,16 +466,7 @@ class Recorder:
         detail: dict[str, Any] | None = None,
     ) -> None:
         # Unknown fields are left out, not null: Foxglove's schema reader has no null type.
-        record: dict[str, Any] = {
-            "timestamp": to_time(_ns(wall)),
-            "event": kind,
-            "detail": detail or {},
-        }
-        if t is not None:
-            record["t"] = t
-        if robot_id is not None:
-            record["robot_id"] = robot_id
-        self.write("/events", "gcf_mesh.Event", record, wall)
+        self.write_record("/events", EVENT, EventSample(kind, t, robot_id, detail), wall)
         words = f"{kind}" + (f" robot {robot_id}" if robot_id is not None else "")
         self.log("warning" if "lost" in kind else "info", words, wall)
 
@@ -499,19 +483,8 @@ class Recorder:
     ) -> None:
         """A join or leave on ``/membership``, with the whole membership from ``tick`` on
         (what ``gcf-mesh analyze`` replays)."""
-        record: dict[str, Any] = {
-            "timestamp": to_time(_ns(wall)),
-            "robot_id": robot_id,
-            "event": kind,
-            "tick": tick,
-            "version": version,
-            "members": members,
-        }
-        if group is not None:
-            record["group"] = group
-        if slot is not None:
-            record["slot"] = {"x": slot[0], "y": slot[1]}
-        self.write("/membership", "gcf_mesh.Membership", record, wall)
+        change = MembershipChange(kind, robot_id, tick, version, members, group, slot)
+        self.write_record("/membership", MEMBERSHIP, change, wall)
         self.log("info", f"robot {robot_id} {'joined' if kind == 'join' else 'left'}", wall)
 
     def log(self, level: str, message: str, wall: float) -> None:
@@ -530,9 +503,4 @@ class Recorder:
         )
 
     def summary(self, summary: dict[str, Any], wall: float) -> None:
-        self.write(
-            "/gcf/summary",
-            "gcf_mesh.Summary",
-            {"timestamp": to_time(_ns(wall)), "summary": summary},
-            wall,
-        )
+        self.write_record("/gcf/summary", SUMMARY, summary, wall)

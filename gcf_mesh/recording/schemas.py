@@ -32,10 +32,15 @@ at import: ``tools/refresh_foxglove_schemas.py`` writes them from the npm packag
 ``@foxglove/schemas`` (the version in ``manifest.json``, with each file's sha256, which a test
 checks), in the form of Foxglove's own ``schemas/jsonschema/<Name>.json`` files. So Foxglove's
 3D, Log and transform panels take the channels as their own, and every message the recorder
-writes on them carries what those schemas require. The ``gcf_mesh.*`` schemas are plain
-objects for the Plot, Raw Messages and State Transitions panels; each is closed
-(``"additionalProperties": false``) and lists every field it always carries in
-``"required"``.
+writes on them carries what those schemas require.
+
+The ``gcf_mesh.*`` records are plain objects for the Plot, Raw Messages and State Transitions
+panels. Each is declared once, as a :class:`Record` (:data:`RECORDS`): a table of
+:class:`Field` (name, JSON type, description with unit, minimum, required, and where its
+value comes from). The table gives both the schema (:meth:`Record.schema`: closed,
+``"additionalProperties": false``, every field it always carries in ``"required"``) and the
+record the recorder writes (:meth:`Record.build`); the recorder's hand-written formatters of
+its high-rate topics are tested byte for byte against ``Record.build``.
 
 Conventions
 -----------
@@ -65,11 +70,39 @@ import functools
 import importlib.resources
 import json
 import operator
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final, NamedTuple
 
-__all__ = ["FOXGLOVE_DIR", "FOXGLOVE_MANIFEST", "SCHEMAS", "TIME", "schema_bytes", "to_time"]
+if TYPE_CHECKING:
+    from gcf_mesh.analysis.meter import TickRow
+    from gcf_mesh.netem import LinkStats
+
+__all__ = [
+    "EVENT",
+    "FORMATION_ERROR",
+    "FOXGLOVE_DIR",
+    "FOXGLOVE_MANIFEST",
+    "LINK_STATS",
+    "MEMBERSHIP",
+    "NODE_STATS",
+    "POSE_2D",
+    "RECORDS",
+    "ROBOT_STATE",
+    "SCHEMAS",
+    "SUMMARY",
+    "TIME",
+    "VELOCITY_COMMAND",
+    "EventSample",
+    "Field",
+    "FollowerError",
+    "LinkSample",
+    "MembershipChange",
+    "Record",
+    "schema_bytes",
+    "to_time",
+]
 
 _NS_PER_S: Final = 1_000_000_000
 
@@ -148,241 +181,445 @@ def _foxglove_schemas() -> list[dict[str, Any]]:
 
 
 # --------------------------------------------------------------------------------------------
-# gcf-mesh's own schemas.
+# gcf-mesh's own records: each declared once, as a table of fields. The table is the source of
+# the record's schema (Record.schema) and of its mapping from what the recorder is given
+# (Record.build); the recorder's fast formatters are tested byte for byte against build.
 
 
-def _number(description: str, *, minimum: float | None = None) -> dict[str, Any]:
-    out: dict[str, Any] = {"type": "number", "description": description}
-    if minimum is not None:
-        out["minimum"] = minimum
+@dataclass(frozen=True)
+class Field:
+    """One field of a record.
+
+    ``get`` reads the field's value from the record's source (the message or sample the
+    recorder is given); None means absent, allowed only when not ``required``. A closed object
+    lists its ``fields``, which read the value ``get`` returned; an ``"object"`` without
+    ``fields`` is free-form."""
+
+    name: str
+    type: str  # JSON type: "number", "integer", "string", "boolean" or "object"
+    description: str  # with the unit in brackets
+    get: Callable[[Any], Any]
+    minimum: float | None = None
+    required: bool = True
+    enum: tuple[str, ...] = ()
+    fields: tuple[Field, ...] = ()
+
+    def schema(self) -> dict[str, Any]:
+        """This field's JSON Schema."""
+        if self.fields:
+            return _closed(self.fields, {"description": self.description})
+        out: dict[str, Any] = {"type": self.type, "description": self.description}
+        if self.minimum is not None:
+            out["minimum"] = self.minimum
+        if self.enum:
+            out["enum"] = list(self.enum)
+        if self.type == "object":  # Foxglove wants "properties" on every object, even empty
+            out["properties"] = {}
+        return out
+
+
+def _closed(fields: tuple[Field, ...], head: dict[str, Any]) -> dict[str, Any]:
+    """A closed object schema of ``fields``: every required field listed, nothing else."""
+    return {
+        **head,
+        "type": "object",
+        "properties": {f.name: f.schema() for f in fields},
+        "required": [f.name for f in fields if f.required],
+        "additionalProperties": False,
+    }
+
+
+def _values(fields: tuple[Field, ...], source: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for f in fields:
+        value = f.get(source)
+        if value is None:
+            if f.required:
+                raise ValueError(f"{f.name} is required")
+            continue
+        out[f.name] = _values(f.fields, value) if f.fields else value
     return out
 
 
-def _integer(description: str, *, minimum: int | None = None) -> dict[str, Any]:
-    out: dict[str, Any] = {"type": "integer", "description": description}
-    if minimum is not None:
-        out["minimum"] = minimum
-    return out
+@dataclass(frozen=True)
+class Record:
+    """A ``gcf_mesh.*`` record: a :data:`TIME` ``timestamp``, then ``fields`` in this order
+    (the order they are written in)."""
+
+    title: str
+    description: str
+    fields: tuple[Field, ...]
+
+    def schema(self) -> dict[str, Any]:
+        """The record's JSON Schema (closed, every required field in ``"required"``)."""
+        timestamp = Field("timestamp", "object", "", lambda s: s)  # its schema is TIME's
+        schema = _closed(
+            (timestamp, *self.fields), {"title": self.title, "description": self.description}
+        )
+        schema["properties"]["timestamp"] = copy.deepcopy(TIME)
+        return schema
+
+    def build(self, source: Any, timestamp: dict[str, int]) -> dict[str, Any]:
+        """The record of ``source`` logged at ``timestamp`` (a :data:`TIME`), as written."""
+        return {"timestamp": timestamp, **_values(self.fields, source)}
 
 
-def _string(description: str, **extra: Any) -> dict[str, Any]:
-    return {"type": "string", "description": description, **extra}
+class FollowerError(NamedTuple):
+    """The source of a ``gcf_mesh.FormationError``: the follower ``row.followers[m]``."""
+
+    row: TickRow
+    m: int
+    tolerance: float  # convergence tolerance on |e_f| [m]
 
 
-def _closed(
-    properties: dict[str, dict[str, Any]],
-    *,
-    title: str | None = None,
-    description: str,
-    optional: tuple[str, ...] = (),
-) -> dict[str, Any]:
-    """A closed object schema: every property not in ``optional`` is required."""
-    unknown = set(optional) - properties.keys()
-    if unknown:  # pragma: no cover - a typo in this module
-        raise ValueError(f"optional names unknown properties {sorted(unknown)}")
-    out: dict[str, Any] = {} if title is None else {"title": title}
-    out.update(
-        {
-            "description": description,
-            "type": "object",
-            "properties": properties,
-            "required": [name for name in properties if name not in optional],
-            "additionalProperties": False,
-        }
+class LinkSample(NamedTuple):
+    """The source of a ``gcf_mesh.LinkStats``: one link of a node's report."""
+
+    node: str
+    link: str
+    stats: LinkStats
+
+
+class EventSample(NamedTuple):
+    """The source of a ``gcf_mesh.Event``."""
+
+    kind: str
+    t: float | None
+    robot_id: int | None
+    detail: dict[str, Any] | None
+
+
+class MembershipChange(NamedTuple):
+    """The source of a ``gcf_mesh.Membership``."""
+
+    kind: str
+    robot_id: int
+    tick: int
+    version: int
+    members: dict[str, Any]
+    group: str | None
+    slot: tuple[float, float] | None
+
+
+_T = "Simulation time [s]"
+_TICK = "Control tick (-1 for a robot's announcement before tick 0)"
+_V = "Linear speed [m/s]"
+_OMEGA = "Turn rate [rad/s]"
+
+
+def _xy(name: str, description: str, get: Callable[[Any], Any], **kw: Any) -> Field:
+    """A closed ``{"x", "y"}`` [m] read from the pair ``get`` returns."""
+    fields = (
+        Field("x", "number", "x [m]", lambda p: p[0]),
+        Field("y", "number", "y [m]", lambda p: p[1]),
     )
-    return out
+    return Field(name, "object", description, get, fields=fields, **kw)
 
 
-def _free(description: str) -> dict[str, Any]:
-    """A free-form object (Foxglove wants ``"properties"`` on every object, even empty)."""
-    return {"type": "object", "description": description, "properties": {}}
+def _message_head() -> tuple[Field, ...]:
+    """``t``, ``tick`` and ``robot_id`` of a robot's or the plant's message."""
+    return (
+        Field("t", "number", _T, lambda m: m.stamp),
+        Field("tick", "integer", _TICK, lambda m: m.tick, minimum=-1),
+        Field("robot_id", "integer", "Robot id", lambda m: m.robot_id, minimum=1),
+    )
 
 
-def _timestamp() -> dict[str, Any]:
-    return copy.deepcopy(TIME)  # a fresh copy per use: no aliasing between schemas
-
-
-def _t() -> dict[str, Any]:
-    return _number("Simulation time [s]")
-
-
-def _tick() -> dict[str, Any]:
-    return _integer("Control tick (-1 for a robot's announcement before tick 0)", minimum=-1)
-
-
-def _robot_id() -> dict[str, Any]:
-    return _integer("Robot id", minimum=1)
-
-
-def _xy(description: str) -> dict[str, Any]:
-    return _closed({"x": _number("x [m]"), "y": _number("y [m]")}, description=description)
-
-
-_POSE_2D = _closed(
-    {
-        "timestamp": _timestamp(),
-        "t": _t(),
-        "tick": _tick(),
-        "robot_id": _robot_id(),
-        "x": _number("x [m]"),
-        "y": _number("y [m]"),
-        "theta": _number("Heading [rad]"),
-    },
-    title="gcf_mesh.Pose2D",
-    description="A robot's planar pose at a tick",
+POSE_2D: Final = Record(
+    "gcf_mesh.Pose2D",
+    "A robot's planar pose at a tick",
+    (
+        *_message_head(),
+        Field("x", "number", "x [m]", lambda m: m.pose[0]),
+        Field("y", "number", "y [m]", lambda m: m.pose[1]),
+        Field("theta", "number", "Heading [rad]", lambda m: m.pose[2]),
+    ),
 )
+"""``/robot_<id>/pose``, from a :class:`~gcf_mesh.messages.PlantPose`."""
 
-_ROBOT_STATE = _closed(
-    {
-        "timestamp": _timestamp(),
-        "t": _t(),
-        "tick": _tick(),
-        "robot_id": _robot_id(),
-        "pose": _closed(
-            {"x": _number("x [m]"), "y": _number("y [m]"), "theta": _number("Heading [rad]")},
-            description="The robot's pose",
+ROBOT_STATE: Final = Record(
+    "gcf_mesh.RobotState",
+    "The state a robot broadcasts to its neighbours at a tick",
+    (
+        *_message_head(),
+        Field(
+            "pose",
+            "object",
+            "The robot's pose",
+            lambda m: m.pose,
+            fields=(
+                Field("x", "number", "x [m]", lambda p: p[0]),
+                Field("y", "number", "y [m]", lambda p: p[1]),
+                Field("theta", "number", "Heading [rad]", lambda p: p[2]),
+            ),
         ),
-        "inputs": _closed(
-            {"v": _number("Linear speed [m/s]"), "omega": _number("Turn rate [rad/s]")},
-            description="The robot's command at that tick",
+        Field(
+            "inputs",
+            "object",
+            "The robot's command at that tick",
+            lambda m: m.inputs,
+            fields=(
+                Field("v", "number", _V, lambda u: u[0]),
+                Field("omega", "number", _OMEGA, lambda u: u[1]),
+            ),
         ),
-        "reference": _xy("The robot's own reference point (the path leader's is its position)"),
-        "formation": _closed(
-            {
-                "theta": _number("Formation heading theta_F [rad]"),
-                "v": _number("Formation speed v_F [m/s]"),
-                "omega": _number("Formation turn rate omega_F [rad/s]"),
-            },
-            description="The robot's estimate of the formation frame",
+        _xy(
+            "reference",
+            "The robot's own reference point (the path leader's is its position)",
+            lambda m: m.reference,
         ),
-        "slot": _xy("The robot's slot in the formation frame"),
-        "stale_neighbours": _integer(
-            "Neighbours the robot considered stale at that tick", minimum=0
+        Field(
+            "formation",
+            "object",
+            "The robot's estimate of the formation frame",
+            lambda m: m.formation,
+            fields=(
+                Field("theta", "number", "Formation heading theta_F [rad]", lambda f: f[0]),
+                Field("v", "number", "Formation speed v_F [m/s]", lambda f: f[1]),
+                Field("omega", "number", "Formation turn rate omega_F [rad/s]", lambda f: f[2]),
+            ),
         ),
-    },
-    title="gcf_mesh.RobotState",
-    description="The state a robot broadcasts to its neighbours at a tick",
-)
-
-_VELOCITY_COMMAND = _closed(
-    {
-        "timestamp": _timestamp(),
-        "t": _t(),
-        "tick": _tick(),
-        "robot_id": _robot_id(),
-        "v": _number("Linear speed [m/s]"),
-        "omega": _number("Turn rate [rad/s]"),
-    },
-    title="gcf_mesh.VelocityCommand",
-    description="The unicycle command a robot sends its plant at a tick",
-)
-
-_FORMATION_ERROR = _closed(
-    {
-        "timestamp": _timestamp(),
-        "t": _t(),
-        "tick": _tick(),
-        "robot_id": _robot_id(),
-        "e_f": _number("Formation error e_f (Eq. 32) [m], negative when behind the slot"),
-        "abs_e_f": _number("|e_f| [m]", minimum=0),
-        "lyapunov": _number("Lyapunov function V (Eq. 29)", minimum=0),
-        "converged": {
-            "type": "boolean",
-            "description": "Whether |e_f| is within the convergence tolerance",
-        },
-    },
-    title="gcf_mesh.FormationError",
-    description="A follower's formation error at a tick, measured against its true slot",
-)
-
-_LINK_STATS = _closed(
-    {
-        "timestamp": _timestamp(),
-        "node": _string("Reporting node"),
-        "link": _string("Link name"),
-        "sent": _integer("Messages offered to the link", minimum=0),
-        "delivered": _integer("Messages the link delivered", minimum=0),
-        "dropped": _integer("Messages the link lost", minimum=0),
-        "loss_rate": _number("dropped / sent (0 when nothing was sent)", minimum=0),
-        "mean_delay": _number("Mean delay of delivered messages [s]", minimum=0),
-        "max_delay": _number("Largest delivered delay [s]", minimum=0),
-    },
-    title="gcf_mesh.LinkStats",
-    description="Cumulative statistics of one emulated link, as its node last reported them",
-)
-
-_NODE_STATS = _closed(
-    {
-        "timestamp": _timestamp(),
-        "node": _string("Reporting node"),
-        "ticks": _integer("Control (or physics) ticks the node computed so far", minimum=0),
-        "missed": _integer("Ticks due that were skipped or finished late", minimum=0),
-        "skipped": _integer("Ticks due while the node was late, never computed", minimum=0),
-        "malformed": _integer("Messages the node dropped as malformed so far", minimum=0),
-        "out_of_window": _integer(
-            "Messages dropped for a tick or stamp outside the node's window; absent in "
-            "recordings older than this field",
+        _xy("slot", "The robot's slot in the formation frame", lambda m: m.slot),
+        Field(
+            "stale_neighbours",
+            "integer",
+            "Neighbours the robot considered stale at that tick",
+            lambda m: m.stale_neighbours,
             minimum=0,
         ),
-        "overflow": _integer(
-            "Messages the node's full inbox dropped; absent in older recordings", minimum=0
+    ),
+)
+"""``/robot_<id>/state``, from a :class:`~gcf_mesh.messages.RobotState`."""
+
+VELOCITY_COMMAND: Final = Record(
+    "gcf_mesh.VelocityCommand",
+    "The unicycle command a robot sends its plant at a tick",
+    (
+        *_message_head(),
+        Field("v", "number", _V, lambda m: m.v),
+        Field("omega", "number", _OMEGA, lambda m: m.omega),
+    ),
+)
+"""``/robot_<id>/cmd``, from a :class:`~gcf_mesh.messages.VelocityCommand`."""
+
+
+def _e_f(s: FollowerError) -> float:
+    return float(s.row.e_f[s.m])
+
+
+FORMATION_ERROR: Final = Record(
+    "gcf_mesh.FormationError",
+    "A follower's formation error at a tick, measured against its true slot",
+    (
+        Field("t", "number", _T, lambda s: s.row.t),
+        Field("tick", "integer", _TICK, lambda s: s.row.tick, minimum=-1),
+        Field("robot_id", "integer", "Robot id", lambda s: s.row.followers[s.m], minimum=1),
+        Field(
+            "e_f", "number", "Formation error e_f (Eq. 32) [m], negative when behind the slot", _e_f
         ),
-    },
-    title="gcf_mesh.NodeStats",
-    description="A node's cumulative tick and drop counters",
-    optional=("out_of_window", "overflow"),
+        Field("abs_e_f", "number", "|e_f| [m]", lambda s: abs(_e_f(s)), minimum=0),
+        Field(
+            "lyapunov",
+            "number",
+            "Lyapunov function V (Eq. 29)",
+            lambda s: float(s.row.lyapunov[s.m]),
+            minimum=0,
+        ),
+        Field(
+            "converged",
+            "boolean",
+            "Whether |e_f| is within the convergence tolerance",
+            lambda s: abs(_e_f(s)) < s.tolerance,
+        ),
+    ),
 )
+"""``/robot_<id>/e_f``, from a :class:`FollowerError`."""
 
-_EVENT = _closed(
+LINK_STATS: Final = Record(
+    "gcf_mesh.LinkStats",
+    "Cumulative statistics of one emulated link, as its node last reported them",
+    (
+        Field("node", "string", "Reporting node", lambda s: s.node),
+        Field("link", "string", "Link name", lambda s: s.link),
+        Field("sent", "integer", "Messages offered to the link", lambda s: s.stats.sent, minimum=0),
+        Field(
+            "delivered",
+            "integer",
+            "Messages the link delivered",
+            lambda s: s.stats.delivered,
+            minimum=0,
+        ),
+        Field("dropped", "integer", "Messages the link lost", lambda s: s.stats.dropped, minimum=0),
+        Field(
+            "loss_rate",
+            "number",
+            "dropped / sent (0 when nothing was sent)",
+            lambda s: s.stats.loss_rate,
+            minimum=0,
+        ),
+        Field(
+            "mean_delay",
+            "number",
+            "Mean delay of delivered messages [s]",
+            lambda s: s.stats.mean_delay,
+            minimum=0,
+        ),
+        Field(
+            "max_delay",
+            "number",
+            "Largest delivered delay [s]",
+            lambda s: s.stats.delay_max,
+            minimum=0,
+        ),
+    ),
+)
+"""``/links``, from a :class:`LinkSample`."""
+
+NODE_STATS: Final = Record(
+    "gcf_mesh.NodeStats",
+    "A node's cumulative tick and drop counters",
+    (
+        Field("node", "string", "Reporting node", lambda r: r.node),
+        Field(
+            "ticks",
+            "integer",
+            "Control (or physics) ticks the node computed so far",
+            lambda r: r.ticks,
+            minimum=0,
+        ),
+        Field(
+            "missed",
+            "integer",
+            "Ticks due that were skipped or finished late",
+            lambda r: r.missed,
+            minimum=0,
+        ),
+        Field(
+            "skipped",
+            "integer",
+            "Ticks due while the node was late, never computed",
+            lambda r: r.skipped,
+            minimum=0,
+        ),
+        Field(
+            "malformed",
+            "integer",
+            "Messages the node dropped as malformed so far",
+            lambda r: r.malformed,
+            minimum=0,
+        ),
+        Field(
+            "out_of_window",
+            "integer",
+            "Messages dropped for a tick or stamp outside the node's window; absent in "
+            "recordings older than this field",
+            lambda r: r.out_of_window,
+            minimum=0,
+            required=False,
+        ),
+        Field(
+            "overflow",
+            "integer",
+            "Messages the node's full inbox dropped; absent in older recordings",
+            lambda r: r.overflow,
+            minimum=0,
+            required=False,
+        ),
+    ),
+)
+"""``/nodes``, from a :class:`~gcf_mesh.messages.LinkReport`."""
+
+EVENT: Final = Record(
+    "gcf_mesh.Event",
+    "Something the supervisor noticed",
+    (
+        Field("event", "string", "Event kind, e.g. started, robot_lost", lambda e: e.kind),
+        Field("detail", "object", "The event's other fields", lambda e: e.detail or {}),
+        Field(
+            "t",
+            "number",
+            "Simulation time [s]; absent when not known",
+            lambda e: e.t,
+            required=False,
+        ),
+        Field(
+            "robot_id",
+            "integer",
+            "Robot concerned; absent when none",
+            lambda e: e.robot_id,
+            minimum=1,
+            required=False,
+        ),
+    ),
+)
+"""``/events``, from an :class:`EventSample`."""
+
+SUMMARY: Final = Record(
+    "gcf_mesh.Summary",
+    "The supervisor's end-of-run summary",
+    (Field("summary", "object", "The summary, as the supervisor wrote it", lambda s: s),),
+)
+"""``/gcf/summary``, from the summary dict."""
+
+MEMBERSHIP: Final = Record(
+    "gcf_mesh.Membership",
+    "A robot joining or leaving; the membership from tick on",
+    (
+        Field("robot_id", "integer", "Robot id", lambda c: c.robot_id, minimum=1),
+        Field("event", "string", "What happened", lambda c: c.kind, enum=("join", "leave")),
+        Field(
+            "tick",
+            "integer",
+            "First control tick of the new membership",
+            lambda c: c.tick,
+            minimum=0,
+        ),
+        Field("version", "integer", "Roster version", lambda c: c.version, minimum=0),
+        Field(
+            "members",
+            "object",
+            "The whole new membership, as Roster.members carries it",
+            lambda c: c.members,
+        ),
+        Field(
+            "group",
+            "string",
+            "Group joined or left; absent when none",
+            lambda c: c.group,
+            required=False,
+        ),
+        _xy(
+            "slot",
+            "Slot in the group's formation frame; absent when none",
+            lambda c: c.slot,
+            required=False,
+        ),
+    ),
+)
+"""``/membership``, from a :class:`MembershipChange`."""
+
+RECORDS: Final[Mapping[str, Record]] = MappingProxyType(
     {
-        "timestamp": _timestamp(),
-        "event": _string("Event kind, e.g. started, robot_lost"),
-        "t": _number("Simulation time [s]; absent when not known"),
-        "robot_id": _integer("Robot concerned; absent when none", minimum=1),
-        "detail": _free("The event's other fields"),
-    },
-    title="gcf_mesh.Event",
-    description="Something the supervisor noticed",
-    optional=("t", "robot_id"),
+        r.title: r
+        for r in (
+            POSE_2D,
+            ROBOT_STATE,
+            VELOCITY_COMMAND,
+            FORMATION_ERROR,
+            LINK_STATS,
+            NODE_STATS,
+            EVENT,
+            SUMMARY,
+            MEMBERSHIP,
+        )
+    }
 )
-
-_SUMMARY = _closed(
-    {"timestamp": _timestamp(), "summary": _free("The summary, as the supervisor wrote it")},
-    title="gcf_mesh.Summary",
-    description="The supervisor's end-of-run summary",
-)
-
-_MEMBERSHIP = _closed(
-    {
-        "timestamp": _timestamp(),
-        "robot_id": _robot_id(),
-        "event": _string("What happened", enum=["join", "leave"]),
-        "group": _string("Group joined or left; absent when none"),
-        "slot": _xy("Slot in the group's formation frame; absent when none"),
-        "tick": _integer("First control tick of the new membership", minimum=0),
-        "version": _integer("Roster version", minimum=0),
-        "members": _free("The whole new membership, as Roster.members carries it"),
-    },
-    title="gcf_mesh.Membership",
-    description="A robot joining or leaving; the membership from tick on",
-    optional=("group", "slot"),
-)
+"""Every ``gcf_mesh.*`` record by schema name."""
 
 SCHEMAS: Final[Mapping[str, dict[str, Any]]] = MappingProxyType(
     {
-        schema["title"]: schema
-        for schema in (
-            *_foxglove_schemas(),
-            _POSE_2D,
-            _ROBOT_STATE,
-            _VELOCITY_COMMAND,
-            _FORMATION_ERROR,
-            _LINK_STATS,
-            _NODE_STATS,
-            _EVENT,
-            _SUMMARY,
-            _MEMBERSHIP,
-        )
+        **{schema["title"]: schema for schema in _foxglove_schemas()},
+        **{name: record.schema() for name, record in RECORDS.items()},
     }
 )
 """Schema name (the MCAP schema record's ``name``, equal to the schema's ``"title"``) to the

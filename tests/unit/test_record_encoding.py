@@ -1,9 +1,11 @@
 """The recorder's fast path for its high-rate topics writes, byte for byte, what
-``json.dumps`` writes for the documented records (the reference below, the shapes of
-``gcf_mesh.recording.schemas``), read back from a real MCAP file."""
+``json.dumps`` writes for the records as declared (``Record.build`` of
+``gcf_mesh.recording.schemas``; Foxglove's ``/tf`` by the reference below), read back from a
+real MCAP file; and every record the recorder writes validates against its schema."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -20,7 +22,20 @@ from gcf_mesh.analysis.meter import FormationMeter, TickRow
 from gcf_mesh.messages import LinkReport, PlantPose, RobotState, VelocityCommand
 from gcf_mesh.netem import LinkStats
 from gcf_mesh.recording.recorder import Recorder, scene_period
-from gcf_mesh.recording.schemas import SCHEMAS, schema_bytes, to_time
+from gcf_mesh.recording.schemas import (
+    FORMATION_ERROR,
+    POSE_2D,
+    RECORDS,
+    ROBOT_STATE,
+    SCHEMAS,
+    VELOCITY_COMMAND,
+    EventSample,
+    Field,
+    FollowerError,
+    Record,
+    schema_bytes,
+    to_time,
+)
 from gcf_mesh.scenario import load_scenario
 from tests.unit.test_wire_properties import MESSAGES
 
@@ -39,64 +54,12 @@ def _quat(theta: float) -> dict[str, float]:
     return {"x": 0.0, "y": 0.0, "z": math.sin(theta / 2.0), "w": math.cos(theta / 2.0)}
 
 
-def pose_record(m: PlantPose, wall: float) -> dict[str, Any]:
-    x, y, th = m.pose
-    return {
-        "timestamp": _ts(wall),
-        "t": m.stamp,
-        "tick": m.tick,
-        "robot_id": m.robot_id,
-        "x": x,
-        "y": y,
-        "theta": th,
-    }
-
-
-def state_record(m: RobotState, wall: float) -> dict[str, Any]:
-    return {
-        "timestamp": _ts(wall),
-        "t": m.stamp,
-        "tick": m.tick,
-        "robot_id": m.robot_id,
-        "pose": dict(zip(("x", "y", "theta"), m.pose, strict=True)),
-        "inputs": {"v": m.inputs[0], "omega": m.inputs[1]},
-        "reference": {"x": m.reference[0], "y": m.reference[1]},
-        "formation": dict(zip(("theta", "v", "omega"), m.formation, strict=True)),
-        "slot": {"x": m.slot[0], "y": m.slot[1]},
-        "stale_neighbours": m.stale_neighbours,
-    }
-
-
-def cmd_record(m: VelocityCommand, wall: float) -> dict[str, Any]:
-    return {
-        "timestamp": _ts(wall),
-        "t": m.stamp,
-        "tick": m.tick,
-        "robot_id": m.robot_id,
-        "v": m.v,
-        "omega": m.omega,
-    }
-
-
 def tick_records(row: TickRow, wall: float, tolerance: float) -> list[tuple[str, dict[str, Any]]]:
-    out = []
-    for m, rid in enumerate(row.followers):
-        e = float(row.e_f[m])
-        out.append(
-            (
-                f"/robot_{rid}/e_f",
-                {
-                    "timestamp": _ts(wall),
-                    "t": row.t,
-                    "tick": row.tick,
-                    "robot_id": rid,
-                    "e_f": e,
-                    "abs_e_f": abs(e),
-                    "lyapunov": float(row.lyapunov[m]),
-                    "converged": abs(e) < tolerance,
-                },
-            )
-        )
+    """What :meth:`Recorder.tick` writes on ``e_f`` (as declared) and ``/tf`` (Foxglove's)."""
+    out = [
+        (f"/robot_{rid}/e_f", FORMATION_ERROR.build(FollowerError(row, m, tolerance), _ts(wall)))
+        for m, rid in enumerate(row.followers)
+    ]
     transforms = [
         {
             "timestamp": _ts(wall),
@@ -116,6 +79,14 @@ poses, states, cmds = (MESSAGES[k] for k in (PlantPose, RobotState, VelocityComm
 wall = st.floats(1.0, 4e9, allow_nan=False)
 
 
+# The fast formatters of the robots' messages: the Recorder method, and the declared record.
+FAST: dict[type, tuple[str, Record]] = {
+    PlantPose: ("pose", POSE_2D),
+    RobotState: ("state", ROBOT_STATE),
+    VelocityCommand: ("cmd", VELOCITY_COMMAND),
+}
+
+
 def _read(path: Path) -> list[tuple[str, bytes]]:
     with open(path, "rb") as f:
         return [(c.topic, m.data) for _, c, m in make_reader(f).iter_messages(log_time_order=False)]
@@ -128,15 +99,9 @@ def test_messages_are_written_as_json_dumps_writes_them(tmp_path_factory: Any, i
     rec = Recorder(path, load_scenario(FIG8), "unit")
     expected = []
     for msg, w in items:
-        if isinstance(msg, PlantPose):
-            rec.pose(msg, w)
-            expected.append((f"/robot_{msg.robot_id}/pose", _dumps(pose_record(msg, w))))
-        elif isinstance(msg, RobotState):
-            rec.state(msg, w)
-            expected.append((f"/robot_{msg.robot_id}/state", _dumps(state_record(msg, w))))
-        else:
-            rec.cmd(msg, w)
-            expected.append((f"/robot_{msg.robot_id}/cmd", _dumps(cmd_record(msg, w))))
+        topic, record = FAST[type(msg)]
+        getattr(rec, topic)(msg, w)
+        expected.append((f"/robot_{msg.robot_id}/{topic}", _dumps(record.build(msg, _ts(w)))))
     rec.close()
     got = [(t, d) for t, d in _read(path) if t.startswith("/robot_")]
     assert got == expected
@@ -149,7 +114,8 @@ def _rows(n: int) -> tuple[Any, list[TickRow]]:
     rows = []
     for k in range(n):
         for i in s.ids:
-            meter.add_pose(k, i, tuple(float(v) for v in rng.uniform(-50, 50, 3)))
+            x, y, th = (float(v) for v in rng.uniform(-50, 50, 3))
+            meter.add_pose(k, i, (x, y, th))
         meter.add_leader_cmd(k, 1.0, 0.05)
         rows += meter.pop_ready()
     return s, rows
@@ -241,3 +207,55 @@ def test_every_message_validates_against_the_schema_of_its_channel(tmp_path: Pat
             jsonschema.Draft202012Validator(SCHEMAS[schema.name]).validate(json.loads(message.data))
             seen.add(schema.name)
     assert seen == set(SCHEMAS)
+
+
+def test_the_fast_formatters_write_every_declared_field(tmp_path: Path) -> None:
+    """Each fast formatter against its declaration: the tests above compare bytes with
+    ``Record.build``, so a field added to a declaration and not to its formatter fails them
+    (shown here with one extra field on each), and the schema would refuse the record."""
+    s, rows = _rows(1)
+    head: dict[str, Any] = {"robot_id": 1, "seq": 0, "tick": 0, "stamp": 0.0, "wall": 1000.0}
+    messages = [
+        PlantPose(pose=(0.5, -1.0, 0.1), **head),
+        RobotState(
+            pose=(0.5, -1.0, 0.1),
+            inputs=(0.4, -0.2),
+            reference=(0.6, -1.1),
+            formation=(0.0, 0.5, 0.0),
+            slot=(-1.0, 0.5),
+            stale_neighbours=0,
+            **head,
+        ),
+        VelocityCommand(v=0.4, omega=-0.2, **head),
+    ]
+    path = tmp_path / "fast.mcap"
+    rec = Recorder(path, s, "unit")
+    sources: list[tuple[str, Record, Any]] = []
+    for msg in messages:
+        method, record = FAST[type(msg)]
+        getattr(rec, method)(msg, 1000.0)
+        sources.append((f"/robot_1/{method}", record, msg))
+    rec.tick(rows[0], 1000.0)
+    sources.append(
+        (
+            f"/robot_{rows[0].followers[0]}/e_f",
+            FORMATION_ERROR,
+            FollowerError(rows[0], 0, s.tolerance),
+        )
+    )
+    rec.close()
+    written = dict(_read(path))
+    extra = Field("extra", "number", "A new field [m]", lambda _: 1.0)
+    for topic, record, source in sources:
+        data = written[topic]
+        assert data == _dumps(record.build(source, _ts(1000.0)))
+        grown = dataclasses.replace(record, fields=(*record.fields, extra))
+        assert data != _dumps(grown.build(source, _ts(1000.0)))
+        assert not jsonschema.Draft202012Validator(grown.schema()).is_valid(json.loads(data))
+
+
+def test_an_absent_field_is_left_out_and_a_required_one_refused() -> None:
+    event = RECORDS["gcf_mesh.Event"].build(EventSample("started", None, None, None), _ts(1.0))
+    assert event == {"timestamp": _ts(1.0), "event": "started", "detail": {}}
+    with pytest.raises(ValueError, match="summary is required"):
+        RECORDS["gcf_mesh.Summary"].build(None, _ts(1.0))
