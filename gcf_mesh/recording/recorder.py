@@ -28,10 +28,14 @@ from gcf_mesh.messages import LinkReport, PlantPose, RobotState, VelocityCommand
 from gcf_mesh.netem import LinkStats
 from gcf_mesh.recording.schemas import (
     EVENT,
+    FORMATION_ERROR,
     LINK_STATS,
     MEMBERSHIP,
     NODE_STATS,
+    POSE_2D,
+    ROBOT_STATE,
     SUMMARY,
+    VELOCITY_COMMAND,
     EventSample,
     LinkSample,
     MembershipChange,
@@ -270,7 +274,7 @@ class Recorder:
         x, y, th = msg.pose
         self.write_json(
             f"/robot_{msg.robot_id}/pose",
-            "gcf_mesh.Pose2D",
+            POSE_2D.title,
             (
                 f'{{"timestamp":{_time_json(wall)},"t":{msg.stamp!r},"tick":{msg.tick},'
                 f'"robot_id":{msg.robot_id},"x":{x!r},"y":{y!r},"theta":{th!r}}}'
@@ -289,7 +293,7 @@ class Recorder:
         )
         self.write_json(
             f"/robot_{msg.robot_id}/state",
-            "gcf_mesh.RobotState",
+            ROBOT_STATE.title,
             (
                 f'{{"timestamp":{_time_json(wall)},"t":{msg.stamp!r},"tick":{msg.tick},'
                 f'"robot_id":{msg.robot_id},"pose":{{"x":{x!r},"y":{y!r},"theta":{th!r}}},'
@@ -304,7 +308,7 @@ class Recorder:
     def cmd(self, msg: VelocityCommand, wall: float) -> None:
         self.write_json(
             f"/robot_{msg.robot_id}/cmd",
-            "gcf_mesh.VelocityCommand",
+            VELOCITY_COMMAND.title,
             (
                 f'{{"timestamp":{_time_json(wall)},"t":{msg.stamp!r},"tick":{msg.tick},'
                 f'"robot_id":{msg.robot_id},"v":{msg.v!r},"omega":{msg.omega!r}}}'
@@ -322,7 +326,7 @@ class Recorder:
             e = float(row.e_f[m])
             self.write_json(
                 f"/robot_{rid}/e_f",
-                "gcf_mesh.FormationError",
+                FORMATION_ERROR.title,
                 (
                     f'{{"timestamp":{stamp},"t":{row.t!r},"tick":{row.tick},"robot_id":{rid},'
                     f'"e_f":{_num(e)},"abs_e_f":{_num(abs(e))},'

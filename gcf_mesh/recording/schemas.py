@@ -252,11 +252,9 @@ class Record:
 
     def schema(self) -> dict[str, Any]:
         """The record's JSON Schema (closed, every required field in ``"required"``)."""
-        timestamp = Field("timestamp", "object", "", lambda s: s)  # its schema is TIME's
-        schema = _closed(
-            (timestamp, *self.fields), {"title": self.title, "description": self.description}
-        )
-        schema["properties"]["timestamp"] = copy.deepcopy(TIME)
+        schema = _closed(self.fields, {"title": self.title, "description": self.description})
+        schema["properties"] = {"timestamp": copy.deepcopy(TIME), **schema["properties"]}
+        schema["required"] = ["timestamp", *schema["required"]]
         return schema
 
     def build(self, source: Any, timestamp: dict[str, int]) -> dict[str, Any]:
