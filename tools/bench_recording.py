@@ -19,7 +19,7 @@ from pathlib import Path
 
 from gcf_mesh.analysis.analyze import analyze_file
 from gcf_mesh.generate import generated_scenario
-from gcf_mesh.laws.gcf.meter import FormationMeter
+from gcf_mesh.laws import LAWS
 from gcf_mesh.messages import PlantPose, RobotState, VelocityCommand
 from gcf_mesh.recording.reader import read_recording
 from gcf_mesh.recording.recorder import Recorder
@@ -30,7 +30,7 @@ def write_run(path: Path, messages: int) -> tuple[int, float]:
     inside the recorder)."""
     s = generated_scenario(10, duration=1.0)
     rec = Recorder(path, s, "bench")
-    meter = FormationMeter(s)
+    meter = LAWS["gcf"].meter(s, True)
     poses = s.start_poses()
     written, spent, tick = 0, 0.0, 0
     while written < messages:
