@@ -149,3 +149,10 @@ def test_the_repository_cites_only_documents_it_holds() -> None:
         assert "shared/" not in text, path
         for cited in re.findall(r"docs/[\w./-]+\.md", text):
             assert (root / cited).exists(), f"{path.name} cites {cited}"
+
+
+def test_recording_and_analysis_do_not_import_each_other() -> None:
+    """Measurement is its own room (``measurement.py``) that both use: recording never
+    imports analysis, and neither does the measurement itself."""
+    for path in [*(PACKAGE / "recording").glob("*.py"), PACKAGE / "measurement.py"]:
+        assert not any(m.startswith("gcf_mesh.analysis") for m in _imports(path)), path.name
