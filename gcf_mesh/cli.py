@@ -392,7 +392,7 @@ def up(
 
 
 def _check_run_name(name: str) -> None:
-    """Exit 2 unless ``name`` is a run name (:func:`~gcf_mesh.scenario.name_problem`)."""
+    """Exit 2 unless ``name`` is a run name (:func:`~gcf_mesh.fields.name_problem`)."""
     problem = name_problem(name, lim.MAX_RUN_NAME_LENGTH)
     if problem is not None:
         _fail(f"--run: {problem}, got {printable(repr(name), 80)}")

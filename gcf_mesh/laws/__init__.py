@@ -75,7 +75,7 @@ def parse_formation(text: str, source: str = "<scenario>") -> Scenario:
 
 def load_scenario(path: str | Path) -> RunSpec:
     """Load and validate the scenario file at ``path`` (read once, see
-    :func:`~gcf_mesh.scenario.read_scenario_text`)."""
+    :func:`~gcf_mesh.fields.read_scenario_text`)."""
     return parse_scenario(read_scenario_text(path), printable(os.fspath(path)))
 
 

@@ -79,7 +79,17 @@ def test_sweep_a_pfc_file(tmp_path: Path) -> None:
         text=True,
         timeout=60,
     )
-    assert refused.returncode == 2 and "generated scenarios are GCF" in refused.stderr
+    assert refused.returncode == 2
+    assert "--robots" in refused.stderr and "a pfc file sweeps latency and loss only" in (
+        refused.stderr
+    )
+    other_law = subprocess.run(
+        [sys.executable, "-m", "gcf_mesh", "sweep", str(path), "--law", "gcf"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert other_law.returncode == 2 and "--law: expected one or more of pfc" in other_law.stderr
 
 
 def test_sweep_rejects_bad_grid(tmp_path: Path) -> None:

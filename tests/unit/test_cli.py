@@ -71,8 +71,12 @@ def test_sim_law_override() -> None:
     kan = json.loads(run("sim", str(FIG8), "--json", "--law", "kanayama").stdout)
     assert gcf["law"] == "gcf" and kan["law"] == "kanayama"
     assert gcf["convergence_time"] != kan["convergence_time"]
+    lpsi = json.loads(run("sim", str(FIG8), "--json", "--law", "lpsi").stdout)
+    assert lpsi["law"] == "lpsi" and lpsi["convergence_time"] == 9.75  # the README's table
     bad = run("sim", str(FIG8), "--law", "pid")
-    assert bad.returncode == 2 and "--law" in bad.stderr
+    assert bad.returncode == 2 and "--law: expected one of gcf, kanayama, lpsi" in bad.stderr
+    pfc = run("sim", str(CONFIGS / "fig13_spiral_pfc.yaml"), "--law", "gcf")
+    assert pfc.returncode == 2 and "pfc scenarios run only under pfc" in pfc.stderr
 
 
 def test_sim_runs_pfc_files() -> None:
