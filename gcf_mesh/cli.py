@@ -146,12 +146,13 @@ def validate(file: ScenarioArg) -> None:
     """Check a scenario file; exit 2 with the bad field named if it is malformed."""
     s = _load_any(file)
     f = formation(s)
+    law = f"{s.law} law ({law_of(s).title})"
     if f is None:
-        typer.echo(f"{file}: ok: scenario {s.name!r}, {len(s.robots)} robots, {s.law} law")
+        typer.echo(f"{file}: ok: scenario {s.name!r}, {len(s.robots)} robots, {law}")
         return
     typer.echo(
         f"{file}: ok: scenario {s.name!r}, {len(s.robots)} robots in {len(f.groups)} group(s), "
-        f"{f.topology_mode} topology, {s.law} law, path leader {f.path_leader}"
+        f"{f.topology_mode} topology, path leader {f.path_leader}, {law}"
     )
 
 

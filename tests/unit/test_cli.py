@@ -32,6 +32,7 @@ def test_validate_ok() -> None:
     proc = run("validate", str(FIG8))
     assert proc.returncode == 0
     assert "ok" in proc.stdout and "path leader 5" in proc.stdout
+    assert "gcf law (grouping consistent formation" in proc.stdout  # the registry's title
 
 
 def test_topology_prints_eq16_matrices() -> None:
