@@ -407,10 +407,17 @@ class RobotNode:
         if link is None:
             return  # a robot that was a neighbour before the membership changed
         # A state's stamp is its estimate's, which may be old: only its future is bounded.
-        if not (
-            (msg.tick < 0 or self.window.tick(msg.tick, now_tick))
-            and self.window.stamp(msg.stamp, now, oldest=False)
-        ):
+        # A start announcement (tick < 0) is of time zero whenever it is sent (re-sent until
+        # the run starts), so its stamp is bounded from time zero: judged from the clock, one
+        # that arrives in the start's lead (run time still negative, by the supervisor's
+        # START_LEAD times the time scale) would look as far ahead as that lead.
+        if msg.tick < 0:
+            fits = self.window.stamp(msg.stamp, 0.0, oldest=False)
+        else:
+            fits = self.window.tick(msg.tick, now_tick) and self.window.stamp(
+                msg.stamp, now, oldest=False
+            )
+        if not fits:
             self.inbox.count_out_of_window()
             return
         self.heard[j] = max(self.heard[j], msg.tick)

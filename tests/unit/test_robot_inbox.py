@@ -115,3 +115,21 @@ def test_main_sets_the_zenoh_runtime_before_the_session(monkeypatch: pytest.Monk
 def test_main_keeps_a_users_zenoh_runtime(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("ZENOH_RUNTIME", "(app:(worker_threads:2))")
     assert _main_env(monkeypatch)["ZENOH_RUNTIME"] == "(app:(worker_threads:2))"
+
+
+def test_a_start_announcement_in_the_starts_lead_is_not_out_of_window() -> None:
+    # Found by test_windows: at time scale 2 the run's clock is -0.6 s when the start
+    # command comes (0.3 s wall of lead), and a neighbour's announcement (stamp -dt) that
+    # arrived then looked 0.6 s ahead of it: counted out of window. An announcement is of
+    # time zero; a forged one with a far stamp is still refused.
+    s = dataclasses.replace(load_scenario(FIG8), clock=ClockSpec("realtime", 2.0))
+    node = RobotNode(s, 1, MemoryTransport(MemoryBus()), "r", StopFlag(install=False))
+    clock = RunClock(start_wall=1_000.0, time_scale=2.0)
+    x, y = s.slots[2]
+    hello = RobotState(2, 1, -1, -s.dt, 1.0, (x, y, 0.0), (0.0, 0.0), (x, y), (0.0, 0.0, 0.0),
+                       (x, y), 0)  # fmt: skip
+    node._receive(keys.robot_state("r", 2), hello, 1_000.0 - 0.345, clock)  # run time -0.69 s
+    assert node.counters.out_of_window == 0 and node.states[2] == hello
+    forged = dataclasses.replace(hello, robot_id=3, stamp=50.0)
+    node._receive(keys.robot_state("r", 3), forged, 1_000.0 - 0.345, clock)
+    assert node.counters.out_of_window == 1 and 3 not in node.states
