@@ -19,7 +19,7 @@ from gcf_mesh.core.paths import (
 from gcf_mesh.laws.base import Pose, Tick
 from gcf_mesh.scenario import CirclePath, GoalPath, LinePath, Scenario, WaypointPath
 
-__all__ = ["build_leader_law", "path_leader_tick"]
+__all__ = ["build_leader_law", "leader_of", "path_leader_tick"]
 
 
 def build_leader_law(scenario: Scenario) -> LeaderLaw:
@@ -34,6 +34,13 @@ def build_leader_law(scenario: Scenario) -> LeaderLaw:
     if not isinstance(p, WaypointPath):
         raise TypeError(f"unknown leader path {p!r}")
     return create_waypoint_path(list(p.points), p.m, p.k, p.k_heading, p.tolerance, p.loop)
+
+
+def leader_of(s: Scenario, robot_id: int) -> int:
+    """The robot ``robot_id`` follows: its group leader, or the path leader for a group
+    leader (the path leader follows its path)."""
+    leader = s.group_of(robot_id).leader
+    return s.path_leader if leader == robot_id else leader
 
 
 def path_leader_tick(path: LeaderLaw, pose: Pose, now: float, v_max: float, w_max: float) -> Tick:

@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from gcf_mesh.core.formations import slots_to_world
 from gcf_mesh.core.metrics import formation_error, slot_errors, true_reference
+from gcf_mesh.laws.formation import leader_of
 from gcf_mesh.measurement import TickMeter
 from gcf_mesh.scenario import RunSpec, Scenario
 
@@ -35,13 +36,9 @@ def followers_of(scenario: Scenario) -> NDArray[np.intp]:
 
 
 def leader_indices(scenario: Scenario, followers: NDArray[np.intp]) -> NDArray[np.intp]:
-    """The index of each follower's own leader: its group leader, or the path leader for a
-    group leader."""
-    out = []
-    for i in followers:
-        rid = scenario.ids[int(i)]
-        leader = scenario.group_of(rid).leader
-        out.append(scenario.index(scenario.path_leader if leader == rid else leader))
+    """The index of each follower's own leader (:func:`~gcf_mesh.laws.formation.leader_of`)."""
+    ids = scenario.ids
+    out = [scenario.index(leader_of(scenario, ids[int(i)])) for i in followers]
     return np.array(out, dtype=np.intp)
 
 

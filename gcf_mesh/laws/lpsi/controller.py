@@ -10,19 +10,12 @@ from collections.abc import Sequence
 from gcf_mesh.core import scalar
 from gcf_mesh.core.paths import LeaderLaw
 from gcf_mesh.laws.base import Controller, Inputs, Pose, Tick
-from gcf_mesh.laws.formation import build_leader_law, path_leader_tick
+from gcf_mesh.laws.formation import build_leader_law, leader_of, path_leader_tick
 from gcf_mesh.laws.lpsi.gains import LpsiControllerSpec
 from gcf_mesh.messages import RobotState
 from gcf_mesh.scenario import RunSpec, Scenario
 
-__all__ = ["LpsiController", "leader_of", "lpsi_controller", "relative_slot"]
-
-
-def leader_of(s: Scenario, robot_id: int) -> int:
-    """The robot ``robot_id`` follows: its group leader, or the path leader for a group
-    leader (the path leader follows its path)."""
-    leader = s.group_of(robot_id).leader
-    return s.path_leader if leader == robot_id else leader
+__all__ = ["LpsiController", "lpsi_controller", "relative_slot"]
 
 
 def relative_slot(s: Scenario, robot_id: int) -> tuple[float, float]:
