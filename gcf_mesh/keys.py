@@ -34,6 +34,7 @@ __all__ = [
     "parse_robot_id",
     "plant_all_poses",
     "plant_pose",
+    "progress",
     "robot_all_cmds",
     "robot_all_states",
     "robot_cmd",
@@ -150,6 +151,11 @@ def plant_all_poses(run: str) -> str:
 def control(run: str) -> str:
     """Supervisor-to-all start/stop commands: ``gcf/<run>/control``."""
     return f"{_base(run)}/control"
+
+
+def progress(run: str) -> str:
+    """Lockstep: how far the supervisor has measured, for the plant: ``gcf/<run>/progress``."""
+    return f"{_base(run)}/progress"
 
 
 def join(run: str, nonce: str) -> str:

@@ -63,6 +63,11 @@ TIGHT_SHARE = 0.75  # of the cores: beyond, wake-ups come late and deadlines are
 # Measured at 100 robots on 2 cores (README): with robots at nice 5 the supervisor measured
 # 2.7 s of a 20 s run, at nice 10 13.9 s (robots then met 68 % of their deadlines, not 93 %).
 ROBOT_NICE = 10
+# In lockstep nothing has a deadline and the robots are the loop: they run at the default
+# priority and the supervisor yields to them, trailing the plant by at most MEASURE_LEAD
+# ticks (gcf_mesh/nodes/runtime.py). Measured with 2 robots (README, "Distributed
+# runtime"): the plant -> robot -> plant loop p50 1.1-1.3 -> 0.7-0.9 ms, the run faster too.
+SUPERVISOR_LOCKSTEP_NICE = 19
 ROBOT_RSS_MB = 60.0  # per robot process, with a margin
 MESH_RSS_MB = 400.0  # router, plant, supervisor and launcher together (about 300 at 100 robots)
 MEMORY_SHARE = 0.8  # of the memory available now that a run may take
@@ -277,11 +282,13 @@ class Mesh:
         self.endpoint, self.join_endpoints = _split_endpoints(
             self._read_endpoints(router), self.join_listen
         )
+        lockstep = self.scenario.clock.mode == "lockstep"
         sup = self._spawn(
             "supervisor",
             "gcf_mesh.nodes.supervisor",
             [
                 *self._node_args(),
+                f"--nice={SUPERVISOR_LOCKSTEP_NICE if lockstep else 0}",
                 f"--summary={self.summary_path}",
                 f"--record={self.recording}",
                 *([] if self.max_robots is None else [f"--max-robots={self.max_robots}"]),
@@ -294,7 +301,7 @@ class Mesh:
             self._spawn(
                 f"robot-{rid}",
                 "gcf_mesh.nodes.robot",
-                [*self._node_args(), f"--id={rid}", f"--nice={ROBOT_NICE}"],
+                [*self._node_args(), f"--id={rid}", f"--nice={0 if lockstep else ROBOT_NICE}"],
             )
         # Where to reach the running mesh, for users' own Zenoh clients and for tests.
         info = {

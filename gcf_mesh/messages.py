@@ -66,6 +66,7 @@ __all__ = [
     "LinkReport",
     "Message",
     "PlantPose",
+    "Progress",
     "RobotState",
     "Roster",
     "VelocityCommand",
@@ -251,6 +252,27 @@ class Control:
 
 
 @dataclass(frozen=True, slots=True)
+class Progress:
+    """Supervisor-to-plant, lockstep only: how far the measurement has come, so that the plant
+    does not run ahead of it by more than :data:`~gcf_mesh.nodes.runtime.MEASURE_LEAD` ticks.
+
+    Parameters
+    ----------
+    tick : int
+        The newest control tick the supervisor has measured, in ``[0, MAX_TICK]``.
+    wall : float
+        Supervisor's wall clock when sending [s], in ``[0, MAX_WALL]``.
+    """
+
+    TYPE: ClassVar[str] = "progress"
+    tick: int
+    wall: float
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+
+@dataclass(frozen=True, slots=True)
 class LinkReport:
     """A node's link-emulation statistics.
 
@@ -371,7 +393,14 @@ class Roster:
 
 
 Message: TypeAlias = (
-    RobotState | VelocityCommand | PlantPose | Control | LinkReport | JoinRequest | Roster
+    RobotState
+    | VelocityCommand
+    | PlantPose
+    | Control
+    | Progress
+    | LinkReport
+    | JoinRequest
+    | Roster
 )
 M = TypeVar("M", bound=Message)
 
@@ -380,6 +409,7 @@ _CLASSES: tuple[type[Message], ...] = (
     VelocityCommand,
     PlantPose,
     Control,
+    Progress,
     LinkReport,
     JoinRequest,
     Roster,
@@ -681,6 +711,7 @@ _CHECKS: dict[type, dict[str, _Check]] = {
     VelocityCommand: {**_COMMON, "v": _speed, "omega": _turn_rate},
     PlantPose: {**_COMMON, "pose": _pose},
     Control: {"command": _one_of(("start", "stop")), "stamp": _stamp, "wall": _wall},
+    Progress: {"tick": _tick, "wall": _wall},
     LinkReport: {
         "node": _chunk,
         "wall": _wall,

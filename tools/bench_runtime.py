@@ -15,9 +15,12 @@ README's tables in one command.
   supervisor does; :func:`bench_zenoh_modes.floor`). Issue 11 targets: 100 robots with >= 99 %
   of deadlines met and >= 0.99 simulated s per wall s, RSS <= 40 MB per robot process.
 * ``loop``: plant pose -> robot command -> plant, p50 and p99, in lockstep (each robot
-  computes as soon as its pose arrives), and, in the same run, a bare zenoh-python ping-pong
-  of 64 B between two client processes through the same kind of router. Target: p50 ratio
-  <= 1.5x.
+  computes as soon as its pose arrives), 2 robots; and, in the same run, round after round
+  (``--rounds``), its floor: the same traffic in bare zenoh-python clients of a router (a
+  plant-like client, robot-like clients answering each pose with a state and a command of
+  a robot's sizes and QoS, a monitor hearing everything: :func:`bare_loop`), and a 64 B
+  ping-pong between two clients (the figure earlier versions compared with). Target: p50
+  ratio to the bare loop <= 1.5x.
 * ``startup``: ``gcf-mesh up`` invoked -> every robot live, 20 robots. Target: <= 3 s.
 
 Every figure comes from real processes on 127.0.0.1; the machine is shared and noisy, so
@@ -47,6 +50,7 @@ from gcf_mesh.generate import generated_yaml
 
 PY = sys.executable
 TICK = os.sysconf("SC_CLK_TCK")
+LOOP_ROBOTS = 2  # robots of the ``loop`` part
 
 
 def _proc_sample(pid: int) -> tuple[float, float] | None:
@@ -416,6 +420,125 @@ print(json.dumps(out))
 """
 
 
+# The loop's floor, the same traffic in bare zenoh-python (no law, no decoding, no recording):
+# a plant-like client puts one pose per robot (a ``PlantPose``'s size, the lockstep QoS:
+# BLOCK, INTERACTIVE_HIGH, express); each robot-like client, in the callback of its pose (as
+# a lockstep robot ticks in it), puts a command and a state of a robot's sizes; the plant
+# puts the next tick's poses in the callback of the tick's last command; a monitor hears
+# every key (the supervisor's subscriptions). Each robot also hears the others' states.
+# Loop sample: the pose's put (before it) to its command's arrival, as the mesh's plant
+# measures it (``GCF_MESH_LOOP_STATS``).
+_BARE_NODE = r"""
+import json, struct, sys, threading, time, zenoh
+from gcf_mesh.transport.zenoh_transport import client_config
+ep, role, n, ticks, sizes, rid = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), \
+    json.loads(sys.argv[5]), int(sys.argv[6])
+QOS = dict(congestion_control=zenoh.CongestionControl.BLOCK,
+           priority=zenoh.Priority.INTERACTIVE_HIGH, express=True)
+def payload(tick, size):
+    return struct.pack("<i", tick) + b"x" * (size - 4)
+with zenoh.open(client_config([ep])) as s:
+    held = []
+    if role == "robot":
+        state = s.declare_publisher(f"bare/state/{rid}", **QOS)
+        cmd = s.declare_publisher(f"bare/cmd/{rid}", **QOS)
+        def on_pose(smp):
+            tick = struct.unpack_from("<i", smp.payload.to_bytes())[0]
+            cmd.put(payload(tick, sizes["cmd"]))  # first, as a lockstep robot does
+            state.put(payload(tick, sizes["state"]))
+        held.append(s.declare_subscriber(f"bare/pose/{rid}", on_pose))
+        held += [s.declare_subscriber(f"bare/state/{j}", lambda smp: None)
+                 for j in range(1, n + 1) if j != rid]
+        held.append(s.liveliness().declare_token(f"bare/alive/{rid}"))
+    elif role == "monitor":
+        held.append(s.declare_subscriber("bare/**", lambda smp: None))
+    if role != "plant":
+        print("READY", flush=True)
+        sys.stdin.read()  # until the parent closes it
+        sys.exit(0)
+    pubs = [s.declare_publisher(f"bare/pose/{i}", **QOS) for i in range(1, n + 1)]
+    lock, done = threading.Lock(), threading.Event()
+    sent, out, at = {}, [], {"tick": 0, "count": 0}
+    def publish(tick):
+        for i, pub in enumerate(pubs, 1):
+            sent[(tick, i)] = time.time()
+            pub.put(payload(tick, sizes["pose"]))
+    def on_cmd(smp):
+        now = time.time()
+        i = int(str(smp.key_expr).rsplit("/", 1)[1])
+        tick = struct.unpack_from("<i", smp.payload.to_bytes())[0]
+        with lock:
+            out.append(now - sent.pop((tick, i)))
+            at["count"] += 1
+            if at["count"] == n:
+                at["count"], at["tick"] = 0, at["tick"] + 1
+                if at["tick"] < ticks:
+                    publish(at["tick"])
+                else:
+                    done.set()
+    held.append(s.declare_subscriber("bare/cmd/*", on_cmd))
+    deadline = time.time() + 30.0
+    while sum(1 for r in s.liveliness().get("bare/alive/*") if r.ok) < n:
+        if time.time() > deadline:
+            sys.exit("the robot-like clients never came")
+        time.sleep(0.1)
+    time.sleep(0.5)  # their subscriptions propagate
+    began = time.time()
+    with lock:
+        publish(0)
+    done.wait(600.0)
+    print(json.dumps({"loop": out, "wall": time.time() - began}), flush=True)
+"""
+
+
+def bare_loop(n: int, ticks: int) -> dict[str, Any]:
+    """The lockstep loop's floor (:data:`_BARE_NODE`) with ``n`` robot-like clients for
+    ``ticks`` ticks: ``{"loop": [s per sample], "wall": s}``."""
+    from bench_robot_cost import payload_sizes  # tools/ is on sys.path
+
+    sizes = json.dumps(payload_sizes(n))
+    router = subprocess.Popen(
+        [PY, "-m", "gcf_mesh.nodes.router", "--listen", "tcp/127.0.0.1:0"],
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    clients: list[subprocess.Popen[str]] = []
+    try:
+        assert router.stdout is not None
+        endpoint = router.stdout.readline().split()[1]
+        for role, rid in [("monitor", 0), *(("robot", i) for i in range(1, n + 1))]:
+            clients.append(
+                subprocess.Popen(
+                    [PY, "-c", _BARE_NODE, endpoint, role, str(n), str(ticks), sizes, str(rid)],
+                    stdin=subprocess.PIPE,
+                    stdout=subprocess.PIPE,
+                    text=True,
+                    start_new_session=True,
+                )
+            )
+        for c in clients:
+            assert c.stdout is not None
+            c.stdout.readline()
+        plant = subprocess.run(
+            [PY, "-c", _BARE_NODE, endpoint, "plant", str(n), str(ticks), sizes, "0"],
+            capture_output=True,
+            text=True,
+            timeout=900,
+            start_new_session=True,
+        )
+        if plant.returncode != 0:
+            raise SystemExit(f"the bare loop failed: {plant.stderr[-2000:]}")
+        return dict(json.loads(plant.stdout.splitlines()[-1]))
+    finally:
+        for c in clients:
+            with contextlib.suppress(OSError, ValueError):
+                assert c.stdin is not None
+                c.stdin.close()
+            _kill_group(c, grace=5.0)  # type: ignore[arg-type]
+        _kill_group(router, grace=3.0)  # type: ignore[arg-type]
+
+
 def _pingpong(samples: int) -> list[float]:
     router = subprocess.Popen(
         [PY, "-m", "gcf_mesh.nodes.router", "--listen", "tcp/127.0.0.1:0"],
@@ -498,29 +621,53 @@ def _pct(xs: list[float], q: float) -> float:
     return xs[min(len(xs) - 1, int(q * len(xs)))]
 
 
-def loop(ticks: int, samples: int) -> dict[str, Any]:
+def _mesh_loop(ticks: int) -> tuple[list[float], float | None]:
+    """One lockstep ``gcf-mesh up`` of 2 robots for ``ticks`` ticks: the plant's loop samples
+    [s] and the run's pace (simulated s per wall s)."""
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "loop.yaml"
-        path.write_text(generated_yaml(2, duration=ticks * 0.05, clock="lockstep"))
+        path.write_text(generated_yaml(LOOP_ROBOTS, duration=ticks * 0.05, clock="lockstep"))
         stats = Path(tmp) / "loop.json"
         proc = _up(path, Path(tmp) / "runs", "loop", env={"GCF_MESH_LOOP_STATS": str(stats)})
         summary = _finish(proc, 300.0)
-        mesh_loop = [float(x) for x in json.loads(stats.read_text())]
-    bare = _pingpong(samples)
-    row = {
-        "loop_p50_ms": 1e3 * _pct(mesh_loop, 0.5),
-        "loop_p99_ms": 1e3 * _pct(mesh_loop, 0.99),
-        "pingpong_p50_ms": 1e3 * _pct(bare, 0.5),
-        "pingpong_p99_ms": 1e3 * _pct(bare, 0.99),
-        "loop_samples": len(mesh_loop),
-        "pingpong_samples": len(bare),
-        # Lockstep's pace: simulated seconds per wall second (20 Hz ticks), the loop's
-        # throughput as the latency above is its delay.
-        "lockstep_sim_s_per_wall_s": summary.get("realtime_factor"),
-    }
-    row["ratio_p50"] = row["loop_p50_ms"] / row["pingpong_p50_ms"]
-    row["ratio_p99"] = row["loop_p99_ms"] / row["pingpong_p99_ms"]
-    print(json.dumps(row), flush=True)
+        return [float(x) for x in json.loads(stats.read_text())], summary.get("realtime_factor")
+
+
+def loop(ticks: int, samples: int, rounds: int) -> dict[str, Any]:
+    """``rounds`` times, one after the other: the mesh's lockstep loop, the bare loop of the
+    same traffic (:func:`bare_loop`), the 64 B ping-pong; p50 and p99 of each round, and
+    the medians over the rounds of the p50s and of the per-round ratios."""
+    per_round = []
+    for _ in range(rounds):
+        load = os.getloadavg()[0]
+        mesh, pace = _mesh_loop(ticks)
+        bare = bare_loop(LOOP_ROBOTS, ticks)
+        pong = _pingpong(samples)
+        one = {
+            "loop_p50_ms": 1e3 * _pct(mesh, 0.5),
+            "loop_p99_ms": 1e3 * _pct(mesh, 0.99),
+            "bare_loop_p50_ms": 1e3 * _pct(bare["loop"], 0.5),
+            "bare_loop_p99_ms": 1e3 * _pct(bare["loop"], 0.99),
+            "pingpong_p50_ms": 1e3 * _pct(pong, 0.5),
+            "pingpong_p99_ms": 1e3 * _pct(pong, 0.99),
+            "loop_samples": len(mesh),
+            "bare_loop_samples": len(bare["loop"]),
+            "pingpong_samples": len(pong),
+            # Lockstep's pace: simulated seconds per wall second (20 Hz ticks), the loop's
+            # throughput as the latency above is its delay; the bare loop's alike.
+            "lockstep_sim_s_per_wall_s": pace,
+            "bare_sim_s_per_wall_s": ticks * 0.05 / bare["wall"],
+            "load_avg_1min": [round(load, 2), round(os.getloadavg()[0], 2)],
+        }
+        one["ratio_p50"] = one["loop_p50_ms"] / one["bare_loop_p50_ms"]
+        one["ratio_p50_pingpong"] = one["loop_p50_ms"] / one["pingpong_p50_ms"]
+        per_round.append(one)
+        print(json.dumps(one), flush=True)
+    row: dict[str, Any] = {"rounds": per_round, "robots": LOOP_ROBOTS, "ticks": ticks}
+    for key in per_round[0]:
+        if key != "load_avg_1min" and per_round[0][key] is not None:
+            row[key] = statistics.median(r[key] for r in per_round)
+    row["load_avg_1min"] = [per_round[0]["load_avg_1min"][0], per_round[-1]["load_avg_1min"][1]]
     return row
 
 
@@ -657,18 +804,24 @@ def markdown(report: dict[str, Any]) -> str:
     if lp:
         out += [
             "",
-            f"`{report['loop_command']}` (lockstep, 2 robots; bare ping-pong of 64 B between "
-            "two clients of a router, same run; load "
+            f"`{report['loop_command']}` (lockstep, {lp['robots']} robots, {lp['ticks']} ticks "
+            "a round; each round: the mesh, then the bare loop of the same traffic, then a "
+            "64 B ping-pong between two clients of a router; load "
             f"{lp['load_avg_1min'][0]:.1f} / {lp['load_avg_1min'][1]:.1f}):",
             "",
-            "| | p50 | p99 |",
-            "|---|---|---|",
-            f"| plant pose -> robot command -> plant | {lp['loop_p50_ms']:.2f} ms "
-            f"| {lp['loop_p99_ms']:.2f} ms |",
-            f"| bare zenoh-python ping-pong | {lp['pingpong_p50_ms']:.2f} ms "
-            f"| {lp['pingpong_p99_ms']:.2f} ms |",
-            f"| ratio | {lp['ratio_p50']:.2f}x | {lp['ratio_p99']:.2f}x |",
+            "| round | loop p50 | loop p99 | bare loop p50 | bare loop p99 | ratio p50 "
+            "| ping-pong p50 | lockstep / bare: simulated s per wall s |",
+            "|---|---|---|---|---|---|---|---|",
         ]
+        for k, r in enumerate([*lp["rounds"], lp], 1):
+            label = str(k) if k <= len(lp["rounds"]) else "**median**"
+            out.append(
+                f"| {label} | {r['loop_p50_ms']:.2f} ms | {r['loop_p99_ms']:.2f} ms "
+                f"| {r['bare_loop_p50_ms']:.2f} ms | {r['bare_loop_p99_ms']:.2f} ms "
+                f"| {r['ratio_p50']:.2f}x | {r['pingpong_p50_ms']:.2f} ms "
+                f"| {_f(r.get('lockstep_sim_s_per_wall_s'), '.1f')} / "
+                f"{r['bare_sim_s_per_wall_s']:.1f} |"
+            )
     big = max(rows, key=lambda r: r["robots"]) if rows else None
     if big or lp:
         out += [
@@ -718,8 +871,8 @@ def markdown(report: dict[str, Any]) -> str:
         ]
     if lp:
         out.append(
-            f"| loop p50 <= 1.5x bare ping-pong | {lp['loop_p50_ms']:.2f} ms "
-            f"| {lp['pingpong_p50_ms']:.2f} ms "
+            f"| loop p50 <= 1.5x the bare loop | {lp['loop_p50_ms']:.2f} ms "
+            f"| {lp['bare_loop_p50_ms']:.2f} ms "
             f"| {_gap(lp['ratio_p50'], 1.5, False, '.2f', 'x')} ({lp['ratio_p50']:.2f}x) |"
         )
     st = report.get("startup")
@@ -749,6 +902,7 @@ def main() -> int:
     )
     parser.add_argument("--ticks", type=int, default=2000, help="loop: lockstep ticks")
     parser.add_argument("--samples", type=int, default=2000, help="loop: ping-pong samples")
+    parser.add_argument("--rounds", type=int, default=3, help="loop: mesh/floor rounds")
     parser.add_argument("--repeat", type=int, default=3, help="startup: runs")
     parser.add_argument("--json", type=Path, default=None, help="write every figure here")
     parser.add_argument("--markdown", type=Path, default=None, help="write README tables here")
@@ -761,7 +915,8 @@ def main() -> int:
     report: dict[str, Any] = {
         "command": f"{here} scale --counts {' '.join(map(str, args.counts))} "
         f"--duration {args.duration:g}" + ("" if args.floor else " --no-floor"),
-        "loop_command": f"{here} loop --ticks {args.ticks} --samples {args.samples}",
+        "loop_command": f"{here} loop --ticks {args.ticks} --samples {args.samples} "
+        f"--rounds {args.rounds}",
         "argv": sys.argv[1:],
         "cpus": os.cpu_count(),
         "load_avg_start": os.getloadavg(),
@@ -776,9 +931,7 @@ def main() -> int:
             args.markdown.write_text(markdown(report))
 
     if args.what in ("loop", "all"):
-        load = os.getloadavg()[0]
-        report["loop"] = loop(args.ticks, args.samples)
-        report["loop"]["load_avg_1min"] = [round(load, 2), round(os.getloadavg()[0], 2)]
+        report["loop"] = loop(args.ticks, args.samples, args.rounds)
         save()
     if args.what in ("startup", "all"):
         report["startup"] = startup(20, args.repeat)

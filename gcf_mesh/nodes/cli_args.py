@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -16,7 +17,7 @@ from gcf_mesh.limits import MAX_RUN_NAME_LENGTH
 from gcf_mesh.scenario import RunSpec
 from gcf_mesh.transport.base import TransportError
 
-__all__ = ["node_parser", "open_transport", "scenario_or_exit"]
+__all__ = ["lower_priority", "node_parser", "open_transport", "scenario_or_exit"]
 
 
 def _run_name(value: str) -> str:
@@ -33,7 +34,8 @@ def _run_name(value: str) -> str:
 def node_parser(
     description: str, factory: type[argparse.ArgumentParser]
 ) -> argparse.ArgumentParser:
-    """``--scenario FILE --run NAME --connect EP [--connect EP ...] [--zenoh-config FILE]``."""
+    """``--scenario FILE --run NAME --connect EP [--connect EP ...] [--zenoh-config FILE]
+    [--nice N]``."""
     parser = factory(description=description)
     parser.add_argument("--scenario", required=True, help="scenario YAML file")
     parser.add_argument("--run", required=True, type=_run_name, help="run name (key prefix)")
@@ -49,7 +51,20 @@ def node_parser(
         default=None,
         help="JSON file of zenoh config overrides {path: value}",
     )
+    parser.add_argument(
+        "--nice",
+        type=int,
+        default=0,
+        help="lower this process's CPU priority by N (gcf-mesh up sets it per node and clock)",
+    )
     return parser
+
+
+def lower_priority(args: argparse.Namespace) -> None:
+    """Apply ``--nice``: before any thread starts (threads inherit it; Linux applies nice
+    per thread), so the whole process, Zenoh's runtime included, runs at it."""
+    if args.nice > 0:
+        os.nice(args.nice)
 
 
 def scenario_or_exit(path: str) -> RunSpec:

@@ -61,8 +61,9 @@ from gcf_mesh import keys
 from gcf_mesh.core.kinematics import rk4_step
 from gcf_mesh.laws import formation
 from gcf_mesh.limits import MAX_COORDINATE
-from gcf_mesh.messages import Control, PlantPose, Roster, VelocityCommand, encode
+from gcf_mesh.messages import Control, PlantPose, Progress, Roster, VelocityCommand, encode
 from gcf_mesh.nodes.runtime import (
+    MEASURE_LEAD,
     Counters,
     Inbox,
     LinkIn,
@@ -128,6 +129,13 @@ class PlantNode:
         transport.subscribe(keys.robot_all_cmds(run), callback(VelocityCommand))
         transport.subscribe(keys.control(run), callback(Control))
         transport.watch_liveliness(keys.alive_robots(run), self._on_liveliness)
+        # Lockstep: the newest tick the supervisor has measured, while its token is held
+        # (a plant without a supervisor, as in unit tests, is not held back).
+        self.measured = -1
+        self.supervisor_alive = False
+        if self.lockstep:
+            transport.subscribe(keys.progress(run), callback(Progress))
+            transport.watch_liveliness(keys.alive_supervisor(run), self._on_supervisor)
         self.roster: RosterFollower | None = None
         planned = formation(scenario)
         if planned is not None and not self.lockstep:
@@ -157,6 +165,13 @@ class PlantNode:
         if self.gate is not None:
             self.gate.poke()
 
+    def _on_supervisor(self, key: str, alive: bool) -> None:
+        """The supervisor's token came or went: a lockstep plant waits for its measurement
+        only while it is there."""
+        self.supervisor_alive = alive
+        if self.gate is not None:
+            self.gate.poke()
+
     @staticmethod
     def _limits(s: RunSpec) -> np.ndarray:
         """Every robot's ``(v_max [m/s], omega_max [rad/s])``, ``(2, N)`` in index order."""
@@ -174,6 +189,11 @@ class PlantNode:
         if isinstance(msg, Control):
             if msg.command == "stop":
                 self.stop.set()
+            return
+        if isinstance(msg, Progress):
+            # Never beyond the plant's own tick: a progress from the future (forged, or of
+            # an earlier run of the same name) cannot unleash the plant for long.
+            self.measured = max(self.measured, min(msg.tick, self.tick))
             return
         if isinstance(msg, Roster):
             if self.roster is not None:
@@ -438,7 +458,12 @@ class PlantNode:
         self.reporter.tick(force=True)
 
     def _lockstep_ready(self) -> bool:
+        """Every live robot's command of this tick is in, and the next poses would not put
+        the plant more than :data:`MEASURE_LEAD` ticks ahead of the supervisor's measurement
+        (while there is a supervisor)."""
         tick = self.tick
+        if self.supervisor_alive and tick + 1 - self.measured > MEASURE_LEAD:
+            return False
         return all(self.heard[r] >= tick or r in self.lost for r in self.ids)
 
     def _lockstep_timed_out(self) -> None:

@@ -645,24 +645,22 @@ class RobotNode:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Process entry point; returns the exit code."""
-    from gcf_mesh.nodes.cli_args import node_parser, open_transport, scenario_or_exit
+    from gcf_mesh.nodes.cli_args import (
+        lower_priority,
+        node_parser,
+        open_transport,
+        scenario_or_exit,
+    )
 
     parser = node_parser("gcf-mesh robot node", argparse.ArgumentParser)
     parser.add_argument("--id", type=int, required=True, help="robot id in the scenario")
-    parser.add_argument(
-        "--nice",
-        type=int,
-        default=0,
-        help="lower this process's CPU priority by N (gcf-mesh up passes ROBOT_NICE)",
-    )
     args = parser.parse_args(argv)
     scenario = scenario_or_exit(args.scenario)
     if args.id not in scenario.ids:
         print(f"gcf-mesh robot: error: robot {args.id} is not in {args.scenario}", file=sys.stderr)
         return 2
     die_with_parent()
-    if args.nice > 0:
-        os.nice(args.nice)
+    lower_priority(args)
     stop = StopFlag()
     # Before the session opens (Zenoh reads it when its runtime starts); a user's own wins.
     os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)

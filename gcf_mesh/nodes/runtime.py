@@ -54,7 +54,9 @@ from gcf_mesh.transport.base import Publisher
 __all__ = [
     "JITTER_SPAN",
     "LOCKSTEP_AHEAD",
+    "MEASURE_LEAD",
     "PARENT_ENV",
+    "PROGRESS_EVERY",
     "RETIRED_LINKS",
     "ROSTER_FORGET",
     "ROSTER_LEAD",
@@ -130,6 +132,18 @@ and a sender computes a tick for a while after it begins."""
 
 LOCKSTEP_AHEAD = 1
 """ticks a lockstep message may be ahead of its receiver (see the module docstring)."""
+
+MEASURE_LEAD = 40
+"""ticks a lockstep plant may be ahead of the supervisor's measurement (its
+:class:`~gcf_mesh.messages.Progress`): lockstep runs as fast as the CPU allows, and the
+supervisor, the instrument, yields the CPU to the loop it measures (``gcf-mesh up`` starts it
+at :data:`~gcf_mesh.launch.SUPERVISOR_LOCKSTEP_NICE`), so without a bound the plant would run
+on past the run's end and the supervisor's inbox would fill. At most this many ticks of
+messages wait for the supervisor (12,000 at 100 robots, below :data:`INBOX_LIMIT`)."""
+
+PROGRESS_EVERY = 10
+"""ticks measured between two :class:`~gcf_mesh.messages.Progress` messages of a lockstep
+supervisor (well inside :data:`MEASURE_LEAD`, so the plant rarely waits for one)."""
 
 JITTER_SPAN = 4.0
 """A link's worst delay counts ``latency + JITTER_SPAN * jitter`` for normal jitter (its

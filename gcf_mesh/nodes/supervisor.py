@@ -39,6 +39,7 @@ from gcf_mesh.messages import (
     JoinRequest,
     LinkReport,
     PlantPose,
+    Progress,
     RobotState,
     VelocityCommand,
     encode,
@@ -46,6 +47,7 @@ from gcf_mesh.messages import (
 from gcf_mesh.netem import LinkStats
 from gcf_mesh.nodes.members import Members
 from gcf_mesh.nodes.runtime import (
+    PROGRESS_EVERY,
     Counters,
     Inbox,
     StopFlag,
@@ -122,6 +124,13 @@ class Supervisor:
         transport.subscribe(keys.join_all(run), self.inbox.callback(JoinRequest))
         transport.watch_liveliness(keys.alive_all(run), self._on_alive)
         self.control = transport.publisher(keys.control(run), command=True)
+        # Lockstep: how far the measurement has come, so the plant does not outrun it.
+        self.progress = (
+            transport.publisher(keys.progress(run), command=True)
+            if scenario.clock.mode == "lockstep"
+            else None
+        )
+        self.progress_sent = -1
         self.members = Members(
             scenario,
             max_robots
@@ -330,6 +339,14 @@ class Supervisor:
                 return done
         return None
 
+    def _send_progress(self) -> None:
+        """Lockstep: tell the plant the newest tick measured, every ``PROGRESS_EVERY``
+        ticks (it stays within ``MEASURE_LEAD`` ticks of it)."""
+        measured = self.meter.next_tick - 1
+        if self.progress is not None and measured >= self.progress_sent + PROGRESS_EVERY:
+            self.progress.put(encode(Progress(tick=measured, wall=time.time())))
+            self.progress_sent = measured
+
     def convergence(self) -> tuple[dict[int, float | None], float | None]:
         """Per-follower and formation convergence time [s] over the ticks measured so far."""
         return self.meter.convergence()
@@ -372,6 +389,7 @@ class Supervisor:
                 if self.stop.is_set():  # a backlog must not keep a Ctrl-C waiting
                     break
             done = self._measure_ready_ticks()
+            self._send_progress()
             self.members.tick(self.alive)
             self._check_silent()
             if (
@@ -555,7 +573,12 @@ class _Liveliness:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Process entry point: exit 0 converged, 1 not converged, 3 startup failed."""
-    from gcf_mesh.nodes.cli_args import node_parser, open_transport, scenario_or_exit
+    from gcf_mesh.nodes.cli_args import (
+        lower_priority,
+        node_parser,
+        open_transport,
+        scenario_or_exit,
+    )
 
     parser = node_parser("gcf-mesh supervisor", argparse.ArgumentParser)
     parser.add_argument("--summary", type=Path, default=None, help="write the summary here")
@@ -574,6 +597,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         # middle of the run when the first robot leaves (it takes a noticeable while).
         import scipy.optimize  # noqa: F401
     die_with_parent()
+    lower_priority(args)  # before the recorder's thread and the session's start
     stop = StopFlag()
     try:
         recorder = (

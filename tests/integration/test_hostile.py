@@ -17,7 +17,7 @@ import pytest
 from gcf_mesh import keys
 from gcf_mesh.laws import load_scenario
 from gcf_mesh.membership import encode_members, plan_leave
-from gcf_mesh.messages import Control, JoinRequest, Roster, encode
+from gcf_mesh.messages import Control, JoinRequest, Progress, Roster, encode
 from gcf_mesh.recording.reader import read_recording
 from gcf_mesh.transport.zenoh_transport import ZenohTransport
 from tests.integration.conftest import (
@@ -140,8 +140,11 @@ def test_an_authenticated_robot_cannot_stop_the_run_or_rewrite_the_roster(
     try:
         stop = forger.publisher(keys.control(run), command=True)
         roster = forger.publisher(keys.roster(run), command=True)
+        # (A lockstep plant's pacing: only the mesh's own processes may send it.)
+        progress = forger.publisher(keys.progress(run), command=True)
         for n in range(10):
             stop.put(encode(Control(command="stop", stamp=0.0, wall=time.time())))
+            progress.put(encode(Progress(tick=2**31 - 1, wall=time.time())))
             roster.put(
                 encode(
                     Roster(
@@ -168,4 +171,7 @@ def test_an_authenticated_robot_cannot_stop_the_run_or_rewrite_the_roster(
         by_key[a["key"]] = by_key.get(a["key"], 0) + a["count"]
     assert by_key.get(keys.control(run), 0) >= 10, by_key
     assert by_key.get(keys.roster(run), 0) >= 10, by_key
+    # Nobody subscribes to progress in a realtime run: Zenoh stops sending what no one
+    # would receive once the router has said so, so only the first put reaches its ACL.
+    assert by_key.get(keys.progress(run), 0) >= 1, by_key
     wait_for(lambda: attacker.poll() is not None, 15.0, "the joined robot to stop with the run")

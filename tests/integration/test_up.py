@@ -12,8 +12,11 @@ from typing import Any
 import numpy as np
 import pytest
 
+from gcf_mesh.generate import generated_yaml
+from gcf_mesh.launch import SUPERVISOR_LOCKSTEP_NICE
 from gcf_mesh.laws import load_scenario
 from gcf_mesh.laws.gcf.simulate import simulate
+from gcf_mesh.nodes.runtime import MEASURE_LEAD
 from tests.integration.conftest import CONFIGS, group_alive, port_is_closed, scenario_file
 
 pytestmark = pytest.mark.integration
@@ -110,6 +113,39 @@ def test_lockstep_with_ideal_network_matches_the_simulator(up: Any, tmp_path: Pa
     for rid, pose in summary["final_poses"].items():
         assert np.allclose(pose, r.poses[tick, :, s.index(int(rid))], atol=1e-9), rid
     assert summary["convergence_time"] == pytest.approx(r.convergence_time)
+
+
+def _nice(pid: int, expected: int, timeout: float = 20.0) -> int:
+    """The nice value of process ``pid`` (field 19 of ``/proc/PID/stat``), once it is
+    ``expected`` or ``timeout`` s have passed (a node sets its own as it starts)."""
+    deadline = time.time() + timeout
+    while True:
+        nice = int(Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[16])
+        if nice == expected or time.time() > deadline:
+            return nice
+        time.sleep(0.05)
+
+
+def test_lockstep_supervisor_yields_to_the_loop_and_the_plant_never_outruns_it(
+    up: Any, tmp_path: Path
+) -> None:
+    # Long enough for the supervisor, at nice 19, to fall behind a loop that runs as fast
+    # as the CPU allows (without the bound the plant ran on thousands of ticks past the end).
+    # Two robots: the loop is short, the supervisor's per-tick work (recording) is not.
+    path = tmp_path / "paced.yaml"
+    path.write_text(generated_yaml(2, duration=60.0, clock="lockstep"))
+    u = up(path)
+    pids = u.mesh()["pids"]
+    assert _nice(pids["supervisor"], SUPERVISOR_LOCKSTEP_NICE) == SUPERVISOR_LOCKSTEP_NICE
+    assert {_nice(pids[f"robot-{rid}"], 0) for rid in load_scenario(path).ids} == {0}
+    assert _nice(pids["plant"], 0) == 0
+    rc, summary, err = u.finish()
+    assert rc in (0, 1) and summary is not None, err  # converged or not: not the point
+    assert summary["stopped_by"] == "duration"
+    measured = summary["ticks"]
+    assert measured == 1201  # ticks 0 .. 1200: the whole run
+    plant = summary["nodes"]["plant"]["ticks"]
+    assert measured - 1 <= plant <= measured + MEASURE_LEAD
 
 
 def _robot_pid(mesh: dict[str, Any], rid: int) -> int:

@@ -16,11 +16,11 @@ import pytest
 from gcf_mesh import keys
 from gcf_mesh.laws import load_scenario
 from gcf_mesh.laws.gcf.simulate import simulate
-from gcf_mesh.messages import Control, PlantPose, encode
+from gcf_mesh.messages import Control, PlantPose, Progress, encode
 from gcf_mesh.netem import LinkConfig
 from gcf_mesh.nodes.plant import PlantNode
 from gcf_mesh.nodes.robot import RobotNode
-from gcf_mesh.nodes.runtime import Counters, Inbox, LockstepGate, StopFlag
+from gcf_mesh.nodes.runtime import MEASURE_LEAD, Counters, Inbox, LockstepGate, StopFlag
 from gcf_mesh.scenario import ClockSpec, NetworkSpec
 from gcf_mesh.transport import MemoryBus, MemoryTransport
 
@@ -257,3 +257,62 @@ def test_lockstep_over_lossy_links_repeats_itself_exactly(seed: int) -> None:
     assert np.array_equal(a["poses"], b["poses"])
     # And the loss did something: the ideal network's run ends elsewhere.
     assert not np.allclose(a["poses"], _mesh(30)["poses"], atol=1e-6)
+
+
+# --- The plant does not outrun the supervisor's measurement --------------------------------
+
+
+def _wait_for(predicate: Any, timeout: float = 10.0) -> bool:
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.005)
+    return predicate()
+
+
+def test_a_lockstep_plant_stays_within_measure_lead_of_the_supervisor() -> None:
+    s = dataclasses.replace(load_scenario(FIG8), clock=ClockSpec("lockstep", 1.0))
+    bus = MemoryBus(threaded=True)
+    stop = StopFlag(install=False)
+    plant = PlantNode(s, MemoryTransport(bus), "r", stop)
+    robots = [RobotNode(s, rid, MemoryTransport(bus), "r", stop) for rid in s.ids]
+    supervisor = MemoryTransport(bus)  # a stand-in: its token, and the progress it sends
+    supervisor.declare_token(keys.alive_supervisor("r"))
+    loops = [threading.Thread(target=n.run_loop) for n in (plant, *robots)]
+    for t in loops:
+        t.start()
+
+    def progress(tick: int) -> None:
+        supervisor.put(keys.progress("r"), encode(Progress(tick=tick, wall=time.time())))
+
+    try:
+        time.sleep(0.05)
+        supervisor.put(
+            keys.control("r"), encode(Control(command="start", stamp=0.0, wall=time.time()))
+        )
+        # Nothing measured (-1): the plant publishes the poses of ticks 0 .. MEASURE_LEAD - 1
+        # and waits for the measurement, however long.
+        assert _wait_for(lambda: plant.tick == MEASURE_LEAD - 1)
+        time.sleep(0.3)
+        assert plant.tick == MEASURE_LEAD - 1 and plant.counters.missed == 0
+        progress(25)
+        assert _wait_for(lambda: plant.tick == 25 + MEASURE_LEAD)
+        time.sleep(0.2)
+        assert plant.tick == 25 + MEASURE_LEAD
+        # A progress from far beyond the plant counts as far as the plant has come.
+        progress(1_000_000)
+        assert _wait_for(lambda: plant.tick == 25 + 2 * MEASURE_LEAD)
+        time.sleep(0.2)
+        assert plant.measured == 25 + MEASURE_LEAD and plant.tick == 25 + 2 * MEASURE_LEAD
+        # The supervisor gone: nothing to wait for, the plant runs on.
+        held = plant.tick
+        supervisor.close()
+        assert _wait_for(lambda: plant.tick > held + 3 * MEASURE_LEAD)
+        assert plant.counters.missed == 0
+    finally:
+        stop.set()
+        for t in loops:
+            t.join(10.0)
+        bus.stop()
+    assert not any(t.is_alive() for t in loops)

@@ -18,6 +18,7 @@ from gcf_mesh.messages import (
     LinkReport,
     Message,
     PlantPose,
+    Progress,
     RobotState,
     Roster,
     VelocityCommand,
@@ -42,6 +43,7 @@ STATE = RobotState(
 CMD = VelocityCommand(robot_id=3, seq=7, tick=40, stamp=2.0, wall=1.7e9, v=0.2, omega=-0.1)
 POSE = PlantPose(robot_id=12, seq=0, tick=0, stamp=0.0, wall=1.7e9, pose=(0.0, 0.0, -3.14))
 CONTROL = Control(command="start", stamp=0.0, wall=1.7e9)
+PROGRESS = Progress(tick=1234, wall=1.7e9)
 REPORT = LinkReport(
     node="robot_3",
     wall=1.7e9,
@@ -86,7 +88,7 @@ ROSTER = Roster(
     },
     replies={"host-12-0a1b2c3d": 7, "host-13-ffff": "the run is full"},
 )
-ALL: list[Message] = [STATE, CMD, POSE, CONTROL, REPORT, JOIN, ROSTER]
+ALL: list[Message] = [STATE, CMD, POSE, CONTROL, PROGRESS, REPORT, JOIN, ROSTER]
 
 
 def _raw(msg: Message, **changes: Any) -> dict[str, Any]:
@@ -157,6 +159,7 @@ def test_message_types_table() -> None:
         "cmd": VelocityCommand,
         "pose": PlantPose,
         "control": Control,
+        "progress": Progress,
         "links": LinkReport,
         "join": JoinRequest,
         "roster": Roster,
@@ -303,6 +306,9 @@ MALFORMED: dict[str, tuple[bytes, str]] = {
     "command tick -1": (_pack(_raw(CMD, tick=-1)), "tick"),
     "far-future state tick": (_pack(_raw(STATE, tick=2**40)), "tick"),
     "far-future pose tick": (_pack(_raw(POSE, tick=2**31)), "tick"),
+    "far-future progress tick": (_pack(_raw(PROGRESS, tick=2**31)), "tick"),
+    "negative progress tick": (_pack(_raw(PROGRESS, tick=-1)), "tick"),
+    "progress tick as float": (_pack(_raw(PROGRESS, tick=12.0)), "tick"),
     "stamp beyond MAX_STAMP": (_pack(_raw(POSE, stamp=-1.1e9)), "stamp"),
     "coordinate beyond MAX_COORDINATE": (_pack(_raw(POSE, pose=[1e6 + 1, 0.0, 0.0])), r"pose\[0\]"),
     "angle beyond MAX_ANGLE": (_pack(_raw(STATE, pose=[0.0, 0.0, 2e6])), r"pose\[2\]"),

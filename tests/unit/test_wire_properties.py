@@ -34,6 +34,7 @@ from gcf_mesh.messages import (
     LinkReport,
     Message,
     PlantPose,
+    Progress,
     RobotState,
     Roster,
     VelocityCommand,
@@ -123,6 +124,7 @@ MESSAGES: dict[type[Message], st.SearchStrategy[Any]] = {
     Control: st.builds(
         Control, command=st.sampled_from(["start", "stop"]), stamp=stamps, wall=walls
     ),
+    Progress: st.builds(Progress, tick=ticks, wall=walls),
     LinkReport: st.builds(
         LinkReport,
         node=names,
