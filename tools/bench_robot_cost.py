@@ -70,8 +70,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
-from soak import rss_mb  # tools/ is on sys.path
-
 PY = sys.executable
 HZ = os.sysconf("SC_CLK_TCK")
 WORKER = "_worker"
@@ -391,6 +389,10 @@ def _per_tick(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
+    # Here, not at the top: a bare worker (this file too) must import only what a bare
+    # zenoh-python client does (soak imports gcf_mesh.generate, and so numpy).
+    from soak import rss_mb  # tools/ is on sys.path
+
     import gcf_mesh
     from gcf_mesh.generate import generated_yaml
     from gcf_mesh.laws import parse_scenario
