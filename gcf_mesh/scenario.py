@@ -47,6 +47,7 @@ __all__ = [
     "ClockSpec",
     "ControllerReader",
     "ControllerSpec",
+    "LEADERS",
     "GoalPath",
     "Group",
     "LinePath",
@@ -55,14 +56,26 @@ __all__ = [
     "Robot",
     "RunSpec",
     "Scenario",
+    "Switch",
     "WaypointPath",
     "formation_from_data",
+    "formations_in_force",
+    "moved_by",
+    "switch_moves",
     "read_max_age",
     "read_robots",
+    "switch_formation",
 ]
 
 PLANT = "plant"
 """Name of the plant emulator in link names and network overrides."""
+
+LEADERS = "leaders"
+"""What a ``schedule`` entry (or ``gcf-mesh formation --group``) names to switch the
+leaders' formation (``leaders_formation``) rather than a group's."""
+
+MAX_SWITCHES = 1000
+"""Entries a ``schedule`` may hold."""
 
 
 # --- The frozen result ---------------------------------------------------------------------
@@ -275,6 +288,19 @@ class RunSpec(ABC):
         return round(self.dt / self.physics_dt)
 
 
+@dataclass(frozen=True)
+class Switch:
+    """A formation switch: from control tick ``tick`` on, group ``group`` (or, for
+    :data:`LEADERS`, the leaders' formation) takes ``formation``, a formation section as
+    ``groups[].formation`` has it (already validated; :func:`switch_formation` applies it to
+    the membership in force). ``where`` names it in errors (``schedule[1].formation``)."""
+
+    tick: int
+    group: str
+    formation: Mapping[str, Any]
+    where: str = "formation"
+
+
 @dataclass(frozen=True, eq=False)
 class Scenario(RunSpec):
     """A validated scenario of the leader-follower formation task: groups, the path leader
@@ -291,6 +317,9 @@ class Scenario(RunSpec):
     slots: Mapping[int, tuple[float, float]]
     topology_mode: Literal["grouped", "flat", "explicit"]
     explicit: tuple[tuple[float, ...], ...] | None = None
+    schedule: tuple[Switch, ...] = ()
+    """Formation switches in tick order (the file's ``schedule``): see
+    :func:`formations_in_force`."""
 
     def group_of(self, robot_id: int) -> Group:
         """The group ``robot_id`` belongs to."""
@@ -463,13 +492,15 @@ def _formation(
     followers: Sequence[int],
     starts: Mapping[int, tuple[float, float]],
     anchor_pose: tuple[float, ...],
+    assign: str = "fixed",
 ) -> dict[int, tuple[float, float]]:
-    """Slots of ``followers`` relative to ``anchor`` from a formation section."""
+    """Slots of ``followers`` relative to ``anchor`` from a formation section (``assign``:
+    the default of its ``assign`` keys)."""
     slots: dict[int, tuple[float, float]] = {}
     if node.has("parts"):
         for where, item in items_of(node, "parts"):
             part = Fields(node.source, where, item)
-            slots.update(_shape(part, anchor, None, starts, anchor_pose))
+            slots.update(_shape(part, anchor, None, starts, anchor_pose, assign))
     elif node.has("slots"):
         raw = node.raw("slots")
         if not isinstance(raw, dict):
@@ -483,7 +514,7 @@ def _formation(
             x, y = read_vector(node.source, where, xy, 2, lim.MAX_COORDINATE)
             slots[rid] = (x, y)
     else:
-        slots.update(_shape(node, anchor, list(followers), starts, anchor_pose))
+        slots.update(_shape(node, anchor, list(followers), starts, anchor_pose, assign))
     node.done()
     placed = set(slots)
     for rid in followers:
@@ -529,6 +560,7 @@ def _shape(
     default_members: list[int] | None,
     starts: Mapping[int, tuple[float, float]],
     anchor_pose: tuple[float, ...],
+    assign_default: str = "fixed",
 ) -> dict[int, tuple[float, float]]:
     shape = node.string("shape", choices=SHAPES)
     spacing = node.number("spacing", gt=0, le=lim.MAX_COORDINATE)
@@ -545,7 +577,7 @@ def _shape(
     if len(set(members)) != len(members):
         raise node.error("members", "a robot is listed twice")
     offset = node.vector("offset", 2, [0.0, 0.0], limit=lim.MAX_COORDINATE)
-    assign = node.string("assign", "fixed", choices=("fixed", "optimal"))
+    assign = node.string("assign", assign_default, choices=("fixed", "optimal"))
     ox, oy = offset
     slots = [(x + ox, y + oy) for x, y in shape_points(shape, len(members), spacing)]
     if assign == "optimal" and members:
@@ -847,9 +879,11 @@ def _build(top: Fields, text: str, controllers: Mapping[str, ControllerReader]) 
 
     network = read_network(top, ids, hears, index)
     clock = read_clock(top, dt)
+    schedule_given = top.has("schedule")
+    schedule_raw = top.raw("schedule", None)
     top.done()
 
-    return Scenario(
+    spec = Scenario(
         name=name,
         description=description,
         source=src,
@@ -872,6 +906,148 @@ def _build(top: Fields, text: str, controllers: Mapping[str, ControllerReader]) 
         network=network,
         clock=clock,
     )
+    if schedule_given:
+        spec = replace(spec, schedule=_schedule(top, schedule_raw, spec))
+    return spec
+
+
+# --- Formation switching ---------------------------------------------------------------------
+
+
+def _schedule(top: Fields, raw: Any, s: Scenario) -> tuple[Switch, ...]:
+    """The ``schedule`` section: each entry ``{t, group, formation}`` checked, and applied in
+    turn to the formation in force (so a formation that cannot be built is refused here)."""
+    if not isinstance(raw, list):
+        raise top.error(
+            "schedule", f"expected a list of {{t, group, formation}} entries, got {kind_of(raw)}"
+        )
+    if len(raw) > MAX_SWITCHES:
+        raise top.error("schedule", f"expected at most {MAX_SWITCHES} entries, got {len(raw)}")
+    names = [g.name for g in s.groups]
+    out: list[Switch] = []
+    current = s
+    seen: set[tuple[int, str]] = set()
+    for where, item in items_of(top, "schedule"):
+        node = Fields(s.source, where, item)
+        t = node.number("t", gt=0, le=s.duration)
+        # Rounded to the tick at or after t (the tolerance keeps t = k * dt on tick k).
+        tick = min(math.ceil(t / s.dt - 1e-9), s.steps)
+        if out and tick < out[-1].tick:
+            raise node.error(
+                "t", f"expected entries in time order: t = {t:g} s comes before the entry above"
+            )
+        group = node.string("group", max_length=lim.MAX_NAME_LENGTH)
+        if group == LEADERS and LEADERS in names:
+            raise node.error(
+                "group",
+                f"a group is named {LEADERS!r}, which schedule entries use for the leaders' "
+                "formation: rename the group",
+            )
+        if group != LEADERS and group not in names:
+            raise node.error(
+                "group",
+                f"expected a group ({', '.join(names)}) or {LEADERS!r} (the leaders' "
+                f"formation), got {shown(group)}",
+            )
+        if (tick, group) in seen:
+            raise node.error("t", f"group {group!r} already switches at tick {tick}")
+        seen.add((tick, group))
+        at = node.field("formation")
+        data = node.raw("formation")
+        current = switch_formation(current, group, data, at)
+        node.done()
+        out.append(Switch(tick, group, data, at))
+    return tuple(out)
+
+
+def switch_formation(s: Scenario, group: str, data: Any, where: str = "formation") -> Scenario:
+    """``s`` with group ``group``'s formation (or, for :data:`LEADERS`, the leaders') replaced
+    by the formation section ``data`` (``groups[].formation``'s schema); raises
+    :class:`ScenarioError` naming ``where`` if it cannot be built for ``s``'s members.
+
+    The new slots are assigned to the robots by travel: a named shape is ``assign: optimal``
+    unless it says otherwise, the least total squared distance from each robot's slot in
+    force to its new one (formation frame), so a robot in formation drives the shortest way
+    to its new place. Explicit ``slots`` are taken as given. When the leaders' formation
+    changes, each group's followers keep their places relative to their leader. The topology
+    does not change (it follows from the groups, or is the file's matrix); plain Python (a
+    robot process applies a schedule in lockstep, without numpy)."""
+    node = Fields(s.source, where, data)
+    if group == LEADERS:
+        anchor = s.path_leader
+        moving = [g.leader for g in s.groups if g.leader != anchor]
+        if not moving:
+            raise ScenarioError(s.source, where, "the leaders' formation needs at least two groups")
+    else:
+        try:
+            g = next(x for x in s.groups if x.name == group)
+        except StopIteration:
+            names = ", ".join(x.name for x in s.groups)
+            raise ScenarioError(
+                s.source, where, f"no group {group!r}; groups are {names} (or {LEADERS!r})"
+            ) from None
+        anchor = g.leader
+        moving = [m for m in g.members if m != anchor]
+    ax, ay = s.slots[anchor]
+    here = {m: (s.slots[m][0] - ax, s.slots[m][1] - ay) for m in moving}
+    rel = _formation(node, anchor, moving, here, (0.0, 0.0, 0.0), "optimal")
+    slots = dict(s.slots)
+    farthest = check_run_size(s.source, s.robots, s.d, s.dt, s.duration)
+    groups = list(s.groups)
+    if group == LEADERS:
+        for gi, x in enumerate(groups):
+            if x.leader == anchor:
+                continue
+            nx, ny = ax + rel[x.leader][0], ay + rel[x.leader][1]
+            dx, dy = nx - s.slots[x.leader][0], ny - s.slots[x.leader][1]
+            for m in x.members:
+                slots[m] = (s.slots[m][0] + dx, s.slots[m][1] + dy)
+            slots[x.leader] = (nx, ny)
+    else:
+        for m, (x, y) in rel.items():
+            slots[m] = (ax + x, ay + y)
+        shape = data.get("shape")
+        gi = groups.index(g)
+        if isinstance(shape, str) and "offset" not in data:  # validated above
+            groups[gi] = replace(g, shape=shape, spacing=float(data["spacing"]))
+        else:
+            groups[gi] = replace(g, shape=None)
+    _check_slots(node, slots, farthest)
+    return replace(s, slots=slots, groups=tuple(groups))
+
+
+def formations_in_force(s: Scenario) -> list[tuple[int, Scenario]]:
+    """``(first tick, scenario)`` of each formation of the run in turn: ``s`` from tick 0,
+    then after each tick at which its :attr:`~Scenario.schedule` switches (entries of one
+    tick applied in file order). The one definition of "the formation in force at tick k"
+    that ``sim``, every lockstep node and the supervisor's meter share."""
+    out: list[tuple[int, Scenario]] = [(0, s)]
+    current = s
+    for sw in s.schedule:
+        current = switch_formation(current, sw.group, sw.formation, sw.where)
+        if out[-1][0] == sw.tick:
+            out[-1] = (sw.tick, current)
+        else:
+            out.append((sw.tick, current))
+    return out
+
+
+def moved_by(before: Scenario, after: Scenario) -> tuple[int, ...]:
+    """Ids of the robots of ``after`` whose slot differs from ``before``'s, in index order:
+    the robots a switch sends to new places (whose re-forming is measured)."""
+    return tuple(r for r in after.ids if before.slots.get(r) != after.slots[r])
+
+
+def switch_moves(s: Scenario) -> list[tuple[Switch, tuple[int, ...]]]:
+    """Each entry of ``s``'s schedule with the robots it moves (:func:`moved_by`), applied
+    in turn as :func:`formations_in_force` applies them."""
+    out: list[tuple[Switch, tuple[int, ...]]] = []
+    current = s
+    for sw in s.schedule:
+        after = switch_formation(current, sw.group, sw.formation, sw.where)
+        out.append((sw, moved_by(current, after)))
+        current = after
+    return out
 
 
 def _most_heard(rows: Sequence[Sequence[float]]) -> int:

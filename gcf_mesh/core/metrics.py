@@ -25,6 +25,7 @@ __all__ = [
     "formation_error",
     "lyapunov",
     "lyapunov_increases",
+    "reform_time",
     "slot_errors",
     "true_reference",
 ]
@@ -107,6 +108,24 @@ def convergence_time(times: ArrayLike, e_f: ArrayLike, tolerance: float) -> floa
     if any(t is None for t in per_robot):
         return None
     return max((t for t in per_robot if t is not None), default=0.0)
+
+
+def reform_time(
+    times: ArrayLike, e_f: ArrayLike, tolerance: float, start: int, end: int | None = None
+) -> float | None:
+    """Re-forming time [s] after a formation switch at sample ``start``: the
+    :func:`convergence_time` of the samples ``start:end`` (the next switch's, or the run's
+    end), less the switch's time; 0 when ``e_f`` ``(T, M)`` has no column (nothing moved),
+    ``None`` if some column is not in the tolerance for good by ``end`` (or there is no
+    sample)."""
+    t = np.asarray(times, dtype=float)[start:end]
+    err = np.asarray(e_f, dtype=float)[start:end]
+    if t.size == 0:
+        return None
+    if err.ndim != 2 or err.shape[1] == 0:
+        return 0.0
+    settled = convergence_time(t, err, tolerance)
+    return None if settled is None else settled - float(t[0])
 
 
 def lyapunov(

@@ -7,18 +7,30 @@ agree.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from gcf_mesh.core.formations import slots_to_world
-from gcf_mesh.core.metrics import formation_error, slot_errors, true_reference
+from gcf_mesh.core.metrics import formation_error, reform_time, slot_errors, true_reference
 from gcf_mesh.laws.formation import leader_of
 from gcf_mesh.measurement import TickMeter
-from gcf_mesh.scenario import RunSpec, Scenario
+from gcf_mesh.scenario import RunSpec, Scenario, switch_moves
+from gcf_mesh.summary import sample_time
 
-__all__ = ["SlotMeter", "Value", "followers_of", "leader_indices", "measure_slots"]
+__all__ = [
+    "SlotMeter",
+    "Value",
+    "followers_of",
+    "leader_indices",
+    "measure_phases",
+    "measure_slots",
+    "schedule_switches",
+    "switch_extras",
+    "switch_report",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -123,3 +135,92 @@ def measure_slots(
             count, m, 2
         )
     return e_f, v, points
+
+
+Measure = Callable[[Scenario, FloatArray, FloatArray, FloatArray], tuple[FloatArray, ...]]
+"""``measure(scenario, times, poses, inputs) -> (e_f, V, points)`` of the ticks given."""
+
+
+def measure_phases(
+    phases: Sequence[tuple[int, Scenario]],
+    times: FloatArray,
+    poses: FloatArray,
+    inputs: FloatArray,
+    measure: Measure,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``measure`` each stretch of ticks with the formation in force over it (``phases``:
+    :func:`~gcf_mesh.scenario.formations_in_force`), joined: a run without a schedule is
+    one stretch, measured as before."""
+    parts: list[tuple[FloatArray, ...]] = []
+    for n, (a, spec) in enumerate(phases):
+        b = phases[n + 1][0] if n + 1 < len(phases) else times.size
+        parts.append(measure(spec, times[a:b], poses[a:b], inputs[a:b]))
+    if len(parts) == 1:
+        e_f, v, points = parts[0]
+        return e_f, v, points
+    e_f, v, points = (np.concatenate([p[i] for p in parts]) for i in range(3))
+    return e_f, v, points
+
+
+def schedule_switches(s: Scenario) -> list[dict[str, Any]]:
+    """The switches of ``s``'s schedule as :func:`switch_report` takes them."""
+    return [
+        {
+            "tick": sw.tick,
+            "group": sw.group,
+            "formation": dict(sw.formation),
+            "robots": list(moved),
+            "source": "schedule",
+        }
+        for sw, moved in switch_moves(s)
+    ]
+
+
+def switch_report(
+    switches: Sequence[Mapping[str, Any]],
+    ticks: Sequence[int],
+    e_f: FloatArray,
+    columns: Sequence[int],
+    tolerance: float,
+    dt: float,
+) -> list[dict[str, Any]]:
+    """Per switch (``tick``, ``group``, ``formation``, ``robots`` it moved, ``source``), its
+    re-forming: the time [s] from its tick until the robots it moved are all inside the
+    tolerance for good (:func:`~gcf_mesh.core.metrics.reform_time`, the measurement of
+    convergence), within the samples before the next switch's tick; None (``reformed``
+    false) if they are not by then. ``ticks`` ``(T,)`` are the measured samples' ticks,
+    ``e_f`` ``(T, R)`` their errors by robot ``columns``."""
+    sample_ticks = np.asarray(ticks, dtype=np.int64)
+    starts = sorted({int(sw["tick"]) for sw in switches})
+    out = []
+    for sw in switches:
+        tick = int(sw["tick"])
+        later = [k for k in starts if k > tick]
+        a = int(np.searchsorted(sample_ticks, tick))
+        b = int(np.searchsorted(sample_ticks, later[0])) if later else None
+        cols = [columns.index(r) for r in sw["robots"] if r in columns]
+        took = reform_time(sample_ticks * dt, e_f[:, cols], tolerance, a, b)
+        out.append(
+            {
+                **sw,
+                "t": sample_time(tick * dt),
+                "reformed": took is not None,
+                "reform_time": sample_time(took),
+            }
+        )
+    return out
+
+
+def switch_extras(
+    s: Scenario, times: FloatArray, e_f: FloatArray, measured: Sequence[int]
+) -> dict[str, Any]:
+    """``{"switches": switch_report(...)}`` of an in-process run of ``s`` (nothing when it
+    has no schedule, so a summary without one is as it was)."""
+    if not s.schedule:
+        return {}
+    ticks = np.rint(times / s.dt).astype(np.int64)
+    return {
+        "switches": switch_report(
+            schedule_switches(s), ticks.tolist(), e_f, list(measured), s.tolerance, s.dt
+        )
+    }

@@ -13,7 +13,10 @@ ideal network, so the two can be compared on one scenario:
   law; inputs are saturated to each robot's limits and held for the tick (zero-order hold)
   while the kinematics are integrated with RK4 at ``physics_dt``;
 * ``e_f`` and ``V`` are measured at every tick against the true slots (see
-  :mod:`gcf_mesh.core.metrics`).
+  :mod:`gcf_mesh.core.metrics`);
+* a scheduled formation switch (:func:`~gcf_mesh.scenario.formations_in_force`) gives every
+  robot its new slot from its tick on; what neighbours heard at that tick was published with
+  the slots of the tick before, as in the runtime (states carry their sender's slot).
 """
 
 from __future__ import annotations
@@ -35,8 +38,8 @@ from gcf_mesh.laws.base import Run
 from gcf_mesh.laws.formation import build_leader_law
 from gcf_mesh.laws.gcf.gains import GcfControllerSpec
 from gcf_mesh.laws.gcf.meter import paper_lyapunov
-from gcf_mesh.laws.slots import measure_slots
-from gcf_mesh.scenario import RunSpec, Scenario
+from gcf_mesh.laws.slots import measure_phases, measure_slots, switch_extras
+from gcf_mesh.scenario import RunSpec, Scenario, formations_in_force
 
 __all__ = ["build_tracking_law", "measure", "simulate"]
 
@@ -70,7 +73,10 @@ def simulate(spec: RunSpec) -> Run:
     lead = scenario.index(scenario.path_leader)
     fol = np.array([i for i in range(n) if i != lead], dtype=np.intp)
     weights = scenario.adjacency[fol]
+    phases = formations_in_force(scenario)
+    switches = {k: p.slot_array() for k, p in phases[1:]}
     slots = scenario.slot_array()
+    pub_slots = slots  # the slots the states heard were published with
     v_max = np.array([r.v_max for r in scenario.robots])
     w_max = np.array([r.omega_max for r in scenario.robots])
     law = build_tracking_law(scenario)
@@ -91,12 +97,13 @@ def simulate(spec: RunSpec) -> Run:
     out_inputs = np.empty((steps + 1, 2, n))
     for k in range(steps + 1):
         t = float(times[k])
+        slots = switches.get(k, slots)
         src_points, src_frames = extrapolate(pub_points, pub_vel, pub_frames, age)
         inputs = np.empty((2, n))
         frames = np.empty((3, n))
         points = poses[:2].T.copy()
         if fol.size:
-            ref = consensus_reference(weights, src_points, slots, src_frames, slots[fol], d)
+            ref = consensus_reference(weights, src_points, pub_slots, src_frames, slots[fol], d)
             inputs[:, fol], _ = follower_inputs(poses[:, fol], ref, law, d)
             frames[:, fol] = ref.frames
             if by_reference:
@@ -108,7 +115,7 @@ def simulate(spec: RunSpec) -> Run:
         out_inputs[k] = inputs
 
         # What each robot publishes at tick k, heard by its neighbours at tick k + 1.
-        pub_points, pub_frames = points, frames
+        pub_points, pub_frames, pub_slots = points, frames, slots
         if by_reference:
             pub_vel = slot_velocity(frames, slots, d)
         else:
@@ -116,7 +123,9 @@ def simulate(spec: RunSpec) -> Run:
         for _ in range(scenario.substeps):
             poses = rk4_step(poses, inputs, d, scenario.physics_dt)
 
-    e_f, v_lyap, refs = measure(scenario, times, out_poses, out_inputs)
+    e_f, v_lyap, refs = measure_phases(
+        phases, times, out_poses, out_inputs, lambda p, *a: measure(p, *a)
+    )
     ids = scenario.ids
     return Run(
         spec=scenario,
@@ -127,7 +136,7 @@ def simulate(spec: RunSpec) -> Run:
         error=e_f,
         value=v_lyap,
         traces={"references": refs},
-        extras={"topology": scenario.topology_mode},
+        extras={"topology": scenario.topology_mode, **switch_extras(scenario, times, e_f, tuple(ids[i] for i in fol))},
     )
 
 

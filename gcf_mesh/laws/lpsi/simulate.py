@@ -15,8 +15,15 @@ from gcf_mesh.core.lpsi import lpsi_inputs, lpsi_value, slot_separation_bearing
 from gcf_mesh.laws.base import Run
 from gcf_mesh.laws.formation import build_leader_law
 from gcf_mesh.laws.lpsi.gains import LpsiControllerSpec
-from gcf_mesh.laws.slots import Value, followers_of, leader_indices, measure_slots
-from gcf_mesh.scenario import RunSpec, Scenario
+from gcf_mesh.laws.slots import (
+    Value,
+    followers_of,
+    leader_indices,
+    measure_phases,
+    measure_slots,
+    switch_extras,
+)
+from gcf_mesh.scenario import RunSpec, Scenario, formations_in_force
 
 __all__ = ["lpsi_lyapunov", "simulate_lpsi", "slot_targets"]
 
@@ -62,6 +69,8 @@ def simulate_lpsi(spec: RunSpec) -> Run:
     lead = s.index(s.path_leader)
     fol = followers_of(s)
     leaders = leader_indices(s, fol)
+    phases = formations_in_force(s)
+    targets = {k: slot_targets(p) for k, p in phases[1:]}
     l_d, psi_d = slot_targets(s)
     v_max = np.array([r.v_max for r in s.robots])
     w_max = np.array([r.omega_max for r in s.robots])
@@ -74,6 +83,7 @@ def simulate_lpsi(spec: RunSpec) -> Run:
     out_poses = np.empty((steps + 1, 3, n))
     out_inputs = np.empty((steps + 1, 2, n))
     for k in range(steps + 1):
+        l_d, psi_d = targets.get(k, (l_d, psi_d))
         vel = point_velocity(pub_poses[2], pub_inputs[0], pub_inputs[1], d)
         heard = np.vstack((pub_poses[:2] + vel * dt, wrap_angle(pub_poses[2] + pub_inputs[1] * dt)))
         inputs = np.empty((2, n))
@@ -88,7 +98,13 @@ def simulate_lpsi(spec: RunSpec) -> Run:
         for _ in range(s.substeps):
             poses = rk4_step(poses, inputs, d, s.physics_dt)
 
-    e_f, v, refs = measure_slots(s, times, out_poses, out_inputs, lpsi_lyapunov(s))
+    e_f, v, refs = measure_phases(
+        phases,
+        times,
+        out_poses,
+        out_inputs,
+        lambda p, *a: measure_slots(p, *a, lpsi_lyapunov(p)),
+    )
     return Run(
         spec=s,
         times=times,
@@ -98,5 +114,5 @@ def simulate_lpsi(spec: RunSpec) -> Run:
         error=e_f,
         value=v,
         traces={"references": refs},
-        extras={"topology": s.topology_mode},
+        extras={"topology": s.topology_mode, **switch_extras(s, times, e_f, tuple(s.ids[int(i)] for i in fol))},
     )
