@@ -43,11 +43,11 @@ if TYPE_CHECKING:
     from gcf_mesh.core.topology import Topology
 
 __all__ = [
+    "LEADERS",
     "CirclePath",
     "ClockSpec",
     "ControllerReader",
     "ControllerSpec",
-    "LEADERS",
     "GoalPath",
     "Group",
     "LinePath",
@@ -61,10 +61,10 @@ __all__ = [
     "formation_from_data",
     "formations_in_force",
     "moved_by",
-    "switch_moves",
     "read_max_age",
     "read_robots",
     "switch_formation",
+    "switch_moves",
 ]
 
 PLANT = "plant"
@@ -995,7 +995,7 @@ def switch_formation(s: Scenario, group: str, data: Any, where: str = "formation
     farthest = check_run_size(s.source, s.robots, s.d, s.dt, s.duration)
     groups = list(s.groups)
     if group == LEADERS:
-        for gi, x in enumerate(groups):
+        for x in groups:
             if x.leader == anchor:
                 continue
             nx, ny = ax + rel[x.leader][0], ay + rel[x.leader][1]
@@ -1004,8 +1004,8 @@ def switch_formation(s: Scenario, group: str, data: Any, where: str = "formation
                 slots[m] = (s.slots[m][0] + dx, s.slots[m][1] + dy)
             slots[x.leader] = (nx, ny)
     else:
-        for m, (x, y) in rel.items():
-            slots[m] = (ax + x, ay + y)
+        for m, (rx, ry) in rel.items():
+            slots[m] = (ax + rx, ay + ry)
         shape = data.get("shape")
         gi = groups.index(g)
         if isinstance(shape, str) and "offset" not in data:  # validated above

@@ -123,9 +123,8 @@ def simulate(spec: RunSpec) -> Run:
         for _ in range(scenario.substeps):
             poses = rk4_step(poses, inputs, d, scenario.physics_dt)
 
-    e_f, v_lyap, refs = measure_phases(
-        phases, times, out_poses, out_inputs, lambda p, *a: measure(p, *a)
-    )
+    measured = tuple(scenario.ids[i] for i in fol)
+    e_f, v_lyap, refs = measure_phases(phases, times, out_poses, out_inputs, measure)
     ids = scenario.ids
     return Run(
         spec=scenario,
@@ -136,7 +135,10 @@ def simulate(spec: RunSpec) -> Run:
         error=e_f,
         value=v_lyap,
         traces={"references": refs},
-        extras={"topology": scenario.topology_mode, **switch_extras(scenario, times, e_f, tuple(ids[i] for i in fol))},
+        extras={
+            "topology": scenario.topology_mode,
+            **switch_extras(scenario, times, e_f, measured),
+        },
     )
 
 

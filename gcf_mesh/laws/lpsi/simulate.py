@@ -98,12 +98,13 @@ def simulate_lpsi(spec: RunSpec) -> Run:
         for _ in range(s.substeps):
             poses = rk4_step(poses, inputs, d, s.physics_dt)
 
+    measured = tuple(s.ids[int(i)] for i in fol)
     e_f, v, refs = measure_phases(
         phases,
         times,
         out_poses,
         out_inputs,
-        lambda p, *a: measure_slots(p, *a, lpsi_lyapunov(p)),
+        lambda p, t, x, u: measure_slots(p, t, x, u, lpsi_lyapunov(p)),
     )
     return Run(
         spec=s,
@@ -114,5 +115,5 @@ def simulate_lpsi(spec: RunSpec) -> Run:
         error=e_f,
         value=v,
         traces={"references": refs},
-        extras={"topology": s.topology_mode, **switch_extras(s, times, e_f, tuple(s.ids[int(i)] for i in fol))},
+        extras={"topology": s.topology_mode, **switch_extras(s, times, e_f, measured)},
     )
