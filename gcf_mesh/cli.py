@@ -19,7 +19,7 @@ import typer
 
 from gcf_mesh import __version__
 from gcf_mesh import limits as lim
-from gcf_mesh.analysis.report import converged_line, fmt_time, robot_table
+from gcf_mesh.analysis.report import converged_line, fmt_time, robot_table, switch_table
 from gcf_mesh.errors import (
     EXIT_BAD_INPUT,
     EXIT_INTERRUPTED,
@@ -249,6 +249,7 @@ def sim(
             result.error,
             spec.tolerance,
             result.convergence_time,
+            switches=_switch_marks(summary.get("switches", [])),
         )
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
@@ -595,6 +596,11 @@ def analyze(
         _print_analysis(reports[0])
 
 
+def _switch_marks(switches: list[dict[str, Any]]) -> list[tuple[float, float | None]]:
+    """``(t, re-forming time)`` of each switch of a summary or report, for the plots."""
+    return [(float(sw["t"]), sw["reform_time"]) for sw in switches]
+
+
 def _plot_analysis(a: Any, out: Path) -> None:
     from gcf_mesh.analysis.analyze import pose_history, robot_ids
     from gcf_mesh.analysis.plots import plot_run, plot_series
@@ -602,6 +608,7 @@ def _plot_analysis(a: Any, out: Path) -> None:
     times, poses, e_f, values = pose_history(a)
     labels = [f"robot {i}" for i in a.meter.robots]
     _, overall = a.meter.convergence()
+    marks = _switch_marks(a.switch_report())
     plot_run(
         out / "trajectories.png",
         a.s.name,
@@ -612,8 +619,17 @@ def _plot_analysis(a: Any, out: Path) -> None:
         e_f,
         a.s.tolerance,
         overall,
+        switches=marks,
     )
-    plot_series(out / "e_f.png", f"{a.s.name}: e_f (Eq. 32)", times, e_f, labels, "e_f [m]")
+    plot_series(
+        out / "e_f.png",
+        f"{a.s.name}: e_f (Eq. 32)",
+        times,
+        e_f,
+        labels,
+        "e_f [m]",
+        switches=marks,
+    )
     plot_series(
         out / "lyapunov.png", f"{a.s.name}: V (Eq. 29)", times, values, labels, "V", log=True
     )
@@ -628,6 +644,8 @@ def _print_analysis(r: dict[str, Any]) -> None:
         f"t_end {r['t_end']:.2f} s, tolerance {r['tolerance']} m"
     )
     for line in robot_table(r["robots"]):
+        typer.echo(line)
+    for line in switch_table(r.get("switches", [])):
         typer.echo(line)
     if r["links"]:
         typer.echo(f"{'link':>22} {'latency cfg/meas [ms]':>22} {'loss cfg/meas':>15} {'sent':>7}")
@@ -904,6 +922,8 @@ def _print_sim(summary: dict[str, Any]) -> None:
         f"{summary['tolerance']} m, {summary['duration']:.1f} s simulated"
     )
     for line in robot_table(summary["robots"]):
+        typer.echo(line)
+    for line in switch_table(summary.get("switches", [])):
         typer.echo(line)
     typer.echo(converged_line(summary["convergence_time"]))
 

@@ -83,8 +83,10 @@ def members_of(s: Scenario) -> tuple[Member, ...]:
 
 def with_members(base: Scenario, members: Sequence[Member], groups: Sequence[Group]) -> Scenario:
     """``base`` with its robots, groups and slots replaced; its topology (Eq. 15) follows
-    from the new groups (the scenario derives it from them)."""
-    if base.topology_mode not in ("grouped", "flat"):
+    from the new groups (the scenario derives it from them). An explicit topology keeps its
+    matrix, so only its own robots, in its order, with new slots (a formation switch)."""
+    same = tuple(m.id for m in members) == base.ids
+    if base.topology_mode not in ("grouped", "flat") and not same:
         raise MembershipError("robots can join only a grouped or flat topology")
     robots = tuple(Robot(m.id, m.pose, m.v_max, m.omega_max) for m in members)
     return replace(
@@ -288,7 +290,8 @@ def decode_members(base: Scenario, doc: dict[str, object]) -> Scenario:
         if not isinstance(name, str) or not isinstance(shape, str):
             raise ValueError(f"malformed group {row!r}")
         (spacing_f,) = _floats([spacing], 1, "spacing")
-        if not spacing_f > 0:
+        # A group without a shape (explicit slots) has no spacing: 0.
+        if not (spacing_f > 0 or (not shape and spacing_f == 0)):
             raise ValueError(f"group {name!r}: spacing must be > 0, got {spacing_f}")
         inside = tuple(m.id for m in members if m.group == name)
         if _positive_id(leader, "group leader") not in inside:

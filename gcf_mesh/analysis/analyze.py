@@ -19,7 +19,7 @@ from gcf_mesh.laws import formation, law_of, parse_scenario
 from gcf_mesh.measurement import TickMeter
 from gcf_mesh.membership import decode_members
 from gcf_mesh.recording.reader import Recording, read_recording
-from gcf_mesh.scenario import PLANT, RunSpec
+from gcf_mesh.scenario import PLANT, RunSpec, moved_by
 
 __all__ = ["Analysis", "analyze_file"]
 
@@ -27,8 +27,27 @@ __all__ = ["Analysis", "analyze_file"]
 class Analysis:
     """The recomputed measurement of one recording, and its report."""
 
-    def __init__(self, rec: Recording, scenario: RunSpec, meter: TickMeter) -> None:
+    def __init__(
+        self,
+        rec: Recording,
+        scenario: RunSpec,
+        meter: TickMeter,
+        switches: list[dict[str, Any]] | None = None,
+    ) -> None:
         self.rec, self.s, self.meter = rec, scenario, meter
+        self.switches = switches or []  # the recorded formation switches, robots moved
+
+    def switch_report(self) -> list[dict[str, Any]]:
+        """Per recorded formation switch, the re-forming time
+        (:func:`gcf_mesh.laws.slots.switch_report`, the measurement ``sim`` reports)."""
+        if not self.switches:
+            return []
+        from gcf_mesh.laws.slots import switch_report
+
+        m = self.meter
+        return switch_report(
+            self.switches, list(m.ticks), m.error_matrix(), m.robots, self.s.tolerance, self.s.dt
+        )
 
     @property
     def live_summary(self) -> dict[str, Any] | None:
@@ -58,6 +77,7 @@ class Analysis:
             "nodes": self._nodes(),
             "message_counts": self.rec.counts,
             **self._pace(live),
+            **({"switches": self.switch_report()} if self.switches else {}),
         }
 
     def _pace(self, live: dict[str, Any] | None) -> dict[str, Any]:
@@ -130,6 +150,7 @@ def analyze_file(path: str | Path) -> Analysis:
             "/nodes",
             "/events",
             "/membership",
+            "/formation",
             "/gcf/summary",
         },
     )
@@ -142,10 +163,30 @@ def analyze_file(path: str | Path) -> Analysis:
     scenario = parse_scenario(data.decode(), f"{path}:{name}")
     meter = law_of(scenario).meter(scenario, True)
     planned = formation(scenario)
+    switches: list[dict[str, Any]] = []
     if planned is not None:
-        # Robots that joined or left: the membership from each change's tick on, as live.
-        for msg in rec.messages.get("/membership", []):
-            meter.change(int(msg["tick"]), decode_members(planned, msg["members"]))
+        # Robots that joined or left, formations that switched: the membership from each
+        # change's tick on, as live (in the order the supervisor made them).
+        changes = sorted(
+            [(m, False) for m in rec.messages.get("/membership", [])]
+            + [(m, True) for m in rec.messages.get("/formation", [])],
+            key=lambda c: (int(c[0]["tick"]), int(c[0]["version"])),
+        )
+        before = planned
+        for msg, is_switch in changes:
+            after = decode_members(planned, msg["members"])
+            meter.change(int(msg["tick"]), after)
+            if is_switch:
+                switches.append(
+                    {
+                        "tick": int(msg["tick"]),
+                        "group": msg["group"],
+                        "formation": msg["formation"],
+                        "robots": list(moved_by(before, after)),
+                        "source": msg["source"],
+                    }
+                )
+            before = after
     live = rec.messages.get("/gcf/summary", [])
     limit = int(live[-1]["summary"]["last_tick"]) + 1 if live else math.inf
     for topic, msgs in rec.messages.items():
@@ -158,7 +199,7 @@ def analyze_file(path: str | Path) -> Analysis:
             meter.add_leader_cmd(msg["tick"], msg["v"], msg["omega"])
     meter.pop_ready(leader_alive=True)
     meter.flush()
-    return Analysis(rec, scenario, meter)
+    return Analysis(rec, scenario, meter, switches)
 
 
 def pose_history(analysis: Analysis) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

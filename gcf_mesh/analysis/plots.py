@@ -38,9 +38,11 @@ def plot_run(
     tolerance: float,
     convergence_time: float | None,
     snapshots: int = 4,
+    switches: Sequence[tuple[float, float | None]] = (),
 ) -> Path:
     """Write a two-panel PNG: (a) trajectories ``poses`` ``(T, 3, N)`` with the formation
-    outlined at ``snapshots`` instants, (b) ``e_f`` ``(T, M)`` over ``times`` ``(T,)``."""
+    outlined at ``snapshots`` instants, (b) ``e_f`` ``(T, M)`` over ``times`` ``(T,)``, with
+    each formation switch ``(t, re-forming time or None)`` [s] marked."""
     fig, (ax_xy, ax_e) = plt.subplots(1, 2, figsize=(12, 5))
     colours = plt.get_cmap("tab10")
     for i, rid in enumerate(ids):
@@ -79,11 +81,27 @@ def plot_run(
             lw=0.8,
             label=f"converged at {convergence_time:.2f} s",
         )
+    _mark_switches(ax_e, switches)
     ax_e.set_xlabel("t [s]")
     ax_e.set_ylabel("e_f [m] (Eq. 32)")
     ax_e.set_title("(b) formation position error")
     ax_e.legend(fontsize=7, loc="best")
     return _save(fig, out)
+
+
+def _mark_switches(ax: Any, switches: Sequence[tuple[float, float | None]]) -> None:
+    """A dotted line at each switch (one per time) and a shaded span until re-formed."""
+    seen: dict[float, float | None] = {}
+    for t, took in switches:  # switches of one tick: the slowest re-forming
+        if t in seen and (seen[t] is None or took is None):
+            seen[t] = None
+        else:
+            seen[t] = max(took, seen.get(t) or 0.0) if took is not None else None
+    for n, (t, took) in enumerate(sorted(seen.items())):
+        words = f"re-formed in {took:.2f} s" if took is not None else "not re-formed"
+        ax.axvline(t, color="tab:red", ls=":", lw=1.0, label=f"switch at {t:.2f} s: {words}")
+        if took is not None:
+            ax.axvspan(t, t + took, color="tab:red", alpha=0.08, label=None if n else "re-forming")
 
 
 def plot_series(
@@ -94,11 +112,14 @@ def plot_series(
     labels: Sequence[str],
     ylabel: str,
     log: bool = False,
+    switches: Sequence[tuple[float, float | None]] = (),
 ) -> Path:
-    """One curve per column of ``values`` ``(T, M)`` over ``times`` ``(T,)``."""
+    """One curve per column of ``values`` ``(T, M)`` over ``times`` ``(T,)``; formation
+    switches marked as in :func:`plot_run`."""
     fig, ax = plt.subplots(figsize=(7, 4))
     for m, label in enumerate(labels):
         ax.plot(times, values[:, m], lw=1.2, label=label)
+    _mark_switches(ax, switches)
     if log:
         ax.set_yscale("symlog", linthresh=1e-3)
     ax.set_xlabel("t [s]")

@@ -4,10 +4,10 @@ keys, :func:`gcf_mesh.measurement.robot_summary`)."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
-__all__ = ["converged_line", "fmt_time", "robot_table"]
+__all__ = ["converged_line", "fmt_time", "robot_table", "switch_table"]
 
 
 def fmt_time(t: object) -> str:
@@ -40,3 +40,24 @@ def converged_line(t: float | None) -> str:
     if t is None:
         return "formation did NOT converge within the run"
     return f"formation converged at {fmt_time(t)}"
+
+
+def _formation_text(f: Mapping[str, Any]) -> str:
+    if "shape" in f:
+        return f"{f['shape']} {float(f.get('spacing', 0)):g} m"
+    return "parts" if "parts" in f else "slots"
+
+
+def switch_table(switches: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Lines of a table of formation switches (a summary's or report's ``switches``): when,
+    which group, to what, and how long until the robots it moved were in formation again
+    (``never`` when not before the next switch or the run's end)."""
+    if not switches:
+        return []
+    lines = [f"{'switch at':>10} {'group':>10} {'to':>16} {'source':>9} {'re-formed in':>13}"]
+    for sw in switches:
+        lines.append(
+            f"{fmt_time(sw['t']):>10} {sw['group']:>10} {_formation_text(sw['formation']):>16} "
+            f"{sw['source']:>9} {fmt_time(sw['reform_time']):>13}"
+        )
+    return lines

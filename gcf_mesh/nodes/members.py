@@ -10,6 +10,16 @@ every node builds its topology from. It answers join requests through the roster
 their rate (a token bucket), takes back an admission whose robot never shows its token, and
 tells the meter, the recorder (``/membership``) and the events of every change. Any other
 run's membership is its scenario, and stays so.
+
+Formation switches (the scenario's ``schedule``, and ``gcf-mesh formation`` requests) are
+changes of the membership like joins: in a realtime run the supervisor applies each to the
+membership in force (:func:`~gcf_mesh.scenario.switch_formation`) and the roster carries the
+result, effective at the schedule's tick (published :func:`~gcf_mesh.nodes.runtime.
+roster_lead` ticks ahead, and more), so a robot that joins later is planned into the
+switched formation and no node applies a switch twice. A lockstep run has no rosters: every
+node applies the schedule itself at its ticks (:func:`~gcf_mesh.scenario.
+formations_in_force`), the meter here too. Either way each switch goes to ``/formation``
+and the events.
 """
 
 from __future__ import annotations
@@ -32,7 +42,7 @@ from gcf_mesh.membership import (
 from gcf_mesh.messages import JoinRequest, Roster, encode, short_reason
 from gcf_mesh.nodes.runtime import ROSTER_LEAD, roster_lead
 from gcf_mesh.recording.background import BackgroundRecorder
-from gcf_mesh.scenario import RunSpec
+from gcf_mesh.scenario import RunSpec, Switch, moved_by, switch_formation
 from gcf_mesh.transport.base import Publisher
 
 __all__ = ["Members"]
@@ -86,18 +96,114 @@ class Members:
         self.join_tokens = JOIN_BURST
         self.join_refill = time.time()
         self.joins_rate_limited = 0
+        self.switches: list[dict[str, Any]] = []  # every switch made, for the summary
+        planned = formation(scenario)
+        self.schedule: list[Switch] = list(planned.schedule) if planned is not None else []
+        if planned is not None and scenario.clock.mode != "realtime":
+            self._lockstep_schedule()
+
+    def _lockstep_schedule(self) -> None:
+        """Lockstep: the meter measures each scheduled formation from its tick on (every
+        robot applies it itself); recorded at the start."""
+        current = formation(self.s)
+        assert current is not None
+        for sw in self.schedule:
+            after = switch_formation(current, sw.group, sw.formation, sw.where)
+            self.meter.change(sw.tick, after)
+            self.switches.append(
+                {
+                    "tick": sw.tick,
+                    "group": sw.group,
+                    "formation": dict(sw.formation),
+                    "robots": list(moved_by(current, after)),
+                    "source": "schedule",
+                    "members": encode_members(after),
+                }
+            )
+            current = after
+        self.schedule = []
 
     def start(self, start_wall: float) -> None:
-        """The run started at ``start_wall``: the first roster goes out."""
+        """The run started at ``start_wall``: the first roster goes out (and, in lockstep,
+        the schedule's switches to the recording and the events)."""
         self.start_wall = start_wall
+        for sw in self.switches:
+            self._switched(sw, time.time())
         self.publish()
 
     def tick(self, alive: set[str]) -> None:
-        """Once a loop: re-send the roster when due; take back admissions whose robot never
-        showed its token (``alive``: the tokens held now)."""
+        """Once a loop: make the schedule's switches that are due; re-send the roster when
+        due; take back admissions whose robot never showed its token (``alive``: the tokens
+        held now)."""
+        self._scheduled()
         if time.time() - self.last_roster >= ROSTER_PERIOD:
             self.publish()
         self._abandon_silent_joins(alive)
+
+    def _scheduled(self) -> None:
+        """Realtime: a scheduled switch is decided twice the roster lead before its tick, so
+        its roster is everywhere by then and it takes effect at that tick."""
+        if self.start_wall is None or not self.schedule:
+            return
+        horizon = self.tick_now() + 2 * roster_lead(self.s)
+        while self.schedule and self.schedule[0].tick <= horizon:
+            sw = self.schedule.pop(0)
+            self.switch(sw.group, dict(sw.formation), "schedule", at=sw.tick, where=sw.where)
+
+    def switch(
+        self,
+        group: str,
+        data: dict[str, Any],
+        source: str,
+        *,
+        at: int | None = None,
+        where: str = "formation",
+    ) -> int | str:
+        """Switch ``group``'s formation (or the leaders', ``"leaders"``) to ``data`` from tick
+        ``at`` on (or as soon as a roster can carry it): the tick it takes effect, or why it
+        cannot (nothing changes then)."""
+        current = formation(self.current)
+        if current is None:
+            return f"{self.current.law} runs have no formation to switch"
+        if self.s.clock.mode != "realtime":
+            return "formations switch on demand in realtime runs only (lockstep: schedule:)"
+        if self.stopping:
+            return "the run is ending"
+        try:
+            after = switch_formation(current, group, data, where)
+            decode_members(current, encode_members(after))  # what every node will rebuild
+        except ValueError as exc:
+            self.event("switch_refused", group=group, source=source, reason=str(exc))
+            return str(exc)
+        tick = self._change(after, at)
+        info = {
+            "tick": tick,
+            "group": group,
+            "formation": data,
+            "robots": list(moved_by(current, after)),
+            "source": source,
+            "members": encode_members(after),
+        }
+        self.switches.append(info)
+        self._switched(info, time.time())
+        return tick
+
+    def _switched(self, info: dict[str, Any], wall: float) -> None:
+        """Tell the live table, the recording and the events of a switch."""
+        tick, group = info["tick"], info["group"]
+        self.log.append(f"t {tick * self.s.dt:.2f} s: formation of {group} switched")
+        if self.recorder is not None:
+            self.recorder.formation_switch(
+                tick, group, info["source"], self.version, info["formation"], info["members"], wall
+            )
+        self.event(
+            "formation_switched",
+            group=group,
+            tick=tick,
+            source=info["source"],
+            formation=info["formation"],
+            robots=info["robots"],
+        )
 
     def join(self, msg: JoinRequest, wall: float) -> None:
         """Answer a join request (its key already checked to be its nonce's)."""
@@ -238,13 +344,14 @@ class Members:
             return str(exc)
         return plan
 
-    def _change(self, scenario: RunSpec) -> int:
-        """Make ``scenario`` the membership from a few ticks on; returns that tick."""
+    def _change(self, scenario: RunSpec, at: int | None = None) -> int:
+        """Make ``scenario`` the membership from a few ticks on (from tick ``at`` if that is
+        later); returns that tick."""
         self.current = scenario
         self.version += 1
         lead = roster_lead(self.s)
         # Never earlier than the last change: changes apply in the order they were made.
-        self.effective_tick = max(self.tick_now() + lead, self.effective_tick)
+        self.effective_tick = max(self.tick_now() + lead, self.effective_tick, at or 0)
         self.meter.change(self.effective_tick, scenario)
         self.publish()
         return self.effective_tick

@@ -14,9 +14,11 @@ holds a liveliness token.
   waits for the command; neighbours need the state only for their next tick).
 
 In a realtime GCF run the robot follows the supervisor's roster: when robots join or leave,
-it switches to the new topology and slot at the roster's effective tick (subscribing to new
-neighbours). A robot started by ``gcf-mesh robot --connect`` joins that way
-(:mod:`gcf_mesh.nodes.join`).
+or a formation switches, it switches to the new topology and slot at the roster's effective
+tick (subscribing to new neighbours). A robot started by ``gcf-mesh robot --connect`` joins
+that way (:mod:`gcf_mesh.nodes.join`). In lockstep (no rosters: the membership is fixed) it
+applies the scenario's ``schedule`` itself, at each switch's tick
+(:func:`~gcf_mesh.scenario.formations_in_force`).
 
 Stale data is handled explicitly: a neighbour state older than ``controller.max_age`` is not
 used (and counted in the published ``stale_neighbours``); a follower with no fresh
@@ -86,7 +88,7 @@ from gcf_mesh.nodes.runtime import (
     die_with_parent,
     message_window,
 )
-from gcf_mesh.scenario import RunSpec
+from gcf_mesh.scenario import RunSpec, Scenario, formations_in_force
 from gcf_mesh.transport import Transport
 from gcf_mesh.transport.base import Subscription
 
@@ -247,6 +249,12 @@ class RobotNode:
         )
         self.roster: RosterFollower | None = None
         planned = formation(scenario)
+        # Lockstep: the schedule's formations by tick, applied here (realtime: by rosters).
+        self.switches: dict[int, Scenario] = (
+            dict(formations_in_force(planned)[1:])
+            if planned is not None and self.lockstep and planned.schedule
+            else {}
+        )
         if planned is not None and not self.lockstep:
             self.roster = RosterFollower(planned, self.counters)
             t.subscribe(keys.roster(run), self.inbox.callback(Roster))
@@ -334,6 +342,11 @@ class RobotNode:
             self.removed = True
             self.stop.set()
             return
+        self._become(s)
+
+    def _become(self, s: RunSpec) -> None:
+        """Run membership ``s`` from this tick on: its neighbours, its slot, its controller
+        (the running one's path law carried over)."""
         self.s = s
         self.window = message_window(s)
         new = s.neighbours(self.id)
@@ -636,6 +649,9 @@ class RobotNode:
         tick = self.tick
         # Ticks up to this one are done (a late pose of an earlier one is no use).
         self.pose_ticks = {k for k in self.pose_ticks if k > tick}
+        switched = self.switches.pop(tick, None)
+        if switched is not None:
+            self._become(switched)
         self._deliver(float(tick))
         self.step(tick, tick * self.s.dt)
         self.counters.ticks += 1

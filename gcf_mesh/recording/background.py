@@ -81,6 +81,9 @@ class BackgroundRecorder:
     def membership(self, *args: Any, **kwargs: Any) -> None:
         self._put("membership", False, *args, **kwargs)
 
+    def formation_switch(self, *args: Any, **kwargs: Any) -> None:
+        self._put("formation_switch", False, *args, **kwargs)
+
     def log(self, level: str, message: str, wall: float) -> None:
         self._put("log", False, level, message, wall)
 

@@ -29,6 +29,7 @@ from gcf_mesh.messages import LinkReport, PlantPose, RobotState, VelocityCommand
 from gcf_mesh.netem import LinkStats
 from gcf_mesh.recording.schemas import (
     EVENT,
+    FORMATION,
     FORMATION_ERROR,
     LINK_STATS,
     MEMBERSHIP,
@@ -38,6 +39,7 @@ from gcf_mesh.recording.schemas import (
     SUMMARY,
     VELOCITY_COMMAND,
     EventSample,
+    FormationSwitch,
     LinkSample,
     MembershipChange,
     Record,
@@ -490,6 +492,22 @@ class Recorder:
         change = MembershipChange(kind, robot_id, tick, version, members, group, slot)
         self.write_record("/membership", MEMBERSHIP, change, wall)
         self.log("info", f"robot {robot_id} {'joined' if kind == 'join' else 'left'}", wall)
+
+    def formation_switch(
+        self,
+        tick: int,
+        group: str,
+        source: str,
+        version: int,
+        formation: dict[str, Any],
+        members: dict[str, Any],
+        wall: float,
+    ) -> None:
+        """A formation switch on ``/formation``, with the whole membership from ``tick`` on
+        (what ``gcf-mesh analyze`` replays and measures the re-forming of)."""
+        switch = FormationSwitch(tick, group, source, version, formation, members)
+        self.write_record("/formation", FORMATION, switch, wall)
+        self.log("info", f"formation of {group} switched at tick {tick} ({source})", wall)
 
     def log(self, level: str, message: str, wall: float) -> None:
         self.write(

@@ -23,6 +23,7 @@ channel                        schema                         content
 ``/nodes``                     ``gcf_mesh.NodeStats``         a node's tick and drop counters
 ``/events``                    ``gcf_mesh.Event``             the supervisor's events
 ``/membership``                ``gcf_mesh.Membership``        robots joining or leaving groups
+``/formation``                 ``gcf_mesh.FormationSwitch``   a group's formation switched
 ``/gcf/summary``               ``gcf_mesh.Summary``           the end-of-run summary, once
 =============================  =============================  ================================
 
@@ -81,6 +82,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "EVENT",
+    "FORMATION",
     "FORMATION_ERROR",
     "FOXGLOVE_DIR",
     "FOXGLOVE_MANIFEST",
@@ -97,6 +99,7 @@ __all__ = [
     "EventSample",
     "Field",
     "FollowerError",
+    "FormationSwitch",
     "LinkSample",
     "MembershipChange",
     "Record",
@@ -297,6 +300,17 @@ class MembershipChange(NamedTuple):
     members: dict[str, Any]
     group: str | None
     slot: tuple[float, float] | None
+
+
+class FormationSwitch(NamedTuple):
+    """The source of a ``gcf_mesh.FormationSwitch``."""
+
+    tick: int
+    group: str
+    source: str
+    version: int
+    formation: dict[str, Any]
+    members: dict[str, Any]
 
 
 _T = "Simulation time [s]"
@@ -596,6 +610,49 @@ MEMBERSHIP: Final = Record(
 )
 """``/membership``, from a :class:`MembershipChange`."""
 
+FORMATION: Final = Record(
+    "gcf_mesh.FormationSwitch",
+    "A group's (or the leaders') formation switched; the membership from tick on",
+    (
+        Field(
+            "tick",
+            "integer",
+            "First control tick of the new formation",
+            lambda c: c.tick,
+            minimum=0,
+        ),
+        Field(
+            "group",
+            "string",
+            "Group switched, or 'leaders' for the leaders' formation",
+            lambda c: c.group,
+        ),
+        Field(
+            "source",
+            "string",
+            "What asked for it: the scenario's schedule or a gcf-mesh formation request",
+            lambda c: c.source,
+            enum=("schedule", "request"),
+        ),
+        Field(
+            "version", "integer", "Roster version (0 in lockstep)", lambda c: c.version, minimum=0
+        ),
+        Field(
+            "formation",
+            "object",
+            "The new formation, as a scenario's groups[].formation",
+            lambda c: c.formation,
+        ),
+        Field(
+            "members",
+            "object",
+            "The whole membership from tick on, as Roster.members carries it",
+            lambda c: c.members,
+        ),
+    ),
+)
+"""``/formation``, from a :class:`FormationSwitch`."""
+
 RECORDS: Final[Mapping[str, Record]] = MappingProxyType(
     {
         r.title: r
@@ -609,6 +666,7 @@ RECORDS: Final[Mapping[str, Record]] = MappingProxyType(
             EVENT,
             SUMMARY,
             MEMBERSHIP,
+            FORMATION,
         )
     }
 )
