@@ -30,7 +30,7 @@ from collections.abc import Callable
 from typing import Any
 
 from gcf_mesh.laws import formation
-from gcf_mesh.measurement import TickMeter
+from gcf_mesh.measurement import TickMeter, TickRow
 from gcf_mesh.membership import (
     JoinPlan,
     decode_members,
@@ -139,6 +139,39 @@ class Members:
         if time.time() - self.last_roster >= ROSTER_PERIOD:
             self.publish()
         self._abandon_silent_joins(alive)
+
+    def measured(self, row: TickRow) -> None:
+        """A tick was measured: follow each switch's re-forming (the robots it moved all
+        inside the tolerance since some tick, within the ticks before the next switch)."""
+        for sw in self.switches:
+            if row.tick < sw["tick"] or sw.get("_closed"):
+                continue
+            if any(o["tick"] > sw["tick"] and row.tick >= o["tick"] for o in self.switches):
+                sw["_closed"] = True  # the next switch came: its window is over
+                continue
+            errors = dict(zip(row.followers, row.e_f.tolist(), strict=True))
+            inside = all(abs(errors.get(r, 0.0)) < self.s.tolerance for r in sw["robots"])
+            if not inside:
+                sw["_entered"] = None
+            elif sw.get("_entered") is None:
+                sw["_entered"] = row.tick
+
+    def switch_summary(self) -> list[dict[str, Any]]:
+        """Every switch made, with its re-forming time [s] as the meter saw it live (the
+        figure ``analyze`` and ``sim`` report: :func:`gcf_mesh.laws.slots.switch_report`)."""
+        out = []
+        for sw in self.switches:
+            entered = sw.get("_entered")
+            took = None if entered is None else round((entered - sw["tick"]) * self.s.dt, 6)
+            out.append(
+                {
+                    **{k: v for k, v in sw.items() if not k.startswith("_") and k != "members"},
+                    "t": round(sw["tick"] * self.s.dt, 6),
+                    "reformed": took is not None,
+                    "reform_time": took,
+                }
+            )
+        return out
 
     def _scheduled(self) -> None:
         """Realtime: a scheduled switch is decided twice the roster lead before its tick, so

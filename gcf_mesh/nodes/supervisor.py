@@ -320,6 +320,8 @@ class Supervisor:
             if self.recorder is not None:
                 self.recorder.tick(row, time.time())
             self.members.check_newcomers(self._t())
+            if self.members.switches:
+                self.members.measured(row)
             _, overall = self.meter.convergence()
             if overall != self.converged_at:
                 self.converged_at = overall
@@ -524,6 +526,7 @@ class Supervisor:
             "lost": self.lost,
             "joins": {str(rid): info for rid, info in self.members.joins.items()},
             "members": list(self.members.current.ids),
+            **({"switches": self.members.switch_summary()} if self.members.switches else {}),
             "events": list(self.events),
             "pose_digest": m.digest,
             "final_poses": {str(i): list(p) for i, p in m.final.items()},
