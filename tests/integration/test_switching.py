@@ -1,0 +1,93 @@
+"""Formation switching with real processes (issue 13, item 2): the shipped scheduled
+wedge -> column -> wedge switch under ``gcf-mesh up`` in lockstep equals ``gcf-mesh sim``
+at every tick, and in realtime every node switches at the schedule's ticks, a robot that
+joins after the switch is planned into the column, and ``analyze`` gives the live figures."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from gcf_mesh.analysis.analyze import analyze_file, pose_history, robot_ids
+from gcf_mesh.laws import law_of, load_scenario
+from gcf_mesh.membership import decode_members
+from gcf_mesh.recording.reader import read_recording
+from gcf_mesh.scenario import Scenario
+from tests.integration.conftest import await_join, run_started, scenario_file, sleep_until
+
+pytestmark = pytest.mark.integration
+
+SHIPPED = "switch_wedge_column.yaml"
+
+
+def _figures(switches: list[dict[str, Any]]) -> list[tuple[int, str, float | None]]:
+    return [(sw["tick"], sw["group"], sw["reform_time"]) for sw in switches]
+
+
+def test_the_scheduled_switch_in_lockstep_equals_sim_at_every_tick(up: Any, tmp_path: Path) -> None:
+    path = scenario_file(tmp_path, SHIPPED, "lockstep", clock={"mode": "lockstep"})
+    rc, summary, err = up(path, run="switch-lockstep").finish(timeout=300)
+    assert rc == 0, err
+    assert summary is not None
+    spec = load_scenario(path)
+    run = law_of(spec).simulate(spec)
+    sim = run.summary()
+    assert summary["ticks"] == spec.steps + 1
+    assert summary["convergence_time"] == pytest.approx(sim["convergence_time"])
+    assert _figures(summary["switches"]) == _figures(sim["switches"])
+    # Every recorded pose of every tick, switch ticks included, is sim's to 1e-9.
+    a = analyze_file(summary["recording"])
+    times, poses, _, _ = pose_history(a)
+    order = [spec.index(r) for r in robot_ids(a)]
+    assert times.size == spec.steps + 1
+    assert np.abs(poses - run.poses[:, :, order]).max() < 1e-9
+    report = a.report()
+    assert _figures(report["switches"]) == _figures(sim["switches"])
+    assert report["convergence_time"] == sim["convergence_time"]
+
+
+def test_a_realtime_run_switches_on_schedule_and_a_join_keeps_the_column(
+    up: Any, robots: Any, tmp_path: Path
+) -> None:
+    path = scenario_file(
+        tmp_path, SHIPPED, "realtime", clock={"mode": "realtime", "time_scale": 1.0}
+    )
+    u = up(path, run="switch-realtime")
+    mesh = u.mesh()
+    start = run_started(u)
+    # 17 s into the run: the column is in force since 15 s.
+    sleep_until(start + 17.0)
+    joiner = robots(
+        "--connect", mesh["join_endpoints"][0], "--run", mesh["run"], "--id", "40", "--group", "c"
+    )
+    line, joiner_err = await_join(joiner, "robot 40 to join")
+    assert "as robot 40, group c" in line, line
+    rc, summary, err = u.finish(timeout=180)
+    assert joiner.wait(20) == 0, joiner_err
+    assert rc in (0, 1), err
+    assert summary is not None
+    switched = [e for e in summary["events"] if e["event"] == "formation_switched"]
+    assert [(e["group"], e["tick"]) for e in switched] == [
+        (g, k) for k in (300, 600) for g in ("a", "b", "c", "leaders")
+    ]
+    join = summary["joins"]["40"]
+    assert 300 < join["tick"] < 600
+    # The join was planned into the column: group c's robots on its leader's line.
+    rec = read_recording(summary["recording"], topics={"/membership", "/formation"})
+    base = load_scenario(path)
+    assert isinstance(base, Scenario)
+    joined = decode_members(base, rec.messages["/membership"][0]["members"])
+    c = joined.group_of(3)
+    assert 40 in c.members and c.shape == "column"
+    assert {round(joined.slots[m][1], 9) for m in c.members} == {round(joined.slots[3][1], 9)}
+    # Every switch re-formed before the next one (or the end), live and replayed alike.
+    for sw in summary["switches"]:
+        assert sw["reformed"], json.dumps(summary["switches"])
+    assert [m["tick"] for m in rec.messages["/formation"]] == [300] * 4 + [600] * 4
+    report = analyze_file(summary["recording"]).report()
+    assert _figures(report["switches"]) == _figures(summary["switches"])
+    assert report["convergence_time"] == summary["convergence_time"]
