@@ -9,6 +9,7 @@ too: ``gcf-mesh: error: ...``.
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import sys
@@ -911,6 +912,67 @@ def robot(
         _check_run_name(run)
     code = join_session(
         connect, want, overrides, run, timeout, started, lambda line: typer.echo(line, err=True)
+    )
+    raise typer.Exit(code)
+
+
+@app.command("formation")
+def formation_cmd(
+    run: Annotated[str, typer.Argument(help="Run whose formation to switch.")],
+    group: Annotated[
+        str, typer.Option("--group", help="Group to switch, or 'leaders' (leaders' formation).")
+    ],
+    shape: Annotated[str, typer.Option("--shape", help="New shape, e.g. wedge, column, line.")],
+    connect: Annotated[
+        list[str], typer.Option("--connect", help="Router endpoint, e.g. tcp/HOST:PORT.")
+    ],
+    spacing: Annotated[
+        float | None,
+        typer.Option("--spacing", help="Spacing [m] (default: the group's own)."),
+    ] = None,
+    user: Annotated[
+        str | None, typer.Option("--user", help="User name (or $GCF_MESH_USER).")
+    ] = None,
+    password_file: Annotated[
+        Path | None,
+        typer.Option("--password-file", help="File whose first line is the password."),
+    ] = None,
+    ca: Annotated[Path | None, typer.Option("--ca", help="CA certificate (TLS).")] = None,
+    cert: Annotated[Path | None, typer.Option("--cert", help="Own certificate (mTLS).")] = None,
+    key: Annotated[Path | None, typer.Option("--key", help="Own private key (mTLS).")] = None,
+    timeout: Annotated[
+        float, typer.Option("--timeout", help="Seconds to wait for the supervisor's answer.")
+    ] = 10.0,
+) -> None:
+    """Switch a group's formation in a running realtime mesh: the supervisor checks the
+    request, re-assigns the slots by travel and every node switches at one tick.
+
+    On a mesh with --users only an operator-NAME user may change formations. Exit 0 when
+    switched, 2 on bad arguments, 3 if refused (the reason is printed), unanswered or the
+    router refused the session, 130 if interrupted.
+    """
+    from gcf_mesh.nodes.formation_client import request_formation
+    from gcf_mesh.security import client_overrides
+
+    _check_run_name(run)
+    if spacing is not None and not (0 < spacing < math.inf):
+        _fail(f"--spacing: expected a number > 0, got {spacing:g}")
+    formation: dict[str, object] = {"shape": shape}
+    if spacing is not None:
+        formation["spacing"] = spacing
+    try:
+        overrides = client_overrides(user, password_file, ca, cert, key)
+    except ValueError as exc:
+        _fail(str(exc))
+    code = request_formation(
+        connect,
+        overrides,
+        run,
+        group,
+        formation,
+        timeout,
+        lambda line: typer.echo(line, err=True),
+        typer.echo,
     )
     raise typer.Exit(code)
 

@@ -27,6 +27,9 @@ __all__ = [
     "alive_robots",
     "alive_supervisor",
     "control",
+    "formation",
+    "formation_all",
+    "formation_answer",
     "join",
     "join_all",
     "link_stats",
@@ -160,6 +163,23 @@ def join(run: str, nonce: str) -> str:
 def join_all(run: str) -> str:
     """Every join request: ``gcf/<run>/join/*``."""
     return f"{_base(run)}/join/*"
+
+
+def formation(run: str, nonce: str) -> str:
+    """A request to switch a formation (``gcf-mesh formation``):
+    ``gcf/<run>/formation/<nonce>``."""
+    return f"{_base(run)}/formation/{_node_name(nonce)}"
+
+
+def formation_all(run: str) -> str:
+    """Every formation request: ``gcf/<run>/formation/*``."""
+    return f"{_base(run)}/formation/*"
+
+
+def formation_answer(run: str, nonce: str) -> str:
+    """The supervisor's answer to formation request ``nonce``:
+    ``gcf/<run>/formation-answer/<nonce>``."""
+    return f"{_base(run)}/formation-answer/{_node_name(nonce)}"
 
 
 def roster(run: str) -> str:

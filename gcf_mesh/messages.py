@@ -62,6 +62,8 @@ __all__ = [
     "MESSAGE_TYPES",
     "SCHEMA_VERSION",
     "Control",
+    "FormationAnswer",
+    "FormationRequest",
     "JoinRequest",
     "LinkReport",
     "Message",
@@ -331,6 +333,65 @@ class JoinRequest:
 
 
 @dataclass(frozen=True, slots=True)
+class FormationRequest:
+    """A request to switch a group's formation in a running mesh (``gcf-mesh formation``),
+    re-sent until answered.
+
+    Parameters
+    ----------
+    nonce : str
+        The request's own name (also the last chunk of its key), as a join request's.
+    wall : float
+        Sender's wall clock when sending [s], in ``[0, MAX_WALL]``.
+    group : str
+        The group's name, or ``"leaders"`` for the leaders' formation; 1 to ``MAX_NAME``
+        characters.
+    formation : dict
+        The new formation as a scenario's ``groups[].formation`` (``shape``, ``spacing``,
+        ``assign``); checked by the supervisor (:func:`gcf_mesh.scenario.switch_formation`),
+        here only its size, as a join request's ``want``.
+    """
+
+    TYPE: ClassVar[str] = "formation"
+    nonce: str
+    wall: float
+    group: str
+    formation: dict[str, object]
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+
+@dataclass(frozen=True, slots=True)
+class FormationAnswer:
+    """The supervisor's answer to a :class:`FormationRequest`.
+
+    Parameters
+    ----------
+    nonce : str
+        The request's nonce.
+    wall : float
+        Supervisor's wall clock [s].
+    accepted : bool
+        Whether the switch was made.
+    tick : int
+        The control tick it takes effect at (0 when refused), in ``[0, MAX_TICK]``.
+    reason : str
+        What was done, or why not: 1 to ``MAX_REASON`` characters.
+    """
+
+    TYPE: ClassVar[str] = "formation_answer"
+    nonce: str
+    wall: float
+    accepted: bool
+    tick: int
+    reason: str
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+
+@dataclass(frozen=True, slots=True)
 class Roster:
     """The supervisor's membership of a running mesh, re-sent once a second and on change.
 
@@ -371,7 +432,15 @@ class Roster:
 
 
 Message: TypeAlias = (
-    RobotState | VelocityCommand | PlantPose | Control | LinkReport | JoinRequest | Roster
+    RobotState
+    | VelocityCommand
+    | PlantPose
+    | Control
+    | LinkReport
+    | JoinRequest
+    | Roster
+    | FormationRequest
+    | FormationAnswer
 )
 M = TypeVar("M", bound=Message)
 
@@ -383,6 +452,8 @@ _CLASSES: tuple[type[Message], ...] = (
     LinkReport,
     JoinRequest,
     Roster,
+    FormationRequest,
+    FormationAnswer,
 )
 
 MESSAGE_TYPES: Mapping[str, type[Message]] = MappingProxyType({c.TYPE: c for c in _CLASSES})
@@ -621,6 +692,12 @@ def _tree(name: str, value: object, max_nodes: int, max_depth: int, max_text: in
     return walk(value, 0)
 
 
+def _flag(name: str, value: object) -> bool:
+    if type(value) is not bool:
+        raise ValueError(f"{name} must be true or false, got {_describe(value)}")
+    return value
+
+
 def _map(name: str, value: object) -> dict[str, object]:
     if type(value) is not dict:
         if not isinstance(value, Mapping):
@@ -693,6 +770,19 @@ _CHECKS: dict[type, dict[str, _Check]] = {
         "overflow": _count,
     },
     JoinRequest: {"nonce": _chunk, "wall": _wall, "started": _wall, "want": _want},
+    FormationRequest: {
+        "nonce": _chunk,
+        "wall": _wall,
+        "group": _text(MAX_NAME),
+        "formation": _want,
+    },
+    FormationAnswer: {
+        "nonce": _chunk,
+        "wall": _wall,
+        "accepted": _flag,
+        "tick": _tick,
+        "reason": _text(MAX_REASON),
+    },
     Roster: {
         "version": _count,
         "effective_tick": _tick,

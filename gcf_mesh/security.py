@@ -19,6 +19,8 @@ from pathlib import Path
 from typing import Any
 
 __all__ = [
+    "MESH_USER",
+    "OPERATOR_USER",
     "PASSWORD_ENV",
     "ROBOT_USER",
     "SITE_USER",
@@ -223,13 +225,19 @@ def client_overrides(
 
 ROBOT_USER = re.compile(r"robot-?([1-9][0-9]*)")
 """User names of robots: ``robot-N`` (or ``robotN``) may act only as robot ``N``."""
+OPERATOR_USER = re.compile(r"operator-[A-Za-z0-9_.-]+")
+"""User names of operators (``operator-NAME``): they may change a running mesh's formations
+(``gcf-mesh formation``) and nothing else; robots may not."""
+MESH_USER = re.compile(rf"{ROBOT_USER.pattern}|{OPERATOR_USER.pattern}")
+"""What a ``--users`` file may name: robots and operators."""
 SITE_USER = re.compile(r"site-[A-Za-z0-9_.-]+")
 """User names of other sites' routers (``site-NAME``), trusted with everything."""
 
 
-def read_users(path: str | Path, names: re.Pattern[str] = ROBOT_USER) -> dict[str, str]:
+def read_users(path: str | Path, names: re.Pattern[str] = MESH_USER) -> dict[str, str]:
     """The ``user:password`` lines of a Zenoh dictionary file; every user name must match
-    ``names`` (robots: ``robot-N``). Raises ``ValueError`` naming the file and line."""
+    ``names`` (robots ``robot-N`` and operators ``operator-NAME``). Raises ``ValueError``
+    naming the file and line."""
     try:
         text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
@@ -273,7 +281,8 @@ def access_control(
     (the router a site router connects to, over mutual TLS) may do anything; a robot user
     ``robot-N`` may read everything under ``gcf/`` but publish only its own keys
     (``gcf/<run>/robot/N/**``, its link statistics), its join requests and its liveliness
-    token.
+    token; an operator ``operator-NAME`` (among ``robot_users``) may read everything and
+    publish only formation requests (``gcf/<run>/formation/*``).
 
     Everything else is denied (``default_permission: deny``; in Zenoh 1.10 a matching deny
     rule beats an allow, so the policy is built from allows only).
@@ -310,9 +319,28 @@ def access_control(
             subjects.append({"id": sid, kind: list(names)})
             policies.append({"id": sid, "subjects": [sid], "rules": ["mesh"]})
     for user in robot_users:
+        if OPERATOR_USER.fullmatch(user):
+            rules.append(
+                {
+                    "id": f"{user}-formation",
+                    "permission": "allow",
+                    "flows": ["ingress"],
+                    "messages": ["put"],
+                    "key_exprs": [f"gcf/{run}/formation/*"],
+                }
+            )
+            subjects.append({"id": user, "usernames": [user]})
+            policies.append(
+                {
+                    "id": user,
+                    "subjects": [user],
+                    "rules": [f"{user}-formation", "robots-read", "robots-receive"],
+                }
+            )
+            continue
         match = ROBOT_USER.fullmatch(user)
         if match is None:
-            raise ValueError(f"user {user!r} is not named robot-N")
+            raise ValueError(f"user {user!r} is not named robot-N or operator-NAME")
         rid = int(match.group(1))
         rules += [
             {

@@ -39,7 +39,7 @@ from gcf_mesh.membership import (
     plan_join,
     plan_leave,
 )
-from gcf_mesh.messages import JoinRequest, Roster, encode, short_reason
+from gcf_mesh.messages import FormationRequest, JoinRequest, Roster, encode, short_reason
 from gcf_mesh.nodes.runtime import ROSTER_LEAD, roster_lead
 from gcf_mesh.recording.background import BackgroundRecorder
 from gcf_mesh.scenario import RunSpec, Switch, moved_by, switch_formation
@@ -56,6 +56,9 @@ REPLIES_KEPT = 64  # join answers the roster carries (the newest)
 REPLIES_REMEMBERED = 1024  # join answers kept to recognise repeats (the newest)
 JOIN_RATE = 2.0  # joins admitted per second at most, on average ...
 JOIN_BURST = 4.0  # ... and at most this many at once
+FORMATION_RATE = 1.0  # formation requests decided per second at most, on average ...
+FORMATION_BURST = 3.0  # ... and at most this many at once
+ANSWERS_REMEMBERED = 256  # formation answers kept to answer repeats (the newest)
 
 Event = Callable[..., None]
 """``event(kind, robot=None, **fields)``: the supervisor's event (printed, kept, recorded)."""
@@ -97,6 +100,11 @@ class Members:
         self.join_refill = time.time()
         self.joins_rate_limited = 0
         self.switches: list[dict[str, Any]] = []  # every switch made, for the summary
+        self.answers: dict[str, tuple[bool, int, str]] = {}  # formation requests answered
+        self.formation_tokens = FORMATION_BURST
+        self.formation_refill = time.time()
+        self.formations_refused = 0
+        self.formations_rate_limited = 0
         planned = formation(scenario)
         self.schedule: list[Switch] = list(planned.schedule) if planned is not None else []
         if planned is not None and scenario.clock.mode != "realtime":
@@ -172,6 +180,45 @@ class Members:
                 }
             )
         return out
+
+    def request(self, msg: FormationRequest) -> tuple[bool, int, str] | None:
+        """Decide a formation request (``gcf-mesh formation``, its key already checked to be
+        its nonce's): ``(accepted, tick, reason)``, the same again for a repeat; None when it
+        goes unanswered (before the start, or over the rate: the client asks again)."""
+        if msg.nonce in self.answers:
+            return self.answers[msg.nonce]
+        if self.start_wall is None:
+            return None
+        now = time.time()
+        self.formation_tokens = min(
+            FORMATION_BURST, self.formation_tokens + (now - self.formation_refill) * FORMATION_RATE
+        )
+        self.formation_refill = now
+        if self.formation_tokens < 1.0:
+            self.formations_rate_limited += 1
+            return None
+        self.formation_tokens -= 1.0
+        data = dict(msg.formation)
+        current = formation(self.current)
+        if "spacing" not in data and current is not None:
+            # Without a spacing, a shaped group keeps its own.
+            own = next((g for g in current.groups if g.name == msg.group), None)
+            if own is not None and own.shape is not None:
+                data["spacing"] = own.spacing
+        result = self.switch(msg.group, data, "request", where="request")
+        if isinstance(result, str):
+            self.formations_refused += 1
+            answer = (False, 0, short_reason(result))
+        else:
+            answer = (
+                True,
+                result,
+                f"{msg.group} switches at tick {result} (t = {result * self.s.dt:.2f} s)",
+            )
+        self.answers[msg.nonce] = answer
+        while len(self.answers) > ANSWERS_REMEMBERED:
+            del self.answers[next(iter(self.answers))]
+        return answer
 
     def _scheduled(self) -> None:
         """Realtime: a scheduled switch is decided twice the roster lead before its tick, so

@@ -36,6 +36,8 @@ from gcf_mesh.laws import formation, law_of
 from gcf_mesh.limits import MAX_ROBOTS
 from gcf_mesh.messages import (
     Control,
+    FormationAnswer,
+    FormationRequest,
     JoinRequest,
     LinkReport,
     PlantPose,
@@ -120,6 +122,7 @@ class Supervisor:
         )
         transport.subscribe(keys.link_stats_all(run), self.inbox.callback(LinkReport))
         transport.subscribe(keys.join_all(run), self.inbox.callback(JoinRequest))
+        transport.subscribe(keys.formation_all(run), self.inbox.callback(FormationRequest))
         transport.watch_liveliness(keys.alive_all(run), self._on_alive)
         self.control = transport.publisher(keys.control(run), command=True)
         self.members = Members(
@@ -302,6 +305,11 @@ class Supervisor:
                 self.inbox.count_malformed()
             else:
                 self.members.join(msg, wall)
+        elif isinstance(msg, FormationRequest):
+            if key.rsplit("/", 1)[-1] != msg.nonce:
+                self.inbox.count_malformed()
+            else:
+                self._answer_formation(msg)
         elif isinstance(msg, LinkReport):
             if msg.node != key.rsplit("/", 1)[-1] or msg.node not in self.nodes:
                 self.rejected["unknown_node"] += 1  # made up: not in the summary's nodes
@@ -309,6 +317,30 @@ class Supervisor:
             self.reports[msg.node] = msg
             if rec is not None:
                 rec.link_report(msg, wall)
+
+    def _answer_formation(self, msg: FormationRequest) -> None:
+        """Decide a formation request (:meth:`~gcf_mesh.nodes.members.Members.request`) and
+        answer it on its own key."""
+        answer = self.members.request(msg)
+        if answer is None:
+            return
+        accepted, tick, reason = answer
+        # One publisher per answer, closed at once: a request's key is its own.
+        pub = self.t.publisher(keys.formation_answer(self.run, msg.nonce), command=True)
+        try:
+            pub.put(
+                encode(
+                    FormationAnswer(
+                        nonce=msg.nonce,
+                        wall=time.time(),
+                        accepted=accepted,
+                        tick=tick,
+                        reason=reason,
+                    )
+                )
+            )
+        finally:
+            pub.close()
 
     def _measure_ready_ticks(self) -> str | None:
         """Measure ready ticks one by one; stop at the first after which the run is done
@@ -523,6 +555,14 @@ class Supervisor:
             # Messages the supervisor itself had no time for (its inbox full: it fell behind).
             "overflow": self.counters.overflow,
             "joins_rate_limited": self.members.joins_rate_limited,
+            **(
+                {
+                    "formations_refused": self.members.formations_refused,
+                    "formations_rate_limited": self.members.formations_rate_limited,
+                }
+                if self.members.answers or self.members.formations_rate_limited
+                else {}
+            ),
             "lost": self.lost,
             "joins": {str(rid): info for rid, info in self.members.joins.items()},
             "members": list(self.members.current.ids),

@@ -197,6 +197,9 @@ def test_every_message_validates_against_the_schema_of_its_channel(tmp_path: Pat
     rec.event("robot_lost", 1001.5, t=0.6, robot_id=2, detail={"age": 0.4})
     rec.membership("join", 6, 12, 1, {"robots": []}, 1002.0, group="B", slot=(-2.0, 1.0))
     rec.membership("leave", 6, 20, 2, {}, 1003.0)
+    rec.formation_switch(
+        30, "leaders", "schedule", 3, {"shape": "column", "spacing": 1.5}, {"robots": []}, 1003.0
+    )
     rec.log("error", "a line", 1003.0)
     rec.summary({"ticks": 12, "convergence_time": None}, 1004.0)
     rec.close()
