@@ -29,6 +29,7 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
+from gcf_mesh.errors import ScenarioError
 from gcf_mesh.laws import formation
 from gcf_mesh.measurement import TickMeter, TickRow
 from gcf_mesh.membership import (
@@ -253,8 +254,10 @@ class Members:
             after = switch_formation(current, group, data, where)
             decode_members(current, encode_members(after))  # what every node will rebuild
         except ValueError as exc:
-            self.event("switch_refused", group=group, source=source, reason=str(exc))
-            return str(exc)
+            # A scenario error names the run's file, which is the supervisor's, not the asker's.
+            why = f"{exc.field}: {exc.message}" if isinstance(exc, ScenarioError) else str(exc)
+            self.event("switch_refused", group=group, source=source, reason=why)
+            return why
         tick = self._change(after, at)
         info = {
             "tick": tick,

@@ -14,6 +14,8 @@ from gcf_mesh.messages import (
     MESSAGE_TYPES,
     SCHEMA_VERSION,
     Control,
+    FormationAnswer,
+    FormationRequest,
     JoinRequest,
     LinkReport,
     Message,
@@ -160,6 +162,8 @@ def test_message_types_table() -> None:
         "links": LinkReport,
         "join": JoinRequest,
         "roster": Roster,
+        "formation": FormationRequest,
+        "formation_answer": FormationAnswer,
     }
 
 

@@ -39,6 +39,7 @@ OURS = (
     "gcf_mesh.Event",
     "gcf_mesh.Summary",
     "gcf_mesh.Membership",
+    "gcf_mesh.FormationSwitch",
 )
 OPTIONAL = {
     "gcf_mesh.Event": {"t", "robot_id"},
@@ -203,6 +204,17 @@ VALID: dict[str, list[dict[str, Any]]] = {
             "version": 2,
             "members": {},
         },
+    ],
+    "gcf_mesh.FormationSwitch": [
+        {
+            "timestamp": TS,
+            "tick": 300,
+            "group": "leaders",
+            "source": "schedule",
+            "version": 0,
+            "formation": {"shape": "column", "spacing": 4.5},
+            "members": {"robots": [], "groups": []},
+        }
     ],
 }
 

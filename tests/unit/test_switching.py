@@ -461,3 +461,106 @@ def test_copy_of_base_data_is_untouched() -> None:
     b = copy.deepcopy(a)
     _with_schedule([])
     assert a == b and math.isfinite(a["time"]["duration"])
+
+
+# --- On demand: gcf-mesh formation's requests at the supervisor -----------------------------
+
+
+def _live_supervisor() -> tuple[Supervisor, list[dict[str, Any]]]:
+    s = load_scenario(CONFIGS / "fig12_grouped.yaml")
+    s = dataclasses.replace(s, clock=ClockSpec(mode="realtime", time_scale=1.0))
+    lines: list[dict[str, Any]] = []
+    sup = Supervisor(s, MemoryTransport(MemoryBus()), "od", StopFlag(install=False), lines.append)
+    sup.members.tick_now = lambda: 100
+    sup.members.start(time.time())
+    return sup, lines
+
+
+def _ask_switch(sup: Supervisor, nonce: str, group: str, formation: dict[str, object]) -> None:
+    from gcf_mesh import keys
+    from gcf_mesh.messages import FormationRequest
+
+    msg = FormationRequest(nonce=nonce, wall=time.time(), group=group, formation=formation)
+    sup._handle(keys.formation("od", nonce), msg, time.time())
+
+
+def test_a_formation_request_is_checked_applied_and_answered_once(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from gcf_mesh.nodes import members as members_mod
+
+    monkeypatch.setattr(members_mod, "FORMATION_BURST", 100.0)  # not the rate limit's test
+    sup, lines = _live_supervisor()
+    answers: list[Any] = []
+    from gcf_mesh import keys
+    from gcf_mesh.messages import FormationAnswer, decode
+
+    sup.t.subscribe(
+        "gcf/od/formation-answer/*", lambda k, p: answers.append(decode(p, FormationAnswer))
+    )
+    _ask_switch(sup, "ok1", "b", {"shape": "column"})  # spacing: the group's own
+    assert answers[-1].accepted and answers[-1].tick == 100 + roster_lead(sup.s)
+    assert _formation(sup.members.current).group_of(6).shape == "column"
+    version = sup.members.version
+    _ask_switch(sup, "ok1", "b", {"shape": "column"})  # a repeat: the same answer, no change
+    assert answers[-1] == dataclasses.replace(answers[-2], wall=answers[-1].wall)
+    assert answers[-1].tick == answers[-2].tick and sup.members.version == version
+    for nonce, group, formation, words in [
+        ("bad1", "zz", {"shape": "wedge", "spacing": 1.0}, "no group 'zz'"),
+        ("bad2", "a", {"shape": "blob", "spacing": 1.0}, "expected one of"),
+        ("bad3", LEADERS, {"shape": "line"}, "request.spacing: is required"),
+    ]:
+        _ask_switch(sup, nonce, group, formation)
+        assert not answers[-1].accepted and words in answers[-1].reason, answers[-1]
+        assert "fig12" not in answers[-1].reason  # the supervisor's file is not the asker's
+    assert sup.members.formations_refused == 3 and sup.members.version == version
+    # A request whose key is not its nonce's is malformed, not answered.
+    from gcf_mesh.messages import FormationRequest
+
+    forged = FormationRequest(nonce="x1", wall=time.time(), group="a", formation={})
+    before = len(answers)
+    sup._handle(keys.formation("od", "x2"), forged, time.time())
+    assert len(answers) == before and sup.counters.malformed == 1
+    assert [e["event"] for e in lines if "switch" in e.get("event", "")] == [
+        "formation_switched",
+        "switch_refused",
+        "switch_refused",
+        "switch_refused",
+    ]
+
+
+def test_formation_requests_are_rate_limited(monkeypatch: pytest.MonkeyPatch) -> None:
+    from gcf_mesh.nodes import members as members_mod
+
+    monkeypatch.setattr(members_mod, "FORMATION_RATE", 0.0)
+    sup, _ = _live_supervisor()
+    for n in range(10):
+        _ask_switch(sup, f"n{n}", "a", {"shape": "line", "spacing": 1.0 + n / 10})
+    assert len(sup.members.answers) == int(members_mod.FORMATION_BURST)
+    assert sup.members.formations_rate_limited == 10 - int(members_mod.FORMATION_BURST)
+
+
+def test_only_operators_may_put_formation_requests() -> None:
+    from gcf_mesh.security import access_control
+
+    acl = access_control("r", ["robot-3", "operator-ann"], ["gcf-mesh"])["access_control"]
+    rules = {r["id"]: r for r in acl["rules"]}
+    policies = {p["id"]: p["rules"] for p in acl["policies"]}
+    assert policies["operator-ann"] == ["operator-ann-formation", "robots-read", "robots-receive"]
+    assert rules["operator-ann-formation"]["key_exprs"] == ["gcf/r/formation/*"]
+    assert rules["operator-ann-formation"]["messages"] == ["put"]
+    robot_keys = [k for rid in policies["robot-3"] for k in rules[rid].get("key_exprs", [])]
+    assert not any("formation" in k for k in robot_keys)
+    with pytest.raises(ValueError, match="robot-N or operator-NAME"):
+        access_control("r", ["ann"], [])
+
+
+def test_a_users_file_may_name_operators(tmp_path: Path) -> None:
+    from gcf_mesh.security import read_users
+
+    users = tmp_path / "users.txt"
+    users.write_text("robot-2:a\noperator-ann:b\n")
+    assert read_users(users) == {"robot-2": "a", "operator-ann": "b"}
+    users.write_text("admin:c\n")
+    with pytest.raises(ValueError, match="line 1: user 'admin' is not named"):
+        read_users(users)

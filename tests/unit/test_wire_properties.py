@@ -30,6 +30,8 @@ from gcf_mesh.messages import (
     MESSAGE_TYPES,
     SCHEMA_VERSION,
     Control,
+    FormationAnswer,
+    FormationRequest,
     JoinRequest,
     LinkReport,
     Message,
@@ -155,6 +157,24 @@ MESSAGES: dict[type[Message], st.SearchStrategy[Any]] = {
         scenario=st.text(min_size=1, max_size=200),
         members=small_tables,
         replies=st.dictionaries(names, st.one_of(ids, st.text(min_size=1, max_size=80))),
+    ),
+    FormationRequest: st.builds(
+        FormationRequest,
+        nonce=names,
+        wall=walls,
+        group=st.text(min_size=1, max_size=20),
+        formation=st.dictionaries(
+            st.sampled_from(["shape", "spacing", "assign", "members", "offset"]),
+            st.one_of(st.text(max_size=20), _real(1e6), st.lists(_real(1e6), max_size=3)),
+        ),
+    ),
+    FormationAnswer: st.builds(
+        FormationAnswer,
+        nonce=names,
+        wall=walls,
+        accepted=st.booleans(),
+        tick=ticks,
+        reason=st.text(min_size=1, max_size=80),
     ),
 }
 
@@ -318,6 +338,12 @@ EXAMPLES: dict[type[Message], Message] = {
         node="plant", wall=1.7e9, links={}, malformed=0, ticks=1, missed=0, skipped=0
     ),
     JoinRequest: JoinRequest(nonce="host-1-ab", wall=1.7e9, started=1.7e9, want={"id": 4}),
+    FormationRequest: FormationRequest(
+        nonce="host-1-ab", wall=1.7e9, group="b", formation={"shape": "column", "spacing": 1.5}
+    ),
+    FormationAnswer: FormationAnswer(
+        nonce="host-1-ab", wall=1.7e9, accepted=True, tick=310, reason="b switches at tick 310"
+    ),
     Roster: Roster(
         version=1,
         effective_tick=10,
