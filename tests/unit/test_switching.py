@@ -505,11 +505,12 @@ def test_a_formation_request_is_checked_applied_and_answered_once(
     _ask_switch(sup, "ok1", "b", {"shape": "column"})  # a repeat: the same answer, no change
     assert answers[-1] == dataclasses.replace(answers[-2], wall=answers[-1].wall)
     assert answers[-1].tick == answers[-2].tick and sup.members.version == version
-    for nonce, group, formation, words in [
+    bad: list[tuple[str, str, dict[str, object], str]] = [
         ("bad1", "zz", {"shape": "wedge", "spacing": 1.0}, "no group 'zz'"),
         ("bad2", "a", {"shape": "blob", "spacing": 1.0}, "expected one of"),
         ("bad3", LEADERS, {"shape": "line"}, "request.spacing: is required"),
-    ]:
+    ]
+    for nonce, group, formation, words in bad:
         _ask_switch(sup, nonce, group, formation)
         assert not answers[-1].accepted and words in answers[-1].reason, answers[-1]
         assert "fig12" not in answers[-1].reason  # the supervisor's file is not the asker's
