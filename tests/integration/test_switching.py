@@ -6,6 +6,8 @@ joins after the switch is planned into the column, and ``analyze`` gives the liv
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +50,20 @@ def test_the_scheduled_switch_in_lockstep_equals_sim_at_every_tick(up: Any, tmp_
     report = a.report()
     assert _figures(report["switches"]) == _figures(sim["switches"])
     assert report["convergence_time"] == sim["convergence_time"]
+    # The text report lists the switches; the plots are written with them marked.
+    plots = tmp_path / "plots"
+    proc = subprocess.run(
+        [sys.executable, "-m", "gcf_mesh", "analyze", summary["recording"], "--plot", str(plots)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "re-formed in" in proc.stdout
+    assert sum(line.split()[-2:] == ["12.20", "s"] for line in proc.stdout.splitlines()) == 2
+    for name in ("trajectories.png", "e_f.png"):
+        assert (plots / name).stat().st_size > 10_000
 
 
 def test_a_realtime_run_switches_on_schedule_and_a_join_keeps_the_column(

@@ -565,3 +565,36 @@ def test_a_users_file_may_name_operators(tmp_path: Path) -> None:
     users.write_text("admin:c\n")
     with pytest.raises(ValueError, match="line 1: user 'admin' is not named"):
         read_users(users)
+
+
+# --- What a user sees ------------------------------------------------------------------------
+
+
+def test_sim_prints_the_switch_table_and_marks_the_plot(tmp_path: Path) -> None:
+    png = tmp_path / "switch.png"
+    proc = subprocess.run(
+        [sys.executable, "-m", "gcf_mesh", "sim", str(SHIPPED), "--plot", str(png)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    head = next(n for n, line in enumerate(lines) if "re-formed in" in line)
+    table = [line.split() for line in lines[head + 1 : head + 9]]
+    assert table[0] == ["15.00", "s", "a", "column", "1.5", "m", "schedule", "3.15", "s"]
+    assert table[7] == ["30.00", "s", "leaders", "line", "4", "m", "schedule", "12.20", "s"]
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    as_json = subprocess.run(
+        [sys.executable, "-m", "gcf_mesh", "sim", str(SHIPPED), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    switches = json.loads(as_json.stdout)["switches"]
+    assert [(s["t"], s["group"], s["reform_time"]) for s in switches][3::4] == [
+        (15.0, "leaders", 8.5),
+        (30.0, "leaders", 12.2),
+    ]
