@@ -155,6 +155,13 @@ def validate(file: ScenarioArg) -> None:
         f"{file}: ok: scenario {s.name!r}, {len(s.robots)} robots in {len(f.groups)} group(s), "
         f"{f.topology_mode} topology, path leader {f.path_leader}, {law}"
     )
+    if f.schedule:
+        at = sorted({sw.tick * f.dt for sw in f.schedule})
+        typer.echo(
+            f"schedule: {len(f.schedule)} formation switch(es) at t = "
+            + ", ".join(f"{t:.2f}" for t in at)
+            + " s"
+        )
 
 
 def _matrix(m: np.ndarray) -> str:

@@ -570,6 +570,14 @@ def test_a_users_file_may_name_operators(tmp_path: Path) -> None:
 # --- What a user sees ------------------------------------------------------------------------
 
 
+def test_validate_lists_the_schedule(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        app(["validate", str(SHIPPED)], prog_name="gcf-mesh")
+    assert info.value.code == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[-1] == "schedule: 8 formation switch(es) at t = 15.00, 30.00 s"
+
+
 def test_sim_prints_the_switch_table_and_marks_the_plot(tmp_path: Path) -> None:
     png = tmp_path / "switch.png"
     proc = subprocess.run(
