@@ -74,8 +74,9 @@ LEADERS = "leaders"
 """What a ``schedule`` entry (or ``gcf-mesh formation --group``) names to switch the
 leaders' formation (``leaders_formation``) rather than a group's."""
 
-MAX_SWITCHES = 1000
-"""Entries a ``schedule`` may hold."""
+MAX_SWITCHES = 100
+"""Entries a ``schedule`` may hold: every node of a lockstep run (and ``sim``) holds the
+formation after each, a membership of up to :data:`~gcf_mesh.limits.MAX_ROBOTS` robots."""
 
 
 # --- The frozen result ---------------------------------------------------------------------

@@ -24,6 +24,7 @@ and the events.
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 from collections.abc import Callable
@@ -101,7 +102,9 @@ class Members:
         self.join_refill = time.time()
         self.joins_rate_limited = 0
         self.switches: list[dict[str, Any]] = []  # every switch made, for the summary
+        self._watch = 0  # switches before this one have had their re-forming window
         self.answers: dict[str, tuple[bool, int, str]] = {}  # formation requests answered
+        self.answered_at: dict[str, float] = {}  # wall time each was last answered
         self.formation_tokens = FORMATION_BURST
         self.formation_refill = time.time()
         self.formations_refused = 0
@@ -119,7 +122,7 @@ class Members:
         for sw in self.schedule:
             after = switch_formation(current, sw.group, sw.formation, sw.where)
             self.meter.change(sw.tick, after)
-            self.switches.append(
+            self._add_switch(
                 {
                     "tick": sw.tick,
                     "group": sw.group,
@@ -149,16 +152,31 @@ class Members:
             self.publish()
         self._abandon_silent_joins(alive)
 
+    def _add_switch(self, info: dict[str, Any]) -> None:
+        """Keep a switch (ticks never decrease: changes apply in the order they are made);
+        it ends the window of every earlier switch of an earlier tick still open."""
+        for sw in self.switches[self._watch :]:
+            if sw["tick"] < info["tick"] and sw.get("_end") is None:
+                sw["_end"] = info["tick"]
+        self.switches.append(info)
+
     def measured(self, row: TickRow) -> None:
         """A tick was measured: follow each switch's re-forming (the robots it moved all
-        inside the tolerance since some tick, within the ticks before the next switch)."""
-        for sw in self.switches:
-            if row.tick < sw["tick"] or sw.get("_closed"):
+        inside the tolerance since some tick, within the ticks before the next switch's)."""
+        switches = self.switches
+        # Windows close in tick order: those before _watch are over for good.
+        while self._watch < len(switches) and row.tick >= switches[self._watch].get(
+            "_end", math.inf
+        ):
+            self._watch += 1
+        errors: dict[int, float] | None = None
+        for sw in switches[self._watch :]:
+            if row.tick < sw["tick"]:
+                break  # and so are all after it
+            if row.tick >= sw.get("_end", math.inf):
                 continue
-            if any(o["tick"] > sw["tick"] and row.tick >= o["tick"] for o in self.switches):
-                sw["_closed"] = True  # the next switch came: its window is over
-                continue
-            errors = dict(zip(row.followers, row.e_f.tolist(), strict=True))
+            if errors is None:
+                errors = dict(zip(row.followers, row.e_f.tolist(), strict=True))
             inside = all(abs(errors.get(r, 0.0)) < self.s.tolerance for r in sw["robots"])
             if not inside:
                 sw["_entered"] = None
@@ -187,6 +205,10 @@ class Members:
         its nonce's): ``(accepted, tick, reason)``, the same again for a repeat; None when it
         goes unanswered (before the start, or over the rate: the client asks again)."""
         if msg.nonce in self.answers:
+            # A repeat (the answer was lost, or a flood): answered again, not too often.
+            if time.time() - self.answered_at.get(msg.nonce, 0.0) < ROSTER_MIN_GAP:
+                return None
+            self.answered_at[msg.nonce] = time.time()
             return self.answers[msg.nonce]
         if self.start_wall is None:
             return None
@@ -217,8 +239,11 @@ class Members:
                 f"{msg.group} switches at tick {result} (t = {result * self.s.dt:.2f} s)",
             )
         self.answers[msg.nonce] = answer
+        self.answered_at[msg.nonce] = time.time()
         while len(self.answers) > ANSWERS_REMEMBERED:
-            del self.answers[next(iter(self.answers))]
+            oldest = next(iter(self.answers))
+            del self.answers[oldest]
+            self.answered_at.pop(oldest, None)
         return answer
 
     def _scheduled(self) -> None:
@@ -267,7 +292,7 @@ class Members:
             "source": source,
             "members": encode_members(after),
         }
-        self.switches.append(info)
+        self._add_switch(info)
         self._switched(info, time.time())
         return tick
 

@@ -113,6 +113,8 @@ GOOD = {"shape": "column", "spacing": 1.5}
 
 BAD_SCHEDULES: list[tuple[str, Any, str, str]] = [
     ("not a list", {"t": 1.0, "group": "a", "formation": GOOD}, "schedule", "expected a list"),
+    ("too many", [{"t": 1.0 + n, "group": "a", "formation": GOOD} for n in range(101)],
+     "schedule", "at most 100 entries"),
     ("entry not a mapping", [3], "schedule[0]", "expected a mapping"),
     ("unknown group", [{"t": 1.0, "group": "z", "formation": GOOD}], "schedule[0].group",
      "expected a group (a, b, c) or 'leaders'"),
@@ -502,6 +504,9 @@ def test_a_formation_request_is_checked_applied_and_answered_once(
     assert answers[-1].accepted and answers[-1].tick == 100 + roster_lead(sup.s)
     assert _formation(sup.members.current).group_of(6).shape == "column"
     version = sup.members.version
+    _ask_switch(sup, "ok1", "b", {"shape": "column"})  # a repeat at once: not answered again
+    assert len(answers) == 1
+    sup.members.answered_at["ok1"] -= 1.0
     _ask_switch(sup, "ok1", "b", {"shape": "column"})  # a repeat: the same answer, no change
     assert answers[-1] == dataclasses.replace(answers[-2], wall=answers[-1].wall)
     assert answers[-1].tick == answers[-2].tick and sup.members.version == version
