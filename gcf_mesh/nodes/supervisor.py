@@ -12,6 +12,11 @@ plant's poses, stops the run, and reports.
   realtime clock it admits robots that ask to join, re-plans when a robot leaves or is
   lost, and publishes the roster every node builds its topology from. Joins and leaves go
   to the events, the live table and ``/membership``.
+* Switches formations: the scenario's ``schedule`` (realtime: through the roster, at the
+  schedule's ticks; lockstep: every node applies it, the meter here too) and, in realtime,
+  ``gcf-mesh formation`` requests (checked, rate-limited, answered on
+  ``gcf/<run>/formation-answer/<nonce>``). Each switch goes to the events, ``/formation``
+  and the summary's ``switches``, with the time the robots it moved took to form again.
 * Writes JSON lines to stdout (``status`` twice a second, ``event``, and one ``summary``
   at the end), which ``gcf-mesh up`` reads; the summary also goes to ``--summary FILE``.
 
