@@ -18,7 +18,7 @@ from gcf_mesh.analysis.analyze import analyze_file, pose_history, robot_ids
 from gcf_mesh.laws import law_of, load_scenario
 from gcf_mesh.membership import decode_members
 from gcf_mesh.recording.reader import read_recording
-from gcf_mesh.scenario import Scenario
+from gcf_mesh.scenario import Scenario, formations_in_force
 from tests.integration.conftest import await_join, run_started, scenario_file, sleep_until
 
 pytestmark = pytest.mark.integration
@@ -28,6 +28,20 @@ SHIPPED = "switch_wedge_column.yaml"
 
 def _figures(switches: list[dict[str, Any]]) -> list[tuple[int, str, float | None]]:
     return [(sw["tick"], sw["group"], sw["reform_time"]) for sw in switches]
+
+
+def _switched_at_300(recording: str, spec: Scenario, until: int) -> None:
+    """Every robot's recorded states carry its old slot before tick 300 and its column slot
+    from tick 300 to ``until``: each node switched at that one tick."""
+    before, column = formations_in_force(spec)[:2]
+    rec = read_recording(recording, topics={f"/robot_{r}/state" for r in spec.ids})
+    for r in spec.ids:
+        states = [m for m in rec.messages[f"/robot_{r}/state"] if 0 <= m["tick"] < until]
+        old = [(m["slot"]["x"], m["slot"]["y"]) for m in states if m["tick"] < 300]
+        new = [(m["slot"]["x"], m["slot"]["y"]) for m in states if m["tick"] >= 300]
+        assert old and new, r
+        assert set(old) == {before[1].slots[r]}, r
+        assert set(new) == {column[1].slots[r]}, r
 
 
 def test_the_scheduled_switch_in_lockstep_equals_sim_at_every_tick(up: Any, tmp_path: Path) -> None:
@@ -47,6 +61,8 @@ def test_the_scheduled_switch_in_lockstep_equals_sim_at_every_tick(up: Any, tmp_
     order = [spec.index(r) for r in robot_ids(a)]
     assert times.size == spec.steps + 1
     assert np.abs(poses - run.poses[:, :, order]).max() < 1e-9
+    assert isinstance(spec, Scenario)
+    _switched_at_300(summary["recording"], spec, 600)
     report = a.report()
     assert _figures(report["switches"]) == _figures(sim["switches"])
     assert report["convergence_time"] == sim["convergence_time"]
@@ -92,10 +108,11 @@ def test_a_realtime_run_switches_on_schedule_and_a_join_keeps_the_column(
     ]
     join = summary["joins"]["40"]
     assert 300 < join["tick"] < 600
-    # The join was planned into the column: group c's robots on its leader's line.
-    rec = read_recording(summary["recording"], topics={"/membership", "/formation"})
     base = load_scenario(path)
     assert isinstance(base, Scenario)
+    _switched_at_300(summary["recording"], base, join["tick"])
+    # The join was planned into the column: group c's robots on its leader's line.
+    rec = read_recording(summary["recording"], topics={"/membership", "/formation"})
     joined = decode_members(base, rec.messages["/membership"][0]["members"])
     c = joined.group_of(3)
     assert 40 in c.members and c.shape == "column"
