@@ -5,6 +5,7 @@ joins after the switch is planned into the column, and ``analyze`` gives the liv
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -15,11 +16,17 @@ import numpy as np
 import pytest
 
 from gcf_mesh.analysis.analyze import analyze_file, pose_history, robot_ids
-from gcf_mesh.laws import law_of, load_scenario
+from gcf_mesh.laws import law_of, load_scenario, with_options
 from gcf_mesh.membership import decode_members
 from gcf_mesh.recording.reader import read_recording
 from gcf_mesh.scenario import Scenario, formations_in_force
-from tests.integration.conftest import await_join, run_started, scenario_file, sleep_until
+from tests.integration.conftest import (
+    CONFIGS,
+    await_join,
+    run_started,
+    scenario_file,
+    sleep_until,
+)
 
 pytestmark = pytest.mark.integration
 
@@ -124,3 +131,46 @@ def test_a_realtime_run_switches_on_schedule_and_a_join_keeps_the_column(
     report = analyze_file(summary["recording"]).report()
     assert _figures(report["switches"]) == _figures(summary["switches"])
     assert report["convergence_time"] == summary["convergence_time"]
+
+
+@pytest.mark.parametrize("law", ["kanayama", "lpsi"])
+def test_every_formation_law_switches_in_lockstep_as_in_sim(
+    up: Any, tmp_path: Path, law: str
+) -> None:
+    # 4 s, switching into the column at 2 s: as test_laws.py, because l-psi chatters on this
+    # team (its saturated turn rate alternates +-2 rad/s), so the rounding differences of
+    # its scalar fast path grow past 1e-9 after about 4.5 s, with or without a switch.
+    shipped = load_scenario(CONFIGS / SHIPPED)
+    assert isinstance(shipped, Scenario)
+    first = [
+        {"t": 2.0, "group": sw.group, "formation": dict(sw.formation)}
+        for sw in shipped.schedule
+        if sw.tick == 300
+    ]
+    short = scenario_file(
+        tmp_path,
+        SHIPPED,
+        "short",
+        time={"duration": 4.0},
+        clock={"mode": "lockstep"},
+        schedule=first,
+    )
+    path = tmp_path / f"{law}.yaml"
+    path.write_text(with_options(load_scenario(short), law=law).text)
+    rc, summary, err = up(path, run=f"switch-{law}").finish(timeout=300)
+    assert rc in (0, 1), err
+    assert summary is not None
+    spec = load_scenario(path)
+    assert spec.law == law
+    run = law_of(spec).simulate(spec)
+    times, poses, _, _ = pose_history(a := analyze_file(summary["recording"]))
+    order = [spec.index(r) for r in robot_ids(a)]
+    assert times.size == spec.steps + 1
+    assert np.abs(poses - run.poses[:, :, order]).max() < 1e-9
+    assert _figures(summary["switches"]) == _figures(run.summary()["switches"])
+    assert [sw["tick"] for sw in summary["switches"]] == [40] * 4
+    # The switch mattered: without it the poses are the same up to tick 40, not after.
+    assert isinstance(spec, Scenario)
+    unswitched = law_of(spec).simulate(dataclasses.replace(spec, schedule=()))
+    assert np.array_equal(unswitched.poses[:41], run.poses[:41])
+    assert np.abs(unswitched.poses[41:] - run.poses[41:]).max() > 0.01
