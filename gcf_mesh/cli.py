@@ -935,7 +935,7 @@ def formation_cmd(
     ],
     spacing: Annotated[
         float | None,
-        typer.Option("--spacing", help="Spacing [m] (default: the group's own)."),
+        typer.Option("--spacing", help="Spacing in metres (default: the group's own)."),
     ] = None,
     user: Annotated[
         str | None, typer.Option("--user", help="User name (or $GCF_MESH_USER).")
