@@ -9,6 +9,7 @@ too: ``gcf-mesh: error: ...``.
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import sys
@@ -19,7 +20,7 @@ import typer
 
 from gcf_mesh import __version__
 from gcf_mesh import limits as lim
-from gcf_mesh.analysis.report import converged_line, fmt_time, robot_table
+from gcf_mesh.analysis.report import converged_line, fmt_time, robot_table, switch_table
 from gcf_mesh.errors import (
     EXIT_BAD_INPUT,
     EXIT_INTERRUPTED,
@@ -154,6 +155,13 @@ def validate(file: ScenarioArg) -> None:
         f"{file}: ok: scenario {s.name!r}, {len(s.robots)} robots in {len(f.groups)} group(s), "
         f"{f.topology_mode} topology, path leader {f.path_leader}, {law}"
     )
+    if f.schedule:
+        at = sorted({sw.tick * f.dt for sw in f.schedule})
+        typer.echo(
+            f"schedule: {len(f.schedule)} formation switch(es) at t = "
+            + ", ".join(f"{t:.2f}" for t in at)
+            + " s"
+        )
 
 
 def _matrix(m: np.ndarray) -> str:
@@ -249,6 +257,7 @@ def sim(
             result.error,
             spec.tolerance,
             result.convergence_time,
+            switches=_switch_marks(summary.get("switches", [])),
         )
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
@@ -595,6 +604,11 @@ def analyze(
         _print_analysis(reports[0])
 
 
+def _switch_marks(switches: list[dict[str, Any]]) -> list[tuple[float, float | None]]:
+    """``(t, re-forming time)`` of each switch of a summary or report, for the plots."""
+    return [(float(sw["t"]), sw["reform_time"]) for sw in switches]
+
+
 def _plot_analysis(a: Any, out: Path) -> None:
     from gcf_mesh.analysis.analyze import pose_history, robot_ids
     from gcf_mesh.analysis.plots import plot_run, plot_series
@@ -602,6 +616,7 @@ def _plot_analysis(a: Any, out: Path) -> None:
     times, poses, e_f, values = pose_history(a)
     labels = [f"robot {i}" for i in a.meter.robots]
     _, overall = a.meter.convergence()
+    marks = _switch_marks(a.switch_report())
     plot_run(
         out / "trajectories.png",
         a.s.name,
@@ -612,8 +627,17 @@ def _plot_analysis(a: Any, out: Path) -> None:
         e_f,
         a.s.tolerance,
         overall,
+        switches=marks,
     )
-    plot_series(out / "e_f.png", f"{a.s.name}: e_f (Eq. 32)", times, e_f, labels, "e_f [m]")
+    plot_series(
+        out / "e_f.png",
+        f"{a.s.name}: e_f (Eq. 32)",
+        times,
+        e_f,
+        labels,
+        "e_f [m]",
+        switches=marks,
+    )
     plot_series(
         out / "lyapunov.png", f"{a.s.name}: V (Eq. 29)", times, values, labels, "V", log=True
     )
@@ -628,6 +652,8 @@ def _print_analysis(r: dict[str, Any]) -> None:
         f"t_end {r['t_end']:.2f} s, tolerance {r['tolerance']} m"
     )
     for line in robot_table(r["robots"]):
+        typer.echo(line)
+    for line in switch_table(r.get("switches", [])):
         typer.echo(line)
     if r["links"]:
         typer.echo(f"{'link':>22} {'latency cfg/meas [ms]':>22} {'loss cfg/meas':>15} {'sent':>7}")
@@ -897,6 +923,67 @@ def robot(
     raise typer.Exit(code)
 
 
+@app.command("formation")
+def formation_cmd(
+    run: Annotated[str, typer.Argument(help="Run whose formation to switch.")],
+    group: Annotated[
+        str, typer.Option("--group", help="Group to switch, or 'leaders' (leaders' formation).")
+    ],
+    shape: Annotated[str, typer.Option("--shape", help="New shape, e.g. wedge, column, line.")],
+    connect: Annotated[
+        list[str], typer.Option("--connect", help="Router endpoint, e.g. tcp/HOST:PORT.")
+    ],
+    spacing: Annotated[
+        float | None,
+        typer.Option("--spacing", help="Spacing in metres (default: the group's own)."),
+    ] = None,
+    user: Annotated[
+        str | None, typer.Option("--user", help="User name (or $GCF_MESH_USER).")
+    ] = None,
+    password_file: Annotated[
+        Path | None,
+        typer.Option("--password-file", help="File whose first line is the password."),
+    ] = None,
+    ca: Annotated[Path | None, typer.Option("--ca", help="CA certificate (TLS).")] = None,
+    cert: Annotated[Path | None, typer.Option("--cert", help="Own certificate (mTLS).")] = None,
+    key: Annotated[Path | None, typer.Option("--key", help="Own private key (mTLS).")] = None,
+    timeout: Annotated[
+        float, typer.Option("--timeout", help="Seconds to wait for the supervisor's answer.")
+    ] = 10.0,
+) -> None:
+    """Switch a group's formation in a running realtime mesh: the supervisor checks the
+    request, re-assigns the slots by travel and every node switches at one tick.
+
+    On a mesh with --users only an operator-NAME user may change formations. Exit 0 when
+    switched, 2 on bad arguments, 3 if refused (the reason is printed), unanswered or the
+    router refused the session, 130 if interrupted.
+    """
+    from gcf_mesh.nodes.formation_client import request_formation
+    from gcf_mesh.security import client_overrides
+
+    _check_run_name(run)
+    if spacing is not None and not (0 < spacing < math.inf):
+        _fail(f"--spacing: expected a number > 0, got {spacing:g}")
+    formation: dict[str, object] = {"shape": shape}
+    if spacing is not None:
+        formation["spacing"] = spacing
+    try:
+        overrides = client_overrides(user, password_file, ca, cert, key)
+    except ValueError as exc:
+        _fail(str(exc))
+    code = request_formation(
+        connect,
+        overrides,
+        run,
+        group,
+        formation,
+        timeout,
+        lambda line: typer.echo(line, err=True),
+        typer.echo,
+    )
+    raise typer.Exit(code)
+
+
 def _print_sim(summary: dict[str, Any]) -> None:
     topology = f", topology {summary['topology']}" if "topology" in summary else ""
     typer.echo(
@@ -904,6 +991,8 @@ def _print_sim(summary: dict[str, Any]) -> None:
         f"{summary['tolerance']} m, {summary['duration']:.1f} s simulated"
     )
     for line in robot_table(summary["robots"]):
+        typer.echo(line)
+    for line in switch_table(summary.get("switches", [])):
         typer.echo(line)
     typer.echo(converged_line(summary["convergence_time"]))
 

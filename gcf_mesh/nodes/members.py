@@ -10,17 +10,29 @@ every node builds its topology from. It answers join requests through the roster
 their rate (a token bucket), takes back an admission whose robot never shows its token, and
 tells the meter, the recorder (``/membership``) and the events of every change. Any other
 run's membership is its scenario, and stays so.
+
+Formation switches (the scenario's ``schedule``, and ``gcf-mesh formation`` requests) are
+changes of the membership like joins: in a realtime run the supervisor applies each to the
+membership in force (:func:`~gcf_mesh.scenario.switch_formation`) and the roster carries the
+result, effective at the schedule's tick (published :func:`~gcf_mesh.nodes.runtime.
+roster_lead` ticks ahead, and more), so a robot that joins later is planned into the
+switched formation and no node applies a switch twice. A lockstep run has no rosters: every
+node applies the schedule itself at its ticks (:func:`~gcf_mesh.scenario.
+formations_in_force`), the meter here too. Either way each switch goes to ``/formation``
+and the events.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 from collections.abc import Callable
 from typing import Any
 
+from gcf_mesh.errors import ScenarioError
 from gcf_mesh.laws import formation
-from gcf_mesh.measurement import TickMeter
+from gcf_mesh.measurement import TickMeter, TickRow
 from gcf_mesh.membership import (
     JoinPlan,
     decode_members,
@@ -29,10 +41,10 @@ from gcf_mesh.membership import (
     plan_join,
     plan_leave,
 )
-from gcf_mesh.messages import JoinRequest, Roster, encode, short_reason
+from gcf_mesh.messages import FormationRequest, JoinRequest, Roster, encode, short_reason
 from gcf_mesh.nodes.runtime import ROSTER_LEAD, roster_lead
 from gcf_mesh.recording.background import BackgroundRecorder
-from gcf_mesh.scenario import RunSpec
+from gcf_mesh.scenario import RunSpec, Switch, moved_by, switch_formation
 from gcf_mesh.transport.base import Publisher
 
 __all__ = ["Members"]
@@ -46,6 +58,9 @@ REPLIES_KEPT = 64  # join answers the roster carries (the newest)
 REPLIES_REMEMBERED = 1024  # join answers kept to recognise repeats (the newest)
 JOIN_RATE = 2.0  # joins admitted per second at most, on average ...
 JOIN_BURST = 4.0  # ... and at most this many at once
+FORMATION_RATE = 1.0  # formation requests decided per second at most, on average ...
+FORMATION_BURST = 3.0  # ... and at most this many at once
+ANSWERS_REMEMBERED = 256  # formation answers kept to answer repeats (the newest)
 
 Event = Callable[..., None]
 """``event(kind, robot=None, **fields)``: the supervisor's event (printed, kept, recorded)."""
@@ -86,18 +101,217 @@ class Members:
         self.join_tokens = JOIN_BURST
         self.join_refill = time.time()
         self.joins_rate_limited = 0
+        self.switches: list[dict[str, Any]] = []  # every switch made, for the summary
+        self._watch = 0  # switches before this one have had their re-forming window
+        self.answers: dict[str, tuple[bool, int, str]] = {}  # formation requests answered
+        self.answered_at: dict[str, float] = {}  # wall time each was last answered
+        self.formation_tokens = FORMATION_BURST
+        self.formation_refill = time.time()
+        self.formations_refused = 0
+        self.formations_rate_limited = 0
+        planned = formation(scenario)
+        self.schedule: list[Switch] = list(planned.schedule) if planned is not None else []
+        if planned is not None and scenario.clock.mode != "realtime":
+            self._lockstep_schedule()
+
+    def _lockstep_schedule(self) -> None:
+        """Lockstep: the meter measures each scheduled formation from its tick on (every
+        robot applies it itself); recorded at the start."""
+        current = formation(self.s)
+        assert current is not None
+        for sw in self.schedule:
+            after = switch_formation(current, sw.group, sw.formation, sw.where)
+            self.meter.change(sw.tick, after)
+            self._add_switch(
+                {
+                    "tick": sw.tick,
+                    "group": sw.group,
+                    "formation": dict(sw.formation),
+                    "robots": list(moved_by(current, after)),
+                    "source": "schedule",
+                    "members": encode_members(after),
+                }
+            )
+            current = after
+        self.schedule = []
 
     def start(self, start_wall: float) -> None:
-        """The run started at ``start_wall``: the first roster goes out."""
+        """The run started at ``start_wall``: the first roster goes out (and, in lockstep,
+        the schedule's switches to the recording and the events)."""
         self.start_wall = start_wall
+        for sw in self.switches:
+            self._switched(sw, time.time())
         self.publish()
 
     def tick(self, alive: set[str]) -> None:
-        """Once a loop: re-send the roster when due; take back admissions whose robot never
-        showed its token (``alive``: the tokens held now)."""
+        """Once a loop: make the schedule's switches that are due; re-send the roster when
+        due; take back admissions whose robot never showed its token (``alive``: the tokens
+        held now)."""
+        self._scheduled()
         if time.time() - self.last_roster >= ROSTER_PERIOD:
             self.publish()
         self._abandon_silent_joins(alive)
+
+    def _add_switch(self, info: dict[str, Any]) -> None:
+        """Keep a switch (ticks never decrease: changes apply in the order they are made);
+        it ends the window of every earlier switch of an earlier tick still open."""
+        for sw in self.switches[self._watch :]:
+            if sw["tick"] < info["tick"] and sw.get("_end") is None:
+                sw["_end"] = info["tick"]
+        self.switches.append(info)
+
+    def measured(self, row: TickRow) -> None:
+        """A tick was measured: follow each switch's re-forming (the robots it moved all
+        inside the tolerance since some tick, within the ticks before the next switch's)."""
+        switches = self.switches
+        # Windows close in tick order: those before _watch are over for good.
+        while self._watch < len(switches) and row.tick >= switches[self._watch].get(
+            "_end", math.inf
+        ):
+            self._watch += 1
+        errors: dict[int, float] | None = None
+        for sw in switches[self._watch :]:
+            if row.tick < sw["tick"]:
+                break  # and so are all after it
+            if row.tick >= sw.get("_end", math.inf):
+                continue
+            if errors is None:
+                errors = dict(zip(row.followers, row.e_f.tolist(), strict=True))
+            inside = all(abs(errors.get(r, 0.0)) < self.s.tolerance for r in sw["robots"])
+            if not inside:
+                sw["_entered"] = None
+            elif sw.get("_entered") is None:
+                sw["_entered"] = row.tick
+
+    def switch_summary(self) -> list[dict[str, Any]]:
+        """Every switch made, with its re-forming time [s] as the meter saw it live (the
+        figure ``analyze`` and ``sim`` report: :func:`gcf_mesh.laws.slots.switch_report`)."""
+        out = []
+        for sw in self.switches:
+            entered = sw.get("_entered")
+            took = None if entered is None else round((entered - sw["tick"]) * self.s.dt, 6)
+            out.append(
+                {
+                    **{k: v for k, v in sw.items() if not k.startswith("_") and k != "members"},
+                    "t": round(sw["tick"] * self.s.dt, 6),
+                    "reformed": took is not None,
+                    "reform_time": took,
+                }
+            )
+        return out
+
+    def request(self, msg: FormationRequest) -> tuple[bool, int, str] | None:
+        """Decide a formation request (``gcf-mesh formation``, its key already checked to be
+        its nonce's): ``(accepted, tick, reason)``, the same again for a repeat; None when it
+        goes unanswered (before the start, or over the rate: the client asks again)."""
+        if msg.nonce in self.answers:
+            # A repeat (the answer was lost, or a flood): answered again, not too often.
+            if time.time() - self.answered_at.get(msg.nonce, 0.0) < ROSTER_MIN_GAP:
+                return None
+            self.answered_at[msg.nonce] = time.time()
+            return self.answers[msg.nonce]
+        if self.start_wall is None:
+            return None
+        now = time.time()
+        self.formation_tokens = min(
+            FORMATION_BURST, self.formation_tokens + (now - self.formation_refill) * FORMATION_RATE
+        )
+        self.formation_refill = now
+        if self.formation_tokens < 1.0:
+            self.formations_rate_limited += 1
+            return None
+        self.formation_tokens -= 1.0
+        data = dict(msg.formation)
+        current = formation(self.current)
+        if "spacing" not in data and current is not None:
+            # Without a spacing, a shaped group keeps its own.
+            own = next((g for g in current.groups if g.name == msg.group), None)
+            if own is not None and own.shape is not None:
+                data["spacing"] = own.spacing
+        result = self.switch(msg.group, data, "request", where="request")
+        if isinstance(result, str):
+            self.formations_refused += 1
+            answer = (False, 0, short_reason(result))
+        else:
+            answer = (
+                True,
+                result,
+                f"{msg.group} switches at tick {result} (t = {result * self.s.dt:.2f} s)",
+            )
+        self.answers[msg.nonce] = answer
+        self.answered_at[msg.nonce] = time.time()
+        while len(self.answers) > ANSWERS_REMEMBERED:
+            oldest = next(iter(self.answers))
+            del self.answers[oldest]
+            self.answered_at.pop(oldest, None)
+        return answer
+
+    def _scheduled(self) -> None:
+        """Realtime: a scheduled switch is decided twice the roster lead before its tick, so
+        its roster is everywhere by then and it takes effect at that tick."""
+        if self.start_wall is None or not self.schedule:
+            return
+        horizon = self.tick_now() + 2 * roster_lead(self.s)
+        while self.schedule and self.schedule[0].tick <= horizon:
+            sw = self.schedule.pop(0)
+            self.switch(sw.group, dict(sw.formation), "schedule", at=sw.tick, where=sw.where)
+
+    def switch(
+        self,
+        group: str,
+        data: dict[str, Any],
+        source: str,
+        *,
+        at: int | None = None,
+        where: str = "formation",
+    ) -> int | str:
+        """Switch ``group``'s formation (or the leaders', ``"leaders"``) to ``data`` from tick
+        ``at`` on (or as soon as a roster can carry it): the tick it takes effect, or why it
+        cannot (nothing changes then)."""
+        current = formation(self.current)
+        if current is None:
+            return f"{self.current.law} runs have no formation to switch"
+        if self.s.clock.mode != "realtime":
+            return "formations switch on demand in realtime runs only (lockstep: schedule:)"
+        if self.stopping:
+            return "the run is ending"
+        try:
+            after = switch_formation(current, group, data, where)
+            decode_members(current, encode_members(after))  # what every node will rebuild
+        except ValueError as exc:
+            # A scenario error names the run's file, which is the supervisor's, not the asker's.
+            why = f"{exc.field}: {exc.message}" if isinstance(exc, ScenarioError) else str(exc)
+            self.event("switch_refused", group=group, source=source, reason=why)
+            return why
+        tick = self._change(after, at)
+        info = {
+            "tick": tick,
+            "group": group,
+            "formation": data,
+            "robots": list(moved_by(current, after)),
+            "source": source,
+            "members": encode_members(after),
+        }
+        self._add_switch(info)
+        self._switched(info, time.time())
+        return tick
+
+    def _switched(self, info: dict[str, Any], wall: float) -> None:
+        """Tell the live table, the recording and the events of a switch."""
+        tick, group = info["tick"], info["group"]
+        self.log.append(f"t {tick * self.s.dt:.2f} s: formation of {group} switched")
+        if self.recorder is not None:
+            self.recorder.formation_switch(
+                tick, group, info["source"], self.version, info["formation"], info["members"], wall
+            )
+        self.event(
+            "formation_switched",
+            group=group,
+            tick=tick,
+            source=info["source"],
+            formation=info["formation"],
+            robots=info["robots"],
+        )
 
     def join(self, msg: JoinRequest, wall: float) -> None:
         """Answer a join request (its key already checked to be its nonce's)."""
@@ -238,13 +452,14 @@ class Members:
             return str(exc)
         return plan
 
-    def _change(self, scenario: RunSpec) -> int:
-        """Make ``scenario`` the membership from a few ticks on; returns that tick."""
+    def _change(self, scenario: RunSpec, at: int | None = None) -> int:
+        """Make ``scenario`` the membership from a few ticks on (from tick ``at`` if that is
+        later); returns that tick."""
         self.current = scenario
         self.version += 1
         lead = roster_lead(self.s)
         # Never earlier than the last change: changes apply in the order they were made.
-        self.effective_tick = max(self.tick_now() + lead, self.effective_tick)
+        self.effective_tick = max(self.tick_now() + lead, self.effective_tick, at or 0)
         self.meter.change(self.effective_tick, scenario)
         self.publish()
         return self.effective_tick
