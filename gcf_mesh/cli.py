@@ -19,7 +19,7 @@ import typer
 
 from gcf_mesh import __version__
 from gcf_mesh import limits as lim
-from gcf_mesh.analysis.report import converged_line, fmt_time, robot_table
+from gcf_mesh.analysis.report import converged_line, failover_lines, fmt_time, robot_table
 from gcf_mesh.errors import (
     EXIT_BAD_INPUT,
     EXIT_INTERRUPTED,
@@ -654,6 +654,8 @@ def _print_analysis(r: dict[str, Any]) -> None:
         f"formation converged at {fmt_time(r['convergence_time'])}"
         + ("" if live is None else f" (live: {fmt_time(live)})")
     )
+    for line in failover_lines(r["failovers"]):
+        typer.echo(line)
     pace = pace_line(r)
     typer.echo(pace if pace is not None else "real time: not recorded (no node reports)")
 

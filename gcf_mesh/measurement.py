@@ -99,6 +99,7 @@ class TickMeter(ABC):
         self.ids = scenario.ids
         self.followers: tuple[int, ...] = ()
         self.leader: int | None = None
+        self.leaders: list[int] = []  # every leader ever measured against, in order
         self.robots: list[int] = []
         self._column: dict[int, int] = {}
         self._changes: list[tuple[int, RunSpec]] = []
@@ -142,6 +143,8 @@ class TickMeter(ABC):
         before = set(self.followers)
         self.s, self.ids = scenario, scenario.ids
         self.followers, self.leader = self._configure(scenario)
+        if self.leader is not None and self.leader not in self.leaders:
+            self.leaders.append(self.leader)
         sample = len(self.times)  # the first sample of the new membership
         if sample:
             self._changes_at.append(sample)
@@ -163,6 +166,19 @@ class TickMeter(ABC):
     def expects(self, robot_id: int) -> bool:
         """Whether ``robot_id`` is measured now or from a change still to come."""
         return robot_id in self.ids or any(robot_id in s.ids for _, s in self._changes)
+
+    def leader_at(self, tick: int) -> int | None:
+        """The leader whose commands tick ``tick`` is measured with: the current one, or
+        that of a change still to come by then (a path-leader failover changes it)."""
+        leader = self.leader
+        for at, scenario in self._changes:
+            if at <= tick:
+                leader = self._leader_of(scenario)
+        return leader
+
+    def _leader_of(self, scenario: RunSpec) -> int | None:
+        """The leader a membership is measured against (None: no leader, as PFC)."""
+        return None
 
     def _ids_at(self, tick: int) -> tuple[int, ...]:
         ids = self.ids

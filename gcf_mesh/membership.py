@@ -14,8 +14,18 @@ Decisions:
   more follower (the members keep the nearest slots of the new shape, the newcomer takes the
   one left), and a group without one puts the newcomer one spacing behind its last robot.
 * **Leave.** The slot is freed and a shaped group re-planned for one follower fewer; when a
-  group leader leaves, its follower nearest to it takes its place (and its slot). When the
-  path leader leaves, there is nothing left to measure the formation against: no re-plan.
+  group leader leaves, its follower nearest to it takes its place (and its slot).
+* **Path-leader failover** (:func:`plan_failover`). When the path leader leaves, a
+  successor is elected by :func:`elect_successor`: among the remaining group leaders, the
+  one of largest out-degree in the current topology (how many robots hear it, the lost one
+  not counted: the measure by which Eq. 16 picks the leader), ties to the lowest id; only
+  when no other group is left, among the remaining robots the same way. The lost leader's
+  group loses it as a group loses any leader (its nearest follower takes its slot and
+  leads it; a follower elected path leader leads it from its own slot, the others
+  re-planned around it); the formation frame's origin moves to the successor (every slot
+  shifted by its slot), so the shape stays where it was; the successor continues the path
+  from the lost leader's path state (``path_index``, the waypoint it drove to).
+  Nobody to elect (it was the last robot; an explicit topology): no re-plan, and it says so.
 * Joins need a grouped or flat topology (an explicit matrix cannot say whom a newcomer hears).
 
 Every node decodes rosters (:func:`decode_members`, :func:`with_members`) in plain Python: a
@@ -25,21 +35,32 @@ Planning a join or a leave, which only the supervisor does, imports numpy and sc
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 from gcf_mesh.errors import GcfMeshError
-from gcf_mesh.limits import MAX_COORDINATE, MAX_ROBOT_ID, MAX_SPEED, MAX_TURN_RATE
+from gcf_mesh.limits import (
+    MAX_COORDINATE,
+    MAX_ROBOT_ID,
+    MAX_SPEED,
+    MAX_TURN_RATE,
+    MAX_WAYPOINTS,
+)
 from gcf_mesh.scenario import Group, Robot, Scenario
 
 __all__ = [
+    "Election",
     "JoinPlan",
     "Member",
     "MembershipError",
     "decode_members",
+    "elect_successor",
     "encode_members",
     "members_of",
+    "out_degrees",
     "parse_want",
+    "plan_failover",
     "plan_join",
     "plan_leave",
     "with_members",
@@ -63,6 +84,16 @@ class Member:
     pose: tuple[float, float, float]
     v_max: float
     omega_max: float
+
+
+@dataclass(frozen=True)
+class Election:
+    """A path leader's successor: ``robot``, its ``out_degree`` (robots that hear it), and
+    ``why`` it was chosen (one line, for the events)."""
+
+    robot: int
+    out_degree: int
+    why: str
 
 
 @dataclass(frozen=True)
@@ -196,28 +227,93 @@ def plan_join(
 
 def plan_leave(s: Scenario, robot_id: int) -> Scenario:
     """``s`` without robot ``robot_id``, re-planned; raises :class:`MembershipError` for
-    the path leader or an unknown robot."""
+    the path leader (see :func:`plan_failover`) or an unknown robot."""
     if robot_id not in s.ids:
         raise MembershipError(f"robot {robot_id} is not a member")
     if robot_id == s.path_leader:
-        raise MembershipError("the path leader left: the formation has nothing to follow")
-    import numpy as np
+        raise MembershipError("the path leader left: a successor must be elected")
+    return _without(s, robot_id, None)
 
+
+def _without(s: Scenario, robot_id: int, heir: int | None) -> Scenario:
+    """``s`` without robot ``robot_id``, its group re-planned: when it led its group, the
+    group's new leader is ``heir`` (a member, who keeps its slot) or else the follower
+    nearest to it (who takes its slot)."""
     g = s.group_of(robot_id)
     rest = [m for m in g.members if m != robot_id]
     slots = dict(s.slots)
     leader = g.leader
     if robot_id == g.leader and rest:
-        here = np.array(s.slots[robot_id])
-        leader = min(rest, key=lambda m: float(np.hypot(*(np.array(s.slots[m]) - here))))
-        slots[leader] = s.slots[robot_id]
+        if heir is not None and heir in rest:
+            leader = heir
+        else:
+            x0, y0 = s.slots[robot_id]
+            leader = min(
+                rest, key=lambda m: (math.hypot(s.slots[m][0] - x0, s.slots[m][1] - y0), m)
+            )
+            slots[leader] = s.slots[robot_id]
     new_group = replace(g, leader=leader, members=tuple(rest))
     followers = [m for m in rest if m != leader]
-    shifted = replace(s, slots=slots)
-    slots.update(_replan(shifted, new_group, followers, None))
+    if rest:
+        shifted = replace(s, slots=slots)
+        slots.update(_replan(shifted, new_group, followers, None))
     members = [replace(m, slot=slots[m.id]) for m in members_of(s) if m.id != robot_id]
     groups = [new_group if x.name == g.name else x for x in s.groups]
     return with_members(s, members, groups)
+
+
+def out_degrees(s: Scenario, lost_id: int | None = None) -> dict[int, int]:
+    """How many robots hear each robot of ``s`` (its out-degree, the column sums of the
+    adjacency: Eq. 16's measure of a leader), robot ``lost_id`` neither counted nor
+    counting; in plain Python (:meth:`~gcf_mesh.scenario.Scenario.weights`)."""
+    degree = {i: 0 for i in s.ids if i != lost_id}
+    for i in degree:
+        for j in s.weights(i):
+            if j in degree:
+                degree[j] += 1
+    return degree
+
+
+def elect_successor(s: Scenario, lost_id: int) -> Election | None:
+    """The path leader's successor when robot ``lost_id`` (the path leader) is lost, None
+    if no robot is left. The rule: the remaining group leaders first, the one of largest
+    out-degree in the current topology (:func:`out_degrees`, the lost robot not counted),
+    ties to the lowest id; if no other group leader is left (the lost leader's group was
+    the only one), the remaining robots by the same measure. Plain Python: every node could
+    run it, though only the supervisor does (it publishes the outcome in the roster)."""
+    degree = out_degrees(s, lost_id)
+    if not degree:
+        return None
+    leaders = [g.leader for g in s.groups if g.leader != lost_id and g.leader in degree]
+    pool = leaders or list(degree)
+    best = min(pool, key=lambda j: (-degree[j], j))
+    ties = sorted(j for j in pool if degree[j] == degree[best])
+    kind = "group leader" if leaders else "robot (no other group leader left)"
+    why = f"{kind} of largest out-degree ({degree[best]}) among {len(pool)}"
+    if len(ties) > 1:
+        why += f", lowest id of {ties}"
+    return Election(best, degree[best], why)
+
+
+def plan_failover(s: Scenario, lost_id: int, path_index: int = 0) -> tuple[Scenario, Election]:
+    """``s`` after its path leader ``lost_id`` was lost: the successor
+    (:func:`elect_successor`) leads the path from ``path_index`` (the lost leader's path
+    state) and the slots are re-planned around it (see the module docstring); raises
+    :class:`MembershipError` when ``lost_id`` is not the path leader or nobody can be
+    elected."""
+    if lost_id != s.path_leader:
+        raise MembershipError(f"robot {lost_id} is not the path leader")
+    if s.topology_mode == "explicit":
+        raise MembershipError("no failover in an explicit topology (nobody to elect)")
+    election = elect_successor(s, lost_id)
+    if election is None:
+        raise MembershipError("the path leader was the last robot: nobody to elect")
+    heir = election.robot
+    after = _without(s, lost_id, heir)
+    ox, oy = after.slots[heir]
+    slots = {rid: (x - ox, y - oy) for rid, (x, y) in after.slots.items()}
+    index = min(max(path_index, 0), MAX_WAYPOINTS)
+    return replace(after, slots=slots, path_leader=heir, path_index=index), election
 
 
 # --- On the wire (Roster.members, JoinRequest.want) ---------------------------------------
@@ -230,6 +326,9 @@ def encode_members(s: Scenario) -> dict[str, object]:
             [m.id, m.group, list(m.slot), list(m.pose), m.v_max, m.omega_max] for m in members_of(s)
         ],
         "groups": [[g.name, g.leader, g.shape or "", g.spacing] for g in s.groups],
+        # Since path-leader failover (absent in older recordings: the scenario's).
+        "path_leader": s.path_leader,
+        "path_index": s.path_index,
     }
 
 
@@ -278,7 +377,11 @@ def decode_members(base: Scenario, doc: dict[str, object]) -> Scenario:
             )
         members.append(Member(rid, row[1], (x, y), (px, py, pth), v_max, w_max))
     ids = [m.id for m in members]
-    if len(set(ids)) != len(ids) or base.path_leader not in ids:
+    lead = _positive_id(doc.get("path_leader", base.path_leader), "path leader")
+    index = doc.get("path_index", 0)
+    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index <= MAX_WAYPOINTS:
+        raise ValueError(f"path index must be an integer in [0, {MAX_WAYPOINTS}], got {index!r}")
+    if len(set(ids)) != len(ids) or lead not in ids:
         raise ValueError("member ids must be unique and include the path leader")
     out: list[Group] = []
     for row in groups:
@@ -296,7 +399,9 @@ def decode_members(base: Scenario, doc: dict[str, object]) -> Scenario:
         out.append(Group(name, leader, inside, shape or None, spacing_f))
     if {m.group for m in members} - {g.name for g in out}:
         raise ValueError("a member is in no group")
-    return with_members(base, members, out)
+    if lead not in {g.leader for g in out}:
+        raise ValueError(f"path leader {lead} is not the leader of any group")
+    return replace(with_members(base, members, out), path_leader=lead, path_index=index)
 
 
 def parse_want(doc: dict[str, object]) -> dict[str, object]:

@@ -46,6 +46,7 @@ from gcf_mesh.limits import (
     MAX_TICK,
     MAX_TIME_SCALE,
     MAX_TURN_RATE,
+    MAX_WAYPOINTS,
     MIN_TIME_SCALE,
 )
 from gcf_mesh.netem.link import LinkStats
@@ -154,6 +155,12 @@ class RobotState:
     stale_neighbours : int
         How many of its neighbours the sender considered stale at that tick, in
         ``[0, MAX_ROBOT_ID]``.
+    path_index : int, optional
+        The path leader's path state: the index of the waypoint it drives to (a goal path:
+        1 once reached), in ``[0, MAX_WAYPOINTS]``; default 0, the only value a robot
+        other than the path leader, or a path without state (circle, line), sends. It
+        travels only when not 0 (an optional field: states and recordings without it stay
+        readable). A successor of a lost path leader continues the path from there.
     """
 
     TYPE: ClassVar[str] = "state"
@@ -168,6 +175,7 @@ class RobotState:
     formation: tuple[float, float, float]
     slot: tuple[float, float]
     stale_neighbours: int
+    path_index: int = 0
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -466,6 +474,7 @@ _robot_id = _integer(1, MAX_ROBOT_ID)
 _tick = _integer(0, MAX_TICK)
 _state_tick = _integer(-1, MAX_TICK)  # -1: the start announcement
 _neighbours = _integer(0, MAX_ROBOT_ID)
+_path_index = _integer(0, MAX_WAYPOINTS)
 
 
 def _vector(*bounds: float) -> _Check:
@@ -677,6 +686,7 @@ _CHECKS: dict[type, dict[str, _Check]] = {
         "formation": _frame,
         "slot": _point,
         "stale_neighbours": _neighbours,
+        "path_index": _path_index,
     },
     VelocityCommand: {**_COMMON, "v": _speed, "omega": _turn_rate},
     PlantPose: {**_COMMON, "pose": _pose},
@@ -707,7 +717,10 @@ _CHECKS: dict[type, dict[str, _Check]] = {
 # Fields that may be absent on the wire (and are left out when at their default), so that
 # adding one keeps the schema version: older senders omit it, older receivers never see it
 # unless it matters.
-_OPTIONAL: dict[type, dict[str, object]] = {LinkReport: {"out_of_window": 0, "overflow": 0}}
+_OPTIONAL: dict[type, dict[str, object]] = {
+    LinkReport: {"out_of_window": 0, "overflow": 0},
+    RobotState: {"path_index": 0},
+}
 
 _ENVELOPE = frozenset({"v", "t"})
 # Wire keys of fields whose names are taken by the envelope.

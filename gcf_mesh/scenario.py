@@ -291,6 +291,10 @@ class Scenario(RunSpec):
     slots: Mapping[int, tuple[float, float]]
     topology_mode: Literal["grouped", "flat", "explicit"]
     explicit: tuple[tuple[float, ...], ...] | None = None
+    path_index: int = 0
+    """Where a path law with state starts (a waypoint path: the target's index): 0 but in
+    the membership a path-leader failover made, where the successor takes the path over
+    from its lost leader (:func:`gcf_mesh.membership.plan_failover`)."""
 
     def group_of(self, robot_id: int) -> Group:
         """The group ``robot_id`` belongs to."""

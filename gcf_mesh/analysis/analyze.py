@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from gcf_mesh.analysis.failover import Failovers
 from gcf_mesh.analysis.pace import deadlines_met, overload_reasons
 from gcf_mesh.laws import formation, law_of, parse_scenario
 from gcf_mesh.measurement import TickMeter
@@ -27,8 +28,15 @@ __all__ = ["Analysis", "analyze_file"]
 class Analysis:
     """The recomputed measurement of one recording, and its report."""
 
-    def __init__(self, rec: Recording, scenario: RunSpec, meter: TickMeter) -> None:
+    def __init__(
+        self,
+        rec: Recording,
+        scenario: RunSpec,
+        meter: TickMeter,
+        failovers: Failovers | None = None,
+    ) -> None:
         self.rec, self.s, self.meter = rec, scenario, meter
+        self.failovers = failovers or Failovers(scenario.dt, scenario.clock.time_scale)
 
     @property
     def live_summary(self) -> dict[str, Any] | None:
@@ -56,9 +64,19 @@ class Analysis:
             "robots": robots,
             "links": self._links(),
             "nodes": self._nodes(),
+            "failovers": self.failovers.report(self._start_wall(live)),
             "message_counts": self.rec.counts,
             **self._pace(live),
         }
+
+    def _start_wall(self, live: dict[str, Any] | None) -> float | None:
+        """The run's time zero (wall): the summary's, else the ``started`` event's."""
+        if live is not None and live.get("start_wall") is not None:
+            return float(live["start_wall"])
+        for ev in self.rec.messages.get("/events", []):
+            if ev.get("event") == "started" and "start_wall" in (ev.get("detail") or {}):
+                return float(ev["detail"]["start_wall"])
+        return None
 
     def _pace(self, live: dict[str, Any] | None) -> dict[str, Any]:
         """Whether the run kept real time (:mod:`gcf_mesh.analysis.pace`): the deadlines from
@@ -115,6 +133,10 @@ class Analysis:
         return dict(sorted(last.items()))
 
 
+def _changes(rec: Recording) -> list[dict[str, Any]]:
+    return list(rec.messages.get("/membership", []))
+
+
 def _end(name: str) -> int | str:
     return PLANT if name == PLANT else int(name.split("/")[1])
 
@@ -153,12 +175,19 @@ def analyze_file(path: str | Path) -> Analysis:
             for msg in msgs:
                 if msg["tick"] < limit:
                     meter.add_pose(msg["tick"], msg["robot_id"], (msg["x"], msg["y"], msg["theta"]))
-    if meter.leader is not None:
-        for msg in rec.messages.get(f"/robot_{meter.leader}/cmd", []):
-            meter.add_leader_cmd(msg["tick"], msg["v"], msg["omega"])
-    meter.pop_ready(leader_alive=True)
-    meter.flush()
-    return Analysis(rec, scenario, meter)
+    # Each tick's leader's commands (a path-leader failover changes the leader).
+    leads = {meter.leader_at(int(m["tick"])) for m in _changes(rec)} | {meter.leader}
+    for lead in sorted(i for i in leads if i is not None):
+        for msg in rec.messages.get(f"/robot_{lead}/cmd", []):
+            if meter.leader_at(msg["tick"]) == lead:
+                meter.add_leader_cmd(msg["tick"], msg["v"], msg["omega"])
+    # Tick by tick, as live: the failovers' convergence is the meter's at each tick.
+    failovers = Failovers(scenario.dt, scenario.clock.time_scale)
+    failovers.replay(rec.messages.get("/events", []))
+    for alive in (True, False):  # the ready ticks, then (a stream's end) every complete one
+        while (row := meter.pop_next(leader_alive=alive)) is not None:
+            failovers.measured(row.tick, meter.convergence()[1])
+    return Analysis(rec, scenario, meter, failovers)
 
 
 def pose_history(analysis: Analysis) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -190,5 +219,5 @@ def robot_ids(analysis: Analysis) -> list[int]:
     """Every robot that was ever a member: the path leader, then in order of first
     measurement."""
     m = analysis.meter
-    lead = [m.leader] if m.leader is not None and m.leader not in m.robots else []
+    lead = [i for i in m.leaders if i not in m.robots]
     return lead + list(m.robots)

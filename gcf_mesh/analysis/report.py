@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["converged_line", "fmt_time", "robot_table"]
+__all__ = ["converged_line", "failover_lines", "fmt_time", "robot_table"]
 
 
 def fmt_time(t: object) -> str:
@@ -40,3 +40,21 @@ def converged_line(t: float | None) -> str:
     if t is None:
         return "formation did NOT converge within the run"
     return f"formation converged at {fmt_time(t)}"
+
+
+def failover_lines(failovers: list[Mapping[str, Any]]) -> list[str]:
+    """One line per path-leader failover (:mod:`gcf_mesh.analysis.failover`)."""
+    lines = []
+    for f in failovers:
+        if f["elected"] is None:
+            lines.append(f"path leader {f['lost']} lost at tick {f['loss_tick']}: {f['why']}")
+            continue
+        conv = f["loss_to_converged_wall_s"]
+        lines.append(
+            f"path leader {f['lost']} lost at tick {f['loss_tick']}: robot {f['elected']} "
+            f"leads from tick {f['elected_tick']} ({_num(f['loss_to_leader_wall_s'], '.2f')} s "
+            f"wall after the loss), formation converged again "
+            + ("never" if conv is None else f"{conv:.2f} s wall after it")
+            + f" ({f['why']})"
+        )
+    return lines

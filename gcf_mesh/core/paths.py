@@ -18,10 +18,12 @@ if TYPE_CHECKING:
 __all__ = [
     "LeaderLaw",
     "PoseLike",
+    "WaypointLaw",
     "create_circle_path",
     "create_goal_path",
     "create_line_path",
     "create_waypoint_path",
+    "path_index",
 ]
 
 PoseLike = Union[Sequence[float], "NDArray[np.float64]"]
@@ -46,33 +48,40 @@ def create_line_path(v: float) -> LeaderLaw:
     return create_circle_path(v, 0.0)
 
 
-def create_waypoint_path(
-    points: Sequence[tuple[float, float]],
-    m: float,
-    k: float,
-    k_heading: float,
-    tolerance: float,
-    loop: bool = False,
-) -> LeaderLaw:
-    """Eq. 14 on a unicycle through ``points`` [m] in turn.
+class WaypointLaw:
+    """Eq. 14 on a unicycle through ``points`` [m] in turn (see :func:`create_waypoint_path`).
 
-    Speed ``m + k D`` with ``D`` [m] the distance to the current target point, scaled by
-    ``max(cos(heading error), 0)`` so the leader turns before it drives off; turn rate
-    ``k_heading * heading error``. A target is passed when ``D < tolerance``; after the last
-    one the leader stops (or starts again when ``loop``). The coupling term
-    ``sum a_Ni r_Ni`` of Eq. 14 is zero here: the path leader hears nobody (row 5 of Eq. 16
-    is all zeros). The closure keeps which target is current, so create one per run.
+    ``index`` is the path's state: the target point now (``len(points)``: the last one was
+    passed and the leader stops). It is what a path leader publishes
+    (:attr:`~gcf_mesh.messages.RobotState.path_index`), so that a successor continues the
+    same path from there (path-leader failover, ``docs/model.md``).
     """
-    if not points:
-        raise ValueError("a waypoint path needs at least one point")
-    targets = [(float(x), float(y)) for x, y in points]
-    state = {"index": 0}
 
-    def path(pose: PoseLike, t: float) -> tuple[float, float]:
+    def __init__(
+        self,
+        points: Sequence[tuple[float, float]],
+        m: float,
+        k: float,
+        k_heading: float,
+        tolerance: float,
+        loop: bool = False,
+        index: int = 0,
+    ) -> None:
+        if not points:
+            raise ValueError("a waypoint path needs at least one point")
+        self.targets = [(float(x), float(y)) for x, y in points]
+        self.m, self.k, self.k_heading, self.tolerance, self.loop = m, k, k_heading, tolerance, loop
+        # A state from elsewhere (a former leader's) is taken inside the path's range.
+        self.index = min(max(int(index), 0), len(self.targets))
+        if loop and self.index == len(self.targets):
+            self.index = 0
+
+    def __call__(self, pose: PoseLike, t: float) -> tuple[float, float]:
+        targets, tolerance = self.targets, self.tolerance
         # At most one pass over the targets: a loop whose targets all lie within tolerance
         # of the leader would otherwise cycle for ever.
         for _ in range(len(targets) + 1):
-            i = state["index"]
+            i = self.index
             if i >= len(targets):
                 return 0.0, 0.0
             gx, gy = targets[i]
@@ -80,17 +89,50 @@ def create_waypoint_path(
             dist = math.hypot(dx, dy)
             if dist >= tolerance:
                 break
-            state["index"] = 0 if (loop and i + 1 == len(targets)) else i + 1
+            self.index = 0 if (self.loop and i + 1 == len(targets)) else i + 1
         else:
             return 0.0, 0.0
         err = math.remainder(math.atan2(dy, dx) - float(pose[2]), 2.0 * math.pi)
-        return (m + k * dist) * max(math.cos(err), 0.0), k_heading * err
+        return (self.m + self.k * dist) * max(math.cos(err), 0.0), self.k_heading * err
 
-    return path
+
+def create_waypoint_path(
+    points: Sequence[tuple[float, float]],
+    m: float,
+    k: float,
+    k_heading: float,
+    tolerance: float,
+    loop: bool = False,
+    index: int = 0,
+) -> LeaderLaw:
+    """Eq. 14 on a unicycle through ``points`` [m] in turn, from target ``index`` on.
+
+    Speed ``m + k D`` with ``D`` [m] the distance to the current target point, scaled by
+    ``max(cos(heading error), 0)`` so the leader turns before it drives off; turn rate
+    ``k_heading * heading error``. A target is passed when ``D < tolerance``; after the last
+    one the leader stops (or starts again when ``loop``). The coupling term
+    ``sum a_Ni r_Ni`` of Eq. 14 is zero here: the path leader hears nobody (row 5 of Eq. 16
+    is all zeros). The law keeps which target is current (:class:`WaypointLaw`), so create
+    one per run.
+    """
+    return WaypointLaw(points, m, k, k_heading, tolerance, loop, index)
+
+
+def path_index(path: LeaderLaw) -> int:
+    """A path law's state as a path leader publishes it: a waypoint law's current target
+    (:attr:`WaypointLaw.index`); 0 for a law without state (a circle or a line depends on
+    nothing but its own constants: whoever drives it continues it from where it is)."""
+    return path.index if isinstance(path, WaypointLaw) else 0
 
 
 def create_goal_path(
-    point: tuple[float, float], m: float, k: float, k_heading: float, tolerance: float
+    point: tuple[float, float],
+    m: float,
+    k: float,
+    k_heading: float,
+    tolerance: float,
+    index: int = 0,
 ) -> LeaderLaw:
-    """Eq. 14 to a single goal point: a one-point :func:`create_waypoint_path`."""
-    return create_waypoint_path([point], m, k, k_heading, tolerance)
+    """Eq. 14 to a single goal point: a one-point :func:`create_waypoint_path` (``index``
+    1: the goal was reached)."""
+    return create_waypoint_path([point], m, k, k_heading, tolerance, index=index)

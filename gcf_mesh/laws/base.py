@@ -60,9 +60,17 @@ formation-frame estimate and the reference point [m] a robot publishes."""
 
 class Controller(Protocol):
     """One robot's law in a robot process. ``slot`` is published in its states (a
-    formation law: the slot [m]; PFC: its radius ``R_i`` [m] and gap ``a*_i`` [rad])."""
+    formation law: the slot [m]; PFC: its radius ``R_i`` [m] and gap ``a*_i`` [rad]), and
+    so is ``path_index``."""
 
     slot: tuple[float, float]
+
+    @property
+    def path_index(self) -> int:
+        """The path law's state the robot publishes (:attr:`~gcf_mesh.messages.RobotState.
+        path_index`): a path leader's next waypoint, 0 for any other robot or a path without
+        state."""
+        ...
 
     def tick(
         self, pose: Pose, applied: Inputs, fresh: Sequence[RobotState], now: float

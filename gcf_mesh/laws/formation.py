@@ -23,17 +23,21 @@ __all__ = ["build_leader_law", "leader_of", "path_leader_tick"]
 
 
 def build_leader_law(scenario: Scenario) -> LeaderLaw:
-    """A fresh path law for the path leader (waypoint laws keep state: one per run)."""
-    p = scenario.path
+    """A fresh path law for the path leader (waypoint laws keep state: one per run), from
+    the scenario's :attr:`~gcf_mesh.scenario.Scenario.path_index` on (0 but after a
+    failover: where the lost leader was on the path)."""
+    p, index = scenario.path, scenario.path_index
     if isinstance(p, CirclePath):
         return create_circle_path(p.v, p.omega)
     if isinstance(p, LinePath):
         return create_line_path(p.v)
     if isinstance(p, GoalPath):
-        return create_waypoint_path([p.point], p.m, p.k, p.k_heading, p.tolerance)
+        return create_waypoint_path([p.point], p.m, p.k, p.k_heading, p.tolerance, index=index)
     if not isinstance(p, WaypointPath):
         raise TypeError(f"unknown leader path {p!r}")
-    return create_waypoint_path(list(p.points), p.m, p.k, p.k_heading, p.tolerance, p.loop)
+    return create_waypoint_path(
+        list(p.points), p.m, p.k, p.k_heading, p.tolerance, p.loop, index=index
+    )
 
 
 def leader_of(s: Scenario, robot_id: int) -> int:

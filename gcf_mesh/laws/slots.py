@@ -68,6 +68,9 @@ class SlotMeter(TickMeter):
         self._slots = self._all_slots[self._fol]
         return tuple(scenario.ids[int(i)] for i in self._fol), scenario.path_leader
 
+    def _leader_of(self, scenario: RunSpec) -> int | None:
+        return scenario.path_leader if isinstance(scenario, Scenario) else None
+
     def _evaluate(self, poses: FloatArray, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         s, m = self._formation, len(self.followers)
         lead = poses[:, self._lead]

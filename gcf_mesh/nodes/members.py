@@ -19,6 +19,7 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
+from gcf_mesh.analysis.failover import Failovers
 from gcf_mesh.laws import formation
 from gcf_mesh.measurement import TickMeter
 from gcf_mesh.membership import (
@@ -26,10 +27,11 @@ from gcf_mesh.membership import (
     decode_members,
     encode_members,
     parse_want,
+    plan_failover,
     plan_join,
     plan_leave,
 )
-from gcf_mesh.messages import JoinRequest, Roster, encode, short_reason
+from gcf_mesh.messages import JoinRequest, RobotState, Roster, encode, short_reason
 from gcf_mesh.nodes.runtime import ROSTER_LEAD, roster_lead
 from gcf_mesh.recording.background import BackgroundRecorder
 from gcf_mesh.scenario import RunSpec
@@ -68,8 +70,13 @@ class Members:
         tick_now: Callable[[], int],
         admitted: Callable[[int], None],
         recorder: BackgroundRecorder | None = None,
+        clock_tick: Callable[[], int] | None = None,
     ) -> None:
         self.s = scenario
+        # The run clock's tick (when a loss is seen); the supervisor's, else tick_now.
+        self.clock_tick = clock_tick if clock_tick is not None else tick_now
+        self.failovers = Failovers(scenario.dt, scenario.clock.time_scale)
+        self.path_tick, self.path_index = -1, 0  # the path leader's newest path state
         self.max_robots = max_robots
         self.meter, self.roster_pub, self.recorder = meter, roster_pub, recorder
         self.event, self.tick_now, self.admitted = event, tick_now, admitted
@@ -137,9 +144,12 @@ class Members:
 
     def leave(self, rid: int, wall: float) -> None:
         """Re-plan without robot ``rid``; its id is not given again (a robot that was slow
-        to come could still start with it)."""
+        to come could still start with it). The path leader: a failover."""
         current = formation(self.current)
         if current is None or self.s.clock.mode != "realtime":
+            return
+        if rid == current.path_leader:
+            self._failover(rid, wall)
             return
         try:
             after = plan_leave(current, rid)
@@ -150,6 +160,62 @@ class Members:
         self.gone_ids.add(rid)
         tick = self._change(after)
         self._record("leave", rid, tick, wall, group, None)
+        self.event("robot_left", robot=rid, group=group, tick=tick)
+
+    def saw_state(self, msg: RobotState) -> None:
+        """An admissible state arrived: the path leader's carries its path state, which a
+        successor takes over should it be lost."""
+        current = formation(self.current)
+        if (
+            current is not None
+            and msg.robot_id == current.path_leader
+            and msg.tick >= max(self.path_tick, 0)
+        ):
+            self.path_tick, self.path_index = msg.tick, msg.path_index
+
+    def _failover(self, rid: int, wall: float) -> None:
+        """The path leader ``rid`` was lost (its token went at ``wall``): elect its successor
+        (:func:`~gcf_mesh.membership.plan_failover`) and re-plan around it, effective at one
+        tick for every node, or say that nobody can be elected."""
+        current = formation(self.current)
+        assert current is not None
+        loss_tick = self.clock_tick()
+        self.failovers.lost(rid, loss_tick, wall)
+        self.event(
+            "leader_lost",
+            robot=rid,
+            loss_tick=loss_tick,
+            loss_wall=wall,
+            path_index=self.path_index,
+            group=current.group_of(rid).name,
+        )
+        try:
+            after, election = plan_failover(current, rid, self.path_index)
+            base = formation(self.s)
+            assert base is not None
+            decode_members(base, encode_members(after))  # what every node will rebuild
+        except ValueError as exc:
+            self.failovers.none(rid, str(exc))
+            self.event("no_successor", robot=rid, reason=str(exc))
+            return
+        group = current.group_of(rid).name
+        self.gone_ids.add(rid)
+        tick = self._change(after)
+        self.path_tick, self.path_index = -1, after.path_index
+        self.failovers.elected(rid, election.robot, tick, election.why, after.path_index)
+        self._record("leave", rid, tick, wall, group, None)
+        self.log.append(f"t {tick * self.s.dt:.2f} s: robot {election.robot} leads the path")
+        self.event(
+            "leader_elected",
+            robot=election.robot,
+            lost=rid,
+            why=election.why,
+            out_degree=election.out_degree,
+            tick=tick,
+            loss_tick=loss_tick,
+            path_index=after.path_index,
+            decided_s=time.time() - wall,
+        )
         self.event("robot_left", robot=rid, group=group, tick=tick)
 
     def check_newcomers(self, t: float) -> None:

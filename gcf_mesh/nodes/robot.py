@@ -548,6 +548,8 @@ class RobotNode:
                     formation=_clip_frame(frame),
                     slot=self.slot_wire,
                     stale_neighbours=stale,
+                    # The path leader's path state (its next waypoint), for a successor.
+                    path_index=self.controller.path_index,
                 )
             )
         )

@@ -133,6 +133,7 @@ class Supervisor:
             self._tick_now,
             self._admitted,
             recorder,
+            self._clock_tick,
         )
         transport.declare_token(keys.alive_supervisor(run))
 
@@ -284,7 +285,8 @@ class Supervisor:
                 rec.pose(msg, wall)
         elif isinstance(msg, VelocityCommand):
             self.rates["cmd"] += 1
-            if msg.robot_id == self.meter.leader:
+            # The leader of that tick's membership (a failover changes it from some tick on).
+            if msg.robot_id == self.meter.leader_at(msg.tick):
                 self.meter.add_leader_cmd(msg.tick, msg.v, msg.omega)
             if rec is not None:
                 rec.cmd(msg, wall)
@@ -295,6 +297,7 @@ class Supervisor:
             if msg.robot_id in self.silent:
                 self.silent.discard(msg.robot_id)
                 self._event("robot_heard", robot=msg.robot_id)
+            self.members.saw_state(msg)
             if rec is not None:
                 rec.state(msg, wall)
         elif isinstance(msg, JoinRequest):
@@ -313,14 +316,19 @@ class Supervisor:
     def _measure_ready_ticks(self) -> str | None:
         """Measure ready ticks one by one; stop at the first after which the run is done
         (so that the end does not depend on how messages were batched) and say why."""
-        leader_alive = f"robot/{self.meter.leader}" in self.alive
         # Until a stop: a supervisor far behind has many ticks ready, and Ctrl-C must not wait.
-        while not self.stop.is_set() and (row := self.meter.pop_next(leader_alive)) is not None:
+        while not self.stop.is_set():
+            # The leader of the tick to measure (a failover changes it from some tick on).
+            leader_alive = f"robot/{self.meter.leader_at(self.meter.next_tick)}" in self.alive
+            row = self.meter.pop_next(leader_alive)
+            if row is None:
+                break
             self.pace.measured(row.tick)
             if self.recorder is not None:
                 self.recorder.tick(row, time.time())
             self.members.check_newcomers(self._t())
             _, overall = self.meter.convergence()
+            self.members.failovers.measured(row.tick, overall)
             if overall != self.converged_at:
                 self.converged_at = overall
                 kind = "converged" if overall is not None else "formation_lost"
@@ -523,6 +531,8 @@ class Supervisor:
             "joins_rate_limited": self.members.joins_rate_limited,
             "lost": self.lost,
             "joins": {str(rid): info for rid, info in self.members.joins.items()},
+            # Path-leader failovers (gcf_mesh.analysis.failover): loss to leader, to converged.
+            "failovers": self.members.failovers.report(self.start_wall),
             "members": list(self.members.current.ids),
             "events": list(self.events),
             "pose_digest": m.digest,

@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from gcf_mesh.core import scalar
-from gcf_mesh.core.paths import LeaderLaw
+from gcf_mesh.core.paths import LeaderLaw, path_index
 from gcf_mesh.laws.base import Controller, Inputs, Pose, Tick
 from gcf_mesh.laws.formation import build_leader_law, path_leader_tick
 from gcf_mesh.laws.gcf.gains import GcfControllerSpec
@@ -46,6 +46,12 @@ class GcfController:
         self.law = _scalar_tracking_law(s)
         # A path law may keep state (waypoints): one that is running is carried over.
         self.path = path if path is not None else build_leader_law(s)
+
+    @property
+    def path_index(self) -> int:
+        """The path law's state this robot publishes (:func:`~gcf_mesh.core.paths.
+        path_index`; 0 for a follower)."""
+        return path_index(self.path) if self.is_leader else 0
 
     def tick(
         self, pose: Pose, applied: Inputs, fresh: Sequence[RobotState], now: float
@@ -99,5 +105,7 @@ def gcf_controller(s: RunSpec, robot_id: int, previous: Controller | None) -> Co
     membership changes, whose path law carries on)."""
     if not isinstance(s, Scenario):
         raise TypeError("a GCF controller needs a formation scenario")
-    path = previous.path if isinstance(previous, GcfController) else None
+    # A running path law carries on; a successor (a follower before) builds its own from the
+    # scenario's path_index: where the lost leader left the path.
+    path = previous.path if isinstance(previous, GcfController) and previous.is_leader else None
     return GcfController(s, robot_id, path)

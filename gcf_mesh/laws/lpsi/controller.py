@@ -8,7 +8,7 @@ import math
 from collections.abc import Sequence
 
 from gcf_mesh.core import scalar
-from gcf_mesh.core.paths import LeaderLaw
+from gcf_mesh.core.paths import LeaderLaw, path_index
 from gcf_mesh.laws.base import Controller, Inputs, Pose, Tick
 from gcf_mesh.laws.formation import build_leader_law, leader_of, path_leader_tick
 from gcf_mesh.laws.lpsi.gains import LpsiControllerSpec
@@ -53,6 +53,12 @@ class LpsiController:
         # A path law may keep state (waypoints): one that is running is carried over.
         self.path = path if path is not None else build_leader_law(s)
 
+    @property
+    def path_index(self) -> int:
+        """The path law's state this robot publishes (:func:`~gcf_mesh.core.paths.
+        path_index`; 0 for a follower)."""
+        return path_index(self.path) if self.is_leader else 0
+
     def tick(
         self, pose: Pose, applied: Inputs, fresh: Sequence[RobotState], now: float
     ) -> Tick | None:
@@ -89,5 +95,7 @@ def lpsi_controller(s: RunSpec, robot_id: int, previous: Controller | None) -> C
     membership changes, whose path law carries on)."""
     if not isinstance(s, Scenario):
         raise TypeError("an l-psi controller needs a formation scenario")
-    path = previous.path if isinstance(previous, LpsiController) else None
+    # A running path law carries on; a successor builds its own from the scenario's
+    # path_index (where the lost leader left the path).
+    path = previous.path if isinstance(previous, LpsiController) and previous.is_leader else None
     return LpsiController(s, robot_id, path)

@@ -38,6 +38,7 @@ class PfcController:
         trio = [(p - 1) % n, p, (p + 1) % n]
         self.radii, self.gaps = s.radii[trio], s.gaps[trio]
         self.slot = (float(s.radii[p]), float(s.gaps[p]))
+        self.path_index = 0  # PFC has no path leader: no path state to publish
         robot = s.robots[s.index(robot_id)]
         self.v_max, self.w_max = robot.v_max, robot.omega_max
         self.law = create_pfc_law(s.k_r, s.k_theta)
