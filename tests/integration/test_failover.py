@@ -1,0 +1,189 @@
+"""Path-leader failover drills (issue 13, item 1): the path leader of a running realtime
+mesh dies (SIGKILL, or a clean SIGTERM), then its successor too; a successor must lead
+within 1 s of the loss being seen, take the path over, and the formation converge again;
+live and recorded figures agree. The edges: a one-group formation (a follower is elected)
+and the last robot alive being the path leader (nobody to elect: said, no crash)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gcf_mesh.analysis.analyze import analyze_file
+from gcf_mesh.recording.reader import read_recording
+from tests.integration.conftest import run_started, scenario_file, sleep_until
+from tests.integration.test_departures import FIG12, KILL_AT, _drill
+
+pytestmark = pytest.mark.integration
+
+SUCCESSOR_WITHIN = 1.0  # s wall from the loss seen to the successor leading (issue 13)
+CIRCLE = (1.0, 0.1)  # fig12's path: v [m/s], omega [rad/s]
+
+
+def _story(summary: dict[str, Any]) -> str:
+    return json.dumps(
+        {"events": summary["events"], "robots": summary["robots"], "f": summary["failovers"]},
+        default=str,
+    )
+
+
+def _check_failovers(
+    summary: dict[str, Any] | None, err: str, rc: int, chain: list[tuple[int, int]]
+) -> dict[str, Any]:
+    """Exit 0; each ``(lost, elected)`` of ``chain`` in order, its successor leading within
+    1 s of the loss being seen and the formation converged again; the followers in
+    tolerance at the end; the recording analysed to the same failover figures."""
+    assert summary is not None, err
+    story = _story(summary)
+    assert rc == 0, err + story
+    failovers = summary["failovers"]
+    assert [(f["lost"], f["elected"]) for f in failovers] == chain, story
+    events = [(e["event"], e.get("robot")) for e in summary["events"]]
+    for lost, elected in chain:
+        assert ("leader_lost", lost) in events, events
+        assert ("leader_elected", elected) in events, events
+        assert lost not in summary["members"]
+    assert ("no_replan", chain[0][0]) not in events
+    for f in failovers:
+        assert 0.0 <= f["loss_to_leader_wall_s"] < SUCCESSOR_WITHIN, story
+        assert f["loss_to_leader_run_s"] > 0.0
+        assert f["loss_to_converged_wall_s"] is not None, story
+        assert f["loss_to_converged_run_s"] >= 0.0
+        assert "out-degree" in f["why"]
+    assert summary["converged"], story
+    assert summary["stopped_by"] == "duration"
+    leader = chain[-1][1]
+    for rid in summary["members"]:
+        if rid != leader:
+            final = summary["robots"][str(rid)]["error"]
+            assert abs(final) < summary["tolerance"], (rid, final, story)
+    # The recording: the leaves carry the new path leader; analyze replays the same figures.
+    rec = read_recording(summary["recording"])
+    leaves = [m for m in rec.messages["/membership"] if m["event"] == "leave"]
+    assert [m["robot_id"] for m in leaves] == [lost for lost, _ in chain]
+    assert [m["members"]["path_leader"] for m in leaves] == [e for _, e in chain]
+    report = analyze_file(summary["recording"]).report()
+    assert report["convergence_time"] == summary["convergence_time"]
+    assert report["robots"] == summary["robots"]
+    assert report["failovers"] == failovers
+    # Each successor drives the path from its elected tick on (its own commands, recorded),
+    # the first of them within 1 s of the loss being seen.
+    for f in failovers:
+        cmds = [
+            m
+            for m in rec.messages[f"/robot_{f['elected']}/cmd"]
+            if m["tick"] >= f["elected_tick"]
+        ]
+        assert cmds, story
+        first = min(cmds, key=lambda m: m["tick"])
+        assert (first["v"], first["omega"]) == pytest.approx(CIRCLE), first
+        sent = first["timestamp"]["sec"] + first["timestamp"]["nsec"] * 1e-9
+        assert sent - f["loss_wall"] < SUCCESSOR_WITHIN, (sent, f)
+    return summary
+
+
+def test_path_leader_killed(up: Any, tmp_path: Path) -> None:
+    u = _drill(up, tmp_path, "kill-path-leader")
+    pids = u.mesh()["pids"]
+    sleep_until(run_started(u) + KILL_AT)
+    os.kill(pids["robot-1"], signal.SIGKILL)
+    rc, summary, err = u.finish()
+    s = _check_failovers(summary, err, rc, [(1, 2)])  # 2 and 3 tie (out-degree 3): lowest id
+    # The lost leader's group kept a leader (its nearest follower) and its other member.
+    assert {4, 5} <= set(s["members"])
+
+
+def test_successor_killed_too(up: Any, tmp_path: Path) -> None:
+    u = _drill(up, tmp_path, "kill-successor")
+    pids = u.mesh()["pids"]
+    start = run_started(u)
+    sleep_until(start + KILL_AT)
+    os.kill(pids["robot-1"], signal.SIGKILL)
+    sleep_until(start + KILL_AT + 4.0)  # t = 22 s: 2 leads since about t = 15 s
+    os.kill(pids["robot-2"], signal.SIGKILL)
+    rc, summary, err = u.finish()
+    # After 2: group leaders 3 (heard by 8, 9, 4) and 4 (heard by 5, 3): 3.
+    _check_failovers(summary, err, rc, [(1, 2), (2, 3)])
+
+
+def test_path_leader_exits_cleanly(up: Any, tmp_path: Path) -> None:
+    u = _drill(up, tmp_path, "term-path-leader")
+    pids = u.mesh()["pids"]
+    sleep_until(run_started(u) + KILL_AT)
+    os.kill(pids["robot-1"], signal.SIGTERM)
+    rc, summary, err = u.finish()
+    _check_failovers(summary, err, rc, [(1, 2)])
+
+
+def test_one_group_elects_a_follower(up: Any, tmp_path: Path) -> None:
+    """fig09: one triangle group led by the path leader; no other group leader is left, so
+    a follower is elected (all hear each other: lowest id) and the group re-forms around it."""
+    path = scenario_file(
+        tmp_path,
+        "fig09_triangle.yaml",
+        "one-group",
+        time={"duration": 40.0},
+        clock={"mode": "realtime", "time_scale": 2.0},
+    )
+    u = up(path, run="one-group")
+    pids = u.mesh()["pids"]
+    sleep_until(run_started(u) + KILL_AT)
+    os.kill(pids["robot-1"], signal.SIGKILL)
+    rc, summary, err = u.finish()
+    assert summary is not None, err
+    story = _story(summary)
+    assert rc == 0, err + story
+    (f,) = summary["failovers"]
+    assert (f["lost"], f["elected"]) == (1, 2), story
+    assert "no other group leader" in f["why"]
+    assert f["loss_to_leader_wall_s"] < SUCCESSOR_WITHIN
+    assert f["loss_to_converged_wall_s"] is not None, story
+    assert summary["converged"], story
+    report = analyze_file(summary["recording"]).report()
+    assert report["failovers"] == summary["failovers"]
+
+
+def test_last_robot_alive_is_the_path_leader(up: Any, tmp_path: Path) -> None:
+    """Two robots: the follower dies, then the path leader: nobody is left to elect. The
+    supervisor says so (no_successor) and the run ends with its summary."""
+    path = scenario_file(
+        tmp_path,
+        FIG12,
+        "last-robot",
+        robots=[
+            {"id": 1, "pose": [0.0, 0.0, 0.0], "v_max": 1.0, "omega_max": 0.2},
+            {"id": 4, "pose": [-5.0, 2.0, 0.0]},
+        ],
+        groups=[{"name": "a", "leader": 1, "members": [1, 4]}],
+        leaders_formation=None,
+        time={"duration": 16.0},
+        clock={"mode": "realtime", "time_scale": 2.0},
+    )
+    text = path.read_text().replace("leaders_formation: null\n", "")
+    path.write_text(text)
+    u = up(path, run="last-robot")
+    pids = u.mesh()["pids"]
+    start = run_started(u)
+    sleep_until(start + 2.0)
+    os.kill(pids["robot-4"], signal.SIGKILL)
+    sleep_until(start + 3.0)
+    os.kill(pids["robot-1"], signal.SIGKILL)
+    rc, summary, err = u.finish()
+    assert summary is not None, err
+    story = _story(summary)
+    events = [(e["event"], e.get("robot")) for e in summary["events"]]
+    assert ("robot_left", 4) in events, story
+    assert ("leader_lost", 1) in events, story
+    assert ("no_successor", 1) in events, story
+    reason = next(e["reason"] for e in summary["events"] if e["event"] == "no_successor")
+    assert "nobody to elect" in reason
+    (f,) = summary["failovers"]
+    assert f["elected"] is None and f["loss_to_leader_wall_s"] is None
+    assert "Traceback" not in err, err
+    assert summary["stopped_by"] in ("duration", "plant_lost"), story
+    assert rc in (0, 1), err + story
