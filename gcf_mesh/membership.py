@@ -16,10 +16,11 @@ Decisions:
 * **Leave.** The slot is freed and a shaped group re-planned for one follower fewer; when a
   group leader leaves, its follower nearest to it takes its place (and its slot).
 * **Path-leader failover** (:func:`plan_failover`). When the path leader leaves, a
-  successor is elected by :func:`elect_successor`: among the remaining group leaders, the
-  one of largest out-degree in the current topology (how many robots hear it, the lost one
-  not counted: the measure by which Eq. 16 picks the leader), ties to the lowest id; only
-  when no other group is left, among the remaining robots the same way. The lost leader's
+  successor is elected by :func:`elect_successor`: among the remaining group leaders (only
+  when no other group is left, among its followers), the one whose slot is nearest the
+  lost leader's, ties to the largest out-degree in the current topology (how many robots
+  hear it, the lost one not counted: the measure by which Eq. 16 picks the leader), then
+  to the lowest id. The lost leader's
   group loses it as a group loses any leader (its nearest follower takes its slot and
   leads it; a follower elected path leader leads it from its own slot, the others
   re-planned around it); the formation frame's origin moves to the successor (every slot
@@ -276,22 +277,37 @@ def out_degrees(s: Scenario, lost_id: int | None = None) -> dict[int, int]:
 
 def elect_successor(s: Scenario, lost_id: int) -> Election | None:
     """The path leader's successor when robot ``lost_id`` (the path leader) is lost, None
-    if no robot is left. The rule: the remaining group leaders first, the one of largest
-    out-degree in the current topology (:func:`out_degrees`, the lost robot not counted),
-    ties to the lowest id; if no other group leader is left (the lost leader's group was
-    the only one), the remaining robots by the same measure. Plain Python: every node could
-    run it, though only the supervisor does (it publishes the outcome in the roster)."""
+    if no robot is left. The rule, in order:
+
+    1. the remaining group leaders (only if no other group is left, the remaining robots:
+       the lost leader's followers);
+    2. the one whose slot is nearest the lost leader's (the formation frame moves least,
+       as a group's nearest follower takes a lost group leader's place);
+    3. ties (slots equally far, to 1 um) to the largest out-degree in the current topology
+       (:func:`out_degrees`, the lost robot not counted: how Eq. 16 picks the leader);
+    4. then to the lowest id.
+
+    Plain Python: any node could run it, though only the supervisor does (the roster
+    carries the outcome)."""
     degree = out_degrees(s, lost_id)
     if not degree:
         return None
     leaders = [g.leader for g in s.groups if g.leader != lost_id and g.leader in degree]
     pool = leaders or list(degree)
-    best = min(pool, key=lambda j: (-degree[j], j))
-    ties = sorted(j for j in pool if degree[j] == degree[best])
-    kind = "group leader" if leaders else "robot (no other group leader left)"
-    why = f"{kind} of largest out-degree ({degree[best]}) among {len(pool)}"
-    if len(ties) > 1:
-        why += f", lowest id of {ties}"
+    x0, y0 = s.slots[lost_id]
+
+    def distance(j: int) -> float:
+        return round(math.hypot(s.slots[j][0] - x0, s.slots[j][1] - y0), 6)
+
+    best = min(pool, key=lambda j: (distance(j), -degree[j], j))
+    near = sorted(j for j in pool if distance(j) == distance(best))
+    kind = "group leader" if leaders else "follower (no other group leader left)"
+    why = f"{kind} nearest the lost leader ({distance(best):g} m) among {len(pool)}"
+    if len(near) > 1:
+        top = sorted(j for j in near if degree[j] == degree[best])
+        why += f"; of {near} equally near, largest out-degree ({degree[best]})"
+        if len(top) > 1:
+            why += f", lowest id of {top}"
     return Election(best, degree[best], why)
 
 

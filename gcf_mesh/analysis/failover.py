@@ -15,7 +15,8 @@ Per failover (``failovers`` in the summary and the report):
 * ``converged_t``: the formation's convergence time [s, run] at the first measured tick
   from the elected tick on at which it counts as converged (every follower inside the
   tolerance since, the meter's definition); ``loss_to_converged_wall_s`` /
-  ``loss_to_converged_run_s``: from the loss seen to then (None: not converged again).
+  ``loss_to_converged_run_s``: from the loss seen to then (None: not converged again);
+  ``interrupted``: the next loss came first (its figures then cover both).
 """
 
 from __future__ import annotations
@@ -68,13 +69,20 @@ class Failovers:
         converged)."""
         if convergence_time is None:
             return
-        for f in self.items:
-            if f.converged_t is None and f.elected_tick is not None and tick >= f.elected_tick:
+        # Only the ticks before the next loss count (by tick, so that live, where the
+        # loss may be seen before the meter reached it, and a replay agree).
+        for f, after in zip(self.items, [*self.items[1:], None], strict=True):
+            if (
+                f.converged_t is None
+                and f.elected_tick is not None
+                and tick >= f.elected_tick
+                and (after is None or tick < after.loss_tick)
+            ):
                 f.converged_t = max(convergence_time, f.loss_tick * self.dt)
 
     def report(self, start_wall: float | None) -> list[dict[str, Any]]:
         out = []
-        for f in self.items:
+        for n, f in enumerate(self.items):
             loss_t = f.loss_tick * self.dt
             leader_t = None if f.elected_tick is None else f.elected_tick * self.dt
             out.append(
@@ -93,6 +101,7 @@ class Failovers:
                     "loss_to_converged_run_s": (
                         None if f.converged_t is None else f.converged_t - loss_t
                     ),
+                    "interrupted": f.converged_t is None and n + 1 < len(self.items),
                 }
             )
         return out

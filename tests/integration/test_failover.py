@@ -54,7 +54,8 @@ def _check_failovers(
         assert f["loss_to_leader_run_s"] > 0.0
         assert f["loss_to_converged_wall_s"] is not None, story
         assert f["loss_to_converged_run_s"] >= 0.0
-        assert "out-degree" in f["why"]
+        assert not f["interrupted"]
+        assert "nearest the lost leader" in f["why"]
     assert summary["converged"], story
     assert summary["stopped_by"] == "duration"
     leader = chain[-1][1]
@@ -75,9 +76,7 @@ def _check_failovers(
     # the first of them within 1 s of the loss being seen.
     for f in failovers:
         cmds = [
-            m
-            for m in rec.messages[f"/robot_{f['elected']}/cmd"]
-            if m["tick"] >= f["elected_tick"]
+            m for m in rec.messages[f"/robot_{f['elected']}/cmd"] if m["tick"] >= f["elected_tick"]
         ]
         assert cmds, story
         first = min(cmds, key=lambda m: m["tick"])
@@ -93,22 +92,31 @@ def test_path_leader_killed(up: Any, tmp_path: Path) -> None:
     sleep_until(run_started(u) + KILL_AT)
     os.kill(pids["robot-1"], signal.SIGKILL)
     rc, summary, err = u.finish()
-    s = _check_failovers(summary, err, rc, [(1, 2)])  # 2 and 3 tie (out-degree 3): lowest id
+    # 2 and 3 are equally near 1 (4 m) and heard by as many (3): the lowest id.
+    s = _check_failovers(summary, err, rc, [(1, 2)])
     # The lost leader's group kept a leader (its nearest follower) and its other member.
     assert {4, 5} <= set(s["members"])
 
 
 def test_successor_killed_too(up: Any, tmp_path: Path) -> None:
-    u = _drill(up, tmp_path, "kill-successor")
+    path = scenario_file(
+        tmp_path,
+        FIG12,
+        "kill-successor",
+        time={"duration": 54.0},
+        clock={"mode": "realtime", "time_scale": 2.0},
+    )
+    u = up(path, run="kill-successor")
     pids = u.mesh()["pids"]
     start = run_started(u)
     sleep_until(start + KILL_AT)
     os.kill(pids["robot-1"], signal.SIGKILL)
-    sleep_until(start + KILL_AT + 4.0)  # t = 22 s: 2 leads since about t = 15 s
+    # t = 30 s: 2 has led since about t = 15 s (the formation re-converged in 6 to 8 s).
+    sleep_until(start + KILL_AT + 8.0)
     os.kill(pids["robot-2"], signal.SIGKILL)
     rc, summary, err = u.finish()
-    # After 2: group leaders 3 (heard by 8, 9, 4) and 4 (heard by 5, 3): 3.
-    _check_failovers(summary, err, rc, [(1, 2), (2, 3)])
+    # After 2: group leaders 4 (1's place, 4 m from 2) and 3 (8 m): 4.
+    _check_failovers(summary, err, rc, [(1, 2), (2, 4)])
 
 
 def test_path_leader_exits_cleanly(up: Any, tmp_path: Path) -> None:
@@ -122,7 +130,8 @@ def test_path_leader_exits_cleanly(up: Any, tmp_path: Path) -> None:
 
 def test_one_group_elects_a_follower(up: Any, tmp_path: Path) -> None:
     """fig09: one triangle group led by the path leader; no other group leader is left, so
-    a follower is elected (all hear each other: lowest id) and the group re-forms around it."""
+    a follower is elected (4 and 6 are nearest 1, and heard by as many: the lowest id) and
+    the group re-forms around it."""
     path = scenario_file(
         tmp_path,
         "fig09_triangle.yaml",
@@ -139,7 +148,7 @@ def test_one_group_elects_a_follower(up: Any, tmp_path: Path) -> None:
     story = _story(summary)
     assert rc == 0, err + story
     (f,) = summary["failovers"]
-    assert (f["lost"], f["elected"]) == (1, 2), story
+    assert (f["lost"], f["elected"]) == (1, 4), story
     assert "no other group leader" in f["why"]
     assert f["loss_to_leader_wall_s"] < SUCCESSOR_WITHIN
     assert f["loss_to_converged_wall_s"] is not None, story
@@ -159,7 +168,14 @@ def test_last_robot_alive_is_the_path_leader(up: Any, tmp_path: Path) -> None:
             {"id": 1, "pose": [0.0, 0.0, 0.0], "v_max": 1.0, "omega_max": 0.2},
             {"id": 4, "pose": [-5.0, 2.0, 0.0]},
         ],
-        groups=[{"name": "a", "leader": 1, "members": [1, 4]}],
+        groups=[
+            {
+                "name": "a",
+                "leader": 1,
+                "members": [1, 4],
+                "formation": {"shape": "wedge", "spacing": 1.5},
+            }
+        ],
         leaders_formation=None,
         time={"duration": 16.0},
         clock={"mode": "realtime", "time_scale": 2.0},
