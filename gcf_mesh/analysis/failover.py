@@ -71,7 +71,8 @@ class Failovers:
             return
         # Only the ticks before the next loss count (by tick, so that live, where the
         # loss may be seen before the meter reached it, and a replay agree).
-        for f, after in zip(self.items, [*self.items[1:], None], strict=True):
+        nexts: list[Failover | None] = [*self.items[1:], None]
+        for f, after in zip(self.items, nexts[: len(self.items)], strict=True):
             if (
                 f.converged_t is None
                 and f.elected_tick is not None
