@@ -28,7 +28,7 @@ from gcf_mesh.core.graph import grouped_neighbours
 from gcf_mesh.core.shapes import world_points
 from gcf_mesh.core.topology import Topology, grouped_adjacency
 from gcf_mesh.laws import load_scenario, with_options
-from gcf_mesh.membership import encode_members, plan_join, plan_leave
+from gcf_mesh.membership import encode_members, plan_failover, plan_join, plan_leave
 from gcf_mesh.messages import Roster, encode
 from gcf_mesh.scenario import Scenario, _assign, _has_close_pair, _most_heard
 
@@ -37,9 +37,10 @@ HEAVY = ("numpy", "scipy", "networkx", "matplotlib")
 
 # What a robot process runs, with an in-memory transport instead of Zenoh: it loads its
 # scenario as `python -m gcf_mesh.nodes.robot` does, builds every robot's node, ticks them
-# (the leader on its path, followers on their neighbours' states), follows two roster
-# changes (a join, then a leave) to their effective ticks and ticks again; then builds the
-# joiner from its roster, as gcf_mesh.nodes.join does. It prints the heavy modules loaded.
+# (the leader on its path, followers on their neighbours' states), follows three roster
+# changes (a join, a leave, then the path leader's loss: a failover) to their effective
+# ticks and ticks again; then builds the joiner from its roster, as gcf_mesh.nodes.join
+# does. It prints the heavy modules loaded.
 ROBOT_SCRIPT = """
 import json, sys, time
 import gcf_mesh.cli  # the entry point of `gcf-mesh robot --connect`
@@ -88,6 +89,10 @@ for roster in rosters:
     nodes = [n for n in nodes if not n.removed]
     assert all(n.s.ids == decode_members(scenario, roster.members).ids for n in nodes)
     tick(nodes, roster.effective_tick)
+assert any(n.controller.is_leader and n.id != scenario.path_leader for n in nodes)
+# The failover rule itself is plain Python too (any node could run it).
+from gcf_mesh.membership import elect_successor
+assert elect_successor(scenario, scenario.path_leader) is not None
 first = rosters[0]
 joined = decode_members(parse_scenario(first.scenario, "<roster>"), first.members)
 newcomer = node_for(joined, job["newcomer"])
@@ -132,9 +137,15 @@ def test_a_formation_robot_process_never_imports_numpy(
     grown = join.scenario
     leaver = next(r for r in grown.ids if r not in (grown.path_leader, join.robot_id))
     shrunk = plan_leave(grown, leaver)
+    # The path leader lost: a successor leads from the third change on.
+    failed_over, _ = plan_failover(shrunk, shrunk.path_leader, path_index=0)
     job = {
         "config": str(path),
-        "rosters": [_roster(grown, 1, 10), _roster(shrunk, 2, 20)],
+        "rosters": [
+            _roster(grown, 1, 10),
+            _roster(shrunk, 2, 20),
+            _roster(failed_over, 3, 30),
+        ],
         "newcomer": join.robot_id,
         "heavy": HEAVY,
     }
