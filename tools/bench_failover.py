@@ -8,7 +8,8 @@ Runs ``gcf-mesh up FILE --clock realtime --headless --json`` (default
 ``ID``'s process ``T`` seconds of run time after the start (``--kill ID@T``, repeatable; the
 start is the run's time zero, from its first roster) and reads the summary's
 ``failovers``: the time from the loss being seen to the successor leading and to the
-formation converged again, in wall and run seconds. Prints every run's figures and their
+formation converged again, in wall and run seconds, and from the signal to the loss being
+seen (``signal_to_seen_s``). Prints every run's figures and their
 medians (JSON with ``--json``).
 """
 
@@ -32,6 +33,7 @@ from gcf_mesh.messages import Roster, decode
 
 ROOT = Path(__file__).resolve().parents[1]
 FIELDS = (
+    "signal_to_seen_s",
     "loss_to_leader_wall_s",
     "loss_to_leader_run_s",
     "loss_to_converged_wall_s",
@@ -96,8 +98,10 @@ def one_run(
         mesh = json.loads(mesh_json.read_text())
         start = _start_wall(mesh["endpoint"], mesh["run"])
         sig = getattr(signal, f"SIG{args.signal}")
+        sent = []
         for rid, at in kills:
             time.sleep(max(0.0, start + at / args.time_scale - time.time()))
+            sent.append(time.time())
             os.kill(mesh["pids"][f"robot-{rid}"], sig)
         out, _ = proc.communicate(timeout=600)
     finally:
@@ -107,11 +111,11 @@ def one_run(
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
     summary = json.loads(out)
-    return {
-        "exit": proc.returncode,
-        "converged": summary["converged"],
-        "failovers": summary["failovers"],
-    }
+    failovers = summary["failovers"]
+    for f, wall in zip(failovers, sent, strict=False):
+        # From the signal to the loss being seen (the token's going reaching the supervisor).
+        f["signal_to_seen_s"] = f["loss_wall"] - wall
+    return {"exit": proc.returncode, "converged": summary["converged"], "failovers": failovers}
 
 
 def main() -> None:
