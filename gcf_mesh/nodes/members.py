@@ -201,7 +201,9 @@ class Members:
         group = current.group_of(rid).name
         self.gone_ids.add(rid)
         tick = self._change(after)
-        self.path_tick, self.path_index = -1, after.path_index
+        # The successor's states count from the tick it leads on (before, it is a follower
+        # and publishes 0).
+        self.path_tick, self.path_index = tick, after.path_index
         self.failovers.elected(rid, election.robot, tick, election.why, after.path_index)
         self._record("leave", rid, tick, wall, group, None)
         self.log.append(f"t {tick * self.s.dt:.2f} s: robot {election.robot} leads the path")

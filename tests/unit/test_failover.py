@@ -323,6 +323,12 @@ def test_the_supervisor_elects_relays_the_path_state_and_says_so() -> None:
     assert (f["lost"], f["elected"], f["elected_tick"]) == (1, 2, roster.effective_tick)
     assert f["loss_wall"] == seen and 0 < f["loss_to_leader_wall_s"] < 1.0
     assert 1 in sup.members.gone_ids
+    # The successor's states before it leads (a follower's, 0) do not replace the path
+    # state it inherits; from its elected tick on, its own do.
+    _put_state(sup, 2, roster.effective_tick - 1, 0)
+    assert sup.members.path_index == 3
+    _put_state(sup, 2, roster.effective_tick, 4)
+    assert sup.members.path_index == 4
 
 
 def test_a_successor_lost_before_it_leads_is_replaced_in_turn() -> None:
