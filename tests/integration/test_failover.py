@@ -16,7 +16,7 @@ import pytest
 
 from gcf_mesh.analysis.analyze import analyze_file
 from gcf_mesh.recording.reader import read_recording
-from tests.integration.conftest import run_started, scenario_file, sleep_until
+from tests.integration.conftest import await_join, run_started, scenario_file, sleep_until
 from tests.integration.test_departures import FIG12, KILL_AT, _drill
 
 pytestmark = pytest.mark.integration
@@ -33,11 +33,16 @@ def _story(summary: dict[str, Any]) -> str:
 
 
 def _check_failovers(
-    summary: dict[str, Any] | None, err: str, rc: int, chain: list[tuple[int, int]]
+    summary: dict[str, Any] | None,
+    err: str,
+    rc: int,
+    chain: list[tuple[int, int]],
+    back: tuple[int, ...] = (),
 ) -> dict[str, Any]:
     """Exit 0; each ``(lost, elected)`` of ``chain`` in order, its successor leading within
     1 s of the loss being seen and the formation converged again; the followers in
-    tolerance at the end; the recording analysed to the same failover figures."""
+    tolerance at the end; the recording analysed to the same failover figures. ``back``:
+    lost robots that joined again (as followers)."""
     assert summary is not None, err
     story = _story(summary)
     assert rc == 0, err + story
@@ -47,7 +52,7 @@ def _check_failovers(
     for lost, elected in chain:
         assert ("leader_lost", lost) in events, events
         assert ("leader_elected", elected) in events, events
-        assert lost not in summary["members"]
+        assert (lost in summary["members"]) == (lost in back)
     assert ("no_replan", chain[0][0]) not in events
     for f in failovers:
         assert 0.0 <= f["loss_to_leader_wall_s"] < SUCCESSOR_WITHIN, story
@@ -68,6 +73,10 @@ def _check_failovers(
     leaves = [m for m in rec.messages["/membership"] if m["event"] == "leave"]
     assert [m["robot_id"] for m in leaves] == [lost for lost, _ in chain]
     assert [m["members"]["path_leader"] for m in leaves] == [e for _, e in chain]
+    # A lost leader that came back is a follower: the path leader stays the successor.
+    joins = [m for m in rec.messages["/membership"] if m["event"] == "join"]
+    assert sorted(m["robot_id"] for m in joins) == sorted(back)
+    assert all(m["members"]["path_leader"] == leader for m in joins)
     report = analyze_file(summary["recording"]).report()
     assert report["convergence_time"] == summary["convergence_time"]
     assert report["robots"] == summary["robots"]
@@ -119,13 +128,21 @@ def test_successor_killed_too(up: Any, tmp_path: Path) -> None:
     _check_failovers(summary, err, rc, [(1, 2), (2, 4)])
 
 
-def test_path_leader_exits_cleanly(up: Any, tmp_path: Path) -> None:
+def test_path_leader_exits_cleanly_and_comes_back_as_a_follower(
+    up: Any, robots: Any, tmp_path: Path
+) -> None:
     u = _drill(up, tmp_path, "term-path-leader")
-    pids = u.mesh()["pids"]
-    sleep_until(run_started(u) + KILL_AT)
-    os.kill(pids["robot-1"], signal.SIGTERM)
+    mesh = u.mesh()
+    start = run_started(u)
+    sleep_until(start + KILL_AT)
+    os.kill(mesh["pids"]["robot-1"], signal.SIGTERM)
+    sleep_until(start + KILL_AT + 2.0)
+    back = robots("--connect", mesh["join_endpoints"][0], "--run", mesh["run"], "--id", "1")
+    line, _ = await_join(back, "robot 1 to join again")
+    assert "as robot 1" in line, line
     rc, summary, err = u.finish()
-    _check_failovers(summary, err, rc, [(1, 2)])
+    s = _check_failovers(summary, err, rc, [(1, 2)], back=(1,))
+    assert s["joins"]["1"]["group"] in ("a", "b", "c")
 
 
 def test_one_group_elects_a_follower(up: Any, tmp_path: Path) -> None:
