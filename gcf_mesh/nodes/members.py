@@ -8,8 +8,12 @@ leaves or is lost, and publishes the :class:`~gcf_mesh.messages.Roster` (once a 
 on every change, effective :func:`~gcf_mesh.nodes.runtime.roster_lead` ticks later) that
 every node builds its topology from. It answers join requests through the roster, limits
 their rate (a token bucket), takes back an admission whose robot never shows its token, and
-tells the meter, the recorder (``/membership``) and the events of every change. Any other
-run's membership is its scenario, and stays so.
+tells the meter, the recorder (``/membership``) and the events of every change. When the
+path leader is lost it elects a successor (:func:`~gcf_mesh.membership.plan_failover`,
+which continues the path from the lost leader's last published path state), says so
+(``leader_lost``, ``leader_elected`` or ``no_successor``) and measures the failover
+(:mod:`gcf_mesh.analysis.failover`). Any other run's membership is its scenario, and stays
+so.
 """
 
 from __future__ import annotations

@@ -11,7 +11,8 @@ plant's poses, stops the run, and reports.
 * Holds the run's membership (:class:`~gcf_mesh.nodes.members.Members`): under the
   realtime clock it admits robots that ask to join, re-plans when a robot leaves or is
   lost, and publishes the roster every node builds its topology from. Joins and leaves go
-  to the events, the live table and ``/membership``.
+  to the events, the live table and ``/membership``. A lost path leader is replaced by an
+  elected successor (``leader_lost``, ``leader_elected``; ``failovers`` in the summary).
 * Writes JSON lines to stdout (``status`` twice a second, ``event``, and one ``summary``
   at the end), which ``gcf-mesh up`` reads; the summary also goes to ``--summary FILE``.
 

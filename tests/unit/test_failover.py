@@ -100,6 +100,12 @@ def test_nobody_to_elect() -> None:
         plan_failover(alone, 1)
 
 
+def test_an_explicit_topology_has_nobody_to_elect() -> None:
+    explicit = dataclasses.replace(FIG12, topology_mode="explicit")
+    with pytest.raises(MembershipError, match="explicit topology"):
+        plan_failover(explicit, 1)
+
+
 def test_only_the_path_leader_fails_over_and_plan_leave_still_refuses_it() -> None:
     with pytest.raises(MembershipError, match="not the path leader"):
         plan_failover(FIG12, 2)
