@@ -15,7 +15,9 @@ holds a liveliness token.
 
 In a realtime GCF run the robot follows the supervisor's roster: when robots join or leave,
 it switches to the new topology and slot at the roster's effective tick (subscribing to new
-neighbours). A robot started by ``gcf-mesh robot --connect`` joins that way
+neighbours); when the path leader was lost and this robot is its successor, it drives the
+path from then on, from the path state the roster carries (``path_index``), and publishes
+that state in its own states. A robot started by ``gcf-mesh robot --connect`` joins that way
 (:mod:`gcf_mesh.nodes.join`).
 
 Stale data is handled explicitly: a neighbour state older than ``controller.max_age`` is not
