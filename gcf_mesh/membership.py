@@ -25,7 +25,8 @@ Decisions:
   leads it; a follower elected path leader leads it from its own slot, the others
   re-planned around it); the formation frame's origin moves to the successor (every slot
   shifted by its slot), so the shape stays where it was; the successor continues the path
-  from the lost leader's path state (``path_index``, the waypoint it drove to).
+  from the lost leader's path state (``path_index``, the waypoint it drove to), within the
+  lost leader's speed and turn-rate limits as well as its own.
   Nobody to elect (it was the last robot; an explicit topology): no re-plan, and it says so.
 * Joins need a grouped or flat topology (an explicit matrix cannot say whom a newcomer hears).
 
@@ -329,7 +330,18 @@ def plan_failover(s: Scenario, lost_id: int, path_index: int = 0) -> tuple[Scena
     ox, oy = after.slots[heir]
     slots = {rid: (x - ox, y - oy) for rid, (x, y) in after.slots.items()}
     index = min(max(path_index, 0), MAX_WAYPOINTS)
-    return replace(after, slots=slots, path_leader=heir, path_index=index), election
+    # The successor drives the path within the lost leader's limits too: followers need the
+    # margin the scenario gave them over the path leader to keep up (Sec. 4.1 limits only
+    # the leader).
+    lost = s.robots[s.index(lost_id)]
+    robots = tuple(
+        replace(r, v_max=min(r.v_max, lost.v_max), omega_max=min(r.omega_max, lost.omega_max))
+        if r.id == heir
+        else r
+        for r in after.robots
+    )
+    out = replace(after, robots=robots, slots=slots, path_leader=heir, path_index=index)
+    return out, election
 
 
 # --- On the wire (Roster.members, JoinRequest.want) ---------------------------------------

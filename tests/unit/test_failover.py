@@ -141,6 +141,16 @@ def test_a_follower_successor_keeps_its_place_and_leads_its_group() -> None:
     assert set(g.members) == set(FIG09.ids) - {1}
 
 
+def test_the_successor_drives_within_the_lost_leaders_limits() -> None:
+    after, _ = plan_failover(FIG12, 1)
+    lost, heir = FIG12.robots[FIG12.index(1)], after.robots[after.index(2)]
+    assert (heir.v_max, heir.omega_max) == (lost.v_max, lost.omega_max) == (1.0, 0.2)
+    # The others keep theirs; through the roster too.
+    assert after.robots[after.index(3)].v_max == 2.0
+    back = decode_members(FIG12, encode_members(after))
+    assert back.robots[back.index(2)].omega_max == 0.2
+
+
 def test_the_path_state_is_carried_and_bounded() -> None:
     after, _ = plan_failover(FIG12, 1, path_index=7)
     assert after.path_index == 7
