@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-__all__ = ["converged_line", "fmt_time", "robot_table", "switch_table"]
+__all__ = ["converged_line", "failover_lines", "fmt_time", "robot_table", "switch_table"]
 
 
 def fmt_time(t: object) -> str:
@@ -59,5 +59,23 @@ def switch_table(switches: Sequence[Mapping[str, Any]]) -> list[str]:
         lines.append(
             f"{fmt_time(sw['t']):>10} {sw['group']:>10} {_formation_text(sw['formation']):>16} "
             f"{sw['source']:>9} {fmt_time(sw['reform_time']):>13}"
+        )
+    return lines
+
+
+def failover_lines(failovers: list[Mapping[str, Any]]) -> list[str]:
+    """One line per path-leader failover (:mod:`gcf_mesh.analysis.failover`)."""
+    lines = []
+    for f in failovers:
+        if f["elected"] is None:
+            lines.append(f"path leader {f['lost']} lost at tick {f['loss_tick']}: {f['why']}")
+            continue
+        conv = f["loss_to_converged_wall_s"]
+        lines.append(
+            f"path leader {f['lost']} lost at tick {f['loss_tick']}: robot {f['elected']} "
+            f"leads from tick {f['elected_tick']} ({_num(f['loss_to_leader_wall_s'], '.2f')} s "
+            f"wall after the loss), formation converged again "
+            + ("never" if conv is None else f"{conv:.2f} s wall after it")
+            + f" ({f['why']})"
         )
     return lines

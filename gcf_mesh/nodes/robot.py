@@ -15,10 +15,12 @@ holds a liveliness token.
 
 In a realtime GCF run the robot follows the supervisor's roster: when robots join or leave,
 or a formation switches, it switches to the new topology and slot at the roster's effective
-tick (subscribing to new neighbours). A robot started by ``gcf-mesh robot --connect`` joins
-that way (:mod:`gcf_mesh.nodes.join`). In lockstep (no rosters: the membership is fixed) it
-applies the scenario's ``schedule`` itself, at each switch's tick
-(:func:`~gcf_mesh.scenario.formations_in_force`).
+tick (subscribing to new neighbours); when the path leader was lost and this robot is its
+successor, it drives the path from then on, from the path state the roster carries
+(``path_index``), and publishes that state in its own states. A robot started by
+``gcf-mesh robot --connect`` joins that way (:mod:`gcf_mesh.nodes.join`). In lockstep (no
+rosters: the membership is fixed) it applies the scenario's ``schedule`` itself, at each
+switch's tick (:func:`~gcf_mesh.scenario.formations_in_force`).
 
 Stale data is handled explicitly: a neighbour state older than ``controller.max_age`` is not
 used (and counted in the published ``stale_neighbours``); a follower with no fresh
@@ -561,6 +563,8 @@ class RobotNode:
                     formation=_clip_frame(frame),
                     slot=self.slot_wire,
                     stale_neighbours=stale,
+                    # The path leader's path state (its next waypoint), for a successor.
+                    path_index=self.controller.path_index,
                 )
             )
         )

@@ -11,7 +11,8 @@ plant's poses, stops the run, and reports.
 * Holds the run's membership (:class:`~gcf_mesh.nodes.members.Members`): under the
   realtime clock it admits robots that ask to join, re-plans when a robot leaves or is
   lost, and publishes the roster every node builds its topology from. Joins and leaves go
-  to the events, the live table and ``/membership``.
+  to the events, the live table and ``/membership``. A lost path leader is replaced by an
+  elected successor (``leader_lost``, ``leader_elected``; ``failovers`` in the summary).
 * Switches formations: the scenario's ``schedule`` (realtime: through the roster, at the
   schedule's ticks; lockstep: every node applies it, the meter here too) and, in realtime,
   ``gcf-mesh formation`` requests (checked, rate-limited, answered on
@@ -150,6 +151,7 @@ class Supervisor:
             self._tick_now,
             self._admitted,
             recorder,
+            self._clock_tick,
         )
         transport.declare_token(keys.alive_supervisor(run))
 
@@ -301,7 +303,8 @@ class Supervisor:
                 rec.pose(msg, wall)
         elif isinstance(msg, VelocityCommand):
             self.rates["cmd"] += 1
-            if msg.robot_id == self.meter.leader:
+            # The leader of that tick's membership (a failover changes it from some tick on).
+            if msg.robot_id == self.meter.leader_at(msg.tick):
                 self.meter.add_leader_cmd(msg.tick, msg.v, msg.omega)
             if rec is not None:
                 rec.cmd(msg, wall)
@@ -312,6 +315,7 @@ class Supervisor:
             if msg.robot_id in self.silent:
                 self.silent.discard(msg.robot_id)
                 self._event("robot_heard", robot=msg.robot_id)
+            self.members.saw_state(msg)
             if rec is not None:
                 rec.state(msg, wall)
         elif isinstance(msg, JoinRequest):
@@ -359,9 +363,13 @@ class Supervisor:
     def _measure_ready_ticks(self) -> str | None:
         """Measure ready ticks one by one; stop at the first after which the run is done
         (so that the end does not depend on how messages were batched) and say why."""
-        leader_alive = f"robot/{self.meter.leader}" in self.alive
         # Until a stop: a supervisor far behind has many ticks ready, and Ctrl-C must not wait.
-        while not self.stop.is_set() and (row := self.meter.pop_next(leader_alive)) is not None:
+        while not self.stop.is_set():
+            # The leader of the tick to measure (a failover changes it from some tick on).
+            leader_alive = f"robot/{self.meter.leader_at(self.meter.next_tick)}" in self.alive
+            row = self.meter.pop_next(leader_alive)
+            if row is None:
+                break
             self.pace.measured(row.tick)
             if self.recorder is not None:
                 self.recorder.tick(row, time.time())
@@ -369,6 +377,7 @@ class Supervisor:
             if self.members.switches:
                 self.members.measured(row)
             _, overall = self.meter.convergence()
+            self.members.failovers.measured(row.tick, overall)
             if overall != self.converged_at:
                 self.converged_at = overall
                 kind = "converged" if overall is not None else "formation_lost"
@@ -588,6 +597,8 @@ class Supervisor:
             ),
             "lost": self.lost,
             "joins": {str(rid): info for rid, info in self.members.joins.items()},
+            # Path-leader failovers (gcf_mesh.analysis.failover): loss to leader, to converged.
+            "failovers": self.members.failovers.report(self.start_wall),
             "members": list(self.members.current.ids),
             **({"switches": self.members.switch_summary()} if self.members.switches else {}),
             "events": list(self.events),
