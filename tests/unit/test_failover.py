@@ -17,7 +17,7 @@ import pytest
 from gcf_mesh import keys
 from gcf_mesh.analysis.failover import Failovers
 from gcf_mesh.core.paths import WaypointLaw, create_circle_path, path_index
-from gcf_mesh.laws import law_of, load_scenario, parse_scenario
+from gcf_mesh.laws import formation, law_of, load_scenario, parse_scenario
 from gcf_mesh.limits import MAX_TICK, MAX_WAYPOINTS
 from gcf_mesh.membership import (
     MembershipError,
@@ -32,7 +32,7 @@ from gcf_mesh.membership import (
 from gcf_mesh.messages import RobotState, Roster, WireError, decode, encode
 from gcf_mesh.nodes.runtime import StopFlag
 from gcf_mesh.nodes.supervisor import Supervisor, _Liveliness
-from gcf_mesh.scenario import ClockSpec, Scenario
+from gcf_mesh.scenario import ClockSpec, Scenario, switch_formation
 from gcf_mesh.transport import MemoryBus, MemoryTransport
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -423,3 +423,19 @@ def test_the_figures_replay_from_recorded_events() -> None:
     f.measured(120, 5.9)
     (r,) = f.report(0.0)
     assert (r["lost"], r["elected"], r["path_index"], r["converged_t"]) == (1, 2, 4, 5.9)
+
+
+def test_a_formation_switch_after_a_failover_is_planned_around_the_successor() -> None:
+    s = formation(load_scenario(CONFIGS / "switch_wedge_column.yaml"))
+    assert s is not None
+    after, elected = plan_failover(s, s.path_leader)
+    group = after.group_of(elected.robot)
+    column = switch_formation(after, group.name, {"shape": "column", "spacing": 1.5})
+    # The successor stays the formation's origin and its group lines up behind it.
+    assert column.path_leader == elected.robot and column.slots[elected.robot] == (0.0, 0.0)
+    behind = sorted(column.slots[m] for m in group.members if m != elected.robot)
+    assert behind == [(-3.0, 0.0), (-1.5, 0.0)]
+    # And the leaders' formation too: every group leader moves, the path leader does not.
+    leaders = switch_formation(column, "leaders", {"shape": "column", "spacing": 4.5})
+    assert leaders.slots[elected.robot] == (0.0, 0.0)
+    assert {leaders.slots[g.leader][1] for g in leaders.groups} == {0.0}
