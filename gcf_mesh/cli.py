@@ -861,6 +861,16 @@ def _numbers(option: str, text: str | None, n: int) -> tuple[float, ...] | None:
     return values
 
 
+# A client's credentials, as ``gcf-mesh robot`` and ``gcf-mesh formation`` take them.
+UserOption = Annotated[str | None, typer.Option("--user", help="User name (or $GCF_MESH_USER).")]
+PasswordFileOption = Annotated[
+    Path | None, typer.Option("--password-file", help="File whose first line is the password.")
+]
+CaOption = Annotated[Path | None, typer.Option("--ca", help="CA certificate (TLS).")]
+CertOption = Annotated[Path | None, typer.Option("--cert", help="Own certificate (mTLS).")]
+KeyOption = Annotated[Path | None, typer.Option("--key", help="Own private key (mTLS).")]
+
+
 @app.command()
 def robot(
     connect: Annotated[
@@ -877,16 +887,11 @@ def robot(
     pose: Annotated[
         str | None, typer.Option("--pose", help="Start pose X,Y,THETA (m, m, rad).")
     ] = None,
-    user: Annotated[
-        str | None, typer.Option("--user", help="User name (or $GCF_MESH_USER).")
-    ] = None,
-    password_file: Annotated[
-        Path | None,
-        typer.Option("--password-file", help="File whose first line is the password."),
-    ] = None,
-    ca: Annotated[Path | None, typer.Option("--ca", help="CA certificate (TLS).")] = None,
-    cert: Annotated[Path | None, typer.Option("--cert", help="Own certificate (mTLS).")] = None,
-    key: Annotated[Path | None, typer.Option("--key", help="Own private key (mTLS).")] = None,
+    user: UserOption = None,
+    password_file: PasswordFileOption = None,
+    ca: CaOption = None,
+    cert: CertOption = None,
+    key: KeyOption = None,
     timeout: Annotated[
         float, typer.Option("--timeout", help="Seconds to wait for the mesh to answer.")
     ] = 30.0,
@@ -945,16 +950,11 @@ def formation_cmd(
         float | None,
         typer.Option("--spacing", help="Spacing in metres (default: the group's own)."),
     ] = None,
-    user: Annotated[
-        str | None, typer.Option("--user", help="User name (or $GCF_MESH_USER).")
-    ] = None,
-    password_file: Annotated[
-        Path | None,
-        typer.Option("--password-file", help="File whose first line is the password."),
-    ] = None,
-    ca: Annotated[Path | None, typer.Option("--ca", help="CA certificate (TLS).")] = None,
-    cert: Annotated[Path | None, typer.Option("--cert", help="Own certificate (mTLS).")] = None,
-    key: Annotated[Path | None, typer.Option("--key", help="Own private key (mTLS).")] = None,
+    user: UserOption = None,
+    password_file: PasswordFileOption = None,
+    ca: CaOption = None,
+    cert: CertOption = None,
+    key: KeyOption = None,
     timeout: Annotated[
         float, typer.Option("--timeout", help="Seconds to wait for the supervisor's answer.")
     ] = 10.0,
