@@ -220,3 +220,57 @@ def test_last_robot_alive_is_the_path_leader(up: Any, tmp_path: Path) -> None:
     assert "Traceback" not in err, err
     assert summary["stopped_by"] in ("duration", "plant_lost"), story
     assert rc in (0, 1), err + story
+
+
+def test_the_successor_continues_a_waypoint_path_where_the_leader_left_it(
+    up: Any, tmp_path: Path
+) -> None:
+    # Fig. 12's team on two waypoints: east to (6, 0), then north to (6, 40). By t = 14 s
+    # (in sim) the path leader has passed the first and drives north (y = 5 m): a successor
+    # that restarted the path would turn back south to (6, 0).
+    goal = (6.0, 40.0)
+    path = scenario_file(
+        tmp_path,
+        FIG12,
+        "waypoints",
+        time={"duration": 44.0},
+        clock={"mode": "realtime", "time_scale": 2.0},
+        leader={
+            "id": 1,
+            "path": {
+                "type": "waypoints",
+                "points": [[6.0, 0.0], list(goal)],
+                "m": 0.5,
+                "k": 0.2,
+                "k_heading": 1.0,
+                "tolerance": 0.5,
+            },
+        },
+    )
+    u = up(path, run="waypoints")
+    pids = u.mesh()["pids"]
+    sleep_until(run_started(u) + KILL_AT)
+    os.kill(pids["robot-1"], signal.SIGKILL)
+    rc, summary, err = u.finish()
+    assert summary is not None, err
+    story = _story(summary)
+    assert rc in (0, 1), err  # converged or not is not the point here
+    (failover,) = summary["failovers"]
+    assert (failover["lost"], failover["elected"]) == (1, 2), story
+    assert failover["path_index"] == 1, story  # the leader's state: the second waypoint
+    assert failover["loss_to_leader_wall_s"] < SUCCESSOR_WITHIN, story
+    rec = read_recording(summary["recording"])
+    poses = sorted(
+        (m for m in rec.messages["/robot_2/pose"] if m["tick"] >= failover["elected_tick"]),
+        key=lambda m: m["tick"],
+    )
+    first, last = poses[0], poses[-1]
+
+    def to_goal(m: dict[str, Any]) -> float:
+        return float(((m["x"] - goal[0]) ** 2 + (m["y"] - goal[1]) ** 2) ** 0.5)
+
+    # On to the second waypoint: north, and nearer it by more than 10 m of the ~15 m it
+    # could drive (0.5 m/s and up, for the 30 s left), never back toward the first.
+    assert last["y"] - first["y"] > 10.0, (first, last)
+    assert to_goal(first) - to_goal(last) > 10.0, (first, last)
+    assert min(m["y"] for m in poses) > first["y"] - 1.0, story
