@@ -79,6 +79,25 @@ Event = Callable[..., None]
 """``event(kind, robot=None, **fields)``: the supervisor's event (printed, kept, recorded)."""
 
 
+class _TokenBucket:
+    """At most ``burst`` decisions at once and ``rate`` a second on average, so that a flood
+    of requests (joins, formation changes) cannot flood the membership."""
+
+    def __init__(self, burst: float, rate: float) -> None:
+        self.burst, self.rate = burst, rate
+        self.tokens, self.refill = burst, time.time()
+
+    def take(self) -> bool:
+        """One decision now, if the bucket allows it."""
+        now = time.time()
+        self.tokens = min(self.burst, self.tokens + (now - self.refill) * self.rate)
+        self.refill = now
+        if self.tokens < 1.0:
+            return False
+        self.tokens -= 1.0
+        return True
+
+
 class Members:
     """The membership of one run (see the module docstring).
 
@@ -116,15 +135,13 @@ class Members:
         self.start_wall: float | None = None
         self.stopping = False
         self.last_roster = 0.0
-        self.join_tokens = JOIN_BURST
-        self.join_refill = time.time()
+        self.join_bucket = _TokenBucket(JOIN_BURST, JOIN_RATE)
         self.joins_rate_limited = 0
         self.switches: list[dict[str, Any]] = []  # every switch made, for the summary
         self._watch = 0  # switches before this one have had their re-forming window
         self.answers: dict[str, tuple[bool, int, str]] = {}  # formation requests answered
         self.answered_at: dict[str, float] = {}  # wall time each was last answered
-        self.formation_tokens = FORMATION_BURST
-        self.formation_refill = time.time()
+        self.formation_bucket = _TokenBucket(FORMATION_BURST, FORMATION_RATE)
         self.formations_refused = 0
         self.formations_rate_limited = 0
         planned = formation(scenario)
@@ -230,15 +247,9 @@ class Members:
             return self.answers[msg.nonce]
         if self.start_wall is None:
             return None
-        now = time.time()
-        self.formation_tokens = min(
-            FORMATION_BURST, self.formation_tokens + (now - self.formation_refill) * FORMATION_RATE
-        )
-        self.formation_refill = now
-        if self.formation_tokens < 1.0:
+        if not self.formation_bucket.take():
             self.formations_rate_limited += 1
             return None
-        self.formation_tokens -= 1.0
         data = dict(msg.formation)
         current = formation(self.current)
         if "spacing" not in data and current is not None:
@@ -339,7 +350,7 @@ class Members:
             return
         if self.start_wall is None:
             return  # before the start: it asks again
-        if not self._join_allowed():
+        if not self.join_bucket.take():
             self.joins_rate_limited += 1
             return  # unanswered: a real robot asks again in 0.5 s
         plan = self._admit(msg)
@@ -494,17 +505,6 @@ class Members:
         self.last_roster = time.time()
 
     # --- inside -----------------------------------------------------------------------------
-
-    def _join_allowed(self) -> bool:
-        """A token bucket: at most ``JOIN_BURST`` join decisions at once and ``JOIN_RATE``
-        a second on average, so a flood of requests cannot flood the membership."""
-        now = time.time()
-        self.join_tokens = min(JOIN_BURST, self.join_tokens + (now - self.join_refill) * JOIN_RATE)
-        self.join_refill = now
-        if self.join_tokens < 1.0:
-            return False
-        self.join_tokens -= 1.0
-        return True
 
     def _admit(self, msg: JoinRequest) -> JoinPlan | str:
         """The plan that admits ``msg``'s robot, or why it cannot be admitted."""
