@@ -301,7 +301,8 @@ class Recorder:
                 f'"robot_id":{msg.robot_id},"pose":{{"x":{x!r},"y":{y!r},"theta":{th!r}}},'
                 f'"inputs":{{"v":{v!r},"omega":{w!r}}},"reference":{{"x":{rx!r},"y":{ry!r}}},'
                 f'"formation":{{"theta":{ft!r},"v":{fv!r},"omega":{fw!r}}},'
-                f'"slot":{{"x":{sx!r},"y":{sy!r}}},"stale_neighbours":{msg.stale_neighbours}}}'
+                f'"slot":{{"x":{sx!r},"y":{sy!r}}},"stale_neighbours":{msg.stale_neighbours},'
+                f'"path_index":{msg.path_index}}}'
             ).encode(),
             wall,
             msg.wall,

@@ -399,6 +399,16 @@ ROBOT_STATE: Final = Record(
             lambda m: m.stale_neighbours,
             minimum=0,
         ),
+        Field(
+            "path_index",
+            "integer",
+            "The path leader's path state: a waypoint path's current target (0 otherwise);"
+            " a successor continues the path from it (absent in recordings made before"
+            " failover)",
+            lambda m: m.path_index,
+            minimum=0,
+            required=False,
+        ),
     ),
 )
 """``/robot_<id>/state``, from a :class:`~gcf_mesh.messages.RobotState`."""

@@ -274,3 +274,8 @@ def test_the_successor_continues_a_waypoint_path_where_the_leader_left_it(
     assert last["y"] - first["y"] > 10.0, (first, last)
     assert to_goal(first) - to_goal(last) > 10.0, (first, last)
     assert min(m["y"] for m in poses) > first["y"] - 1.0, story
+    # The recording carries the path state: the lost leader's before, the successor's after.
+    led = [m for m in rec.messages["/robot_2/state"] if m["tick"] >= failover["elected_tick"]]
+    assert led and {m["path_index"] for m in led} == {1}, story
+    before = [m for m in rec.messages["/robot_1/state"] if m["tick"] >= 200]
+    assert before and {m["path_index"] for m in before} == {1}, story

@@ -172,6 +172,7 @@ def test_every_message_validates_against_the_schema_of_its_channel(tmp_path: Pat
             formation=(0.0, 0.5, 0.0),
             slot=(-1.0, 0.5),
             stale_neighbours=1,
+            path_index=1,
             **head,
         ),
         1000.0,
@@ -227,6 +228,7 @@ def test_the_fast_formatters_write_every_declared_field(tmp_path: Path) -> None:
             formation=(0.0, 0.5, 0.0),
             slot=(-1.0, 0.5),
             stale_neighbours=0,
+            path_index=2,  # a path leader's waypoint state
             **head,
         ),
         VelocityCommand(v=0.4, omega=-0.2, **head),

@@ -45,6 +45,7 @@ OPTIONAL = {
     "gcf_mesh.Event": {"t", "robot_id"},
     "gcf_mesh.Membership": {"group", "slot"},
     "gcf_mesh.NodeStats": {"out_of_window", "overflow"},  # absent in older recordings
+    "gcf_mesh.RobotState": {"path_index"},  # absent in recordings made before failover
 }
 
 TS = {"sec": 12, "nsec": 500_000_000}
@@ -145,7 +146,20 @@ VALID: dict[str, list[dict[str, Any]]] = {
             "formation": {"theta": 0.0, "v": 0.5, "omega": 0.0},
             "slot": {"x": -1.0, "y": 0.5},
             "stale_neighbours": 0,
-        }
+        },
+        {
+            "timestamp": TS,
+            "t": 20.0,
+            "tick": 400,
+            "robot_id": 1,
+            "pose": {"x": 6.0, "y": 5.0, "theta": 1.5},
+            "inputs": {"v": 1.0, "omega": 0.0},
+            "reference": {"x": 6.0, "y": 5.0},
+            "formation": {"theta": 1.5, "v": 1.0, "omega": 0.0},
+            "slot": {"x": 0.0, "y": 0.0},
+            "stale_neighbours": 0,
+            "path_index": 1,
+        },
     ],
     "gcf_mesh.VelocityCommand": [
         {"timestamp": TS, "t": 1.5, "tick": 15, "robot_id": 1, "v": 0.4, "omega": -0.2}
