@@ -115,16 +115,7 @@ class PlantNode:
         # brings its last command.
         self.gate: LockstepGate | None = None
         if self.lockstep:
-            self.gate = LockstepGate(
-                self.inbox,
-                self.counters,
-                stop,
-                lambda key, msg, wall: self._receive(key, msg, wall, None),
-                self._lockstep_ready,
-                self._lockstep_tick,
-                LOCKSTEP_TIMEOUT,
-                self._lockstep_timed_out,
-            )
+            self.gate = LockstepGate.of(self, stop, LOCKSTEP_TIMEOUT)
         callback = self.inbox.callback if self.gate is None else self.gate.callback
         transport.subscribe(keys.robot_all_cmds(run), callback(VelocityCommand))
         transport.subscribe(keys.control(run), callback(Control))

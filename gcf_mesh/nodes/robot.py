@@ -228,16 +228,7 @@ class RobotNode:
         # Lockstep: ticks run in the callback that brings a tick's last input.
         self.gate: LockstepGate | None = None
         if self.lockstep:
-            self.gate = LockstepGate(
-                self.inbox,
-                self.counters,
-                stop,
-                lambda key, msg, wall: self._receive(key, msg, wall, None),
-                self._lockstep_ready,
-                self._lockstep_tick,
-                LOCKSTEP_TIMEOUT,
-                self._lockstep_timed_out,
-            )
+            self.gate = LockstepGate.of(self, stop, LOCKSTEP_TIMEOUT)
 
         t = transport
         t.subscribe(keys.plant_pose(run, robot_id), self._callback(PlantPose))

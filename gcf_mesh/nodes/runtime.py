@@ -42,7 +42,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Generic, TypeVar
+from typing import Any, Generic, Protocol, TypeVar
 
 from gcf_mesh.keys import parse_robot_id
 from gcf_mesh.membership import decode_members
@@ -68,6 +68,7 @@ __all__ = [
     "Inbox",
     "LinkIn",
     "LockstepGate",
+    "LockstepNode",
     "LostRobots",
     "Reporter",
     "RosterFollower",
@@ -307,6 +308,26 @@ LOCKSTEP_POLL = 0.05
 """s wall between a lockstep gate's checks of its stop flag and its timeout."""
 
 
+class LockstepNode(Protocol):
+    """What a node (plant, robot) gives its :class:`LockstepGate`: its inbox and counters,
+    how it receives a message (no clock: lockstep), whether its tick is ready, the tick, and
+    what a timeout counts."""
+
+    @property
+    def inbox(self) -> Inbox: ...
+
+    @property
+    def counters(self) -> Counters: ...
+
+    def _receive(self, key: str, msg: Any, wall: float, clock: RunClock | None) -> None: ...
+
+    def _lockstep_ready(self) -> bool: ...
+
+    def _lockstep_tick(self) -> None: ...
+
+    def _lockstep_timed_out(self) -> None: ...
+
+
 class LockstepGate:
     """Runs a lockstep node's ticks in the thread that brings the last input a tick needs.
 
@@ -349,6 +370,20 @@ class LockstepGate:
         self._progress = time.time()  # wall time of the last tick (or of the opening)
         self._error: BaseException | None = None
         self.ticked_in: set[int] = set()  # idents of the threads that ran ticks (for tests)
+
+    @classmethod
+    def of(cls, node: LockstepNode, stop: StopFlag, timeout: float) -> LockstepGate:
+        """The gate of ``node``, ticking on when no tick came for ``timeout`` s wall."""
+        return cls(
+            node.inbox,
+            node.counters,
+            stop,
+            lambda key, msg, wall: node._receive(key, msg, wall, None),
+            node._lockstep_ready,
+            node._lockstep_tick,
+            timeout,
+            node._lockstep_timed_out,
+        )
 
     def callback(self, expected: type[Message] | None = None) -> Callable[[str, bytes], None]:
         """A transport callback for samples of class ``expected``: queued in the inbox while
