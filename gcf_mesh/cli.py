@@ -99,6 +99,15 @@ TlsOpt = Annotated[
         "endpoints accept only clients with a certificate of that CA.",
     ),
 ]
+FoxgloveOption = Annotated[
+    str | None,
+    typer.Option(
+        "--foxglove",
+        metavar="[HOST:]PORT",
+        help="Serve the run live to the Foxglove app (Open connection > Foxglove WebSocket > "
+        "ws://HOST:PORT); HOST defaults to 127.0.0.1, the app's default port is 8765.",
+    ),
+]
 
 
 def _fail(message: str) -> NoReturn:
@@ -347,6 +356,7 @@ def up(
             "--force", help="Start more robot processes than this machine is judged to run."
         ),
     ] = False,
+    foxglove: FoxgloveOption = None,
 ) -> None:
     """Run the scenario with every robot as its own process over Zenoh on loopback.
 
@@ -381,6 +391,7 @@ def up(
             f"--max-robots: expected from the scenario's {len(s.robots)} robots to "
             f"{lim.MAX_ROBOTS}, got {max_robots}"
         )
+    live = _live_address(foxglove)
     capacity, why = machine_capacity(s)
     if len(s.robots) > capacity and not force:
         _fail(
@@ -402,9 +413,26 @@ def up(
         sites_file=sites,
         tls_dir=tls,
         record=record,
+        foxglove=live,
         echo=typer.echo,
     )
     raise typer.Exit(code)
+
+
+def _live_address(text: str | None) -> Any:
+    """``--foxglove [HOST:]PORT`` as an address that can be listened on now, else exit 2."""
+    if text is None:
+        return None
+    from gcf_mesh.recording.live import parse_address, port_problem
+
+    try:
+        address = parse_address(text)
+    except ValueError as exc:
+        _fail(f"--foxglove: {exc}")
+    problem = port_problem(address)
+    if problem is not None:
+        _fail(f"--foxglove: {problem}")
+    return address
 
 
 def _check_run_name(name: str) -> None:
@@ -988,6 +1016,45 @@ def formation_cmd(
         timeout,
         lambda line: typer.echo(line, err=True),
         typer.echo,
+    )
+    raise typer.Exit(code)
+
+
+@app.command()
+def view(
+    run: Annotated[str, typer.Argument(help="Run to view (its name, as up printed it).")],
+    connect: Annotated[
+        list[str], typer.Option("--connect", help="Router endpoint, e.g. tcp/HOST:PORT.")
+    ],
+    foxglove: FoxgloveOption = "127.0.0.1:8765",
+    user: UserOption = None,
+    password_file: PasswordFileOption = None,
+    ca: CaOption = None,
+    cert: CertOption = None,
+    key: KeyOption = None,
+    timeout: Annotated[
+        float, typer.Option("--timeout", help="Seconds to wait for the run's roster.")
+    ] = 30.0,
+) -> None:
+    """Serve a running mesh live to the Foxglove app, from any machine that reaches its
+    router: the recording's topics, measured here from what the mesh publishes.
+
+    On a mesh with --users, log in as a robot-N or operator-NAME user (they may read
+    everything; the viewer publishes nothing). Exit 0 when the run ended, 2 on bad
+    arguments, 3 if no such run answered, the router refused the session or the port is
+    taken, 130 if interrupted.
+    """
+    from gcf_mesh.nodes.viewer import view_session
+    from gcf_mesh.security import client_overrides
+
+    _check_run_name(run)
+    address = _live_address(foxglove)
+    try:
+        overrides = client_overrides(user, password_file, ca, cert, key)
+    except ValueError as exc:
+        _fail(str(exc))
+    code = view_session(
+        connect, overrides, run, address, timeout, lambda line: typer.echo(line, err=True)
     )
     raise typer.Exit(code)
 

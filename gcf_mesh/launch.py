@@ -35,6 +35,7 @@ from gcf_mesh.analysis.pace import pace_line
 from gcf_mesh.analysis.report import converged_line, robot_table
 from gcf_mesh.errors import EXIT_INTERRUPTED, EXIT_RUNTIME
 from gcf_mesh.nodes.runtime import PARENT_ENV
+from gcf_mesh.recording.live import Address
 from gcf_mesh.scenario import RunSpec
 
 __all__ = [
@@ -182,6 +183,7 @@ class Mesh:
     node_config: Path | None = None
     denials_file: Path | None = None
     max_robots: int | None = None
+    foxglove: Address | None = None  # where the supervisor serves the live view
     summary: dict[str, Any] | None = None
     # The latest line of each type the supervisor printed (status, event, ...): all the
     # launcher shows. Keeping every line grew the launcher by 1.6 MB/min at 30 robots.
@@ -292,6 +294,7 @@ class Mesh:
                 f"--summary={self.summary_path}",
                 f"--record={self.recording}",
                 *([] if self.max_robots is None else [f"--max-robots={self.max_robots}"]),
+                *([] if self.foxglove is None else [f"--foxglove={self.foxglove}"]),
             ],
             pipe=True,
         )
@@ -496,6 +499,11 @@ def print_summary(summary: dict[str, Any], echo: Callable[[str], None]) -> None:
             f"recording: {recorder['queued']} records, {recorder['dropped']} dropped"
             + (f"; the recorder failed: {recorder['error']}" if recorder.get("error") else "")
         )
+        if (live := recorder.get("live")) is not None:
+            echo(
+                f"live view: {live['url']}, {live['logged']} messages served, "
+                f"{live['clients']} clients"
+            )
     line = pace_line(summary)
     if line is not None:
         echo(line)  # last: whether the figures above are those of a real-time run
@@ -515,6 +523,7 @@ def run_up(
     sites_file: Path | None = None,
     tls_dir: Path | None = None,
     record: Path | None = None,
+    foxglove: Address | None = None,
     echo: Callable[[str], None] = print,
 ) -> int:
     """Run a scenario as processes; returns the exit code (0 converged, 1 not, 3 runtime
@@ -532,6 +541,7 @@ def run_up(
         sites_file=sites_file,
         tls_dir=tls_dir,
         max_robots=max_robots,
+        foxglove=foxglove,
     )
     interrupted = threading.Event()
 
@@ -548,6 +558,12 @@ def run_up(
             return EXIT_RUNTIME
         if not as_json:
             echo(f"run {run}: robots can join at {' '.join(mesh.join_endpoints)}")
+            if foxglove is not None:
+                echo(
+                    f"run {run}: live in Foxglove at {foxglove.url} (Open connection > "
+                    "Foxglove WebSocket)"
+                    + ("" if foxglove.port else "; the summary names the port taken")
+                )
         sup = mesh.supervisor()
         last_draw = 0.0
         while sup.proc.poll() is None and not interrupted.is_set():

@@ -64,6 +64,7 @@ from gcf_mesh.nodes.runtime import (
     message_window,
 )
 from gcf_mesh.recording.background import BackgroundRecorder
+from gcf_mesh.recording.live import LiveView, parse_address
 from gcf_mesh.recording.recorder import Recorder
 from gcf_mesh.scenario import RunSpec
 from gcf_mesh.transport import Transport
@@ -419,6 +420,8 @@ class Supervisor:
     def run_loop(self) -> dict[str, Any]:
         """The whole run; returns the summary (also written to ``out``)."""
         stopped_by = "interrupt"
+        if self.recorder is not None and self.recorder.live is not None:
+            self._event("live_view", url=self.recorder.live.address.url)
         if not self._wait_until_live():
             return self._finish("startup_timeout" if not self.stop.is_set() else stopped_by)
         # Declarations propagate asynchronously: give the last subscribers a moment.
@@ -614,7 +617,8 @@ class Supervisor:
             ),
         }
         if self.recorder is not None:
-            summary["recording"] = str(self.recorder.path)
+            if self.recorder.path is not None:
+                summary["recording"] = str(self.recorder.path)
             summary["recorder"] = self.recorder.stats()
             self.recorder.summary(summary, time.time())
         self.out(summary)
@@ -644,6 +648,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--startup-timeout", type=float, default=60.0)
     parser.add_argument("--record", type=Path, default=None, help="MCAP file to record to")
     parser.add_argument(
+        "--foxglove",
+        type=parse_address,
+        default=None,
+        metavar="[HOST:]PORT",
+        help="serve the run live to the Foxglove app (Foxglove WebSocket) there",
+    )
+    parser.add_argument(
         "--max-robots",
         type=int,
         default=None,
@@ -659,10 +670,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     lower_priority(args)  # before the recorder's thread and the session's start
     stop = StopFlag()
     try:
+        live = LiveView(args.foxglove, args.run) if args.foxglove is not None else None
+    except OSError as exc:
+        print(f"gcf-mesh supervisor: error: {exc}", file=sys.stderr)
+        return EXIT_RUNTIME
+    try:
         recorder = (
-            BackgroundRecorder(Recorder(args.record, scenario, args.run)) if args.record else None
+            BackgroundRecorder(Recorder(args.record, scenario, args.run, live=live))
+            if args.record or live
+            else None
         )
     except OSError as exc:
+        if live is not None:
+            live.close()
         print(f"gcf-mesh supervisor: error: cannot record to {args.record}: {exc}", file=sys.stderr)
         return EXIT_RUNTIME
     try:

@@ -39,7 +39,8 @@ class BackgroundRecorder:
 
     def __init__(self, recorder: Recorder, limit: int = QUEUE_LIMIT) -> None:
         self.recorder = recorder
-        self.path: Path = recorder.path
+        self.path: Path | None = recorder.path
+        self.live = recorder.live
         self.limit = limit
         self._queue: deque[tuple[str, tuple[Any, ...], dict[str, Any]]] = deque()
         self._closing = threading.Event()
@@ -102,6 +103,7 @@ class BackgroundRecorder:
             "queue_peak": self.peak,
             "queue_limit": self.limit,
             "error": self.error,
+            **({"live": self.live.stats()} if self.live is not None else {}),
         }
 
     def close(self) -> None:

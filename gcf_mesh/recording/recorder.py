@@ -27,6 +27,7 @@ from gcf_mesh.laws import formation
 from gcf_mesh.measurement import TickRow
 from gcf_mesh.messages import LinkReport, PlantPose, RobotState, VelocityCommand
 from gcf_mesh.netem import LinkStats
+from gcf_mesh.recording.live import LiveView
 from gcf_mesh.recording.schemas import (
     EVENT,
     FORMATION,
@@ -131,23 +132,40 @@ def scene_period(robots: int) -> float:
 
 
 class Recorder:
-    """Writes one run to ``path``; call :meth:`close` on every path out."""
+    """Writes one run to ``path`` (None: no file) and to ``live`` (a Foxglove live view,
+    if given); call :meth:`close` on every path out."""
 
-    def __init__(self, path: Path, scenario: RunSpec, run: str, flush_period: float = 1.0) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
+    def __init__(
+        self,
+        path: Path | None,
+        scenario: RunSpec,
+        run: str,
+        flush_period: float = 1.0,
+        live: LiveView | None = None,
+    ) -> None:
         self.path = path
         self.s = scenario
         self.flush_period = flush_period
-        self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed in close()
-        self._w = Writer(self._file, compression=CompressionType.ZSTD)
+        self.live = live  # every message goes there too (gcf_mesh.recording.live)
+        self._file: IO[bytes] | None = None
+        self._w: Writer | None = None
         self._packed = 0  # chunk indexes packed so far
-        self._w.start(profile="", library=f"gcf-mesh/{__version__}")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self.counts: dict[str, int] = {}
         self._last_flush = time.time()
         self._closed = False
         self._edges_of: tuple[RunSpec, list[tuple[int, int]]] = (scenario, _edges(scenario))
+        if path is not None:
+            self._open(path, run)
+
+    def _open(self, path: Path, run: str) -> None:
+        """Start the MCAP file: header, the scenario as an attachment, the run's metadata."""
+        scenario = self.s
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(path, "wb")  # noqa: SIM115 - closed in close()
+        self._w = Writer(self._file, compression=CompressionType.ZSTD)
+        self._w.start(profile="", library=f"gcf-mesh/{__version__}")
         now = _ns(time.time())
         name = Path(scenario.source).name
         if not name.endswith((".yaml", ".yml")):  # a scenario that was never a file
@@ -175,14 +193,14 @@ class Recorder:
 
     # --- low level ---------------------------------------------------------------------------
 
-    def _channel(self, topic: str, schema: str) -> int:
+    def _channel(self, w: Writer, topic: str, schema: str) -> int:
         ch = self._channels.get(topic)
         if ch is None:
             sid = self._schemas.get(schema)
             if sid is None:
-                sid = self._w.register_schema(schema, "jsonschema", schema_bytes(schema))
+                sid = w.register_schema(schema, "jsonschema", schema_bytes(schema))
                 self._schemas[schema] = sid
-            ch = self._w.register_channel(topic, "json", sid)
+            ch = w.register_channel(topic, "json", sid)
             self._channels[topic] = ch
         return ch
 
@@ -223,14 +241,20 @@ class Recorder:
         wall: float,
         publish_wall: float | None = None,
     ) -> None:
-        """One message on ``topic`` that is JSON already (the high-rate topics' fast path)."""
+        """One message on ``topic`` that is JSON already (the high-rate topics' fast path),
+        to the file and the live view."""
         if self._closed:
             return
-        ch = self._channel(topic, schema)
         log = _ns(wall)
-        self._w.add_message(
-            ch, log_time=log, data=data, publish_time=_ns(publish_wall) if publish_wall else log
-        )
+        if self._w is not None:
+            self._w.add_message(
+                self._channel(self._w, topic, schema),
+                log_time=log,
+                data=data,
+                publish_time=_ns(publish_wall) if publish_wall else log,
+            )
+        if self.live is not None:
+            self.live.log(topic, schema, data, log)
         self.counts[topic] = self.counts.get(topic, 0) + 1
         self.flush_if_due()
 
@@ -241,9 +265,11 @@ class Recorder:
 
     def flush(self) -> None:
         """Close the open chunk and hand the bytes to the OS (bounds what SIGKILL loses)."""
+        self._last_flush = time.time()
+        if self._w is None or self._file is None:
+            return
         self._w.flush()  # type: ignore[no-untyped-call]
         self._file.flush()
-        self._last_flush = time.time()
         self._pack_chunk_indexes()
 
     def _pack_chunk_indexes(self) -> None:
@@ -257,12 +283,17 @@ class Recorder:
         self._packed = len(indexes)
 
     def close(self) -> None:
-        """Write the index and close; idempotent."""
+        """Write the index and close (the live view too); idempotent."""
         if self._closed:
             return
         self._closed = True
-        self._w.finish()  # type: ignore[no-untyped-call]
-        self._file.close()
+        try:
+            if self._w is not None and self._file is not None:
+                self._w.finish()  # type: ignore[no-untyped-call]
+                self._file.close()
+        finally:
+            if self.live is not None:
+                self.live.close()
 
     # --- what the supervisor records ---------------------------------------------------------
 

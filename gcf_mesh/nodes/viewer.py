@@ -1,0 +1,269 @@
+"""``gcf-mesh view RUN --connect EP``: serve a running mesh live to the Foxglove app, from
+any machine that reaches its router, with no change to the running supervisor.
+
+The viewer is a Zenoh client of the mesh's router (with the credentials a robot or an
+operator has on a ``--users`` mesh: they may read everything under ``gcf/``; it publishes
+nothing). It takes the run's scenario and membership from the supervisor's roster (re-sent
+every second, so a viewer may come at any time), subscribes to the plant's poses, the
+robots' states and commands, the link statistics and the liveliness tokens, and measures
+the formation with the supervisor's own meter (the law's :attr:`~gcf_mesh.laws.base.Law.meter`)
+from the tick it first sees on. A :class:`~gcf_mesh.recording.recorder.Recorder` without a
+file turns all of it into the recording's topics on a
+:class:`~gcf_mesh.recording.live.LiveView`: the same ``/tf``, ``/scene``, per-robot pose,
+state, cmd and ``e_f``, ``/links``, ``/nodes``, ``/events`` and ``/rosout``, measured here.
+
+What it cannot see it does not invent: ``/events`` has what a viewer observes (tokens coming
+and going, the start and stop, membership versions, convergence as measured here), not the
+supervisor's own decisions (a failover's election, refused joins), which only the recording
+holds. It runs until the run's supervisor is gone or Ctrl-C.
+
+Exit codes: 0 the run ended (or Ctrl-C after it was seen), 3 no such run answered within
+``--timeout``, the router refused the session, or the live view could not listen.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+from gcf_mesh import keys
+from gcf_mesh.errors import EXIT_CONVERGED, EXIT_RUNTIME
+from gcf_mesh.laws import formation, law_of, parse_scenario
+from gcf_mesh.membership import decode_members, encode_members
+from gcf_mesh.messages import Control, LinkReport, PlantPose, RobotState, Roster, VelocityCommand
+from gcf_mesh.nodes.runtime import Counters, Inbox, StopFlag, message_window
+from gcf_mesh.recording.live import Address, LiveView
+from gcf_mesh.recording.recorder import Recorder
+from gcf_mesh.scenario import RunSpec, formations_in_force
+from gcf_mesh.transport import Transport
+
+__all__ = ["Viewer", "view_session"]
+
+STATUS_PERIOD = 5.0  # s wall between the viewer's status lines
+
+
+class _Liveliness:
+    def __init__(self, alive: bool) -> None:
+        self.alive = alive
+
+
+def spec_of(roster: Roster, run: str) -> RunSpec:
+    """The run's scenario and membership from its roster (raises ``ValueError``)."""
+    base = parse_scenario(roster.scenario, f"<roster of {run}>")
+    planned = formation(base)
+    if roster.members and planned is not None:
+        return decode_members(planned, roster.members)
+    return base
+
+
+class Viewer:
+    """Measures a running mesh from what it publishes and writes it to ``recorder``."""
+
+    def __init__(self, transport: Transport, run: str, roster: Roster, recorder: Recorder):
+        self.t, self.run, self.rec = transport, run, recorder
+        self.s = spec_of(roster, run)
+        self.version = roster.version
+        self.start_wall, self.time_scale = roster.start_wall, roster.time_scale
+        self.meter = law_of(self.s).meter(self.s, False)
+        self.members = formation(self.s)
+        planned = formation(self.s)
+        if planned is not None and self.s.clock.mode == "lockstep":  # every node applies it
+            for tick, scenario in formations_in_force(planned)[1:]:
+                self.meter.change(tick, scenario)
+        self.window = message_window(self.s)
+        self.counters = Counters()
+        self.inbox = Inbox(self.counters)
+        self.alive: set[str] = set()
+        self.first_tick: int | None = None
+        self.converged_at: float | None = None
+        self.stopped = False
+        self.rejected = 0
+        subscribe = transport.subscribe
+        subscribe(keys.plant_all_poses(run), self.inbox.callback(PlantPose))
+        subscribe(keys.robot_all_cmds(run), self.inbox.callback(VelocityCommand))
+        subscribe(keys.robot_all_states(run), self.inbox.callback(RobotState))
+        subscribe(keys.link_stats_all(run), self.inbox.callback(LinkReport))
+        subscribe(keys.roster(run), self.inbox.callback(Roster))
+        subscribe(keys.control(run), self.inbox.callback(Control))
+        transport.watch_liveliness(
+            keys.alive_all(run), lambda key, alive: self.inbox.push(key, _Liveliness(alive))
+        )
+
+    def _clock_tick(self) -> int:
+        return int(max(0.0, time.time() - self.start_wall) * self.time_scale / self.s.dt)
+
+    def _admissible(self, key: str, msg: PlantPose | VelocityCommand | RobotState) -> bool:
+        """What a node of this run could have sent (as the supervisor checks it)."""
+        if keys.parse_robot_id(key) != msg.robot_id:
+            return False
+        if self.s.clock.mode == "realtime":
+            return msg.tick <= self._clock_tick() + self.window.ahead
+        return msg.tick <= self.s.steps + 1
+
+    def handle(self, key: str, msg: object, wall: float) -> None:
+        """One message or liveliness change, arrived at ``wall``."""
+        rec = self.rec
+        if isinstance(msg, _Liveliness):
+            name = key.split("/alive/", 1)[-1]
+            (self.alive.add if msg.alive else self.alive.discard)(name)
+            kind = "alive" if msg.alive else "gone"
+            rec.event(kind, wall, self.meter.last_t, keys.parse_robot_id(key), {"token": name})
+        elif isinstance(msg, (PlantPose, VelocityCommand, RobotState)):
+            if not self._admissible(key, msg):
+                self.rejected += 1
+            elif isinstance(msg, PlantPose):
+                if self.first_tick is None:  # measure from the first tick seen
+                    self.first_tick = self.meter.next_tick = max(self.meter.next_tick, msg.tick)
+                self.meter.add_pose(msg.tick, msg.robot_id, msg.pose)
+                rec.pose(msg, wall)
+            elif isinstance(msg, VelocityCommand):
+                if msg.robot_id == self.meter.leader_at(msg.tick):
+                    self.meter.add_leader_cmd(msg.tick, msg.v, msg.omega)
+                rec.cmd(msg, wall)
+            else:
+                rec.state(msg, wall)
+        elif isinstance(msg, LinkReport):
+            if msg.node == key.rsplit("/", 1)[-1]:
+                rec.link_report(msg, wall)
+        elif isinstance(msg, Roster):
+            self._roster(msg, wall)
+        elif isinstance(msg, Control):
+            self.stopped = self.stopped or msg.command == "stop"
+            rec.event("started" if msg.command == "start" else "stopped", wall, self.meter.last_t)
+
+    def _roster(self, msg: Roster, wall: float) -> None:
+        """A newer membership: measured from its effective tick; joins and leaves recorded."""
+        if msg.version <= self.version:
+            return
+        try:
+            after = spec_of(msg, self.run)
+        except ValueError:
+            self.counters.malformed += 1
+            return
+        self.version = msg.version
+        self.meter.change(msg.effective_tick, after)
+        before, now = self.members, formation(after)
+        if before is None or now is None:
+            return
+        self.members = now
+        members = encode_members(now)
+        for kind, rid, s in [("join", r, now) for r in now.ids] + [
+            ("leave", r, before) for r in before.ids
+        ]:
+            if (rid in before.ids) != (rid in now.ids):
+                group = s.group_of(rid).name
+                self.rec.membership(
+                    kind, rid, msg.effective_tick, msg.version, members, wall, group
+                )
+
+    def measure(self) -> None:
+        """Measure every tick that is ready; convergence changes go to the events."""
+        while True:
+            leader = self.meter.leader_at(self.meter.next_tick)
+            row = self.meter.pop_next(f"robot/{leader}" in self.alive)
+            if row is None:
+                return
+            self.rec.tick(row, time.time())
+            _, overall = self.meter.convergence()
+            if overall != self.converged_at:
+                self.converged_at = overall
+                kind = "converged" if overall is not None else "formation_lost"
+                self.rec.event(kind, time.time(), row.t, None, {"convergence_time": overall})
+
+    def run_until_done(self, stop: StopFlag, status: Callable[[str], None]) -> None:
+        """Until the supervisor's token goes (after it was seen) or ``stop``."""
+        seen_supervisor = False
+        last_status = time.time()
+        while not stop.is_set():
+            for key, msg, wall in self.inbox.drain():
+                self.handle(key, msg, wall)
+            self.measure()
+            self.rec.flush_if_due()
+            seen_supervisor = seen_supervisor or "supervisor" in self.alive
+            if seen_supervisor and "supervisor" not in self.alive:
+                return
+            if time.time() - last_status >= STATUS_PERIOD:
+                status(self.status())
+                last_status = time.time()
+            self.inbox.wait(0.05)
+
+    def status(self) -> str:
+        live = self.rec.live.stats() if self.rec.live is not None else {}
+        measured = len(self.meter.times)
+        return (
+            f"run {self.run}: t {self.meter.last_t:.2f} s, {measured} ticks measured here, "
+            f"{live.get('clients', 0)} Foxglove clients, {live.get('logged', 0)} messages served"
+        )
+
+
+def _first_roster(transport: Transport, run: str, stop: StopFlag, timeout: float) -> Roster | str:
+    """The run's first roster that describes a run, or why there is none."""
+    inbox = Inbox(Counters())
+    sub = transport.subscribe(keys.roster(run), inbox.callback(Roster))
+    deadline = time.time() + timeout
+    try:
+        while not stop.is_set() and time.time() < deadline:
+            for _, msg, _ in inbox.drain():
+                try:
+                    spec_of(msg, run)
+                except ValueError:
+                    continue  # not a roster of a run (a forgery): the real one comes
+                return msg
+            inbox.wait(0.1)
+    finally:
+        sub.close()
+    if stop.is_set():
+        return "interrupted"
+    return (
+        f"no roster from run {run!r} within {timeout:g} s (no such run, it has not started, "
+        "or this user may not read it)"
+    )
+
+
+def view_session(
+    connect: list[str],
+    overrides: dict[str, Any],
+    run: str,
+    address: Address,
+    timeout: float,
+    echo: Callable[[str], None],
+) -> int:
+    """The whole of ``gcf-mesh view``: connect, wait for the run's roster, serve it live
+    until it ends; report on ``echo``; return the exit code (module docstring)."""
+    from gcf_mesh.transport import TransportError
+    from gcf_mesh.transport.zenoh_transport import ZenohTransport
+
+    stop = StopFlag()
+    try:
+        transport = ZenohTransport.connect(connect, overrides)
+    except TransportError as exc:
+        echo(
+            f"gcf-mesh view: error: {' '.join(connect)}: the router refused the session or is "
+            f"unreachable ({exc})"
+        )
+        return EXIT_RUNTIME
+    try:
+        roster = _first_roster(transport, run, stop, timeout)
+        if isinstance(roster, str):
+            echo(f"gcf-mesh view: error: {roster}")
+            return EXIT_RUNTIME
+        try:
+            live = LiveView(address, run)
+        except OSError as exc:
+            echo(f"gcf-mesh view: error: {exc}")
+            return EXIT_RUNTIME
+        recorder = Recorder(None, spec_of(roster, run), run, live=live)
+        try:
+            viewer = Viewer(transport, run, roster, recorder)
+            echo(
+                f"viewing run {run} ({len(viewer.s.ids)} robots, {viewer.s.clock.mode}): open "
+                f"{live.address.url} in Foxglove (Open connection > Foxglove WebSocket)"
+            )
+            viewer.run_until_done(stop, echo)
+            echo(viewer.status() + (" (interrupted)" if stop.is_set() else "; the run ended"))
+        finally:
+            recorder.close()
+        return EXIT_CONVERGED
+    finally:
+        transport.close()

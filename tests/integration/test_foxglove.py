@@ -1,0 +1,201 @@
+"""The live view in Foxglove: ``up --foxglove`` and ``gcf-mesh view``, checked with a real
+client of Foxglove's WebSocket protocol against real processes on 127.0.0.1, and against
+the run's own recording read back by the real MCAP reader."""
+
+from __future__ import annotations
+
+import json
+import socket
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from mcap.reader import make_reader
+
+from gcf_mesh.recording.schemas import schema_bytes
+from tests.integration.conftest import run_started, scenario_file, sleep_until
+from tests.integration.foxglove_client import SUBPROTOCOL, FoxgloveClient
+
+pytestmark = pytest.mark.integration
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def recorded(path: str | Path) -> dict[str, list[bytes]]:
+    """Every recorded message's bytes, by topic."""
+    out: dict[str, list[bytes]] = {}
+    with open(path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            out.setdefault(channel.topic, []).append(message.data)
+    return out
+
+
+def fields(data: bytes) -> dict[str, Any]:
+    """A message without its log timestamp (which each writer takes for itself)."""
+    doc = json.loads(data)
+    doc.pop("timestamp", None)
+    return dict(doc)
+
+
+def test_up_serves_the_recordings_topics_live_to_late_and_leaving_clients(
+    up: Any, tmp_path: Path
+) -> None:
+    port = free_port()
+    path = scenario_file(
+        tmp_path, "fig09_triangle.yaml", "live", time={"duration": 10.0},
+        clock={"mode": "realtime", "time_scale": 1.0},
+    )  # fmt: skip
+    u = up(path, "--foxglove", f"127.0.0.1:{port}", run="live")
+    first = FoxgloveClient.open(f"ws://127.0.0.1:{port}")
+    assert first.ws.subprotocol == SUBPROTOCOL
+    robots = range(1, 7)
+    every = {"/tf", "/scene", "/events", "/rosout", "/links", "/nodes"}
+    every |= {f"/robot_{i}/{k}" for i in robots for k in ("pose", "state", "cmd")}
+    every |= {f"/robot_{i}/e_f" for i in robots if i != 1}  # the leader has no error
+    first.wait_for_channels(every, timeout=40)
+    for topic, ch in first.channels.items():
+        assert (ch["encoding"], ch["schemaEncoding"]) == ("json", "jsonschema"), topic
+        assert ch["schema"].encode() == schema_bytes(ch["schemaName"]), topic
+    assert first.channels["/tf"]["schemaName"] == "foxglove.FrameTransforms"
+    assert first.channels["/scene"]["schemaName"] == "foxglove.SceneUpdate"
+    first.subscribe("/tf", "/robot_2/pose")
+    assert first.pump(2.0)
+    first.ws.close()  # leaves mid-run ...
+    start = run_started(u)
+    sleep_until(start + 5.0)
+    late = FoxgloveClient.open(f"ws://127.0.0.1:{port}")  # ... and one comes late
+    late.wait_for_channels({"/robot_3/pose", "/robot_3/e_f"}, timeout=10)
+    late.subscribe("/robot_3/pose", "/robot_3/e_f")
+    assert late.pump(2.0)
+    late.close()
+    rc, summary, err = u.finish()
+    assert rc == 0 and summary is not None, err
+    assert summary["recorder"]["live"]["clients"] == 2
+    assert summary["recorder"]["live"]["url"] == f"ws://127.0.0.1:{port}"
+    # What the viewers got is what the recording has, byte for byte (same topics, same
+    # messages: the poses are the run's).
+    file = recorded(summary["recording"])
+    got = first.messages + late.messages
+    for topic in ("/tf", "/robot_2/pose", "/robot_3/pose", "/robot_3/e_f"):
+        live = [m.data for m in got if m.topic == topic]
+        assert len(live) >= 10, topic
+        assert set(live) <= set(file[topic]), topic
+    tf = first.of("/tf")[-1].json()["transforms"]
+    pose = json.loads(file["/robot_2/pose"][-1])
+    assert {t["child_frame_id"] for t in tf} == {f"robot_{i}" for i in robots}
+    assert min(m.json()["tick"] for m in late.of("/robot_3/pose")) > 50  # from then on
+    assert pose["robot_id"] == 2
+
+
+def test_a_viewer_that_never_reads_neither_stalls_nor_changes_a_lockstep_run(
+    up: Any, tmp_path: Path
+) -> None:
+    path = scenario_file(
+        tmp_path, "fig09_triangle.yaml", "stall", time={"duration": 12.0},
+        clock={"mode": "lockstep"},
+    )  # fmt: skip
+    rc, alone, err = up(path, run="alone").finish()
+    assert rc == 0 and alone is not None, err
+    port = free_port()
+    u = up(path, "--foxglove", f"127.0.0.1:{port}", run="watched")
+    stuck = FoxgloveClient.open(f"ws://127.0.0.1:{port}")
+    stuck.wait_for_channels({"/tf", "/robot_2/pose"}, timeout=40)
+    stuck.subscribe(*stuck.channels)  # everything so far, and then never reads again
+    began = time.time()
+    rc, watched, err = u.finish()
+    took = time.time() - began
+    stuck.close()
+    assert rc == 0 and watched is not None, err
+    assert took < 60, took
+    assert watched["ticks"] == alone["ticks"]
+    assert watched["pose_digest"] == alone["pose_digest"]  # bit for bit the same run
+    assert watched["convergence_time"] == alone["convergence_time"]
+    assert watched["recorder"]["live"]["clients"] == 1
+    assert watched["recorder"]["dropped"] == 0
+
+
+def test_a_taken_port_or_a_bad_address_is_refused_before_anything_starts(
+    up: Any, tmp_path: Path
+) -> None:
+    path = scenario_file(tmp_path, "fig09_triangle.yaml", "taken")
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        u = up(path, "--foxglove", f"127.0.0.1:{port}", run="taken")
+        rc, _, err = u.finish(timeout=60)
+    assert rc == 2 and "--foxglove" in err and "in use" in err, err
+    assert not u.run_dir.exists()
+    u = up(path, "--foxglove", "127.0.0.1:http", run="bad")
+    rc, _, err = u.finish(timeout=60)
+    assert rc == 2 and "--foxglove" in err and "[HOST:]PORT" in err, err
+    assert not u.run_dir.exists()
+
+
+def test_view_attaches_to_a_running_users_mesh_and_measures_what_the_supervisor_did(
+    up: Any, robots: Any, tmp_path: Path
+) -> None:
+    users = tmp_path / "users.txt"
+    users.write_text("operator-viv:s3cret-viv\n")
+    password, wrong = tmp_path / "pw", tmp_path / "wrong"
+    password.write_text("s3cret-viv\n")
+    wrong.write_text("not-it\n")
+    path = scenario_file(
+        tmp_path, "fig09_triangle.yaml", "viewed", time={"duration": 12.0},
+        clock={"mode": "realtime", "time_scale": 1.0},
+    )  # fmt: skip
+    u = up(path, "--users", str(users), run="viewed")
+    mesh = u.mesh()
+    run, endpoint = mesh["run"], mesh["join_endpoints"][0]
+    time.sleep(3.0)  # the viewer comes later (it waits for the roster the run's start sends)
+    port = free_port()
+    login = ("--user", "operator-viv", "--password-file")
+    view = robots(
+        run, "--connect", endpoint, "--foxglove", f"127.0.0.1:{port}", *login, str(password),
+        command="view",
+    )  # fmt: skip
+    refused = robots(
+        run, "--connect", endpoint, "--foxglove", f"127.0.0.1:{free_port()}", *login,
+        str(wrong), command="view",
+    )  # fmt: skip
+    client = FoxgloveClient.open(f"ws://127.0.0.1:{port}", timeout=30)
+    client.wait_for_channels({"/tf", "/robot_4/pose", "/robot_4/e_f"}, timeout=30)
+    client.subscribe("/tf", "/robot_4/pose", "/robot_4/e_f")
+    while client.pump(0.5):  # until the viewer ends with the run
+        pass
+    out, err = view.communicate(timeout=30)
+    assert view.returncode == 0, err
+    assert "the run ended" in err, err
+    _, refused_err = refused.communicate(timeout=30)
+    assert refused.returncode == 3 and "refused the session" in refused_err, refused_err
+    rc, summary, up_err = u.finish()
+    assert rc == 0 and summary is not None, up_err
+    file = recorded(summary["recording"])
+    # The poses are the plant's (the same messages; only the viewer's log time differs) ...
+    by_tick = {json.loads(d)["tick"]: fields(d) for d in file["/robot_4/pose"]}
+    poses = client.of("/robot_4/pose")
+    assert len(poses) > 100
+    assert all(fields(m.data) == by_tick[m.json()["tick"]] for m in poses)
+    # ... and the viewer's own measurement of e_f equals the supervisor's, tick for tick
+    # (after the first few: it starts without the leader's earlier commands).
+    recorded_e = {json.loads(d)["tick"]: json.loads(d) for d in file["/robot_4/e_f"]}
+    # (the supervisor stops measuring at the run's end, the plant may publish a tick more)
+    errors = [e for m in client.of("/robot_4/e_f") if (e := m.json())["tick"] in recorded_e]
+    assert len(errors) > 100
+    for e in errors[5:]:
+        assert e["e_f"] == pytest.approx(recorded_e[e["tick"]]["e_f"], abs=1e-9), e["tick"]
+    assert errors[-1]["converged"]
+
+
+def test_view_of_a_run_that_is_not_there_says_so(robots: Any, up: Any, tmp_path: Path) -> None:
+    proc = robots(
+        "nobody", "--connect", "tcp/127.0.0.1:1", "--foxglove", f"127.0.0.1:{free_port()}",
+        "--timeout", "2", command="view",
+    )  # fmt: skip
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 3 and "gcf-mesh view: error" in err, err
