@@ -588,6 +588,7 @@ def analyze(
 ) -> None:
     """Report on a recorded run, recomputed from its poses; reads torn files too."""
     from gcf_mesh.analysis.analyze import analyze_file
+    from gcf_mesh.progress import reading
 
     if len(files) > 1 and not compare:
         _fail("several files need --compare")
@@ -596,7 +597,8 @@ def analyze(
         if not f.exists():
             _fail(f"{f}: file not found")
         try:
-            a = analyze_file(f)
+            with reading(f, quiet=as_json) as progress:  # a bar on a terminal, for a large file
+                a = analyze_file(f, progress)
         except (ScenarioError, ValueError) as exc:
             _fail(str(exc))
         reports.append(a.report())
@@ -717,6 +719,7 @@ def recover(
     ],
 ) -> None:
     """Write a finished, indexed copy of a recording cut short (e.g. by SIGKILL)."""
+    from gcf_mesh.progress import reading
     from gcf_mesh.recording.reader import recover as do_recover
 
     if not src.exists():
@@ -724,7 +727,8 @@ def recover(
     if dst.exists() and src.resolve() == dst.resolve():
         _fail(f"{dst}: the copy must go to another file than the source")
     try:
-        copied, torn = do_recover(src, dst)
+        with reading(src) as progress:  # a bar on a terminal, for a large file
+            copied, torn = do_recover(src, dst, progress)
     except ValueError as exc:
         _fail(str(exc))
     typer.echo(
@@ -793,9 +797,10 @@ def sweep(
         _fail(f"--law: expected one or more of {', '.join(allowed)}, got {law!r}")
     total = len(laws) * len(counts) * len(latencies) * len(losses)
 
-    def progress(items: Any) -> Any:
-        with typer.progressbar(items, length=total, label="sweep", file=sys.stderr) as bar:
-            yield from bar
+    def progress(items: Any) -> Any:  # a bar of the points on a terminal
+        from gcf_mesh.progress import iterate
+
+        return iterate(items, "sweep", total)
 
     try:
         # Every point's scenario is built and checked before the first run starts.

@@ -13,6 +13,9 @@ Then every formation case (all but PFC's own) runs under each formation law of `
 (``--law``: each law with its own gains, the same for every case, and the same tolerance):
 in process with an ideal network (which ``up`` in lockstep reproduces exactly, a test
 checks it) and distributed with the realistic network; ``laws.md`` holds that table.
+
+On a terminal, a bar on stderr counts the runs (``sim`` and ``up`` alike); nothing is drawn
+when stderr is not one.
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+
+from gcf_mesh.progress import Bar, bar
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
@@ -46,13 +51,28 @@ CASES = [
 ]
 
 
+_progress = Bar()  # the runs done (main draws it on a terminal)
+
+
 def _cli(*args: str, timeout: float = 600.0) -> dict[str, Any]:
     proc = subprocess.run(
         [sys.executable, "-m", "gcf_mesh", *args], capture_output=True, text=True, timeout=timeout
     )
     if proc.returncode not in (0, 1):
         raise SystemExit(f"gcf-mesh {' '.join(args)} failed ({proc.returncode}): {proc.stderr}")
+    _progress.advance()
     return dict(json.loads(proc.stdout))
+
+
+def _is_pfc(path: Path) -> bool:
+    return "pfc" in yaml.safe_load(path.read_text())
+
+
+def runs(laws: list[str], distributed: bool) -> int:
+    """How many ``gcf-mesh`` runs :func:`main` starts: per case ``sim`` (and ``up`` twice),
+    then per formation case and law ``sim`` (and ``up``)."""
+    formation_cases = sum(not _is_pfc(CONFIGS / name) for _, name, _, _ in CASES)
+    return len(CASES) * (1 + 2 * distributed) + formation_cases * len(laws) * (1 + distributed)
 
 
 def _distributed(
@@ -81,6 +101,7 @@ def _ratio(a: float | None, b: float | None) -> str:
 
 
 def main() -> int:
+    global _progress
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "reproduce")
     parser.add_argument("--no-distributed", action="store_true")
@@ -90,6 +111,11 @@ def main() -> int:
     args = parser.parse_args()
     laws = [x for x in args.laws.split(",") if x]
     args.out.mkdir(parents=True, exist_ok=True)
+    with bar("runs", runs(laws, not args.no_distributed)) as _progress:
+        return _reproduce(args, laws)
+
+
+def _reproduce(args: argparse.Namespace, laws: list[str]) -> int:
     rows: dict[str, dict[str, Any]] = {}
     with tempfile.TemporaryDirectory() as tmp_dir:
         tmp = Path(tmp_dir)
@@ -174,7 +200,7 @@ def compare_laws(laws: list[str], runs: Path, distributed: bool) -> str:
     runs.mkdir(parents=True, exist_ok=True)
     for label, name, robots, paper in CASES:
         path = CONFIGS / name
-        if "pfc" in yaml.safe_load(path.read_text()):
+        if _is_pfc(path):
             continue
         cells = []
         for law in laws:

@@ -9,6 +9,7 @@ supervisor measured (all complete ticks of a torn file), so they equal the live 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -156,8 +157,9 @@ def _end(name: str) -> int | str:
     return PLANT if name == PLANT else int(name.split("/")[1])
 
 
-def analyze_file(path: str | Path) -> Analysis:
-    """Read and recompute one recording. Raises ``ValueError`` if it holds no scenario."""
+def analyze_file(path: str | Path, progress: Callable[[int], None] | None = None) -> Analysis:
+    """Read and recompute one recording. Raises ``ValueError`` if it holds no scenario.
+    ``progress`` is told the file position as reading goes (:func:`read_recording`)."""
     rec = read_recording(
         path,
         topics={
@@ -170,6 +172,7 @@ def analyze_file(path: str | Path) -> Analysis:
             "/formation",
             "/gcf/summary",
         },
+        progress=progress,
     )
     texts = [
         (name, data) for name, data in rec.attachments.items() if name.endswith((".yaml", ".yml"))

@@ -10,16 +10,18 @@ from __future__ import annotations
 
 import json
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, cast
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
+
+from gcf_mesh.progress import TrackedFile
 
 __all__ = ["Recording", "read_recording", "recover"]
 
@@ -51,12 +53,17 @@ class Recording:
         return {t: len(v) for t, v in sorted(self.log_times.items())}
 
 
-def _linear(path: Path) -> Iterator[tuple[str, Any]]:
+# ``progress``: called with the file position as reading goes (per chunk: TrackedFile).
+OnRead = Callable[[int], None] | None
+
+
+def _linear(path: Path, progress: OnRead = None) -> Iterator[tuple[str, Any]]:
     """Every complete record in file order, as ``("message", (channel, schema, message))``,
     ``("attachment", a)``, ``("metadata", m)``; a tear ends it with ``("torn", error)``."""
     channels: dict[int, Channel] = {}
     schemas: dict[int, Schema] = {}
-    with open(path, "rb") as f:
+    with open(path, "rb") as raw:
+        f = raw if progress is None else cast(IO[bytes], TrackedFile(raw, progress))
         try:
             for record in StreamReader(f, skip_magic=False).records:
                 if isinstance(record, Schema):
@@ -75,13 +82,20 @@ def _linear(path: Path) -> Iterator[tuple[str, Any]]:
             yield "torn", exc
 
 
-def read_recording(path: str | Path, topics: set[str] | None = None) -> Recording:
-    """Read ``path``; decode only ``topics`` (every topic when None)."""
+def read_recording(
+    path: str | Path, topics: set[str] | None = None, progress: OnRead = None
+) -> Recording:
+    """Read ``path``; decode only ``topics`` (every topic when None); ``progress`` is told
+    the file position as reading goes."""
     p = Path(path)
     rec = Recording(p)
     try:
         with open(p, "rb") as f:
-            reader = make_reader(f)
+            tracked = None if progress is None else TrackedFile(f)
+            reader = make_reader(f if tracked is None else cast(IO[bytes], tracked))
+            if tracked is not None:
+                reader.get_summary()  # at the file's end: progress counts from the first chunk
+                tracked.report = progress
             # File order, not log-time order: nothing here needs the latter, and mcap's
             # ordering heap would be most of the reading time.
             for schema, channel, message in reader.iter_messages(log_time_order=False):
@@ -93,7 +107,7 @@ def read_recording(path: str | Path, topics: set[str] | None = None) -> Recordin
         return rec
     except (*_TORN, AssertionError):
         rec = Recording(p, torn=True)
-    for kind, item in _linear(p):
+    for kind, item in _linear(p, progress):
         if kind == "message":
             ch, schema, message = item
             _add(rec, ch.topic, schema.name if schema else "", message, topics)
@@ -131,8 +145,9 @@ def _wanted(topic: str, topics: set[str]) -> bool:
     return False
 
 
-def recover(src: str | Path, dst: str | Path) -> tuple[int, bool]:
-    """Copy every complete record of ``src`` into a finished, indexed ``dst``.
+def recover(src: str | Path, dst: str | Path, progress: OnRead = None) -> tuple[int, bool]:
+    """Copy every complete record of ``src`` into a finished, indexed ``dst`` (``progress``:
+    as :func:`read_recording`'s).
 
     Returns ``(messages copied, whether src was torn)``.
     """
@@ -143,7 +158,7 @@ def recover(src: str | Path, dst: str | Path) -> tuple[int, bool]:
     with open(tmp, "wb") as out:
         writer = Writer(out, compression=CompressionType.ZSTD)
         writer.start(profile="", library="gcf-mesh recover")
-        for kind, item in _linear(Path(src)):
+        for kind, item in _linear(Path(src), progress):
             records += kind != "torn"
             if kind == "message":
                 ch, schema, record = item
