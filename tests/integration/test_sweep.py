@@ -40,7 +40,7 @@ def test_sweep_latency_and_loss(tmp_path: Path) -> None:
         start_new_session=True,
     )
     assert proc.returncode == 0, proc.stderr
-    assert "sweep" in proc.stderr  # the progress bar
+    assert "sweep" not in proc.stderr and "━" not in proc.stderr  # no bar: not a terminal
     with open(out / "sweep.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 4
