@@ -8,8 +8,8 @@ never writes to stdout: what a command prints there is the same with or without 
 
 The caller's side is :func:`bar` (a context manager giving a :class:`Bar` to update),
 :func:`iterate` (a bar over an iterable), :func:`reading` (a bar over reading a file, for
-the recording reader) and :class:`TrackedFile` (a binary file that reports
-its read position, per chunk read rather than per message).
+the recording reader) and :class:`TrackedFile` (a binary file that reports its read
+position, per chunk read rather than per message).
 """
 
 from __future__ import annotations
