@@ -84,6 +84,9 @@ def port_problem(address: Address) -> str | None:
     try:
         family = socket.AF_INET6 if ":" in address.host else socket.AF_INET
         with socket.socket(family, socket.SOCK_STREAM) as sock:
+            # As the server binds (tokio sets it): a port whose last connections linger in
+            # TIME_WAIT, after the previous run, is free.
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             sock.bind((address.host, address.port))
     except OSError as exc:
         if exc.errno == errno.EADDRINUSE:

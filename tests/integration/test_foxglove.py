@@ -14,8 +14,8 @@ import pytest
 from mcap.reader import make_reader
 
 from gcf_mesh.recording.schemas import schema_bytes
+from tests.foxglove_client import SUBPROTOCOL, FoxgloveClient
 from tests.integration.conftest import run_started, scenario_file, sleep_until
-from tests.integration.foxglove_client import SUBPROTOCOL, FoxgloveClient
 
 pytestmark = pytest.mark.integration
 
