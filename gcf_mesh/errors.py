@@ -10,6 +10,7 @@ __all__ = [
     "EXIT_NOT_CONVERGED",
     "EXIT_RUNTIME",
     "GcfMeshError",
+    "RecordingError",
     "ScenarioError",
 ]
 
@@ -41,3 +42,8 @@ class ScenarioError(GcfMeshError, ValueError):
         self.message = message
         where = f"{source}: {field}" if field else source
         super().__init__(f"{where}: {message}")
+
+
+class RecordingError(GcfMeshError, ValueError):
+    """A recording that cannot be read or has no such table: missing, not an MCAP file, not
+    a gcf-mesh recording, or an unknown topic. ``str(err)`` is one line naming the file."""
