@@ -135,7 +135,7 @@ def load_scenario(path: str | os.PathLike[str]) -> RunSpec:
         The file is missing, unreadable or malformed; ``str(err)`` is
         ``"<file>: <field>: <what was expected>"`` (``err.source``, ``err.field``).
     """
-    return _load_scenario(path)
+    return _load_scenario(Path(path))
 
 
 @dataclass(frozen=True)
@@ -162,7 +162,8 @@ class SimResult:
     value : ndarray, shape (T, M)
         The law's Lyapunov candidate ``V`` (GCF, Kanayama: Eq. 29).
     convergence_time : float or None
-        When every measured robot was inside the tolerance for good [s]; None if never.
+        When every measured robot was inside the tolerance for good [s] (1 us resolution,
+        the summary's figure); None if never.
     summary : dict
         What ``gcf-mesh sim --json`` prints (same numbers).
     run : Run
@@ -219,6 +220,7 @@ def simulate(
     spec = scenario if isinstance(scenario, RunSpec) else load_scenario(scenario)
     spec = with_options(spec, law=law, consensus=consensus)
     run = law_of(spec).simulate(spec)
+    summary = run.summary()
     return SimResult(
         spec=spec,
         times=np.asarray(run.times, dtype=float),
@@ -228,8 +230,8 @@ def simulate(
         measured=np.array(run.measured, dtype=np.int64),
         error=np.asarray(run.error, dtype=float),
         value=np.asarray(run.value, dtype=float),
-        convergence_time=run.convergence_time,
-        summary=run.summary(),
+        convergence_time=summary["convergence_time"],
+        summary=summary,
         run=run,
     )
 
@@ -395,7 +397,12 @@ class RecordingView:
         if not n_rows:
             empty = np.zeros(0, dtype=np.int64)
             return RobotArrays(
-                empty, np.zeros(0), empty, names, np.zeros((0, 0, len(names))), np.zeros((0, 0), bool)
+                empty,
+                np.zeros(0),
+                empty,
+                names,
+                np.zeros((0, 0, len(names))),
+                np.zeros((0, 0), bool),
             )
         ticks, tick_at = np.unique(table["tick"].astype(np.int64), return_inverse=True)
         ids, robot_at = np.unique(table["robot_id"].astype(np.int64), return_inverse=True)
@@ -582,7 +589,8 @@ def report(path: str | os.PathLike[str]) -> Report:
     except ScenarioError:
         raise
     except ValueError as exc:
-        raise RecordingError(printable(str(exc), 2000)) from None
+        where, why = printable(os.fspath(p), 500), printable(str(exc), 2000)
+        raise RecordingError(why if why.startswith(where) else f"{where}: {why}") from None
     return Report.from_dict(analysis.report())
 
 

@@ -585,13 +585,19 @@ def analyze(
         Path | None, typer.Option("--plot", help="Write PNGs (trajectories, e_f, V) here.")
     ] = None,
     compare: Annotated[bool, typer.Option("--compare", help="Several files side by side.")] = False,
+    csv_dir: Annotated[
+        Path | None,
+        typer.Option("--csv", help="Write each topic's tidy table as DIR/<table>.csv."),
+    ] = None,
 ) -> None:
     """Report on a recorded run, recomputed from its poses; reads torn files too."""
     from gcf_mesh.analysis.analyze import analyze_file
 
     if len(files) > 1 and not compare:
         _fail("several files need --compare")
-    reports = []
+    if csv_dir is not None and csv_dir.exists() and not csv_dir.is_dir():
+        _fail(f"--csv: {csv_dir}: not a directory")
+    reports, wrote = [], []
     for f in files:
         if not f.exists():
             _fail(f"{f}: file not found")
@@ -602,12 +608,28 @@ def analyze(
         reports.append(a.report())
         if plot is not None:
             _plot_analysis(a, plot / f.stem if compare else plot)
+        if csv_dir is not None:
+            wrote.append(_write_tables(f, csv_dir / f.stem if compare else csv_dir))
     if as_json:
         typer.echo(json.dumps(reports if compare else reports[0], indent=2))
     elif compare:
         _print_compare(reports)
     else:
         _print_analysis(reports[0])
+    for line in [] if as_json else wrote:
+        typer.echo(line)
+
+
+def _write_tables(file: Path, out: Path) -> str:
+    """``analyze --csv``: every table of ``file`` (:func:`gcf_mesh.api.write_csv`); the
+    line that says what was written."""
+    from gcf_mesh.api import read_recording, write_csv
+
+    try:
+        written = write_csv(read_recording(file), out)
+    except ValueError as exc:
+        _fail(f"--csv: {exc}")
+    return f"csv: {out}: " + ", ".join(f"{p.name} ({rows} rows)" for p, rows in written)
 
 
 def _switch_marks(switches: list[dict[str, Any]]) -> list[tuple[float, float | None]]:
