@@ -217,7 +217,7 @@ def simulate(
         A malformed scenario file, or an option that makes the scenario invalid (names the
         field it set, e.g. ``controller.law``).
     """
-    spec = scenario if isinstance(scenario, RunSpec) else load_scenario(scenario)
+    spec = load_scenario(scenario) if isinstance(scenario, (str, os.PathLike)) else scenario
     spec = with_options(spec, law=law, consensus=consensus)
     run = law_of(spec).simulate(spec)
     summary = run.summary()
