@@ -400,6 +400,27 @@ def test_any_topic_is_a_table_as_written(tmp_path: Path) -> None:
     assert view.arrays().values.tolist() == [[[1.0, 2.5, 0.0]]]
 
 
+def test_robots_are_in_id_order_not_text_order(tmp_path: Path) -> None:
+    path = tmp_path / "raw.mcap"
+    pose = '{{"t":{t},"tick":{k},"robot_id":{i},"x":{i}.0,"y":0.0,"theta":0.0}}'
+    _raw_mcap(
+        path,
+        [
+            (f"/robot_{i}/pose", pose.format(t=0.05 * k, k=k, i=i).encode())
+            for k in (0, 1)
+            for i in (10, 2)
+            if (i, k) != (10, 0)  # robot 10 joined at tick 1
+        ],
+    )
+    view = gm.read_recording(path)
+    assert view.table("pose")["robot_id"].tolist() == [2, 2, 10]
+    a = view.arrays()
+    assert a.robot_ids.tolist() == [2, 10] and a.ticks.tolist() == [0, 1]
+    assert a.present.tolist() == [[True, False], [True, True]]
+    assert math.isnan(a.values[0, 1, 0]) and a.values[1, 1, 0] == 10.0
+    assert a.t.tolist() == [0.0, 0.05]
+
+
 def test_a_non_finite_number_is_an_error_not_a_nan(tmp_path: Path) -> None:
     path = tmp_path / "nan.mcap"
     # The recorder refuses NaN (allow_nan=False); a file from elsewhere may hold one.
