@@ -394,6 +394,11 @@ class RecordingView:
         missing = [c for c in ("tick", "robot_id", *names) if c not in table]
         if n_rows and missing:
             raise RecordingError(f"{self._where}: {family}: no column {', '.join(missing)}")
+        sparse = [c for c in ("tick", "robot_id", *names) if n_rows and table[c].dtype == object]
+        if sparse:
+            raise RecordingError(
+                f"{self._where}: {family}: column {', '.join(sparse)} is not a number in every row"
+            )
         if not n_rows:
             empty = np.zeros(0, dtype=np.int64)
             return RobotArrays(

@@ -398,6 +398,14 @@ def test_any_topic_is_a_table_as_written(tmp_path: Path) -> None:
     thing = view.table("custom_thing")
     assert thing["a.b"].tolist() == ["[1,2]"] and thing["c"].dtype == bool
     assert view.arrays().values.tolist() == [[[1.0, 2.5, 0.0]]]
+    _raw_mcap(
+        path,
+        [("/robot_1/pose", b'{"tick":0,"x":1,"y":2,"theta":0}'), ("/robot_1/pose", b'{"x":1}')],
+    )
+    view = gm.read_recording(path)
+    assert view.table("pose")["tick"].tolist() == [0, None]
+    with pytest.raises(RecordingError, match="pose: column tick, y, theta is not a number"):
+        view.arrays()
 
 
 def test_robots_are_in_id_order_not_text_order(tmp_path: Path) -> None:
