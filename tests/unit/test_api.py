@@ -302,6 +302,13 @@ def test_analyze_csv_writes_every_table(
     again = tmp_path / "again"
     code, out, _ = cli(capsys, "analyze", str(run_file), "--csv", str(again), "--json")
     assert code == 0 and json.loads(out)["ticks"] == TICKS and (again / "pose.csv").exists()
+    # --compare: one folder per file, as --plot.
+    both = tmp_path / "both"
+    code, out, _ = cli(capsys, "analyze", str(run_file), str(V0), "--compare", "--csv", str(both))
+    assert code == 0 and f"csv: {both / 'recording_v0'}: pose.csv (100 rows)" in out
+    assert (both / "run" / "membership.csv").exists() and (
+        both / "recording_v0" / "state.csv"
+    ).exists()
 
 
 def test_analyze_csv_into_a_file_is_exit_2(
