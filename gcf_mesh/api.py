@@ -381,7 +381,14 @@ class RecordingView:
         -------
         RobotArrays
             ``values`` of shape ``(T, N, F)`` over the ticks and robots recorded, NaN where
-            a robot has no message at a tick (``present`` is False).
+            a robot has no message at a tick (``present`` is False); a tick a robot has
+            two messages of takes the later one.
+
+        Raises
+        ------
+        RecordingError
+            Not a robot family, or a column (``tick``, ``robot_id``, a field) that is not a
+            number in every row.
         """
         if family not in ROBOT_FAMILIES:
             raise RecordingError(
