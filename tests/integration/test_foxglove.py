@@ -168,7 +168,7 @@ def test_view_attaches_to_a_running_users_mesh_and_measures_what_the_supervisor_
     client.subscribe("/tf", "/robot_4/pose", "/robot_4/e_f")
     while client.pump(0.5):  # until the viewer ends with the run
         pass
-    out, err = view.communicate(timeout=30)
+    _, err = view.communicate(timeout=30)
     assert view.returncode == 0, err
     assert "the run ended" in err, err
     _, refused_err = refused.communicate(timeout=30)

@@ -68,11 +68,11 @@ def test_every_topic_and_field_the_layout_shows_is_recorded(tmp_path: Path) -> N
     rec, _ = record_sim(path, 40, close=False)
     stats = {"sent": 10, "delivered": 9, "dropped": 1, "delay_sum": 0.45, "delay_sq_sum": 0.03,
              "delay_max": 0.07}  # fmt: skip
-    rec.link_report(
-        LinkReport(node="robot-2", wall=1001.0, links={"robot/1->robot/2": stats}, malformed=0, ticks=40,
-                   missed=0, skipped=0),
-        1001.0,
-    )  # fmt: skip
+    links = {"robot/1->robot/2": stats}
+    report = LinkReport(
+        node="robot-2", wall=1001.0, links=links, malformed=0, ticks=40, missed=0, skipped=0
+    )
+    rec.link_report(report, 1001.0)
     rec.event("robot_lost", 1001.0, 1.0, 3, {})
     rec.close()
     with open(path, "rb") as f:
