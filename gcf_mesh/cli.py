@@ -432,6 +432,12 @@ def _live_address(text: str | None) -> Any:
     problem = port_problem(address)
     if problem is not None:
         _fail(f"--foxglove: {problem}")
+    if not _is_loopback(f"tcp/{address}"):
+        typer.echo(
+            f"gcf-mesh: warning: --foxglove {address}: the live view has no authentication; "
+            "anyone who reaches it sees the run",
+            err=True,
+        )
     return address
 
 

@@ -17,8 +17,8 @@ and going, the start and stop, membership versions, convergence as measured here
 supervisor's own decisions (a failover's election, refused joins), which only the recording
 holds. It runs until the run's supervisor is gone or Ctrl-C.
 
-Exit codes: 0 the run ended (or Ctrl-C after it was seen), 3 no such run answered within
-``--timeout``, the router refused the session, or the live view could not listen.
+Exit codes: 0 the run ended, 3 no such run answered within ``--timeout``, the router refused
+the session, or the live view could not listen, 130 interrupted (Ctrl-C, SIGTERM).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from collections.abc import Callable
 from typing import Any
 
 from gcf_mesh import keys
-from gcf_mesh.errors import EXIT_CONVERGED, EXIT_RUNTIME
+from gcf_mesh.errors import EXIT_CONVERGED, EXIT_INTERRUPTED, EXIT_RUNTIME
 from gcf_mesh.laws import formation, law_of, parse_scenario
 from gcf_mesh.membership import decode_members, encode_members
 from gcf_mesh.messages import Control, LinkReport, PlantPose, RobotState, Roster, VelocityCommand
@@ -213,8 +213,6 @@ def _first_roster(transport: Transport, run: str, stop: StopFlag, timeout: float
             inbox.wait(0.1)
     finally:
         sub.close()
-    if stop.is_set():
-        return "interrupted"
     return (
         f"no roster from run {run!r} within {timeout:g} s (no such run, it has not started, "
         "or this user may not read it)"
@@ -245,6 +243,8 @@ def view_session(
         return EXIT_RUNTIME
     try:
         roster = _first_roster(transport, run, stop, timeout)
+        if stop.is_set():
+            return EXIT_INTERRUPTED
         if isinstance(roster, str):
             echo(f"gcf-mesh view: error: {roster}")
             return EXIT_RUNTIME
@@ -264,6 +264,6 @@ def view_session(
             echo(viewer.status() + (" (interrupted)" if stop.is_set() else "; the run ended"))
         finally:
             recorder.close()
-        return EXIT_CONVERGED
+        return EXIT_INTERRUPTED if stop.is_set() else EXIT_CONVERGED
     finally:
         transport.close()

@@ -5,6 +5,7 @@ the run's own recording read back by the real MCAP reader."""
 from __future__ import annotations
 
 import json
+import signal
 import socket
 import time
 from pathlib import Path
@@ -13,6 +14,7 @@ from typing import Any
 import pytest
 from mcap.reader import make_reader
 
+from gcf_mesh.recording.live import Address, port_problem
 from gcf_mesh.recording.schemas import schema_bytes
 from tests.foxglove_client import SUBPROTOCOL, FoxgloveClient
 from tests.integration.conftest import run_started, scenario_file, sleep_until
@@ -163,7 +165,17 @@ def test_view_attaches_to_a_running_users_mesh_and_measures_what_the_supervisor_
         run, "--connect", endpoint, "--foxglove", f"127.0.0.1:{free_port()}", *login,
         str(wrong), command="view",
     )  # fmt: skip
+    quitter_port = free_port()
+    quitter = robots(
+        run, "--connect", endpoint, "--foxglove", f"127.0.0.1:{quitter_port}", *login,
+        str(password), command="view",
+    )  # fmt: skip
     client = FoxgloveClient.open(f"ws://127.0.0.1:{port}", timeout=30)
+    FoxgloveClient.open(f"ws://127.0.0.1:{quitter_port}", timeout=30).close()  # it serves ...
+    quitter.send_signal(signal.SIGINT)  # ... and Ctrl-C ends it, port closed, mesh unmoved
+    _, quit_err = quitter.communicate(timeout=20)
+    assert quitter.returncode == 130, quit_err
+    assert port_problem(Address("127.0.0.1", quitter_port)) is None
     client.wait_for_channels({"/tf", "/robot_4/pose", "/robot_4/e_f"}, timeout=30)
     client.subscribe("/tf", "/robot_4/pose", "/robot_4/e_f")
     while client.pump(0.5):  # until the viewer ends with the run
@@ -192,10 +204,20 @@ def test_view_attaches_to_a_running_users_mesh_and_measures_what_the_supervisor_
     assert errors[-1]["converged"]
 
 
-def test_view_of_a_run_that_is_not_there_says_so(robots: Any, up: Any, tmp_path: Path) -> None:
+def test_view_of_a_run_that_is_not_there_says_so(robots: Any) -> None:
     proc = robots(
         "nobody", "--connect", "tcp/127.0.0.1:1", "--foxglove", f"127.0.0.1:{free_port()}",
         "--timeout", "2", command="view",
     )  # fmt: skip
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 3 and "gcf-mesh view: error" in err, err
+    # Port 0 on every interface: the check binds nothing, the viewer never gets to listen.
+    proc = robots(
+        "nobody", "--connect", "tcp/127.0.0.1:1", "--foxglove", "0.0.0.0:0", "--timeout", "1",
+        command="view",
+    )  # fmt: skip
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 3 and "no authentication" in err, err
+    proc = robots("nobody", "--connect", "tcp/127.0.0.1:1", "--foxglove", "x:y", command="view")
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2 and "--foxglove" in err, err
