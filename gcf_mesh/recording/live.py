@@ -36,6 +36,8 @@ __all__ = ["BACKLOG", "DEFAULT_HOST", "DEFAULT_PORT", "Address", "LiveView", "pa
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765  # the Foxglove app's default for a Foxglove WebSocket connection
 BACKLOG = 4096  # messages queued per client before its oldest are dropped (SDK default 1024)
+STOP_WAIT = 1.0  # s close() waits for the server to stop (a client that does not read
+# makes the SDK's graceful stop take tens of seconds: measured 44 s)
 
 
 @dataclass(frozen=True)
@@ -185,8 +187,13 @@ class LiveView:
         }
 
     def close(self) -> None:
-        """Stop the server (its clients are disconnected); idempotent."""
+        """Stop the server (its clients are disconnected); idempotent. Waits at most
+        :data:`STOP_WAIT`: the SDK's stop waits for every client to take its last messages
+        and close, which a client that stopped reading never does; the stop then finishes
+        on its own thread (or with the process)."""
         if self._closed:
             return
         self._closed = True
-        self._server.stop()
+        stopping = threading.Thread(target=self._server.stop, name="foxglove-stop", daemon=True)
+        stopping.start()
+        stopping.join(STOP_WAIT)

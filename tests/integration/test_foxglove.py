@@ -193,13 +193,12 @@ def test_view_attaches_to_a_running_users_mesh_and_measures_what_the_supervisor_
     poses = client.of("/robot_4/pose")
     assert len(poses) > 100
     assert all(fields(m.data) == by_tick[m.json()["tick"]] for m in poses)
-    # ... and the viewer's own measurement of e_f equals the supervisor's, tick for tick
-    # (after the first few: it starts without the leader's earlier commands).
+    # ... and the viewer's own measurement of e_f equals the supervisor's, tick for tick.
     recorded_e = {json.loads(d)["tick"]: json.loads(d) for d in file["/robot_4/e_f"]}
     # (the supervisor stops measuring at the run's end, the plant may publish a tick more)
     errors = [e for m in client.of("/robot_4/e_f") if (e := m.json())["tick"] in recorded_e]
     assert len(errors) > 100
-    for e in errors[5:]:
+    for e in errors:
         assert e["e_f"] == pytest.approx(recorded_e[e["tick"]]["e_f"], abs=1e-9), e["tick"]
     assert errors[-1]["converged"]
 

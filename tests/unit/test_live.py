@@ -132,3 +132,44 @@ def test_the_live_view_and_the_file_get_the_same_bytes(tmp_path: Path) -> None:
         ]
     assert [m.data for m in client.of("/robot_2/pose")] == filed[1:]
     assert json.loads(filed[1])["tick"] == 1
+
+
+STUCK_CLIENT = """
+import json, sys, time
+from websockets.sync.client import connect
+with connect(sys.argv[1], subprotocols=["foxglove.sdk.v1"]) as ws:
+    while True:
+        frame = ws.recv()
+        if isinstance(frame, str) and json.loads(frame)["op"] == "advertise":
+            subs = [{"id": c["id"], "channelId": c["id"]} for c in json.loads(frame)["channels"]]
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+            print("subscribed", flush=True)
+            time.sleep(600)  # and never reads again
+"""
+
+
+def test_closing_does_not_wait_for_a_client_that_stopped_reading() -> None:
+    """The SDK's stop waits for every client to take what it was sent (measured: 44 s for
+    one that stopped reading); the run's end must not."""
+    import subprocess
+    import sys
+
+    live = LiveView(Address("127.0.0.1", 0), "stuck")
+    data = json.dumps({"message": "x" * 300}).encode()
+    live.log("/rosout", "foxglove.Log", data, 0)
+    client = subprocess.Popen(
+        [sys.executable, "-c", STUCK_CLIENT, live.address.url],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert client.stdout is not None and client.stdout.readline() == "subscribed\n"
+        for n in range(100_000):  # far more than its backlog and the socket's buffers hold
+            live.log("/rosout", "foxglove.Log", data, n)
+        began = time.time()
+        live.close()
+        assert time.time() - began < 10.0  # STOP_WAIT, not the SDK's graceful tens of seconds
+        assert client.poll() is None  # the client is still there, stuck
+    finally:
+        client.kill()
+        client.communicate()
