@@ -932,6 +932,23 @@ CertOption = Annotated[Path | None, typer.Option("--cert", help="Own certificate
 KeyOption = Annotated[Path | None, typer.Option("--key", help="Own private key (mTLS).")]
 
 
+def _client_overrides(
+    user: str | None,
+    password_file: Path | None,
+    ca: Path | None,
+    cert: Path | None,
+    key: Path | None,
+) -> dict[str, Any]:
+    """The Zenoh client settings of those credential options (a robot's, a viewer's, an
+    operator's), or exit 2 naming the option."""
+    from gcf_mesh.security import client_overrides
+
+    try:
+        return client_overrides(user, password_file, ca, cert, key)
+    except ValueError as exc:
+        _fail(str(exc))
+
+
 @app.command()
 def robot(
     connect: Annotated[
@@ -968,7 +985,7 @@ def robot(
     import time
 
     from gcf_mesh.nodes.join import join_session
-    from gcf_mesh.security import ROBOT_USER, USER_ENV, client_overrides
+    from gcf_mesh.security import ROBOT_USER, USER_ENV
 
     started = time.time()
     want: dict[str, Any] = {}
@@ -985,10 +1002,7 @@ def robot(
         want["slot"] = list(xy)
     if (p := _numbers("--pose", pose, 3)) is not None:
         want["pose"] = list(p)
-    try:
-        overrides = client_overrides(user, password_file, ca, cert, key)
-    except ValueError as exc:
-        _fail(str(exc))
+    overrides = _client_overrides(user, password_file, ca, cert, key)
     if run is not None:
         _check_run_name(run)
     code = join_session(
@@ -1028,7 +1042,6 @@ def formation_cmd(
     router refused the session, 130 if interrupted.
     """
     from gcf_mesh.nodes.formation_client import request_formation
-    from gcf_mesh.security import client_overrides
 
     _check_run_name(run)
     if spacing is not None and not (0 < spacing < math.inf):
@@ -1036,10 +1049,7 @@ def formation_cmd(
     formation: dict[str, object] = {"shape": shape}
     if spacing is not None:
         formation["spacing"] = spacing
-    try:
-        overrides = client_overrides(user, password_file, ca, cert, key)
-    except ValueError as exc:
-        _fail(str(exc))
+    overrides = _client_overrides(user, password_file, ca, cert, key)
     code = request_formation(
         connect,
         overrides,
@@ -1078,14 +1088,10 @@ def view(
     taken, 130 if interrupted.
     """
     from gcf_mesh.nodes.viewer import view_session
-    from gcf_mesh.security import client_overrides
 
     _check_run_name(run)
     address = _live_address(foxglove)
-    try:
-        overrides = client_overrides(user, password_file, ca, cert, key)
-    except ValueError as exc:
-        _fail(str(exc))
+    overrides = _client_overrides(user, password_file, ca, cert, key)
     code = view_session(
         connect, overrides, run, address, timeout, lambda line: typer.echo(line, err=True)
     )

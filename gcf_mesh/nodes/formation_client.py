@@ -26,8 +26,28 @@ from gcf_mesh.errors import EXIT_CONVERGED, EXIT_INTERRUPTED, EXIT_RUNTIME
 from gcf_mesh.messages import FormationAnswer, FormationRequest, WireError, decode, encode
 from gcf_mesh.nodes.join import ASK_PERIOD, _nonce
 from gcf_mesh.nodes.runtime import StopFlag
+from gcf_mesh.transport import Transport
 
-__all__ = ["request_formation"]
+__all__ = ["client_session", "request_formation"]
+
+
+def client_session(
+    connect: list[str], overrides: dict[str, Any], command: str, echo: Callable[[str], None]
+) -> Transport | None:
+    """A Zenoh client session of a command run from outside the mesh (``formation``,
+    ``view``) with the credentials of ``overrides``; None, said on ``echo``, if the router
+    refused it or is unreachable."""
+    from gcf_mesh.transport import TransportError
+    from gcf_mesh.transport.zenoh_transport import ZenohTransport
+
+    try:
+        return ZenohTransport.connect(connect, overrides)
+    except TransportError as exc:
+        echo(
+            f"gcf-mesh {command}: error: {' '.join(connect)}: the router refused the session "
+            f"or is unreachable ({exc})"
+        )
+        return None
 
 
 def request_formation(
@@ -43,17 +63,9 @@ def request_formation(
     """The whole of ``gcf-mesh formation``: ask run ``run`` to switch ``group`` to
     ``formation``; report errors and refusals on ``echo``, the switch made on ``say``;
     return the exit code (module docstring)."""
-    from gcf_mesh.transport import TransportError
-    from gcf_mesh.transport.zenoh_transport import ZenohTransport
-
     stop = StopFlag()
-    try:
-        transport = ZenohTransport.connect(connect, overrides)
-    except TransportError as exc:
-        echo(
-            f"gcf-mesh formation: error: {' '.join(connect)}: the router refused the session "
-            f"or is unreachable ({exc})"
-        )
+    transport = client_session(connect, overrides, "formation", echo)
+    if transport is None:
         return EXIT_RUNTIME
     nonce = _nonce()
     answers: list[FormationAnswer] = []

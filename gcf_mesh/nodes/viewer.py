@@ -32,6 +32,7 @@ from gcf_mesh.errors import EXIT_CONVERGED, EXIT_INTERRUPTED, EXIT_RUNTIME
 from gcf_mesh.laws import formation, law_of, parse_scenario
 from gcf_mesh.membership import decode_members, encode_members
 from gcf_mesh.messages import Control, LinkReport, PlantPose, RobotState, Roster, VelocityCommand
+from gcf_mesh.nodes.formation_client import client_session
 from gcf_mesh.nodes.runtime import Counters, Inbox, StopFlag, message_window
 from gcf_mesh.recording.live import Address, LiveView
 from gcf_mesh.recording.recorder import Recorder
@@ -229,17 +230,9 @@ def view_session(
 ) -> int:
     """The whole of ``gcf-mesh view``: connect, wait for the run's roster, serve it live
     until it ends; report on ``echo``; return the exit code (module docstring)."""
-    from gcf_mesh.transport import TransportError
-    from gcf_mesh.transport.zenoh_transport import ZenohTransport
-
     stop = StopFlag()
-    try:
-        transport = ZenohTransport.connect(connect, overrides)
-    except TransportError as exc:
-        echo(
-            f"gcf-mesh view: error: {' '.join(connect)}: the router refused the session or is "
-            f"unreachable ({exc})"
-        )
+    transport = client_session(connect, overrides, "view", echo)
+    if transport is None:
         return EXIT_RUNTIME
     try:
         roster = _first_roster(transport, run, stop, timeout)
