@@ -168,7 +168,7 @@ def validate(file: ScenarioArg) -> None:
         return
     typer.echo(
         f"{file}: ok: scenario {s.name!r}, {len(s.robots)} robots in {len(f.groups)} group(s), "
-        f"{f.topology_mode} topology, path leader {f.path_leader}, {law}"
+        f"{f.topology_label} topology, path leader {f.path_leader}, {law}"
     )
     if f.schedule:
         at = sorted({sw.tick * f.dt for sw in f.schedule})
@@ -194,6 +194,12 @@ def topology(file: ScenarioArg, as_json: JsonOpt = False) -> None:
     info: dict[str, Any] = {
         "robots": list(ids),
         "mode": gcf.topology_mode if gcf else "ring",
+        "k": gcf.topology_k if gcf else None,
+        "radius": gcf.topology_radius if gcf else None,
+        # nearest: the edges (hearer, heard) added for the spanning tree to the path leader.
+        "added_edges": [list(e) for e in gcf.added_edges] if gcf else [],
+        # range: A is the graph at the start poses; it changes as the robots move.
+        "changes": bool(gcf and gcf.topology_changes),
         "A": topo.adjacency.tolist(),
         "D": topo.degree_matrix.tolist(),
         "L": topo.laplacian.tolist(),
@@ -209,8 +215,19 @@ def topology(file: ScenarioArg, as_json: JsonOpt = False) -> None:
     if as_json:
         typer.echo(json.dumps(info, indent=2))
         return
-    typer.echo(f"robots (row/column order): {list(ids)}   topology: {info['mode']}")
+    label = gcf.topology_label if gcf else "ring"
+    typer.echo(f"robots (row/column order): {list(ids)}   topology: {label}")
+    if info["changes"]:
+        typer.echo(
+            f"the graph changes as robots move (each hears whoever is within "
+            f"{info['radius']:g} m); below: the graph at the start poses"
+        )
     typer.echo(f"A (row i lists whom robot i hears):\n{_matrix(topo.adjacency)}")
+    if info["added_edges"]:
+        added = ", ".join(f"{i} hears {j}" for i, j in info["added_edges"])
+        typer.echo(f"added to the {info['k']}-nearest graph for the spanning tree: {added}")
+    elif gcf is not None and gcf.topology_mode == "nearest":
+        typer.echo(f"the {info['k']}-nearest graph has the spanning tree: no edge added")
     typer.echo(f"D = diag(in-degree):\n{_matrix(topo.degree_matrix)}")
     typer.echo(f"L = D - A:\n{_matrix(topo.laplacian)}")
     typer.echo(

@@ -13,10 +13,19 @@ __all__ = ["generated_scenario", "generated_yaml"]
 
 
 def generated_scenario(
-    n: int, group_size: int = 5, duration: float = 30.0, seed: int = 0, mode: str = "grouped"
+    n: int,
+    group_size: int = 5,
+    duration: float = 30.0,
+    seed: int = 0,
+    mode: str = "grouped",
+    *,
+    k: int | None = None,
+    radius: float | None = None,
 ) -> Scenario:
-    """A valid scenario with ``n`` robots (ids 1..n), robots scattered behind the leader."""
-    text = generated_yaml(n, group_size, duration, seed, mode)
+    """A valid scenario with ``n`` robots (ids 1..n), robots scattered behind the leader;
+    ``mode`` is its ``topology.mode``, with ``k`` (``nearest``) or ``radius`` [m]
+    (``range``)."""
+    text = generated_yaml(n, group_size, duration, seed, mode, k=k, radius=radius)
     return parse_formation(text, f"<generated {n}>")
 
 
@@ -27,8 +36,16 @@ def generated_yaml(
     seed: int = 0,
     mode: str = "grouped",
     clock: str = "realtime",
+    *,
+    k: int | None = None,
+    radius: float | None = None,
 ) -> str:
     """The YAML text of :func:`generated_scenario`."""
+    topology: dict[str, object] = {"mode": mode}
+    if k is not None:
+        topology["k"] = k
+    if radius is not None:
+        topology["radius"] = radius
     rng = np.random.default_rng(seed)
     ids = list(range(1, n + 1))
     groups = [ids[i : i + group_size] for i in range(0, n, group_size)]
@@ -56,7 +73,7 @@ def generated_yaml(
             for k, g in enumerate(groups)
         ],
         "leader": {"id": 1, "path": {"type": "circle", "v": 1.0, "omega": 0.05}},
-        "topology": {"mode": mode},
+        "topology": topology,
         "controller": {"law": "gcf", "gains": {"k_x": 1.5, "k_y": 2.0, "k_theta": 0.5}},
         "clock": {"mode": clock},
     }

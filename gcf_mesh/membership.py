@@ -3,7 +3,8 @@
 
 The supervisor owns the membership and publishes it (:class:`~gcf_mesh.messages.Roster`);
 every node rebuilds the same scenario from it with :func:`with_members`, so the topology
-(Eq. 15, grouped or flat) and every slot are computed once, the same way everywhere.
+(Eq. 15, grouped or flat, or a graph without grouping) and every slot are computed once, the
+same way everywhere.
 
 Decisions:
 
@@ -28,7 +29,13 @@ Decisions:
   from the lost leader's path state (``path_index``, the waypoint it drove to), within the
   lost leader's speed and turn-rate limits as well as its own.
   Nobody to elect (it was the last robot; an explicit topology): no re-plan, and it says so.
-* Joins need a grouped or flat topology (an explicit matrix cannot say whom a newcomer hears).
+* Joins need a grouped, flat, star or range topology: an explicit matrix cannot say whom a
+  newcomer hears, and a nearest graph is fixed by where robots stood at the start, which a
+  newcomer did not share. The star follows the path leader in force (after a failover, the
+  successor); a range robot hears whoever is within the radius, newcomers included.
+* **Leave, nearest.** The graph is the nearest graph of the robots left, from their start
+  poses (each hears its ``k`` nearest, at most all the others, plus the spanning-tree edges
+  to the path leader in force): every node derives the same one from the roster.
 
 Every node decodes rosters (:func:`decode_members`, :func:`with_members`) in plain Python: a
 GCF robot process never imports numpy (the scenario builds its matrix only when asked).
@@ -69,6 +76,10 @@ __all__ = [
 ]
 
 FREE_RADIUS = 0.5  # m, half the spacing used for groups without a shape
+JOIN_MODES = (
+    "robots can join only a grouped, flat, star or range topology (an explicit matrix "
+    "cannot say whom a newcomer hears; a nearest graph is fixed at the start poses)"
+)
 
 
 class MembershipError(GcfMeshError, ValueError):
@@ -115,12 +126,16 @@ def members_of(s: Scenario) -> tuple[Member, ...]:
 
 
 def with_members(base: Scenario, members: Sequence[Member], groups: Sequence[Group]) -> Scenario:
-    """``base`` with its robots, groups and slots replaced; its topology (Eq. 15) follows
-    from the new groups (the scenario derives it from them). An explicit topology keeps its
-    matrix, so only its own robots, in its order, with new slots (a formation switch)."""
-    same = tuple(m.id for m in members) == base.ids
-    if base.topology_mode not in ("grouped", "flat") and not same:
-        raise MembershipError("robots can join only a grouped or flat topology")
+    """``base`` with its robots, groups and slots replaced; its topology (Eq. 15, or a
+    graph without grouping) follows from the new groups, robots and path leader (the
+    scenario derives it from them). An explicit topology keeps its matrix, so only its own
+    robots, in its order, with new slots (a formation switch); a nearest one takes no new
+    robot (:data:`JOIN_MODES`)."""
+    ids = tuple(m.id for m in members)
+    if base.topology_mode == "explicit" and ids != base.ids:
+        raise MembershipError(JOIN_MODES)
+    if base.topology_mode == "nearest" and not set(ids) <= set(base.ids):
+        raise MembershipError(JOIN_MODES)
     robots = tuple(Robot(m.id, m.pose, m.v_max, m.omega_max) for m in members)
     return replace(
         base,
@@ -179,8 +194,8 @@ def plan_join(
     leader's pose ``leader_pose``, its start pose if not given); ``used_ids`` are ids that
     left and are not given again.
     """
-    if s.topology_mode == "explicit":
-        raise MembershipError("robots can join only a grouped or flat topology")
+    if s.topology_mode in ("explicit", "nearest"):
+        raise MembershipError(JOIN_MODES)
     import numpy as np
 
     taken = set(s.ids) | set(used_ids)

@@ -18,11 +18,18 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from gcf_mesh import limits as lim
 from gcf_mesh.core.assignment import PURE_MAX, min_cost_assignment
-from gcf_mesh.core.graph import grouped_neighbours, spanning_roots
+from gcf_mesh.core.graph import (
+    grouped_neighbours,
+    nearest_graph,
+    range_connecting_radius,
+    range_graph,
+    spanning_roots,
+    star_neighbours,
+)
 from gcf_mesh.core.shapes import SHAPES, shape_points, world_points
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.fields import (
@@ -44,6 +51,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "LEADERS",
+    "TOPOLOGY_MODES",
     "CirclePath",
     "ClockSpec",
     "ControllerReader",
@@ -65,6 +73,7 @@ __all__ = [
     "read_robots",
     "switch_formation",
     "switch_moves",
+    "topology_variant",
 ]
 
 PLANT = "plant"
@@ -73,6 +82,13 @@ PLANT = "plant"
 LEADERS = "leaders"
 """What a ``schedule`` entry (or ``gcf-mesh formation --group``) names to switch the
 leaders' formation (``leaders_formation``) rather than a group's."""
+
+TOPOLOGY_MODES = ("grouped", "flat", "explicit", "star", "nearest", "range")
+"""What ``topology.mode`` may be (README, *The model*): Eq. 15's groups, one flat group,
+the file's matrix, or a graph without grouping: the star, each robot's ``k`` nearest at
+the start, or whoever is within ``radius`` m (changing as robots move)."""
+
+TopologyMode = Literal["grouped", "flat", "explicit", "star", "nearest", "range"]
 
 MAX_SWITCHES = 100
 """Entries a ``schedule`` may hold: every node of a lockstep run (and ``sim``) holds the
@@ -159,6 +175,10 @@ class ControllerSpec:
 
     law: str
     max_age: float
+
+    topologies: ClassVar[tuple[str, ...]] = TOPOLOGY_MODES
+    """The ``topology.mode`` values the law can run (a law that follows one robot, not its
+    neighbours' consensus, lists fewer)."""
 
     def metadata(self) -> dict[str, str]:
         """Law-specific ``key: value`` strings a recording's metadata carries."""
@@ -307,16 +327,22 @@ class Scenario(RunSpec):
     """A validated scenario of the leader-follower formation task: groups, the path leader
     and its path, every robot's slot (its law's gains are in ``controller``).
 
-    The communication graph follows from the groups (Eq. 15, ``grouped`` or ``flat``) or is
-    the ``explicit`` matrix of the file (rows in index order; None otherwise); whom a robot
-    hears (:meth:`neighbours`, :meth:`weights`) is found without building the matrix.
+    The communication graph (``topology_mode``) follows from the groups (Eq. 15,
+    ``grouped`` or ``flat``), is the ``explicit`` matrix of the file (rows in index order;
+    None otherwise), or is a graph without grouping: the ``star`` on the path leader, each
+    robot's ``topology_k`` nearest at its start position (``nearest``), or whoever is within
+    ``topology_radius`` m (``range``, which changes as robots move). Whom a robot hears
+    (:meth:`neighbours`, :meth:`weights`) is found without building the matrix; under
+    ``range`` that is everyone it may hear (a robot subscribes to every robot and uses
+    those in range, :func:`~gcf_mesh.core.graph.in_range`), and :attr:`adjacency` is the
+    graph at the start poses.
     """
 
     groups: tuple[Group, ...]
     path_leader: int
     path: PathSpec
     slots: Mapping[int, tuple[float, float]]
-    topology_mode: Literal["grouped", "flat", "explicit"]
+    topology_mode: TopologyMode
     explicit: tuple[tuple[float, ...], ...] | None = None
     schedule: tuple[Switch, ...] = ()
     """Formation switches in tick order (the file's ``schedule``): see
@@ -325,6 +351,11 @@ class Scenario(RunSpec):
     """Where a path law with state starts (a waypoint path: the target's index): 0 but in
     the membership a path-leader failover made, where the successor takes the path over
     from its lost leader (:func:`gcf_mesh.membership.plan_failover`)."""
+    topology_k: int | None = None
+    """``nearest``: how many nearest robots each robot hears (at most one fewer than there
+    are robots: after robots left, all of them); None under every other mode."""
+    topology_radius: float | None = None
+    """``range``: how far [m] a robot hears; None under every other mode."""
 
     def group_of(self, robot_id: int) -> Group:
         """The group ``robot_id`` belongs to."""
@@ -333,32 +364,88 @@ class Scenario(RunSpec):
     def _block_args(self) -> tuple[list[list[int]], list[int], int]:
         return _blocks(self.topology_mode, self.groups, self._indices, self.path_leader)
 
+    def _start_points(self) -> list[tuple[float, float]]:
+        return [(r.pose[0], r.pose[1]) for r in self.robots]
+
+    @cached_property
+    def _nearest(self) -> tuple[list[list[int]], list[tuple[int, int]]]:
+        """The ``nearest`` graph's rows and added edges (indices), computed once."""
+        k = min(self.topology_k or 1, len(self.robots) - 1)
+        return nearest_graph(self._start_points(), k, self.index(self.path_leader), list(self.ids))
+
+    @property
+    def added_edges(self) -> tuple[tuple[int, int], ...]:
+        """``nearest``: the edges ``(i, j)`` by id (robot ``i`` hears robot ``j``) added to
+        the k-nearest graph so that the path leader reaches everyone; () otherwise."""
+        if self.topology_mode != "nearest":
+            return ()
+        ids = self.ids
+        return tuple((ids[i], ids[j]) for i, j in self._nearest[1])
+
+    @property
+    def topology_changes(self) -> bool:
+        """True when the graph changes during the run (``range``): :attr:`adjacency` is then
+        the graph at the start poses."""
+        return self.topology_mode == "range"
+
+    @property
+    def topology_label(self) -> str:
+        """The mode with its parameter, for people: ``nearest (k = 3)``, ``range (r = 6 m)``."""
+        if self.topology_mode == "nearest":
+            return f"nearest (k = {self.topology_k})"
+        if self.topology_mode == "range":
+            return f"range (r = {self.topology_radius:g} m)"
+        return self.topology_mode
+
     @cached_property
     def adjacency(self) -> NDArray[np.float64]:
         import numpy as np
 
-        from gcf_mesh.core.topology import grouped_adjacency
+        from gcf_mesh.core import topology as tp
 
+        mode, n, lead = self.topology_mode, len(self.robots), self.index(self.path_leader)
         if self.explicit is not None:
             a = np.array(self.explicit, dtype=float)
+        elif mode == "star":
+            a = tp.star_adjacency(lead, n)
+        elif mode == "nearest":
+            a = np.zeros((n, n))
+            for i, heard in enumerate(self._nearest[0]):
+                a[i, heard] = 1.0
+        elif mode == "range":
+            assert self.topology_radius is not None
+            a = tp.range_adjacency(self._start_points(), self.topology_radius, lead)
         else:
-            a = grouped_adjacency(*self._block_args(), len(self.robots))
+            a = tp.grouped_adjacency(*self._block_args(), n)
         a.setflags(write=False)
         return a
 
     def neighbours(self, robot_id: int) -> tuple[int, ...]:
         """Ids of the robots ``robot_id`` hears, in index order (the nonzero entries of its
-        row of :attr:`adjacency`)."""
+        row of :attr:`adjacency`; under ``range``, every robot it may hear)."""
         return tuple(self.weights(robot_id))
 
     def weights(self, robot_id: int) -> dict[int, float]:
         """``a_ij`` of every robot ``j`` that ``robot_id`` hears, by id in index order: its
-        row of :attr:`adjacency` without the zeros (1 in Eq. 15's graphs)."""
+        row of :attr:`adjacency` without the zeros (1 in every graph but ``explicit``);
+        under ``range``, every other robot (the path leader: none), whose states it then
+        uses when they are in range."""
         i = self.index(robot_id)
         ids = self.ids
+        mode = self.topology_mode
         if self.explicit is not None:
             return {ids[j]: w for j, w in enumerate(self.explicit[i]) if w != 0}
-        return dict.fromkeys((ids[j] for j in grouped_neighbours(*self._block_args(), i)), 1.0)
+        lead = self.index(self.path_leader)
+        heard: Sequence[int]
+        if mode == "star":
+            heard = star_neighbours(lead, i)
+        elif mode == "nearest":
+            heard = self._nearest[0][i]
+        elif mode == "range":
+            heard = [] if i == lead else [j for j in range(len(ids)) if j != i]
+        else:
+            heard = grouped_neighbours(*self._block_args(), i)
+        return dict.fromkeys((ids[j] for j in heard), 1.0)
 
     def slot_array(self) -> NDArray[np.float64]:
         """Slots ``(N, 2)`` [m] in index order, formation frame, path leader at the origin."""
@@ -798,8 +885,9 @@ def _build(top: Fields, text: str, controllers: Mapping[str, ControllerReader]) 
 
     leader_node = top.node("leader")
     topo = top.opt_node("topology")
-    mode = topo.string("mode", "grouped", choices=("grouped", "flat", "explicit"))
+    mode = topo.string("mode", "grouped", choices=TOPOLOGY_MODES)
     n = len(robots)
+    k, radius = _topology_parameters(topo, mode, n)
     explicit: tuple[tuple[float, ...], ...] | None = None
     if mode == "explicit":
         raw = topo.raw("adjacency")
@@ -860,7 +948,19 @@ def _build(top: Fields, text: str, controllers: Mapping[str, ControllerReader]) 
         _check_slots(fnode, {rid: slots[rid] for rid in rel}, farthest)
 
     hears: Callable[[int, int], bool]
-    if explicit is not None:
+    lead = index[path_leader]
+    points = [(r.pose[0], r.pose[1]) for r in robots]
+    if mode == "star":
+        hears = lambda i, j: i != lead and j == lead  # noqa: E731
+    elif mode == "nearest":
+        assert k is not None
+        hears = _nearest_hears(points, k, lead, [r.id for r in robots])
+    elif mode == "range":
+        assert radius is not None
+        # A link override may name any pair a follower could hear as robots move.
+        hears = lambda i, j: i != lead and i != j  # noqa: E731
+        _check_range_start(src, points, radius, lead, robots)
+    elif explicit is not None:
         rows = explicit
         hears = lambda i, j: rows[i][j] != 0  # noqa: E731
         # Eq. 15's graphs (grouped, flat) always have the tree: the path leader leads a
@@ -881,6 +981,13 @@ def _build(top: Fields, text: str, controllers: Mapping[str, ControllerReader]) 
     law = ctl.string("law", choices=tuple(controllers))
     controller = controllers[law](ctl, dt, d)
     ctl.done()
+    if mode not in controller.topologies:
+        raise ScenarioError(
+            src,
+            "topology.mode",
+            f"expected one of {', '.join(controller.topologies)} under law {law} (each robot "
+            f"follows its own leader, which a {mode} graph need not let it hear), got {mode}",
+        )
 
     network = read_network(top, ids, hears, index)
     clock = read_clock(top, dt)
@@ -907,6 +1014,8 @@ def _build(top: Fields, text: str, controllers: Mapping[str, ControllerReader]) 
         slots=slots,
         topology_mode=mode,  # type: ignore[arg-type]
         explicit=explicit,
+        topology_k=k,
+        topology_radius=radius,
         controller=controller,
         network=network,
         clock=clock,
@@ -1061,6 +1170,101 @@ def _most_heard(rows: Sequence[Sequence[float]]) -> int:
     n = len(rows)
     degrees = [sum(row[j] for row in rows) for j in range(n)]
     return max(range(n), key=degrees.__getitem__)
+
+
+def _topology_parameters(topo: Fields, mode: str, n: int) -> tuple[int | None, float | None]:
+    """``topology.k`` (``nearest``: an integer, ``1 <= k < robots``) and
+    ``topology.radius`` (``range``: (0, 10^6] m); each is required by its mode and refused
+    by the others."""
+    k: int | None = None
+    radius: float | None = None
+    if mode == "nearest":
+        k = topo.integer("k", ge=1)
+        if k >= n:
+            raise topo.error(
+                "k",
+                f"expected an integer < the number of robots ({n}): each robot hears its k "
+                f"nearest others, got {k}",
+            )
+    elif topo.has("k"):
+        raise topo.error("k", f"is only allowed with mode: nearest (mode is {mode})")
+    if mode == "range":
+        radius = topo.number("radius", gt=0, le=lim.MAX_COORDINATE)
+    elif topo.has("radius"):
+        raise topo.error("radius", f"is only allowed with mode: range (mode is {mode})")
+    return k, radius
+
+
+def _nearest_hears(
+    points: Sequence[tuple[float, float]], k: int, lead: int, ids: Sequence[int]
+) -> Callable[[int, int], bool]:
+    """``hears(i, j)`` of the ``nearest`` graph, built when first asked (only a link
+    override asks)."""
+    rows: list[list[int]] = []
+
+    def hears(i: int, j: int) -> bool:
+        if not rows:
+            rows.extend(nearest_graph(points, k, lead, ids)[0])
+        return j in rows[i]
+
+    return hears
+
+
+def _check_range_start(
+    src: str,
+    points: Sequence[tuple[float, float]],
+    radius: float,
+    lead: int,
+    robots: Sequence[Robot],
+) -> None:
+    """Refuse a ``range`` graph without a spanning tree rooted at the path leader at the
+    start poses: a robot the leader's information cannot reach at the start would be
+    driven by nothing the leader says (README, *The model*)."""
+    rows = range_graph(points, radius, lead)
+    succ: list[list[int]] = [[] for _ in rows]
+    for i, heard in enumerate(rows):
+        for j in heard:
+            succ[j].append(i)
+    if lead in spanning_roots(succ):
+        return
+    seen = {lead}
+    frontier = [lead]
+    while frontier:
+        frontier = [i for j in frontier for i in succ[j] if i not in seen]
+        seen.update(frontier)
+    lost = next(r.id for i, r in enumerate(robots) if i not in seen)
+    need = range_connecting_radius(points, lead)
+    raise ScenarioError(
+        src,
+        "topology.radius",
+        f"at the start poses robot {lost} is not reached by the path leader "
+        f"{robots[lead].id} within {radius:g} m (no directed spanning tree rooted at it); "
+        f"expected a radius of at least {need:.6g} m, the smallest that connects the start",
+    )
+
+
+def topology_variant(text: str) -> dict[str, Any]:
+    """A ``topology`` section from a command-line word: ``grouped``, ``flat``, ``star``,
+    ``nearest:K`` or ``range:R`` (``K`` an integer, ``R`` metres), e.g. ``nearest:3`` ->
+    ``{"mode": "nearest", "k": 3}``. Raises ``ValueError`` saying what was expected; the
+    values themselves are checked when the scenario is validated with the section."""
+    mode, sep, value = text.strip().partition(":")
+    fixed = ("grouped", "flat", "star")
+    if mode in fixed and not sep:
+        return {"mode": mode}
+    if mode == "nearest" and sep:
+        try:
+            return {"mode": mode, "k": int(value)}
+        except ValueError:
+            pass
+    if mode == "range" and sep:
+        try:
+            return {"mode": mode, "radius": float(value)}
+        except ValueError:
+            pass
+    raise ValueError(
+        f"expected grouped, flat, star, nearest:K (K an integer) or range:R (R in m), got {text!r}"
+    )
 
 
 def _blocks(

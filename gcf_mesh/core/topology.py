@@ -4,6 +4,12 @@
 robot ``i`` hears). In-degree is the row sum, out-degree the column sum, ``D = diag(in)`` and
 ``L = D - A``. The graph has a directed spanning tree exactly when some robot's information
 reaches every other robot; then 0 is a simple eigenvalue of ``L`` and consensus is reached.
+
+The graphs a scenario's ``topology.mode`` names: Eq. 15's ``grouped`` and its ungrouped
+``flat`` variant (:func:`grouped_adjacency`, :func:`flat_adjacency`), and the other graphs
+"without grouping": ``star`` (:func:`star_adjacency`), ``nearest``
+(:func:`nearest_adjacency`) and ``range`` (:func:`range_adjacency`, the graph of one
+instant: it changes as robots move). In every one the path leader hears nobody.
 """
 
 from __future__ import annotations
@@ -14,9 +20,17 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gcf_mesh.core.graph import bfs_edges, spanning_roots
+from gcf_mesh.core.graph import bfs_edges, nearest_graph, spanning_roots
 
-__all__ = ["Topology", "flat_adjacency", "grouped_adjacency", "spanning_roots"]
+__all__ = [
+    "Topology",
+    "flat_adjacency",
+    "grouped_adjacency",
+    "nearest_adjacency",
+    "range_adjacency",
+    "spanning_roots",
+    "star_adjacency",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -159,3 +173,61 @@ def grouped_adjacency(
 def flat_adjacency(members: Sequence[int], path_leader: int, n: int) -> FloatArray:
     """The ungrouped variant of the same robots: one group, every follower hears all others."""
     return grouped_adjacency([members], [path_leader], path_leader, n)
+
+
+def star_adjacency(path_leader: int, n: int) -> FloatArray:
+    """The star ``(N, N)``: every follower hears only the path leader, who hears nobody
+    (``a_ij = 1`` exactly when ``j`` is the path leader and ``i`` is not)."""
+    a = np.zeros((n, n))
+    a[:, path_leader] = 1.0
+    a[path_leader, path_leader] = 0.0
+    return a
+
+
+def nearest_adjacency(
+    points: ArrayLike, k: int, path_leader: int, keys: Sequence[int] | None = None
+) -> tuple[FloatArray, list[tuple[int, int]]]:
+    """The ``nearest`` graph ``(N, N)`` of robots at ``points`` ``(N, 2)`` [m] and the edges
+    ``(i, j)`` (``i`` hears ``j``) added for a spanning tree rooted at ``path_leader``: every
+    follower hears its ``k`` nearest robots (ties by ``keys``, default the indices), plus
+    the fewest edges, each the shortest available, that let the path leader's information
+    reach everyone (the rule: :func:`~gcf_mesh.core.graph.nearest_graph`, whose lists
+    robot processes use; this is their matrix)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    rows, added = nearest_graph([(float(x), float(y)) for x, y in pts], k, path_leader, keys)
+    a = np.zeros((len(rows), len(rows)))
+    for i, heard in enumerate(rows):
+        a[i, heard] = 1.0
+    return a, added
+
+
+def range_adjacency(
+    positions: ArrayLike, radius: float, path_leader: int, heard: ArrayLike | None = None
+) -> FloatArray:
+    """The ``range`` graph ``(N, N)`` at one instant: robot ``i`` hears every other robot
+    within ``radius`` [m] (boundary included), the path leader nobody.
+
+    Parameters
+    ----------
+    positions : ``(N, 2)`` [m] where each robot knows itself to be.
+    radius : [m], > 0.
+    path_leader : the path leader's index (its row is empty).
+    heard : where each robot knows the others to be: ``(N, 2)`` (the same for every
+        receiver: the positions their last states carried) or ``(N, N, 2)`` (``heard[i, j]``
+        what robot ``i`` holds for robot ``j``); default ``positions``.
+
+    The decision is :func:`~gcf_mesh.core.graph.in_range`'s to the bit (squared distances,
+    heard minus own), so the simulator and the robot processes agree on every edge.
+    """
+    own = np.asarray(positions, dtype=float).reshape(-1, 2)
+    n = own.shape[0]
+    other = own if heard is None else np.asarray(heard, dtype=float)
+    if other.ndim == 2:
+        other = other[None, :, :]
+    dx = other[..., 0] - own[:, 0:1]
+    dy = other[..., 1] - own[:, 1:2]
+    a = (dx * dx + dy * dy <= radius * radius).astype(float)
+    a = np.broadcast_to(a, (n, n)).copy()
+    np.fill_diagonal(a, 0.0)
+    a[path_leader, :] = 0.0
+    return a

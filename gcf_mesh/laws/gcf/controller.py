@@ -3,7 +3,8 @@ neighbours' states; :class:`~gcf_mesh.nodes.robot.RobotNode` does the I/O and ti
 
 It returns the command and the estimate the robot publishes for its neighbours (formation
 frame ``(theta_F, v_F, omega_F)`` and reference point), or None when it cannot act (a
-follower with no fresh neighbour): the robot then brakes.
+follower with no fresh neighbour, or under a ``range`` topology none within the radius):
+the robot then brakes.
 
 Everything here is in plain floats: the scalar fast path of :mod:`gcf_mesh.core.scalar`
 (one robot's tick without numpy, which costs microseconds per operation on arrays of one
@@ -16,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from gcf_mesh.core import scalar
+from gcf_mesh.core.graph import in_range
 from gcf_mesh.core.paths import LeaderLaw, path_index
 from gcf_mesh.laws.base import Controller, Inputs, Pose, Tick
 from gcf_mesh.laws.formation import build_leader_law, path_leader_tick
@@ -44,6 +46,9 @@ class GcfController:
         assert isinstance(s.controller, GcfControllerSpec)
         self.by_reference = s.controller.consensus == "reference"
         self.law = _scalar_tracking_law(s)
+        # Under a range topology the robot hears every robot (its weights name them all)
+        # and uses the states of those within the radius (None: a fixed graph).
+        self.radius = s.topology_radius if s.topology_changes else None
         # A path law may keep state (waypoints): one that is running is carried over.
         self.path = path if path is not None else build_leader_law(s)
 
@@ -59,6 +64,12 @@ class GcfController:
         v_max, w_max = self.v_max, self.w_max
         if self.is_leader:
             return path_leader_tick(self.path, pose, now, v_max, w_max)
+        r = self.radius
+        if r is not None:
+            # Who is in range: this robot's own pose and the position each state carries,
+            # all it can know (the simulator decides with the same data, to the bit).
+            x0, y0 = pose[0], pose[1]
+            fresh = [st for st in fresh if in_range(x0, y0, st.pose[0], st.pose[1], r)]
         if not fresh:
             return None
         d, weights, wrap = self.d, self.weights, scalar.wrap_angle

@@ -38,6 +38,7 @@ from gcf_mesh.laws.base import Run
 from gcf_mesh.laws.formation import build_leader_law
 from gcf_mesh.laws.gcf.gains import GcfControllerSpec
 from gcf_mesh.laws.gcf.meter import paper_lyapunov
+from gcf_mesh.laws.hearing import Hearing
 from gcf_mesh.laws.slots import measure_phases, measure_slots, switch_extras
 from gcf_mesh.scenario import RunSpec, Scenario, formations_in_force
 
@@ -72,7 +73,7 @@ def simulate(spec: RunSpec) -> Run:
     dt, d = scenario.dt, scenario.d
     lead = scenario.index(scenario.path_leader)
     fol = np.array([i for i in range(n) if i != lead], dtype=np.intp)
-    weights = scenario.adjacency[fol]
+    hearing = Hearing(scenario, fol)  # the graph of each tick (range: from the poses)
     phases = formations_in_force(scenario)
     switches = {k: p.slot_array() for k, p in phases[1:]}
     slots = scenario.slot_array()
@@ -90,6 +91,10 @@ def simulate(spec: RunSpec) -> Run:
     pub_points = poses[:2].T.copy()
     pub_vel = np.zeros((n, 2))
     pub_frames = np.vstack((poses[2], np.zeros(n), np.zeros(n)))
+    # Range: the positions the states carry, and their estimates' stamps [s].
+    pub_pos = poses[:2].T.copy()
+    pub_stamp = np.full(n, -dt)
+    cut_ticks = 0
 
     steps = scenario.steps
     times: FloatArray = dt * np.arange(steps + 1, dtype=float)
@@ -98,16 +103,30 @@ def simulate(spec: RunSpec) -> Run:
     for k in range(steps + 1):
         t = float(times[k])
         slots = switches.get(k, slots)
+        if hearing.changes:
+            age = t - pub_stamp
         src_points, src_frames = extrapolate(pub_points, pub_vel, pub_frames, age)
+        weights = hearing.rows(poses[:2].T, pub_pos, age)
+        on, off = fol, fol[:0]
+        if hearing.changes:
+            live = weights.any(axis=1)
+            on, off, weights = fol[live], fol[~live], weights[live]
         inputs = np.empty((2, n))
         frames = np.empty((3, n))
         points = poses[:2].T.copy()
-        if fol.size:
-            ref = consensus_reference(weights, src_points, pub_slots, src_frames, slots[fol], d)
-            inputs[:, fol], _ = follower_inputs(poses[:, fol], ref, law, d)
-            frames[:, fol] = ref.frames
+        if on.size:
+            ref = consensus_reference(weights, src_points, pub_slots, src_frames, slots[on], d)
+            inputs[:, on], _ = follower_inputs(poses[:, on], ref, law, d)
+            frames[:, on] = ref.frames
             if by_reference:
-                points[fol] = ref.points
+                points[on] = ref.points
+        if off.size:
+            # Cut off from everyone: it brakes and repeats its last estimate, stamp and all,
+            # as a robot process with no fresh neighbour does.
+            cut_ticks += off.size
+            inputs[:, off] = 0.0
+            frames[:, off] = pub_frames[:, off]
+            points[off] = pub_points[off] if by_reference else points[off]
         inputs[:, lead] = path(poses[:, lead], t)
         inputs = saturate(inputs, v_max, w_max)
         frames[:, lead] = (poses[2, lead], inputs[0, lead], inputs[1, lead])
@@ -116,6 +135,9 @@ def simulate(spec: RunSpec) -> Run:
 
         # What each robot publishes at tick k, heard by its neighbours at tick k + 1.
         pub_points, pub_frames, pub_slots = points, frames, slots
+        if hearing.changes:
+            pub_pos = poses[:2].T.copy()
+            pub_stamp = np.where(np.isin(np.arange(n), off), pub_stamp, t)
         if by_reference:
             pub_vel = slot_velocity(frames, slots, d)
         else:
@@ -137,6 +159,7 @@ def simulate(spec: RunSpec) -> Run:
         traces={"references": refs},
         extras={
             "topology": scenario.topology_mode,
+            **({"cut_off_ticks": cut_ticks} if hearing.changes else {}),
             **switch_extras(scenario, times, e_f, measured),
         },
     )

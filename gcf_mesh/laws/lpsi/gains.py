@@ -13,6 +13,7 @@ one set for every case, never tuned per case).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 from gcf_mesh import limits as lim
 from gcf_mesh.errors import ScenarioError
@@ -26,10 +27,14 @@ DEFAULT_LPSI_GAINS = {"a1": 1.5, "a2": 1.5}
 
 @dataclass(frozen=True)
 class LpsiControllerSpec(ControllerSpec):
-    """The separation and bearing gains ``a1``, ``a2`` [1/s]."""
+    """The separation and bearing gains ``a1``, ``a2`` [1/s]. A robot follows its own
+    leader (its group leader; a group leader the path leader), whom Eq. 15's graphs (and
+    the complete one) let it hear; the star, nearest and range graphs need not."""
 
     a1: float
     a2: float
+
+    topologies: ClassVar[tuple[str, ...]] = ("grouped", "flat", "explicit")
 
 
 def read_lpsi_controller(ctl: Fields, dt: float, d: float) -> LpsiControllerSpec:
