@@ -27,7 +27,7 @@ from gcf_mesh.core.formations import SHAPES, assign_slots, shape_slots, slots_to
 from gcf_mesh.core.graph import grouped_neighbours
 from gcf_mesh.core.shapes import world_points
 from gcf_mesh.core.topology import Topology, grouped_adjacency
-from gcf_mesh.laws import load_scenario, with_options
+from gcf_mesh.laws import load_scenario, with_options, with_topology
 from gcf_mesh.membership import encode_members, plan_failover, plan_join, plan_leave
 from gcf_mesh.messages import Roster, encode
 from gcf_mesh.scenario import Scenario, _assign, _has_close_pair, _most_heard
@@ -93,11 +93,12 @@ assert any(n.controller.is_leader and n.id != scenario.path_leader for n in node
 # The failover rule itself is plain Python too (any node could run it).
 from gcf_mesh.membership import elect_successor
 assert elect_successor(scenario, scenario.path_leader) is not None
-first = rosters[0]
-joined = decode_members(parse_scenario(first.scenario, "<roster>"), first.members)
-newcomer = node_for(joined, job["newcomer"])
-newcomer.roster.start_at(first.version)
-tick([newcomer], first.effective_tick)
+if job["newcomer"] is not None:
+    first = rosters[0]
+    joined = decode_members(parse_scenario(first.scenario, "<roster>"), first.members)
+    newcomer = node_for(joined, job["newcomer"])
+    newcomer.roster.start_at(first.version)
+    tick([newcomer], first.effective_tick)
 print(json.dumps([m for m in job["heavy"] if m in sys.modules]))
 """
 
@@ -117,36 +118,43 @@ def _roster(s: Scenario, version: int, tick: int) -> str:
 
 
 @pytest.mark.parametrize(
-    ("config", "law"),
+    ("config", "law", "topology"),
     [
-        ("fig09_triangle.yaml", "gcf"),  # optimal slot assignment
-        ("fig11_flat.yaml", "gcf"),  # flat topology
-        ("grouped20.yaml", "gcf"),  # groups of five
-        ("fig12_grouped.yaml", "kanayama"),
-        ("fig12_grouped.yaml", "lpsi"),
+        ("fig09_triangle.yaml", "gcf", None),  # optimal slot assignment
+        ("fig11_flat.yaml", "gcf", None),  # flat topology
+        ("grouped20.yaml", "gcf", None),  # groups of five
+        ("fig12_grouped.yaml", "kanayama", None),
+        ("fig12_grouped.yaml", "lpsi", None),
+        ("fig12_grouped.yaml", "gcf", {"mode": "star"}),
+        ("fig12_grouped.yaml", "gcf", {"mode": "nearest", "k": 1}),  # joins refused
+        ("fig12_grouped.yaml", "gcf", {"mode": "range", "radius": 20.0}),
     ],
 )
 def test_a_formation_robot_process_never_imports_numpy(
-    config: str, law: str, tmp_path: Path
+    config: str, law: str, topology: dict[str, object] | None, tmp_path: Path
 ) -> None:
     path = tmp_path / config
-    path.write_text(with_options(load_scenario(CONFIGS / config), law=law).text)
+    spec = with_options(load_scenario(CONFIGS / config), law=law)
+    if topology is not None:
+        spec = with_topology(spec, **topology)
+    path.write_text(spec.text)
     base = load_scenario(path)
     assert base.law == law and base.clock.mode == "realtime"
-    join = plan_join(base, group=base.groups[-1].name)
-    grown = join.scenario
-    leaver = next(r for r in grown.ids if r not in (grown.path_leader, join.robot_id))
+    assert isinstance(base, Scenario)
+    joins = base.topology_mode != "nearest"
+    join = plan_join(base, group=base.groups[-1].name) if joins else None
+    grown = join.scenario if join is not None else base
+    leaver = next(
+        r for r in grown.ids if r != grown.path_leader and (join is None or r != join.robot_id)
+    )
     shrunk = plan_leave(grown, leaver)
-    # The path leader lost: a successor leads from the third change on.
+    # The path leader lost: a successor leads from the last change on.
     failed_over, _ = plan_failover(shrunk, shrunk.path_leader, path_index=0)
+    changes = [grown, shrunk, failed_over] if join is not None else [shrunk, failed_over]
     job = {
         "config": str(path),
-        "rosters": [
-            _roster(grown, 1, 10),
-            _roster(shrunk, 2, 20),
-            _roster(failed_over, 3, 30),
-        ],
-        "newcomer": join.robot_id,
+        "rosters": [_roster(s, v + 1, 10 * (v + 1)) for v, s in enumerate(changes)],
+        "newcomer": join.robot_id if join is not None else None,
         "heavy": HEAVY,
     }
     out = subprocess.run(

@@ -1,0 +1,62 @@
+"""The graphs without grouping as processes: ``gcf-mesh up`` in lockstep with an ideal
+network equals ``gcf-mesh sim`` (poses to 1e-9, the convergence time) under ``star`` and
+``nearest`` (which change only the adjacency) and ``range`` (whose graph each robot
+rebuilds every tick from its own pose and the positions its neighbours' states carry, as
+``sim`` does; the run includes followers cut off from everyone, who brake)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+from gcf_mesh.laws import law_of, load_scenario
+from tests.integration.conftest import CONFIGS, scenario_file
+
+pytestmark = pytest.mark.integration
+
+FIG12 = "fig12_grouped.yaml"
+
+CASES = {
+    "star": ({"mode": "star"}, 4.0),
+    "nearest": ({"mode": "nearest", "k": 1}, 4.0),  # k = 1: three spanning-tree edges added
+    # 5.5 m connects fig12's start (5.39 m would); robot 9, at 0.3 m/s, falls out of range
+    # of everyone after about 1.4 s and brakes (cut off), to the end.
+    "range": ({"mode": "range", "radius": 5.5}, 6.0),
+}
+
+
+@pytest.mark.parametrize("mode", sorted(CASES))
+def test_lockstep_equals_sim_on_each_graph_without_grouping(
+    up: Any, tmp_path: Path, mode: str
+) -> None:
+    topology, duration = CASES[mode]
+    robots = yaml.safe_load((CONFIGS / FIG12).read_text())["robots"]
+    if mode == "range":
+        next(r for r in robots if r["id"] == 9)["v_max"] = 0.3
+    path = scenario_file(
+        tmp_path,
+        FIG12,
+        mode,
+        topology=topology,
+        robots=robots,
+        time={"duration": duration},
+        clock={"mode": "lockstep"},
+    )
+    spec = load_scenario(path)
+    run = law_of(spec).simulate(spec)
+    if mode == "range":
+        assert run.extras["cut_off_ticks"] > 50  # the braking path is compared too
+    if mode == "nearest":
+        assert len(spec.added_edges) == 3  # and the added spanning-tree edges
+    rc, summary, err = up(path, run=f"topo-{mode}").finish()
+    assert rc in (0, 1), err  # converged or not: the comparison is what matters
+    assert summary is not None
+    tick = summary["ticks"] - 1
+    assert tick >= spec.steps - 10  # the run went (almost) all its ticks
+    for rid, pose in summary["final_poses"].items():
+        assert np.allclose(pose, run.poses[tick, :, spec.index(int(rid))], atol=1e-9), rid
+    assert summary["convergence_time"] == pytest.approx(run.convergence_time)
