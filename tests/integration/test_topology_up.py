@@ -60,3 +60,58 @@ def test_lockstep_equals_sim_on_each_graph_without_grouping(
     for rid, pose in summary["final_poses"].items():
         assert np.allclose(pose, run.poses[tick, :, spec.index(int(rid))], atol=1e-9), rid
     assert summary["convergence_time"] == pytest.approx(run.convergence_time)
+
+
+def _loop(tmp: Path) -> Path:
+    """Three robots, range 1 m: the path leader drives a 2 m circle, follower 2 behind it;
+    robot 3 (0.05 m/s) is soon out of range of everyone and brakes, and its last estimate
+    goes stale. When the formation comes round again, robot 2 comes within range of it a
+    tick before robot 3 sees robot 2: robot 2 must not use the stale estimate (sim drops
+    it as the robot process does), then robot 3 hears robot 2 and drives again, for a while
+    (about 0.6 s, then it is left behind again)."""
+    doc = {
+        "name": "loop",
+        "time": {"dt": 0.05, "duration": 14.0},
+        "convergence": {"tolerance": 0.1},
+        "robot_defaults": {"v_max": 2.0, "omega_max": 2.0},
+        "robots": [
+            {"id": 1, "pose": [0.0, 0.0, 0.0], "v_max": 1.0, "omega_max": 1.0},
+            {"id": 2, "pose": [-1.0, 0.0, 0.0]},
+            {"id": 3, "pose": [-1.0, -1.0, 0.0], "v_max": 0.05},
+        ],
+        "groups": [
+            {
+                "name": "a",
+                "leader": 1,
+                "members": [1, 2, 3],
+                "formation": {"slots": {2: [-1.0, 0.0], 3: [-2.0, 0.0]}},
+            }
+        ],
+        "leader": {"id": 1, "path": {"type": "circle", "v": 1.0, "omega": 0.5}},
+        "topology": {"mode": "range", "radius": 1.0},
+        "controller": {"law": "gcf"},
+        "clock": {"mode": "lockstep"},
+    }
+    path = tmp / "loop.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def test_lockstep_equals_sim_when_a_stale_robot_comes_back_in_range(
+    up: Any, tmp_path: Path
+) -> None:
+    path = _loop(tmp_path)
+    spec = load_scenario(path)
+    run = law_of(spec).simulate(spec)
+    braked = np.all(run.inputs[:, :, spec.index(3)] == 0.0, axis=1)
+    first = int(np.argmax(braked))
+    assert braked[first : first + 200].all()  # braked far longer than max_age (10 ticks)
+    assert not braked[first + 200 :].all()  # and drove again when robot 2 came round
+    rc, summary, err = up(path, run="topo-loop").finish()
+    assert rc in (0, 1), err
+    assert summary is not None
+    tick = summary["ticks"] - 1
+    assert tick >= spec.steps - 10
+    for rid, pose in summary["final_poses"].items():
+        assert np.allclose(pose, run.poses[tick, :, spec.index(int(rid))], atol=1e-9), rid
+    assert summary["convergence_time"] == pytest.approx(run.convergence_time)
