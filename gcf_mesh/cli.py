@@ -803,6 +803,68 @@ def _floats(option: str, text: str, high: float) -> list[float]:
     return values
 
 
+def _seeds(text: str | None, base: RunSpec) -> list[int]:
+    """``--seeds A:B``: seeds A..B-1 (default: the file's seed alone)."""
+    if text is None:
+        return [base.seed]
+    m = re.fullmatch(r"\s*(\d+)\s*:\s*(\d+)\s*", text)
+    if m is None:
+        _fail(f"--seeds: expected A:B (seeds A to B-1, integers), got {text!r}")
+    a, b = int(m[1]), int(m[2])
+    if not a < b or b - 1 > lim.MAX_SEED or b - a > MAX_STUDY_SEEDS:
+        _fail(
+            f"--seeds: expected A < B, B - 1 <= {lim.MAX_SEED} and at most "
+            f"{MAX_STUDY_SEEDS} seeds, got {text!r}"
+        )
+    return list(range(a, b))
+
+
+MAX_STUDY_SEEDS = 100_000
+"""Seeds one ``--seeds`` range may hold (every run is a task and a row)."""
+
+
+def _start_region(starts: str, region: str | None, min_spacing: float | None, base: RunSpec) -> Any:
+    """The :class:`~gcf_mesh.scenario.StartRegion` of ``--starts random`` (the command
+    line's ``--region`` / ``--min-spacing`` over the file's ``starts`` section), or None."""
+    from gcf_mesh.scenario import StartRegion
+
+    if starts not in ("file", "random"):
+        _fail(f"--starts: expected file or random, got {starts!r}")
+    if starts == "file":
+        for option, value in (("--region", region), ("--min-spacing", min_spacing)):
+            if value is not None:
+                _fail(f"{option}: only with --starts random")
+        return None
+    if min_spacing is not None and not (0 <= min_spacing <= lim.MAX_COORDINATE):
+        _fail(f"--min-spacing: expected metres from 0 to {lim.MAX_COORDINATE:g}, got {min_spacing}")
+    if region is not None:
+        try:
+            box = [float(x) for x in region.split(",")]
+        except ValueError:
+            box = []
+        if (
+            len(box) != 4
+            or not all(abs(v) <= lim.MAX_COORDINATE for v in box)
+            or not (box[0] < box[1] and box[2] < box[3])
+        ):
+            _fail(
+                f"--region: expected XMIN,XMAX,YMIN,YMAX [m] with XMIN < XMAX and "
+                f"YMIN < YMAX, got {region!r}"
+            )
+        spacing = min_spacing if min_spacing is not None else (
+            base.starts.min_spacing if base.starts is not None else 1.0
+        )  # fmt: skip
+        return StartRegion((box[0], box[1], box[2], box[3]), spacing)
+    if base.starts is None:
+        _fail(
+            "--starts: random starts need a region: the scenario's starts section "
+            "({region: [xmin, xmax, ymin, ymax], min_spacing: M}) or --region"
+        )
+    if min_spacing is not None:
+        return StartRegion(base.starts.region, min_spacing)
+    return base.starts
+
+
 @app.command()
 def sweep(
     file: ScenarioArg,
@@ -820,13 +882,59 @@ def sweep(
             "PFC file runs pfc only)."
         ),
     ] = None,
-    out: Annotated[Path, typer.Option(help="Folder for sweep.csv and heatmaps.")] = Path(
-        "runs/sweep"
-    ),
+    seeds: Annotated[
+        str | None,
+        typer.Option(help="Seeds A:B, one run per seed A..B-1 (default: the file's seed)."),
+    ] = None,
+    starts: Annotated[
+        str,
+        typer.Option(
+            help="Start poses: file (the file's), or random (drawn per seed in a region; "
+            "the path leader keeps its pose)."
+        ),
+    ] = "file",
+    region: Annotated[
+        str | None,
+        typer.Option(
+            metavar="XMIN,XMAX,YMIN,YMAX",
+            help="Where random starts are drawn [m] (default: the file's starts.region).",
+        ),
+    ] = None,
+    min_spacing: Annotated[
+        float | None,
+        typer.Option(help="Least distance between random starts [m] (default: the file's, or 1)."),
+    ] = None,
+    topology: Annotated[
+        str | None,
+        typer.Option(
+            help="Topology modes, comma-separated: grouped, flat, MODE:VALUE (nearest:3, "
+            "range:6), MODE:KEY=VALUE (default: the file's)."
+        ),
+    ] = None,
+    runtime: Annotated[
+        str,
+        typer.Option(help="sim (the in-process simulator) or up (lockstep processes)."),
+    ] = "sim",
+    workers: Annotated[
+        int | None,
+        typer.Option(help="Worker processes of the embedded Dask cluster (default: the cores)."),
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            metavar="tcp://HOST:PORT",
+            help="Run on this existing Dask cluster instead (same gcf-mesh on every worker).",
+        ),
+    ] = None,
+    as_json: JsonOpt = False,
+    out: Annotated[
+        Path, typer.Option(help="Folder for runs.csv, summary.csv and heatmaps.")
+    ] = Path("runs/sweep"),
 ) -> None:
-    """Convergence time over latency x loss (x robot count x law): lockstep runs, a CSV and
-    one heatmap per law and robot count. A PFC file sweeps latency and loss as law pfc."""
-    from gcf_mesh.sweep import point_files, run_sweep, write_csv, write_heatmaps
+    """A study: one run per seed at every point of law x topology x robots x latency x loss,
+    in parallel on Dask; runs.csv (resumable), summary.csv and heatmaps with 95 % intervals.
+    A PFC file sweeps latency and loss as law pfc. Exit 3 if a run failed (its row says why)."""
+    from gcf_mesh import sweep as study
 
     base = _load_any(file)
     replans = formation(base) is not None
@@ -835,6 +943,8 @@ def sweep(
             f"--robots: generated scenarios are of the formation task; a {base.law} file "
             "sweeps latency and loss only"
         )
+    if not replans and topology is not None:
+        _fail(f"--topology: a {base.law} file has its own ring topology")
     law = law or base.law
     latencies = _floats("--latency", latency, lim.MAX_LATENCY)
     losses = _floats("--loss", loss, 1.0)
@@ -846,44 +956,135 @@ def sweep(
             _fail(f"--robots: expected comma-separated integers, got {robots!r}")
         if not ints or any(not 2 <= c <= lim.MAX_ROBOTS for c in ints):
             _fail(f"--robots: expected integers from 2 to {lim.MAX_ROBOTS}, got {robots!r}")
-        counts = list(ints)
-    laws = [x.strip() for x in law.split(",") if x.strip()]
+        counts = list(dict.fromkeys(ints))
+    laws = list(dict.fromkeys(x.strip() for x in law.split(",") if x.strip()))
     allowed = formation_laws() if replans else (base.law,)
     if not laws or any(x not in allowed for x in laws):
         _fail(f"--law: expected one or more of {', '.join(allowed)}, got {law!r}")
-    total = len(laws) * len(counts) * len(latencies) * len(losses)
+    if runtime not in ("sim", "up"):
+        _fail(f"--runtime: expected sim or up, got {runtime!r}")
+    if scheduler is not None:
+        if workers is not None:
+            _fail("--workers: an existing cluster (--scheduler) has its own workers")
+        if not re.fullmatch(r"[a-z]+://\S+:\d+", scheduler):
+            _fail(f"--scheduler: expected an address such as tcp://HOST:8786, got {scheduler!r}")
+    n_workers = workers if workers is not None else (os.cpu_count() or 1)
+    if not 1 <= n_workers <= MAX_STUDY_WORKERS:
+        _fail(f"--workers: expected 1 to {MAX_STUDY_WORKERS}, got {n_workers}")
+    run_seeds = _seeds(seeds, base)
+    start_region = _start_region(starts, region, min_spacing, base)
+    if topology is None:
+        topologies = [study.Topology(study.file_topology(base), None)]
+    else:
+        try:
+            topologies = study.parse_topologies(topology)
+        except ValueError as exc:
+            _fail(f"--topology: {exc}")
+        problem = study.topology_problem(base, laws[0], counts[0], topologies, runtime)
+        if problem is not None:
+            _fail(f"--topology: {problem}")
 
-    def progress(items: Any) -> Any:  # a bar of the points on a terminal
-        from gcf_mesh.progress import iterate
+    def check(spec: RunSpec) -> None:
+        if runtime != "up":
+            return
+        from gcf_mesh.launch import machine_capacity
 
-        return iterate(items, "sweep", total)
+        capacity, why = machine_capacity(spec)
+        if len(spec.robots) > capacity:
+            _fail(
+                f"--robots: {len(spec.robots)} robot processes are more than this "
+                f"machine runs ({why})"
+            )
 
     try:
         # Every point's scenario is built and checked before the first run starts.
-        files = point_files(base.text, laws, counts, latencies, losses)
+        tasks = study.study_tasks(
+            base, laws=laws, topologies=topologies, robots=counts, latencies=latencies,
+            losses=losses, seeds=run_seeds, starts=start_region, runtime=runtime, check=check,
+        )  # fmt: skip
     except ScenarioError as err:
         _fail(str(err))
-    from gcf_mesh.launch import machine_capacity
+    except ValueError as exc:  # random starts that cannot keep their spacing
+        option = "--min-spacing" if (min_spacing is not None or region is not None) else (
+            f"{file}: starts.min_spacing"
+        )  # fmt: skip
+        _fail(f"{option}: {exc}")
 
-    for f in files:
-        capacity, why = machine_capacity(f.scenario)
-        if len(f.scenario.robots) > capacity:
-            _fail(
-                f"--robots: {len(f.scenario.robots)} robot processes are more than this "
-                f"machine runs ({why})"
-            )
+    from gcf_mesh.progress import bar
+
     try:
-        points = run_sweep(files, progress)
-    except RuntimeError as exc:
-        typer.echo(f"gcf-mesh: error: {exc}", err=True)
-        raise typer.Exit(EXIT_RUNTIME) from None
-    write_csv(points, out / "sweep.csv")
-    write_heatmaps(points, file.stem, out)
-    typer.echo(f"{len(points)} runs; {out / 'sweep.csv'} and heatmaps in {out}")
-    for p in points:
+        rows, todo = study.pending(tasks, out, base, start_region)
+        with bar("study", len(todo), quiet=as_json) as progress:
+            rows += study.run_study(
+                todo, out, lambda: study.dask_client(scheduler, n_workers), progress.advance
+            )
+    except study.StudyError as exc:
+        typer.echo(f"gcf-mesh: error: {_one_line(str(exc))}", err=True)
+        bad_input = not str(exc).startswith("--scheduler")
+        raise typer.Exit(EXIT_BAD_INPUT if bad_input else EXIT_RUNTIME) from None
+    except KeyboardInterrupt:
         typer.echo(
-            f"  {p.law:>8} robots {p.robots or '-':>4} latency {p.latency:>5g} s "
-            f"loss {p.loss:>4g}: {fmt_time(p.convergence_time)}"
+            f"gcf-mesh: interrupted; the runs done are in {out / study.RUNS_CSV}: "
+            "run the same command again to resume",
+            err=True,
+        )
+        raise typer.Exit(EXIT_INTERRUPTED) from None
+    ran = len(todo)
+    wanted = {t.key for t in tasks}
+    mine = [r for r in rows if study.RunKey.of_row(r) in wanted]
+    points = study.summarise(rows)
+    study.write_summary(points, out / study.SUMMARY_CSV)
+    heatmaps = study.write_heatmaps(points, file.stem, out)
+    failed = [r for r in mine if r["error"]]
+    if as_json:
+        typer.echo(
+            json.dumps(
+                {
+                    "runs": len(mine),
+                    "ran": ran,
+                    "skipped": len(mine) - ran,
+                    "failed": len(failed),
+                    "runs_csv": str(out / study.RUNS_CSV),
+                    "summary_csv": str(out / study.SUMMARY_CSV),
+                    "heatmaps": [str(h) for h in heatmaps],
+                    "points": points,
+                },
+                indent=2,
+            )
+        )
+    else:
+        typer.echo(
+            f"{len(mine)} runs ({ran} run now, {len(mine) - ran} already in "
+            f"{out / study.RUNS_CSV}); {out / study.SUMMARY_CSV} and heatmaps in {out}"
+        )
+        _print_study(points)
+        for r in failed[:5]:
+            typer.echo(f"failed: seed {r['seed']} ({r['law']}, {r['topology']}): {r['error']}")
+    if failed:
+        raise typer.Exit(EXIT_RUNTIME)
+
+
+MAX_STUDY_WORKERS = 1024
+"""Most worker processes ``--workers`` starts on this machine."""
+
+
+def _print_study(points: list[dict[str, Any]]) -> None:
+    def s(v: float | None) -> str:
+        return "-" if v is None else f"{v:.2f}"
+
+    typer.echo(
+        f"{'law':>8} {'topology':>12} {'robots':>6} {'lat [s]':>7} {'loss':>5} {'starts':>6} "
+        f"{'runtime':>7} {'runs':>5} {'conv.':>6} {'mean [s]':>8} {'median':>7} "
+        f"{'95 % CI [s]':>15}"
+    )
+    for p in points:
+        share = "-" if p["share_converged"] is None else f"{100 * p['share_converged']:.0f} %"
+        ci = "-" if p["ci95_low_s"] is None else f"{s(p['ci95_low_s'])}-{s(p['ci95_high_s'])}"
+        typer.echo(
+            f"{p['law']:>8} {p['topology']:>12} {p['robots'] or '-':>6} "
+            f"{float(p['latency_s']):>7g} {float(p['loss']):>5g} {p['starts']:>6} "
+            f"{p['runtime']:>7} {p['runs']:>5} {share:>6} {s(p['mean_s']):>8} "
+            f"{s(p['median_s']):>7} {ci:>15}" + (f"  ({p['failed']} failed)" if p["failed"] else "")
         )
 
 

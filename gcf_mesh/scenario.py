@@ -56,6 +56,7 @@ __all__ = [
     "Robot",
     "RunSpec",
     "Scenario",
+    "StartRegion",
     "Switch",
     "WaypointPath",
     "formation_from_data",
@@ -63,6 +64,7 @@ __all__ = [
     "moved_by",
     "read_max_age",
     "read_robots",
+    "read_starts",
     "switch_formation",
     "switch_moves",
 ]
@@ -181,6 +183,17 @@ class ClockSpec:
 
 
 @dataclass(frozen=True)
+class StartRegion:
+    """Where ``gcf-mesh sweep --starts random`` draws start positions (the file's optional
+    ``starts`` section): ``region`` ``(xmin, xmax, ymin, ymax)`` [m], every robot at least
+    ``min_spacing`` [m] from every other. ``sim`` and ``up`` never read it: they run the
+    file's poses."""
+
+    region: tuple[float, float, float, float]
+    min_spacing: float
+
+
+@dataclass(frozen=True)
 class NetworkSpec:
     """Link emulation: a ``default`` link and per-link overrides keyed by
     ``(from, to)``, where each end is a robot id or ``"plant"``."""
@@ -224,6 +237,8 @@ class RunSpec(ABC):
     network: NetworkSpec
     clock: ClockSpec
     controller: ControllerSpec
+    starts: StartRegion | None = field(default=None, kw_only=True)
+    """The file's ``starts`` section (random start poses for studies), if it has one."""
 
     @property
     def law(self) -> str:
@@ -746,6 +761,24 @@ def read_clock(top: Fields, dt: float) -> ClockSpec:
     return clock
 
 
+def read_starts(top: Fields) -> StartRegion | None:
+    """The optional ``starts`` section, ``{region: [xmin, xmax, ymin, ymax], min_spacing}``
+    (``min_spacing`` [m] defaults to 1): where a study's random start poses are drawn."""
+    if not top.has("starts"):
+        return None
+    node = top.node("starts")
+    region = node.vector("region", 4, limit=lim.MAX_COORDINATE)
+    if not (region[0] < region[1] and region[2] < region[3]):
+        raise node.error(
+            "region",
+            f"expected [xmin, xmax, ymin, ymax] with xmin < xmax and ymin < ymax, "
+            f"got {list(region)}",
+        )
+    spacing = node.number("min_spacing", 1.0, ge=0, le=lim.MAX_COORDINATE)
+    node.done()
+    return StartRegion((region[0], region[1], region[2], region[3]), spacing)
+
+
 def read_max_age(node: Fields, dt: float) -> float:
     """``max_age`` [s], how old a pose or neighbour state may be and still be used: at least
     a control period, since a state is a tick old when it is used, so a shorter max_age would
@@ -787,6 +820,7 @@ def _build(top: Fields, text: str, controllers: Mapping[str, ControllerReader]) 
     name, description, seed = read_name(top)
     dt, physics_dt, duration = read_time(top)
     tolerance, hold = read_convergence(top)
+    start_region = read_starts(top)
 
     d = top.number("d", 0.01, ge=0, le=lim.MAX_AXLE_OFFSET)
     robots = read_robots(top)
@@ -910,6 +944,7 @@ def _build(top: Fields, text: str, controllers: Mapping[str, ControllerReader]) 
         controller=controller,
         network=network,
         clock=clock,
+        starts=start_region,
     )
     if schedule_given:
         spec = replace(spec, schedule=_schedule(top, schedule_raw, spec))

@@ -138,9 +138,10 @@ def plot_heatmap(
     row_label: str,
     col_label: str,
     value_label: str,
+    labels: Sequence[Sequence[str]] | None = None,
 ) -> Path:
     """A heatmap of ``values`` ``(len(rows), len(cols))``; NaN cells (did not converge) grey
-    and marked."""
+    and marked. ``labels``: each cell's text (default: its value, or "never")."""
     fig, ax = plt.subplots(figsize=(6, 4.5))
     masked = np.ma.masked_invalid(values)
     cmap = plt.get_cmap("viridis").copy()
@@ -150,8 +151,12 @@ def plot_heatmap(
     ax.set_yticks(range(len(rows)), [f"{r:g}" for r in rows])
     for i in range(len(rows)):
         for j in range(len(cols)):
-            text = "never" if np.isnan(values[i, j]) else f"{values[i, j]:.1f}"
-            ax.text(j, i, text, ha="center", va="center", fontsize=8, color="w")
+            if labels is not None:
+                text = labels[i][j]
+            else:
+                text = "never" if np.isnan(values[i, j]) else f"{values[i, j]:.1f}"
+            size = 8 if labels is None else 7  # three lines in a cell
+            ax.text(j, i, text, ha="center", va="center", fontsize=size, color="w")
     ax.set_xlabel(col_label)
     ax.set_ylabel(row_label)
     ax.set_title(title)

@@ -35,6 +35,7 @@ from gcf_mesh.scenario import (
     read_name,
     read_network,
     read_robots,
+    read_starts,
     read_time,
 )
 
@@ -105,6 +106,7 @@ def _parse_pfc(top: Fields, text: str) -> PfcScenario:
     name, description, seed = read_name(top)
     dt, physics_dt, duration = read_time(top)
     tolerance, hold = read_convergence(top)
+    start_region = read_starts(top)
     d = top.number("d", 0.01, ge=lim.MIN_PFC_AXLE_OFFSET, le=lim.MAX_AXLE_OFFSET)
     robots = read_robots(top)
     if len(robots) < 2:
@@ -171,4 +173,5 @@ def _parse_pfc(top: Fields, text: str) -> PfcScenario:
         radii=radii,
         gaps=gaps,
         controller=ControllerSpec(law="pfc", max_age=max_age),
+        starts=start_region,
     )
