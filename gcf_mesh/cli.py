@@ -974,7 +974,7 @@ def sweep(
     run_seeds = _seeds(seeds, base)
     start_region = _start_region(starts, region, min_spacing, base)
     if topology is None:
-        topologies = [study.Topology(study.file_topology(base), None)]
+        topologies = [study.default_topology(base, generated=robots is not None)]
     else:
         try:
             topologies = study.parse_topologies(topology)

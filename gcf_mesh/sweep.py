@@ -21,6 +21,7 @@ instead of read from the file. A law point of a formation file runs that law
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
@@ -61,6 +62,7 @@ __all__ = [
     "Task",
     "Topology",
     "dask_client",
+    "default_topology",
     "execute",
     "file_topology",
     "parse_topologies",
@@ -306,6 +308,20 @@ def file_topology(spec: RunSpec) -> str:
     if len(params) == 1 and TOPOLOGY_PARAMETER.get(mode) in params:
         return f"{mode}:{params[TOPOLOGY_PARAMETER[mode]]}"
     return ":".join([mode, *(f"{k}={v}" for k, v in sorted(params.items()))])
+
+
+def default_topology(base: RunSpec, generated: bool) -> Topology:
+    """The topology of a study without ``--topology``: the file's own; on generated
+    scenarios (``--robots``) the file's ``topology`` section, but ``grouped`` for an
+    ``explicit`` file (its matrix has the file's robot count)."""
+    label = file_topology(base)
+    if not generated:
+        return Topology(label, None)
+    data = parse_yaml(base.text, base.source)
+    section = data.get("topology") if isinstance(data, dict) else None
+    if label == "explicit" or not isinstance(section, dict):
+        return Topology("grouped", {"mode": "grouped"})
+    return Topology(label, dict(section))
 
 
 def study_tasks(
@@ -598,6 +614,19 @@ def dask_client(scheduler: str | None, workers: int) -> Iterator[Client]:
         client.close()  # type: ignore[no-untyped-call]
         if cluster is not None:
             cluster.close()
+            _stop_resource_tracker()
+
+
+def _stop_resource_tracker() -> None:
+    """End multiprocessing's resource tracker, which the cluster's spawned workers started:
+    left alone it outlives the command by a moment (it exits when it sees its pipe close),
+    so a caller waiting for the command's processes would see one left."""
+    from multiprocessing import resource_tracker
+
+    stop = getattr(resource_tracker._resource_tracker, "_stop", None)  # CPython >= 3.8
+    if stop is not None:
+        with contextlib.suppress(Exception):  # only tidiness: it exits by itself anyway
+            stop()
 
 
 def pending(
@@ -616,6 +645,24 @@ def pending(
             done.add(t.key)
             todo.append(t)
     return rows, todo
+
+
+def _results(
+    client: Client, todo: Sequence[Task]
+) -> Iterator[tuple[Task, dict[str, str] | Exception]]:
+    """Each task of ``todo`` with its row (or the exception its future raised), as the
+    cluster finishes them."""
+    from distributed import as_completed
+
+    futures = client.map(execute, todo, pure=False)
+    which = {fut.key: task for fut, task in zip(futures, todo, strict=True)}
+    for fut in as_completed(futures, loop=client.loop):  # type: ignore[no-untyped-call]
+        try:
+            result: dict[str, str] | Exception = fut.result()
+        except Exception as exc:
+            result = exc
+        fut.release()
+        yield which[fut.key], result
 
 
 def run_study(
@@ -641,21 +688,15 @@ def run_study(
             w.writeheader()
             f.flush()
         with connect() as client:
-            from distributed import as_completed
-
-            futures = client.map(execute, todo, pure=False)
-            which = {fut.key: task for fut, task in zip(futures, todo, strict=True)}
-            for fut in as_completed(futures):  # type: ignore[no-untyped-call]
-                task = which[fut.key]
-                try:
-                    row = fut.result()
-                except Exception as exc:  # the worker died (KilledWorker), or was lost
+            for task, result in _results(client, todo):
+                if isinstance(result, BaseException):  # the worker died (KilledWorker), lost
                     row = dict.fromkeys(RUN_FIELDS, "")
                     row.update(task.key.fields())
-                    row["error"] = printable(f"{type(exc).__name__}: {exc}", 500)
-                fut.release()
+                    row["error"] = printable(f"{type(result).__name__}: {result}", 500)
+                else:
+                    row = result
                 w.writerow(row)
-                f.flush()
+                f.flush()  # on disk as soon as it is done: an interrupted study resumes
                 rows.append(row)
                 advance()
     return rows

@@ -1,4 +1,5 @@
-"""``gcf-mesh sweep``: real lockstep runs over a latency x loss grid, a CSV and a heatmap."""
+"""``gcf-mesh sweep --runtime up``: real lockstep runs (every robot a process, started by a Dask
+worker) over a latency x loss grid, a CSV and a heatmap."""
 
 from __future__ import annotations
 
@@ -31,6 +32,10 @@ def test_sweep_latency_and_loss(tmp_path: Path) -> None:
             "0,0.1",
             "--loss",
             "0,0.3",
+            "--runtime",
+            "up",
+            "--workers",
+            "2",
             "--out",
             str(out),
         ],
@@ -41,9 +46,9 @@ def test_sweep_latency_and_loss(tmp_path: Path) -> None:
     )
     assert proc.returncode == 0, proc.stderr
     assert "sweep" not in proc.stderr and "━" not in proc.stderr  # no bar: not a terminal
-    with open(out / "sweep.csv") as f:
+    with open(out / "runs.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 4
+    assert len(rows) == 4 and {r["runtime"] for r in rows} == {"up"}
     grid = {(float(r["latency_s"]), float(r["loss"])): r for r in rows}
     ideal = grid[(0.0, 0.0)]
     # The ideal point is the simulator's run, exactly (lockstep reproduces it).
@@ -51,7 +56,8 @@ def test_sweep_latency_and_loss(tmp_path: Path) -> None:
     assert t_sim is not None and float(ideal["convergence_time_s"]) == pytest.approx(t_sim)
     worst = grid[(0.1, 0.3)]
     assert worst["convergence_time_s"] == "" or float(worst["convergence_time_s"]) != t_sim
-    assert (out / "heatmap-gcf.png").read_bytes()[:4] == b"\x89PNG"
+    assert int(ideal["ticks"]) > 0 and ideal["error"] == ""
+    assert (out / "heatmap-gcf-explicit-file-up.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_sweep_a_pfc_file(tmp_path: Path) -> None:
@@ -59,20 +65,20 @@ def test_sweep_a_pfc_file(tmp_path: Path) -> None:
     out = tmp_path / "sweep"
     proc = subprocess.run(
         [sys.executable, "-m", "gcf_mesh", "sweep", str(path), "--latency", "0,0.05",
-         "--loss", "0", "--out", str(out)],
+         "--loss", "0", "--runtime", "up", "--workers", "1", "--out", str(out)],
         capture_output=True,
         text=True,
         timeout=600,
         start_new_session=True,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
-    with open(out / "sweep.csv") as f:
+    with open(out / "runs.csv") as f:
         rows = {float(r["latency_s"]): r for r in csv.DictReader(f)}
     assert set(rows) == {0.0, 0.05} and {r["law"] for r in rows.values()} == {"pfc"}
     t_sim = simulate_pfc(load_scenario(path)).convergence_time
     assert t_sim is not None
     assert float(rows[0.0]["convergence_time_s"]) == pytest.approx(t_sim)
-    assert (out / "heatmap-pfc.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "heatmap-pfc-ring-file-up.png").read_bytes()[:4] == b"\x89PNG"
     refused = subprocess.run(
         [sys.executable, "-m", "gcf_mesh", "sweep", str(path), "--robots", "5"],
         capture_output=True,

@@ -216,24 +216,28 @@ def test_recover_on_and_off_a_terminal_writes_the_same_file(
 
 
 def _fake_sweep(monkeypatch: pytest.MonkeyPatch) -> None:
-    """run_sweep without the lockstep runs: each point 'converges' at its latency."""
+    """A study without a cluster or runs: each run 'converges' at 1 s + its latency."""
+    import contextlib
+
     import gcf_mesh.sweep as sweep
 
-    def run(points: Any, wrap: Any) -> list[sweep.SweepPoint]:
-        return [
-            sweep.SweepPoint(p.law, p.robots, p.latency, p.loss, True, 1.0 + p.latency, 20)
-            for p in wrap(points)
-        ]
+    def results(client: Any, todo: Any) -> Any:
+        for task in todo:
+            row = dict.fromkeys(sweep.RUN_FIELDS, "")
+            row.update(task.key.fields(), converged="true")
+            row["convergence_time_s"] = repr(1.0 + task.key.latency)
+            yield task, row
 
-    monkeypatch.setattr(sweep, "run_sweep", run)
-    monkeypatch.setattr(sweep, "write_heatmaps", lambda *a: None)
+    monkeypatch.setattr(sweep, "dask_client", lambda *a: contextlib.nullcontext())
+    monkeypatch.setattr(sweep, "_results", results)
+    monkeypatch.setattr(sweep, "write_heatmaps", lambda *a: [])
 
 
-def test_sweep_draws_its_points_on_a_terminal_only(
+def test_sweep_draws_its_runs_on_a_terminal_only(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
     _fake_sweep(monkeypatch)
-    grid = ["sweep", str(FIG8), "--latency", "0,0.1", "--loss", "0,0.1,0.2"]
+    grid = ["sweep", str(FIG8), "--latency", "0,0.1", "--loss", "0,0.1,0.2", "--seeds", "0:2"]
     code, quiet_out, err = cli(capsys, *grid, "--out", str(tmp_path / "quiet"))
     assert code == 0 and err == ""  # not even the label, off a terminal
     out = io.StringIO()
@@ -242,10 +246,13 @@ def test_sweep_draws_its_points_on_a_terminal_only(
     )
     code, drawn_out, err = cli(capsys, *grid, "--out", str(tmp_path / "bar"))
     assert code == 0 and err == ""
-    assert "sweep" in out.getvalue() and "6/6" in out.getvalue() and "100%" in out.getvalue()
+    assert "study" in out.getvalue() and "12/12" in out.getvalue() and "100%" in out.getvalue()
     assert drawn_out.replace("bar", "quiet") == quiet_out
-    with open(tmp_path / "quiet" / "sweep.csv") as a, open(tmp_path / "bar" / "sweep.csv") as b:
+    with open(tmp_path / "quiet" / "runs.csv") as a, open(tmp_path / "bar" / "runs.csv") as b:
         assert list(csv.reader(a)) == list(csv.reader(b))
+    out.truncate(0)
+    code, again, err = cli(capsys, *grid, "--out", str(tmp_path / "bar"))  # nothing left
+    assert code == 0 and "12 runs (0 run now" in again
 
 
 def test_reproduce_paper_counts_its_runs(
