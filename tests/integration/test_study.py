@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from scipy import stats
 
 from gcf_mesh import sweep as study
@@ -88,11 +89,23 @@ def test_study_on_a_local_cluster_resumes(tmp_path: Path) -> None:
     )  # fmt: skip
     by_key = {study.RunKey.of_row(r): r for r in rows}
     for task in tasks:
-        spec = parse_scenario(study.run_text(task), "direct")
+        # The scenario built by hand from the file: the topology, seed and start set.
+        data = yaml.safe_load(path.read_text())
+        data["topology"] = {"mode": task.key.topology}
+        data["seed"] = task.key.seed
+        assert task.poses is not None and set(task.poses) == set(range(2, 10))
+        for robot in data["robots"]:
+            robot["pose"] = list(task.poses.get(robot["id"], robot["pose"]))
+        spec = parse_scenario(yaml.safe_dump(data), "direct")
         xy = spec.start_poses()[:2, 1:]  # the path leader (robot 1) keeps its pose
         assert np.all((xy[0] >= -10) & (xy[0] <= 0) & (xy[1] >= -8) & (xy[1] <= 8))
         t = sample_time(law_of(spec).simulate(spec).convergence_time)
         assert _opt(by_key[task.key]["convergence_time_s"]) == t
+    assert any(  # the two topologies are two runs, not one run twice
+        by_key[g.key]["peak_error_m"] != by_key[f.key]["peak_error_m"]
+        or by_key[g.key]["convergence_time_s"] != by_key[f.key]["convergence_time_s"]
+        for g, f in zip(tasks[:3], tasks[3:], strict=True)
+    )
     # The summary, against a computation from the rows.
     summary = {r["topology"]: r for r in _rows(out / "summary.csv")}
     assert set(summary) == {"grouped", "flat"}
