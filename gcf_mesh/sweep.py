@@ -34,6 +34,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -561,21 +562,13 @@ def dask_client(scheduler: str | None, workers: int) -> Iterator[Client]:
 
     for name in ("distributed", "dask", "tornado", "bokeh"):
         logging.getLogger(name).setLevel(logging.ERROR)
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     cluster = None
     try:
         if scheduler is None:
-            cluster = LocalCluster(  # type: ignore[no-untyped-call]
-                n_workers=workers,
-                threads_per_worker=1,  # processes, not threads: runs are CPU-bound Python
-                processes=True,
-                host="127.0.0.1",
-                scheduler_port=0,
-                dashboard_address=None,
-                worker_dashboard_address=None,
-                silence_logs=logging.ERROR,
-            )
+            with _workers_ignore_sigint():
+                cluster = _local_cluster(workers)
             client = Client(cluster, set_as_default=False)  # type: ignore[no-untyped-call]
         else:
             try:
@@ -615,6 +608,39 @@ def dask_client(scheduler: str | None, workers: int) -> Iterator[Client]:
         if cluster is not None:
             cluster.close()
             _stop_resource_tracker()
+
+
+def _local_cluster(workers: int) -> Any:
+    import logging
+
+    from distributed import LocalCluster
+
+    return LocalCluster(  # type: ignore[no-untyped-call]
+        n_workers=workers,
+        threads_per_worker=1,  # processes, not threads: runs are CPU-bound Python
+        processes=True,
+        host="127.0.0.1",
+        scheduler_port=0,
+        dashboard_address=None,
+        worker_dashboard_address=None,
+        silence_logs=logging.ERROR,
+    )
+
+
+@contextmanager
+def _workers_ignore_sigint() -> Iterator[None]:
+    """SIGINT ignored while the worker processes start, so they inherit that (a Python
+    started with SIGINT ignored keeps it so): Ctrl-C on a terminal reaches the whole process
+    group, and it is the command that stops the study, closing the cluster; workers
+    interrupted on their own would only print tracebacks. Only from the main thread."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, before)
 
 
 def _stop_resource_tracker() -> None:

@@ -252,3 +252,41 @@ def test_study_on_an_existing_cluster(tmp_path: Path, dask_cluster: str) -> None
     [point] = report["points"]
     assert point["runs"] == 2 and point["share_converged"] == 1.0 and point["mean_s"] == t_sim
     assert point["ci95_low_s"] == point["ci95_high_s"] == t_sim
+
+
+def test_ctrl_c_stops_the_study_and_it_resumes(tmp_path: Path) -> None:
+    """SIGINT to the whole process group, as Ctrl-C on a terminal sends it: exit 130, no
+    worker traceback, nothing left running, every row whole; the same command finishes it."""
+    path = scenario_file(tmp_path, "fig09_triangle.yaml", "study9", time={"duration": 5.0})
+    out = tmp_path / "study"
+    args = [sys.executable, "-m", "gcf_mesh", "sweep", str(path), "--seeds", "0:200",
+            "--latency", "0", "--loss", "0", "--workers", "2", "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(
+        args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+    runs = out / "runs.csv"
+    try:
+        deadline = time.monotonic() + 120
+        while not (runs.exists() and len(runs.read_text().splitlines()) > 3):
+            assert time.monotonic() < deadline and proc.poll() is None, proc.stderr
+            time.sleep(0.02)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130
+    assert err.startswith("gcf-mesh: interrupted; the runs done are in") and "Traceback" not in err
+    deadline = time.monotonic() + 5.0
+    while group_alive(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not group_alive(proc.pid)
+    done = _rows(runs)
+    assert 3 <= len(done) < 200 and all(r["error"] == "" and r["ticks"] == "100" for r in done)
+    assert runs.read_text().endswith("\n")
+    resumed = _sweep(*args[4:])
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"200 runs ({200 - len(done)} run now, {len(done)} already in" in resumed.stdout
+    rows = _rows(runs)
+    assert sorted(int(r["seed"]) for r in rows) == list(range(200))
+    assert rows[: len(done)] == done  # the rows before the interrupt, untouched
