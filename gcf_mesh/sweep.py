@@ -49,6 +49,7 @@ from gcf_mesh.fields import parse_yaml, printable
 from gcf_mesh.generate import generated_yaml
 from gcf_mesh.laws import formation, formation_laws, law_of, parse_scenario, set_law
 from gcf_mesh.scenario import RunSpec, StartRegion
+from gcf_mesh.summary import sample_time
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -94,8 +95,9 @@ RUN_FIELDS = (
     "error",
 )
 """``runs.csv``'s columns: the key, then the result (``final_error_m`` and ``peak_error_m``:
-the largest over the measured robots), the run's wall time on its worker, and what went
-wrong if the run failed (then the result columns are empty)."""
+the largest over the measured robots; ``ticks``: the samples measured, t = 0 included, as
+``up``'s supervisor counts them), the run's wall time on its worker, and what went wrong if
+the run failed (then the result columns are empty)."""
 
 SUMMARY_FIELDS = (
     *POINT_FIELDS,
@@ -390,7 +392,7 @@ def _result(summary: Mapping[str, Any], ticks: int) -> dict[str, str]:
     robots = summary.get("robots") or {}
     finals = [r["error"] for r in robots.values() if r.get("error") is not None]
     peaks = [r["peak_error"] for r in robots.values() if r.get("peak_error") is not None]
-    t = summary.get("convergence_time")
+    t = sample_time(summary.get("convergence_time"))  # as `sim` and `up` print it
     return {
         "converged": "true" if summary.get("converged") else "false",
         "convergence_time_s": "" if t is None else repr(float(t)),
@@ -456,7 +458,7 @@ def execute(task: Task) -> dict[str, str]:
         else:
             spec = parse_scenario(text, _where(task.key))
             run = law_of(spec).simulate(spec)  # exactly what `gcf-mesh sim` runs
-            result = _result(run.summary(), len(run.times) - 1)
+            result = _result(run.summary(), len(run.times))
         row.update(result)
     except Exception as exc:
         row["error"] = printable(f"{type(exc).__name__}: {exc}", 500)
@@ -769,10 +771,10 @@ def summarise(rows: Sequence[Mapping[str, str]]) -> list[dict[str, Any]]:
             failed=failed,
             converged=n,
             share_converged=n / completed if completed else None,
-            mean_s=mean,
-            median_s=statistics.median(times) if times else None,
-            ci95_low_s=low,
-            ci95_high_s=high,
+            mean_s=sample_time(mean),  # to 1 us, as every time is: no float noise
+            median_s=sample_time(statistics.median(times)) if times else None,
+            ci95_low_s=sample_time(low),
+            ci95_high_s=sample_time(high),
         )
         out.append(entry)
     return out

@@ -282,7 +282,7 @@ def test_ctrl_c_stops_the_study_and_it_resumes(tmp_path: Path) -> None:
         time.sleep(0.05)
     assert not group_alive(proc.pid)
     done = _rows(runs)
-    assert 3 <= len(done) < 200 and all(r["error"] == "" and r["ticks"] == "100" for r in done)
+    assert 3 <= len(done) < 200 and all(r["error"] == "" and r["ticks"] == "101" for r in done)
     assert runs.read_text().endswith("\n")
     resumed = _sweep(*args[4:])
     assert resumed.returncode == 0, resumed.stderr

@@ -17,6 +17,7 @@ from gcf_mesh import sweep as study
 from gcf_mesh.core.starts import draw_starts
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.laws import law_of, load_scenario, parse_scenario
+from gcf_mesh.summary import sample_time
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 FIG12 = CONFIGS / "fig12_grouped.yaml"
@@ -146,7 +147,8 @@ def test_execute_is_the_simulator_and_a_failure_is_a_row() -> None:
     assert row["error"] == "" and set(row) == set(study.RUN_FIELDS)
     spec = parse_scenario(study.run_text(task), "x")
     run = law_of(spec).simulate(spec)
-    t = run.convergence_time
+    t = sample_time(run.convergence_time)
+    assert row["ticks"] == str(len(run.times))
     assert row["converged"] == ("true" if t is not None else "false")
     assert row["convergence_time_s"] == ("" if t is None else repr(float(t)))
     assert float(row["peak_error_m"]) == pytest.approx(float(abs(run.error).max()))
