@@ -235,3 +235,16 @@ def test_pending_skips_done_runs_and_refuses_another_study(tmp_path: Path) -> No
     with pytest.raises(study.StudyError, match="another scenario file"):
         study.pending(tasks, tmp_path, other, None)
     assert study.pending(tasks, tmp_path, base, None)[0] == rows  # file starts: same study
+
+
+def test_default_topology_of_generated_scenarios() -> None:
+    """Without --topology: the file's own; generated scenarios (--robots) take the file's
+    section, but an explicit matrix (of the file's robot count) becomes grouped."""
+    flat = load_scenario(CONFIGS / "fig11_flat.yaml")
+    assert study.default_topology(flat, generated=False) == study.Topology("flat", None)
+    assert study.default_topology(flat, generated=True).section == {"mode": "flat"}
+    explicit = load_scenario(CONFIGS / "fig08_triangle_column.yaml")
+    assert study.default_topology(explicit, generated=False).label == "explicit"
+    assert study.default_topology(explicit, generated=True) == study.Topology(
+        "grouped", {"mode": "grouped"}
+    )
