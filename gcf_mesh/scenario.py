@@ -75,7 +75,6 @@ __all__ = [
     "read_starts",
     "switch_formation",
     "switch_moves",
-    "topology_variant",
 ]
 
 PLANT = "plant"
@@ -1275,30 +1274,6 @@ def _check_range_start(
         f"at the start poses robot {lost} is not reached by the path leader "
         f"{robots[lead].id} within {radius:g} m (no directed spanning tree rooted at it); "
         f"expected a radius of at least {need:.6g} m, the smallest that connects the start",
-    )
-
-
-def topology_variant(text: str) -> dict[str, Any]:
-    """A ``topology`` section from a command-line word: ``grouped``, ``flat``, ``star``,
-    ``nearest:K`` or ``range:R`` (``K`` an integer, ``R`` metres), e.g. ``nearest:3`` ->
-    ``{"mode": "nearest", "k": 3}``. Raises ``ValueError`` saying what was expected; the
-    values themselves are checked when the scenario is validated with the section."""
-    mode, sep, value = text.strip().partition(":")
-    fixed = ("grouped", "flat", "star")
-    if mode in fixed and not sep:
-        return {"mode": mode}
-    if mode == "nearest" and sep:
-        try:
-            return {"mode": mode, "k": int(value)}
-        except ValueError:
-            pass
-    if mode == "range" and sep:
-        try:
-            return {"mode": mode, "radius": float(value)}
-        except ValueError:
-            pass
-    raise ValueError(
-        f"expected grouped, flat, star, nearest:K (K an integer) or range:R (R in m), got {text!r}"
     )
 
 

@@ -30,11 +30,13 @@ from gcf_mesh.core.topology import (
     star_adjacency,
 )
 from gcf_mesh.errors import ScenarioError
+from gcf_mesh.fields import parse_yaml
 from gcf_mesh.generate import generated_scenario
-from gcf_mesh.laws import law_of, parse_formation, parse_scenario, with_options, with_topology
+from gcf_mesh.laws import law_of, parse_formation, parse_scenario, with_options
 from gcf_mesh.laws.hearing import Hearing
 from gcf_mesh.membership import MembershipError, plan_failover, plan_join, plan_leave
-from gcf_mesh.scenario import Scenario, topology_variant
+from gcf_mesh.scenario import Scenario
+from gcf_mesh.sweep import parse_topologies
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 FIG12 = CONFIGS / "fig12_grouped.yaml"
@@ -375,25 +377,26 @@ def test_links_of_the_range_and_nearest_graphs_are_accepted() -> None:
     assert fig12({"mode": "nearest", "k": 2}, network=net).network.link(j, rid).latency == 0.1
 
 
-def test_with_topology_and_the_command_line_words() -> None:
+def test_the_sweeps_topology_words_reach_the_scenario_validator() -> None:
     base = parse_formation(FIG12.read_text(), str(FIG12))
-    assert topology_variant("grouped") == {"mode": "grouped"}
-    assert topology_variant("nearest:3") == {"mode": "nearest", "k": 3}
-    assert topology_variant(" range:6.5 ") == {"mode": "range", "radius": 6.5}
-    for bad in ("nearest", "range", "nearest:x", "range:", "star:2", "ring", ""):
-        with pytest.raises(ValueError, match="expected grouped, flat, star"):
-            topology_variant(bad)
+
+    def with_item(item: str) -> Scenario:
+        [topology] = parse_topologies(item)
+        data = parse_yaml(base.text, "<test>")
+        data["topology"] = dict(topology.section or {})
+        return parse_formation(yaml.safe_dump(data, sort_keys=False), f"<{item}>")
+
     for word in ("grouped", "flat", "star", "nearest:2", "range:6"):
-        s = with_topology(base, **topology_variant(word))
+        s = with_item(word)
         assert s.topology_mode == word.partition(":")[0]
         assert parse_scenario(s.text).topology_label == s.topology_label  # text is the truth
-    assert with_topology(base, "range", radius=6.0).topology_radius == 6.0
+    assert with_item("range:6.0").topology_radius == 6.0
     with pytest.raises(ScenarioError, match=r"topology\.k.*required"):
-        with_topology(base, "nearest")
+        with_item("nearest")
     with pytest.raises(ScenarioError, match=r"topology\.radius.*at least 5\.38516"):
-        with_topology(base, "range", radius=5.0)
+        with_item("range:5.0")
     with pytest.raises(ScenarioError, match=r"topology\.mode.*under law lpsi"):
-        with_options(with_topology(base, "star"), law="lpsi")
+        with_options(with_item("star"), law="lpsi")
     g = generated_scenario(20, mode="nearest", k=3)
     assert g.topology_k == 3 and g.index(1) in g.topology.roots()
     assert generated_scenario(12, mode="star").neighbours(5) == (1,)
