@@ -257,7 +257,10 @@ def sim(
     """
     _check_law_options(law, consensus)
     spec = _options(_load_any(file), law=law, consensus=consensus)
-    result = law_of(spec).simulate(spec)
+    try:
+        result = law_of(spec).simulate(spec)
+    except ScenarioError as err:  # a section this law's simulator cannot run (its network)
+        _fail(str(err))
     summary = result.summary()
     if plot is not None:
         from gcf_mesh.analysis.plots import plot_run

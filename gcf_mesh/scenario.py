@@ -192,6 +192,27 @@ class NetworkSpec:
         """The configuration of the directed link ``source -> target``."""
         return self.overrides.get((source, target), self.default)
 
+    @property
+    def ideal(self) -> bool:
+        """True when no link delays or drops anything (the default and every override)."""
+        return self.emulated_field() is None
+
+    def emulated_field(self) -> str | None:
+        """The scenario field of the first link setting that is not ideal (e.g.
+        ``network.default.loss``, ``network.links[from 1 to 2].latency``), None if none is:
+        what an error names when a command cannot emulate links."""
+        named = [("network.default", self.default)] + [
+            (f"network.links[from {src} to {dst}]", cfg)
+            for (src, dst), cfg in self.overrides.items()
+        ]
+        for where, cfg in named:
+            for key in ("latency", "jitter", "loss"):
+                if getattr(cfg, key) != 0.0:
+                    return f"{where}.{key}"
+            if cfg.burst is not None:
+                return f"{where}.burst"
+        return None
+
 
 @dataclass(frozen=True, eq=False)
 class RunSpec(ABC):

@@ -1,41 +1,84 @@
-"""Real-time factor of the in-process simulator (``gcf-mesh sim``) for 10 and 100 robots.
+"""Real-time factor of the in-process simulator (``gcf-mesh sim``) for 10 and 100 robots,
+on an ideal network and with link emulation on, side by side.
 
-Usage: ``.venv/bin/python tools/bench_sim.py [--repeat 5]``. The real-time factor is
-simulated seconds per wall-clock second; the best of ``--repeat`` runs is reported, since
-this machine is shared and noise only ever slows a run down. Targets: >= 1000x for 10
-robots, >= 200x for 100.
+Usage: ``.venv/bin/python tools/bench_sim.py [--repeat 5] [--duration 30] [--robots 10,100]``.
+The real-time factor is simulated seconds per wall-clock second; the best of ``--repeat``
+runs is reported, since this machine is shared and noise only ever slows a run down. The
+network is ``50 +- 10 ms`` (normal jitter) with 10 % loss on every link (robot to robot,
+plant to robot, robot to plant), as ``tools/reproduce_paper.py``'s realistic one. Targets,
+with the network on: >= 1000x for 10 robots, >= 500x for 100. ``setup s`` is the part of a
+networked run spent deciding every link's messages before the first tick
+(:mod:`gcf_mesh.netem.schedule`).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
-from gcf_mesh.generate import generated_scenario
-from gcf_mesh.laws.gcf.simulate import simulate
+import numpy as np
 
-TARGETS = {10: 1000.0, 100: 200.0}
+from gcf_mesh.generate import generated_scenario
+from gcf_mesh.laws.gcf import simulate as gcf_sim
+from gcf_mesh.netem import LinkConfig
+from gcf_mesh.scenario import NetworkSpec, Scenario
+
+TARGETS = {10: 1000.0, 100: 500.0}
+"""Robots -> real-time factor wanted with the network on."""
+
+NETWORKS = {
+    "ideal": NetworkSpec(LinkConfig(), {}),
+    "50+-10ms 10%": NetworkSpec(LinkConfig(latency=0.05, jitter=0.01, loss=0.1), {}),
+}
+
+
+def _best(s: Scenario, repeat: int) -> tuple[float, bool]:
+    """Best wall time [s] of ``repeat`` simulations of ``s``, and whether it converged."""
+    walls = []
+    converged = False
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        r = gcf_sim.simulate(s)
+        walls.append(time.perf_counter() - t0)
+        converged = r.convergence_time is not None
+    return min(walls), converged
+
+
+def _setup(s: Scenario, repeat: int) -> float:
+    """Best wall time [s] of deciding every link of ``s`` (:func:`gcf_sim._link_schedules`)."""
+    lead = s.index(s.path_leader)
+    fol = np.array([i for i in range(len(s.ids)) if i != lead], dtype=np.intp)
+    walls = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        gcf_sim._link_schedules(s, fol, s.steps + 1)
+        walls.append(time.perf_counter() - t0)
+    return min(walls)
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--duration", type=float, default=30.0)
+    parser.add_argument("--robots", default="10,100", help="comma-separated team sizes")
     args = parser.parse_args()
-    print(f"{'robots':>6} {'sim s':>6} {'best wall s':>11} {'RTF':>8} {'target':>7}  converged")
-    for n, target in TARGETS.items():
-        s = generated_scenario(n, duration=args.duration)
-        walls = []
-        for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            r = simulate(s)
-            walls.append(time.perf_counter() - t0)
-        best = min(walls)
-        rtf = s.duration / best
-        print(
-            f"{n:>6} {s.duration:>6.0f} {best:>11.4f} {rtf:>7.0f}x {target:>6.0f}x  "
-            f"{r.convergence_time is not None}"
-        )
+    print(
+        f"{'robots':>6} {'network':>13} {'sim s':>6} {'best wall s':>11} {'RTF':>8} "
+        f"{'setup s':>8} {'target':>7}  converged"
+    )
+    for n in (int(x) for x in args.robots.split(",")):
+        base = generated_scenario(n, duration=args.duration)
+        for name, net in NETWORKS.items():
+            s = dataclasses.replace(base, network=net)
+            best, converged = _best(s, args.repeat)
+            setup = f"{_setup(s, args.repeat):8.4f}" if not net.ideal else f"{'-':>8}"
+            target = f"{TARGETS[n]:>6.0f}x" if not net.ideal and n in TARGETS else f"{'':>7}"
+            print(
+                f"{n:>6} {name:>13} {s.duration:>6.0f} {best:>11.4f} "
+                f"{s.duration / best:>7.0f}x {setup} {target}  {converged}",
+                flush=True,
+            )
     return 0
 
 

@@ -58,6 +58,7 @@ __all__ = [
     "create_kanayama_law",
     "create_line_path",
     "create_waypoint_path",
+    "edge_consensus_reference",
     "extrapolate",
     "follower_inputs",
     "slot_velocity",
@@ -141,6 +142,56 @@ def consensus_reference(
     turn = (weights @ frames[2]) / deg
     mean_pos = (weights @ positions) / deg[:, None]
     mean_slot = (weights @ slots) / deg[:, None]
+    points = mean_pos + _rotate(theta, own_slots - mean_slot)
+    own_frames = np.vstack((theta, speed, turn))
+    return Reference(points, slot_velocity(own_frames, own_slots, d), own_frames)
+
+
+def edge_consensus_reference(
+    starts: NDArray[np.intp],
+    weights: FloatArray,
+    positions: FloatArray,
+    slots: FloatArray,
+    frames: FloatArray,
+    own_slots: FloatArray,
+    d: float,
+) -> Reference:
+    """:func:`consensus_reference` over edges: each of ``E`` edges brings one follower one
+    source of its own (a state as that follower holds it), rather than every follower
+    weighing the same ``K`` sources. The same sums, taken per follower over its edges.
+
+    Parameters
+    ----------
+    starts : ``(M,)`` index of each follower's first edge; the edges are grouped by follower
+        in follower order, and every follower has at least one.
+    weights : ``(E,)`` ``a_ij >= 0`` of each edge (0: the source is not used), each
+        follower's with a positive sum.
+    positions : ``(E, 2)`` [m] the sources' points, already extrapolated to now.
+    slots : ``(E, 2)`` [m] the sources' slots.
+    frames : ``(3, E)`` the sources' formation-frame estimates.
+    own_slots : ``(M, 2)`` [m] the followers' own slots.
+    d : [m] axle offset of the frame's origin robot.
+    """
+    terms = weights[:, None] * np.column_stack(
+        (
+            np.ones_like(weights),
+            np.sin(frames[0]),
+            np.cos(frames[0]),
+            frames[1],
+            frames[2],
+            positions,
+            slots,
+        )
+    )
+    sums = np.add.reduceat(terms, starts, axis=0)  # (M, 9): one pass over the edges
+    deg = sums[:, 0]
+    if np.any(deg <= 0):
+        raise ValueError("every follower needs at least one neighbour with positive weight")
+    theta = np.arctan2(sums[:, 1], sums[:, 2])
+    speed = sums[:, 3] / deg
+    turn = sums[:, 4] / deg
+    mean_pos = sums[:, 5:7] / deg[:, None]
+    mean_slot = sums[:, 7:9] / deg[:, None]
     points = mean_pos + _rotate(theta, own_slots - mean_slot)
     own_frames = np.vstack((theta, speed, turn))
     return Reference(points, slot_velocity(own_frames, own_slots, d), own_frames)

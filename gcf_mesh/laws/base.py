@@ -22,6 +22,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
+from gcf_mesh.errors import ScenarioError
 from gcf_mesh.messages import RobotState
 from gcf_mesh.summary import robot_summary, sample_time
 
@@ -42,6 +43,7 @@ __all__ = [
     "Pose",
     "Run",
     "Tick",
+    "require_ideal_network",
 ]
 
 Pose = tuple[float, float, float]
@@ -174,3 +176,24 @@ class Run:
                 for m, rid in enumerate(self.measured)
             },
         }
+
+
+def require_ideal_network(spec: RunSpec, law: str) -> None:
+    """Refuse ``spec`` for a law whose in-process simulator models an ideal network only
+    (l-psi, PFC): rather than ignore its ``network`` section silently, a
+    :class:`~gcf_mesh.errors.ScenarioError` names the first emulated link field.
+
+    Raises
+    ------
+    ScenarioError
+        If any link of ``spec.network`` delays or drops anything.
+    """
+    where = spec.network.emulated_field()
+    if where is not None:
+        raise ScenarioError(
+            spec.source,
+            where,
+            f"gcf-mesh sim emulates links for gcf and kanayama only, not for {law}; run it "
+            "with `gcf-mesh up` (realtime or lockstep), or simulate it without the network "
+            "section",
+        )

@@ -12,6 +12,7 @@ from gcf_mesh.netem.link import (
     LinkConfig,
     LinkModel,
     LinkStats,
+    link_name,
     link_seed,
 )
 
@@ -23,5 +24,6 @@ __all__ = [
     "LinkConfig",
     "LinkModel",
     "LinkStats",
+    "link_name",
     "link_seed",
 ]

@@ -30,6 +30,7 @@ __all__ = [
     "LinkConfig",
     "LinkModel",
     "LinkStats",
+    "link_name",
     "link_seed",
 ]
 
@@ -161,6 +162,18 @@ def link_seed(seed: int, link: str) -> int:
     """
     digest = blake2b(f"{seed}:{link}".encode(), digest_size=8).digest()
     return int.from_bytes(digest, "big")
+
+
+def link_name(source: int | str, target: int | str) -> str:
+    """The name of the directed link ``source -> target`` (each end a robot id or
+    ``"plant"``), which with the run seed selects the link's random stream: ``robot/2->robot/1``,
+    ``plant->robot/1``, ``robot/1->plant``. The runtime's receivers and the in-process
+    simulator name links here, so both draw the same streams."""
+
+    def end(node: int | str) -> str:
+        return node if isinstance(node, str) else f"robot/{node}"
+
+    return f"{end(source)}->{end(target)}"
 
 
 @dataclass(frozen=True, slots=True)

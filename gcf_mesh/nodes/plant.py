@@ -62,6 +62,7 @@ from gcf_mesh.core.kinematics import rk4_step
 from gcf_mesh.laws import formation
 from gcf_mesh.limits import MAX_COORDINATE
 from gcf_mesh.messages import Control, PlantPose, Progress, Roster, VelocityCommand, encode
+from gcf_mesh.netem import link_name
 from gcf_mesh.nodes.runtime import (
     MEASURE_LEAD,
     Counters,
@@ -76,7 +77,7 @@ from gcf_mesh.nodes.runtime import (
     die_with_parent,
     message_window,
 )
-from gcf_mesh.scenario import RunSpec
+from gcf_mesh.scenario import PLANT, RunSpec
 from gcf_mesh.transport import Transport
 from gcf_mesh.transport.base import Publisher
 
@@ -106,7 +107,7 @@ class PlantNode:
         self.step = 0  # realtime: physics steps integrated (the physics is at step * physics_dt)
         net, seed, dt = scenario.network, scenario.seed, scenario.dt
         self.links: dict[int, LinkIn[VelocityCommand]] = {
-            i: LinkIn.create(f"robot/{i}->plant", net.link(i, "plant"), seed, dt) for i in self.ids
+            i: LinkIn.create(link_name(i, PLANT), net.link(i, PLANT), seed, dt) for i in self.ids
         }
         self.latest: dict[int, VelocityCommand] = {}
         self.heard: dict[int, int] = dict.fromkeys(self.ids, -1)
@@ -401,7 +402,7 @@ class PlantNode:
                 held[r.id] = np.array(r.pose, dtype=float)
             if r.id not in self.links:
                 link: LinkIn[VelocityCommand] = LinkIn.create(
-                    f"robot/{r.id}->plant", net.link(r.id, "plant"), seed, dt
+                    link_name(r.id, PLANT), net.link(r.id, PLANT), seed, dt
                 )
                 self.links[r.id] = link
                 self.reporter.add(link)  # a robot back with its id: its statistics go on

@@ -76,6 +76,7 @@ from gcf_mesh.messages import (
     decode,
     encode,
 )
+from gcf_mesh.netem import link_name
 from gcf_mesh.nodes.runtime import (
     INBOX_LIMIT,
     Counters,
@@ -90,7 +91,7 @@ from gcf_mesh.nodes.runtime import (
     die_with_parent,
     message_window,
 )
-from gcf_mesh.scenario import RunSpec, Scenario, formations_in_force
+from gcf_mesh.scenario import PLANT, RunSpec, Scenario, formations_in_force
 from gcf_mesh.transport import Transport
 from gcf_mesh.transport.base import Subscription
 
@@ -202,7 +203,7 @@ class RobotNode:
         robot = scenario.robots[scenario.index(robot_id)]
         net, seed, dt = scenario.network, scenario.seed, scenario.dt
         self.pose_link: LinkIn[PlantPose] = LinkIn.create(
-            f"plant->robot/{robot_id}", net.link("plant", robot_id), seed, dt
+            link_name(PLANT, robot_id), net.link(PLANT, robot_id), seed, dt
         )
         self.state_links: dict[int, LinkIn[RobotState]] = {
             j: self._state_link(j) for j in self.neighbours
@@ -266,9 +267,7 @@ class RobotNode:
 
     def _state_link(self, j: int) -> LinkIn[RobotState]:
         s = self.s
-        return LinkIn.create(
-            f"robot/{j}->robot/{self.id}", s.network.link(j, self.id), s.seed, s.dt
-        )
+        return LinkIn.create(link_name(j, self.id), s.network.link(j, self.id), s.seed, s.dt)
 
     def _callback(self, expected: type[Message]) -> Callable[[str, bytes], None]:
         """The callback for a pose or a state: decoded by the loop in a realtime run; in

@@ -1,7 +1,7 @@
 """The in-process reference simulator: every robot in one vectorised, deterministic loop.
 
-It models the same information flow as the distributed runtime in lockstep mode with an
-ideal network, so the two can be compared on one scenario:
+It models the same information flow as the distributed runtime in lockstep mode, so the two
+can be compared on one scenario. With an ideal network:
 
 * at control tick ``k`` (time ``k * dt``) each robot reads its own pose and the states its
   neighbours published at tick ``k - 1`` (at tick 0, the announcement each robot makes on
@@ -17,18 +17,29 @@ ideal network, so the two can be compared on one scenario:
 * a scheduled formation switch (:func:`~gcf_mesh.scenario.formations_in_force`) gives every
   robot its new slot from its tick on; what neighbours heard at that tick was published with
   the slots of the tick before, as in the runtime (states carry their sender's slot).
+
+With the scenario's ``network`` emulated (any link with latency, jitter, loss or a burst
+model), every link of the runtime is emulated as its receiver emulates it in lockstep, from
+the same seeded streams: every robot -> robot edge of the topology, ``plant -> robot`` (the
+robot's own pose) and ``robot -> plant`` (its command); see :func:`_run_network` for the
+rules, which are the robot's and the plant's. ``up --clock lockstep`` then reproduces the
+simulator at every tick (an integration test checks the poses to 1e-9).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 
+from gcf_mesh.core import scalar
 from gcf_mesh.core.control import (
     TrackingLaw,
     consensus_reference,
     create_gcf_law,
     create_kanayama_law,
+    edge_consensus_reference,
     extrapolate,
     follower_inputs,
     slot_velocity,
@@ -39,7 +50,9 @@ from gcf_mesh.laws.formation import build_leader_law
 from gcf_mesh.laws.gcf.gains import GcfControllerSpec
 from gcf_mesh.laws.gcf.meter import paper_lyapunov
 from gcf_mesh.laws.slots import measure_phases, measure_slots, switch_extras
-from gcf_mesh.scenario import RunSpec, Scenario, formations_in_force
+from gcf_mesh.netem import link_name
+from gcf_mesh.netem.schedule import link_decisions, lockstep_arrivals, newest_usable
+from gcf_mesh.scenario import PLANT, RunSpec, Scenario, formations_in_force
 
 __all__ = ["build_tracking_law", "measure", "simulate"]
 
@@ -64,10 +77,46 @@ def _gains(scenario: Scenario) -> GcfControllerSpec:
 def simulate(spec: RunSpec) -> Run:
     """Run ``spec`` in process and return every tick's state: ``error`` is ``e_f``
     (Eq. 32) and ``value`` the Lyapunov function (Eq. 29) of every follower against its true
-    slot; the trace ``references`` ``(T, M, 2)`` holds the true slot points."""
+    slot; the trace ``references`` ``(T, M, 2)`` holds the true slot points.
+
+    With an ideal network (no latency, jitter, loss or burst on any link) the run is the
+    one-tick information flow of the module docstring (:func:`_run_ideal`); otherwise every
+    link is emulated as the lockstep runtime emulates it (:func:`_run_network`)."""
     if not isinstance(spec, Scenario):
         raise TypeError("simulate runs formation scenarios")
     scenario = spec
+    run = _run_ideal if scenario.network.ideal else _run_network
+    times, out_poses, out_inputs = run(scenario)
+    phases = formations_in_force(scenario)
+    lead = scenario.index(scenario.path_leader)
+    ids = scenario.ids
+    measured = tuple(ids[i] for i in range(len(ids)) if i != lead)
+    e_f, v_lyap, refs = measure_phases(phases, times, out_poses, out_inputs, measure)
+    return Run(
+        spec=scenario,
+        times=times,
+        poses=out_poses,
+        inputs=out_inputs,
+        measured=measured,
+        error=e_f,
+        value=v_lyap,
+        traces={"references": refs},
+        extras={
+            "topology": scenario.topology_mode,
+            **switch_extras(scenario, times, e_f, measured),
+        },
+    )
+
+
+Trajectory = tuple[FloatArray, FloatArray, FloatArray]
+"""``(times (T,) [s], poses (T, 3, N), inputs (T, 2, N))``: every tick of a run, the
+robots' commands as they sent them."""
+
+
+def _run_ideal(scenario: Scenario) -> Trajectory:
+    """Every tick on an ideal network: each robot hears its neighbours' states of the tick
+    before (one tick old), knows its own pose of this tick, and the plant applies every
+    command over the tick it was computed for."""
     n = len(scenario.robots)
     dt, d = scenario.dt, scenario.d
     lead = scenario.index(scenario.path_leader)
@@ -122,23 +171,355 @@ def simulate(spec: RunSpec) -> Run:
             pub_vel = point_velocity(poses[2], inputs[0], inputs[1], d).T
         for _ in range(scenario.substeps):
             poses = rk4_step(poses, inputs, d, scenario.physics_dt)
+    return times, out_poses, out_inputs
 
-    measured = tuple(scenario.ids[i] for i in fol)
-    e_f, v_lyap, refs = measure_phases(phases, times, out_poses, out_inputs, measure)
-    ids = scenario.ids
-    return Run(
-        spec=scenario,
-        times=times,
-        poses=out_poses,
-        inputs=out_inputs,
-        measured=tuple(ids[i] for i in fol),
-        error=e_f,
-        value=v_lyap,
-        traces={"references": refs},
-        extras={
-            "topology": scenario.topology_mode,
-            **switch_extras(scenario, times, e_f, measured),
-        },
+
+def _run_network_numpy(scenario: Scenario) -> Trajectory:
+    """Every tick with every link emulated exactly as the lockstep runtime emulates it
+    (:class:`~gcf_mesh.nodes.robot.RobotNode`, :class:`~gcf_mesh.nodes.plant.PlantNode`):
+
+    * every link's fate of every message is decided before the run, from the seed and the
+      link's name, as the receiver's :class:`~gcf_mesh.netem.LinkModel` decides it
+      (:mod:`gcf_mesh.netem.schedule`); a message of tick ``m`` delayed ``D`` is usable from
+      tick ``m + max(1, ceil(D / dt))`` (a state) or ``m + ceil(D / dt)`` (a pose, a
+      command), and a receiver holds the newest it has by tick;
+    * a robot's pose is the newest pose the plant sent it, advanced by its age along the
+      robot's own last command (one RK4 step); none, or older than ``max_age``: it brakes;
+    * a follower uses the neighbour states it holds whose stamps are at most ``max_age``
+      old, extrapolated by their age (at tick 0, and until something newer comes, each
+      neighbour's start announcement); none: it brakes;
+    * a robot that brakes commands zero and republishes its last estimate with that
+      estimate's stamp (its pose as it believes it, or its start pose without one);
+    * the plant applies over tick ``k`` the newest command it holds, zero if none or older
+      than ``max_age``.
+    """
+    n = len(scenario.robots)
+    dt, d, max_age = scenario.dt, scenario.d, scenario.max_age
+    lead = scenario.index(scenario.path_leader)
+    fol = np.array([i for i in range(n) if i != lead], dtype=np.intp)
+    phases = formations_in_force(scenario)
+    switches = {k: p.slot_array() for k, p in phases[1:]}
+    slots = scenario.slot_array()
+    v_max = np.array([r.v_max for r in scenario.robots])
+    w_max = np.array([r.omega_max for r in scenario.robots])
+    law = build_tracking_law(scenario)
+    path = build_leader_law(scenario)
+    by_reference = _gains(scenario).consensus == "reference"
+    steps = scenario.steps
+    ticks = steps + 1
+    times: FloatArray = dt * np.arange(ticks, dtype=float)
+    links = _link_schedules(scenario, fol, ticks)
+    recv, send, weight, starts = links.receiver, links.sender, links.weight, links.starts
+    robots = np.arange(n)
+
+    start = scenario.start_poses()
+    poses = start.copy()
+    out_poses = np.empty((ticks, 3, n))
+    out_inputs = np.empty((ticks, 2, n))
+    # Every state each robot published, by tick + 1, as the fields of _STATE (row 0: its
+    # start announcement: start pose, zero velocity, its own heading as its formation
+    # estimate, stamp -dt); one array, so a follower's states are one gather.
+    pub = np.empty((ticks + 1, n, _STATE_FIELDS))
+    # Each robot's last estimate (stamp, frame, reference point): at first its announcement.
+    est_stamp = np.full(n, -dt)
+    est_frame = np.vstack((start[2], np.zeros(n), np.zeros(n)))
+    est_ref = start[:2].T.copy()
+    _publish(pub[0], est_stamp, est_ref, np.zeros((n, 2)), est_frame, slots)
+    cmd = np.zeros((2, n))  # each robot's last command, along which it advances its pose
+    for k in range(ticks):
+        t = float(times[k])
+        slots = switches.get(k, slots)
+        out_poses[k] = poses
+
+        # Each robot's pose: the newest the plant sent it, advanced by its age.
+        got = links.pose[:, k]
+        held = np.maximum(got, 0)
+        age = t - times[held]
+        has_pose = (got >= 0) & (age <= max_age)
+        seen = out_poses[held, :, robots].T
+        # One RK4 step of each robot's own age (rk4_step broadcasts its step as its inputs),
+        # as a robot process advances its pose; a pose of this tick is used as it is.
+        advanced = rk4_step(seen, cmd, d, age)  # type: ignore[arg-type]
+        mine = np.where(age > 0, advanced, seen)
+
+        inputs = np.zeros((2, n))
+        acting = np.zeros(n, dtype=bool)
+        if fol.size:
+            # Per edge: the state the follower holds from that neighbour, and whether fresh.
+            st = pub[links.state[:, k] + 1, send]
+            st_age = t - st[:, 0]
+            w = np.where(st_age <= max_age, weight, 0.0)
+            able = (np.add.reduceat(w, starts) > 0) & has_pose[fol]
+            # A follower without a fresh state brakes: its consensus (taken over its stale
+            # states, to keep every sum positive) is not used.
+            w = np.where(able[recv], w, weight)
+            src_points, src_frames = extrapolate(st[:, 1:3], st[:, 3:5], st[:, 5:8].T, st_age)
+            ref = edge_consensus_reference(
+                starts, w, src_points, st[:, 8:10], src_frames, slots[fol], d
+            )
+            u_fol, _ = follower_inputs(mine[:, fol], ref, law, d)
+            inputs[:, fol] = np.where(able, u_fol, 0.0)
+            who = fol[able]
+            acting[who] = True
+            est_frame[:, who] = ref.frames[:, able]
+            est_ref[who] = ref.points[able]
+        if has_pose[lead]:
+            inputs[:, lead] = path(mine[:, lead], t)
+            acting[lead] = True
+        inputs = saturate(inputs, v_max, w_max)
+        if has_pose[lead]:
+            est_frame[:, lead] = (mine[2, lead], inputs[0, lead], inputs[1, lead])
+            est_ref[lead] = mine[:2, lead]
+        est_stamp[acting] = t
+        out_inputs[k] = inputs
+        cmd = inputs
+
+        # What each robot publishes at tick k (a robot that braked: its last estimate; its
+        # pose as it believes it, or its start pose without one).
+        if by_reference:
+            point, vel = est_ref, slot_velocity(est_frame, slots, d)
+        else:
+            shown = np.where(has_pose, mine, start)
+            point, vel = shown[:2].T, point_velocity(shown[2], inputs[0], inputs[1], d).T
+        _publish(pub[k + 1], est_stamp, point, vel, est_frame, slots)
+
+        # The plant: the newest command it holds, unless older than max_age.
+        got = links.command[:, k]
+        held = np.maximum(got, 0)
+        fresh = (got >= 0) & (t - times[held] <= max_age)
+        applied = saturate(np.where(fresh, out_inputs[held, :, robots].T, 0.0), v_max, w_max)
+        for _ in range(scenario.substeps):
+            poses = rk4_step(poses, applied, d, scenario.physics_dt)
+    return times, out_poses, out_inputs
+
+
+SCALAR_MAX = 32
+"""Teams of at most this many robots run the network model on the scalar fast path
+(:func:`_run_network_scalar`, plain floats: numpy's per-call overhead on arrays of a few
+robots is most of a vectorised tick); larger ones on the numpy reference
+(:func:`_run_network_numpy`), whose cost per tick grows slowly with the team."""
+
+
+def _run_network(scenario: Scenario) -> Trajectory:
+    """The network model (:func:`_run_network_numpy`'s rules), on the scalar fast path for
+    teams of at most :data:`SCALAR_MAX` robots (a test holds the two to 1e-12)."""
+    if len(scenario.robots) <= SCALAR_MAX:
+        return _run_network_scalar(scenario)
+    return _run_network_numpy(scenario)
+
+
+def _run_network_scalar(scenario: Scenario) -> Trajectory:
+    """:func:`_run_network_numpy` robot by robot in plain floats
+    (:mod:`gcf_mesh.core.scalar`, as a robot process computes its tick), operation for
+    operation in the reference's order."""
+    n = len(scenario.robots)
+    dt, d, max_age = scenario.dt, scenario.d, scenario.max_age
+    lead = scenario.index(scenario.path_leader)
+    fol = np.array([i for i in range(n) if i != lead], dtype=np.intp)
+    phases = formations_in_force(scenario)
+    switches = {k: p.slot_array().tolist() for k, p in phases[1:]}
+    slots: list[list[float]] = scenario.slot_array().tolist()
+    v_max = [float(r.v_max) for r in scenario.robots]
+    w_max = [float(r.omega_max) for r in scenario.robots]
+    law = _scalar_law(scenario)
+    path = build_leader_law(scenario)
+    by_reference = _gains(scenario).consensus == "reference"
+    ticks = scenario.steps + 1
+    times: list[float] = (dt * np.arange(ticks, dtype=float)).tolist()
+    links = _link_schedules(scenario, fol, ticks)
+    pose_rows = links.pose.T.tolist()
+    command_rows = links.command.T.tolist()
+    state_rows = links.state.T.tolist()
+    # Per follower: (its index, its edges (edge, sender, weight)).
+    edges: list[tuple[int, list[tuple[int, int, float]]]] = [(int(i), []) for i in fol]
+    for e, (r, j, w) in enumerate(
+        zip(links.receiver.tolist(), links.sender.tolist(), links.weight.tolist(), strict=True)
+    ):
+        edges[r][1].append((e, j, w))
+    substeps, physics_dt = scenario.substeps, scenario.physics_dt
+    wrap, rk4, clip = scalar.wrap_angle, scalar.rk4_pose, scalar.clip
+
+    start: list[tuple[float, float, float]] = [
+        (float(x), float(y), float(th)) for x, y, th in scenario.start_poses().T.tolist()
+    ]
+    poses = list(start)
+    out_poses: list[list[tuple[float, float, float]]] = []
+    out_inputs: list[list[tuple[float, float]]] = []
+    # Every state each robot published, by tick + 1 (row 0: its start announcement), as
+    # _STATE's fields.
+    est_stamp = [-dt] * n
+    est_frame: list[tuple[float, float, float]] = [(p[2], 0.0, 0.0) for p in start]
+    est_ref: list[tuple[float, float]] = [(p[0], p[1]) for p in start]
+    pub: list[list[tuple[float, ...]]] = [
+        [(-dt, p[0], p[1], 0.0, 0.0, p[2], 0.0, 0.0, *slots[i]) for i, p in enumerate(start)]
+    ]
+    cmd: list[tuple[float, float]] = [(0.0, 0.0)] * n
+    for k in range(ticks):
+        t = times[k]
+        slots = switches.get(k, slots)
+        out_poses.append(poses)
+
+        # Each robot's pose: the newest the plant sent it, advanced by its age.
+        mine: list[tuple[float, float, float] | None] = [None] * n
+        for i, got in enumerate(pose_rows[k]):
+            if got < 0:
+                continue
+            age = t - times[got]
+            if age <= max_age:
+                x, y, th = out_poses[got][i]
+                mine[i] = rk4(x, y, th, cmd[i][0], cmd[i][1], d, age) if age > 0 else (x, y, th)
+
+        inputs: list[tuple[float, float]] = [(0.0, 0.0)] * n
+        row = state_rows[k] if state_rows else []
+        for i, mine_edges in edges:
+            pose = mine[i]
+            if pose is None:
+                continue
+            sources: list[scalar.Source] = []
+            for e, j, w in mine_edges:
+                st = pub[row[e] + 1][j]
+                age = t - st[0]
+                if age <= max_age:
+                    sources.append(
+                        (
+                            w,
+                            st[1] + st[3] * age,
+                            st[2] + st[4] * age,
+                            st[8],
+                            st[9],
+                            wrap(st[5] + st[7] * age),
+                            st[6],
+                            st[7],
+                        )
+                    )
+            if not sources:
+                continue
+            (v, w_), frame, ref = scalar.follower_inputs(
+                pose, sources, slots[i][0], slots[i][1], law, d
+            )
+            inputs[i] = (clip(v, v_max[i]), clip(w_, w_max[i]))
+            est_stamp[i], est_frame[i], est_ref[i] = t, frame, ref
+        pose = mine[lead]
+        if pose is not None:
+            v, w_ = path(pose, t)
+            u = (clip(float(v), v_max[lead]), clip(float(w_), w_max[lead]))
+            inputs[lead] = u
+            est_stamp[lead], est_frame[lead] = t, (pose[2], u[0], u[1])
+            est_ref[lead] = (pose[0], pose[1])
+        out_inputs.append(inputs)
+        cmd = inputs
+
+        # What each robot publishes at tick k (a robot that braked: its last estimate; its
+        # pose as it believes it, or its start pose without one).
+        states: list[tuple[float, ...]] = []
+        for i in range(n):
+            sx, sy = slots[i]
+            frame = est_frame[i]
+            if by_reference:
+                px, py = est_ref[i]
+                vx, vy = scalar.slot_velocity(frame, sx, sy, d)
+            else:
+                shown = mine[i] or start[i]
+                px, py = shown[0], shown[1]
+                vx, vy = scalar.point_velocity(shown[2], inputs[i][0], inputs[i][1], d)
+            states.append((est_stamp[i], px, py, vx, vy, *frame, sx, sy))
+        pub.append(states)
+
+        # The plant: the newest command it holds, unless older than max_age.
+        moved = []
+        for i, got in enumerate(command_rows[k]):
+            v = w_ = 0.0
+            if got >= 0 and t - times[got] <= max_age:
+                v, w_ = out_inputs[got][i]
+            v, w_ = clip(v, v_max[i]), clip(w_, w_max[i])
+            x, y, th = poses[i]
+            for _ in range(substeps):
+                x, y, th = rk4(x, y, th, v, w_, d, physics_dt)
+            moved.append((x, y, th))
+        poses = moved
+    return (
+        np.array(times),
+        np.array(out_poses, dtype=float).transpose(0, 2, 1).copy(),
+        np.array(out_inputs, dtype=float).transpose(0, 2, 1).copy(),
+    )
+
+
+def _scalar_law(scenario: Scenario) -> scalar.ScalarLaw:
+    """The scalar twin of :func:`build_tracking_law`."""
+    c = _gains(scenario)
+    if c.law == "gcf":
+        return scalar.scalar_gcf_law(c.k_x, c.k_y, c.k_theta, c.k_a, c.k_b, scenario.d)
+    return scalar.scalar_kanayama_law(c.k_x, c.k_y, c.k_theta)
+
+
+_STATE_FIELDS = 10
+"""A published state as the simulator keeps it: ``stamp [s], point (x, y) [m], its velocity
+(vx, vy) [m/s], frame (theta_F, v_F, omega_F), slot (x, y) [m]``."""
+
+
+def _publish(
+    row: FloatArray,
+    stamp: FloatArray,
+    point: FloatArray,
+    vel: FloatArray,
+    frame: FloatArray,
+    slots: FloatArray,
+) -> None:
+    """Write every robot's state into ``row`` ``(N, _STATE_FIELDS)``: ``stamp`` ``(N,)``,
+    ``point`` and ``vel`` ``(N, 2)``, ``frame`` ``(3, N)``, ``slots`` ``(N, 2)``."""
+    row[:, 0] = stamp
+    row[:, 1:3] = point
+    row[:, 3:5] = vel
+    row[:, 5:8] = frame.T
+    row[:, 8:10] = slots
+
+
+@dataclass(frozen=True)
+class _Links:
+    """Every emulated link of a run, decided in advance (:mod:`gcf_mesh.netem.schedule`):
+    the newest message each receiver holds at each tick (the tick it was sent; -1: none).
+
+    ``pose`` ``(N, T)``: robot ``i``'s from the plant; ``command`` ``(N, T)``: the plant's
+    from robot ``i``; ``state`` ``(E, T)``: per edge ``e`` of the followers' graph, follower
+    ``fol[receiver[e]]``'s from robot ``sender[e]`` (indices), of weight ``weight[e]``; the
+    edges are grouped by follower, ``starts`` ``(M,)`` each one's first."""
+
+    pose: NDArray[np.int64]
+    command: NDArray[np.int64]
+    state: NDArray[np.int64]
+    receiver: NDArray[np.intp]
+    sender: NDArray[np.intp]
+    weight: FloatArray
+    starts: NDArray[np.intp]
+
+
+def _link_schedules(scenario: Scenario, fol: NDArray[np.intp], ticks: int) -> _Links:
+    net, seed, dt, ids = scenario.network, scenario.seed, scenario.dt, scenario.ids
+
+    def newest(source: int | str, target: int | str, min_ticks: int) -> NDArray[np.int64]:
+        delivered, delay = link_decisions(
+            net.link(source, target), seed, link_name(source, target), ticks
+        )
+        return newest_usable(lockstep_arrivals(delivered, delay, dt, min_ticks), ticks)
+
+    pose = np.array([newest(PLANT, rid, 0) for rid in ids]).reshape(len(ids), ticks)
+    command = np.array([newest(rid, PLANT, 0) for rid in ids]).reshape(len(ids), ticks)
+    receiver, sender, weight, state = [], [], [], []
+    adjacency = scenario.adjacency
+    for row, i in enumerate(fol):
+        for j in np.flatnonzero(adjacency[i]):
+            receiver.append(row)
+            sender.append(int(j))
+            weight.append(float(adjacency[i, j]))
+            state.append(newest(ids[j], ids[i], 1))
+    return _Links(
+        pose=pose,
+        command=command,
+        state=np.array(state, dtype=np.int64).reshape(len(state), ticks),
+        receiver=np.array(receiver, dtype=np.intp),
+        sender=np.array(sender, dtype=np.intp),
+        weight=np.array(weight, dtype=float),
+        starts=np.searchsorted(receiver, np.arange(fol.size)).astype(np.intp),
     )
 
 

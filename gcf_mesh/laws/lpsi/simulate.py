@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from gcf_mesh.core.kinematics import point_velocity, rk4_step, saturate, wrap_angle
 from gcf_mesh.core.lpsi import lpsi_inputs, lpsi_value, slot_separation_bearing
-from gcf_mesh.laws.base import Run
+from gcf_mesh.laws.base import Run, require_ideal_network
 from gcf_mesh.laws.formation import build_leader_law
 from gcf_mesh.laws.lpsi.gains import LpsiControllerSpec
 from gcf_mesh.laws.slots import (
@@ -65,6 +65,7 @@ def simulate_lpsi(spec: RunSpec) -> Run:
     """Run ``spec`` in process (see the module docstring); ``error`` is ``e_f`` (Eq. 32)
     against the true slots, ``value`` l-psi's ``V``."""
     s, c = _gains(spec)
+    require_ideal_network(s, "lpsi")
     n, dt, d = len(s.robots), s.dt, s.d
     lead = s.index(s.path_leader)
     fol = followers_of(s)

@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from gcf_mesh.core.kinematics import rk4_step, saturate
 from gcf_mesh.core.pfc import create_pfc_law, pfc_error, ring_point_velocity, unicycle_inputs
-from gcf_mesh.laws.base import Run
+from gcf_mesh.laws.base import Run, require_ideal_network
 from gcf_mesh.laws.pfc.scenario import PfcScenario
 from gcf_mesh.scenario import RunSpec
 
@@ -27,6 +27,7 @@ def simulate_pfc(spec: RunSpec) -> Run:
     if not isinstance(spec, PfcScenario):
         raise TypeError("simulate_pfc runs PFC scenarios")
     s = spec
+    require_ideal_network(s, "pfc")
     n = len(s.robots)
     order = s.order
     law = create_pfc_law(s.k_r, s.k_theta)

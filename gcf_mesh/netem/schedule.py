@@ -1,0 +1,133 @@
+"""A link's whole run of lockstep decisions at once, for the in-process simulator.
+
+In lockstep a link's ``n``-th message is the sender's message of tick ``n`` (every node
+sends one per tick, in tick order), and its fate depends only on the run seed, the link's
+name and ``n`` (:class:`~gcf_mesh.netem.link.LinkModel`). So the simulator can decide every
+message of a run before it starts, in a few numpy calls per link, instead of one Python call
+per message and tick. :func:`link_decisions` draws exactly the random stream
+:meth:`LinkModel.decide <gcf_mesh.netem.link.LinkModel.decide>` draws, block by block, and
+applies the same comparisons in the same floating point (a unit test holds the two equal,
+decision for decision); :func:`lockstep_arrivals` applies the runtime's rounding of a delay
+to ticks (:meth:`gcf_mesh.nodes.runtime.LinkIn.offer_at_tick`); :func:`newest_usable`
+gives, per tick, the newest message a receiver holds (receivers keep the newest by tick, a
+late old message never replacing a newer one).
+
+Pure and seeded like the rest of :mod:`gcf_mesh.netem`; imports numpy (the simulator's side,
+never a robot process's).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcf_mesh.netem.link import _BLOCK, LinkConfig, link_seed
+
+__all__ = ["TICK_EPSILON", "link_decisions", "lockstep_arrivals", "newest_usable"]
+
+TICK_EPSILON = 1e-9
+"""What :meth:`gcf_mesh.nodes.runtime.LinkIn.offer_at_tick` subtracts from ``delay / dt``
+before rounding up, so that a delay of an exact multiple of ``dt`` does not round up through
+float noise."""
+
+NEVER = np.iinfo(np.int64).max
+"""The arrival tick of a lost message."""
+
+
+def link_decisions(
+    config: LinkConfig, seed: int, link: str, count: int
+) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """The first ``count`` decisions ``LinkModel(config, seed, link).decide()`` makes.
+
+    Parameters
+    ----------
+    config : LinkConfig
+        The link's behaviour.
+    seed : int
+        Run seed.
+    link : str
+        Link name (``"robot/2->robot/1"``, ``"plant->robot/1"``, ``"robot/1->plant"``).
+    count : int
+        Messages, >= 0.
+
+    Returns
+    -------
+    delivered : ndarray of bool, shape (count,)
+        False where the message is lost.
+    delay : ndarray of float, shape (count,)
+        Its delay [s] (>= 0; meaningful where delivered). An ideal link delivers everything
+        at once and draws nothing.
+    """
+    if count < 0:
+        raise ValueError(f"count must be >= 0, got {count}")
+    if config.ideal:
+        return np.ones(count, dtype=bool), np.zeros(count)
+    rng = np.random.Generator(np.random.PCG64(link_seed(seed, link)))
+    blocks = -(-count // _BLOCK)
+    uniforms = np.empty((blocks * _BLOCK, 3))
+    delays = np.empty(blocks * _BLOCK)
+    # Block by block, in LinkModel._refill's order: 256 x 3 uniforms, then 256 jitter draws.
+    for b in range(blocks):
+        part = slice(b * _BLOCK, (b + 1) * _BLOCK)
+        uniforms[part] = rng.random((_BLOCK, 3))
+        if config.jitter_dist == "normal":
+            jitter = rng.standard_normal(_BLOCK)
+        else:
+            jitter = rng.uniform(-1.0, 1.0, _BLOCK)
+        delays[part] = np.maximum(config.latency + config.jitter * jitter, 0.0)
+    uniforms, delays = uniforms[:count], delays[:count]
+    lost = uniforms[:, 1] < config.loss
+    burst = config.burst
+    if burst is not None:
+        # The Gilbert-Elliott chain steps before every message: sequential, in plain floats.
+        bad = False
+        in_bad = np.empty(count, dtype=bool)
+        p_gb, p_bg = burst.p_good_to_bad, burst.p_bad_to_good
+        for n, u in enumerate(uniforms[:, 0].tolist()):
+            bad = not (u < p_bg) if bad else u < p_gb
+            in_bad[n] = bad
+        lost |= uniforms[:, 2] < np.where(in_bad, burst.loss_bad, burst.loss_good)
+    return ~lost, delays
+
+
+def lockstep_arrivals(
+    delivered: NDArray[np.bool_], delay: NDArray[np.float64], dt: float, min_ticks: int
+) -> NDArray[np.int64]:
+    """The tick at which a lockstep receiver can use each message: message ``n`` (sent at
+    tick ``n``) at ``n + max(min_ticks, ceil(delay / dt - TICK_EPSILON))``, as
+    :meth:`~gcf_mesh.nodes.runtime.LinkIn.offer_at_tick` queues it; :data:`NEVER` if lost.
+
+    Parameters
+    ----------
+    delivered, delay : ndarray, shape (count,)
+        From :func:`link_decisions`; ``delay`` [s].
+    dt : float
+        Control period [s].
+    min_ticks : int
+        A robot's state is usable a tick after it was sent at the earliest (1); a pose or a
+        command within the tick it was sent (0).
+    """
+    lag = np.maximum(np.ceil(delay / dt - TICK_EPSILON), min_ticks).astype(np.int64)
+    ticks = np.arange(delivered.size, dtype=np.int64) + lag
+    return np.where(delivered, ticks, NEVER)
+
+
+def newest_usable(arrivals: NDArray[np.int64], ticks: int) -> NDArray[np.int64]:
+    """For every tick ``k < ticks``, the newest message (by the tick it was sent) that has
+    arrived by ``k``; -1 where none has.
+
+    Parameters
+    ----------
+    arrivals : ndarray of int, shape (count,)
+        :func:`lockstep_arrivals`.
+    ticks : int
+        Ticks of the run.
+
+    Returns
+    -------
+    ndarray of int, shape (ticks,)
+    """
+    best = np.full(ticks, -1, dtype=np.int64)
+    sent = np.flatnonzero(arrivals < ticks)
+    np.maximum.at(best, arrivals[sent], sent)
+    return np.maximum.accumulate(best)

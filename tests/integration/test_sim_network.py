@@ -1,0 +1,74 @@
+"""``gcf-mesh sim`` equals ``gcf-mesh up --clock lockstep`` on a delayed, lossy, bursty
+network, per link: real processes, real Zenoh on 127.0.0.1, every recorded pose of every
+tick against the simulator's to 1e-9, and the convergence time."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import gcf_mesh.api as gm
+from gcf_mesh.laws import law_of, load_scenario
+from tests.integration.conftest import scenario_file
+
+pytestmark = pytest.mark.integration
+
+NETWORK = {
+    "default": {
+        "latency": 0.05,
+        "jitter": 0.01,
+        "loss": 0.1,
+        "burst": {"p_good_to_bad": 0.02, "p_bad_to_good": 0.4, "loss_bad": 0.8},
+    },
+    "links": [
+        {"from": "plant", "to": 2, "latency": 0.12, "jitter": 0.03},
+        {"from": 3, "to": "plant", "latency": 0.0, "loss": 0.3},
+        {"from": 1, "to": 4, "latency": 0.2, "jitter_dist": "uniform", "jitter": 0.05},
+    ],
+}
+
+
+@pytest.mark.parametrize(
+    "controller",
+    [{"law": "gcf"}, {"law": "kanayama", "consensus": "position"}],
+    ids=["gcf", "kanayama-position"],
+)
+def test_sim_equals_lockstep_up_on_a_lossy_delayed_network(
+    up: Any, tmp_path: Path, controller: dict[str, str]
+) -> None:
+    path = scenario_file(
+        tmp_path,
+        "fig09_triangle.yaml",
+        f"net-{controller['law']}",
+        seed=5,
+        time={"duration": 4.0},
+        convergence={"hold": None},
+        network=NETWORK,
+        controller=controller,
+        clock={"mode": "lockstep"},
+    )
+    u = up(path, run=f"net-{controller['law']}")
+    rc, summary, err = u.finish()
+    assert rc in (0, 1), err  # converged or not: the comparison is what matters
+    assert summary is not None
+    spec = load_scenario(path)
+    run = law_of(spec).simulate(spec)
+    poses = gm.read_recording(u.runs_dir / f"{u.run}.mcap").arrays("pose")
+    steps = spec.steps
+    mine = poses.ticks <= steps
+    assert poses.ticks[mine].tolist() == list(range(steps + 1))  # every tick recorded
+    assert poses.present[mine].all()
+    order = [spec.index(int(rid)) for rid in poses.robot_ids]
+    recorded = poses.values[mine].transpose(0, 2, 1)  # (T, 3, N), robots by id
+    assert np.allclose(recorded, run.poses[:, :, order], atol=1e-9, rtol=0.0)
+    if run.convergence_time is None:
+        assert summary["convergence_time"] is None
+    else:
+        assert summary["convergence_time"] == pytest.approx(run.convergence_time)
+    # The links were what the scenario says: lossy, and the sim's network did something.
+    links = summary["links"]
+    assert sum(int(v["dropped"]) for v in links.values()) > 0
+    assert int(links["robot/3->plant"]["dropped"]) > int(links["robot/1->plant"]["dropped"])
