@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from gcf_mesh.netem.link import _BLOCK, LinkConfig, link_seed
 
-__all__ = ["TICK_EPSILON", "link_decisions", "lockstep_arrivals", "newest_usable"]
+__all__ = ["NEVER", "TICK_EPSILON", "link_decisions", "lockstep_arrivals", "newest_usable"]
 
 TICK_EPSILON = 1e-9
 """What :meth:`gcf_mesh.nodes.runtime.LinkIn.offer_at_tick` subtracts from ``delay / dt``
@@ -91,7 +91,10 @@ def link_decisions(
 
 
 def lockstep_arrivals(
-    delivered: NDArray[np.bool_], delay: NDArray[np.float64], dt: float, min_ticks: int
+    delivered: NDArray[np.bool_],
+    delay: NDArray[np.float64],
+    dt: float,
+    min_ticks: int | NDArray[np.int64],
 ) -> NDArray[np.int64]:
     """The tick at which a lockstep receiver can use each message: message ``n`` (sent at
     tick ``n``) at ``n + max(min_ticks, ceil(delay / dt - TICK_EPSILON))``, as
@@ -99,16 +102,20 @@ def lockstep_arrivals(
 
     Parameters
     ----------
-    delivered, delay : ndarray, shape (count,)
-        From :func:`link_decisions`; ``delay`` [s].
+    delivered, delay : ndarray, shape (..., count)
+        From :func:`link_decisions` (one link, or one row per link); ``delay`` [s].
     dt : float
         Control period [s].
-    min_ticks : int
+    min_ticks : int or ndarray of int broadcasting against ``delay``
         A robot's state is usable a tick after it was sent at the earliest (1); a pose or a
         command within the tick it was sent (0).
+
+    Returns
+    -------
+    ndarray of int, shape (..., count)
     """
     lag = np.maximum(np.ceil(delay / dt - TICK_EPSILON), min_ticks).astype(np.int64)
-    ticks = np.arange(delivered.size, dtype=np.int64) + lag
+    ticks = np.arange(delivered.shape[-1], dtype=np.int64) + lag
     return np.where(delivered, ticks, NEVER)
 
 
@@ -116,18 +123,31 @@ def newest_usable(arrivals: NDArray[np.int64], ticks: int) -> NDArray[np.int64]:
     """For every tick ``k < ticks``, the newest message (by the tick it was sent) that has
     arrived by ``k``; -1 where none has.
 
+    The newest message usable at ``k`` is the largest ``n`` whose suffix minimum of arrivals
+    (the earliest arrival of message ``n`` or any later one) is at most ``k``; the suffix
+    minima rise with ``n``, so that ``n`` is the count of suffix minima ``<= k``, less one:
+    one histogram and a cumulative sum for every link at once.
+
     Parameters
     ----------
-    arrivals : ndarray of int, shape (count,)
-        :func:`lockstep_arrivals`.
+    arrivals : ndarray of int, shape (..., count)
+        :func:`lockstep_arrivals`: one link, or one row per link.
     ticks : int
         Ticks of the run.
 
     Returns
     -------
-    ndarray of int, shape (ticks,)
+    ndarray of int, shape (..., ticks)
     """
-    best = np.full(ticks, -1, dtype=np.int64)
-    sent = np.flatnonzero(arrivals < ticks)
-    np.maximum.at(best, arrivals[sent], sent)
-    return np.maximum.accumulate(best)
+    shape = arrivals.shape[:-1]
+    count = arrivals.shape[-1]
+    if count == 0:
+        return np.full((*shape, ticks), -1, dtype=np.int64)
+    rows = arrivals.reshape(-1, count)
+    links = rows.shape[0]
+    # An arrival at or beyond the run's end counts as `ticks` (never, within the run).
+    suffix = np.minimum.accumulate(np.minimum(rows, ticks)[:, ::-1], axis=1)[:, ::-1]
+    offset = (np.arange(links, dtype=np.int64) * (ticks + 1))[:, None]
+    counts = np.bincount((suffix + offset).ravel(), minlength=links * (ticks + 1))
+    newest = np.cumsum(counts.reshape(links, ticks + 1), axis=1)[:, :ticks] - 1
+    return newest.reshape(*shape, ticks)

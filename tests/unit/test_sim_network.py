@@ -24,7 +24,7 @@ from gcf_mesh.laws import LAWS, law_of, load_scenario, parse_scenario, with_opti
 from gcf_mesh.laws.gcf import simulate as gcf_sim
 from gcf_mesh.messages import Control, encode
 from gcf_mesh.netem import GilbertElliott, LinkConfig, LinkModel
-from gcf_mesh.netem.schedule import link_decisions, lockstep_arrivals, newest_usable
+from gcf_mesh.netem.schedule import NEVER, link_decisions, lockstep_arrivals, newest_usable
 from gcf_mesh.nodes.plant import PlantNode
 from gcf_mesh.nodes.robot import RobotNode
 from gcf_mesh.nodes.runtime import LinkIn, StopFlag
@@ -94,6 +94,21 @@ def test_a_delay_of_whole_ticks_does_not_round_up_and_nothing_arrives_before_it_
     assert newest_usable(np.array([4, 1, 2]), 6).tolist() == [-1, 1, 2, 2, 2, 2]
     with pytest.raises(ValueError, match="count"):
         link_decisions(LOSSY, 0, "x", -1)
+
+
+def test_newest_usable_equals_the_definition_on_random_arrivals() -> None:
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        count, ticks = int(rng.integers(0, 30)), int(rng.integers(1, 40))
+        arrivals = np.arange(count) + rng.integers(0, 8, count)
+        arrivals[rng.random(count) < 0.3] = NEVER
+        expected = [
+            max((n for n in range(count) if arrivals[n] <= k), default=-1) for k in range(ticks)
+        ]
+        assert newest_usable(arrivals, ticks).tolist() == expected
+    rows = np.stack([np.arange(10) + rng.integers(0, 5, 10) for _ in range(3)])
+    assert newest_usable(rows, 12).tolist() == [newest_usable(r, 12).tolist() for r in rows]
+    assert newest_usable(np.zeros((0, 5), dtype=np.int64), 7).shape == (0, 7)
 
 
 # --- The simulator equals a lockstep mesh -----------------------------------------------
@@ -206,6 +221,42 @@ def test_sim_equals_a_lockstep_mesh_at_every_tick(
     assert not np.allclose(ideal.poses[ticks], run.poses[ticks], atol=1e-3)
 
 
+@pytest.mark.parametrize(
+    ("name", "options", "switching"),
+    [
+        ("lossy, bursty, per link", {}, False),
+        ("states 2 ticks late", {"consensus": "position"}, False),
+        ("lossy", {"law": "kanayama", "consensus": "position"}, False),
+        ("lossy", {}, True),
+    ],
+)
+def test_the_scalar_fast_path_equals_the_numpy_reference(
+    name: str, options: dict[str, str], switching: bool
+) -> None:
+    base = _fig8_switching() if switching else load_scenario(FIG8)
+    s = _with(base, NETWORKS[name], **options)  # type: ignore[arg-type]
+    ref_times, ref_poses, ref_inputs = gcf_sim._run_network_numpy(s)
+    times, poses, inputs = gcf_sim._run_network_scalar(s)
+    assert np.array_equal(times, ref_times)
+    assert np.allclose(poses, ref_poses, atol=1e-12, rtol=0.0)
+    assert np.allclose(inputs, ref_inputs, atol=1e-12, rtol=0.0)
+    # Braking is decided the same way (exact zeros in the same places).
+    assert np.array_equal(inputs == 0.0, ref_inputs == 0.0)
+
+
+def test_the_fast_path_runs_small_teams_and_the_reference_large_ones(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    s = _with(load_scenario(FIG8), NETWORKS["lossy"])  # type: ignore[arg-type]
+    ran: list[str] = []
+    monkeypatch.setattr(gcf_sim, "_run_network_scalar", lambda _: ran.append("scalar"))
+    monkeypatch.setattr(gcf_sim, "_run_network_numpy", lambda _: ran.append("numpy"))
+    gcf_sim._run_network(s)
+    monkeypatch.setattr(gcf_sim, "SCALAR_MAX", len(s.ids) - 1)
+    gcf_sim._run_network(s)
+    assert ran == ["scalar", "numpy"]
+
+
 # --- What the model does with lost, old and too old states --------------------------------
 
 
@@ -287,9 +338,10 @@ def test_the_ideal_network_runs_todays_simulator_and_the_network_model_agrees_wi
     _, poses, inputs = gcf_sim._run_ideal(s)
     # The network model on the ideal network: the same run (its ages are t_k - t_(k-1)
     # rather than dt exactly, and its sums run over edges: rounding only).
-    _, net_poses, net_inputs = gcf_sim._run_network(s)
-    assert np.allclose(net_poses, poses, atol=1e-12, rtol=0.0)
-    assert np.allclose(net_inputs, inputs, atol=1e-12, rtol=0.0)
+    for model in (gcf_sim._run_network_numpy, gcf_sim._run_network_scalar):
+        _, net_poses, net_inputs = model(s)
+        assert np.allclose(net_poses, poses, atol=1e-12, rtol=0.0), model
+        assert np.allclose(net_inputs, inputs, atol=1e-12, rtol=0.0), model
 
     def refuse(_: Scenario) -> None:
         raise AssertionError("the network model ran on an ideal network")

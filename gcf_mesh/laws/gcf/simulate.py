@@ -28,6 +28,7 @@ simulator at every tick (an integration test checks the poses to 1e-9).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -216,10 +217,13 @@ def _run_network_numpy(scenario: Scenario) -> Trajectory:
     poses = start.copy()
     out_poses = np.empty((ticks, 3, n))
     out_inputs = np.empty((ticks, 2, n))
-    # Every state each robot published, by tick + 1, as the fields of _STATE (row 0: its
-    # start announcement: start pose, zero velocity, its own heading as its formation
-    # estimate, stamp -dt); one array, so a follower's states are one gather.
-    pub = np.empty((ticks + 1, n, _STATE_FIELDS))
+    # The states each robot published, by tick + 1, as the fields of _STATE_FIELDS (row 0:
+    # its start announcement: start pose, zero velocity, its own heading as its formation
+    # estimate, stamp -dt); one array, so a follower's states are one gather. Only the last
+    # `window` rows can be fresh (a state's stamp is never after its tick): a ring of them.
+    window = _fresh_window(dt, max_age)
+    ring = window + 1
+    pub = np.empty((ring, n, _STATE_FIELDS))
     # Each robot's last estimate (stamp, frame, reference point): at first its announcement.
     est_stamp = np.full(n, -dt)
     est_frame = np.vstack((start[2], np.zeros(n), np.zeros(n)))
@@ -246,9 +250,10 @@ def _run_network_numpy(scenario: Scenario) -> Trajectory:
         acting = np.zeros(n, dtype=bool)
         if fol.size:
             # Per edge: the state the follower holds from that neighbour, and whether fresh.
-            st = pub[links.state[:, k] + 1, send]
+            sent = links.state[:, k]
+            st = pub[(sent + 1) % ring, send]
             st_age = t - st[:, 0]
-            w = np.where(st_age <= max_age, weight, 0.0)
+            w = np.where((st_age <= max_age) & (k - sent < window), weight, 0.0)
             able = (np.add.reduceat(w, starts) > 0) & has_pose[fol]
             # A follower without a fresh state brakes: its consensus (taken over its stale
             # states, to keep every sum positive) is not used.
@@ -281,7 +286,7 @@ def _run_network_numpy(scenario: Scenario) -> Trajectory:
         else:
             shown = np.where(has_pose, mine, start)
             point, vel = shown[:2].T, point_velocity(shown[2], inputs[0], inputs[1], d).T
-        _publish(pub[k + 1], est_stamp, point, vel, est_frame, slots)
+        _publish(pub[(k + 1) % ring], est_stamp, point, vel, est_frame, slots)
 
         # The plant: the newest command it holds, unless older than max_age.
         got = links.command[:, k]
@@ -343,30 +348,38 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
         (float(x), float(y), float(th)) for x, y, th in scenario.start_poses().T.tolist()
     ]
     poses = list(start)
-    out_poses: list[list[tuple[float, float, float]]] = []
-    out_inputs: list[list[tuple[float, float]]] = []
-    # Every state each robot published, by tick + 1 (row 0: its start announcement), as
-    # _STATE's fields.
+    out_poses = np.empty((ticks, n, 3))
+    out_inputs = np.empty((ticks, n, 2))
+    # What the plant sent and the robots commanded, by tick, and every state each robot
+    # published, by tick + 1 (row 0: its start announcement), as _STATE_FIELDS' fields;
+    # None once older than the window in which anything can be fresh (a state's stamp is
+    # never after its tick), so that a long run holds only that window in tuples.
+    window = _fresh_window(dt, max_age)
+    sent_poses: list[list[tuple[float, float, float]] | None] = []
+    sent_inputs: list[list[tuple[float, float]] | None] = []
     est_stamp = [-dt] * n
     est_frame: list[tuple[float, float, float]] = [(p[2], 0.0, 0.0) for p in start]
     est_ref: list[tuple[float, float]] = [(p[0], p[1]) for p in start]
-    pub: list[list[tuple[float, ...]]] = [
+    pub: list[list[tuple[float, ...]] | None] = [
         [(-dt, p[0], p[1], 0.0, 0.0, p[2], 0.0, 0.0, *slots[i]) for i, p in enumerate(start)]
     ]
     cmd: list[tuple[float, float]] = [(0.0, 0.0)] * n
     for k in range(ticks):
         t = times[k]
         slots = switches.get(k, slots)
-        out_poses.append(poses)
+        out_poses[k] = poses
+        sent_poses.append(poses)
+        if k >= window:
+            sent_poses[k - window] = sent_inputs[k - window] = pub[k - window] = None
 
         # Each robot's pose: the newest the plant sent it, advanced by its age.
         mine: list[tuple[float, float, float] | None] = [None] * n
         for i, got in enumerate(pose_rows[k]):
-            if got < 0:
+            if got < 0 or (seen := sent_poses[got]) is None:
                 continue
             age = t - times[got]
             if age <= max_age:
-                x, y, th = out_poses[got][i]
+                x, y, th = seen[i]
                 mine[i] = rk4(x, y, th, cmd[i][0], cmd[i][1], d, age) if age > 0 else (x, y, th)
 
         inputs: list[tuple[float, float]] = [(0.0, 0.0)] * n
@@ -377,7 +390,10 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
                 continue
             sources: list[scalar.Source] = []
             for e, j, w in mine_edges:
-                st = pub[row[e] + 1][j]
+                states = pub[row[e] + 1]
+                if states is None:
+                    continue
+                st = states[j]
                 age = t - st[0]
                 if age <= max_age:
                     sources.append(
@@ -406,12 +422,13 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
             inputs[lead] = u
             est_stamp[lead], est_frame[lead] = t, (pose[2], u[0], u[1])
             est_ref[lead] = (pose[0], pose[1])
-        out_inputs.append(inputs)
+        out_inputs[k] = inputs
+        sent_inputs.append(inputs)
         cmd = inputs
 
         # What each robot publishes at tick k (a robot that braked: its last estimate; its
         # pose as it believes it, or its start pose without one).
-        states: list[tuple[float, ...]] = []
+        published: list[tuple[float, ...]] = []
         for i in range(n):
             sx, sy = slots[i]
             frame = est_frame[i]
@@ -422,15 +439,15 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
                 shown = mine[i] or start[i]
                 px, py = shown[0], shown[1]
                 vx, vy = scalar.point_velocity(shown[2], inputs[i][0], inputs[i][1], d)
-            states.append((est_stamp[i], px, py, vx, vy, *frame, sx, sy))
-        pub.append(states)
+            published.append((est_stamp[i], px, py, vx, vy, *frame, sx, sy))
+        pub.append(published)
 
         # The plant: the newest command it holds, unless older than max_age.
         moved = []
         for i, got in enumerate(command_rows[k]):
             v = w_ = 0.0
-            if got >= 0 and t - times[got] <= max_age:
-                v, w_ = out_inputs[got][i]
+            if got >= 0 and (held := sent_inputs[got]) is not None and t - times[got] <= max_age:
+                v, w_ = held[i]
             v, w_ = clip(v, v_max[i]), clip(w_, w_max[i])
             x, y, th = poses[i]
             for _ in range(substeps):
@@ -439,9 +456,15 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
         poses = moved
     return (
         np.array(times),
-        np.array(out_poses, dtype=float).transpose(0, 2, 1).copy(),
-        np.array(out_inputs, dtype=float).transpose(0, 2, 1).copy(),
+        out_poses.transpose(0, 2, 1).copy(),
+        out_inputs.transpose(0, 2, 1).copy(),
     )
+
+
+def _fresh_window(dt: float, max_age: float) -> int:
+    """Ticks ``w`` such that nothing sent ``w`` or more ticks ago can be fresh at a receiver
+    (its age at least ``w dt > max_age``, a tick of margin for rounding)."""
+    return math.floor(max_age / dt) + 2
 
 
 def _scalar_law(scenario: Scenario) -> scalar.ScalarLaw:
@@ -484,38 +507,57 @@ class _Links:
     ``fol[receiver[e]]``'s from robot ``sender[e]`` (indices), of weight ``weight[e]``; the
     edges are grouped by follower, ``starts`` ``(M,)`` each one's first."""
 
-    pose: NDArray[np.int64]
-    command: NDArray[np.int64]
-    state: NDArray[np.int64]
+    pose: NDArray[np.int32]
+    command: NDArray[np.int32]
+    state: NDArray[np.int32]
     receiver: NDArray[np.intp]
     sender: NDArray[np.intp]
     weight: FloatArray
     starts: NDArray[np.intp]
 
 
+_LINK_BATCH = 256
+"""Links decided together (their draws, arrivals and newest messages in one set of array
+operations), so that the arrays in between stay small whatever the team."""
+
+
 def _link_schedules(scenario: Scenario, fol: NDArray[np.intp], ticks: int) -> _Links:
+    """Decide every emulated link of ``scenario`` for ``ticks`` ticks: the plant's link to
+    every robot, every robot's to the plant, every in-edge of every follower."""
     net, seed, dt, ids = scenario.network, scenario.seed, scenario.dt, scenario.ids
-
-    def newest(source: int | str, target: int | str, min_ticks: int) -> NDArray[np.int64]:
-        delivered, delay = link_decisions(
-            net.link(source, target), seed, link_name(source, target), ticks
-        )
-        return newest_usable(lockstep_arrivals(delivered, delay, dt, min_ticks), ticks)
-
-    pose = np.array([newest(PLANT, rid, 0) for rid in ids]).reshape(len(ids), ticks)
-    command = np.array([newest(rid, PLANT, 0) for rid in ids]).reshape(len(ids), ticks)
-    receiver, sender, weight, state = [], [], [], []
+    ends: list[tuple[int | str, int | str]] = [(PLANT, rid) for rid in ids]
+    ends += [(rid, PLANT) for rid in ids]
+    receiver, sender, weight = [], [], []
     adjacency = scenario.adjacency
     for row, i in enumerate(fol):
-        for j in np.flatnonzero(adjacency[i]):
+        neighbours = np.flatnonzero(adjacency[i])
+        if neighbours.size == 0:  # the spanning-tree check rules it out; the sums need one
+            raise ValueError(f"robot {ids[i]} hears nobody")
+        for j in neighbours:
             receiver.append(row)
             sender.append(int(j))
             weight.append(float(adjacency[i, j]))
-            state.append(newest(ids[j], ids[i], 1))
+            ends.append((ids[j], ids[i]))
+    # Poses and commands are usable within the tick they were sent; states a tick later.
+    min_ticks = np.ones((len(ends), 1), dtype=np.int64)
+    min_ticks[: 2 * len(ids)] = 0
+    # 4 bytes per link and tick are kept; the decisions are made a batch of links at a time.
+    newest = np.empty((len(ends), ticks), dtype=np.int32)
+    for first in range(0, len(ends), _LINK_BATCH):
+        batch = ends[first : first + _LINK_BATCH]
+        delivered = np.empty((len(batch), ticks), dtype=bool)
+        delay = np.empty((len(batch), ticks))
+        for n, (source, target) in enumerate(batch):
+            delivered[n], delay[n] = link_decisions(
+                net.link(source, target), seed, link_name(source, target), ticks
+            )
+        rows = slice(first, first + len(batch))
+        arrivals = lockstep_arrivals(delivered, delay, dt, min_ticks[rows])
+        newest[rows] = newest_usable(arrivals, ticks)
     return _Links(
-        pose=pose,
-        command=command,
-        state=np.array(state, dtype=np.int64).reshape(len(state), ticks),
+        pose=newest[: len(ids)],
+        command=newest[len(ids) : 2 * len(ids)],
+        state=newest[2 * len(ids) :],
         receiver=np.array(receiver, dtype=np.intp),
         sender=np.array(sender, dtype=np.intp),
         weight=np.array(weight, dtype=float),
