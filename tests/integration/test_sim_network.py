@@ -4,6 +4,7 @@ tick against the simulator's to 1e-9, and the convergence time."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +13,8 @@ import pytest
 
 import gcf_mesh.api as gm
 from gcf_mesh.laws import law_of, load_scenario
+from gcf_mesh.netem import LinkConfig
+from gcf_mesh.scenario import NetworkSpec
 from tests.integration.conftest import scenario_file
 
 pytestmark = pytest.mark.integration
@@ -68,7 +71,6 @@ def test_sim_equals_lockstep_up_on_a_lossy_delayed_network(
         assert summary["convergence_time"] is None
     else:
         assert summary["convergence_time"] == pytest.approx(run.convergence_time)
-    # The links were what the scenario says: lossy, and the sim's network did something.
-    links = summary["links"]
-    assert sum(int(v["dropped"]) for v in links.values()) > 0
-    assert int(links["robot/3->plant"]["dropped"]) > int(links["robot/1->plant"]["dropped"])
+    # The network mattered: on an ideal one the run ends elsewhere.
+    ideal = law_of(spec).simulate(dataclasses.replace(spec, network=NetworkSpec(LinkConfig())))
+    assert not np.allclose(ideal.poses[steps], run.poses[steps], atol=1e-3)

@@ -84,10 +84,11 @@ def test_newest_usable_equals_what_a_lockstep_receiver_holds(
 
 
 def test_a_delay_of_whole_ticks_does_not_round_up_and_nothing_arrives_before_it_is_sent() -> None:
-    delivered = np.ones(4, dtype=bool)
-    delay = np.array([0.0, 0.1, 0.05 * 3, 1e-12])
-    assert lockstep_arrivals(delivered, delay, 0.05, 0).tolist() == [0, 3, 5, 4]
-    assert lockstep_arrivals(delivered, delay, 0.05, 1).tolist() == [1, 3, 5, 4]
+    delivered = np.ones(5, dtype=bool)
+    # 1e-12 s is within the rounding epsilon: no tick; 0.06 s rounds up to 2 ticks.
+    delay = np.array([0.0, 0.1, 0.05 * 3, 1e-12, 0.06])
+    assert lockstep_arrivals(delivered, delay, 0.05, 0).tolist() == [0, 3, 5, 3, 6]
+    assert lockstep_arrivals(delivered, delay, 0.05, 1).tolist() == [1, 3, 5, 4, 6]
     lost = lockstep_arrivals(np.zeros(2, dtype=bool), np.zeros(2), 0.05, 0)
     assert newest_usable(lost, 5).tolist() == [-1] * 5
     # A late old message never replaces a newer one.
@@ -157,8 +158,11 @@ def _mesh(s: Scenario, ticks: int) -> np.ndarray:
 
 
 def _with(s: Scenario, network: NetworkSpec, seed: int = 3, **options: Any) -> Scenario:
-    s = dataclasses.replace(s, network=network, seed=seed)
-    return with_options(s, **options) if options else s  # type: ignore[return-value]
+    """``s`` under ``options`` (``--law``, ``--consensus``: they re-read the file's text),
+    then with ``network`` and ``seed``."""
+    if options:
+        s = with_options(s, **options)  # type: ignore[assignment]
+    return dataclasses.replace(s, network=network, seed=seed)
 
 
 def _fig8_links() -> dict[tuple[int | str, int | str], LinkConfig]:
@@ -190,7 +194,7 @@ NETWORKS = {
 def _fig8_switching() -> Scenario:
     """Fig. 8 with its formation switched to a column at 1 s."""
     data = yaml.safe_load(FIG8.read_text())
-    data["schedule"] = [{"t": 1.0, "group": "all", "formation": {"shape": "column"}}]
+    data["schedule"] = [{"t": 1.0, "group": "all", "formation": {"shape": "column", "spacing": 1.5}}]
     s = parse_scenario(yaml.safe_dump(data), "fig8-switching.yaml")
     assert isinstance(s, Scenario) and s.schedule
     return s
@@ -349,6 +353,18 @@ def test_the_ideal_network_runs_todays_simulator_and_the_network_model_agrees_wi
     monkeypatch.setattr(gcf_sim, "_run_network", refuse)
     run = gcf_sim.simulate(s)
     assert np.array_equal(run.poses, poses) and np.array_equal(run.inputs, inputs)
+
+
+def test_a_network_model_beyond_its_memory_bound_is_refused_naming_the_field(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    s = _with(load_scenario(FIG8), NETWORKS["lossy"])  # type: ignore[arg-type]
+    links = 2 * 5 + 9  # plant <-> 5 robots, and the 9 edges into Eq. 16's followers
+    monkeypatch.setattr(gcf_sim, "MAX_LINK_TICKS", links * (s.steps + 1) - 1)
+    with pytest.raises(ScenarioError, match=rf"network: .*{links} links x {s.steps + 1} ticks"):
+        gcf_sim.simulate(s)
+    monkeypatch.setattr(gcf_sim, "MAX_LINK_TICKS", links * (s.steps + 1))
+    assert gcf_sim.simulate(s).times.size == s.steps + 1
 
 
 # --- Laws whose simulator models no network ----------------------------------------------

@@ -46,6 +46,7 @@ from gcf_mesh.core.control import (
     slot_velocity,
 )
 from gcf_mesh.core.kinematics import point_velocity, rk4_step, saturate
+from gcf_mesh.errors import ScenarioError
 from gcf_mesh.laws.base import Run
 from gcf_mesh.laws.formation import build_leader_law
 from gcf_mesh.laws.gcf.gains import GcfControllerSpec
@@ -305,9 +306,36 @@ robots is most of a vectorised tick); larger ones on the numpy reference
 (:func:`_run_network_numpy`), whose cost per tick grows slowly with the team."""
 
 
+MAX_LINK_TICKS = 250_000_000
+"""Most link-ticks (links x ticks) the network model decides in advance: it keeps 4 bytes
+of each (1 GB here). The scenario bounds allow far more for a dense graph (1,000 robots
+that all hear each other for 5,000 ticks: 5 x 10^9); such a file is refused."""
+
+
 def _run_network(scenario: Scenario) -> Trajectory:
     """The network model (:func:`_run_network_numpy`'s rules), on the scalar fast path for
-    teams of at most :data:`SCALAR_MAX` robots (a test holds the two to 1e-12)."""
+    teams of at most :data:`SCALAR_MAX` robots (a test holds the two to 1e-12).
+
+    Raises
+    ------
+    ScenarioError
+        If the run has more than :data:`MAX_LINK_TICKS` link-ticks (naming ``network``).
+    """
+    n = len(scenario.robots)
+    links = 2 * n + int(
+        np.count_nonzero(
+            np.delete(scenario.adjacency, scenario.index(scenario.path_leader), axis=0)
+        )
+    )
+    ticks = scenario.steps + 1
+    if links * ticks > MAX_LINK_TICKS:
+        raise ScenarioError(
+            scenario.source,
+            "network",
+            f"gcf-mesh sim decides every emulated link in advance: {links} links x {ticks} "
+            f"ticks is more than {MAX_LINK_TICKS:,} (shorten time.duration, or run it with "
+            "`gcf-mesh up`)",
+        )
     if len(scenario.robots) <= SCALAR_MAX:
         return _run_network_scalar(scenario)
     return _run_network_numpy(scenario)
