@@ -194,7 +194,8 @@ NETWORKS = {
 def _fig8_switching() -> Scenario:
     """Fig. 8 with its formation switched to a column at 1 s."""
     data = yaml.safe_load(FIG8.read_text())
-    data["schedule"] = [{"t": 1.0, "group": "all", "formation": {"shape": "column", "spacing": 1.5}}]
+    column = {"shape": "column", "spacing": 1.5}
+    data["schedule"] = [{"t": 1.0, "group": "all", "formation": column}]
     s = parse_scenario(yaml.safe_dump(data), "fig8-switching.yaml")
     assert isinstance(s, Scenario) and s.schedule
     return s
