@@ -370,7 +370,8 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
     ):
         edges[r][1].append((e, j, w))
     substeps, physics_dt = scenario.substeps, scenario.physics_dt
-    wrap, rk4, clip = scalar.wrap_angle, scalar.rk4_pose, scalar.clip
+    rk4, clip = scalar.rk4_pose, scalar.clip
+    sin, cos, atan2 = math.sin, math.cos, math.atan2
 
     start: list[tuple[float, float, float]] = [
         (float(x), float(y), float(th)) for x, y, th in scenario.start_poses().T.tolist()
@@ -416,31 +417,41 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
             pose = mine[i]
             if pose is None:
                 continue
-            sources: list[scalar.Source] = []
+            # The consensus (scalar.consensus_reference) summed as the edges are read, in
+            # its order of operations: the sources are never built.
+            deg = sin_sum = cos_sum = speed_sum = turn_sum = px = py = sx = sy = 0.0
             for e, j, w in mine_edges:
                 states = pub[row[e] + 1]
                 if states is None:
                     continue
-                st = states[j]
-                age = t - st[0]
+                _, x, y, vx, vy, theta, speed, turn, slot_x, slot_y = states[j]
+                age = t - _
                 if age <= max_age:
-                    sources.append(
-                        (
-                            w,
-                            st[1] + st[3] * age,
-                            st[2] + st[4] * age,
-                            st[8],
-                            st[9],
-                            wrap(st[5] + st[7] * age),
-                            st[6],
-                            st[7],
-                        )
-                    )
-            if not sources:
-                continue
-            (v, w_), frame, ref = scalar.follower_inputs(
-                pose, sources, slots[i][0], slots[i][1], law, d
+                    theta = _PI - (_PI - (theta + turn * age)) % _TWO_PI  # wrap_angle
+                    if theta <= -_PI:
+                        theta += _TWO_PI
+                    deg += w
+                    sin_sum += w * sin(theta)
+                    cos_sum += w * cos(theta)
+                    speed_sum += w * speed
+                    turn_sum += w * turn
+                    px += w * (x + vx * age)
+                    py += w * (y + vy * age)
+                    sx += w * slot_x
+                    sy += w * slot_y
+            if deg <= 0.0:
+                continue  # no fresh state: brake
+            own_x, own_y = slots[i]
+            theta = atan2(sin_sum, cos_sum)
+            frame = (theta, speed_sum / deg, turn_sum / deg)
+            dx, dy = own_x - sx / deg, own_y - sy / deg
+            c, s_ = cos(theta), sin(theta)
+            ref = (px / deg + (c * dx - s_ * dy), py / deg + (s_ * dx + c * dy))
+            vx, vy = scalar.slot_velocity(frame, own_x, own_y, d)
+            virtual, v_v, omega_v = scalar.virtual_leader(
+                ref[0], ref[1], vx, vy, theta, frame[2], d
             )
+            v, w_ = law(*scalar.tracking_error(pose, virtual), v_v, omega_v)
             inputs[i] = (clip(v, v_max[i]), clip(w_, w_max[i]))
             est_stamp[i], est_frame[i], est_ref[i] = t, frame, ref
         pose = mine[lead]
@@ -487,6 +498,10 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
         out_poses.transpose(0, 2, 1).copy(),
         out_inputs.transpose(0, 2, 1).copy(),
     )
+
+
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
 
 
 def _fresh_window(dt: float, max_age: float) -> int:
