@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -62,13 +63,19 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--duration", type=float, default=30.0)
     parser.add_argument("--robots", default="10,100", help="comma-separated team sizes")
+    parser.add_argument("--mode", default="grouped", help="topology: grouped or flat")
+    parser.add_argument(
+        "--paths",
+        action="store_true",
+        help="also time the network model's scalar fast path and numpy reference apart",
+    )
     args = parser.parse_args()
     print(
         f"{'robots':>6} {'network':>13} {'sim s':>6} {'best wall s':>11} {'RTF':>8} "
         f"{'setup s':>8} {'target':>7}  converged"
     )
     for n in (int(x) for x in args.robots.split(",")):
-        base = generated_scenario(n, duration=args.duration)
+        base = generated_scenario(n, duration=args.duration, mode=args.mode)
         for name, net in NETWORKS.items():
             s = dataclasses.replace(base, network=net)
             best, converged = _best(s, args.repeat)
@@ -79,7 +86,17 @@ def main() -> int:
                 f"{s.duration / best:>7.0f}x {setup} {target}  {converged}",
                 flush=True,
             )
+            if args.paths and not net.ideal:
+                for path in (gcf_sim._run_network_scalar, gcf_sim._run_network_numpy):
+                    wall = min(_wall(path, s) for _ in range(args.repeat))
+                    print(f"{'':>6} {path.__name__:>24} {s.duration / wall:>7.0f}x", flush=True)
     return 0
+
+
+def _wall(run: Callable[[Scenario], object], s: Scenario) -> float:
+    t0 = time.perf_counter()
+    run(s)
+    return time.perf_counter() - t0
 
 
 if __name__ == "__main__":

@@ -249,7 +249,7 @@ def test_the_scalar_fast_path_equals_the_numpy_reference(
     assert np.array_equal(inputs == 0.0, ref_inputs == 0.0)
 
 
-def test_the_fast_path_runs_small_teams_and_the_reference_large_ones(
+def test_the_fast_path_runs_few_links_and_the_reference_many(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     s = _with(load_scenario(FIG8), NETWORKS["lossy"])  # type: ignore[arg-type]
@@ -257,7 +257,7 @@ def test_the_fast_path_runs_small_teams_and_the_reference_large_ones(
     monkeypatch.setattr(gcf_sim, "_run_network_scalar", lambda _: ran.append("scalar"))
     monkeypatch.setattr(gcf_sim, "_run_network_numpy", lambda _: ran.append("numpy"))
     gcf_sim._run_network(s)
-    monkeypatch.setattr(gcf_sim, "SCALAR_MAX", len(s.ids) - 1)
+    monkeypatch.setattr(gcf_sim, "SCALAR_LINKS", 2 * 5 + 9 - 1)  # Fig. 8 has 19 links
     gcf_sim._run_network(s)
     assert ran == ["scalar", "numpy"]
 

@@ -299,11 +299,14 @@ def _run_network_numpy(scenario: Scenario) -> Trajectory:
     return times, out_poses, out_inputs
 
 
-SCALAR_MAX = 32
-"""Teams of at most this many robots run the network model on the scalar fast path
+SCALAR_LINKS = 300
+"""Runs of at most this many emulated links (every robot's two with the plant, and the
+followers' in-edges) run the network model on the scalar fast path
 (:func:`_run_network_scalar`, plain floats: numpy's per-call overhead on arrays of a few
-robots is most of a vectorised tick); larger ones on the numpy reference
-(:func:`_run_network_numpy`), whose cost per tick grows slowly with the team."""
+robots is most of a vectorised tick, and the scalar path's cost grows with the links);
+larger ones on the numpy reference (:func:`_run_network_numpy`), whose cost per tick grows
+slowly with them. Measured with ``tools/bench_sim.py --paths``, the two cost about the same
+at 20 robots that all hear each other (400 links) and at 32 robots in groups of 5."""
 
 
 MAX_LINK_TICKS = 250_000_000
@@ -314,7 +317,7 @@ that all hear each other for 5,000 ticks: 5 x 10^9); such a file is refused."""
 
 def _run_network(scenario: Scenario) -> Trajectory:
     """The network model (:func:`_run_network_numpy`'s rules), on the scalar fast path for
-    teams of at most :data:`SCALAR_MAX` robots (a test holds the two to 1e-12).
+    runs of at most :data:`SCALAR_LINKS` links (a test holds the two to 1e-12).
 
     Raises
     ------
@@ -336,7 +339,7 @@ def _run_network(scenario: Scenario) -> Trajectory:
             f"ticks is more than {MAX_LINK_TICKS:,} (shorten time.duration, or run it with "
             "`gcf-mesh up`)",
         )
-    if len(scenario.robots) <= SCALAR_MAX:
+    if links <= SCALAR_LINKS:
         return _run_network_scalar(scenario)
     return _run_network_numpy(scenario)
 
