@@ -214,8 +214,10 @@ def simulate(
     Raises
     ------
     ScenarioError
-        A malformed scenario file, or an option that makes the scenario invalid (names the
-        field it set, e.g. ``controller.law``).
+        A malformed scenario file, an option that makes the scenario invalid (names the
+        field it set, e.g. ``controller.law``), or a section the law's simulator cannot run:
+        an emulated ``network`` under l-psi or PFC, or one whose links x ticks exceed the
+        network model's bound (names the field, e.g. ``network.default.loss``).
     """
     spec = load_scenario(scenario) if isinstance(scenario, (str, os.PathLike)) else scenario
     spec = with_options(spec, law=law, consensus=consensus)

@@ -6,6 +6,7 @@
 
 from gcf_mesh.netem.delayline import DelayLine
 from gcf_mesh.netem.link import (
+    TICK_EPSILON,
     Decision,
     GilbertElliott,
     JitterDist,
@@ -17,6 +18,7 @@ from gcf_mesh.netem.link import (
 )
 
 __all__ = [
+    "TICK_EPSILON",
     "Decision",
     "DelayLine",
     "GilbertElliott",

@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     import numpy as np
 
 __all__ = [
+    "TICK_EPSILON",
     "Decision",
     "GilbertElliott",
     "JitterDist",
@@ -40,6 +41,13 @@ JitterDist = Literal["normal", "uniform"]
 # a microsecond of call overhead; a block of draws costs little more than one. The block layout
 # is fixed, so the sequence of decisions does not depend on how often decide() is called.
 _BLOCK = 256
+
+
+TICK_EPSILON = 1e-9
+"""What a lockstep receiver subtracts from ``delay / dt`` before rounding a delay up to whole
+ticks (:meth:`gcf_mesh.nodes.runtime.LinkIn.offer_at_tick`, and the simulator's
+:func:`gcf_mesh.netem.schedule.lockstep_arrivals`), so that a delay of an exact multiple of
+``dt`` does not round up through float noise."""
 
 
 def _check_probability(name: str, value: float) -> None:

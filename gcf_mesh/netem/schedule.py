@@ -21,14 +21,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from gcf_mesh.netem.link import _BLOCK, LinkConfig, link_seed
+from gcf_mesh.netem.link import _BLOCK, TICK_EPSILON, LinkConfig, link_seed
 
-__all__ = ["NEVER", "TICK_EPSILON", "link_decisions", "lockstep_arrivals", "newest_usable"]
-
-TICK_EPSILON = 1e-9
-"""What :meth:`gcf_mesh.nodes.runtime.LinkIn.offer_at_tick` subtracts from ``delay / dt``
-before rounding up, so that a delay of an exact multiple of ``dt`` does not round up through
-float noise."""
+__all__ = ["NEVER", "link_decisions", "lockstep_arrivals", "newest_usable"]
 
 NEVER = np.iinfo(np.int64).max
 """The arrival tick of a lost message."""

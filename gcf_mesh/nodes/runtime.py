@@ -47,7 +47,7 @@ from typing import Any, Generic, Protocol, TypeVar
 from gcf_mesh.keys import parse_robot_id
 from gcf_mesh.membership import decode_members
 from gcf_mesh.messages import LinkReport, Message, Roster, WireError, decode, encode
-from gcf_mesh.netem import DelayLine, LinkConfig, LinkModel, LinkStats
+from gcf_mesh.netem import TICK_EPSILON, DelayLine, LinkConfig, LinkModel, LinkStats
 from gcf_mesh.scenario import NetworkSpec, RunSpec, Scenario
 from gcf_mesh.transport.base import Publisher
 
@@ -534,8 +534,8 @@ class LinkIn(Generic[T]):
         decision = self.model.decide()
         if decision.delivered:
             # Round the delay to whole ticks; the tiny epsilon keeps an exact multiple of dt
-            # from rounding up through float noise.
-            lag = max(min_ticks, math.ceil(decision.delay / self.dt - 1e-9))
+            # from rounding up through float noise (the simulator rounds with the same).
+            lag = max(min_ticks, math.ceil(decision.delay / self.dt - TICK_EPSILON))
             self.line.push(item, float(tick + lag))
         return decision.delivered
 
