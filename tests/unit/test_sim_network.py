@@ -7,6 +7,7 @@ laws whose simulator models no network refuse one."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import subprocess
 import sys
 import threading
@@ -366,6 +367,27 @@ def test_a_network_model_beyond_its_memory_bound_is_refused_naming_the_field(
         gcf_sim.simulate(s)
     monkeypatch.setattr(gcf_sim, "MAX_LINK_TICKS", links * (s.steps + 1))
     assert gcf_sim.simulate(s).times.size == s.steps + 1
+
+
+def test_gcf_mesh_sim_runs_a_networked_file_as_the_simulator_does(tmp_path: Path) -> None:
+    data = yaml.safe_load(FIG8.read_text())
+    data["network"] = {"default": {"latency": 0.05, "jitter": 0.01, "loss": 0.1}}
+    path = tmp_path / "net.yaml"
+    path.write_text(yaml.safe_dump(data))
+    proc = subprocess.run(
+        [sys.executable, "-m", "gcf_mesh", "sim", str(path), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode in (0, 1), proc.stderr
+    summary = json.loads(proc.stdout)
+    spec = load_scenario(path)
+    assert not spec.network.ideal
+    run = law_of(spec).simulate(spec)
+    assert summary == json.loads(json.dumps(run.summary()))
+    ideal = law_of(spec).simulate(dataclasses.replace(spec, network=NetworkSpec(LinkConfig())))
+    assert summary["convergence_time"] != ideal.summary()["convergence_time"]
 
 
 # --- Laws whose simulator models no network ----------------------------------------------
