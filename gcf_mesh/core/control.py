@@ -172,17 +172,14 @@ def edge_consensus_reference(
     own_slots : ``(M, 2)`` [m] the followers' own slots.
     d : [m] axle offset of the frame's origin robot.
     """
-    terms = weights[:, None] * np.column_stack(
-        (
-            np.ones_like(weights),
-            np.sin(frames[0]),
-            np.cos(frames[0]),
-            frames[1],
-            frames[2],
-            positions,
-            slots,
-        )
-    )
+    terms = np.empty((weights.size, 9))
+    terms[:, 0] = 1.0
+    terms[:, 1] = np.sin(frames[0])
+    terms[:, 2] = np.cos(frames[0])
+    terms[:, 3:5] = frames[1:3].T
+    terms[:, 5:7] = positions
+    terms[:, 7:9] = slots
+    terms *= weights[:, None]
     sums = np.add.reduceat(terms, starts, axis=0)  # (M, 9): one pass over the edges
     deg = sums[:, 0]
     if np.any(deg <= 0):

@@ -59,18 +59,18 @@ def link_decisions(
         return np.ones(count, dtype=bool), np.zeros(count)
     rng = np.random.Generator(np.random.PCG64(link_seed(seed, link)))
     blocks = -(-count // _BLOCK)
-    uniforms = np.empty((blocks * _BLOCK, 3))
-    delays = np.empty(blocks * _BLOCK)
-    # Block by block, in LinkModel._refill's order: 256 x 3 uniforms, then 256 jitter draws.
+    drawn = np.empty((blocks, _BLOCK, 3))
+    jitter = np.empty((blocks, _BLOCK))
+    # Block by block, in LinkModel._refill's order: 256 x 3 uniforms, then 256 jitter draws
+    # (drawn in place: the same stream as drawing new arrays).
     for b in range(blocks):
-        part = slice(b * _BLOCK, (b + 1) * _BLOCK)
-        uniforms[part] = rng.random((_BLOCK, 3))
+        rng.random(out=drawn[b])
         if config.jitter_dist == "normal":
-            jitter = rng.standard_normal(_BLOCK)
+            rng.standard_normal(out=jitter[b])
         else:
-            jitter = rng.uniform(-1.0, 1.0, _BLOCK)
-        delays[part] = np.maximum(config.latency + config.jitter * jitter, 0.0)
-    uniforms, delays = uniforms[:count], delays[:count]
+            jitter[b] = rng.uniform(-1.0, 1.0, _BLOCK)
+    delays = np.maximum(config.latency + config.jitter * jitter.reshape(-1), 0.0)
+    uniforms, delays = drawn.reshape(-1, 3)[:count], delays[:count]
     lost = uniforms[:, 1] < config.loss
     burst = config.burst
     if burst is not None:

@@ -20,6 +20,7 @@ import pytest
 import yaml
 
 from gcf_mesh import keys
+from gcf_mesh.core.control import consensus_reference, edge_consensus_reference
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.laws import LAWS, law_of, load_scenario, parse_scenario, with_options
 from gcf_mesh.laws.gcf import simulate as gcf_sim
@@ -111,6 +112,38 @@ def test_newest_usable_equals_the_definition_on_random_arrivals() -> None:
     rows = np.stack([np.arange(10) + rng.integers(0, 5, 10) for _ in range(3)])
     assert newest_usable(rows, 12).tolist() == [newest_usable(r, 12).tolist() for r in rows]
     assert newest_usable(np.zeros((0, 5), dtype=np.int64), 7).shape == (0, 7)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_consensus_over_edges_equals_the_reference_consensus(seed: int) -> None:
+    """:func:`edge_consensus_reference` (each follower its own copy of each source) equals
+    :func:`consensus_reference` (every follower weighing the same sources) when the edges
+    carry the same sources."""
+    rng = np.random.default_rng(seed)
+    m, k = 7, 9
+    weights = (rng.random((m, k)) < 0.5) * rng.random((m, k))
+    weights[:, 0] += 0.1  # every follower hears someone
+    positions, slots = rng.normal(size=(k, 2)) * 10, rng.normal(size=(k, 2)) * 3
+    frames, own = rng.normal(size=(3, k)), rng.normal(size=(m, 2)) * 3
+    ref = consensus_reference(weights, positions, slots, frames, own, 0.01)
+    rows, cols = np.nonzero(weights > 0)  # row-major: grouped by follower
+    starts = np.searchsorted(rows, np.arange(m))
+    edge = edge_consensus_reference(
+        starts, weights[rows, cols], positions[cols], slots[cols], frames[:, cols], own, 0.01
+    )
+    for a, b in ((ref.points, edge.points), (ref.velocities, edge.velocities)):
+        assert np.allclose(a, b, atol=1e-12, rtol=0.0)
+    assert np.allclose(ref.frames, edge.frames, atol=1e-12, rtol=0.0)
+    with pytest.raises(ValueError, match="positive weight"):
+        edge_consensus_reference(
+            starts,
+            0.0 * weights[rows, cols],
+            positions[cols],
+            slots[cols],
+            frames[:, cols],
+            own,
+            0.01,
+        )
 
 
 # --- The simulator equals a lockstep mesh -----------------------------------------------
