@@ -21,7 +21,7 @@ can be compared on one scenario. With an ideal network:
 With the scenario's ``network`` emulated (any link with latency, jitter, loss or a burst
 model), every link of the runtime is emulated as its receiver emulates it in lockstep, from
 the same seeded streams: every robot -> robot edge of the topology, ``plant -> robot`` (the
-robot's own pose) and ``robot -> plant`` (its command); see :func:`_run_network` for the
+robot's own pose) and ``robot -> plant`` (its command); see :func:`_run_network_numpy` for the
 rules, which are the robot's and the plant's. ``up --clock lockstep`` then reproduces the
 simulator at every tick (an integration test checks the poses to 1e-9).
 """
