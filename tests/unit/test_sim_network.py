@@ -260,6 +260,47 @@ def test_sim_equals_a_lockstep_mesh_at_every_tick(
     assert not np.allclose(ideal.poses[ticks], run.poses[ticks], atol=1e-3)
 
 
+def _random_network(s: Scenario, rng: np.random.Generator) -> NetworkSpec:
+    """A different, often absurd, link on every link of ``s``: none, a whole-tick latency,
+    one beyond ``max_age``, uniform or normal jitter, total loss, bursts."""
+
+    def config() -> LinkConfig:
+        kind = int(rng.integers(0, 7))
+        if kind == 0:
+            return LinkConfig()
+        if kind == 1:
+            return LinkConfig(latency=0.05 * int(rng.integers(1, 4)))
+        if kind == 2:
+            return LinkConfig(latency=float(rng.uniform(0.5, 0.8)))  # beyond max_age
+        if kind == 3:
+            return LinkConfig(latency=0.02, jitter=0.05, jitter_dist="uniform", loss=0.2)
+        if kind == 4:
+            return LinkConfig(loss=1.0)
+        if kind == 5:
+            return LinkConfig(latency=0.03, jitter=0.04, burst=BURST)
+        return LinkConfig(jitter=0.08, loss=float(rng.uniform(0.0, 0.6)))
+
+    ends: list[tuple[int | str, int | str]] = [(PLANT, r) for r in s.ids]
+    ends += [(r, PLANT) for r in s.ids]
+    ends += [(j, i) for i in s.ids for j in s.neighbours(i)]
+    return NetworkSpec(config(), {end: config() for end in ends})
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_sim_equals_a_lockstep_mesh_on_random_absurd_links(seed: int) -> None:
+    base = load_scenario(FIG9)
+    assert isinstance(base, Scenario)
+    s = _with(base, _random_network(base, np.random.default_rng(seed)), seed=seed)
+    ticks = 30
+    mesh = _mesh(s, ticks)
+    run = law_of(s).simulate(s)
+    for k in range(ticks + 1):
+        assert np.allclose(mesh[k], run.poses[k], atol=1e-9, rtol=0.0), k
+    # The numpy reference agrees too.
+    _, poses, _ = gcf_sim._run_network_numpy(s)
+    assert np.allclose(poses, run.poses, atol=1e-12, rtol=0.0)
+
+
 @pytest.mark.parametrize(
     ("name", "options", "switching"),
     [
