@@ -6,16 +6,19 @@
 
 from gcf_mesh.netem.delayline import DelayLine
 from gcf_mesh.netem.link import (
+    TICK_EPSILON,
     Decision,
     GilbertElliott,
     JitterDist,
     LinkConfig,
     LinkModel,
     LinkStats,
+    link_name,
     link_seed,
 )
 
 __all__ = [
+    "TICK_EPSILON",
     "Decision",
     "DelayLine",
     "GilbertElliott",
@@ -23,5 +26,6 @@ __all__ = [
     "LinkConfig",
     "LinkModel",
     "LinkStats",
+    "link_name",
     "link_seed",
 ]

@@ -24,12 +24,14 @@ if TYPE_CHECKING:
     import numpy as np
 
 __all__ = [
+    "TICK_EPSILON",
     "Decision",
     "GilbertElliott",
     "JitterDist",
     "LinkConfig",
     "LinkModel",
     "LinkStats",
+    "link_name",
     "link_seed",
 ]
 
@@ -39,6 +41,13 @@ JitterDist = Literal["normal", "uniform"]
 # a microsecond of call overhead; a block of draws costs little more than one. The block layout
 # is fixed, so the sequence of decisions does not depend on how often decide() is called.
 _BLOCK = 256
+
+
+TICK_EPSILON = 1e-9
+"""What a lockstep receiver subtracts from ``delay / dt`` before rounding a delay up to whole
+ticks (:meth:`gcf_mesh.nodes.runtime.LinkIn.offer_at_tick`, and the simulator's
+:func:`gcf_mesh.netem.schedule.lockstep_arrivals`), so that a delay of an exact multiple of
+``dt`` does not round up through float noise."""
 
 
 def _check_probability(name: str, value: float) -> None:
@@ -161,6 +170,18 @@ def link_seed(seed: int, link: str) -> int:
     """
     digest = blake2b(f"{seed}:{link}".encode(), digest_size=8).digest()
     return int.from_bytes(digest, "big")
+
+
+def link_name(source: int | str, target: int | str) -> str:
+    """The name of the directed link ``source -> target`` (each end a robot id or
+    ``"plant"``), which with the run seed selects the link's random stream: ``robot/2->robot/1``,
+    ``plant->robot/1``, ``robot/1->plant``. The runtime's receivers and the in-process
+    simulator name links here, so both draw the same streams."""
+
+    def end(node: int | str) -> str:
+        return node if isinstance(node, str) else f"robot/{node}"
+
+    return f"{end(source)}->{end(target)}"
 
 
 @dataclass(frozen=True, slots=True)
