@@ -18,7 +18,7 @@ import numpy as np
 
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.laws import law_of, load_scenario, with_topology
-from gcf_mesh.scenario import topology_variant
+from gcf_mesh.sweep import parse_topologies
 
 WORDS = (
     "grouped",
@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
         base = load_scenario(path)
         for word in args.topology.split(","):
             try:
-                s = with_topology(base, **topology_variant(word))
+                s = with_topology(base, **(parse_topologies(word)[0].section or {}))
             except (ScenarioError, ValueError) as exc:
                 print(f"| {base.name} | {word} | refused: {exc} | | | | | |")
                 continue

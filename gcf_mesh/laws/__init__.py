@@ -36,6 +36,7 @@ __all__ = [
     "parse_scenario",
     "set_law",
     "with_options",
+    "with_topology",
 ]
 
 LAWS: dict[str, Law] = {law.name: law for law in (GCF, KANAYAMA, LPSI, PFC)}
@@ -158,3 +159,30 @@ def with_options(
         data["seed"] = seed
     text = yaml.safe_dump(data, sort_keys=False)
     return parse_scenario(text, f"{spec.source} (with the command line's options)")
+
+
+def with_topology(
+    spec: RunSpec, mode: str, *, k: int | None = None, radius: float | None = None
+) -> Scenario:
+    """``spec`` (a formation scenario) with its ``topology`` section replaced by
+    ``{mode, k, radius}`` (the ones given) and validated again as a whole, as
+    :func:`with_options` does: the variants "without grouping" a study compares
+    (``grouped``, ``flat``, ``star``, ``nearest`` with ``k``, ``range`` with ``radius``
+    [m]; ``gcf-mesh sweep --topology`` reads them from words such as ``nearest:3``,
+    :func:`gcf_mesh.sweep.parse_topologies`). A bad value, a missing parameter, a law that
+    cannot run the mode or a range start without a spanning tree is a
+    :class:`ScenarioError` naming the field
+    (``topology.k``, ``topology.radius``, ``topology.mode``)."""
+    import yaml
+
+    data = parse_yaml(spec.text, spec.source)
+    if not isinstance(data, dict) or formation(spec) is None:
+        raise ScenarioError(spec.source, "topology", f"needs a formation law, not {spec.law}")
+    section: dict[str, Any] = {"mode": mode}
+    if k is not None:
+        section["k"] = k
+    if radius is not None:
+        section["radius"] = radius
+    data["topology"] = section
+    text = yaml.safe_dump(data, sort_keys=False)
+    return parse_formation(text, f"{spec.source} (with topology {mode})")
