@@ -41,7 +41,8 @@ from gcf_mesh.fields import (
     read_vector,
     shown,
 )
-from gcf_mesh.netem import GilbertElliott, LinkConfig
+from gcf_mesh.netem import GilbertElliott, LinkConfig, ReceiverConfig
+from gcf_mesh.netem.queue import MAX_CAPACITY, MAX_QUEUE
 
 if TYPE_CHECKING:
     import numpy as np
@@ -219,6 +220,9 @@ class NetworkSpec:
 
     default: LinkConfig
     overrides: Mapping[tuple[int | str, int | str], LinkConfig] = field(default_factory=dict)
+    receiver: ReceiverConfig | None = None
+    """Every robot's receive capacity over its incoming robot -> robot links (the
+    ``network.receiver`` section, :mod:`gcf_mesh.netem.queue`); None: unlimited."""
 
     def link(self, source: int | str, target: int | str) -> LinkConfig:
         """The configuration of the directed link ``source -> target``."""
@@ -226,7 +230,8 @@ class NetworkSpec:
 
     @property
     def ideal(self) -> bool:
-        """True when no link delays or drops anything (the default and every override)."""
+        """True when no link delays or drops anything (the default and every override) and
+        no receiver has a limited capacity."""
         return self.emulated_field() is None
 
     def emulated_field(self) -> str | None:
@@ -243,6 +248,8 @@ class NetworkSpec:
                     return f"{where}.{key}"
             if cfg.burst is not None:
                 return f"{where}.burst"
+        if self.receiver is not None:
+            return "network.receiver.capacity"
         return None
 
 
@@ -810,8 +817,16 @@ def read_network(
             raise node.error("to", f"robot {dst} does not hear robot {src} in the topology")
         overrides[(src, dst)] = _link(node, default)
         node.done()
+    receiver: ReceiverConfig | None = None
+    if net.has("receiver"):
+        node = net.node("receiver")
+        receiver = ReceiverConfig(
+            capacity=node.number("capacity", gt=0, le=MAX_CAPACITY),
+            queue=node.integer("queue", ge=0, le=MAX_QUEUE),
+        )
+        node.done()
     net.done()
-    return NetworkSpec(default, overrides)
+    return NetworkSpec(default, overrides, receiver)
 
 
 def read_time(top: Fields) -> tuple[float, float, float]:

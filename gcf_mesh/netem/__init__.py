@@ -1,7 +1,8 @@
 """Link emulation: seeded, pure models of latency, jitter, loss and bursts, per link.
 
 :class:`LinkModel` decides each message's fate from a :class:`LinkConfig`;
-:class:`DelayLine` holds delivered messages until they fall due.
+:class:`DelayLine` holds delivered messages until they fall due; :class:`ReceiverQueue`
+serves what reaches a receiver of limited capacity.
 """
 
 from gcf_mesh.netem.delayline import DelayLine
@@ -16,6 +17,7 @@ from gcf_mesh.netem.link import (
     link_name,
     link_seed,
 )
+from gcf_mesh.netem.queue import ReceiverConfig, ReceiverQueue, queue_waits
 
 __all__ = [
     "TICK_EPSILON",
@@ -26,6 +28,9 @@ __all__ = [
     "LinkConfig",
     "LinkModel",
     "LinkStats",
+    "ReceiverConfig",
+    "ReceiverQueue",
     "link_name",
     "link_seed",
+    "queue_waits",
 ]

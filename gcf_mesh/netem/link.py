@@ -225,6 +225,12 @@ class LinkStats:
         Sum of their squares [s^2].
     delay_max : float
         Largest delivered delay [s]; 0 before any delivery.
+    queued : int
+        Of the delivered messages, those the receiver's queue delayed (a receive capacity,
+        :mod:`gcf_mesh.netem.queue`; 0 without one). The delay statistics are the link's
+        own, before that wait.
+    queue_dropped : int
+        Of the delivered messages, those the receiver's full queue dropped (0 without one).
     """
 
     sent: int = 0
@@ -233,6 +239,8 @@ class LinkStats:
     delay_sum: float = 0.0
     delay_sq_sum: float = 0.0
     delay_max: float = 0.0
+    queued: int = 0
+    queue_dropped: int = 0
 
     def record(self, decision: Decision) -> None:
         """Account for one decision."""
@@ -275,6 +283,8 @@ class LinkStats:
             "delay_sum": self.delay_sum,
             "delay_sq_sum": self.delay_sq_sum,
             "delay_max": self.delay_max,
+            "queued": self.queued,
+            "queue_dropped": self.queue_dropped,
         }
 
     @classmethod
@@ -286,7 +296,9 @@ class LinkStats:
         ``sent = delivered + dropped``; delays are finite, ``0 <= delay_max <= MAX_DELAY``
         [s], ``delay_sum <= delivered * delay_max`` and ``delay_sq_sum <= delivered *
         delay_max**2`` (up to rounding), so means and deviations computed from them are
-        finite.
+        finite. The receiver queue's counts (``queued``, ``queue_dropped``) are optional
+        (0 when absent: reports and recordings from before them still read), and together
+        at most ``delivered``.
 
         Raises
         ------
@@ -299,12 +311,17 @@ class LinkStats:
         missing = expected - data.keys()
         if missing:
             raise ValueError(f"link stats: missing field(s) {sorted(missing)}")
-        unknown = data.keys() - expected
+        unknown = data.keys() - expected - set(_QUEUE_FIELDS)
         if unknown:
             raise ValueError(f"link stats: unknown field(s) {sorted(map(str, unknown))}")
         counts: dict[str, int] = {}
         for name in _COUNT_FIELDS:
             value = data[name]
+            if type(value) is not int or not 0 <= value <= MAX_COUNT:
+                raise ValueError(f"{name} must be an int in [0, {MAX_COUNT}], got {value!r}")
+            counts[name] = value
+        for name in _QUEUE_FIELDS:
+            value = data.get(name, 0)
             if type(value) is not int or not 0 <= value <= MAX_COUNT:
                 raise ValueError(f"{name} must be an int in [0, {MAX_COUNT}], got {value!r}")
             counts[name] = value
@@ -332,6 +349,12 @@ class LinkStats:
                 f"sent must equal delivered + dropped, got sent={counts['sent']}, "
                 f"delivered={counts['delivered']}, dropped={counts['dropped']}"
             )
+        if counts["queued"] + counts["queue_dropped"] > counts["delivered"]:
+            raise ValueError(
+                "queued + queue_dropped must be at most delivered, got "
+                f"queued={counts['queued']}, queue_dropped={counts['queue_dropped']}, "
+                f"delivered={counts['delivered']}"
+            )
         return cls(
             sent=counts["sent"],
             delivered=counts["delivered"],
@@ -339,6 +362,8 @@ class LinkStats:
             delay_sum=delays["delay_sum"],
             delay_sq_sum=delays["delay_sq_sum"],
             delay_max=delays["delay_max"],
+            queued=counts["queued"],
+            queue_dropped=counts["queue_dropped"],
         )
 
     def merge(self, other: LinkStats) -> None:
@@ -349,10 +374,13 @@ class LinkStats:
         self.delay_sum += other.delay_sum
         self.delay_sq_sum += other.delay_sq_sum
         self.delay_max = max(self.delay_max, other.delay_max)
+        self.queued += other.queued
+        self.queue_dropped += other.queue_dropped
 
 
 _COUNT_FIELDS = ("sent", "delivered", "dropped")
 _DELAY_FIELDS = ("delay_sum", "delay_sq_sum", "delay_max")
+_QUEUE_FIELDS = ("queued", "queue_dropped")  # optional: 0 when absent
 
 MAX_COUNT = 2**53
 """Largest message count a link's statistics may hold (exact in a float64)."""

@@ -84,6 +84,7 @@ from gcf_mesh.nodes.runtime import (
     LinkIn,
     LockstepGate,
     LostRobots,
+    Receiver,
     Reporter,
     RosterFollower,
     RunClock,
@@ -208,6 +209,10 @@ class RobotNode:
         self.state_links: dict[int, LinkIn[RobotState]] = {
             j: self._state_link(j) for j in self.neighbours
         }
+        # A receive capacity over the state links (None: unlimited).
+        self.receiver: Receiver[RobotState] | None = (
+            Receiver(net.receiver, dt) if net.receiver is not None else None
+        )
         # Latest delivered data.
         self.pose: PlantPose | None = None
         self.states: dict[int, RobotState] = {}
@@ -432,10 +437,18 @@ class RobotNode:
             if j not in self.states:
                 self.states[j] = msg
             return
+        receiver = self.receiver
         if self.lockstep:
-            link.offer_at_tick(msg, msg.tick, min_ticks=1)
+            if receiver is not None:
+                receiver.offer_at_tick(link, j, msg, msg.tick, min_ticks=1)
+            else:
+                link.offer_at_tick(msg, msg.tick, min_ticks=1)
         elif clock is not None:
-            link.offer_at_time(msg, (wall - clock.start_wall) * clock.time_scale)
+            arrival = (wall - clock.start_wall) * clock.time_scale
+            if receiver is not None:
+                receiver.offer_at_time(link, j, msg, arrival)
+            else:
+                link.offer_at_time(msg, arrival)
 
     def _check_clock(self, msg: PlantPose, wall: float) -> None:
         """Warn once if this host's clock and the plant's disagree by more than half of
@@ -454,6 +467,8 @@ class RobotNode:
             )
 
     def _deliver(self, now: float) -> None:
+        if self.receiver is not None:
+            self.receiver.serve(now, self.lockstep)
         for p in self.pose_link.due(now):
             if self.pose is None or p.tick > self.pose.tick:
                 self.pose = p

@@ -34,6 +34,8 @@ data repeats its last estimate with that estimate's stamp): only its future is b
 
 from __future__ import annotations
 
+import heapq
+import itertools
 import math
 import signal
 import sys
@@ -47,7 +49,15 @@ from typing import Any, Generic, Protocol, TypeVar
 from gcf_mesh.keys import parse_robot_id
 from gcf_mesh.membership import decode_members
 from gcf_mesh.messages import LinkReport, Message, Roster, WireError, decode, encode
-from gcf_mesh.netem import TICK_EPSILON, DelayLine, LinkConfig, LinkModel, LinkStats
+from gcf_mesh.netem import (
+    TICK_EPSILON,
+    DelayLine,
+    LinkConfig,
+    LinkModel,
+    LinkStats,
+    ReceiverConfig,
+    ReceiverQueue,
+)
 from gcf_mesh.scenario import NetworkSpec, RunSpec, Scenario
 from gcf_mesh.transport.base import Publisher
 
@@ -70,6 +80,7 @@ __all__ = [
     "LockstepGate",
     "LockstepNode",
     "LostRobots",
+    "Receiver",
     "Reporter",
     "RosterFollower",
     "RunClock",
@@ -542,6 +553,98 @@ class LinkIn(Generic[T]):
     def due(self, now: float) -> list[T]:
         """Items due at ``now`` (simulation seconds, or the tick number in lockstep)."""
         return self.line.pop_due(now)
+
+
+class Receiver(Generic[T]):
+    """A robot's receive capacity (:class:`~gcf_mesh.netem.ReceiverQueue`) over its incoming
+    robot -> robot links: what a link delivers waits here until the queue has served it.
+
+    Each delivered message reaches the receiver at ``a = sent + delay`` (simulation seconds;
+    in lockstep ``sent = tick * dt``) and is served in order:
+
+    * **realtime**: by ``(a, sender id, arrival order)``; at ``now`` everything with
+      ``a <= now`` is served (a message that arrives later reaches the receiver later still),
+      and a served message is due at ``a + wait``.
+    * **lockstep**: by ``(u, a, sender id, tick)``, ``u`` the tick the link alone would make
+      it usable (:meth:`LinkIn.offer_at_tick`'s rule); at tick ``k`` everything with
+      ``u <= k`` is served, all of it sent at ticks before ``k`` and so received whatever
+      the timing. A served message is usable at ``tick + max(min_ticks, ceil((delay + wait)
+      / dt))``, never before ``u``, so nothing still unserved can be usable yet. Ordering by
+      ``u`` first departs from arrival order only for messages within ``TICK_EPSILON``
+      ticks of a tick boundary. The simulator serves in the same order
+      (:func:`gcf_mesh.laws.gcf.simulate._link_schedules`).
+
+    Counted per link: ``queued`` (delayed by the queue), ``queue_dropped`` (dropped by a
+    full one).
+    """
+
+    def __init__(self, config: ReceiverConfig, dt: float) -> None:
+        self.queue = ReceiverQueue(config)
+        self.dt = dt
+        # (order key..., push count, item, link, sent tick, delay, min_ticks)
+        self._pending: list[tuple[Any, ...]] = []
+        self._count = itertools.count()
+
+    def offer_at_time(self, link: LinkIn[T], sender: int, item: T, arrival: float) -> bool:
+        """Realtime: True if the link delivered (the item now waits to be served)."""
+        decision = link.model.decide()
+        if decision.delivered:
+            heapq.heappush(
+                self._pending,
+                (arrival + decision.delay, sender, next(self._count), item, link, 0, 0.0, 0),
+            )
+        return decision.delivered
+
+    def offer_at_tick(
+        self, link: LinkIn[T], sender: int, item: T, tick: int, min_ticks: int
+    ) -> bool:
+        """Lockstep: True if the link delivered (the item now waits to be served)."""
+        decision = link.model.decide()
+        if decision.delivered:
+            delay = decision.delay
+            usable = tick + max(min_ticks, math.ceil(delay / self.dt - TICK_EPSILON))
+            heapq.heappush(
+                self._pending,
+                (
+                    usable,
+                    tick * self.dt + delay,
+                    sender,
+                    tick,
+                    next(self._count),
+                    item,
+                    link,
+                    delay,
+                    min_ticks,
+                ),
+            )
+        return decision.delivered
+
+    def serve(self, now: float, lockstep: bool) -> None:
+        """Serve what has reached the receiver by ``now`` (simulation seconds; in lockstep
+        the tick): each served item goes into its link's delay line, due when it is
+        delivered."""
+        pending, queue = self._pending, self.queue
+        while pending and pending[0][0] <= now:
+            entry = heapq.heappop(pending)
+            if lockstep:
+                _, arrival, _, tick, _, item, link, delay, min_ticks = entry
+            else:
+                arrival, _, _, item, link, *_ = entry
+            wait = queue.offer(arrival)
+            stats = link.model.stats
+            if wait is None:
+                stats.queue_dropped += 1
+                continue
+            if wait > 0.0:
+                stats.queued += 1
+            if lockstep:
+                lag = max(min_ticks, math.ceil((delay + wait) / self.dt - TICK_EPSILON))
+                link.line.push(item, float(tick + lag))
+            else:
+                link.line.push(item, arrival + wait)
+
+    def __len__(self) -> int:
+        return len(self._pending)
 
 
 RETIRED_LINKS = 256

@@ -493,6 +493,22 @@ LINK_STATS: Final = Record(
             lambda s: s.stats.delay_max,
             minimum=0,
         ),
+        Field(
+            "queued",
+            "integer",
+            "Delivered messages the receiver's queue delayed (a receive capacity)",
+            lambda s: s.stats.queued,
+            minimum=0,
+            required=False,  # absent from recordings made before receive capacities
+        ),
+        Field(
+            "queue_dropped",
+            "integer",
+            "Delivered messages the receiver's full queue dropped",
+            lambda s: s.stats.queue_dropped,
+            minimum=0,
+            required=False,  # absent from recordings made before receive capacities
+        ),
     ),
 )
 """``/links``, from a :class:`LinkSample`."""

@@ -25,7 +25,7 @@ from gcf_mesh.errors import ScenarioError
 from gcf_mesh.laws import LAWS, law_of, load_scenario, parse_scenario, with_options
 from gcf_mesh.laws.gcf import simulate as gcf_sim
 from gcf_mesh.messages import Control, encode
-from gcf_mesh.netem import GilbertElliott, LinkConfig, LinkModel
+from gcf_mesh.netem import GilbertElliott, LinkConfig, LinkModel, ReceiverConfig
 from gcf_mesh.netem.schedule import NEVER, link_decisions, lockstep_arrivals, newest_usable
 from gcf_mesh.nodes.plant import PlantNode
 from gcf_mesh.nodes.robot import RobotNode
@@ -222,6 +222,10 @@ NETWORKS = {
     ),
     # States two ticks late, every other link ideal: the old states are extrapolated.
     "states 2 ticks late": _only_states(LinkConfig(latency=0.1), (1, 2, 3, 4, 5)),
+    # A receive capacity below the load (ideal links: every state of a tick arrives at
+    # once and queues), and one on lossy, jittered links with ties and overflow.
+    "capacity, ideal links": NetworkSpec(LinkConfig(), {}, ReceiverConfig(30.0, 1)),
+    "capacity, lossy": NetworkSpec(LOSSY, _fig8_links(), ReceiverConfig(45.0, 2)),
 }
 
 
@@ -243,6 +247,8 @@ def _fig8_switching() -> Scenario:
         ("states 2 ticks late", {}, False),
         ("lossy, bursty, per link", {"law": "kanayama", "consensus": "position"}, False),
         ("lossy", {}, True),
+        ("capacity, ideal links", {}, False),
+        ("capacity, lossy", {}, False),
     ],
 )
 def test_sim_equals_a_lockstep_mesh_at_every_tick(
@@ -258,6 +264,14 @@ def test_sim_equals_a_lockstep_mesh_at_every_tick(
     # And the network changed the run: the ideal one is elsewhere.
     ideal = law_of(s).simulate(dataclasses.replace(s, network=NetworkSpec(LinkConfig(), {})))
     assert not np.allclose(ideal.poses[ticks], run.poses[ticks], atol=1e-3)
+    if s.network.receiver is not None:
+        # The capacity is exceeded: states were delayed and dropped, and that changed the
+        # run (against the same links without a capacity).
+        load = run.extras["receiver_load"]
+        assert load["queued"] > 0 and load["dropped"] > 0, load
+        free = dataclasses.replace(s.network, receiver=None)
+        unlimited = law_of(s).simulate(dataclasses.replace(s, network=free))
+        assert not np.allclose(unlimited.poses[ticks], run.poses[ticks], atol=1e-6)
 
 
 def _random_network(s: Scenario, rng: np.random.Generator) -> NetworkSpec:
@@ -286,11 +300,16 @@ def _random_network(s: Scenario, rng: np.random.Generator) -> NetworkSpec:
     return NetworkSpec(config(), {end: config() for end in ends})
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_sim_equals_a_lockstep_mesh_on_random_absurd_links(seed: int) -> None:
+@pytest.mark.parametrize(("seed", "receiver"), [(0, None), (1, None), (2, None), (3, (60.0, 3))])
+def test_sim_equals_a_lockstep_mesh_on_random_absurd_links(
+    seed: int, receiver: tuple[float, int] | None
+) -> None:
     base = load_scenario(FIG9)
     assert isinstance(base, Scenario)
-    s = _with(base, _random_network(base, np.random.default_rng(seed)), seed=seed)
+    network = _random_network(base, np.random.default_rng(seed))
+    if receiver is not None:
+        network = dataclasses.replace(network, receiver=ReceiverConfig(*receiver))
+    s = _with(base, network, seed=seed)
     ticks = 30
     mesh = _mesh(s, ticks)
     run = law_of(s).simulate(s)

@@ -53,8 +53,8 @@ from gcf_mesh.laws.gcf.gains import GcfControllerSpec
 from gcf_mesh.laws.gcf.meter import paper_lyapunov
 from gcf_mesh.laws.hearing import Hearing
 from gcf_mesh.laws.slots import measure_phases, measure_slots, switch_extras
-from gcf_mesh.netem import link_name
-from gcf_mesh.netem.schedule import link_decisions, lockstep_arrivals, newest_usable
+from gcf_mesh.netem import TICK_EPSILON, ReceiverConfig, link_name, queue_waits
+from gcf_mesh.netem.schedule import NEVER, link_decisions, lockstep_arrivals, newest_usable
 from gcf_mesh.scenario import PLANT, RunSpec, Scenario, formations_in_force
 
 __all__ = ["build_tracking_law", "measure", "simulate"]
@@ -102,7 +102,8 @@ def simulate(spec: RunSpec) -> Run:
             "section",
         )
     else:
-        times, out_poses, out_inputs = _run_network(scenario)
+        load: dict[str, int] = {}
+        times, out_poses, out_inputs = _run_network(scenario, load)
     phases = formations_in_force(scenario)
     lead = scenario.index(scenario.path_leader)
     ids = scenario.ids
@@ -125,6 +126,7 @@ def simulate(spec: RunSpec) -> Run:
                 else {}
             ),
             **switch_extras(scenario, times, e_f, measured),
+            **({"receiver_load": load} if scenario.network.receiver is not None else {}),
         },
     )
 
@@ -217,7 +219,7 @@ def _run_ideal(scenario: Scenario) -> tuple[FloatArray, FloatArray, FloatArray, 
     return times, out_poses, out_inputs, cut_ticks
 
 
-def _run_network_numpy(scenario: Scenario) -> Trajectory:
+def _run_network_numpy(scenario: Scenario, load: dict[str, int] | None = None) -> Trajectory:
     """Every tick with every link emulated exactly as the lockstep runtime emulates it
     (:class:`~gcf_mesh.nodes.robot.RobotNode`, :class:`~gcf_mesh.nodes.plant.PlantNode`):
 
@@ -226,6 +228,10 @@ def _run_network_numpy(scenario: Scenario) -> Trajectory:
       (:mod:`gcf_mesh.netem.schedule`); a message of tick ``m`` delayed ``D`` is usable from
       tick ``m + max(1, ceil(D / dt))`` (a state) or ``m + ceil(D / dt)`` (a pose, a
       command), and a receiver holds the newest it has by tick;
+    * with a receive capacity (``network.receiver``), the states reaching each follower are
+      served by its :class:`~gcf_mesh.netem.ReceiverQueue` first, in the runtime's order
+      (:class:`~gcf_mesh.nodes.runtime.Receiver`): a wait ``W`` makes a state usable from
+      tick ``m + max(1, ceil((D + W) / dt))``, a full queue drops it;
     * a robot's pose is the newest pose the plant sent it, advanced by its age along the
       robot's own last command (one RK4 step); none, or older than ``max_age``: it brakes;
     * a follower uses the neighbour states it holds whose stamps are at most ``max_age``
@@ -251,7 +257,7 @@ def _run_network_numpy(scenario: Scenario) -> Trajectory:
     steps = scenario.steps
     ticks = steps + 1
     times: FloatArray = dt * np.arange(ticks, dtype=float)
-    links = _link_schedules(scenario, fol, ticks)
+    links = _link_schedules(scenario, fol, ticks, load)
     recv, send, weight, starts = links.receiver, links.sender, links.weight, links.starts
     robots = np.arange(n)
 
@@ -356,9 +362,10 @@ of each (1 GB here). The scenario bounds allow far more for a dense graph (1,000
 that all hear each other for 5,000 ticks: 5 x 10^9); such a file is refused."""
 
 
-def _run_network(scenario: Scenario) -> Trajectory:
+def _run_network(scenario: Scenario, load: dict[str, int] | None = None) -> Trajectory:
     """The network model (:func:`_run_network_numpy`'s rules), on the scalar fast path for
-    runs of at most :data:`SCALAR_LINKS` links (a test holds the two to 1e-12).
+    runs of at most :data:`SCALAR_LINKS` links (a test holds the two to 1e-12). ``load``,
+    if given, is filled with the receivers' queue counts (:func:`_link_schedules`).
 
     Raises
     ------
@@ -381,11 +388,11 @@ def _run_network(scenario: Scenario) -> Trajectory:
             "`gcf-mesh up`)",
         )
     if links <= SCALAR_LINKS:
-        return _run_network_scalar(scenario)
-    return _run_network_numpy(scenario)
+        return _run_network_scalar(scenario, load)
+    return _run_network_numpy(scenario, load)
 
 
-def _run_network_scalar(scenario: Scenario) -> Trajectory:
+def _run_network_scalar(scenario: Scenario, load: dict[str, int] | None = None) -> Trajectory:
     """:func:`_run_network_numpy` robot by robot in plain floats
     (:mod:`gcf_mesh.core.scalar`, as a robot process computes its tick), operation for
     operation in the reference's order."""
@@ -403,7 +410,7 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
     by_reference = _gains(scenario).consensus == "reference"
     ticks = scenario.steps + 1
     times: list[float] = (dt * np.arange(ticks, dtype=float)).tolist()
-    links = _link_schedules(scenario, fol, ticks)
+    links = _link_schedules(scenario, fol, ticks, load)
     pose_rows = links.pose.T.tolist()
     command_rows = links.command.T.tolist()
     state_rows = links.state.T.tolist()
@@ -608,20 +615,30 @@ _LINK_BATCH = 256
 operations), so that the arrays in between stay small whatever the team."""
 
 
-def _link_schedules(scenario: Scenario, fol: NDArray[np.intp], ticks: int) -> _Links:
+def _link_schedules(
+    scenario: Scenario, fol: NDArray[np.intp], ticks: int, load: dict[str, int] | None = None
+) -> _Links:
     """Decide every emulated link of ``scenario`` for ``ticks`` ticks: the plant's link to
-    every robot, every robot's to the plant, every in-edge of every follower."""
+    every robot, every robot's to the plant, every in-edge of every follower.
+
+    With a receive capacity (``network.receiver``) each follower's in-edges are decided
+    together and its queue serves them (:func:`_served_arrivals`); ``load``, if given, gets
+    the counts over the run: ``arrived`` (states the links delivered to a receiver and it
+    served within the run), ``queued`` (of those, delayed by its queue), ``dropped``
+    (dropped by its full queue)."""
     net, seed, dt, ids = scenario.network, scenario.seed, scenario.dt, scenario.ids
     ends: list[tuple[int | str, int | str]] = [(PLANT, rid) for rid in ids]
     ends += [(rid, PLANT) for rid in ids]
-    receiver, sender, weight = [], [], []
+    receiver_rows: list[int] = []
+    sender: list[int] = []
+    weight: list[float] = []
     adjacency = scenario.adjacency
     for row, i in enumerate(fol):
         neighbours = np.flatnonzero(adjacency[i])
         if neighbours.size == 0:  # the spanning-tree check rules it out; the sums need one
             raise ValueError(f"robot {ids[i]} hears nobody")
         for j in neighbours:
-            receiver.append(row)
+            receiver_rows.append(row)
             sender.append(int(j))
             weight.append(float(adjacency[i, j]))
             ends.append((ids[j], ids[i]))
@@ -630,26 +647,97 @@ def _link_schedules(scenario: Scenario, fol: NDArray[np.intp], ticks: int) -> _L
     min_ticks[: 2 * len(ids)] = 0
     # 4 bytes per link and tick are kept; the decisions are made a batch of links at a time.
     newest = np.empty((len(ends), ticks), dtype=np.int32)
-    for first in range(0, len(ends), _LINK_BATCH):
-        batch = ends[first : first + _LINK_BATCH]
+    receiver = net.receiver
+    # Batches of links decided together: with a receive capacity, every follower's in-edges
+    # in one (its queue serves them all).
+    bounds = list(range(0, len(ends), _LINK_BATCH))
+    if receiver is not None:
+        plant = 2 * len(ids)
+        bounds = [b for b in bounds if b < plant]
+        bounds += (plant + np.searchsorted(receiver_rows, np.arange(fol.size))).tolist()
+    counts = {"arrived": 0, "queued": 0, "dropped": 0}
+    for first, last in zip(bounds, [*bounds[1:], len(ends)], strict=True):
+        batch = ends[first:last]
         delivered = np.empty((len(batch), ticks), dtype=bool)
         delay = np.empty((len(batch), ticks))
         for n, (source, target) in enumerate(batch):
             delivered[n], delay[n] = link_decisions(
                 net.link(source, target), seed, link_name(source, target), ticks
             )
-        rows = slice(first, first + len(batch))
+        rows = slice(first, last)
         arrivals = lockstep_arrivals(delivered, delay, dt, min_ticks[rows])
+        if receiver is not None and first >= 2 * len(ids):
+            senders = np.array([source for source, _ in batch], dtype=np.int64)
+            arrivals = _served_arrivals(receiver, arrivals, delay, senders, dt, counts)
         newest[rows] = newest_usable(arrivals, ticks)
+    if load is not None and receiver is not None:
+        load.update(counts)
     return _Links(
         pose=newest[: len(ids)],
         command=newest[len(ids) : 2 * len(ids)],
         state=newest[2 * len(ids) :],
-        receiver=np.array(receiver, dtype=np.intp),
+        receiver=np.array(receiver_rows, dtype=np.intp),
         sender=np.array(sender, dtype=np.intp),
         weight=np.array(weight, dtype=float),
-        starts=np.searchsorted(receiver, np.arange(fol.size)).astype(np.intp),
+        starts=np.searchsorted(receiver_rows, np.arange(fol.size)).astype(np.intp),
     )
+
+
+def _served_arrivals(
+    config: ReceiverConfig,
+    arrivals: NDArray[np.int64],
+    delay: FloatArray,
+    senders: NDArray[np.int64],
+    dt: float,
+    counts: dict[str, int],
+) -> NDArray[np.int64]:
+    """One receiver's in-edges after its queue: the tick each state becomes usable
+    (:data:`~gcf_mesh.netem.schedule.NEVER` if lost or dropped).
+
+    Every state the links delivered reaches the receiver at ``m dt + D`` (sent at tick
+    ``m``, delayed ``D``) and is served in the order of
+    :class:`~gcf_mesh.nodes.runtime.Receiver`'s lockstep rule: by the tick the link alone
+    would make it usable, then that time, the sender's id, the tick; a wait ``W`` makes it
+    usable from tick ``m + max(1, ceil((D + W) / dt))``. ``counts`` adds what the receiver
+    served before the run's last tick (the runtime serves nothing later).
+
+    Parameters
+    ----------
+    config : ReceiverConfig
+        The receiver's capacity and queue.
+    arrivals : ndarray of int, shape (E, T)
+        :func:`~gcf_mesh.netem.schedule.lockstep_arrivals` of its ``E`` in-edges.
+    delay : ndarray of float, shape (E, T)
+        Their links' delays [s].
+    senders : ndarray of int, shape (E,)
+        The senders' robot ids.
+    dt : float
+        Control period [s].
+    counts : dict
+        ``arrived``, ``queued``, ``dropped``, added to.
+
+    Returns
+    -------
+    ndarray of int, shape (E, T)
+    """
+    edges, ticks = arrivals.shape
+    edge, sent = np.nonzero(arrivals != NEVER)
+    usable = arrivals[edge, sent]
+    delays = delay[edge, sent]
+    reach = sent * dt + delays  # as the runtime computes `tick * dt + delay`
+    order = np.lexsort((sent, senders[edge], reach, usable))
+    edge, sent, usable, delays = edge[order], sent[order], usable[order], delays[order]
+    waits = queue_waits(config, reach[order].tolist())
+    dropped = np.array([w is None for w in waits], dtype=bool)
+    wait = np.array([0.0 if w is None else w for w in waits])
+    lag = np.maximum(np.ceil((delays + wait) / dt - TICK_EPSILON), 1).astype(np.int64)
+    out = np.full((edges, ticks), NEVER, dtype=np.int64)
+    out[edge, sent] = np.where(dropped, NEVER, sent + lag)
+    within = usable < ticks
+    counts["arrived"] += int(np.count_nonzero(within))
+    counts["queued"] += int(np.count_nonzero(within & ~dropped & (wait > 0.0)))
+    counts["dropped"] += int(np.count_nonzero(within & dropped))
+    return out
 
 
 def measure(
