@@ -34,26 +34,37 @@ NETWORK = {
 }
 
 
+# Every follower of Fig. 9 hears 5 robots at 20 Hz (100 messages/s): a receiver of 60/s
+# with room for 3 queues and drops.
+RECEIVER = {"capacity": 60, "queue": 3}
+
+
 @pytest.mark.parametrize(
-    "controller",
-    [{"law": "gcf"}, {"law": "kanayama", "consensus": "position"}],
-    ids=["gcf", "kanayama-position"],
+    ("controller", "receiver"),
+    [
+        ({"law": "gcf"}, None),
+        ({"law": "kanayama", "consensus": "position"}, None),
+        ({"law": "gcf"}, RECEIVER),
+    ],
+    ids=["gcf", "kanayama-position", "gcf-capacity"],
 )
 def test_sim_equals_lockstep_up_on_a_lossy_delayed_network(
-    up: Any, tmp_path: Path, controller: dict[str, str]
+    up: Any, tmp_path: Path, controller: dict[str, str], receiver: dict[str, int] | None
 ) -> None:
+    name = f"net-{controller['law']}" + ("-cap" if receiver else "")
+    network = NETWORK if receiver is None else {**NETWORK, "receiver": receiver}
     path = scenario_file(
         tmp_path,
         "fig09_triangle.yaml",
-        f"net-{controller['law']}",
+        name,
         seed=5,
         time={"duration": 4.0},
         convergence={"hold": None},
-        network=NETWORK,
+        network=network,
         controller=controller,
         clock={"mode": "lockstep"},
     )
-    u = up(path, run=f"net-{controller['law']}")
+    u = up(path, run=name)
     rc, summary, err = u.finish()
     assert rc in (0, 1), err  # converged or not: the comparison is what matters
     assert summary is not None
@@ -71,6 +82,18 @@ def test_sim_equals_lockstep_up_on_a_lossy_delayed_network(
         assert summary["convergence_time"] is None
     else:
         assert summary["convergence_time"] == pytest.approx(run.convergence_time)
+    if receiver is not None:
+        # The robots' link reports, recorded on /links, count what their queues delayed
+        # and dropped; so does the simulator, over its ticks (the runtime's robots run on
+        # a few ticks past the run's end, while the supervisor catches up: not fewer).
+        rec = gm.read_recording(u.runs_dir / f"{u.run}.mcap")
+        last: dict[tuple[str, str], dict[str, Any]] = {}
+        for row in rec.messages("/links"):
+            last[(row["node"], row["link"])] = row
+        dropped = sum(r.get("queue_dropped", 0) for r in last.values())
+        queued = sum(r.get("queued", 0) for r in last.values())
+        load = run.extras["receiver_load"]
+        assert dropped >= load["dropped"] > 0 and queued >= load["queued"] > 0, (last, load)
     # The network mattered: on an ideal one the run ends elsewhere.
     ideal = law_of(spec).simulate(dataclasses.replace(spec, network=NetworkSpec(LinkConfig())))
     assert not np.allclose(ideal.poses[steps], run.poses[steps], atol=1e-3)
