@@ -223,6 +223,13 @@ class NetworkSpec:
     receiver: ReceiverConfig | None = None
     """Every robot's receive capacity over its incoming robot -> robot links (the
     ``network.receiver`` section, :mod:`gcf_mesh.netem.queue`); None: unlimited."""
+    receivers: Mapping[int, ReceiverConfig] = field(default_factory=dict)
+    """Per-robot receive capacities (``network.receivers``), by robot id, overriding
+    :attr:`receiver`."""
+
+    def receiver_of(self, robot_id: int) -> ReceiverConfig | None:
+        """Robot ``robot_id``'s receive capacity; None: unlimited."""
+        return self.receivers.get(robot_id, self.receiver)
 
     def link(self, source: int | str, target: int | str) -> LinkConfig:
         """The configuration of the directed link ``source -> target``."""
@@ -250,6 +257,8 @@ class NetworkSpec:
                 return f"{where}.burst"
         if self.receiver is not None:
             return "network.receiver.capacity"
+        if self.receivers:
+            return "network.receivers[0].capacity"
         return None
 
 
@@ -817,16 +826,31 @@ def read_network(
             raise node.error("to", f"robot {dst} does not hear robot {src} in the topology")
         overrides[(src, dst)] = _link(node, default)
         node.done()
-    receiver: ReceiverConfig | None = None
-    if net.has("receiver"):
-        node = net.node("receiver")
-        receiver = ReceiverConfig(
-            capacity=node.number("capacity", gt=0, le=MAX_CAPACITY),
-            queue=node.integer("queue", ge=0, le=MAX_QUEUE),
-        )
-        node.done()
+    receiver = _receiver(net.node("receiver"), None) if net.has("receiver") else None
+    receivers: dict[int, ReceiverConfig] = {}
+    for where, item in items_of(net, "receivers", []):
+        node = Fields(top.source, where, item)
+        rid = node.raw("robot")
+        if type(rid) is not int or rid not in ids:
+            raise node.error("robot", f"expected a robot id, got {shown(rid)}")
+        if rid in receivers:
+            raise node.error("robot", f"robot {rid} has a receiver already")
+        receivers[rid] = _receiver(node, receiver)
     net.done()
-    return NetworkSpec(default, overrides, receiver)
+    return NetworkSpec(default, overrides, receiver, receivers)
+
+
+def _receiver(node: Fields, base: ReceiverConfig | None) -> ReceiverConfig:
+    """A receive capacity (``network.receiver``, or one of ``network.receivers``, whose
+    unset fields are ``base``'s)."""
+    config = ReceiverConfig(
+        capacity=node.number(
+            "capacity", ... if base is None else base.capacity, gt=0, le=MAX_CAPACITY
+        ),
+        queue=node.integer("queue", ... if base is None else base.queue, ge=0, le=MAX_QUEUE),
+    )
+    node.done()
+    return config
 
 
 def read_time(top: Fields) -> tuple[float, float, float]:

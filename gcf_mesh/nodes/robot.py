@@ -210,9 +210,8 @@ class RobotNode:
             j: self._state_link(j) for j in self.neighbours
         }
         # A receive capacity over the state links (None: unlimited).
-        self.receiver: Receiver[RobotState] | None = (
-            Receiver(net.receiver, dt) if net.receiver is not None else None
-        )
+        rx = net.receiver_of(robot_id)
+        self.receiver: Receiver[RobotState] | None = Receiver(rx, dt) if rx is not None else None
         # Latest delivered data.
         self.pose: PlantPose | None = None
         self.states: dict[int, RobotState] = {}

@@ -17,10 +17,11 @@ import pytest
 import yaml
 
 from gcf_mesh.laws import law_of, load_scenario
+from gcf_mesh.laws.gcf import simulate as gcf_sim
 from gcf_mesh.messages import LinkReport, decode, encode
 from gcf_mesh.netem import LinkConfig, LinkStats, ReceiverConfig, ReceiverQueue, queue_waits
 from gcf_mesh.nodes.runtime import LinkIn, Receiver
-from gcf_mesh.scenario import NetworkSpec
+from gcf_mesh.scenario import NetworkSpec, Scenario
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 FIG12 = CONFIGS / "fig12_grouped.yaml"
@@ -147,14 +148,79 @@ def _validate(tmp_path: Path, receiver: object) -> subprocess.CompletedProcess[s
     )
 
 
-def test_the_receiver_section_is_read_and_validated(tmp_path: Path) -> None:
+def _load(tmp_path: Path, network: dict[str, object], mode: str = "grouped") -> Scenario:
     data = yaml.safe_load(FIG12.read_text())
-    data["network"] = {"receiver": {"capacity": 400, "queue": 20}}
+    data["network"] = network
+    data["topology"]["mode"] = mode
     path = tmp_path / "ok.yaml"
     path.write_text(yaml.safe_dump(data))
     s = load_scenario(path)
+    assert isinstance(s, Scenario)
+    return s
+
+
+def test_the_receiver_section_is_read_and_validated(tmp_path: Path) -> None:
+    s = _load(tmp_path, {"receiver": {"capacity": 400, "queue": 20}})
     assert s.network.receiver == ReceiverConfig(400.0, 20)
     assert not s.network.ideal and s.network.emulated_field() == "network.receiver.capacity"
+    assert s.network.receiver_of(4) == ReceiverConfig(400.0, 20)
+    # Per robot: an override takes the default's unset fields; without a default, the
+    # others are unlimited.
+    s = _load(
+        tmp_path,
+        {
+            "receiver": {"capacity": 400, "queue": 20},
+            "receivers": [{"robot": 4, "capacity": 50}, {"robot": 5, "capacity": 9, "queue": 0}],
+        },
+    )
+    assert s.network.receiver_of(4) == ReceiverConfig(50.0, 20)
+    assert s.network.receiver_of(5) == ReceiverConfig(9.0, 0)
+    assert s.network.receiver_of(6) == ReceiverConfig(400.0, 20)
+    s = _load(tmp_path, {"receivers": [{"robot": 4, "capacity": 50, "queue": 1}]})
+    assert s.network.receiver_of(6) is None and not s.network.ideal
+    assert s.network.emulated_field() == "network.receivers[0].capacity"
+
+
+def test_a_capacity_on_one_robot_queues_on_that_robot_only(tmp_path: Path) -> None:
+    # A flat Fig. 12 follower hears 8 robots: robot 4 with 50 messages/s drops, the rest
+    # unlimited.
+    s = _load(tmp_path, {"receivers": [{"robot": 4, "capacity": 50, "queue": 2}]}, "flat")
+    one = law_of(s).simulate(s).extras["receiver_load"]
+    assert one["dropped"] > 0 and one["arrived"] == 8 * (s.steps + 1) - 8
+    everyone = dataclasses.replace(s.network, receiver=ReceiverConfig(50.0, 2))
+    every = law_of(s).simulate(dataclasses.replace(s, network=everyone)).extras["receiver_load"]
+    assert every["dropped"] > 7 * one["dropped"]
+
+
+@pytest.mark.parametrize(
+    ("receivers", "field"),
+    [
+        ([{"robot": 99, "capacity": 1, "queue": 1}], "network.receivers[0].robot"),
+        ([{"capacity": 1, "queue": 1}], "network.receivers[0].robot"),
+        ([{"robot": 4, "capacity": 1}], "network.receivers[0].queue"),
+        ([{"robot": 4, "capacity": -1, "queue": 1}], "network.receivers[0].capacity"),
+        (
+            [{"robot": 4, "capacity": 1, "queue": 1}, {"robot": 4, "capacity": 2, "queue": 1}],
+            "network.receivers[1].robot",
+        ),
+        ({"robot": 4}, "network.receivers"),
+    ],
+)
+def test_a_bad_receivers_list_exits_2_naming_the_entry(
+    tmp_path: Path, receivers: object, field: str
+) -> None:
+    data = yaml.safe_load(FIG12.read_text())
+    data["network"] = {"receivers": receivers}
+    path = tmp_path / "capacity.yaml"
+    path.write_text(yaml.safe_dump(data))
+    proc = subprocess.run(
+        [sys.executable, "-m", "gcf_mesh", "validate", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2 and field in proc.stderr, proc.stderr
+    assert "capacity.yaml" in proc.stderr and "Traceback" not in proc.stderr
 
 
 @pytest.mark.parametrize(
@@ -168,6 +234,7 @@ def test_the_receiver_section_is_read_and_validated(tmp_path: Path) -> None:
         ({"capacity": 100}, "network.receiver.queue", ""),
         ({"capacity": 100, "queue": 1, "robots": 3}, "robots", ""),
         ("fast", "network.receiver", ""),
+        ({"capacity": 1, "queue": 1, "x": 1}, "network.receiver", "x"),
     ],
 )
 def test_a_bad_receiver_section_exits_2_naming_file_and_field(
@@ -211,3 +278,19 @@ def test_without_a_capacity_sim_reports_no_receiver_load() -> None:
     s = load_scenario(FIG12)
     lossy = dataclasses.replace(s, network=NetworkSpec(LinkConfig(latency=0.05), {}))
     assert "receiver_load" not in law_of(lossy).simulate(lossy).extras
+
+
+@pytest.mark.parametrize("links", [LinkConfig(), LinkConfig(latency=0.05, jitter=0.01, loss=0.1)])
+def test_a_huge_capacity_runs_the_simulator_bit_for_bit_as_none(links: LinkConfig) -> None:
+    # The flat Fig. 11, every state of a tick arriving at once on ideal links (ties):
+    # waits of nanoseconds never cross a tick, and the run is the network model's without
+    # a capacity (on ideal links sim runs its ideal loop; the network model is compared).
+    s = load_scenario(CONFIGS / "fig11_flat.yaml")
+    assert isinstance(s, Scenario)
+    free = dataclasses.replace(s, network=NetworkSpec(links, {}))
+    huge = dataclasses.replace(s, network=NetworkSpec(links, {}, ReceiverConfig(1e9, 100)))
+    run = law_of(huge).simulate(huge)
+    _, poses, inputs = gcf_sim._run_network(free)
+    assert np.array_equal(poses, run.poses) and np.array_equal(inputs, run.inputs)
+    load = run.extras["receiver_load"]
+    assert load["dropped"] == load["late"] == 0 and load["arrived"] > 0

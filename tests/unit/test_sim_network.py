@@ -327,6 +327,7 @@ def test_sim_equals_a_lockstep_mesh_on_random_absurd_links(
         ("states 2 ticks late", {"consensus": "position"}, False),
         ("lossy", {"law": "kanayama", "consensus": "position"}, False),
         ("lossy", {}, True),
+        ("capacity, lossy", {}, False),
     ],
 )
 def test_the_scalar_fast_path_equals_the_numpy_reference(
@@ -348,8 +349,8 @@ def test_the_fast_path_runs_few_links_and_the_reference_many(
 ) -> None:
     s = _with(load_scenario(FIG8), NETWORKS["lossy"])  # type: ignore[arg-type]
     ran: list[str] = []
-    monkeypatch.setattr(gcf_sim, "_run_network_scalar", lambda _: ran.append("scalar"))
-    monkeypatch.setattr(gcf_sim, "_run_network_numpy", lambda _: ran.append("numpy"))
+    monkeypatch.setattr(gcf_sim, "_run_network_scalar", lambda *_: ran.append("scalar"))
+    monkeypatch.setattr(gcf_sim, "_run_network_numpy", lambda *_: ran.append("numpy"))
     gcf_sim._run_network(s)
     monkeypatch.setattr(gcf_sim, "SCALAR_LINKS", 2 * 5 + 9 - 1)  # Fig. 8 has 19 links
     gcf_sim._run_network(s)

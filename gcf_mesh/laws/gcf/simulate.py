@@ -89,6 +89,7 @@ def simulate(spec: RunSpec) -> Run:
         raise TypeError("simulate runs formation scenarios")
     scenario = spec
     cut_ticks: int | None = None
+    load: dict[str, int] = {}  # the receivers' queue counts, with a receive capacity
     if scenario.network.ideal:
         times, out_poses, out_inputs, cut_ticks = _run_ideal(scenario)
     elif scenario.topology_changes:
@@ -102,7 +103,6 @@ def simulate(spec: RunSpec) -> Run:
             "section",
         )
     else:
-        load: dict[str, int] = {}
         times, out_poses, out_inputs = _run_network(scenario, load)
     phases = formations_in_force(scenario)
     lead = scenario.index(scenario.path_leader)
@@ -126,7 +126,7 @@ def simulate(spec: RunSpec) -> Run:
                 else {}
             ),
             **switch_extras(scenario, times, e_f, measured),
-            **({"receiver_load": load} if scenario.network.receiver is not None else {}),
+            **({"receiver_load": load} if load else {}),
         },
     )
 
@@ -624,7 +624,8 @@ def _link_schedules(
     With a receive capacity (``network.receiver``) each follower's in-edges are decided
     together and its queue serves them (:func:`_served_arrivals`); ``load``, if given, gets
     the counts over the run: ``arrived`` (states the links delivered to a receiver and it
-    served within the run), ``queued`` (of those, delayed by its queue), ``dropped``
+    served within the run), ``queued`` (of those, delayed by its queue), ``late`` (of
+    those, delayed by it past the tick the link alone would make them usable), ``dropped``
     (dropped by its full queue)."""
     net, seed, dt, ids = scenario.network, scenario.seed, scenario.dt, scenario.ids
     ends: list[tuple[int | str, int | str]] = [(PLANT, rid) for rid in ids]
@@ -647,15 +648,15 @@ def _link_schedules(
     min_ticks[: 2 * len(ids)] = 0
     # 4 bytes per link and tick are kept; the decisions are made a batch of links at a time.
     newest = np.empty((len(ends), ticks), dtype=np.int32)
-    receiver = net.receiver
+    queued = net.receiver is not None or bool(net.receivers)
     # Batches of links decided together: with a receive capacity, every follower's in-edges
     # in one (its queue serves them all).
     bounds = list(range(0, len(ends), _LINK_BATCH))
-    if receiver is not None:
+    if queued:
         plant = 2 * len(ids)
         bounds = [b for b in bounds if b < plant]
         bounds += (plant + np.searchsorted(receiver_rows, np.arange(fol.size))).tolist()
-    counts = {"arrived": 0, "queued": 0, "dropped": 0}
+    counts = {"arrived": 0, "queued": 0, "late": 0, "dropped": 0}
     for first, last in zip(bounds, [*bounds[1:], len(ends)], strict=True):
         batch = ends[first:last]
         delivered = np.empty((len(batch), ticks), dtype=bool)
@@ -666,11 +667,12 @@ def _link_schedules(
             )
         rows = slice(first, last)
         arrivals = lockstep_arrivals(delivered, delay, dt, min_ticks[rows])
-        if receiver is not None and first >= 2 * len(ids):
+        receiver = net.receiver_of(int(batch[0][1])) if queued and first >= 2 * len(ids) else None
+        if receiver is not None:
             senders = np.array([source for source, _ in batch], dtype=np.int64)
             arrivals = _served_arrivals(receiver, arrivals, delay, senders, dt, counts)
         newest[rows] = newest_usable(arrivals, ticks)
-    if load is not None and receiver is not None:
+    if load is not None and queued:
         load.update(counts)
     return _Links(
         pose=newest[: len(ids)],
@@ -714,7 +716,7 @@ def _served_arrivals(
     dt : float
         Control period [s].
     counts : dict
-        ``arrived``, ``queued``, ``dropped``, added to.
+        ``arrived``, ``queued``, ``late``, ``dropped``, added to.
 
     Returns
     -------
@@ -736,6 +738,7 @@ def _served_arrivals(
     within = usable < ticks
     counts["arrived"] += int(np.count_nonzero(within))
     counts["queued"] += int(np.count_nonzero(within & ~dropped & (wait > 0.0)))
+    counts["late"] += int(np.count_nonzero(within & ~dropped & (sent + lag > usable)))
     counts["dropped"] += int(np.count_nonzero(within & dropped))
     return out
 
