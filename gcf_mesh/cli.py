@@ -739,6 +739,10 @@ def _print_analysis(r: dict[str, Any]) -> None:
         typer.echo(line)
     for line in switch_table(r.get("switches", [])):
         typer.echo(line)
+    queue_dropped = sum(x.get("queue_dropped", 0) for x in r["links"].values())
+    queued = sum(x.get("queued", 0) for x in r["links"].values())
+    if queued or queue_dropped:
+        typer.echo(f"receivers' queues: {queued} states waited, {queue_dropped} dropped")
     if r["links"]:
         typer.echo(f"{'link':>22} {'latency cfg/meas [ms]':>22} {'loss cfg/meas':>15} {'sent':>7}")
         for name, x in r["links"].items():
@@ -1329,6 +1333,12 @@ def _print_sim(summary: dict[str, Any]) -> None:
         typer.echo(line)
     for line in switch_table(summary.get("switches", [])):
         typer.echo(line)
+    load = summary.get("receiver_load")
+    if load is not None:
+        typer.echo(
+            f"receivers: {load['arrived']} states reached them, {load['queued']} waited in a "
+            f"queue ({load['late']} past their tick), {load['dropped']} dropped by a full one"
+        )
     typer.echo(converged_line(summary["convergence_time"]))
 
 

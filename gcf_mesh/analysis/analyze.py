@@ -132,6 +132,9 @@ class Analysis:
                 "measured_loss": msg["loss_rate"],
                 "sent": msg["sent"],
                 "dropped": msg["dropped"],
+                # The receiver's queue (a receive capacity); absent from older recordings.
+                "queued": msg.get("queued", 0),
+                "queue_dropped": msg.get("queue_dropped", 0),
             }
         return out
 

@@ -24,7 +24,14 @@ from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass
 
-__all__ = ["MAX_CAPACITY", "MAX_QUEUE", "ReceiverConfig", "ReceiverQueue", "queue_waits"]
+__all__ = [
+    "MAX_CAPACITY",
+    "MAX_QUEUE",
+    "ReceiverConfig",
+    "ReceiverQueue",
+    "queue_waits",
+    "tie_rank",
+]
 
 MAX_CAPACITY = 1e9
 """messages/s: the largest receive capacity a scenario may give (far above any radio)."""
@@ -97,6 +104,27 @@ class ReceiverQueue:
             waiting.append(start)
             return start - arrival
         return 0.0
+
+
+_MASK = (1 << 64) - 1
+_GOLDEN = 0x9E3779B97F4A7C15
+
+
+def tie_rank(key: int, n: int) -> int:
+    """Where message ``n`` of a link stands among messages that reach its receiver at the
+    same instant: a 64-bit hash (SplitMix64) of the link's ``key``
+    (:func:`~gcf_mesh.netem.link.link_seed` of the run seed and the link's name) and ``n``.
+
+    In lockstep every robot sends at the same instants, so over ideal links a receiver's
+    states of a tick all arrive at once; which one its radio takes first is arbitrary, and
+    ranking them by sender would drop the same senders every tick (the highest ids, never
+    the path leader's). This ranks them in a seeded order that changes from tick to tick.
+    The simulator computes the same ranks on arrays (a unit test holds them equal).
+    """
+    z = (key + (n + 1) * _GOLDEN) & _MASK
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK
+    return z ^ (z >> 31)
 
 
 def queue_waits(config: ReceiverConfig, arrivals: Iterable[float]) -> list[float | None]:

@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from gcf_mesh.netem.link import _BLOCK, TICK_EPSILON, LinkConfig, link_seed
 
-__all__ = ["NEVER", "link_decisions", "lockstep_arrivals", "newest_usable"]
+__all__ = ["NEVER", "link_decisions", "lockstep_arrivals", "newest_usable", "tie_ranks"]
 
 NEVER = np.iinfo(np.int64).max
 """The arrival tick of a lost message."""
@@ -146,3 +146,12 @@ def newest_usable(arrivals: NDArray[np.int64], ticks: int) -> NDArray[np.int64]:
     counts = np.bincount((suffix + offset).ravel(), minlength=links * (ticks + 1))
     newest = np.cumsum(counts.reshape(links, ticks + 1), axis=1)[:, :ticks] - 1
     return newest.reshape(*shape, ticks)
+
+
+def tie_ranks(key: int, n: NDArray[np.int64]) -> NDArray[np.uint64]:
+    """:func:`~gcf_mesh.netem.queue.tie_rank` of each message number ``n`` of the link of
+    ``key``, on uint64 arrays (their arithmetic wraps modulo 2**64, as the scalar's mask)."""
+    z = np.uint64(key) + (n.astype(np.uint64) + np.uint64(1)) * np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))

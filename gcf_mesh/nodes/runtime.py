@@ -57,7 +57,9 @@ from gcf_mesh.netem import (
     LinkStats,
     ReceiverConfig,
     ReceiverQueue,
+    link_seed,
 )
+from gcf_mesh.netem.queue import tie_rank
 from gcf_mesh.scenario import NetworkSpec, RunSpec, Scenario
 from gcf_mesh.transport.base import Publisher
 
@@ -565,8 +567,11 @@ class Receiver(Generic[T]):
     * **realtime**: by ``(a, sender id, arrival order)``; at ``now`` everything with
       ``a <= now`` is served (a message that arrives later reaches the receiver later still),
       and a served message is due at ``a + wait``.
-    * **lockstep**: by ``(u, a, sender id, tick)``, ``u`` the tick the link alone would make
-      it usable (:meth:`LinkIn.offer_at_tick`'s rule); at tick ``k`` everything with
+    * **lockstep**: by ``(u, a, rank, sender id, tick)``, ``u`` the tick the link alone would
+      make it usable (:meth:`LinkIn.offer_at_tick`'s rule), ``rank`` a seeded hash of the
+      link and the tick (:func:`~gcf_mesh.netem.queue.tie_rank`: states that arrive at
+      once, as over ideal links, in an order that changes every tick, not always the same
+      senders first); at tick ``k`` everything with
       ``u <= k`` is served, all of it sent at ticks before ``k`` and so received whatever
       the timing. A served message is usable at ``tick + max(min_ticks, ceil((delay + wait)
       / dt))``, never before ``u``, so nothing still unserved can be usable yet. Ordering by
@@ -584,6 +589,7 @@ class Receiver(Generic[T]):
         # (order key..., push count, item, link, sent tick, delay, min_ticks)
         self._pending: list[tuple[Any, ...]] = []
         self._count = itertools.count()
+        self._keys: dict[str, int] = {}  # each link's link_seed, for tie_rank
 
     def offer_at_time(self, link: LinkIn[T], sender: int, item: T, arrival: float) -> bool:
         """Realtime: True if the link delivered (the item now waits to be served)."""
@@ -603,11 +609,15 @@ class Receiver(Generic[T]):
         if decision.delivered:
             delay = decision.delay
             usable = tick + max(min_ticks, math.ceil(delay / self.dt - TICK_EPSILON))
+            key = self._keys.get(link.name)
+            if key is None:
+                key = self._keys[link.name] = link_seed(link.model.seed, link.name)
             heapq.heappush(
                 self._pending,
                 (
                     usable,
                     tick * self.dt + delay,
+                    tie_rank(key, tick),
                     sender,
                     tick,
                     next(self._count),
@@ -627,7 +637,7 @@ class Receiver(Generic[T]):
         while pending and pending[0][0] <= now:
             entry = heapq.heappop(pending)
             if lockstep:
-                _, arrival, _, tick, _, item, link, delay, min_ticks = entry
+                _, arrival, _, _, tick, _, item, link, delay, min_ticks = entry
             else:
                 arrival, _, _, item, link, *_ = entry
             wait = queue.offer(arrival)

@@ -19,7 +19,16 @@ import yaml
 from gcf_mesh.laws import law_of, load_scenario
 from gcf_mesh.laws.gcf import simulate as gcf_sim
 from gcf_mesh.messages import LinkReport, decode, encode
-from gcf_mesh.netem import LinkConfig, LinkStats, ReceiverConfig, ReceiverQueue, queue_waits
+from gcf_mesh.netem import (
+    LinkConfig,
+    LinkStats,
+    ReceiverConfig,
+    ReceiverQueue,
+    link_seed,
+    queue_waits,
+)
+from gcf_mesh.netem.queue import tie_rank
+from gcf_mesh.netem.schedule import tie_ranks
 from gcf_mesh.nodes.runtime import LinkIn, Receiver
 from gcf_mesh.scenario import NetworkSpec, Scenario
 
@@ -93,11 +102,34 @@ def test_a_lockstep_receiver_serves_by_tick_and_counts_per_link() -> None:
     rx.serve(0, lockstep=True)
     assert len(rx) == 3  # nothing is served before the tick it could be used
     rx.serve(1, lockstep=True)
-    # Served by sender id on a tie: 1 at once, 2 a tick later, 3 dropped.
-    assert links[1].due(1) == ["s1"] and links[2].due(1) == [] and links[2].due(2) == ["s2"]
-    assert [links[j].model.stats.queued for j in (1, 2, 3)] == [0, 1, 0]
-    assert [links[j].model.stats.queue_dropped for j in (1, 2, 3)] == [0, 0, 1]
-    assert links[3].model.stats.delivered == 1  # the link delivered it; the queue dropped it
+    # A tie, served in the links' seeded order (tie_rank of tick 0): the first at once,
+    # the second a tick later, the third dropped.
+    first, second, third = sorted(links, key=lambda j: tie_rank(link_seed(0, links[j].name), 0))
+    assert links[first].due(1) == [f"s{first}"]
+    assert links[second].due(1) == [] and links[second].due(2) == [f"s{second}"]
+    assert links[third].due(9) == []
+    assert [links[j].model.stats.queued for j in (first, second, third)] == [0, 1, 0]
+    assert [links[j].model.stats.queue_dropped for j in (first, second, third)] == [0, 0, 1]
+    assert links[third].model.stats.delivered == 1  # the link delivered it, the queue dropped it
+
+
+def test_ties_are_ranked_afresh_every_tick_so_no_sender_is_always_dropped() -> None:
+    # Eight ideal links into one receiver with room for 3 + 1 a tick: over 200 ticks each
+    # sender is served and dropped, about as often as the others.
+    rx: Receiver[int] = Receiver(ReceiverConfig(80.0, 3), 0.05)
+    links = {j: LinkIn[int].create(f"robot/{j}->robot/9", LinkConfig(), 7, 0.05) for j in range(8)}
+    for tick in range(200):
+        for j, link in links.items():
+            rx.offer_at_tick(link, j, tick, tick, min_ticks=1)
+        rx.serve(tick, lockstep=True)
+    dropped = [links[j].model.stats.queue_dropped for j in range(8)]
+    assert sum(dropped) > 0 and min(dropped) > 0.5 * max(dropped), dropped
+
+
+def test_the_array_ranks_equal_the_scalar_ones() -> None:
+    key = link_seed(3, "robot/2->robot/1")
+    n = np.arange(5000, dtype=np.int64)
+    assert tie_ranks(key, n).tolist() == [tie_rank(key, int(k)) for k in n]
 
 
 def test_a_realtime_receiver_serves_what_has_reached_it() -> None:

@@ -53,8 +53,14 @@ from gcf_mesh.laws.gcf.gains import GcfControllerSpec
 from gcf_mesh.laws.gcf.meter import paper_lyapunov
 from gcf_mesh.laws.hearing import Hearing
 from gcf_mesh.laws.slots import measure_phases, measure_slots, switch_extras
-from gcf_mesh.netem import TICK_EPSILON, ReceiverConfig, link_name, queue_waits
-from gcf_mesh.netem.schedule import NEVER, link_decisions, lockstep_arrivals, newest_usable
+from gcf_mesh.netem import TICK_EPSILON, ReceiverConfig, link_name, link_seed, queue_waits
+from gcf_mesh.netem.schedule import (
+    NEVER,
+    link_decisions,
+    lockstep_arrivals,
+    newest_usable,
+    tie_ranks,
+)
 from gcf_mesh.scenario import PLANT, RunSpec, Scenario, formations_in_force
 
 __all__ = ["build_tracking_law", "measure", "simulate"]
@@ -670,7 +676,8 @@ def _link_schedules(
         receiver = net.receiver_of(int(batch[0][1])) if queued and first >= 2 * len(ids) else None
         if receiver is not None:
             senders = np.array([source for source, _ in batch], dtype=np.int64)
-            arrivals = _served_arrivals(receiver, arrivals, delay, senders, dt, counts)
+            keys = [link_seed(seed, link_name(source, target)) for source, target in batch]
+            arrivals = _served_arrivals(receiver, arrivals, delay, senders, keys, dt, counts)
         newest[rows] = newest_usable(arrivals, ticks)
     if load is not None and queued:
         load.update(counts)
@@ -690,6 +697,7 @@ def _served_arrivals(
     arrivals: NDArray[np.int64],
     delay: FloatArray,
     senders: NDArray[np.int64],
+    keys: list[int],
     dt: float,
     counts: dict[str, int],
 ) -> NDArray[np.int64]:
@@ -699,7 +707,8 @@ def _served_arrivals(
     Every state the links delivered reaches the receiver at ``m dt + D`` (sent at tick
     ``m``, delayed ``D``) and is served in the order of
     :class:`~gcf_mesh.nodes.runtime.Receiver`'s lockstep rule: by the tick the link alone
-    would make it usable, then that time, the sender's id, the tick; a wait ``W`` makes it
+    would make it usable, then that time, then its seeded rank
+    (:func:`~gcf_mesh.netem.schedule.tie_ranks`), the sender's id, the tick; a wait ``W`` makes it
     usable from tick ``m + max(1, ceil((D + W) / dt))``. ``counts`` adds what the receiver
     served before the run's last tick (the runtime serves nothing later).
 
@@ -713,6 +722,8 @@ def _served_arrivals(
         Their links' delays [s].
     senders : ndarray of int, shape (E,)
         The senders' robot ids.
+    keys : list of int
+        Each edge's :func:`~gcf_mesh.netem.link_seed`.
     dt : float
         Control period [s].
     counts : dict
@@ -727,7 +738,9 @@ def _served_arrivals(
     usable = arrivals[edge, sent]
     delays = delay[edge, sent]
     reach = sent * dt + delays  # as the runtime computes `tick * dt + delay`
-    order = np.lexsort((sent, senders[edge], reach, usable))
+    every = np.arange(ticks, dtype=np.int64)
+    ranks = np.stack([tie_ranks(key, every) for key in keys])[edge, sent]
+    order = np.lexsort((sent, senders[edge], ranks, reach, usable))
     edge, sent, usable, delays = edge[order], sent[order], usable[order], delays[order]
     waits = queue_waits(config, reach[order].tolist())
     dropped = np.array([w is None for w in waits], dtype=bool)
