@@ -487,8 +487,13 @@ def print_summary(summary: dict[str, Any], echo: Callable[[str], None]) -> None:
     dropped = sum(int(s["dropped"]) for s in summary["links"].values())
     missed = sum(n["missed"] for n in summary["nodes"].values())
     ticks = sum(n["ticks"] + n["skipped"] for n in summary["nodes"].values())
+    queue_dropped = sum(int(s.get("queue_dropped", 0)) for s in summary["links"].values())
+    queued = sum(int(s.get("queued", 0)) for s in summary["links"].values())
+    drops = f"{dropped} dropped"
+    if queued or queue_dropped:
+        drops += f" by the links, {queue_dropped} by full receive queues ({queued} waited)"
     echo(
-        f"links: {sent} messages emulated, {dropped} dropped; deadlines missed {missed} of "
+        f"links: {sent} messages emulated, {drops}; deadlines missed {missed} of "
         f"{ticks}; malformed messages dropped {summary['malformed']}; lost robots "
         f"{summary['lost'] or 'none'}"
     )
