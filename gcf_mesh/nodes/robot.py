@@ -22,6 +22,11 @@ successor, it drives the path from then on, from the path state the roster carri
 rosters: the membership is fixed) it applies the scenario's ``schedule`` itself, at each
 switch's tick (:func:`~gcf_mesh.scenario.formations_in_force`).
 
+With a receive capacity (``network.receiver``, ``network.receivers``), the states its links
+deliver are served by its :class:`~gcf_mesh.nodes.runtime.Receiver` first (a queue of
+limited rate and length: a state may wait, or be dropped), realtime and lockstep alike; the
+plant's pose link is the robot's own bus, not its radio, and never queues.
+
 Stale data is handled explicitly: a neighbour state older than ``controller.max_age`` is not
 used (and counted in the published ``stale_neighbours``); a follower with no fresh
 neighbour (a PFC robot missing either ring neighbour), or any robot without a fresh pose,

@@ -22,8 +22,11 @@ With the scenario's ``network`` emulated (any link with latency, jitter, loss or
 model), every link of the runtime is emulated as its receiver emulates it in lockstep, from
 the same seeded streams: every robot -> robot edge of the topology, ``plant -> robot`` (the
 robot's own pose) and ``robot -> plant`` (its command); see :func:`_run_network_numpy` for the
-rules, which are the robot's and the plant's. ``up --clock lockstep`` then reproduces the
-simulator at every tick (an integration test checks the poses to 1e-9).
+rules, which are the robot's and the plant's. A receive capacity (``network.receiver``)
+queues each follower's incoming states as its robot process does; the run's ``extras``
+(and ``sim --json``) then carry ``receiver_load``: how many states reached the receivers,
+waited, waited past their tick, and were dropped by a full queue. ``up --clock lockstep``
+then reproduces the simulator at every tick (an integration test checks the poses to 1e-9).
 """
 
 from __future__ import annotations
