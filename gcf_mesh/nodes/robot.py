@@ -22,6 +22,11 @@ successor, it drives the path from then on, from the path state the roster carri
 rosters: the membership is fixed) it applies the scenario's ``schedule`` itself, at each
 switch's tick (:func:`~gcf_mesh.scenario.formations_in_force`).
 
+With a receive capacity (``network.receiver``, ``network.receivers``), the states its links
+deliver are served by its :class:`~gcf_mesh.nodes.runtime.Receiver` first (a queue of
+limited rate and length: a state may wait, or be dropped), realtime and lockstep alike; the
+plant's pose link is the robot's own bus, not its radio, and never queues.
+
 Stale data is handled explicitly: a neighbour state older than ``controller.max_age`` is not
 used (and counted in the published ``stale_neighbours``); a follower with no fresh
 neighbour (a PFC robot missing either ring neighbour), or any robot without a fresh pose,
@@ -84,6 +89,7 @@ from gcf_mesh.nodes.runtime import (
     LinkIn,
     LockstepGate,
     LostRobots,
+    Receiver,
     Reporter,
     RosterFollower,
     RunClock,
@@ -208,6 +214,9 @@ class RobotNode:
         self.state_links: dict[int, LinkIn[RobotState]] = {
             j: self._state_link(j) for j in self.neighbours
         }
+        # A receive capacity over the state links (None: unlimited).
+        rx = net.receiver_of(robot_id)
+        self.receiver: Receiver[RobotState] | None = Receiver(rx, dt) if rx is not None else None
         # Latest delivered data.
         self.pose: PlantPose | None = None
         self.states: dict[int, RobotState] = {}
@@ -432,10 +441,18 @@ class RobotNode:
             if j not in self.states:
                 self.states[j] = msg
             return
+        receiver = self.receiver
         if self.lockstep:
-            link.offer_at_tick(msg, msg.tick, min_ticks=1)
+            if receiver is not None:
+                receiver.offer_at_tick(link, j, msg, msg.tick, min_ticks=1)
+            else:
+                link.offer_at_tick(msg, msg.tick, min_ticks=1)
         elif clock is not None:
-            link.offer_at_time(msg, (wall - clock.start_wall) * clock.time_scale)
+            arrival = (wall - clock.start_wall) * clock.time_scale
+            if receiver is not None:
+                receiver.offer_at_time(link, j, msg, arrival)
+            else:
+                link.offer_at_time(msg, arrival)
 
     def _check_clock(self, msg: PlantPose, wall: float) -> None:
         """Warn once if this host's clock and the plant's disagree by more than half of
@@ -454,6 +471,8 @@ class RobotNode:
             )
 
     def _deliver(self, now: float) -> None:
+        if self.receiver is not None:
+            self.receiver.serve(now, self.lockstep)
         for p in self.pose_link.due(now):
             if self.pose is None or p.tick > self.pose.tick:
                 self.pose = p
