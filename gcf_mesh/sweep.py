@@ -274,7 +274,9 @@ def _point_text(
     if topology.section is not None:
         data["topology"] = dict(topology.section)
     jitter = latency / 5.0
-    data["network"] = {"default": {"latency": latency, "jitter": jitter, "loss": loss}}
+    # The grid sets every link; the file's receivers (their capacity) stay as they are.
+    kept = {k: v for k, v in (data.get("network") or {}).items() if k in ("receiver", "receivers")}
+    data["network"] = {"default": {"latency": latency, "jitter": jitter, "loss": loss}, **kept}
     return yaml.safe_dump(data, sort_keys=False)
 
 

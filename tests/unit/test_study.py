@@ -248,3 +248,32 @@ def test_default_topology_of_generated_scenarios() -> None:
     assert study.default_topology(explicit, generated=True) == study.Topology(
         "grouped", {"mode": "grouped"}
     )
+
+
+def test_a_points_network_is_the_grid_but_the_files_receivers_stay(tmp_path: Path) -> None:
+    """``--latency`` and ``--loss`` set every link; a receiver capacity of the file is the
+    study's condition (a complete graph's load), not something the grid may drop."""
+    data = yaml.safe_load(FIG12.read_text())
+    data["network"] = {
+        "default": {"latency": 0.2},
+        "links": [{"from": 1, "to": 4, "loss": 0.5}],
+        "receiver": {"capacity": 100, "queue": 5},
+        "receivers": [{"robot": 3, "capacity": 800}],
+    }
+    path = tmp_path / "capacity.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    [task] = study.study_tasks(
+        load_scenario(path), laws=["gcf"], topologies=study.parse_topologies("flat"),
+        robots=[None], latencies=[0.05], losses=[0.1], seeds=[0], starts=None, runtime="sim",
+    )  # fmt: skip
+    network = yaml.safe_load(study.run_text(task))["network"]
+    assert network == {
+        "default": {"latency": 0.05, "jitter": 0.01, "loss": 0.1},
+        "receiver": {"capacity": 100, "queue": 5},
+        "receivers": [{"robot": 3, "capacity": 800}],
+    }
+    row = study.execute(task)
+    spec = parse_scenario(study.run_text(task), "x")
+    run = law_of(spec).simulate(spec)
+    assert run.extras["receiver_load"]["dropped"] > 0  # the capacity was in force
+    assert row["error"] == "" and row["ticks"] == str(len(run.times))
