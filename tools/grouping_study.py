@@ -12,9 +12,10 @@ points and tabulates ``runs.csv``:
 * topologies ``grouped``, ``flat`` (complete), ``star``, ``nearest:3`` and ``range:10``
   (``README``, *Graphs without grouping*);
 * networks: ideal; 50 +- 10 ms with 10 % loss (every link, ``sim`` emulates it as lockstep
-  does); and, where the scenario format has it, a receiver capacity the complete graph
-  exceeds (:data:`CAPACITY`). ``range`` is simulated on the ideal network only (``sim``
-  refuses an emulated network under a changing graph);
+  does); and ideal links into receivers of :data:`CAPACITY`, which the complete graph
+  exceeds (the receivers' load and drops of each topology are tabulated from one run of the
+  file's own starts). ``range`` is simulated on the ideal network only (``sim`` refuses an
+  emulated network under a changing graph);
 * per point: share converged, mean and median convergence time with the sweep's 95 %
   t-interval (over converged runs), and the paired difference grouped - variant per seed
   (both converged), with its own 95 % t-interval: the paper's claim is that grouping
@@ -36,10 +37,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from statistics import mean, median, stdev
 
+import yaml
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
 TOPOLOGIES = ("grouped", "flat", "star", "nearest:3", "range:10")
-CAPACITY: dict[str, float] | None = None  # set when the link model has receiver capacity
+CAPACITY = {"capacity": 100, "queue": 5}
+"""The receiver of the third network: 100 messages/s, 5 waiting. A complete graph at 20 Hz
+sends each robot (N - 1) * 20 a second (160 at 9 robots, 980 at 50); in groups of five a
+follower gets 80, a group leader (4 + the other leaders) * 20."""
 
 
 @dataclass(frozen=True)
@@ -54,7 +60,8 @@ TEAMS = (
     Team("20", CONFIGS / "grouped20.yaml", "-20,0,-12,12"),
     Team("50", CONFIGS / "grouped50.yaml", "-30,0,-25,25"),
 )
-NETWORKS = {"ideal": ("0", "0"), "lossy": ("0.05", "0.1")}  # latency [s], loss
+NETWORKS = {"ideal": ("0", "0"), "lossy": ("0.05", "0.1"), "capacity": ("0", "0")}
+"""latency [s], loss of each network (``capacity``: the links are ideal, the receivers not)."""
 
 
 def _t95(n: int) -> float:
@@ -122,6 +129,34 @@ def point_lines(team: str, network: str, runs: list[dict[str, str]]) -> list[str
     return lines
 
 
+def _with_capacity(file: Path, out: Path) -> Path:
+    """A copy of ``file`` whose robots receive at :data:`CAPACITY`, in ``out/files``."""
+    data = yaml.safe_load(file.read_text())
+    data["network"] = {**(data.get("network") or {}), "receiver": dict(CAPACITY)}
+    path = out / "files" / f"{file.stem}-capacity.yaml"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def _load_lines(team: str, file: Path, topologies: Sequence[str]) -> list[str]:
+    """The receivers' load under each topology: one ``sim`` of the file's own starts."""
+    from gcf_mesh.laws import law_of, load_scenario, with_topology
+    from gcf_mesh.sweep import parse_topologies
+
+    lines = []
+    base = load_scenario(file)
+    for word in topologies:
+        spec = with_topology(base, **(parse_topologies(word)[0].section or {}))
+        got = law_of(spec).simulate(spec).extras["receiver_load"]
+        share = got["dropped"] / got["arrived"] if got["arrived"] else 0.0
+        lines.append(
+            f"| {team} | {word} | {got['arrived']:,} | {got['queued']:,} | "
+            f"{got['dropped']:,} ({share:.0%}) |"
+        )
+    return lines
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "grouping-study")
@@ -134,16 +169,26 @@ def main() -> int:
         "| grouped - it, paired [95 % CI] s |",
         "|---|---|---|---|---|---|---|",
     ]
+    load = [
+        "",
+        f"| robots | topology | states reaching a receiver | waited | dropped by the queue "
+        f"({CAPACITY['capacity']}/s, {CAPACITY['queue']} waiting) |",
+        "|---|---|---|---|---|",
+    ]
     for team in TEAMS:
         for network, (latency, loss) in NETWORKS.items():
             topologies = TOPOLOGIES if network == "ideal" else TOPOLOGIES[:-1]
             out = args.out / f"{team.label}-{network}"
+            file = team.file if network != "capacity" else _with_capacity(team.file, args.out)
+            if network == "capacity":
+                load += _load_lines(team.label, file, topologies)
             sweep(
-                out, team.file, args.seeds, args.workers, "--starts", "random",
+                out, file, args.seeds, args.workers, "--starts", "random",
                 f"--region={team.region}", "--min-spacing", "1", "--topology",
                 ",".join(topologies), "--latency", latency, "--loss", loss,
             )  # fmt: skip
             table += point_lines(team.label, network, rows(out))
+    table += load
     table += [
         "",
         "| law | file | converged | mean [95 % CI] s | median s |",
