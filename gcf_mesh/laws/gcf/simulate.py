@@ -386,9 +386,14 @@ def _run_network(scenario: Scenario) -> Trajectory:
 
 
 def _run_network_scalar(scenario: Scenario) -> Trajectory:
-    """:func:`_run_network_numpy` robot by robot in plain floats
-    (:mod:`gcf_mesh.core.scalar`, as a robot process computes its tick), operation for
-    operation in the reference's order."""
+    """:func:`_run_network_numpy` robot by robot in plain floats, as a robot process
+    computes its tick, operation for operation in the reference's order.
+
+    The scalar functions of :mod:`gcf_mesh.core.scalar` (RK4, the consensus, the virtual
+    leader, Eq. 24, Eq. 28, the saturation) are written out here in locals, the same
+    arithmetic in the same order (a test holds this path to the numpy reference to 1e-12):
+    a call costs about as much as the arithmetic it wraps, and a follower's tick was ten of
+    them."""
     n = len(scenario.robots)
     dt, d, max_age = scenario.dt, scenario.d, scenario.max_age
     lead = scenario.index(scenario.path_leader)
@@ -398,24 +403,32 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
     slots: list[list[float]] = scenario.slot_array().tolist()
     v_max = [float(r.v_max) for r in scenario.robots]
     w_max = [float(r.omega_max) for r in scenario.robots]
-    law = _scalar_law(scenario)
+    law = _scalar_law(scenario)  # checks the gains; Eq. 28 itself is written out below
+    gains = _gains(scenario)
+    gcf = gains.law == "gcf"
+    k_x, k_y, k_theta = gains.k_x, gains.k_y, gains.k_theta
+    k_a, ratio = gains.k_a, gains.k_b / gains.k_a if gcf else 0.0
     path = build_leader_law(scenario)
-    by_reference = _gains(scenario).consensus == "reference"
+    by_reference = gains.consensus == "reference"
     ticks = scenario.steps + 1
     times: list[float] = (dt * np.arange(ticks, dtype=float)).tolist()
     links = _link_schedules(scenario, fol, ticks)
     pose_rows = links.pose.T.tolist()
     command_rows = links.command.T.tolist()
     state_rows = links.state.T.tolist()
-    # Per follower: (its index, its edges (edge, sender, weight)).
+    # Per follower: its index, its slot's row, its bounds and its edges (edge, sender,
+    # weight).
     edges: list[tuple[int, list[tuple[int, int, float]]]] = [(int(i), []) for i in fol]
     for e, (r, j, w) in enumerate(
         zip(links.receiver.tolist(), links.sender.tolist(), links.weight.tolist(), strict=True)
     ):
         edges[r][1].append((e, j, w))
     substeps, physics_dt = scenario.substeps, scenario.physics_dt
-    rk4, clip = scalar.rk4_pose, scalar.clip
-    sin, cos, atan2 = math.sin, math.cos, math.atan2
+    h_physics = physics_dt / 6.0
+    sin, cos, atan2, sqrt = math.sin, math.cos, math.atan2, math.sqrt
+    pi, two_pi = _PI, _TWO_PI
+    clip = scalar.clip
+    robots = range(n)
 
     start: list[tuple[float, float, float]] = [
         (float(x), float(y), float(th)) for x, y, th in scenario.start_poses().T.tolist()
@@ -423,6 +436,10 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
     poses = list(start)
     out_poses = np.empty((ticks, n, 3))
     out_inputs = np.empty((ticks, n, 2))
+    # This chunk's poses and inputs, copied into those arrays a chunk at a time (cheaper than
+    # a tick at a time).
+    poses_chunk: list[list[tuple[float, float, float]]] = []
+    inputs_chunk: list[list[tuple[float, float]]] = []
     # What the plant sent and the robots commanded, by tick, and every state each robot
     # published, by tick + 1 (row 0: its start announcement), as _STATE_FIELDS' fields;
     # None once older than the window in which anything can be fresh (a state's stamp is
@@ -440,22 +457,43 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
     for k in range(ticks):
         t = times[k]
         slots = switches.get(k, slots)
-        out_poses[k] = poses
+        poses_chunk.append(poses)
         sent_poses.append(poses)
         if k >= window:
-            sent_poses[k - window] = sent_inputs[k - window] = pub[k - window] = None
+            old = k - window
+            sent_poses[old] = sent_inputs[old] = pub[old] = None
 
-        # Each robot's pose: the newest the plant sent it, advanced by its age.
+        # Each robot's pose: the newest the plant sent it, advanced by its age along its
+        # last command (scalar.rk4_pose).
         mine: list[tuple[float, float, float] | None] = [None] * n
         for i, got in enumerate(pose_rows[k]):
             if got < 0 or (seen := sent_poses[got]) is None:
                 continue
             age = t - times[got]
             if age <= max_age:
-                x, y, th = seen[i]
-                mine[i] = rk4(x, y, th, cmd[i][0], cmd[i][1], d, age) if age > 0 else (x, y, th)
+                if age > 0:
+                    x, y, th = seen[i]
+                    v, om = cmd[i]
+                    step = age * om
+                    t0, t1, t2 = th + 0.0 * step, th + 0.5 * step, th + 1.0 * step
+                    c0, c1, c2 = cos(t0), cos(t1), cos(t2)
+                    s0, s1, s2 = sin(t0), sin(t1), sin(t2)
+                    dw = d * om
+                    h = age / 6.0
+                    th = pi - (pi - t2) % two_pi
+                    mine[i] = (
+                        x
+                        + h * ((v * c0 - dw * s0) + 4.0 * (v * c1 - dw * s1) + (v * c2 - dw * s2)),
+                        y
+                        + h * ((v * s0 + dw * c0) + 4.0 * (v * s1 + dw * c1) + (v * s2 + dw * c2)),
+                        th + two_pi if th <= -pi else th,
+                    )
+                else:
+                    mine[i] = seen[i]
 
         inputs: list[tuple[float, float]] = [(0.0, 0.0)] * n
+        # The published velocity of each follower that acts (its reference point's).
+        vel: list[tuple[float, float] | None] = [None] * n
         row = state_rows[k] if state_rows else []
         for i, mine_edges in edges:
             pose = mine[i]
@@ -468,12 +506,12 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
                 states = pub[row[e] + 1]
                 if states is None:
                     continue
-                _, x, y, vx, vy, theta, speed, turn, slot_x, slot_y = states[j]
-                age = t - _
+                stamp, x, y, vx, vy, theta, speed, turn, slot_x, slot_y = states[j]
+                age = t - stamp
                 if age <= max_age:
-                    theta = _PI - (_PI - (theta + turn * age)) % _TWO_PI  # wrap_angle
-                    if theta <= -_PI:
-                        theta += _TWO_PI
+                    theta = pi - (pi - (theta + turn * age)) % two_pi  # wrap_angle
+                    if theta <= -pi:
+                        theta += two_pi
                     deg += w
                     sin_sum += w * sin(theta)
                     cos_sum += w * cos(theta)
@@ -487,17 +525,55 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
                 continue  # no fresh state: brake
             own_x, own_y = slots[i]
             theta = atan2(sin_sum, cos_sum)
-            frame = (theta, speed_sum / deg, turn_sum / deg)
+            speed, turn = speed_sum / deg, turn_sum / deg
             dx, dy = own_x - sx / deg, own_y - sy / deg
             c, s_ = cos(theta), sin(theta)
-            ref = (px / deg + (c * dx - s_ * dy), py / deg + (s_ * dx + c * dy))
-            vx, vy = scalar.slot_velocity(frame, own_x, own_y, d)
-            virtual, v_v, omega_v = scalar.virtual_leader(
-                ref[0], ref[1], vx, vy, theta, frame[2], d
-            )
-            v, w_ = law(*scalar.tracking_error(pose, virtual), v_v, omega_v)
-            inputs[i] = (clip(v, v_max[i]), clip(w_, w_max[i]))
-            est_stamp[i], est_frame[i], est_ref[i] = t, frame, ref
+            ref_x, ref_y = px / deg + (c * dx - s_ * dy), py / deg + (s_ * dx + c * dy)
+            # The slot's velocity (scalar.slot_velocity), of the same heading's cos, sin.
+            dw = d * turn
+            vx = (speed * c - dw * s_) - turn * (s_ * own_x + c * own_y)
+            vy = (speed * s_ + dw * c) + turn * (c * own_x - s_ * own_y)
+            vel[i] = (vx, vy)
+            # The virtual leader (scalar.virtual_leader).
+            speed2 = vx * vx + vy * vy
+            if speed2 < 1e-12:
+                v_v = 0.0
+                virtual = pi - (pi - theta) % two_pi
+            else:
+                v_abs = speed2 - dw * dw
+                v_abs = sqrt(0.0 if v_abs < 0.0 else v_abs)  # max(v_abs, 0.0)
+                course = atan2(vy, vx)
+                v_v = v_abs if cos(course - theta) >= 0.0 else -v_abs
+                virtual = pi - (pi - (course - atan2(dw, v_v))) % two_pi
+            if virtual <= -pi:
+                virtual += two_pi
+            # Eq. 24 (scalar.tracking_error).
+            x, y, th = pose
+            c, s_ = cos(th), sin(th)
+            dx, dy = ref_x - x, ref_y - y
+            x_e, y_e = c * dx + s_ * dy, -s_ * dx + c * dy
+            th_e = pi - (pi - (virtual - th)) % two_pi
+            if th_e <= -pi:
+                th_e += two_pi
+            if gcf:  # Eq. 28 (scalar.scalar_gcf_law), grouped as there
+                sin_e, cos_e = sin(th_e), cos(th_e)
+                w_ = turn + v_v * k_y * k_a * (y_e + d * sin_e + k_theta * th_e) + ratio * sin_e
+                v = v_v * cos_e + k_x * (x_e - d * (1.0 - cos_e)) - k_theta * th_e * w_
+            else:
+                v, w_ = law(x_e, y_e, th_e, v_v, turn)
+            # Saturated (scalar.clip: NaN stays NaN).
+            bound = v_max[i]
+            if v < -bound:
+                v = -bound
+            elif v > bound:
+                v = bound
+            bound = w_max[i]
+            if w_ < -bound:
+                w_ = -bound
+            elif w_ > bound:
+                w_ = bound
+            inputs[i] = (v, w_)
+            est_stamp[i], est_frame[i], est_ref[i] = t, (theta, speed, turn), (ref_x, ref_y)
         pose = mine[lead]
         if pose is not None:
             v, w_ = path(pose, t)
@@ -505,36 +581,71 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
             inputs[lead] = u
             est_stamp[lead], est_frame[lead] = t, (pose[2], u[0], u[1])
             est_ref[lead] = (pose[0], pose[1])
-        out_inputs[k] = inputs
+        inputs_chunk.append(inputs)
+        if len(inputs_chunk) == _CHUNK or k == ticks - 1:
+            done = slice(k + 1 - len(inputs_chunk), k + 1)
+            out_poses[done], out_inputs[done] = poses_chunk, inputs_chunk
+            poses_chunk, inputs_chunk = [], []
         sent_inputs.append(inputs)
         cmd = inputs
 
         # What each robot publishes at tick k (a robot that braked: its last estimate; its
         # pose as it believes it, or its start pose without one).
         published: list[tuple[float, ...]] = []
-        for i in range(n):
+        for i in robots:
             sx, sy = slots[i]
-            frame = est_frame[i]
+            theta, speed, turn = est_frame[i]
             if by_reference:
                 px, py = est_ref[i]
-                vx, vy = scalar.slot_velocity(frame, sx, sy, d)
-            else:
-                shown = mine[i] or start[i]
-                px, py = shown[0], shown[1]
-                vx, vy = scalar.point_velocity(shown[2], inputs[i][0], inputs[i][1], d)
-            published.append((est_stamp[i], px, py, vx, vy, *frame, sx, sy))
+                if (got_vel := vel[i]) is not None:
+                    vx, vy = got_vel  # this tick's, of this frame and slot
+                else:  # scalar.slot_velocity
+                    c, s_ = cos(theta), sin(theta)
+                    dw = d * turn
+                    vx = (speed * c - dw * s_) - turn * (s_ * sx + c * sy)
+                    vy = (speed * s_ + dw * c) + turn * (c * sx - s_ * sy)
+            else:  # scalar.point_velocity
+                px, py, th = mine[i] or start[i]
+                v, w_ = inputs[i]
+                c, s_ = cos(th), sin(th)
+                dw = d * w_
+                vx, vy = v * c - dw * s_, v * s_ + dw * c
+            published.append((est_stamp[i], px, py, vx, vy, theta, speed, turn, sx, sy))
         pub.append(published)
 
-        # The plant: the newest command it holds, unless older than max_age.
+        # The plant: the newest command it holds, unless older than max_age, saturated, over
+        # its substeps (scalar.rk4_pose).
         moved = []
         for i, got in enumerate(command_rows[k]):
             v = w_ = 0.0
             if got >= 0 and (held := sent_inputs[got]) is not None and t - times[got] <= max_age:
                 v, w_ = held[i]
-            v, w_ = clip(v, v_max[i]), clip(w_, w_max[i])
+            bound = v_max[i]
+            if v < -bound:
+                v = -bound
+            elif v > bound:
+                v = bound
+            bound = w_max[i]
+            if w_ < -bound:
+                w_ = -bound
+            elif w_ > bound:
+                w_ = bound
             x, y, th = poses[i]
+            step = physics_dt * w_
+            dw = d * w_
             for _ in range(substeps):
-                x, y, th = rk4(x, y, th, v, w_, d, physics_dt)
+                t0, t1, t2 = th + 0.0 * step, th + 0.5 * step, th + 1.0 * step
+                c0, c1, c2 = cos(t0), cos(t1), cos(t2)
+                s0, s1, s2 = sin(t0), sin(t1), sin(t2)
+                x += h_physics * (
+                    (v * c0 - dw * s0) + 4.0 * (v * c1 - dw * s1) + (v * c2 - dw * s2)
+                )
+                y += h_physics * (
+                    (v * s0 + dw * c0) + 4.0 * (v * s1 + dw * c1) + (v * s2 + dw * c2)
+                )
+                th = pi - (pi - t2) % two_pi
+                if th <= -pi:
+                    th += two_pi
             moved.append((x, y, th))
         poses = moved
     return (
@@ -542,6 +653,10 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
         out_poses.transpose(0, 2, 1).copy(),
         out_inputs.transpose(0, 2, 1).copy(),
     )
+
+
+_CHUNK = 256
+"""Ticks of poses and inputs :func:`_run_network_scalar` copies into its arrays at once."""
 
 
 _PI = math.pi
