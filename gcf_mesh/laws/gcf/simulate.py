@@ -28,8 +28,10 @@ simulator at every tick (an integration test checks the poses to 1e-9).
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -415,7 +417,7 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
     links = _link_schedules(scenario, fol, ticks)
     pose_rows = links.pose.T.tolist()
     command_rows = links.command.T.tolist()
-    state_rows = links.state.T.tolist()
+    state_rows = (links.state.T + 1).tolist()  # per edge, its state's row of `pub`
     # Per follower: its index, its slot's row, its bounds and its edges (edge, sender,
     # weight).
     edges: list[tuple[int, list[tuple[int, int, float]]]] = [(int(i), []) for i in fol]
@@ -428,7 +430,9 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
     sin, cos, atan2, sqrt = math.sin, math.cos, math.atan2, math.sqrt
     pi, two_pi = _PI, _TWO_PI
     clip = scalar.clip
+    flat = itertools.chain.from_iterable
     robots = range(n)
+    substep_range = range(substeps)
 
     start: list[tuple[float, float, float]] = [
         (float(x), float(y), float(th)) for x, y, th in scenario.start_poses().T.tolist()
@@ -447,9 +451,6 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
     window = _fresh_window(dt, max_age)
     sent_poses: list[list[tuple[float, float, float]] | None] = []
     sent_inputs: list[list[tuple[float, float]] | None] = []
-    est_stamp = [-dt] * n
-    est_frame: list[tuple[float, float, float]] = [(p[2], 0.0, 0.0) for p in start]
-    est_ref: list[tuple[float, float]] = [(p[0], p[1]) for p in start]
     pub: list[list[tuple[float, ...]] | None] = [
         [(-dt, p[0], p[1], 0.0, 0.0, p[2], 0.0, 0.0, *slots[i]) for i, p in enumerate(start)]
     ]
@@ -492,8 +493,9 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
                     mine[i] = seen[i]
 
         inputs: list[tuple[float, float]] = [(0.0, 0.0)] * n
-        # The published velocity of each follower that acts (its reference point's).
-        vel: list[tuple[float, float] | None] = [None] * n
+        # What each robot publishes at tick k: a robot that acts, as it acts (below, those
+        # that brake).
+        published: list[tuple[float, ...] | None] = [None] * n
         row = state_rows[k] if state_rows else []
         for i, mine_edges in edges:
             pose = mine[i]
@@ -503,7 +505,7 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
             # its order of operations: the sources are never built.
             deg = sin_sum = cos_sum = speed_sum = turn_sum = px = py = sx = sy = 0.0
             for e, j, w in mine_edges:
-                states = pub[row[e] + 1]
+                states = pub[row[e]]
                 if states is None:
                     continue
                 stamp, x, y, vx, vy, theta, speed, turn, slot_x, slot_y = states[j]
@@ -533,7 +535,6 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
             dw = d * turn
             vx = (speed * c - dw * s_) - turn * (s_ * own_x + c * own_y)
             vy = (speed * s_ + dw * c) + turn * (c * own_x - s_ * own_y)
-            vel[i] = (vx, vy)
             # The virtual leader (scalar.virtual_leader).
             speed2 = vx * vx + vy * vy
             if speed2 < 1e-12:
@@ -573,45 +574,65 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
             elif w_ > bound:
                 w_ = bound
             inputs[i] = (v, w_)
-            est_stamp[i], est_frame[i], est_ref[i] = t, (theta, speed, turn), (ref_x, ref_y)
+            if by_reference:  # its reference point, moving at its slot's velocity
+                published[i] = (t, ref_x, ref_y, vx, vy, theta, speed, turn, own_x, own_y)
+            else:  # its position, moving as its inputs drive it (scalar.point_velocity)
+                dw = d * w_  # c, s_: its heading's, of Eq. 24
+                vx, vy = v * c - dw * s_, v * s_ + dw * c
+                published[i] = (t, x, y, vx, vy, theta, speed, turn, own_x, own_y)
         pose = mine[lead]
-        if pose is not None:
+        if pose is not None:  # its path law; it publishes its own heading and command
             v, w_ = path(pose, t)
-            u = (clip(float(v), v_max[lead]), clip(float(w_), w_max[lead]))
-            inputs[lead] = u
-            est_stamp[lead], est_frame[lead] = t, (pose[2], u[0], u[1])
-            est_ref[lead] = (pose[0], pose[1])
+            v, w_ = clip(float(v), v_max[lead]), clip(float(w_), w_max[lead])
+            inputs[lead] = (v, w_)
+            x, y, th = pose
+            sx, sy = slots[lead]
+            c, s_ = cos(th), sin(th)
+            dw = d * w_
+            vx, vy = v * c - dw * s_, v * s_ + dw * c
+            if by_reference:  # scalar.slot_velocity of the frame (th, v, w_)
+                vx, vy = vx - w_ * (s_ * sx + c * sy), vy + w_ * (c * sx - s_ * sy)
+            published[lead] = (t, x, y, vx, vy, th, v, w_, sx, sy)
         inputs_chunk.append(inputs)
         if len(inputs_chunk) == _CHUNK or k == ticks - 1:
             done = slice(k + 1 - len(inputs_chunk), k + 1)
-            out_poses[done], out_inputs[done] = poses_chunk, inputs_chunk
+            count = done.stop - done.start
+            out_poses[done] = np.fromiter(flat(flat(poses_chunk)), float, 3 * n * count).reshape(
+                count, n, 3
+            )
+            out_inputs[done] = np.fromiter(flat(flat(inputs_chunk)), float, 2 * n * count).reshape(
+                count, n, 2
+            )
             poses_chunk, inputs_chunk = [], []
         sent_inputs.append(inputs)
         cmd = inputs
 
-        # What each robot publishes at tick k (a robot that braked: its last estimate; its
-        # pose as it believes it, or its start pose without one).
-        published: list[tuple[float, ...]] = []
+        # A robot that braked publishes its last estimate (stamp, frame; its reference point,
+        # or its pose as it believes it, or its start pose without one): what it published
+        # at the tick before, unless its slot or its pose changed.
+        before = pub[-1]
+        assert before is not None  # the window keeps at least the tick before
         for i in robots:
-            sx, sy = slots[i]
-            theta, speed, turn = est_frame[i]
+            if published[i] is not None:
+                continue
+            stamp, px, py, vx, vy, theta, speed, turn, sx, sy = last = before[i]
+            own_x, own_y = slots[i]
             if by_reference:
-                px, py = est_ref[i]
-                if (got_vel := vel[i]) is not None:
-                    vx, vy = got_vel  # this tick's, of this frame and slot
-                else:  # scalar.slot_velocity
-                    c, s_ = cos(theta), sin(theta)
-                    dw = d * turn
-                    vx = (speed * c - dw * s_) - turn * (s_ * sx + c * sy)
-                    vy = (speed * s_ + dw * c) + turn * (c * sx - s_ * sy)
+                if own_x == sx and own_y == sy:
+                    published[i] = last  # the same frame and slot: the same velocity
+                    continue
+                c, s_ = cos(theta), sin(theta)  # scalar.slot_velocity
+                dw = d * turn
+                vx = (speed * c - dw * s_) - turn * (s_ * own_x + c * own_y)
+                vy = (speed * s_ + dw * c) + turn * (c * own_x - s_ * own_y)
             else:  # scalar.point_velocity
                 px, py, th = mine[i] or start[i]
                 v, w_ = inputs[i]
                 c, s_ = cos(th), sin(th)
                 dw = d * w_
                 vx, vy = v * c - dw * s_, v * s_ + dw * c
-            published.append((est_stamp[i], px, py, vx, vy, theta, speed, turn, sx, sy))
-        pub.append(published)
+            published[i] = (stamp, px, py, vx, vy, theta, speed, turn, own_x, own_y)
+        pub.append(cast(list[tuple[float, ...]], published))  # every robot's, now
 
         # The plant: the newest command it holds, unless older than max_age, saturated, over
         # its substeps (scalar.rk4_pose).
@@ -633,7 +654,7 @@ def _run_network_scalar(scenario: Scenario) -> Trajectory:
             x, y, th = poses[i]
             step = physics_dt * w_
             dw = d * w_
-            for _ in range(substeps):
+            for _ in substep_range:
                 t0, t1, t2 = th + 0.0 * step, th + 0.5 * step, th + 1.0 * step
                 c0, c1, c2 = cos(t0), cos(t1), cos(t2)
                 s0, s1, s2 = sin(t0), sin(t1), sin(t2)
