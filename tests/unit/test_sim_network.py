@@ -222,6 +222,9 @@ NETWORKS = {
     ),
     # States two ticks late, every other link ideal: the old states are extrapolated.
     "states 2 ticks late": _only_states(LinkConfig(latency=0.1), (1, 2, 3, 4, 5)),
+    # Nearly every state lost, every other link ideal: followers brake and act by turns,
+    # and republish their last estimates (across a formation switch, with its new slot).
+    "states nearly all lost": _only_states(LinkConfig(loss=0.95), (1, 2, 3, 4, 5)),
 }
 
 
@@ -308,6 +311,8 @@ def test_sim_equals_a_lockstep_mesh_on_random_absurd_links(seed: int) -> None:
         ("states 2 ticks late", {"consensus": "position"}, False),
         ("lossy", {"law": "kanayama", "consensus": "position"}, False),
         ("lossy", {}, True),
+        ("states nearly all lost", {}, True),
+        ("states nearly all lost", {"consensus": "position"}, True),
     ],
 )
 def test_the_scalar_fast_path_equals_the_numpy_reference(
