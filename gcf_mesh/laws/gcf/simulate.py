@@ -247,6 +247,9 @@ def _run_network_numpy(scenario: Scenario) -> Trajectory:
     slots = scenario.slot_array()
     v_max = np.array([r.v_max for r in scenario.robots])
     w_max = np.array([r.omega_max for r in scenario.robots])
+    # Saturation (kinematics.saturate) as np.clip computes it, max then min, NaN staying NaN:
+    # the same values in two ufunc calls, without np.clip's dispatch (10 us a call here).
+    low, high = np.vstack((-v_max, -w_max)), np.vstack((v_max, w_max))
     law = build_tracking_law(scenario)
     path = build_leader_law(scenario)
     by_reference = _gains(scenario).consensus == "reference"
@@ -315,7 +318,7 @@ def _run_network_numpy(scenario: Scenario) -> Trajectory:
         if has_pose[lead]:
             inputs[:, lead] = path(mine[:, lead], t)
             acting[lead] = True
-        inputs = saturate(inputs, v_max, w_max)
+        inputs = np.minimum(np.maximum(inputs, low), high)
         if has_pose[lead]:
             est_frame[:, lead] = (mine[2, lead], inputs[0, lead], inputs[1, lead])
             est_ref[lead] = mine[:2, lead]
@@ -336,7 +339,8 @@ def _run_network_numpy(scenario: Scenario) -> Trajectory:
         got = links.command[:, k]
         held = np.maximum(got, 0)
         fresh = (got >= 0) & (t - times[held] <= max_age)
-        applied = saturate(np.where(fresh, out_inputs[held, :, robots].T, 0.0), v_max, w_max)
+        applied = np.where(fresh, out_inputs[held, :, robots].T, 0.0)
+        applied = np.minimum(np.maximum(applied, low), high)
         for _ in range(scenario.substeps):
             poses = rk4_step(poses, applied, d, scenario.physics_dt)
     return times, out_poses, out_inputs
