@@ -41,7 +41,8 @@ from gcf_mesh.fields import (
     read_vector,
     shown,
 )
-from gcf_mesh.netem import GilbertElliott, LinkConfig
+from gcf_mesh.netem import GilbertElliott, LinkConfig, ReceiverConfig
+from gcf_mesh.netem.queue import MAX_CAPACITY, MAX_QUEUE
 
 if TYPE_CHECKING:
     import numpy as np
@@ -219,6 +220,16 @@ class NetworkSpec:
 
     default: LinkConfig
     overrides: Mapping[tuple[int | str, int | str], LinkConfig] = field(default_factory=dict)
+    receiver: ReceiverConfig | None = None
+    """Every robot's receive capacity over its incoming robot -> robot links (the
+    ``network.receiver`` section, :mod:`gcf_mesh.netem.queue`); None: unlimited."""
+    receivers: Mapping[int, ReceiverConfig] = field(default_factory=dict)
+    """Per-robot receive capacities (``network.receivers``), by robot id, overriding
+    :attr:`receiver`."""
+
+    def receiver_of(self, robot_id: int) -> ReceiverConfig | None:
+        """Robot ``robot_id``'s receive capacity; None: unlimited."""
+        return self.receivers.get(robot_id, self.receiver)
 
     def link(self, source: int | str, target: int | str) -> LinkConfig:
         """The configuration of the directed link ``source -> target``."""
@@ -226,7 +237,8 @@ class NetworkSpec:
 
     @property
     def ideal(self) -> bool:
-        """True when no link delays or drops anything (the default and every override)."""
+        """True when no link delays or drops anything (the default and every override) and
+        no receiver has a limited capacity."""
         return self.emulated_field() is None
 
     def emulated_field(self) -> str | None:
@@ -243,6 +255,10 @@ class NetworkSpec:
                     return f"{where}.{key}"
             if cfg.burst is not None:
                 return f"{where}.burst"
+        if self.receiver is not None:
+            return "network.receiver.capacity"
+        if self.receivers:
+            return "network.receivers[0].capacity"
         return None
 
 
@@ -810,8 +826,31 @@ def read_network(
             raise node.error("to", f"robot {dst} does not hear robot {src} in the topology")
         overrides[(src, dst)] = _link(node, default)
         node.done()
+    receiver = _receiver(net.node("receiver"), None) if net.has("receiver") else None
+    receivers: dict[int, ReceiverConfig] = {}
+    for where, item in items_of(net, "receivers", []):
+        node = Fields(top.source, where, item)
+        rid = node.raw("robot")
+        if type(rid) is not int or rid not in ids:
+            raise node.error("robot", f"expected a robot id, got {shown(rid)}")
+        if rid in receivers:
+            raise node.error("robot", f"robot {rid} has a receiver already")
+        receivers[rid] = _receiver(node, receiver)
     net.done()
-    return NetworkSpec(default, overrides)
+    return NetworkSpec(default, overrides, receiver, receivers)
+
+
+def _receiver(node: Fields, base: ReceiverConfig | None) -> ReceiverConfig:
+    """A receive capacity (``network.receiver``, or one of ``network.receivers``, whose
+    unset fields are ``base``'s)."""
+    config = ReceiverConfig(
+        capacity=node.number(
+            "capacity", ... if base is None else base.capacity, gt=0, le=MAX_CAPACITY
+        ),
+        queue=node.integer("queue", ... if base is None else base.queue, ge=0, le=MAX_QUEUE),
+    )
+    node.done()
+    return config
 
 
 def read_time(top: Fields) -> tuple[float, float, float]:
