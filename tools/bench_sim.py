@@ -1,22 +1,31 @@
 """Real-time factor of the in-process simulator (``gcf-mesh sim``) for 10 and 100 robots,
 on an ideal network and with link emulation on, side by side.
 
-Usage: ``.venv/bin/python tools/bench_sim.py [--repeat 5] [--duration 30] [--robots 10,100]``.
+Usage: ``.venv/bin/python tools/bench_sim.py [--repeat 5] [--duration 30] [--robots 10,100]
+[--mode grouped|flat] [--paths] [--against REV]``.
 The real-time factor is simulated seconds per wall-clock second; the best of ``--repeat``
 runs is reported, since this machine is shared and noise only ever slows a run down. The
 network is ``50 +- 10 ms`` (normal jitter) with 10 % loss on every link (robot to robot,
 plant to robot, robot to plant), as ``tools/reproduce_paper.py``'s realistic one. Targets,
 with the network on: >= 1000x for 10 robots, >= 500x for 100. ``setup s`` is the part of a
 networked run spent deciding every link's messages before the first tick
-(:mod:`gcf_mesh.netem.schedule`).
+(:mod:`gcf_mesh.netem.schedule`). ``--against REV`` also times the simulator module
+(``gcf_mesh/laws/gcf/simulate.py``) of git revision ``REV`` (``main``, a commit), its runs
+interleaved with today's in the same process, so that the two see the same load.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.util
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
@@ -34,16 +43,44 @@ NETWORKS = {
 }
 
 
-def _best(s: Scenario, repeat: int) -> tuple[float, bool]:
-    """Best wall time [s] of ``repeat`` simulations of ``s``, and whether it converged."""
-    walls = []
+def _best(
+    s: Scenario, repeat: int, against: ModuleType | None = None
+) -> tuple[float, bool, float | None]:
+    """Best wall time [s] of ``repeat`` simulations of ``s``, whether it converged, and the
+    best wall time [s] of the module ``against`` (its runs interleaved), if given."""
+    walls, other = [], []
     converged = False
     for _ in range(repeat):
         t0 = time.perf_counter()
         r = gcf_sim.simulate(s)
         walls.append(time.perf_counter() - t0)
         converged = r.convergence_time is not None
-    return min(walls), converged
+        if against is not None:
+            t0 = time.perf_counter()
+            against.simulate(s)
+            other.append(time.perf_counter() - t0)
+    return min(walls), converged, min(other) if other else None
+
+
+def _module_at(rev: str) -> ModuleType:
+    """``gcf_mesh/laws/gcf/simulate.py`` as it is at git revision ``rev``, imported apart
+    (it imports today's rest of the package)."""
+    root = Path(__file__).resolve().parent.parent
+    text = subprocess.run(
+        ["git", "show", f"{rev}:gcf_mesh/laws/gcf/simulate.py"],
+        cwd=root,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
+    path = Path(tempfile.mkdtemp()) / "simulate_at_rev.py"
+    path.write_text(text)
+    spec = importlib.util.spec_from_file_location("simulate_at_rev", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
 
 
 def _setup(s: Scenario, repeat: int) -> float:
@@ -69,21 +106,28 @@ def main() -> int:
         action="store_true",
         help="also time the network model's scalar fast path and numpy reference apart",
     )
+    parser.add_argument(
+        "--against",
+        metavar="REV",
+        help="also time the simulator of this git revision, interleaved (column 'REV RTF')",
+    )
     args = parser.parse_args()
+    against = _module_at(args.against) if args.against else None
     print(
         f"{'robots':>6} {'network':>13} {'sim s':>6} {'best wall s':>11} {'RTF':>8} "
-        f"{'setup s':>8} {'target':>7}  converged"
+        f"{'setup s':>8} {'target':>7}  converged" + ("  REV RTF" if against else "")
     )
     for n in (int(x) for x in args.robots.split(",")):
         base = generated_scenario(n, duration=args.duration, mode=args.mode)
         for name, net in NETWORKS.items():
             s = dataclasses.replace(base, network=net)
-            best, converged = _best(s, args.repeat)
+            best, converged, other = _best(s, args.repeat, against)
             setup = f"{_setup(s, args.repeat):8.4f}" if not net.ideal else f"{'-':>8}"
             target = f"{TARGETS[n]:>6.0f}x" if not net.ideal and n in TARGETS else f"{'':>7}"
             print(
                 f"{n:>6} {name:>13} {s.duration:>6.0f} {best:>11.4f} "
-                f"{s.duration / best:>7.0f}x {setup} {target}  {converged}",
+                f"{s.duration / best:>7.0f}x {setup} {target}  {converged!s:>9}"
+                + (f"  {s.duration / other:>6.0f}x" if other is not None else ""),
                 flush=True,
             )
             if args.paths and not net.ideal:
