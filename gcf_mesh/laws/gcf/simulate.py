@@ -367,8 +367,10 @@ followers' in-edges) run the network model on the scalar fast path
 (:func:`_run_network_scalar`, plain floats: numpy's per-call overhead on arrays of a few
 robots is most of a vectorised tick, and the scalar path's cost grows with the links);
 larger ones on the numpy reference (:func:`_run_network_numpy`), whose cost per tick grows
-slowly with them. Measured with ``tools/bench_sim.py --paths``, the two cost about the same
-at 20 robots that all hear each other (400 links) and at 32 robots in groups of 5."""
+slowly with them. Measured with ``tools/bench_sim.py --paths`` (the scalar path written out
+in locals), the two cost about the same at 40 robots in groups of 5 (285 links); beyond, the
+numpy path is the faster (50 in groups: 377 links, 25 that all hear each other: 626), but
+for 20 robots that all hear each other (401 links: the scalar one, by 10 %)."""
 
 
 MAX_LINK_TICKS = 250_000_000
