@@ -195,10 +195,11 @@ def main() -> int:
         "|---|---|---|---|---|",
     ]
     for law, file, region in (
+        ("gcf", CONFIGS / "fig14_spiral_gcf6.yaml", "-8,0,-6,6"),  # the paper's 6 robots
         ("gcf", CONFIGS / "fig14_spiral_gcf.yaml", "-8,0,-6,6"),
         ("pfc", CONFIGS / "fig13_spiral_pfc.yaml", "-8,8,-8,8"),
     ):
-        out = args.out / f"table1-{law}"
+        out = args.out / f"table1-{file.stem}"
         sweep(out, file, args.seeds, args.workers, "--starts", "random", f"--region={region}",
               "--min-spacing", "1", "--latency", "0", "--loss", "0")  # fmt: skip
         ok = [r for r in rows(out) if not r["error"]]
