@@ -133,9 +133,15 @@ def test_an_authenticated_robot_cannot_stop_the_run_or_rewrite_the_roster(
     attacker = robots("--connect", endpoint, "--run", run, env=creds)
     line, _ = await_join(attacker, "robot-21 to join")
     assert "as robot 21," in line, line
-    forger = ZenohTransport.connect(
-        [endpoint], {"transport/auth/usrpwd": {"user": "robot-21", "password": "battery-staple-21"}}
-    )
+    login = {"transport/auth/usrpwd": {"user": "robot-21", "password": "battery-staple-21"}}
+    forger = ZenohTransport.connect([endpoint], login)
+    # A realtime run has no subscriber of progress, and Zenoh sends nothing that nobody
+    # would receive: one listens (robots may read gcf/**), so every forged put reaches the
+    # router and its access control.
+    listener = ZenohTransport.connect([endpoint], login)
+    heard: list[bytes] = []
+    listener.subscribe(keys.progress(run), lambda key, payload: heard.append(payload))
+    time.sleep(0.5)  # the subscription reaches the router and the forger's session
     s = load_scenario(path)
     try:
         stop = forger.publisher(keys.control(run), command=True)
@@ -161,6 +167,7 @@ def test_an_authenticated_robot_cannot_stop_the_run_or_rewrite_the_roster(
             time.sleep(0.05)
     finally:
         forger.close()
+        listener.close()
     rc, summary, err = u.finish()
     assert summary is not None, err
     assert rc == 0, json.dumps({"events": summary["events"], "robots": summary["robots"]})
@@ -171,7 +178,6 @@ def test_an_authenticated_robot_cannot_stop_the_run_or_rewrite_the_roster(
         by_key[a["key"]] = by_key.get(a["key"], 0) + a["count"]
     assert by_key.get(keys.control(run), 0) >= 10, by_key
     assert by_key.get(keys.roster(run), 0) >= 10, by_key
-    # Nobody subscribes to progress in a realtime run: Zenoh stops sending what no one
-    # would receive once the router has said so, so only the first put reaches its ACL.
-    assert by_key.get(keys.progress(run), 0) >= 1, by_key
+    assert by_key.get(keys.progress(run), 0) >= 10, by_key
+    assert heard == []  # denied at the router: nothing got through to the listener
     wait_for(lambda: attacker.poll() is not None, 15.0, "the joined robot to stop with the run")
