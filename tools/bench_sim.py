@@ -2,7 +2,7 @@
 on an ideal network and with link emulation on, side by side.
 
 Usage: ``.venv/bin/python tools/bench_sim.py [--repeat 5] [--duration 30] [--robots 10,100]
-[--mode grouped|flat] [--paths] [--against REV]``.
+[--mode grouped|flat] [--paths] [--against REV] [--compile]``.
 The real-time factor is simulated seconds per wall-clock second; the best of ``--repeat``
 runs is reported, since this machine is shared and noise only ever slows a run down. The
 network is ``50 +- 10 ms`` (normal jitter) with 10 % loss on every link (robot to robot,
@@ -12,6 +12,10 @@ networked run spent deciding every link's messages before the first tick
 (:mod:`gcf_mesh.netem.schedule`). ``--against REV`` also times the simulator module
 (``gcf_mesh/laws/gcf/simulate.py``) of git revision ``REV`` (``main``, a commit), its runs
 interleaved with today's in the same process, so that the two see the same load.
+``--paths`` also times the network model's compiled kernel and its numpy reference apart
+(``GCF_MESH_JIT=0`` runs the reference). ``--compile`` times, in fresh processes, the first
+``sim`` of a small networked scenario with numba's cache empty (compiling the kernel), with
+it filled (loading the kernel), and with ``GCF_MESH_JIT=0``, and a second ``sim`` after it.
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib.util
+import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -104,7 +110,12 @@ def main() -> int:
     parser.add_argument(
         "--paths",
         action="store_true",
-        help="also time the network model's scalar fast path and numpy reference apart",
+        help="also time the network model's compiled kernel and numpy reference apart",
+    )
+    parser.add_argument(
+        "--compile",
+        action="store_true",
+        help="also time the kernel's compilation and loading in fresh processes",
     )
     parser.add_argument(
         "--against",
@@ -112,6 +123,8 @@ def main() -> int:
         help="also time the simulator of this git revision, interleaved (column 'REV RTF')",
     )
     args = parser.parse_args()
+    if args.compile:
+        _compile_times(args.repeat)
     against = _module_at(args.against) if args.against else None
     print(
         f"{'robots':>6} {'network':>13} {'sim s':>6} {'best wall s':>11} {'RTF':>8} "
@@ -131,10 +144,55 @@ def main() -> int:
                 flush=True,
             )
             if args.paths and not net.ideal:
-                for path in (gcf_sim._run_network_scalar, gcf_sim._run_network_numpy):
+                for path in (gcf_sim._run_network_kernel, gcf_sim._run_network_numpy):
                     wall = min(_wall(path, s) for _ in range(args.repeat))
                     print(f"{'':>6} {path.__name__:>24} {s.duration / wall:>7.0f}x", flush=True)
     return 0
+
+
+_FIRST_RUN = """
+import time
+t0 = time.perf_counter()
+import dataclasses, json
+from gcf_mesh.generate import generated_scenario
+from gcf_mesh.laws.gcf.simulate import simulate
+from gcf_mesh.netem import LinkConfig
+from gcf_mesh.scenario import NetworkSpec
+s = dataclasses.replace(
+    generated_scenario(5, duration=1.0),
+    network=NetworkSpec(LinkConfig(latency=0.05, jitter=0.01, loss=0.1), {}),
+)
+t1 = time.perf_counter()
+simulate(s)
+t2 = time.perf_counter()
+simulate(s)
+t3 = time.perf_counter()
+print(json.dumps([t1 - t0, t2 - t1, t3 - t2]))
+"""
+
+
+def _compile_times(repeat: int) -> None:
+    """Print the wall times [s] of a fresh process's imports, first ``sim`` and second
+    ``sim`` (5 robots, 1 s, networked): numba's cache empty, filled, and the kernel off."""
+    print(f"{'first sim in a fresh process':<34} {'imports s':>9} {'first s':>8} {'second s':>8}")
+    with tempfile.TemporaryDirectory() as cache:
+        cases = [("cold (cache empty: compiles)", {"NUMBA_CACHE_DIR": cache}, 1)]
+        cases += [("warm (cache filled: loads)", {"NUMBA_CACHE_DIR": cache}, repeat)]
+        cases += [("GCF_MESH_JIT=0 (reference)", {"GCF_MESH_JIT": "0"}, repeat)]
+        for name, env, times in cases:
+            best: list[float] | None = None
+            for _ in range(times):
+                out = subprocess.run(
+                    [sys.executable, "-c", _FIRST_RUN],
+                    env={**os.environ, **env},
+                    check=True,
+                    capture_output=True,
+                    text=True,
+                ).stdout
+                walls = json.loads(out)
+                best = walls if best is None or walls[1] < best[1] else best
+            assert best is not None
+            print(f"{name:<34} {best[0]:>9.2f} {best[1]:>8.3f} {best[2]:>8.4f}", flush=True)
 
 
 def _wall(run: Callable[[Scenario], object], s: Scenario) -> float:

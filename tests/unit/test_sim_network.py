@@ -323,45 +323,6 @@ def test_sim_equals_a_lockstep_mesh_on_random_absurd_links(
     assert np.allclose(poses, run.poses, atol=1e-12, rtol=0.0)
 
 
-@pytest.mark.parametrize(
-    ("name", "options", "switching"),
-    [
-        ("lossy, bursty, per link", {}, False),
-        ("states 2 ticks late", {"consensus": "position"}, False),
-        ("lossy", {"law": "kanayama", "consensus": "position"}, False),
-        ("lossy", {}, True),
-        ("states nearly all lost", {}, True),
-        ("states nearly all lost", {"consensus": "position"}, True),
-        ("capacity, lossy", {}, False),
-    ],
-)
-def test_the_scalar_fast_path_equals_the_numpy_reference(
-    name: str, options: dict[str, str], switching: bool
-) -> None:
-    base = _fig8_switching() if switching else load_scenario(FIG8)
-    s = _with(base, NETWORKS[name], **options)  # type: ignore[arg-type]
-    ref_times, ref_poses, ref_inputs = gcf_sim._run_network_numpy(s)
-    times, poses, inputs = gcf_sim._run_network_scalar(s)
-    assert np.array_equal(times, ref_times)
-    assert np.allclose(poses, ref_poses, atol=1e-12, rtol=0.0)
-    assert np.allclose(inputs, ref_inputs, atol=1e-12, rtol=0.0)
-    # Braking is decided the same way (exact zeros in the same places).
-    assert np.array_equal(inputs == 0.0, ref_inputs == 0.0)
-
-
-def test_the_fast_path_runs_few_links_and_the_reference_many(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    s = _with(load_scenario(FIG8), NETWORKS["lossy"])  # type: ignore[arg-type]
-    ran: list[str] = []
-    monkeypatch.setattr(gcf_sim, "_run_network_scalar", lambda *_: ran.append("scalar"))
-    monkeypatch.setattr(gcf_sim, "_run_network_numpy", lambda *_: ran.append("numpy"))
-    gcf_sim._run_network(s)
-    monkeypatch.setattr(gcf_sim, "SCALAR_LINKS", 2 * 5 + 9 - 1)  # Fig. 8 has 19 links
-    gcf_sim._run_network(s)
-    assert ran == ["scalar", "numpy"]
-
-
 # --- What the model does with lost, old and too old states --------------------------------
 
 
@@ -443,7 +404,7 @@ def test_the_ideal_network_runs_todays_simulator_and_the_network_model_agrees_wi
     _, poses, inputs, _ = gcf_sim._run_ideal(s)
     # The network model on the ideal network: the same run (its ages are t_k - t_(k-1)
     # rather than dt exactly, and its sums run over edges: rounding only).
-    for model in (gcf_sim._run_network_numpy, gcf_sim._run_network_scalar):
+    for model in (gcf_sim._run_network_numpy, gcf_sim._run_network_kernel):
         _, net_poses, net_inputs = model(s)
         assert np.allclose(net_poses, poses, atol=1e-12, rtol=0.0), model
         assert np.allclose(net_inputs, inputs, atol=1e-12, rtol=0.0), model
@@ -451,7 +412,11 @@ def test_the_ideal_network_runs_todays_simulator_and_the_network_model_agrees_wi
     def refuse(_: Scenario) -> None:
         raise AssertionError("the network model ran on an ideal network")
 
+    # sim runs the kernel, deciding no link; with GCF_MESH_JIT=0, the ideal reference.
     monkeypatch.setattr(gcf_sim, "_run_network", refuse)
+    run = gcf_sim.simulate(s)
+    assert np.allclose(run.poses, poses, atol=1e-12, rtol=0.0)
+    monkeypatch.setenv(gcf_sim.JIT_ENV, "0")
     run = gcf_sim.simulate(s)
     assert np.array_equal(run.poses, poses) and np.array_equal(run.inputs, inputs)
 

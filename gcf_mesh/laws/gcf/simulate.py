@@ -27,14 +27,18 @@ queues each follower's incoming states as its robot process does; the run's ``ex
 (and ``sim --json``) then carry ``receiver_load``: how many states reached the receivers,
 waited, waited past their tick, and were dropped by a full queue. ``up --clock lockstep``
 then reproduces the simulator at every tick (an integration test checks the poses to 1e-9).
+
+The numpy functions here (:func:`_run_ideal`, :func:`_run_network_numpy`) are the
+reference; ``sim`` runs both models' fixed-graph runs on a compiled kernel
+(:mod:`gcf_mesh.laws.gcf.kernel`, numba) that tests hold to them to 1e-12 at every tick, and
+``GCF_MESH_JIT=0`` runs the reference instead.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
+import os
 from dataclasses import dataclass
-from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -95,14 +99,19 @@ def simulate(spec: RunSpec) -> Run:
 
     With an ideal network (no latency, jitter, loss or burst on any link) the run is the
     one-tick information flow of the module docstring (:func:`_run_ideal`); otherwise every
-    link is emulated as the lockstep runtime emulates it (:func:`_run_network`)."""
+    link is emulated as the lockstep runtime emulates it (:func:`_run_network`). Both run on
+    the compiled kernel (:func:`_run_network_kernel`; a test holds it to both to 1e-12),
+    but a graph that changes (``range``: :func:`_run_ideal`) and with ``GCF_MESH_JIT=0``
+    (:func:`jit_enabled`)."""
     if not isinstance(spec, Scenario):
         raise TypeError("simulate runs formation scenarios")
     scenario = spec
     cut_ticks: int | None = None
     load: dict[str, int] = {}  # the receivers' queue counts, with a receive capacity
-    if scenario.network.ideal:
+    if scenario.network.ideal and (scenario.topology_changes or not jit_enabled()):
         times, out_poses, out_inputs, cut_ticks = _run_ideal(scenario)
+    elif scenario.network.ideal:  # a fixed graph: the kernel, deciding no link
+        times, out_poses, out_inputs = _run_network_kernel(scenario)
     elif scenario.topology_changes:
         # The network paths emulate the topology's fixed edges; a range robot hears every
         # robot and filters by distance, which they do not model (yet).
@@ -361,18 +370,6 @@ def _run_network_numpy(scenario: Scenario, load: dict[str, int] | None = None) -
     return times, out_poses, out_inputs
 
 
-SCALAR_LINKS = 300
-"""Runs of at most this many emulated links (every robot's two with the plant, and the
-followers' in-edges) run the network model on the scalar fast path
-(:func:`_run_network_scalar`, plain floats: numpy's per-call overhead on arrays of a few
-robots is most of a vectorised tick, and the scalar path's cost grows with the links);
-larger ones on the numpy reference (:func:`_run_network_numpy`), whose cost per tick grows
-slowly with them. Measured with ``tools/bench_sim.py --paths`` (the scalar path written out
-in locals), the two cost about the same at 40 robots in groups of 5 (285 links); beyond, the
-numpy path is the faster (50 in groups: 377 links, 25 that all hear each other: 626), but
-for 20 robots that all hear each other (401 links: the scalar one, by 10 %)."""
-
-
 MAX_LINK_TICKS = 250_000_000
 """Most link-ticks (links x ticks) the network model decides in advance: it keeps 4 bytes
 of each (1 GB here). The scenario bounds allow far more for a dense graph (1,000 robots
@@ -380,9 +377,10 @@ that all hear each other for 5,000 ticks: 5 x 10^9); such a file is refused."""
 
 
 def _run_network(scenario: Scenario, load: dict[str, int] | None = None) -> Trajectory:
-    """The network model (:func:`_run_network_numpy`'s rules), on the scalar fast path for
-    runs of at most :data:`SCALAR_LINKS` links (a test holds the two to 1e-12). ``load``,
-    if given, is filled with the receivers' queue counts (:func:`_link_schedules`).
+    """The network model (:func:`_run_network_numpy`'s rules), on the compiled kernel
+    (:func:`_run_network_kernel`, a test holds the two to 1e-12) unless
+    ``GCF_MESH_JIT=0`` (:func:`jit_enabled`). ``load``, if given, is filled with the
+    receivers' queue counts (:func:`_link_schedules`).
 
     Raises
     ------
@@ -404,306 +402,217 @@ def _run_network(scenario: Scenario, load: dict[str, int] | None = None) -> Traj
             f"ticks is more than {MAX_LINK_TICKS:,} (shorten time.duration, or run it with "
             "`gcf-mesh up`)",
         )
-    if links <= SCALAR_LINKS:
-        return _run_network_scalar(scenario, load)
+    if jit_enabled():
+        return _run_network_kernel(scenario, load)
     return _run_network_numpy(scenario, load)
 
 
-def _run_network_scalar(scenario: Scenario, load: dict[str, int] | None = None) -> Trajectory:
-    """:func:`_run_network_numpy` robot by robot in plain floats, as a robot process
-    computes its tick, operation for operation in the reference's order.
+JIT_ENV = "GCF_MESH_JIT"
+"""The environment variable that switches the compiled kernel off: with ``GCF_MESH_JIT=0``
+``sim`` runs its references, :func:`_run_ideal` on an ideal network and
+:func:`_run_network_numpy` on an emulated one, to check a result against them."""
 
-    The scalar functions of :mod:`gcf_mesh.core.scalar` (RK4, the consensus, the virtual
-    leader, Eq. 24, Eq. 28, the saturation) are written out here in locals, the same
-    arithmetic in the same order (a test holds this path to the numpy reference to 1e-12):
-    a call costs about as much as the arithmetic it wraps, and a follower's tick was ten of
-    them."""
+
+def jit_enabled() -> bool:
+    """Whether ``sim`` runs the compiled kernel (:mod:`gcf_mesh.laws.gcf.kernel`): unless
+    :data:`JIT_ENV` is ``0`` (or ``false``, ``no``, ``off``)."""
+    return os.environ.get(JIT_ENV, "1").strip().lower() not in {"0", "false", "no", "off"}
+
+
+def _run_network_kernel(scenario: Scenario, load: dict[str, int] | None = None) -> Trajectory:
+    """:func:`_run_network_numpy` on the compiled kernel (:func:`~gcf_mesh.laws.gcf.kernel.
+    follower_ticks`): the path leader first, in floats (:func:`_leader_run`), then every
+    follower's every tick compiled (a test holds the two to 1e-12).
+
+    On an ideal network nothing is decided in advance (every message is usable as soon as
+    the lockstep rules allow: a pose and a command within their tick, a state the tick
+    after): the run is :func:`_run_ideal`'s, to rounding (a test holds the two to 1e-12),
+    without its per-tick numpy calls and without keeping anything per link and tick."""
+    from gcf_mesh.laws.gcf.kernel import follower_ticks  # numba: imported when first used
+
     n = len(scenario.robots)
-    dt, d, max_age = scenario.dt, scenario.d, scenario.max_age
+    dt, max_age = scenario.dt, scenario.max_age
     lead = scenario.index(scenario.path_leader)
     fol = np.array([i for i in range(n) if i != lead], dtype=np.intp)
-    phases = formations_in_force(scenario)
-    switches = {k: p.slot_array().tolist() for k, p in phases[1:]}
-    slots: list[list[float]] = scenario.slot_array().tolist()
-    v_max = [float(r.v_max) for r in scenario.robots]
-    w_max = [float(r.omega_max) for r in scenario.robots]
-    law = _scalar_law(scenario)  # checks the gains; Eq. 28 itself is written out below
     gains = _gains(scenario)
     gcf = gains.law == "gcf"
-    k_x, k_y, k_theta = gains.k_x, gains.k_y, gains.k_theta
-    k_a, ratio = gains.k_a, gains.k_b / gains.k_a if gcf else 0.0
-    path = build_leader_law(scenario)
-    by_reference = gains.consensus == "reference"
+    _scalar_law(scenario)  # the reference's checks of the gains
     ticks = scenario.steps + 1
-    times: list[float] = (dt * np.arange(ticks, dtype=float)).tolist()
-    links = _link_schedules(scenario, fol, ticks, load)
-    pose_rows = links.pose.T.tolist()
-    command_rows = links.command.T.tolist()
-    state_rows = (links.state.T + 1).tolist()  # per edge, its state's row of `pub`
-    # Per follower: its index, its slot's row, its bounds and its edges (edge, sender,
-    # weight).
-    edges: list[tuple[int, list[tuple[int, int, float]]]] = [(int(i), []) for i in fol]
-    for e, (r, j, w) in enumerate(
-        zip(links.receiver.tolist(), links.sender.tolist(), links.weight.tolist(), strict=True)
-    ):
-        edges[r][1].append((e, j, w))
-    substeps, physics_dt = scenario.substeps, scenario.physics_dt
-    h_physics = physics_dt / 6.0
-    sin, cos, atan2, sqrt = math.sin, math.cos, math.atan2, math.sqrt
-    pi, two_pi = _PI, _TWO_PI
-    clip = scalar.clip
-    flat = itertools.chain.from_iterable
-    robots = range(n)
-    substep_range = range(substeps)
-
-    start: list[tuple[float, float, float]] = [
-        (float(x), float(y), float(th)) for x, y, th in scenario.start_poses().T.tolist()
-    ]
-    poses = list(start)
+    times: FloatArray = dt * np.arange(ticks, dtype=float)
+    ideal = scenario.network.ideal
+    if ideal:
+        links = _ideal_links(scenario, fol)
+        every = list(range(ticks))
+        pose_got, command_got = every, every
+    else:
+        links = _link_schedules(scenario, fol, ticks, load)
+        pose_got, command_got = links.pose[lead].tolist(), links.command[lead].tolist()
+    # The slots in force at each tick, as an index into a table of the run's formations.
+    table = [scenario.slot_array()]
+    phase = np.zeros(ticks, dtype=np.int64)
+    for k, p in formations_in_force(scenario)[1:]:
+        if k < ticks:
+            table.append(p.slot_array())
+            phase[k:] = len(table) - 1
+    slot_table = np.stack(table)
+    v_max = np.array([float(r.v_max) for r in scenario.robots])
+    w_max = np.array([float(r.omega_max) for r in scenario.robots])
+    start = scenario.start_poses().T.copy()
     out_poses = np.empty((ticks, n, 3))
     out_inputs = np.empty((ticks, n, 2))
-    # This chunk's poses and inputs, copied into those arrays a chunk at a time (cheaper than
-    # a tick at a time).
-    poses_chunk: list[list[tuple[float, float, float]]] = []
-    inputs_chunk: list[list[tuple[float, float]]] = []
-    # What the plant sent and the robots commanded, by tick, and every state each robot
-    # published, by tick + 1 (row 0: its start announcement), as _STATE_FIELDS' fields;
-    # None once older than the window in which anything can be fresh (a state's stamp is
-    # never after its tick), so that a long run holds only that window in tuples.
     window = _fresh_window(dt, max_age)
-    sent_poses: list[list[tuple[float, float, float]] | None] = []
-    sent_inputs: list[list[tuple[float, float]] | None] = []
-    pub: list[list[tuple[float, ...]] | None] = [
-        [(-dt, p[0], p[1], 0.0, 0.0, p[2], 0.0, 0.0, *slots[i]) for i, p in enumerate(start)]
-    ]
-    cmd: list[tuple[float, float]] = [(0.0, 0.0)] * n
+    lead_pub = _leader_run(
+        scenario, pose_got, command_got, times, slot_table, phase, window, out_poses, out_inputs
+    )
+    follower_ticks(
+        times,
+        start,
+        slot_table,
+        phase,
+        v_max,
+        w_max,
+        fol.astype(np.int64),
+        np.append(links.starts, links.sender.size).astype(np.int64),
+        links.sender.astype(np.int64),
+        links.weight,
+        ideal,
+        links.pose,
+        links.command,
+        links.state,
+        lead,
+        lead_pub,
+        np.array(
+            [
+                scenario.d,
+                max_age,
+                gains.k_x,
+                gains.k_y,
+                gains.k_theta,
+                gains.k_a,
+                gains.k_b / gains.k_a if gcf else 0.0,
+                scenario.physics_dt,
+                dt,
+            ]
+        ),
+        gcf,
+        gains.consensus == "reference",
+        window,
+        scenario.substeps,
+        out_poses,
+        out_inputs,
+    )
+    return times, out_poses.transpose(0, 2, 1).copy(), out_inputs.transpose(0, 2, 1).copy()
+
+
+def _ideal_links(scenario: Scenario, fol: NDArray[np.intp]) -> _Links:
+    """The followers' graph of :func:`_link_schedules` on an ideal network, deciding nothing:
+    its per-tick arrays are empty (``(N, 0)``, ``(E, 0)``), the kernel knowing what every
+    receiver holds (a pose and a command of their tick, a state of the tick before)."""
+    adjacency = scenario.adjacency[fol]
+    rows, senders = np.nonzero(adjacency)  # row-major: grouped by follower, in order
+    if fol.size and not np.all(adjacency.any(axis=1)):
+        silent = fol[~adjacency.any(axis=1)][0]
+        raise ValueError(f"robot {scenario.ids[silent]} hears nobody")
+    n = len(scenario.robots)
+    return _Links(
+        pose=np.empty((n, 0), dtype=np.int32),
+        command=np.empty((n, 0), dtype=np.int32),
+        state=np.empty((rows.size, 0), dtype=np.int32),
+        receiver=rows.astype(np.intp),
+        sender=senders.astype(np.intp),
+        weight=adjacency[rows, senders].astype(float),
+        starts=np.searchsorted(rows, np.arange(fol.size)).astype(np.intp),
+    )
+
+
+def _leader_run(
+    scenario: Scenario,
+    pose_got: list[int],
+    command_got: list[int],
+    times: FloatArray,
+    slot_table: FloatArray,
+    phase: NDArray[np.int64],
+    window: int,
+    out_poses: FloatArray,
+    out_inputs: FloatArray,
+) -> FloatArray:
+    """The path leader's run in the network model, in floats, with the arithmetic of
+    :mod:`gcf_mesh.core.scalar` (it hears nobody: its run depends on its own links and path
+    law alone). ``pose_got`` and ``command_got`` ``(T,)``: the newest pose it holds from the
+    plant, and command the plant holds from it, at each tick (the tick sent, -1: none).
+
+    Writes its column of ``out_poses`` ``(T, N, 3)`` and ``out_inputs`` ``(T, N, 2)`` and
+    returns what it published ``(T + 1, _STATE_FIELDS)`` (row 0: its start announcement,
+    row ``k + 1``: at tick ``k``)."""
+    lead = scenario.index(scenario.path_leader)
+    d, max_age = scenario.d, scenario.max_age
+    by_reference = _gains(scenario).consensus == "reference"
+    path = build_leader_law(scenario)
+    v_max = float(scenario.robots[lead].v_max)
+    w_max = float(scenario.robots[lead].omega_max)
+    clip, rk4_pose = scalar.clip, scalar.rk4_pose
+    physics_dt, substeps = scenario.physics_dt, scenario.substeps
+    sin, cos = math.sin, math.cos
+    slot_rows = slot_table[:, lead].tolist()
+    phases = phase.tolist()
+    at = times.tolist()
+    ticks = len(at)
+    x0, y0, th0 = scenario.start_poses()[:, lead].tolist()
+    start = (x0, y0, th0)
+    sx0, sy0 = slot_rows[0]
+    pub = [(-scenario.dt, x0, y0, 0.0, 0.0, th0, 0.0, 0.0, sx0, sy0)]
+    poses: list[tuple[float, float, float]] = []
+    inputs: list[tuple[float, float]] = []
+    pose: tuple[float, float, float] = start
+    cmd = (0.0, 0.0)
     for k in range(ticks):
-        t = times[k]
-        slots = switches.get(k, slots)
-        poses_chunk.append(poses)
-        sent_poses.append(poses)
-        if k >= window:
-            old = k - window
-            sent_poses[old] = sent_inputs[old] = pub[old] = None
-
-        # Each robot's pose: the newest the plant sent it, advanced by its age along its
-        # last command (scalar.rk4_pose).
-        mine: list[tuple[float, float, float] | None] = [None] * n
-        for i, got in enumerate(pose_rows[k]):
-            if got < 0 or (seen := sent_poses[got]) is None:
-                continue
-            age = t - times[got]
-            if age <= max_age:
-                if age > 0:
-                    x, y, th = seen[i]
-                    v, om = cmd[i]
-                    step = age * om
-                    t0, t1, t2 = th + 0.0 * step, th + 0.5 * step, th + 1.0 * step
-                    c0, c1, c2 = cos(t0), cos(t1), cos(t2)
-                    s0, s1, s2 = sin(t0), sin(t1), sin(t2)
-                    dw = d * om
-                    h = age / 6.0
-                    th = pi - (pi - t2) % two_pi
-                    mine[i] = (
-                        x
-                        + h * ((v * c0 - dw * s0) + 4.0 * (v * c1 - dw * s1) + (v * c2 - dw * s2)),
-                        y
-                        + h * ((v * s0 + dw * c0) + 4.0 * (v * s1 + dw * c1) + (v * s2 + dw * c2)),
-                        th + two_pi if th <= -pi else th,
-                    )
-                else:
-                    mine[i] = seen[i]
-
-        inputs: list[tuple[float, float]] = [(0.0, 0.0)] * n
-        # What each robot publishes at tick k: a robot that acts, as it acts (below, those
-        # that brake).
-        published: list[tuple[float, ...] | None] = [None] * n
-        row = state_rows[k] if state_rows else []
-        for i, mine_edges in edges:
-            pose = mine[i]
-            if pose is None:
-                continue
-            # The consensus (scalar.consensus_reference) summed as the edges are read, in
-            # its order of operations: the sources are never built.
-            deg = sin_sum = cos_sum = speed_sum = turn_sum = px = py = sx = sy = 0.0
-            for e, j, w in mine_edges:
-                states = pub[row[e]]
-                if states is None:
-                    continue
-                stamp, x, y, vx, vy, theta, speed, turn, slot_x, slot_y = states[j]
-                age = t - stamp
-                if age <= max_age:
-                    theta = pi - (pi - (theta + turn * age)) % two_pi  # wrap_angle
-                    if theta <= -pi:
-                        theta += two_pi
-                    deg += w
-                    sin_sum += w * sin(theta)
-                    cos_sum += w * cos(theta)
-                    speed_sum += w * speed
-                    turn_sum += w * turn
-                    px += w * (x + vx * age)
-                    py += w * (y + vy * age)
-                    sx += w * slot_x
-                    sy += w * slot_y
-            if deg <= 0.0:
-                continue  # no fresh state: brake
-            own_x, own_y = slots[i]
-            theta = atan2(sin_sum, cos_sum)
-            speed, turn = speed_sum / deg, turn_sum / deg
-            dx, dy = own_x - sx / deg, own_y - sy / deg
-            c, s_ = cos(theta), sin(theta)
-            ref_x, ref_y = px / deg + (c * dx - s_ * dy), py / deg + (s_ * dx + c * dy)
-            # The slot's velocity (scalar.slot_velocity), of the same heading's cos, sin.
-            dw = d * turn
-            vx = (speed * c - dw * s_) - turn * (s_ * own_x + c * own_y)
-            vy = (speed * s_ + dw * c) + turn * (c * own_x - s_ * own_y)
-            # The virtual leader (scalar.virtual_leader).
-            speed2 = vx * vx + vy * vy
-            if speed2 < 1e-12:
-                v_v = 0.0
-                virtual = pi - (pi - theta) % two_pi
-            else:
-                v_abs = speed2 - dw * dw
-                v_abs = sqrt(0.0 if v_abs < 0.0 else v_abs)  # max(v_abs, 0.0)
-                course = atan2(vy, vx)
-                v_v = v_abs if cos(course - theta) >= 0.0 else -v_abs
-                virtual = pi - (pi - (course - atan2(dw, v_v))) % two_pi
-            if virtual <= -pi:
-                virtual += two_pi
-            # Eq. 24 (scalar.tracking_error).
-            x, y, th = pose
-            c, s_ = cos(th), sin(th)
-            dx, dy = ref_x - x, ref_y - y
-            x_e, y_e = c * dx + s_ * dy, -s_ * dx + c * dy
-            th_e = pi - (pi - (virtual - th)) % two_pi
-            if th_e <= -pi:
-                th_e += two_pi
-            if gcf:  # Eq. 28 (scalar.scalar_gcf_law), grouped as there
-                sin_e, cos_e = sin(th_e), cos(th_e)
-                w_ = turn + v_v * k_y * k_a * (y_e + d * sin_e + k_theta * th_e) + ratio * sin_e
-                v = v_v * cos_e + k_x * (x_e - d * (1.0 - cos_e)) - k_theta * th_e * w_
-            else:
-                v, w_ = law(x_e, y_e, th_e, v_v, turn)
-            # Saturated (scalar.clip: NaN stays NaN).
-            bound = v_max[i]
-            if v < -bound:
-                v = -bound
-            elif v > bound:
-                v = bound
-            bound = w_max[i]
-            if w_ < -bound:
-                w_ = -bound
-            elif w_ > bound:
-                w_ = bound
-            inputs[i] = (v, w_)
-            if by_reference:  # its reference point, moving at its slot's velocity
-                published[i] = (t, ref_x, ref_y, vx, vy, theta, speed, turn, own_x, own_y)
-            else:  # its position, moving as its inputs drive it (scalar.point_velocity)
-                dw = d * w_  # c, s_: its heading's, of Eq. 24
-                vx, vy = v * c - dw * s_, v * s_ + dw * c
-                published[i] = (t, x, y, vx, vy, theta, speed, turn, own_x, own_y)
-        pose = mine[lead]
-        if pose is not None:  # its path law; it publishes its own heading and command
-            v, w_ = path(pose, t)
-            v, w_ = clip(float(v), v_max[lead]), clip(float(w_), w_max[lead])
-            inputs[lead] = (v, w_)
-            x, y, th = pose
-            sx, sy = slots[lead]
+        t = at[k]
+        poses.append(pose)
+        own_x, own_y = slot_rows[phases[k]]
+        mine: tuple[float, float, float] | None = None
+        got = pose_got[k]
+        if got >= 0 and k - got < window and (age := t - at[got]) <= max_age:
+            seen = poses[got]
+            mine = rk4_pose(*seen, *cmd, d, age) if age > 0 else seen
+        if mine is not None:  # its path law; it publishes its own heading and command
+            v, w_ = path(mine, t)
+            v, w_ = clip(float(v), v_max), clip(float(w_), w_max)
+            x, y, th = mine
             c, s_ = cos(th), sin(th)
             dw = d * w_
             vx, vy = v * c - dw * s_, v * s_ + dw * c
             if by_reference:  # scalar.slot_velocity of the frame (th, v, w_)
-                vx, vy = vx - w_ * (s_ * sx + c * sy), vy + w_ * (c * sx - s_ * sy)
-            published[lead] = (t, x, y, vx, vy, th, v, w_, sx, sy)
-        inputs_chunk.append(inputs)
-        if len(inputs_chunk) == _CHUNK or k == ticks - 1:
-            done = slice(k + 1 - len(inputs_chunk), k + 1)
-            count = done.stop - done.start
-            out_poses[done] = np.fromiter(flat(flat(poses_chunk)), float, 3 * n * count).reshape(
-                count, n, 3
-            )
-            out_inputs[done] = np.fromiter(flat(flat(inputs_chunk)), float, 2 * n * count).reshape(
-                count, n, 2
-            )
-            poses_chunk, inputs_chunk = [], []
-        sent_inputs.append(inputs)
-        cmd = inputs
-
-        # A robot that braked publishes its last estimate (stamp, frame; its reference point,
-        # or its pose as it believes it, or its start pose without one): what it published
-        # at the tick before, unless its slot or its pose changed.
-        before = pub[-1]
-        assert before is not None  # the window keeps at least the tick before
-        for i in robots:
-            if published[i] is not None:
-                continue
-            stamp, px, py, vx, vy, theta, speed, turn, sx, sy = last = before[i]
-            own_x, own_y = slots[i]
-            if by_reference:
-                if own_x == sx and own_y == sy:
-                    published[i] = last  # the same frame and slot: the same velocity
-                    continue
-                c, s_ = cos(theta), sin(theta)  # scalar.slot_velocity
-                dw = d * turn
-                vx = (speed * c - dw * s_) - turn * (s_ * own_x + c * own_y)
-                vy = (speed * s_ + dw * c) + turn * (c * own_x - s_ * own_y)
-            else:  # scalar.point_velocity
-                px, py, th = mine[i] or start[i]
-                v, w_ = inputs[i]
-                c, s_ = cos(th), sin(th)
-                dw = d * w_
-                vx, vy = v * c - dw * s_, v * s_ + dw * c
-            published[i] = (stamp, px, py, vx, vy, theta, speed, turn, own_x, own_y)
-        pub.append(cast(list[tuple[float, ...]], published))  # every robot's, now
-
-        # The plant: the newest command it holds, unless older than max_age, saturated, over
-        # its substeps (scalar.rk4_pose).
-        moved = []
-        for i, got in enumerate(command_rows[k]):
+                vx, vy = (
+                    vx - w_ * (s_ * own_x + c * own_y),
+                    vy + w_ * (c * own_x - s_ * own_y),
+                )
+            pub.append((t, x, y, vx, vy, th, v, w_, own_x, own_y))
+        else:  # it brakes and republishes its last estimate (see the kernel)
             v = w_ = 0.0
-            if got >= 0 and (held := sent_inputs[got]) is not None and t - times[got] <= max_age:
-                v, w_ = held[i]
-            bound = v_max[i]
-            if v < -bound:
-                v = -bound
-            elif v > bound:
-                v = bound
-            bound = w_max[i]
-            if w_ < -bound:
-                w_ = -bound
-            elif w_ > bound:
-                w_ = bound
-            x, y, th = poses[i]
-            step = physics_dt * w_
-            dw = d * w_
-            for _ in substep_range:
-                t0, t1, t2 = th + 0.0 * step, th + 0.5 * step, th + 1.0 * step
-                c0, c1, c2 = cos(t0), cos(t1), cos(t2)
-                s0, s1, s2 = sin(t0), sin(t1), sin(t2)
-                x += h_physics * (
-                    (v * c0 - dw * s0) + 4.0 * (v * c1 - dw * s1) + (v * c2 - dw * s2)
-                )
-                y += h_physics * (
-                    (v * s0 + dw * c0) + 4.0 * (v * s1 + dw * c1) + (v * s2 + dw * c2)
-                )
-                th = pi - (pi - t2) % two_pi
-                if th <= -pi:
-                    th += two_pi
-            moved.append((x, y, th))
-        poses = moved
-    return (
-        np.array(times),
-        out_poses.transpose(0, 2, 1).copy(),
-        out_inputs.transpose(0, 2, 1).copy(),
-    )
-
-
-_CHUNK = 256
-"""Ticks of poses and inputs :func:`_run_network_scalar` copies into its arrays at once."""
-
-
-_PI = math.pi
-_TWO_PI = 2.0 * math.pi
+            stamp, px, py, vx, vy, theta, speed, turn, sx, sy = pub[-1]
+            if by_reference:
+                if own_x != sx or own_y != sy:
+                    c, s_ = cos(theta), sin(theta)  # scalar.slot_velocity
+                    dw = d * turn
+                    vx = (speed * c - dw * s_) - turn * (s_ * own_x + c * own_y)
+                    vy = (speed * s_ + dw * c) + turn * (c * own_x - s_ * own_y)
+            else:  # its start pose (it has none), at rest
+                px, py, th = start
+                vx, vy = scalar.point_velocity(th, 0.0, 0.0, d)
+            pub.append((stamp, px, py, vx, vy, theta, speed, turn, own_x, own_y))
+        inputs.append((v, w_))
+        cmd = (v, w_)
+        # The plant: the newest command it holds, unless older than max_age.
+        got = command_got[k]
+        v = w_ = 0.0
+        if got >= 0 and k - got < window and t - at[got] <= max_age:
+            v, w_ = inputs[got]
+        v, w_ = clip(v, v_max), clip(w_, w_max)
+        for _ in range(substeps):
+            pose = rk4_pose(*pose, v, w_, d, physics_dt)
+    out_poses[:, lead] = poses
+    out_inputs[:, lead] = inputs
+    return np.array(pub)
 
 
 def _fresh_window(dt: float, max_age: float) -> int:
@@ -810,18 +719,23 @@ def _link_schedules(
     counts = {"arrived": 0, "queued": 0, "late": 0, "dropped": 0}
     for first, last in zip(bounds, [*bounds[1:], len(ends)], strict=True):
         batch = ends[first:last]
-        delivered = np.empty((len(batch), ticks), dtype=bool)
-        delay = np.empty((len(batch), ticks))
-        for n, (source, target) in enumerate(batch):
-            delivered[n], delay[n] = link_decisions(
-                net.link(source, target), seed, link_name(source, target), ticks
-            )
+        keys = [link_seed(seed, link_name(source, target)) for source, target in batch]
+        if jit_enabled():  # the same draws, compiled (netem.streams; tests hold them equal)
+            from gcf_mesh.netem.streams import link_draws
+
+            delivered, delay = link_draws([net.link(*end) for end in batch], keys, ticks)
+        else:
+            delivered = np.empty((len(batch), ticks), dtype=bool)
+            delay = np.empty((len(batch), ticks))
+            for n, (source, target) in enumerate(batch):
+                delivered[n], delay[n] = link_decisions(
+                    net.link(source, target), seed, link_name(source, target), ticks
+                )
         rows = slice(first, last)
         arrivals = lockstep_arrivals(delivered, delay, dt, min_ticks[rows])
         receiver = net.receiver_of(int(batch[0][1])) if queued and first >= 2 * len(ids) else None
         if receiver is not None:
             senders = np.array([source for source, _ in batch], dtype=np.int64)
-            keys = [link_seed(seed, link_name(source, target)) for source, target in batch]
             arrivals = _served_arrivals(receiver, arrivals, delay, senders, keys, dt, counts)
         newest[rows] = newest_usable(arrivals, ticks)
     if load is not None and queued:

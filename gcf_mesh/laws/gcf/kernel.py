@@ -1,0 +1,306 @@
+"""The network model's followers, tick by tick, compiled with numba: what
+:func:`~gcf_mesh.laws.gcf.simulate._run_network_numpy` (the reference) computes, robot by
+robot in machine floats.
+
+A tick of the reference is about 150 numpy calls on arrays of a few robots; their per-call
+overhead, not the arithmetic, is its cost (about 50 us a tick at 10 robots in Python floats,
+150 at 100 robots in numpy). Compiled, a follower's tick costs what its arithmetic costs.
+The arithmetic is the reference's, operation for operation in the order of
+:mod:`gcf_mesh.core.scalar` (which a test holds to the numpy core to 1e-12): IEEE doubles,
+no ``fastmath`` (no reassociation, no fused multiply-add), Python's ``%`` on floats (numba
+keeps its sign rule, as ``np.mod``), so it differs from the reference by rounding only, and
+tests hold it to 1e-12 on every tick.
+
+The path leader is not computed here: its pose, its commands and what it publishes depend
+on its own links and its path law alone (it hears nobody), so the caller runs it first in
+Python, whatever its path law (:func:`~gcf_mesh.laws.gcf.simulate._leader_run`), and hands
+its published states in.
+
+Compiled once per machine: ``cache=True`` keeps the machine code in numba's cache (next to
+this file in ``__pycache__``, or in the user's cache directory when the package is installed
+read-only, or in ``NUMBA_CACHE_DIR``); the first run on a fresh machine compiles it (a few
+seconds), every later process loads it. ``GCF_MESH_JIT=0`` runs the numpy reference instead
+(:func:`~gcf_mesh.laws.gcf.simulate.jit_enabled`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcf_mesh.compiled import njit
+
+__all__ = ["follower_ticks"]
+
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+
+# What a published state holds (simulate._STATE_FIELDS): stamp, point (x, y), its velocity,
+# frame (theta, v, omega), slot (x, y).
+_FIELDS = 10
+
+
+@njit
+def _wrap(angle: float) -> float:  # pragma: no cover - compiled
+    """:func:`gcf_mesh.core.scalar.wrap_angle`."""
+    w = _PI - (_PI - angle) % _TWO_PI
+    if w <= -_PI:
+        w += _TWO_PI
+    return w
+
+
+@njit
+def follower_ticks(
+    times: NDArray[np.float64],
+    start: NDArray[np.float64],
+    slot_table: NDArray[np.float64],
+    phase: NDArray[np.int64],
+    v_max: NDArray[np.float64],
+    w_max: NDArray[np.float64],
+    fol: NDArray[np.int64],
+    starts: NDArray[np.int64],
+    send: NDArray[np.int64],
+    weight: NDArray[np.float64],
+    ideal: bool,
+    pose_link: NDArray[np.int32],
+    command_link: NDArray[np.int32],
+    state_link: NDArray[np.int32],
+    lead: int,
+    lead_pub: NDArray[np.float64],
+    gains: NDArray[np.float64],
+    gcf: bool,
+    by_reference: bool,
+    window: int,
+    substeps: int,
+    out_poses: NDArray[np.float64],
+    out_inputs: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled; tests compare it with the reference
+    """Every follower's every tick of the network model, into ``out_poses`` ``(T, N, 3)``
+    and ``out_inputs`` ``(T, N, 2)`` (the path leader's columns are the caller's).
+
+    Parameters
+    ----------
+    times : (T,) tick times [s].
+    start : (N, 3) start poses.
+    slot_table : (P, N, 2) [m] the slots of each formation of the run; ``phase`` ``(T,)``
+        the one in force at each tick (row 0: the one the robots announce on start).
+    v_max, w_max : (N,) input limits [m/s], [rad/s].
+    fol : (M,) the followers' indices; ``starts`` ``(M + 1,)`` each one's first edge (and
+        the end); ``send`` ``(E,)``, ``weight`` ``(E,)`` each edge's sender and weight.
+    ideal : an ideal network: at tick ``k`` each robot holds its pose of tick ``k``, the
+        plant its command of tick ``k``, a follower its neighbours' states of tick ``k - 1``
+        (the link arrays are not read). Otherwise ``pose_link``, ``command_link`` ``(N, T)``
+        hold the newest pose each robot holds from the plant, and command the plant holds
+        from it (the tick it was sent; -1: none), and ``state_link`` ``(E, T)`` the newest
+        state each edge's follower holds from its sender.
+    lead : the path leader's index; ``lead_pub`` ``(T + 1, 10)`` what it published (row 0:
+        its start announcement, row ``k + 1``: at tick ``k``).
+    gains : ``(d, max_age, k_x, k_y, k_theta, k_a, k_b / k_a, physics_dt, dt)`` [m, s, ...].
+    gcf : Eq. 28 (else Kanayama's law); ``by_reference``: robots publish their reference
+        point (else their position).
+    window : ticks beyond which nothing can be fresh (simulate._fresh_window).
+    substeps : RK4 steps of ``physics_dt`` a tick.
+    """
+    d, max_age = gains[0], gains[1]
+    k_x, k_y, k_theta, k_a, ratio = gains[2], gains[3], gains[4], gains[5], gains[6]
+    physics_dt, dt = gains[7], gains[8]
+    h_physics = physics_dt / 6.0
+    ticks = times.size
+    n = start.shape[0]
+    ring = window + 1
+    # What each robot published, by tick + 1 (row 0: its start announcement), a ring of the
+    # rows that can still be fresh, as the reference keeps it.
+    pub = np.empty((ring, n, _FIELDS))
+    for i in range(n):
+        row = pub[0, i]
+        row[0] = -dt
+        row[1], row[2] = start[i, 0], start[i, 1]
+        row[3] = row[4] = 0.0
+        row[5], row[6], row[7] = start[i, 2], 0.0, 0.0
+        row[8], row[9] = slot_table[0, i, 0], slot_table[0, i, 1]
+    pub[0, lead] = lead_pub[0]
+    poses = start.copy()  # the plant's
+    cmd = np.zeros((n, 2))  # each robot's last command, along which it advances its pose
+    for k in range(ticks):
+        t = times[k]
+        slots = slot_table[phase[k]]
+        now, nxt = k % ring, (k + 1) % ring
+        for m in range(fol.size):
+            i = fol[m]
+            out_poses[k, i, 0] = poses[i, 0]
+            out_poses[k, i, 1] = poses[i, 1]
+            out_poses[k, i, 2] = poses[i, 2]
+
+            # Its pose: the newest the plant sent it, advanced by its age along its last
+            # command (scalar.rk4_pose).
+            has_pose = False
+            x = y = th = 0.0
+            got = k if ideal else pose_link[i, k]
+            if got >= 0 and k - got < window:
+                age = t - times[got]
+                if age <= max_age:
+                    has_pose = True
+                    x, y, th = out_poses[got, i, 0], out_poses[got, i, 1], out_poses[got, i, 2]
+                    if age > 0:
+                        v, om = cmd[i, 0], cmd[i, 1]
+                        step = age * om
+                        t0, t1, t2 = th + 0.0 * step, th + 0.5 * step, th + 1.0 * step
+                        c0, c1, c2 = math.cos(t0), math.cos(t1), math.cos(t2)
+                        s0, s1, s2 = math.sin(t0), math.sin(t1), math.sin(t2)
+                        dw = d * om
+                        h = age / 6.0
+                        x = x + h * (
+                            (v * c0 - dw * s0) + 4.0 * (v * c1 - dw * s1) + (v * c2 - dw * s2)
+                        )
+                        y = y + h * (
+                            (v * s0 + dw * c0) + 4.0 * (v * s1 + dw * c1) + (v * s2 + dw * c2)
+                        )
+                        th = _wrap(t2)
+
+            acted = False
+            v = w_ = 0.0
+            own_x, own_y = slots[i, 0], slots[i, 1]
+            if has_pose:
+                # The consensus (scalar.consensus_reference) over its fresh states.
+                deg = sin_sum = cos_sum = speed_sum = turn_sum = 0.0
+                px = py = sx = sy = 0.0
+                for e in range(starts[m], starts[m + 1]):
+                    sent = k - 1 if ideal else state_link[e, k]
+                    if k - sent >= window:
+                        continue
+                    st = pub[(sent + 1) % ring, send[e]]
+                    age = t - st[0]
+                    if age <= max_age:
+                        a = weight[e]
+                        turn = st[7]
+                        theta = _wrap(st[5] + turn * age)
+                        deg += a
+                        sin_sum += a * math.sin(theta)
+                        cos_sum += a * math.cos(theta)
+                        speed_sum += a * st[6]
+                        turn_sum += a * turn
+                        px += a * (st[1] + st[3] * age)
+                        py += a * (st[2] + st[4] * age)
+                        sx += a * st[8]
+                        sy += a * st[9]
+                if deg > 0.0:
+                    acted = True
+                    theta = math.atan2(sin_sum, cos_sum)
+                    speed, turn = speed_sum / deg, turn_sum / deg
+                    dx, dy = own_x - sx / deg, own_y - sy / deg
+                    c, s_ = math.cos(theta), math.sin(theta)
+                    ref_x = px / deg + (c * dx - s_ * dy)
+                    ref_y = py / deg + (s_ * dx + c * dy)
+                    # The slot's velocity (scalar.slot_velocity).
+                    dw = d * turn
+                    vx = (speed * c - dw * s_) - turn * (s_ * own_x + c * own_y)
+                    vy = (speed * s_ + dw * c) + turn * (c * own_x - s_ * own_y)
+                    # The virtual leader (scalar.virtual_leader).
+                    speed2 = vx * vx + vy * vy
+                    if speed2 < 1e-12:
+                        v_v = 0.0
+                        virtual = _wrap(theta)
+                    else:
+                        v_abs = speed2 - dw * dw
+                        v_abs = math.sqrt(0.0 if v_abs < 0.0 else v_abs)
+                        course = math.atan2(vy, vx)
+                        v_v = v_abs if math.cos(course - theta) >= 0.0 else -v_abs
+                        virtual = _wrap(course - math.atan2(dw, v_v))
+                    # Eq. 24 (scalar.tracking_error).
+                    c, s_ = math.cos(th), math.sin(th)
+                    dx, dy = ref_x - x, ref_y - y
+                    x_e, y_e = c * dx + s_ * dy, -s_ * dx + c * dy
+                    th_e = _wrap(virtual - th)
+                    if gcf:  # Eq. 28 (scalar.scalar_gcf_law), grouped as there
+                        sin_e, cos_e = math.sin(th_e), math.cos(th_e)
+                        w_ = (
+                            turn
+                            + v_v * k_y * k_a * (y_e + d * sin_e + k_theta * th_e)
+                            + ratio * sin_e
+                        )
+                        v = v_v * cos_e + k_x * (x_e - d * (1.0 - cos_e)) - k_theta * th_e * w_
+                    else:  # scalar.scalar_kanayama_law
+                        v = v_v * math.cos(th_e) + k_x * x_e
+                        w_ = turn + v_v * (k_y * y_e + k_theta * math.sin(th_e))
+                    # Saturated (scalar.clip: NaN stays NaN).
+                    bound = v_max[i]
+                    if v < -bound:
+                        v = -bound
+                    elif v > bound:
+                        v = bound
+                    bound = w_max[i]
+                    if w_ < -bound:
+                        w_ = -bound
+                    elif w_ > bound:
+                        w_ = bound
+                    out = pub[nxt, i]
+                    out[0] = t
+                    if by_reference:  # its reference point, moving at its slot's velocity
+                        out[1], out[2], out[3], out[4] = ref_x, ref_y, vx, vy
+                    else:  # its position, moving as its inputs drive it
+                        dw = d * w_  # c, s_: its heading's, of Eq. 24
+                        out[1], out[2] = x, y
+                        out[3], out[4] = v * c - dw * s_, v * s_ + dw * c
+                    out[5], out[6], out[7] = theta, speed, turn
+                    out[8], out[9] = own_x, own_y
+            out_inputs[k, i, 0] = v
+            out_inputs[k, i, 1] = w_
+            cmd[i, 0] = v
+            cmd[i, 1] = w_
+
+            if not acted:
+                # It brakes and republishes its last estimate (stamp, frame; its reference
+                # point, or its pose as it believes it, or its start pose without one).
+                before = pub[now, i]
+                out = pub[nxt, i]
+                out[:] = before
+                out[8], out[9] = own_x, own_y
+                theta, speed, turn = before[5], before[6], before[7]
+                if by_reference:
+                    if own_x != before[8] or own_y != before[9]:
+                        c, s_ = math.cos(theta), math.sin(theta)  # scalar.slot_velocity
+                        dw = d * turn
+                        out[3] = (speed * c - dw * s_) - turn * (s_ * own_x + c * own_y)
+                        out[4] = (speed * s_ + dw * c) + turn * (c * own_x - s_ * own_y)
+                else:  # scalar.point_velocity of its (zero) inputs
+                    if not has_pose:
+                        x, y, th = start[i, 0], start[i, 1], start[i, 2]
+                    c, s_ = math.cos(th), math.sin(th)
+                    dw = d * w_
+                    out[1], out[2] = x, y
+                    out[3], out[4] = v * c - dw * s_, v * s_ + dw * c
+
+            # The plant: the newest command it holds, unless older than max_age, saturated,
+            # over its substeps (scalar.rk4_pose).
+            v = w_ = 0.0
+            got = k if ideal else command_link[i, k]
+            if got >= 0 and k - got < window and t - times[got] <= max_age:
+                v, w_ = out_inputs[got, i, 0], out_inputs[got, i, 1]
+            bound = v_max[i]
+            if v < -bound:
+                v = -bound
+            elif v > bound:
+                v = bound
+            bound = w_max[i]
+            if w_ < -bound:
+                w_ = -bound
+            elif w_ > bound:
+                w_ = bound
+            x, y, th = poses[i, 0], poses[i, 1], poses[i, 2]
+            step = physics_dt * w_
+            dw = d * w_
+            for _ in range(substeps):
+                t0, t1, t2 = th + 0.0 * step, th + 0.5 * step, th + 1.0 * step
+                c0, c1, c2 = math.cos(t0), math.cos(t1), math.cos(t2)
+                s0, s1, s2 = math.sin(t0), math.sin(t1), math.sin(t2)
+                x += h_physics * (
+                    (v * c0 - dw * s0) + 4.0 * (v * c1 - dw * s1) + (v * c2 - dw * s2)
+                )
+                y += h_physics * (
+                    (v * s0 + dw * c0) + 4.0 * (v * s1 + dw * c1) + (v * s2 + dw * c2)
+                )
+                th = _wrap(t2)
+            poses[i, 0], poses[i, 1], poses[i, 2] = x, y, th
+        pub[nxt, lead] = lead_pub[k + 1]

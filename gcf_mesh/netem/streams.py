@@ -1,0 +1,279 @@
+"""Many links' whole runs of decisions at once, compiled with numba: what
+:func:`~gcf_mesh.netem.schedule.link_decisions` decides for one link, for a batch of links
+in one call.
+
+A link's decisions are drawn from numpy's ``Generator(PCG64(link_seed))``
+(:class:`~gcf_mesh.netem.link.LinkModel`). Made and drawn from in Python, that costs about
+25 us a link (seeding the generator through its ``SeedSequence``, six calls of block draws),
+which for the 957 links of 100 robots in groups of 5 is more than the whole run on the
+compiled kernel. Here the same stream is computed in machine integers: the seed sequence's
+hash (O'Neill's ``seed_seq`` as numpy implements it, pool of four 32-bit words), PCG64's
+seeding and its 128-bit LCG with the XSL-RR output, doubles as ``(x >> 11) * 2**-53``,
+normal draws by numpy's ziggurat (its tables as numba ships them for its own ``Generator``),
+uniform jitter as ``-1 + 2 u``. Tests hold every state, draw and decision equal to numpy's
+bit for bit, for many seeds, every kind of link and across blocks.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba.np.random import _constants as _zig  # numpy's ziggurat tables, as numba ports them
+from numpy.typing import NDArray
+
+from gcf_mesh.compiled import njit
+from gcf_mesh.netem.link import _BLOCK, LinkConfig
+
+__all__ = ["link_draws", "pcg64_state", "standard_normals"]
+
+_M32 = np.uint64(0xFFFFFFFF)
+_M64 = np.uint64(0xFFFFFFFFFFFFFFFF)
+_INIT_A = np.uint64(0x43B0D7E5)
+_MULT_A = np.uint64(0x931E8875)
+_INIT_B = np.uint64(0x8B51F9DD)
+_MULT_B = np.uint64(0x58F38DED)
+_MIX_L = np.uint64(0xCA01F9DD)
+_MIX_R = np.uint64(0x4973F715)
+_MUL_HI = np.uint64(0x2360ED051FC65DA4)  # PCG's default 128-bit multiplier
+_MUL_LO = np.uint64(0x4385DF649FCCF645)
+_S16, _S32, _S58 = np.uint64(16), np.uint64(32), np.uint64(58)
+_S63, _S11, _S8, _S1 = np.uint64(63), np.uint64(11), np.uint64(8), np.uint64(1)
+_ONE = np.uint64(1)
+_ZERO = np.uint64(0)
+_LOW8 = np.uint64(0xFF)
+_MANTISSA = np.uint64(0x000FFFFFFFFFFFFF)
+_TO_DOUBLE = 1.0 / 9007199254740992.0
+_KI = np.asarray(_zig.ki_double, dtype=np.uint64)
+_WI = np.asarray(_zig.wi_double, dtype=np.float64)
+_FI = np.asarray(_zig.fi_double, dtype=np.float64)
+_NOR_R = float(_zig.ziggurat_nor_r)
+_NOR_INV_R = float(_zig.ziggurat_nor_inv_r)
+
+
+@njit
+def _mulhi(a: np.uint64, b: np.uint64) -> np.uint64:  # pragma: no cover - compiled
+    """The high 64 bits of the 128-bit product ``a * b``."""
+    a0, a1 = a & _M32, a >> _S32
+    b0, b1 = b & _M32, b >> _S32
+    p00, p01, p10, p11 = a0 * b0, a0 * b1, a1 * b0, a1 * b1
+    mid = (p00 >> _S32) + (p01 & _M32) + (p10 & _M32)
+    return p11 + (p01 >> _S32) + (p10 >> _S32) + (mid >> _S32)
+
+
+@njit
+def _step(
+    hi: np.uint64, lo: np.uint64, inc_hi: np.uint64, inc_lo: np.uint64
+) -> tuple[np.uint64, np.uint64]:  # pragma: no cover - compiled
+    """PCG64's LCG step: ``state * multiplier + inc`` modulo 2**128."""
+    new_hi = _mulhi(lo, _MUL_LO) + lo * _MUL_HI + hi * _MUL_LO
+    new_lo = lo * _MUL_LO
+    out_lo = new_lo + inc_lo
+    carry = _ONE if out_lo < new_lo else _ZERO
+    return new_hi + inc_hi + carry, out_lo
+
+
+@njit
+def _hashmix(value: np.uint64, const: np.uint64) -> tuple[np.uint64, np.uint64]:
+    # pragma: no cover - compiled
+    """The seed sequence's hash of one word; returns it and the next hash constant."""
+    value = (value ^ const) & _M32
+    const = (const * _MULT_A) & _M32
+    value = (value * const) & _M32
+    return value ^ (value >> _S16), const
+
+
+@njit
+def _mix(x: np.uint64, y: np.uint64) -> np.uint64:  # pragma: no cover - compiled
+    result = ((_MIX_L * x) - (_MIX_R * y)) & _M32
+    return result ^ (result >> _S16)
+
+
+@njit
+def _seed(key: np.uint64) -> tuple[np.uint64, np.uint64, np.uint64, np.uint64]:
+    # pragma: no cover - compiled
+    """``PCG64(key)``'s state: ``(state_hi, state_lo, inc_hi, inc_lo)``."""
+    # The key's 32-bit words, lowest first (one word for a key below 2**32, 0 included).
+    words = np.zeros(2, dtype=np.uint64)
+    words[0] = key & _M32
+    words[1] = key >> _S32
+    count = 2 if words[1] != _ZERO else 1
+    pool = np.zeros(4, dtype=np.uint64)
+    const = _INIT_A
+    for i in range(4):
+        pool[i], const = _hashmix(words[i] if i < count else _ZERO, const)
+    for src in range(4):
+        for dst in range(4):
+            if src != dst:
+                mixed, const = _hashmix(pool[src], const)
+                pool[dst] = _mix(pool[dst], mixed)
+    # generate_state(4, uint64): eight 32-bit words, paired low word first.
+    state = np.zeros(8, dtype=np.uint64)
+    const = _INIT_B
+    for i in range(8):
+        value = pool[i % 4] ^ const
+        const = (const * _MULT_B) & _M32
+        value = (value * const) & _M32
+        state[i] = value ^ (value >> _S16)
+    seed_hi, seed_lo = state[0] | (state[1] << _S32), state[2] | (state[3] << _S32)
+    seq_hi, seq_lo = state[4] | (state[5] << _S32), state[6] | (state[7] << _S32)
+    # pcg64_srandom_r: inc = (initseq << 1) | 1; step; state += initstate; step.
+    inc_hi = (seq_hi << _S1) | (seq_lo >> _S63)
+    inc_lo = (seq_lo << _S1) | _ONE
+    hi, lo = _step(_ZERO, _ZERO, inc_hi, inc_lo)
+    new_lo = lo + seed_lo
+    carry = _ONE if new_lo < lo else _ZERO
+    hi, lo = _step(hi + seed_hi + carry, new_lo, inc_hi, inc_lo)
+    return hi, lo, inc_hi, inc_lo
+
+
+@njit
+def _next64(gen: NDArray[np.uint64]) -> np.uint64:  # pragma: no cover - compiled
+    """The next 64 bits of the generator ``gen`` ``(state_hi, state_lo, inc_hi, inc_lo)``:
+    step, then XSL-RR of the new state."""
+    hi, lo = _step(gen[0], gen[1], gen[2], gen[3])
+    gen[0], gen[1] = hi, lo
+    value = hi ^ lo
+    rot = hi >> _S58
+    return (value >> rot) | (value << ((_ZERO - rot) & _S63))
+
+
+@njit
+def _next_double(gen: NDArray[np.uint64]) -> float:  # pragma: no cover - compiled
+    return float(_next64(gen) >> _S11) * _TO_DOUBLE
+
+
+@njit
+def _normal(gen: NDArray[np.uint64]) -> float:  # pragma: no cover - compiled
+    """numpy's ``random_standard_normal``: the ziggurat, its tail and its wedges."""
+    while True:
+        r = _next64(gen)
+        idx = np.intp(r & _LOW8)
+        r = r >> _S8
+        rabs = (r >> _S1) & _MANTISSA
+        x = float(rabs) * _WI[idx]
+        if r & _ONE:
+            x = -x
+        if rabs < _KI[idx]:
+            return x
+        if idx == 0:
+            while True:
+                xx = -_NOR_INV_R * math.log1p(-_next_double(gen))
+                yy = -math.log1p(-_next_double(gen))
+                if yy + yy > xx * xx:
+                    if (rabs >> _S8) & _ONE:
+                        return -(_NOR_R + xx)
+                    return _NOR_R + xx
+        elif (_FI[idx - 1] - _FI[idx]) * _next_double(gen) + _FI[idx] < math.exp(-0.5 * x * x):
+            return x
+
+
+@njit
+def _draw(
+    keys: NDArray[np.uint64],
+    params: NDArray[np.float64],
+    count: int,
+    delivered: NDArray[np.bool_],
+    delay: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled
+    block = _BLOCK
+    gen = np.empty(4, dtype=np.uint64)
+    uniforms = np.empty((block, 3))
+    jitter = np.empty(block)
+    for n in range(keys.size):
+        ideal, latency, spread, normal, loss = (
+            params[n, 0],
+            params[n, 1],
+            params[n, 2],
+            params[n, 3],
+            params[n, 4],
+        )
+        burst, p_gb, p_bg, loss_good, loss_bad = (
+            params[n, 5],
+            params[n, 6],
+            params[n, 7],
+            params[n, 8],
+            params[n, 9],
+        )
+        if ideal != 0.0:  # an ideal link draws nothing
+            delivered[n, :count] = True
+            delay[n, :count] = 0.0
+            continue
+        gen[0], gen[1], gen[2], gen[3] = _seed(keys[n])
+        bad = False
+        for first in range(0, count, block):
+            # Block by block in LinkModel._refill's order: 256 x 3 uniforms, then 256
+            # jitter draws.
+            for m in range(block):
+                for c in range(3):
+                    uniforms[m, c] = _next_double(gen)
+            for m in range(block):
+                if normal != 0.0:
+                    jitter[m] = _normal(gen)
+                else:
+                    jitter[m] = -1.0 + 2.0 * _next_double(gen)
+            for m in range(min(block, count - first)):
+                at = first + m
+                late = latency + spread * jitter[m]
+                delay[n, at] = late if late > 0.0 else 0.0
+                lost = uniforms[m, 1] < loss
+                if burst != 0.0:  # the Gilbert-Elliott chain steps before every message
+                    bad = (not (uniforms[m, 0] < p_bg)) if bad else uniforms[m, 0] < p_gb
+                    lost = lost or uniforms[m, 2] < (loss_bad if bad else loss_good)
+                delivered[n, at] = not lost
+
+
+@njit
+def _normals(key: np.uint64, out: NDArray[np.float64]) -> None:  # pragma: no cover - compiled
+    gen = np.empty(4, dtype=np.uint64)
+    gen[0], gen[1], gen[2], gen[3] = _seed(key)
+    for n in range(out.size):
+        out[n] = _normal(gen)
+
+
+def standard_normals(key: int, count: int) -> NDArray[np.float64]:
+    """``Generator(PCG64(key)).standard_normal(count)`` as computed here (for tests)."""
+    out = np.empty(count)
+    _normals(np.uint64(key), out)
+    return out
+
+
+def pcg64_state(key: int) -> tuple[int, int]:
+    """``PCG64(key).state``'s ``(state, inc)`` as computed here (for tests)."""
+    hi, lo, inc_hi, inc_lo = _seed(np.uint64(key))
+    return (int(hi) << 64) | int(lo), (int(inc_hi) << 64) | int(inc_lo)
+
+
+def link_draws(
+    configs: list[LinkConfig], keys: list[int], count: int
+) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """:func:`~gcf_mesh.netem.schedule.link_decisions` of every link of a batch: the link
+    of ``configs[n]`` whose :func:`~gcf_mesh.netem.link_seed` is ``keys[n]``.
+
+    Returns
+    -------
+    delivered : ndarray of bool, shape (L, count)
+    delay : ndarray of float, shape (L, count)
+        [s], as :func:`~gcf_mesh.netem.schedule.link_decisions` gives them, row by row.
+    """
+    if count < 0:
+        raise ValueError(f"count must be >= 0, got {count}")
+    params = np.zeros((len(configs), 10))
+    for n, c in enumerate(configs):
+        b = c.burst
+        params[n] = (
+            c.ideal,
+            c.latency,
+            c.jitter,
+            c.jitter_dist == "normal",
+            c.loss,
+            b is not None,
+            0.0 if b is None else b.p_good_to_bad,
+            0.0 if b is None else b.p_bad_to_good,
+            0.0 if b is None else b.loss_good,
+            0.0 if b is None else b.loss_bad,
+        )
+    delivered = np.empty((len(configs), count), dtype=bool)
+    delay = np.empty((len(configs), count))
+    _draw(np.array(keys, dtype=np.uint64), params, count, delivered, delay)
+    return delivered, delay

@@ -1,0 +1,169 @@
+"""The network model's compiled kernel (:mod:`gcf_mesh.laws.gcf.kernel`) equals the numpy
+reference (:func:`~gcf_mesh.laws.gcf.simulate._run_network_numpy`) to 1e-12 at every tick,
+poses and inputs, braking in the same places: on every topology ``sim`` emulates a network
+for, with per-link overrides, a receive capacity, both laws and both consensus modes, a
+stateful path law, and at the edges (one follower, a follower that never hears anyone,
+inputs at their limits). And ``GCF_MESH_JIT=0`` runs the reference instead."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+from gcf_mesh.generate import generated_yaml
+from gcf_mesh.laws import load_scenario, parse_scenario
+from gcf_mesh.laws.gcf import simulate as gcf_sim
+from gcf_mesh.netem import LinkConfig, ReceiverConfig
+from gcf_mesh.scenario import PLANT, NetworkSpec, Scenario
+from tests.unit.test_sim_network import (
+    BURST,
+    CONFIGS,
+    FIG8,
+    LOSSY,
+    NETWORKS,
+    _fig8_switching,
+    _with,
+)
+
+TOL = 1e-12
+
+
+def _assert_kernel_equals_reference(s: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's run of ``s`` against the reference's, tick by tick; the kernel's poses
+    ``(T, 3, N)`` and inputs ``(T, 2, N)``."""
+    ref_times, ref_poses, ref_inputs = gcf_sim._run_network_numpy(s)
+    times, poses, inputs = gcf_sim._run_network_kernel(s)
+    assert np.array_equal(times, ref_times)
+    assert poses.shape == ref_poses.shape and inputs.shape == ref_inputs.shape
+    for k in range(times.size):
+        assert np.allclose(poses[k], ref_poses[k], atol=TOL, rtol=0.0), k
+        assert np.allclose(inputs[k], ref_inputs[k], atol=TOL, rtol=0.0), k
+    # Braking is decided the same way (exact zeros in the same places).
+    assert np.array_equal(inputs == 0.0, ref_inputs == 0.0)
+    return poses, inputs
+
+
+def _generated(n: int, mode: str, duration: float = 6.0, **changes: Any) -> Scenario:
+    """:func:`~gcf_mesh.generate.generated_scenario`'s team of ``n`` with topology ``mode``
+    (``k`` 3 for ``nearest``) and top-level sections replaced by ``changes``."""
+    text = generated_yaml(n, duration=duration, mode=mode, k=3 if mode == "nearest" else None)
+    data = yaml.safe_load(text)
+    data.update(changes)
+    s = parse_scenario(yaml.safe_dump(data, sort_keys=False), f"<generated {n} {mode}>")
+    assert isinstance(s, Scenario)
+    return s
+
+
+@pytest.mark.parametrize(
+    ("name", "options", "switching"),
+    [
+        ("lossy", {}, False),
+        ("lossy, bursty, per link", {}, False),
+        ("states 2 ticks late", {"consensus": "position"}, False),
+        ("lossy", {"law": "kanayama", "consensus": "position"}, False),
+        ("lossy", {}, True),
+        ("states nearly all lost", {}, True),
+        ("states nearly all lost", {"consensus": "position"}, True),
+        ("capacity, ideal links", {}, False),
+        ("capacity, lossy", {}, False),
+    ],
+)
+def test_the_kernel_equals_the_reference_on_fig8(
+    name: str, options: dict[str, str], switching: bool
+) -> None:
+    base = _fig8_switching() if switching else load_scenario(FIG8)
+    s = _with(base, NETWORKS[name], **options)  # type: ignore[arg-type]
+    _assert_kernel_equals_reference(s)
+
+
+@pytest.mark.parametrize("mode", ["grouped", "flat", "star", "nearest"])
+def test_the_kernel_equals_the_reference_on_every_fixed_topology(mode: str) -> None:
+    s = _generated(12, mode)
+    assert s.topology_mode == mode
+    lossy = NetworkSpec(LinkConfig(latency=0.05, jitter=0.02, loss=0.15, burst=BURST), {})
+    _assert_kernel_equals_reference(dataclasses.replace(s, network=lossy, seed=5))
+    # With a receive capacity every follower's queue drops and delays (a complete graph of
+    # 12 at 20 Hz is 220 states a second for each).
+    queued = dataclasses.replace(lossy, receiver=ReceiverConfig(120.0, 2))
+    load: dict[str, int] = {}
+    gcf_sim._run_network_kernel(dataclasses.replace(s, network=queued, seed=5), load)
+    if mode in ("flat", "nearest", "grouped"):
+        assert load["queued"] > 0, load
+    _assert_kernel_equals_reference(dataclasses.replace(s, network=queued, seed=5))
+
+
+def test_the_kernel_equals_the_reference_on_the_ideal_network_and_the_ideal_simulator() -> None:
+    s = load_scenario(FIG8)
+    assert isinstance(s, Scenario) and s.network.ideal
+    poses, inputs = _assert_kernel_equals_reference(s)
+    _, ideal_poses, ideal_inputs, _ = gcf_sim._run_ideal(s)
+    assert np.allclose(poses, ideal_poses, atol=TOL, rtol=0.0)
+    assert np.allclose(inputs, ideal_inputs, atol=TOL, rtol=0.0)
+
+
+def test_the_kernel_runs_a_stateful_path_law_as_the_reference() -> None:
+    """Fig. 10's leader drives to a goal (a waypoint law: its state is which target is
+    current), its pose late on its plant link: the leader's run in floats
+    (:func:`~gcf_mesh.laws.gcf.simulate._leader_run`) equals the reference's."""
+    base = load_scenario(CONFIGS / "fig10_rectangle.yaml")
+    assert isinstance(base, Scenario)
+    lead = base.path_leader
+    net = NetworkSpec(LOSSY, {(PLANT, lead): LinkConfig(latency=0.07, jitter=0.05, loss=0.3)})
+    _assert_kernel_equals_reference(_with(base, net))
+    _assert_kernel_equals_reference(_with(base, net, consensus="position"))
+
+
+def test_one_follower() -> None:
+    s = _generated(2, "grouped")
+    assert len(s.robots) == 2
+    for net in (NetworkSpec(LOSSY, {}), NetworkSpec(LinkConfig(), {}, ReceiverConfig(10.0, 0))):
+        _assert_kernel_equals_reference(dataclasses.replace(s, network=net))
+
+
+def test_a_follower_that_never_hears_anyone_brakes_as_in_the_reference() -> None:
+    s = _generated(7, "grouped")
+    deaf = s.ids[3]
+    cut = {(j, deaf): LinkConfig(loss=1.0) for j in s.neighbours(deaf)}
+    s = dataclasses.replace(s, network=NetworkSpec(LOSSY, cut))  # type: ignore[arg-type]
+    poses, inputs = _assert_kernel_equals_reference(s)
+    i = s.index(deaf)
+    # Its start announcements were fresh while t + dt <= max_age; then it brakes for good
+    # and stands still, while the others drive on.
+    last_fresh = max(k for k in range(inputs.shape[0]) if k * s.dt + s.dt <= s.max_age)
+    assert np.abs(inputs[: last_fresh + 1, :, i]).max() > 0.0
+    assert np.all(inputs[last_fresh + 1 :, :, i] == 0.0)
+    stopped = poses[last_fresh + 3 :, :, i]
+    assert np.allclose(stopped, stopped[0], atol=TOL, rtol=0.0)
+    others = [s.index(r) for r in s.ids if r not in (deaf, s.path_leader)]
+    assert np.abs(inputs[last_fresh + 1 :, 0, others]).max() > 0.1
+
+
+def test_inputs_at_their_limits_are_clipped_as_in_the_reference() -> None:
+    s = _generated(6, "flat", robot_defaults={"v_max": 0.4, "omega_max": 0.3})
+    s = dataclasses.replace(s, network=NetworkSpec(LOSSY, {}))
+    _, inputs = _assert_kernel_equals_reference(s)
+    lead = s.index(s.path_leader)
+    fol = [i for i in range(len(s.robots)) if i != lead]
+    v, w = inputs[:, 0, fol], inputs[:, 1, fol]
+    # Saturated exactly at the bounds, both signs of omega, and never beyond.
+    assert np.count_nonzero(np.abs(v) == 0.4) > 10 and np.abs(v).max() == 0.4
+    assert np.any(w == 0.3) and np.any(w == -0.3) and np.abs(w).max() == 0.3
+
+
+@pytest.mark.parametrize("value", ["0", "off", "false"])
+def test_gcf_mesh_jit_0_runs_the_reference(value: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    s = _with(load_scenario(FIG8), NETWORKS["lossy"])  # type: ignore[arg-type]
+    ran: list[str] = []
+    monkeypatch.setattr(gcf_sim, "_run_network_kernel", lambda *_: ran.append("kernel"))
+    monkeypatch.setattr(gcf_sim, "_run_network_numpy", lambda *_: ran.append("numpy"))
+    monkeypatch.delenv(gcf_sim.JIT_ENV, raising=False)
+    gcf_sim._run_network(s)
+    monkeypatch.setenv(gcf_sim.JIT_ENV, "1")
+    gcf_sim._run_network(s)
+    monkeypatch.setenv(gcf_sim.JIT_ENV, value)
+    gcf_sim._run_network(s)
+    assert ran == ["kernel", "kernel", "numpy"]
