@@ -23,9 +23,9 @@ from numba.np.random import _constants as _zig  # numpy's ziggurat tables, as nu
 from numpy.typing import NDArray
 
 from gcf_mesh.compiled import njit
-from gcf_mesh.netem.link import _BLOCK, LinkConfig
+from gcf_mesh.netem.link import _BLOCK, TICK_EPSILON, LinkConfig
 
-__all__ = ["link_draws", "pcg64_state", "standard_normals"]
+__all__ = ["link_draws", "link_newest", "pcg64_state", "standard_normals"]
 
 _M32 = np.uint64(0xFFFFFFFF)
 _M64 = np.uint64(0xFFFFFFFFFFFFFFFF)
@@ -169,6 +169,57 @@ def _normal(gen: NDArray[np.uint64]) -> float:  # pragma: no cover - compiled
 
 
 @njit
+def _draw_link(
+    key: np.uint64,
+    params: NDArray[np.float64],
+    count: int,
+    gen: NDArray[np.uint64],
+    uniforms: NDArray[np.float64],
+    jitter: NDArray[np.float64],
+    delivered: NDArray[np.bool_],
+    delay: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled
+    """One link's ``count`` decisions into ``delivered``, ``delay`` ``(count,)``; ``params``
+    as :func:`_params` lays them out, ``gen``, ``uniforms``, ``jitter`` scratch."""
+    ideal, latency, spread, normal, loss = params[0], params[1], params[2], params[3], params[4]
+    burst, p_gb, p_bg, loss_good, loss_bad = (
+        params[5],
+        params[6],
+        params[7],
+        params[8],
+        params[9],
+    )
+    if ideal != 0.0:  # an ideal link draws nothing
+        delivered[:count] = True
+        delay[:count] = 0.0
+        return
+    gen[0], gen[1], gen[2], gen[3] = _seed(key)
+    block = _BLOCK
+    bad = False
+    for first in range(0, count, block):
+        # Block by block in LinkModel._refill's order: 256 x 3 uniforms, then 256 jitter
+        # draws (of the last block, those of its messages: nothing is drawn after them).
+        for m in range(block):
+            for c in range(3):
+                uniforms[m, c] = _next_double(gen)
+        last = min(block, count - first)
+        for m in range(last):
+            if normal != 0.0:
+                jitter[m] = _normal(gen)
+            else:
+                jitter[m] = -1.0 + 2.0 * _next_double(gen)
+        for m in range(last):
+            at = first + m
+            late = latency + spread * jitter[m]
+            delay[at] = late if late > 0.0 else 0.0
+            lost = uniforms[m, 1] < loss
+            if burst != 0.0:  # the Gilbert-Elliott chain steps before every message
+                bad = (not (uniforms[m, 0] < p_bg)) if bad else uniforms[m, 0] < p_gb
+                lost = lost or uniforms[m, 2] < (loss_bad if bad else loss_good)
+            delivered[at] = not lost
+
+
+@njit
 def _draw(
     keys: NDArray[np.uint64],
     params: NDArray[np.float64],
@@ -176,51 +227,90 @@ def _draw(
     delivered: NDArray[np.bool_],
     delay: NDArray[np.float64],
 ) -> None:  # pragma: no cover - compiled
-    block = _BLOCK
     gen = np.empty(4, dtype=np.uint64)
-    uniforms = np.empty((block, 3))
-    jitter = np.empty(block)
+    uniforms = np.empty((_BLOCK, 3))
+    jitter = np.empty(_BLOCK)
     for n in range(keys.size):
-        ideal, latency, spread, normal, loss = (
-            params[n, 0],
-            params[n, 1],
-            params[n, 2],
-            params[n, 3],
-            params[n, 4],
+        _draw_link(keys[n], params[n], count, gen, uniforms, jitter, delivered[n], delay[n])
+
+
+@njit
+def _newest(
+    keys: NDArray[np.uint64],
+    params: NDArray[np.float64],
+    count: int,
+    dt: float,
+    min_ticks: NDArray[np.int64],
+    newest: NDArray[np.int32],
+) -> None:  # pragma: no cover - compiled
+    gen = np.empty(4, dtype=np.uint64)
+    uniforms = np.empty((_BLOCK, 3))
+    jitter = np.empty(_BLOCK)
+    delivered = np.empty(count, dtype=np.bool_)
+    delay = np.empty(count)
+    best = np.empty(count, dtype=np.int64)
+    for n in range(keys.size):
+        _draw_link(keys[n], params[n], count, gen, uniforms, jitter, delivered, delay)
+        # schedule.lockstep_arrivals: message m usable from m + max(min_ticks, ceil(D / dt
+        # - eps)); schedule.newest_usable: the newest that is by each tick.
+        best[:] = -1
+        for m in range(count):
+            if delivered[m]:
+                lag = np.int64(math.ceil(delay[m] / dt - TICK_EPSILON))
+                at = m + max(lag, min_ticks[n])
+                if at < count and m > best[at]:
+                    best[at] = m
+        held = -1
+        for k in range(count):
+            held = max(held, best[k])
+            newest[n, k] = held
+
+
+def _params(configs: list[LinkConfig]) -> NDArray[np.float64]:
+    """Each link's behaviour as one row of floats for the compiled draws."""
+    params = np.zeros((len(configs), 10))
+    for n, c in enumerate(configs):
+        b = c.burst
+        params[n] = (
+            c.ideal,
+            c.latency,
+            c.jitter,
+            c.jitter_dist == "normal",
+            c.loss,
+            b is not None,
+            0.0 if b is None else b.p_good_to_bad,
+            0.0 if b is None else b.p_bad_to_good,
+            0.0 if b is None else b.loss_good,
+            0.0 if b is None else b.loss_bad,
         )
-        burst, p_gb, p_bg, loss_good, loss_bad = (
-            params[n, 5],
-            params[n, 6],
-            params[n, 7],
-            params[n, 8],
-            params[n, 9],
-        )
-        if ideal != 0.0:  # an ideal link draws nothing
-            delivered[n, :count] = True
-            delay[n, :count] = 0.0
-            continue
-        gen[0], gen[1], gen[2], gen[3] = _seed(keys[n])
-        bad = False
-        for first in range(0, count, block):
-            # Block by block in LinkModel._refill's order: 256 x 3 uniforms, then 256
-            # jitter draws.
-            for m in range(block):
-                for c in range(3):
-                    uniforms[m, c] = _next_double(gen)
-            for m in range(block):
-                if normal != 0.0:
-                    jitter[m] = _normal(gen)
-                else:
-                    jitter[m] = -1.0 + 2.0 * _next_double(gen)
-            for m in range(min(block, count - first)):
-                at = first + m
-                late = latency + spread * jitter[m]
-                delay[n, at] = late if late > 0.0 else 0.0
-                lost = uniforms[m, 1] < loss
-                if burst != 0.0:  # the Gilbert-Elliott chain steps before every message
-                    bad = (not (uniforms[m, 0] < p_bg)) if bad else uniforms[m, 0] < p_gb
-                    lost = lost or uniforms[m, 2] < (loss_bad if bad else loss_good)
-                delivered[n, at] = not lost
+    return params
+
+
+def link_newest(
+    configs: list[LinkConfig],
+    keys: list[int],
+    count: int,
+    dt: float,
+    min_ticks: NDArray[np.int64],
+) -> NDArray[np.int32]:
+    """``newest_usable(lockstep_arrivals(*link_draws(configs, keys, count), dt, min_ticks),
+    count)`` (:mod:`gcf_mesh.netem.schedule`) in one pass a link, keeping nothing of a
+    link but the result: the newest message each receiver holds at each tick (-1: none).
+
+    ``min_ticks`` ``(L,)``: 1 for a robot's state, 0 for a pose or a command. Returns
+    ``(L, count)`` int32."""
+    if count < 0:
+        raise ValueError(f"count must be >= 0, got {count}")
+    newest = np.empty((len(configs), count), dtype=np.int32)
+    _newest(
+        np.array(keys, dtype=np.uint64),
+        _params(configs),
+        count,
+        float(dt),
+        np.asarray(min_ticks, dtype=np.int64).reshape(len(configs)),
+        newest,
+    )
+    return newest
 
 
 @njit
@@ -258,21 +348,7 @@ def link_draws(
     """
     if count < 0:
         raise ValueError(f"count must be >= 0, got {count}")
-    params = np.zeros((len(configs), 10))
-    for n, c in enumerate(configs):
-        b = c.burst
-        params[n] = (
-            c.ideal,
-            c.latency,
-            c.jitter,
-            c.jitter_dist == "normal",
-            c.loss,
-            b is not None,
-            0.0 if b is None else b.p_good_to_bad,
-            0.0 if b is None else b.p_bad_to_good,
-            0.0 if b is None else b.loss_good,
-            0.0 if b is None else b.loss_bad,
-        )
+    params = _params(configs)
     delivered = np.empty((len(configs), count), dtype=bool)
     delay = np.empty((len(configs), count))
     _draw(np.array(keys, dtype=np.uint64), params, count, delivered, delay)

@@ -121,6 +121,12 @@ def follower_ticks(
         row[5], row[6], row[7] = start[i, 2], 0.0, 0.0
         row[8], row[9] = slot_table[0, i, 0], slot_table[0, i, 1]
     pub[0, lead] = lead_pub[0]
+    # A state as the followers that hold it this tick use it, extrapolated (sin and cos of
+    # its heading, its point), computed by the first edge that reads it: ``seen`` is the
+    # tick it was, ``fresh`` whether it is (most states are read by several followers).
+    seen = np.full((ring, n), -1, dtype=np.int64)
+    fresh = np.zeros((ring, n), dtype=np.bool_)
+    held = np.empty((ring, n, 4))
     poses = start.copy()  # the plant's
     cmd = np.zeros((n, 2))  # each robot's last command, along which it advances its pose
     for k in range(ticks):
@@ -170,19 +176,28 @@ def follower_ticks(
                     sent = k - 1 if ideal else state_link[e, k]
                     if k - sent >= window:
                         continue
-                    st = pub[(sent + 1) % ring, send[e]]
-                    age = t - st[0]
-                    if age <= max_age:
+                    r, j = (sent + 1) % ring, send[e]
+                    if seen[r, j] != k:  # the first edge this tick to read this state
+                        seen[r, j] = k
+                        st = pub[r, j]
+                        age = t - st[0]
+                        fresh[r, j] = age <= max_age
+                        if age <= max_age:  # extrapolated by its age (control.extrapolate)
+                            theta = _wrap(st[5] + st[7] * age)
+                            held[r, j, 0] = math.sin(theta)
+                            held[r, j, 1] = math.cos(theta)
+                            held[r, j, 2] = st[1] + st[3] * age
+                            held[r, j, 3] = st[2] + st[4] * age
+                    if fresh[r, j]:
                         a = weight[e]
-                        turn = st[7]
-                        theta = _wrap(st[5] + turn * age)
+                        st, ext = pub[r, j], held[r, j]
                         deg += a
-                        sin_sum += a * math.sin(theta)
-                        cos_sum += a * math.cos(theta)
+                        sin_sum += a * ext[0]
+                        cos_sum += a * ext[1]
                         speed_sum += a * st[6]
-                        turn_sum += a * turn
-                        px += a * (st[1] + st[3] * age)
-                        py += a * (st[2] + st[4] * age)
+                        turn_sum += a * st[7]
+                        px += a * ext[2]
+                        py += a * ext[3]
                         sx += a * st[8]
                         sy += a * st[9]
                 if deg > 0.0:

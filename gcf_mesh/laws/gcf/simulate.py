@@ -717,13 +717,20 @@ def _link_schedules(
         bounds = [b for b in bounds if b < plant]
         bounds += (plant + np.searchsorted(receiver_rows, np.arange(fol.size))).tolist()
     counts = {"arrived": 0, "queued": 0, "late": 0, "dropped": 0}
+    compiled = jit_enabled()
     for first, last in zip(bounds, [*bounds[1:], len(ends)], strict=True):
         batch = ends[first:last]
+        rows = slice(first, last)
         keys = [link_seed(seed, link_name(source, target)) for source, target in batch]
-        if jit_enabled():  # the same draws, compiled (netem.streams; tests hold them equal)
-            from gcf_mesh.netem.streams import link_draws
+        receiver = net.receiver_of(int(batch[0][1])) if queued and first >= 2 * len(ids) else None
+        if compiled:  # the same draws, compiled (netem.streams; tests hold them equal)
+            from gcf_mesh.netem.streams import link_draws, link_newest
 
-            delivered, delay = link_draws([net.link(*end) for end in batch], keys, ticks)
+            configs = [net.link(*end) for end in batch]
+            if receiver is None:  # the newest held, in one pass a link
+                newest[rows] = link_newest(configs, keys, ticks, dt, min_ticks[rows, 0])
+                continue
+            delivered, delay = link_draws(configs, keys, ticks)
         else:
             delivered = np.empty((len(batch), ticks), dtype=bool)
             delay = np.empty((len(batch), ticks))
@@ -731,9 +738,7 @@ def _link_schedules(
                 delivered[n], delay[n] = link_decisions(
                     net.link(source, target), seed, link_name(source, target), ticks
                 )
-        rows = slice(first, last)
         arrivals = lockstep_arrivals(delivered, delay, dt, min_ticks[rows])
-        receiver = net.receiver_of(int(batch[0][1])) if queued and first >= 2 * len(ids) else None
         if receiver is not None:
             senders = np.array([source for source, _ in batch], dtype=np.int64)
             arrivals = _served_arrivals(receiver, arrivals, delay, senders, keys, dt, counts)
