@@ -19,6 +19,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from llvmlite import ir
+from numba.core import types
+from numba.extending import intrinsic
 from numba.np.random import _constants as _zig  # numpy's ziggurat tables, as numba ports them
 from numpy.typing import NDArray
 
@@ -51,14 +54,20 @@ _NOR_R = float(_zig.ziggurat_nor_r)
 _NOR_INV_R = float(_zig.ziggurat_nor_inv_r)
 
 
-@njit
-def _mulhi(a: np.uint64, b: np.uint64) -> np.uint64:  # pragma: no cover - compiled
-    """The high 64 bits of the 128-bit product ``a * b``."""
-    a0, a1 = a & _M32, a >> _S32
-    b0, b1 = b & _M32, b >> _S32
-    p00, p01, p10, p11 = a0 * b0, a0 * b1, a1 * b0, a1 * b1
-    mid = (p00 >> _S32) + (p01 & _M32) + (p10 & _M32)
-    return p11 + (p01 >> _S32) + (p10 >> _S32) + (mid >> _S32)
+@intrinsic
+def _mulhi(typingctx: object, a: types.Type, b: types.Type) -> tuple[object, object]:
+    """The high 64 bits of the 128-bit product ``a * b`` of two uint64: one machine
+    multiply (LLVM's ``mul i128``), as PCG64's C code computes it."""
+    sig = types.uint64(types.uint64, types.uint64)
+
+    def codegen(
+        context: object, builder: ir.IRBuilder, signature: object, args: list[ir.Value]
+    ) -> object:
+        wide = ir.IntType(128)
+        product = builder.mul(builder.zext(args[0], wide), builder.zext(args[1], wide))
+        return builder.trunc(builder.lshr(product, ir.Constant(wide, 64)), ir.IntType(64))
+
+    return sig, codegen
 
 
 @njit
@@ -66,7 +75,7 @@ def _step(
     hi: np.uint64, lo: np.uint64, inc_hi: np.uint64, inc_lo: np.uint64
 ) -> tuple[np.uint64, np.uint64]:  # pragma: no cover - compiled
     """PCG64's LCG step: ``state * multiplier + inc`` modulo 2**128."""
-    new_hi = _mulhi(lo, _MUL_LO) + lo * _MUL_HI + hi * _MUL_LO
+    new_hi = _mulhi(lo, _MUL_LO) + lo * _MUL_HI + hi * _MUL_LO  # type: ignore[call-arg, arg-type]
     new_lo = lo * _MUL_LO
     out_lo = new_lo + inc_lo
     carry = _ONE if out_lo < new_lo else _ZERO
