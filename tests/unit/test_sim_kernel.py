@@ -167,3 +167,30 @@ def test_gcf_mesh_jit_0_runs_the_reference(value: str, monkeypatch: pytest.Monke
     monkeypatch.setenv(gcf_sim.JIT_ENV, value)
     gcf_sim._run_network(s)
     assert ran == ["kernel", "kernel", "numpy"]
+
+
+def test_without_anywhere_to_cache_the_kernels_compile_uncached_with_one_warning(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Where numba finds no cache directory it can write (none of ``NUMBA_CACHE_DIR``, the
+    package's ``__pycache__``, the user's cache), ``njit(cache=True)`` raises at import;
+    :func:`gcf_mesh.compiled.njit` compiles without a cache instead and says so, once."""
+    from numba.core import config
+
+    from gcf_mesh import compiled
+
+    # A locator that never locates outside IPython: numba finds nowhere to cache.
+    monkeypatch.setattr(config, "CACHE_LOCATOR_CLASSES", "IPythonCacheLocator")
+    monkeypatch.setattr(compiled, "_warned", [])
+
+    def twice(x: float) -> float:
+        return 2.0 * x
+
+    with pytest.warns(RuntimeWarning, match="NUMBA_CACHE_DIR"):
+        fast = compiled.njit(twice)
+    assert fast(1.5) == 3.0
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert compiled.njit(twice)(2.0) == 4.0  # no second warning
