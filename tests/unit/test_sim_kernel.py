@@ -194,3 +194,38 @@ def test_without_anywhere_to_cache_the_kernels_compile_uncached_with_one_warning
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert compiled.njit(twice)(2.0) == 4.0  # no second warning
+
+
+@pytest.mark.parametrize(
+    ("name", "options", "switching"),
+    [
+        ("lossy", {}, True),
+        ("states nearly all lost", {"law": "kanayama", "consensus": "position"}, False),
+    ],
+)
+def test_the_compiled_measure_equals_the_reference(
+    name: str, options: dict[str, str], switching: bool
+) -> None:
+    """``e_f``, ``V`` and the true slot points of every follower at every tick (across a
+    formation switch: each stretch against its own slots), compiled and in numpy."""
+    from gcf_mesh.laws.slots import measure_phases
+    from gcf_mesh.scenario import formations_in_force
+
+    base = _fig8_switching() if switching else load_scenario(FIG8)
+    s = _with(base, NETWORKS[name], **options)  # type: ignore[arg-type]
+    times, poses, inputs = gcf_sim._run_network_kernel(s)
+    phases = formations_in_force(s)
+    assert len(phases) == (2 if switching else 1)
+    ref = measure_phases(phases, times, poses, inputs, gcf_sim.measure)
+    got = measure_phases(phases, times, poses, inputs, gcf_sim.measure_compiled)
+    for a, b in zip(got, ref, strict=True):
+        assert a.shape == b.shape
+        assert np.allclose(a, b, atol=TOL, rtol=1e-12)
+    flat = _generated(9, "flat")
+    times, poses, inputs = gcf_sim._run_network_kernel(flat)
+    for a, b in zip(
+        gcf_sim.measure_compiled(flat, times, poses, inputs),
+        gcf_sim.measure(flat, times, poses, inputs),
+        strict=True,
+    ):
+        assert np.allclose(a, b, atol=TOL, rtol=1e-12)

@@ -319,3 +319,70 @@ def follower_ticks(
                 th = _wrap(t2)
             poses[i, 0], poses[i, 1], poses[i, 2] = x, y, th
         pub[nxt, lead] = lead_pub[k + 1]
+
+
+@njit
+def measure_ticks(
+    times: NDArray[np.float64],
+    poses: NDArray[np.float64],
+    inputs: NDArray[np.float64],
+    lead: int,
+    fol: NDArray[np.int64],
+    slots: NDArray[np.float64],
+    gains: NDArray[np.float64],
+    e_f: NDArray[np.float64],
+    value: NDArray[np.float64],
+    points: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled; tests compare it with the reference
+    """:func:`gcf_mesh.laws.slots.measure_slots` with Eq. 29 (:func:`~gcf_mesh.laws.gcf.
+    meter.paper_lyapunov`), tick by tick: each follower's ``e_f`` (Eq. 32), ``V`` and true
+    slot point against the virtual leader of its true slot (:mod:`gcf_mesh.core.metrics`).
+
+    Parameters
+    ----------
+    times : (T,) [s]; ``poses`` ``(T, 3, N)``, ``inputs`` ``(T, 2, N)`` as the run has them.
+    lead, fol : the path leader's index; the followers' ``(M,)``, in index order.
+    slots : (M, 2) [m] the followers' slots.
+    gains : ``(d, k_theta, k_y)``.
+    e_f, value : (T, M) written; ``points`` ``(T, M, 2)`` written.
+    """
+    d, k_theta, k_y = gains[0], gains[1], gains[2]
+    for k in range(times.size):
+        x_l, y_l, th_l = poses[k, 0, lead], poses[k, 1, lead], poses[k, 2, lead]
+        v_l, w_l = inputs[k, 0, lead], inputs[k, 1, lead]
+        # metrics.true_reference: the slot's point and velocity under the leader's motion.
+        c, s_ = math.cos(th_l), math.sin(th_l)
+        dw = d * w_l
+        origin_x, origin_y = v_l * c - dw * s_, v_l * s_ + dw * c  # kinematics.point_velocity
+        grow = 1.0 + math.exp(-times[k])
+        for m in range(fol.size):
+            i = fol[m]
+            sx, sy = slots[m, 0], slots[m, 1]
+            ref_x = x_l + c * sx - s_ * sy
+            ref_y = y_l + s_ * sx + c * sy
+            rx, ry = c * sx - s_ * sy, s_ * sx + c * sy  # control.slot_velocity
+            vx, vy = origin_x - w_l * ry, origin_y + w_l * rx
+            # control.virtual_leader
+            speed2 = vx * vx + vy * vy
+            if speed2 < 1e-12:
+                heading = _wrap(th_l)
+            else:
+                v_abs = speed2 - dw * dw
+                v_abs = math.sqrt(v_abs if v_abs > 0.0 else 0.0)
+                course = math.atan2(vy, vx)
+                v_v = v_abs if math.cos(course - th_l) >= 0.0 else -v_abs
+                heading = _wrap(course - math.atan2(dw, v_v))
+            # control.tracking_error
+            x, y, th = poses[k, 0, i], poses[k, 1, i], poses[k, 2, i]
+            cf, sf = math.cos(th), math.sin(th)
+            dx, dy = ref_x - x, ref_y - y
+            x_e, y_e = cf * dx + sf * dy, -sf * dx + cf * dy
+            th_e = _wrap(heading - th)
+            dist = math.hypot(x_e, y_e)  # metrics.formation_error
+            e_f[k, m] = -dist if x_e < 0.0 else dist
+            cos_e = math.cos(th_e)  # metrics.lyapunov
+            a = x_e - d * (1.0 - cos_e)
+            b = y_e + d * math.sin(th_e) + k_theta * th_e
+            value[k, m] = grow * (0.5 * a**2 + 0.5 * b**2 + (1.0 - cos_e) / k_y)
+            points[k, m, 0] = ref_x
+            points[k, m, 1] = ref_y

@@ -61,7 +61,7 @@ from gcf_mesh.laws.formation import build_leader_law
 from gcf_mesh.laws.gcf.gains import GcfControllerSpec
 from gcf_mesh.laws.gcf.meter import paper_lyapunov
 from gcf_mesh.laws.hearing import Hearing
-from gcf_mesh.laws.slots import measure_phases, measure_slots, switch_extras
+from gcf_mesh.laws.slots import followers_of, measure_phases, measure_slots, switch_extras
 from gcf_mesh.netem import TICK_EPSILON, ReceiverConfig, link_name, link_seed, queue_waits
 from gcf_mesh.netem.schedule import (
     NEVER,
@@ -128,7 +128,9 @@ def simulate(spec: RunSpec) -> Run:
     lead = scenario.index(scenario.path_leader)
     ids = scenario.ids
     measured = tuple(ids[i] for i in range(len(ids)) if i != lead)
-    e_f, v_lyap, refs = measure_phases(phases, times, out_poses, out_inputs, measure)
+    e_f, v_lyap, refs = measure_phases(
+        phases, times, out_poses, out_inputs, measure_compiled if jit_enabled() else measure
+    )
     return Run(
         spec=scenario,
         times=times,
@@ -826,3 +828,30 @@ def measure(
     """``e_f`` ``(T, M)``, Lyapunov ``V`` (Eq. 29) ``(T, M)`` and true slot points
     ``(T, M, 2)`` of a run given its ``poses`` ``(T, 3, N)`` and ``inputs`` ``(T, 2, N)``."""
     return measure_slots(scenario, times, poses, inputs, paper_lyapunov(scenario))
+
+
+def measure_compiled(
+    scenario: Scenario, times: FloatArray, poses: FloatArray, inputs: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`measure` on the compiled kernel (:func:`~gcf_mesh.laws.gcf.kernel.
+    measure_ticks`; a test holds the two to 1e-12)."""
+    from gcf_mesh.laws.gcf.kernel import measure_ticks
+
+    c = _gains(scenario)
+    lead = scenario.index(scenario.path_leader)
+    fol = followers_of(scenario)
+    ticks, m = times.size, fol.size
+    e_f, value, points = np.empty((ticks, m)), np.empty((ticks, m)), np.empty((ticks, m, 2))
+    measure_ticks(
+        np.ascontiguousarray(times, dtype=float),
+        np.ascontiguousarray(poses, dtype=float),
+        np.ascontiguousarray(inputs, dtype=float),
+        lead,
+        fol.astype(np.int64),
+        scenario.slot_array()[fol],
+        np.array([scenario.d, c.k_theta, c.k_y]),
+        e_f,
+        value,
+        points,
+    )
+    return e_f, value, points
