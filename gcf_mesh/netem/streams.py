@@ -83,6 +83,52 @@ def _step(
 
 
 @njit
+def _affine(
+    hi: np.uint64,
+    lo: np.uint64,
+    a_hi: np.uint64,
+    a_lo: np.uint64,
+    c_hi: np.uint64,
+    c_lo: np.uint64,
+) -> tuple[np.uint64, np.uint64]:  # pragma: no cover - compiled
+    """``a * x + c`` modulo 2**128 of ``x = (hi, lo)``: ``k`` LCG steps at once when
+    ``(a, c)`` is :func:`_jump` ``k``."""
+    new_hi = _mulhi(lo, a_lo) + lo * a_hi + hi * a_lo  # type: ignore[call-arg, arg-type]
+    new_lo = lo * a_lo
+    out_lo = new_lo + c_lo
+    carry = _ONE if out_lo < new_lo else _ZERO
+    return new_hi + c_hi + carry, out_lo
+
+
+@njit
+def _jump(
+    k: int, inc_hi: np.uint64, inc_lo: np.uint64
+) -> tuple[np.uint64, np.uint64, np.uint64, np.uint64]:  # pragma: no cover - compiled
+    """The affine map ``(a, c)`` of ``k >= 0`` LCG steps of increment ``inc``, by squaring
+    (the step ``x -> m x + inc`` composed with itself)."""
+    a_hi, a_lo, c_hi, c_lo = _ZERO, _ONE, _ZERO, _ZERO  # the identity
+    m_hi, m_lo, i_hi, i_lo = _MUL_HI, _MUL_LO, inc_hi, inc_lo  # 2**bit steps
+    while k > 0:
+        if k & 1:  # then 2**bit more steps: x -> m (a x + c) + i
+            a_hi, a_lo = _affine(a_hi, a_lo, m_hi, m_lo, _ZERO, _ZERO)
+            c_hi, c_lo = _affine(c_hi, c_lo, m_hi, m_lo, i_hi, i_lo)
+        # Twice the steps: x -> m (m x + i) + i.
+        i_hi, i_lo = _affine(i_hi, i_lo, m_hi, m_lo, i_hi, i_lo)
+        m_hi, m_lo = _affine(m_hi, m_lo, m_hi, m_lo, _ZERO, _ZERO)
+        k >>= 1
+    return a_hi, a_lo, c_hi, c_lo
+
+
+@njit
+def _output(hi: np.uint64, lo: np.uint64) -> float:  # pragma: no cover - compiled
+    """PCG64's XSL-RR output of the state ``(hi, lo)``, as a double in [0, 1)."""
+    value = hi ^ lo
+    rot = hi >> _S58
+    value = (value >> rot) | (value << ((_ZERO - rot) & _S63))
+    return float(value >> _S11) * _TO_DOUBLE
+
+
+@njit
 def _hashmix(value: np.uint64, const: np.uint64) -> tuple[np.uint64, np.uint64]:
     # pragma: no cover - compiled
     """The seed sequence's hash of one word; returns it and the next hash constant."""
@@ -204,6 +250,9 @@ def _draw_link(
         return
     gen[0], gen[1], gen[2], gen[3] = _seed(key)
     block = _BLOCK
+    if burst == 0.0:  # only each message's loss draw is used: jump over the other two
+        _draw_bernoulli(latency, spread, normal, loss, count, gen, jitter, delivered, delay)
+        return
     bad = False
     for first in range(0, count, block):
         # Block by block in LinkModel._refill's order: 256 x 3 uniforms, then 256 jitter
@@ -226,6 +275,48 @@ def _draw_link(
                 bad = (not (uniforms[m, 0] < p_bg)) if bad else uniforms[m, 0] < p_gb
                 lost = lost or uniforms[m, 2] < (loss_bad if bad else loss_good)
             delivered[at] = not lost
+
+
+@njit
+def _draw_bernoulli(
+    latency: float,
+    spread: float,
+    normal: float,
+    loss: float,
+    count: int,
+    gen: NDArray[np.uint64],
+    jitter: NDArray[np.float64],
+    delivered: NDArray[np.bool_],
+    delay: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled
+    """:func:`_draw_link` of a link without bursts: of each message's three uniforms only
+    the second (the loss draw) is used, so the generator jumps the other two (one affine
+    step of the LCG, :func:`_jump`, instead of three); the same stream, the same values."""
+    block = _BLOCK
+    inc_hi, inc_lo = gen[2], gen[3]
+    a2_hi, a2_lo, c2_hi, c2_lo = _jump(2, inc_hi, inc_lo)  # to message 0's loss draw
+    a3_hi, a3_lo, c3_hi, c3_lo = _jump(3, inc_hi, inc_lo)  # to the next message's
+    for first in range(0, count, block):
+        last = min(block, count - first)
+        hi, lo = gen[0], gen[1]
+        for m in range(last):
+            if m == 0:
+                hi, lo = _affine(hi, lo, a2_hi, a2_lo, c2_hi, c2_lo)
+            else:
+                hi, lo = _affine(hi, lo, a3_hi, a3_lo, c3_hi, c3_lo)
+            delivered[first + m] = not (_output(hi, lo) < loss)
+        # Past the block's last uniform: the last message's third, and those of the
+        # messages after the run's end.
+        a_hi, a_lo, c_hi, c_lo = _jump(1 + 3 * (block - last), inc_hi, inc_lo)
+        gen[0], gen[1] = _affine(hi, lo, a_hi, a_lo, c_hi, c_lo)
+        for m in range(last):
+            if normal != 0.0:
+                jitter[m] = _normal(gen)
+            else:
+                jitter[m] = -1.0 + 2.0 * _next_double(gen)
+        for m in range(last):
+            late = latency + spread * jitter[m]
+            delay[first + m] = late if late > 0.0 else 0.0
 
 
 @njit
