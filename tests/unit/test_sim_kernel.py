@@ -229,3 +229,43 @@ def test_the_compiled_measure_equals_the_reference(
         strict=True,
     ):
         assert np.allclose(a, b, atol=TOL, rtol=1e-12)
+
+
+@pytest.mark.parametrize("consensus", ["reference", "position"])
+def test_the_compiled_leader_equals_the_leader_in_floats(consensus: str) -> None:
+    """A circle's leader (constant inputs) runs compiled (:func:`~gcf_mesh.laws.gcf.
+    kernel.leader_ticks`), a goal's in Python floats (:func:`~gcf_mesh.laws.gcf.simulate.
+    _leader_run`): the same run, bit for bit, its pose link losing most poses (it brakes
+    and republishes) and its command link late."""
+    base = load_scenario(FIG8)
+    assert isinstance(base, Scenario)
+    lead = base.path_leader
+    net = NetworkSpec(
+        LOSSY,
+        {
+            (PLANT, lead): LinkConfig(latency=0.3, jitter=0.3, loss=0.7),
+            (lead, PLANT): LinkConfig(latency=0.12, jitter=0.05),
+        },
+    )
+    s = _with(base, net, consensus=consensus)
+    i, ticks = s.index(lead), s.steps + 1
+    fol = np.array([j for j in range(len(s.robots)) if j != i], dtype=np.intp)
+    links = gcf_sim._link_schedules(s, fol, ticks)
+    times = s.dt * np.arange(ticks, dtype=float)
+    slot_table, phase = s.slot_array()[None], np.zeros(ticks, dtype=np.int64)
+    window = gcf_sim._fresh_window(s.dt, s.max_age)
+    runs = []
+    for compiled in (True, False):
+        poses, inputs = np.zeros((ticks, len(s.robots), 3)), np.zeros((ticks, len(s.robots), 2))
+        if compiled:
+            pub = gcf_sim._leader(s, links, times, slot_table, phase, window, poses, inputs)
+        else:
+            pose_got, command_got = links.pose[i].tolist(), links.command[i].tolist()
+            pub = gcf_sim._leader_run(
+                s, pose_got, command_got, times, slot_table, phase, window, poses, inputs
+            )
+        runs.append((pub, poses[:, i], inputs[:, i]))
+    for a, b in zip(*runs, strict=True):
+        assert np.array_equal(a, b)
+    braked = runs[0][2][:, 0] == 0.0
+    assert 5 < np.count_nonzero(braked) < ticks - 5  # it braked, and drove

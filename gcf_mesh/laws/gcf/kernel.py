@@ -386,3 +386,127 @@ def measure_ticks(
             value[k, m] = grow * (0.5 * a**2 + 0.5 * b**2 + (1.0 - cos_e) / k_y)
             points[k, m, 0] = ref_x
             points[k, m, 1] = ref_y
+
+
+@njit
+def leader_ticks(
+    times: NDArray[np.float64],
+    start: NDArray[np.float64],
+    slots: NDArray[np.float64],
+    phase: NDArray[np.int64],
+    ideal: bool,
+    pose_got: NDArray[np.int32],
+    command_got: NDArray[np.int32],
+    command: NDArray[np.float64],
+    bounds: NDArray[np.float64],
+    gains: NDArray[np.float64],
+    by_reference: bool,
+    window: int,
+    substeps: int,
+    poses: NDArray[np.float64],
+    inputs: NDArray[np.float64],
+    pub: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled; tests compare it with the reference
+    """The path leader's run under a path law of constant inputs (a circle, a line):
+    :func:`~gcf_mesh.laws.gcf.simulate._leader_run` compiled.
+
+    Parameters
+    ----------
+    times : (T,) [s]; ``start`` ``(3,)`` its start pose; ``slots`` ``(P, 2)`` its slot in
+        each formation, ``phase`` ``(T,)`` the one in force.
+    ideal : an ideal network (``pose_got``, ``command_got`` not read); otherwise they are
+        ``(T,)``: the newest pose it holds, and command the plant holds from it.
+    command : ``(v, omega)`` its path law's constant inputs; ``bounds`` ``(v_max, omega_max)``.
+    gains : ``(d, max_age, physics_dt, dt)``.
+    poses, inputs : (T, 3), (T, 2) written: its plant's poses and its commands; ``pub``
+        ``(T + 1, 10)`` written: what it published (row 0: its start announcement).
+    """
+    d, max_age, physics_dt, dt = gains[0], gains[1], gains[2], gains[3]
+    h_physics = physics_dt / 6.0
+    v_max, w_max = bounds[0], bounds[1]
+    pub[0, 0] = -dt
+    pub[0, 1], pub[0, 2] = start[0], start[1]
+    pub[0, 3] = pub[0, 4] = 0.0
+    pub[0, 5], pub[0, 6], pub[0, 7] = start[2], 0.0, 0.0
+    pub[0, 8], pub[0, 9] = slots[0, 0], slots[0, 1]
+    x, y, th = start[0], start[1], start[2]
+    cmd_v = cmd_w = 0.0
+    for k in range(times.size):
+        t = times[k]
+        poses[k, 0], poses[k, 1], poses[k, 2] = x, y, th
+        own_x, own_y = slots[phase[k], 0], slots[phase[k], 1]
+        got = k if ideal else pose_got[k]
+        out = pub[k + 1]
+        v = w_ = 0.0
+        if got >= 0 and k - got < window and t - times[got] <= max_age:
+            age = t - times[got]
+            mx, my, mth = poses[got, 0], poses[got, 1], poses[got, 2]
+            if age > 0:  # scalar.rk4_pose along its last command
+                step = age * cmd_w
+                t0, t1, t2 = mth + 0.0 * step, mth + 0.5 * step, mth + 1.0 * step
+                c0, c1, c2 = math.cos(t0), math.cos(t1), math.cos(t2)
+                s0, s1, s2 = math.sin(t0), math.sin(t1), math.sin(t2)
+                dw = d * cmd_w
+                h = age / 6.0
+                mx = mx + h * (
+                    (cmd_v * c0 - dw * s0) + 4.0 * (cmd_v * c1 - dw * s1) + (cmd_v * c2 - dw * s2)
+                )
+                my = my + h * (
+                    (cmd_v * s0 + dw * c0) + 4.0 * (cmd_v * s1 + dw * c1) + (cmd_v * s2 + dw * c2)
+                )
+                mth = _wrap(t2)
+            v, w_ = command[0], command[1]  # its path law, saturated (scalar.clip)
+            if v < -v_max:
+                v = -v_max
+            elif v > v_max:
+                v = v_max
+            if w_ < -w_max:
+                w_ = -w_max
+            elif w_ > w_max:
+                w_ = w_max
+            c, s_ = math.cos(mth), math.sin(mth)
+            dw = d * w_
+            vx, vy = v * c - dw * s_, v * s_ + dw * c
+            if by_reference:  # scalar.slot_velocity of the frame (mth, v, w_)
+                vx, vy = vx - w_ * (s_ * own_x + c * own_y), vy + w_ * (c * own_x - s_ * own_y)
+            out[0], out[1], out[2], out[3], out[4] = t, mx, my, vx, vy
+            out[5], out[6], out[7], out[8], out[9] = mth, v, w_, own_x, own_y
+        else:  # it brakes and republishes its last estimate
+            before = pub[k]
+            out[:] = before
+            out[8], out[9] = own_x, own_y
+            theta, speed, turn = before[5], before[6], before[7]
+            if by_reference:
+                if own_x != before[8] or own_y != before[9]:
+                    c, s_ = math.cos(theta), math.sin(theta)
+                    dw = d * turn
+                    out[3] = (speed * c - dw * s_) - turn * (s_ * own_x + c * own_y)
+                    out[4] = (speed * s_ + dw * c) + turn * (c * own_x - s_ * own_y)
+            else:  # its start pose (it has none), at rest (scalar.point_velocity)
+                c, s_ = math.cos(start[2]), math.sin(start[2])
+                out[1], out[2] = start[0], start[1]
+                out[3], out[4] = 0.0 * c - (d * 0.0) * s_, 0.0 * s_ + (d * 0.0) * c
+        inputs[k, 0], inputs[k, 1] = v, w_
+        cmd_v, cmd_w = v, w_
+        # The plant: the newest command it holds, unless older than max_age.
+        got = k if ideal else command_got[k]
+        v = w_ = 0.0
+        if got >= 0 and k - got < window and t - times[got] <= max_age:
+            v, w_ = inputs[got, 0], inputs[got, 1]
+        if v < -v_max:
+            v = -v_max
+        elif v > v_max:
+            v = v_max
+        if w_ < -w_max:
+            w_ = -w_max
+        elif w_ > w_max:
+            w_ = w_max
+        step = physics_dt * w_
+        dw = d * w_
+        for _ in range(substeps):
+            t0, t1, t2 = th + 0.0 * step, th + 0.5 * step, th + 1.0 * step
+            c0, c1, c2 = math.cos(t0), math.cos(t1), math.cos(t2)
+            s0, s1, s2 = math.sin(t0), math.sin(t1), math.sin(t2)
+            x += h_physics * ((v * c0 - dw * s0) + 4.0 * (v * c1 - dw * s1) + (v * c2 - dw * s2))
+            y += h_physics * ((v * s0 + dw * c0) + 4.0 * (v * s1 + dw * c1) + (v * s2 + dw * c2))
+            th = _wrap(t2)

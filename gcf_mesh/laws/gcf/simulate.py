@@ -70,7 +70,14 @@ from gcf_mesh.netem.schedule import (
     newest_usable,
     tie_ranks,
 )
-from gcf_mesh.scenario import PLANT, RunSpec, Scenario, formations_in_force
+from gcf_mesh.scenario import (
+    PLANT,
+    CirclePath,
+    LinePath,
+    RunSpec,
+    Scenario,
+    formations_in_force,
+)
 
 __all__ = ["build_tracking_law", "measure", "simulate"]
 
@@ -442,13 +449,7 @@ def _run_network_kernel(scenario: Scenario, load: dict[str, int] | None = None) 
     ticks = scenario.steps + 1
     times: FloatArray = dt * np.arange(ticks, dtype=float)
     ideal = scenario.network.ideal
-    if ideal:
-        links = _ideal_links(scenario, fol)
-        every = list(range(ticks))
-        pose_got, command_got = every, every
-    else:
-        links = _link_schedules(scenario, fol, ticks, load)
-        pose_got, command_got = links.pose[lead].tolist(), links.command[lead].tolist()
+    links = _ideal_links(scenario, fol) if ideal else _link_schedules(scenario, fol, ticks, load)
     # The slots in force at each tick, as an index into a table of the run's formations.
     table = [scenario.slot_array()]
     phase = np.zeros(ticks, dtype=np.int64)
@@ -463,9 +464,7 @@ def _run_network_kernel(scenario: Scenario, load: dict[str, int] | None = None) 
     out_poses = np.empty((ticks, n, 3))
     out_inputs = np.empty((ticks, n, 2))
     window = _fresh_window(dt, max_age)
-    lead_pub = _leader_run(
-        scenario, pose_got, command_got, times, slot_table, phase, window, out_poses, out_inputs
-    )
+    lead_pub = _leader(scenario, links, times, slot_table, phase, window, out_poses, out_inputs)
     follower_ticks(
         times,
         start,
@@ -525,6 +524,64 @@ def _ideal_links(scenario: Scenario, fol: NDArray[np.intp]) -> _Links:
         weight=adjacency[rows, senders].astype(float),
         starts=np.searchsorted(rows, np.arange(fol.size)).astype(np.intp),
     )
+
+
+def _leader(
+    scenario: Scenario,
+    links: _Links,
+    times: FloatArray,
+    slot_table: FloatArray,
+    phase: NDArray[np.int64],
+    window: int,
+    out_poses: FloatArray,
+    out_inputs: FloatArray,
+) -> FloatArray:
+    """The path leader's run (:func:`_leader_run`'s), compiled for a path law of constant
+    inputs (``circle``, ``line``: :func:`~gcf_mesh.laws.gcf.kernel.leader_ticks`), in
+    Python floats for a law with state (``goal``, ``waypoints``)."""
+    path = scenario.path
+    ideal = scenario.network.ideal
+    lead = scenario.index(scenario.path_leader)
+    if not isinstance(path, CirclePath | LinePath):
+        every = list(range(times.size))
+        return _leader_run(
+            scenario,
+            every if ideal else links.pose[lead].tolist(),
+            every if ideal else links.command[lead].tolist(),
+            times,
+            slot_table,
+            phase,
+            window,
+            out_poses,
+            out_inputs,
+        )
+    from gcf_mesh.laws.gcf.kernel import leader_ticks
+
+    robot = scenario.robots[lead]
+    poses, inputs = np.empty((times.size, 3)), np.empty((times.size, 2))
+    pub = np.empty((times.size + 1, _STATE_FIELDS))
+    none = np.empty(0, dtype=np.int32)
+    leader_ticks(
+        times,
+        scenario.start_poses()[:, lead].copy(),
+        np.ascontiguousarray(slot_table[:, lead]),
+        phase,
+        ideal,
+        none if ideal else links.pose[lead],
+        none if ideal else links.command[lead],
+        np.array([path.v, path.omega if isinstance(path, CirclePath) else 0.0], dtype=float),
+        np.array([robot.v_max, robot.omega_max], dtype=float),
+        np.array([scenario.d, scenario.max_age, scenario.physics_dt, scenario.dt]),
+        _gains(scenario).consensus == "reference",
+        window,
+        scenario.substeps,
+        poses,
+        inputs,
+        pub,
+    )
+    out_poses[:, lead] = poses
+    out_inputs[:, lead] = inputs
+    return pub
 
 
 def _leader_run(
