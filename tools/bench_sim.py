@@ -145,7 +145,11 @@ def main() -> int:
             )
             if args.paths and not net.ideal:
                 for path in (gcf_sim._run_network_kernel, gcf_sim._run_network_numpy):
+                    # The reference whole: its links decided by link_decisions too.
+                    jit = "1" if path is gcf_sim._run_network_kernel else "0"
+                    os.environ[gcf_sim.JIT_ENV] = jit
                     wall = min(_wall(path, s) for _ in range(args.repeat))
+                    os.environ.pop(gcf_sim.JIT_ENV)
                     print(f"{'':>6} {path.__name__:>24} {s.duration / wall:>7.0f}x", flush=True)
     return 0
 
