@@ -11,10 +11,12 @@ no ``fastmath`` (no reassociation, no fused multiply-add), Python's ``%`` on flo
 keeps its sign rule, as ``np.mod``), so it differs from the reference by rounding only, and
 tests hold it to 1e-12 on every tick.
 
-The path leader is not computed here: its pose, its commands and what it publishes depend
-on its own links and its path law alone (it hears nobody), so the caller runs it first in
-Python, whatever its path law (:func:`~gcf_mesh.laws.gcf.simulate._leader_run`), and hands
-its published states in.
+The path leader runs first, apart: its pose, its commands and what it publishes depend on
+its own links and its path law alone (it hears nobody). A path law of constant inputs (a
+circle, a line) runs compiled here (:func:`leader_ticks`); one with state (a goal,
+waypoints) in Python floats (:func:`~gcf_mesh.laws.gcf.simulate._leader_run`), whatever
+the law. :func:`follower_ticks` then takes what the leader published. :func:`measure_ticks`
+measures a run's ``e_f`` and ``V`` (:func:`gcf_mesh.laws.slots.measure_slots` with Eq. 29).
 
 Compiled once per machine: ``cache=True`` keeps the machine code in numba's cache (next to
 this file in ``__pycache__``, or in the user's cache directory when the package is installed
