@@ -1040,7 +1040,12 @@ def sweep(
         rows, todo = study.pending(tasks, out, base, start_region)
         with bar("study", len(todo), quiet=as_json) as progress:
             rows += study.run_study(
-                todo, out, lambda: study.dask_client(scheduler, n_workers), progress.advance
+                todo,
+                out,
+                lambda: study.dask_client(
+                    scheduler, n_workers, prepare=lambda: study.prepare_laws(todo)
+                ),
+                progress.advance,
             )
     except study.StudyError as exc:
         typer.echo(f"gcf-mesh: error: {_one_line(str(exc))}", err=True)

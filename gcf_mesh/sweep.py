@@ -47,7 +47,7 @@ import yaml
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.fields import parse_yaml, printable
 from gcf_mesh.generate import generated_yaml
-from gcf_mesh.laws import formation, formation_laws, law_of, parse_scenario, set_law
+from gcf_mesh.laws import LAWS, formation, formation_laws, law_of, parse_scenario, set_law
 from gcf_mesh.scenario import RunSpec, StartRegion
 from gcf_mesh.summary import sample_time
 
@@ -69,6 +69,7 @@ __all__ = [
     "file_topology",
     "parse_topologies",
     "pending",
+    "prepare_laws",
     "read_runs",
     "run_study",
     "study_tasks",
@@ -555,13 +556,27 @@ def _check_study(out: Path, base: RunSpec, starts: StartRegion | None) -> None:
     path.write_text(json.dumps(record, indent=2) + "\n")
 
 
+def prepare_laws(todo: Sequence[Task]) -> None:
+    """Ready ``simulate`` in this process for every law of ``todo``'s in-process runs
+    (:attr:`~gcf_mesh.laws.base.Law.prepare`: GCF's compiles or loads its kernels), so that
+    the embedded cluster's workers, started after it, load them from numba's cache rather
+    than each compiling them at once."""
+    for name in sorted({t.key.law for t in todo if t.key.runtime == "sim"}):
+        prepare = LAWS[name].prepare
+        if prepare is not None:
+            prepare()
+
+
 @contextmanager
-def dask_client(scheduler: str | None, workers: int) -> Iterator[Client]:
+def dask_client(
+    scheduler: str | None, workers: int, prepare: Callable[[], None] | None = None
+) -> Iterator[Client]:
     """A Dask client: of ``scheduler`` (an existing cluster, e.g. ``tcp://host:8786``), or
     of an embedded :class:`~distributed.LocalCluster` of ``workers`` worker processes (one
-    thread each, on 127.0.0.1, any free port, no dashboard). Dask's own logging is quieted
-    to errors. Raises :class:`StudyError` if the cluster cannot be reached, has no worker,
-    or a worker runs another gcf-mesh version."""
+    thread each, on 127.0.0.1, any free port, no dashboard), ``prepare()`` called first
+    (:func:`prepare_laws`). Dask's own logging is quieted to errors. Raises
+    :class:`StudyError` if the cluster cannot be reached, has no worker, or a worker runs
+    another gcf-mesh version."""
     import logging
 
     for name in ("distributed", "dask", "tornado", "bokeh"):
@@ -571,6 +586,8 @@ def dask_client(scheduler: str | None, workers: int) -> Iterator[Client]:
     cluster = None
     try:
         if scheduler is None:
+            if prepare is not None:
+                prepare()
             with _workers_ignore_sigint():
                 cluster = _local_cluster(workers)
             client = Client(cluster, set_as_default=False)  # type: ignore[no-untyped-call]

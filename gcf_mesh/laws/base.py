@@ -98,6 +98,9 @@ class Law:
     * ``simulate(spec)``: the in-process reference run.
     * ``meter(spec, history)``: the measurement the supervisor and ``analyze`` feed.
     * ``replans``: the membership code may re-plan its scenario (robots joining, leaving).
+    * ``prepare()``: readies ``simulate`` in this process (compiles or loads its compiled
+      kernels); a sweep's embedded cluster calls it before starting its workers. None:
+      nothing to ready.
     * ``example``: a shipped scenario (``configs/``) it runs, under ``--law`` when that file
       names another law: what the registry's own tests run for every law.
     """
@@ -112,6 +115,7 @@ class Law:
     read_controller: ControllerReader | None = None
     parse: Callable[[Any, str, str], RunSpec] | None = None
     replans: bool = False
+    prepare: Callable[[], None] | None = None
 
 
 @dataclass(frozen=True)

@@ -269,3 +269,51 @@ def test_the_compiled_leader_equals_the_leader_in_floats(consensus: str) -> None
         assert np.array_equal(a, b)
     braked = runs[0][2][:, 0] == 0.0
     assert 5 < np.count_nonzero(braked) < ticks - 5  # it braked, and drove
+
+
+def test_the_warm_up_compiles_every_kernel_a_simulation_calls() -> None:
+    """After :func:`~gcf_mesh.laws.gcf.simulate.prepare_kernels` no simulation compiles
+    anything more: the warm-up calls every kernel with the argument types of real runs."""
+    from gcf_mesh.laws.gcf import kernel
+    from gcf_mesh.netem import streams
+
+    gcf_sim.prepare_kernels()
+    kernels = [
+        kernel.follower_ticks,
+        kernel.leader_ticks,
+        kernel.measure_ticks,
+        streams._newest,
+        streams._draw,
+    ]
+    compiled = [len(k.signatures) for k in kernels]
+    assert all(compiled), compiled
+    base = load_scenario(FIG8)
+    for s in (
+        base,
+        _with(base, NETWORKS["lossy"], law="kanayama", consensus="position"),
+        _with(_fig8_switching(), NETWORKS["capacity, lossy"]),
+    ):
+        gcf_sim.simulate(s)  # type: ignore[arg-type]
+    assert [len(k.signatures) for k in kernels] == compiled
+
+
+def test_a_sweep_readies_the_laws_of_its_in_process_runs_only(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from gcf_mesh import sweep
+    from gcf_mesh.laws import LAWS
+
+    ran: list[str] = []
+    monkeypatch.setattr(gcf_sim, "prepare_kernels", lambda: ran.append("gcf"))
+    assert LAWS["gcf"].prepare is not None and LAWS["kanayama"].prepare is not None
+    assert LAWS["lpsi"].prepare is None and LAWS["pfc"].prepare is None
+
+    def task(law: str, runtime: str) -> sweep.Task:
+        return sweep.Task(sweep.RunKey(law, "grouped", None, 0.0, 0.0, 0, "file", runtime), "")
+
+    sweep.prepare_laws([task("lpsi", "sim"), task("gcf", "up"), task("pfc", "sim")])
+    assert ran == []
+    sweep.prepare_laws([task("gcf", "sim"), task("gcf", "sim"), task("lpsi", "sim")])
+    assert ran == ["gcf"]
+    sweep.prepare_laws([task("kanayama", "sim"), task("gcf", "sim")])
+    assert ran == ["gcf", "gcf", "gcf"]  # each law readies itself (the same kernels: cheap)

@@ -28,6 +28,12 @@ def _simulate(spec: RunSpec) -> Run:
     return simulate(spec)
 
 
+def _prepare() -> None:
+    from gcf_mesh.laws.gcf.simulate import prepare_kernels
+
+    prepare_kernels()
+
+
 def _meter(spec: RunSpec, history: bool) -> TickMeter:
     from gcf_mesh.laws.gcf.meter import paper_lyapunov
     from gcf_mesh.laws.slots import SlotMeter
@@ -45,6 +51,7 @@ GCF = Law(
     example="fig08_triangle_column.yaml",
     read_controller=read_gcf_controller,
     replans=True,
+    prepare=_prepare,
 )
 
 KANAYAMA = replace(

@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -62,7 +62,14 @@ from gcf_mesh.laws.gcf.gains import GcfControllerSpec
 from gcf_mesh.laws.gcf.meter import paper_lyapunov
 from gcf_mesh.laws.hearing import Hearing
 from gcf_mesh.laws.slots import followers_of, measure_phases, measure_slots, switch_extras
-from gcf_mesh.netem import TICK_EPSILON, ReceiverConfig, link_name, link_seed, queue_waits
+from gcf_mesh.netem import (
+    TICK_EPSILON,
+    LinkConfig,
+    ReceiverConfig,
+    link_name,
+    link_seed,
+    queue_waits,
+)
 from gcf_mesh.netem.schedule import (
     NEVER,
     link_decisions,
@@ -74,6 +81,7 @@ from gcf_mesh.scenario import (
     PLANT,
     CirclePath,
     LinePath,
+    NetworkSpec,
     RunSpec,
     Scenario,
     formations_in_force,
@@ -912,3 +920,36 @@ def measure_compiled(
         points,
     )
     return e_f, value, points
+
+
+_WARM_UP = """
+name: kernel-warm-up
+time: {dt: 0.05, duration: 0.2}
+convergence: {tolerance: 0.1}
+robots:
+  - {id: 1, pose: [0.0, 0.0, 0.0]}
+  - {id: 2, pose: [-1.0, 0.5, 0.0]}
+groups:
+  - {name: g, leader: 1, members: [1, 2], formation: {shape: wedge, spacing: 1.0}}
+leader: {id: 1, path: {type: circle, v: 0.5, omega: 0.1}}
+controller: {law: gcf}
+network:
+  default: {latency: 0.05, jitter: 0.01, loss: 0.1}
+  receiver: {capacity: 100, queue: 2}
+"""
+"""A run of two robots for 0.2 s whose simulations call every compiled kernel."""
+
+
+def prepare_kernels() -> None:
+    """Compile every compiled kernel ``sim`` runs, or load it from numba's cache, in this
+    process (nothing with ``GCF_MESH_JIT=0``): what a sweep's embedded Dask cluster calls
+    before starting its workers, so that on a machine whose cache is empty one process
+    compiles (about 14 s here) and the workers load, rather than every worker compiling at
+    once."""
+    if not jit_enabled():
+        return
+    from gcf_mesh.laws import parse_formation
+
+    spec = parse_formation(_WARM_UP, "<kernel warm-up>")
+    simulate(spec)  # the network model, a receive capacity: every kernel
+    simulate(replace(spec, network=NetworkSpec(LinkConfig(), {})))  # the ideal network
