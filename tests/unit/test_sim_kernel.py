@@ -317,3 +317,12 @@ def test_a_sweep_readies_the_laws_of_its_in_process_runs_only(
     assert ran == ["gcf"]
     sweep.prepare_laws([task("kanayama", "sim"), task("gcf", "sim")])
     assert ran == ["gcf", "gcf", "gcf"]  # each law readies itself (the same kernels: cheap)
+
+
+def test_several_physics_steps_a_tick() -> None:
+    """The plant integrates a tick in 5 RK4 steps (``physics_dt`` = dt / 5), every robot's
+    and the path leader's, on an emulated and on an ideal network."""
+    s = _generated(5, "grouped", time={"dt": 0.05, "physics_dt": 0.01, "duration": 4.0})
+    assert s.substeps == 5
+    _assert_kernel_equals_reference(dataclasses.replace(s, network=NetworkSpec(LOSSY, {})))
+    _assert_kernel_equals_reference(s)
