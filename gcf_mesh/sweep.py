@@ -681,18 +681,51 @@ def _results(
     client: Client, todo: Sequence[Task]
 ) -> Iterator[tuple[Task, dict[str, str] | Exception]]:
     """Each task of ``todo`` with its row (or the exception its future raised), as the
-    cluster finishes them."""
+    cluster finishes them.
+
+    Ctrl-C never interrupts a call into Dask: a KeyboardInterrupt raised inside
+    ``distributed``'s ``sync`` leaves its event loop a callback that fails, and tornado
+    logs that as an error on the terminal. While the results are awaited, SIGINT only sets
+    a flag (:func:`_sigint_deferred`); the results arrive with their futures (gathered on
+    Dask's own loop), and this loop polls, so that KeyboardInterrupt is raised here, between
+    calls, within :data:`POLL` seconds."""
     from distributed import as_completed
 
     futures = client.map(execute, todo, pure=False)
     which = {fut.key: task for fut, task in zip(futures, todo, strict=True)}
-    for fut in as_completed(futures, loop=client.loop):  # type: ignore[no-untyped-call]
-        try:
-            result: dict[str, str] | Exception = fut.result()
-        except Exception as exc:
-            result = exc
-        fut.release()
-        yield which[fut.key], result
+    done = as_completed(  # type: ignore[no-untyped-call]
+        futures, loop=client.loop, with_results=True, raise_errors=False
+    )
+    with _sigint_deferred() as interrupted:
+        while done.has_ready() or not done.is_empty():  # type: ignore[no-untyped-call]
+            if interrupted.is_set():
+                raise KeyboardInterrupt
+            if not done.has_ready():  # type: ignore[no-untyped-call]
+                interrupted.wait(POLL)
+                continue
+            fut, outcome = next(done)
+            result = outcome[1] if fut.status == "error" else outcome  # (type, exc, tb)
+            fut.release()
+            yield which[fut.key], result
+
+
+POLL = 0.05
+"""s: how often the study looks for finished runs and for Ctrl-C."""
+
+
+@contextmanager
+def _sigint_deferred() -> Iterator[threading.Event]:
+    """An event that SIGINT sets instead of raising KeyboardInterrupt, in the main thread
+    (elsewhere there is no signal to defer: the event is never set)."""
+    interrupted = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield interrupted
+        return
+    before = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
+    try:
+        yield interrupted
+    finally:
+        signal.signal(signal.SIGINT, before)
 
 
 def run_study(

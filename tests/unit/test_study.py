@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import csv
 import math
+import os
+import signal
 import statistics
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -277,3 +280,41 @@ def test_a_points_network_is_the_grid_but_the_files_receivers_stay(tmp_path: Pat
     run = law_of(spec).simulate(spec)
     assert run.extras["receiver_load"]["dropped"] > 0  # the capacity was in force
     assert row["error"] == "" and row["ticks"] == str(len(run.times))
+
+
+_RELEASE = threading.Event()
+
+
+def _fake_execute(task: study.Task) -> dict[str, str]:
+    """A run: seed 1 fails, seed 2 is still running when Ctrl-C comes (module level: Dask
+    pickles the function even for a cluster of threads)."""
+    if task.key.seed == 1:
+        raise RuntimeError("boom")
+    if task.key.seed == 2:
+        _RELEASE.wait(30)
+    return {"seed": str(task.key.seed)}
+
+
+def test_results_keep_a_failed_run_and_ctrl_c_is_raised_between_dask_calls(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A run that raises is a result, not a failed study; SIGINT while runs are awaited is
+    raised from the study's own loop, never inside a call into Dask (whose event loop would
+    then log a failed callback on the terminal), and the handler is restored after."""
+    from distributed import Client
+
+    monkeypatch.setattr(study, "execute", _fake_execute)
+    with Client(  # type: ignore[no-untyped-call]
+        processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None
+    ) as client:
+        grouped = [t for t in _tasks([0, 1, 2]) if t.key.topology == "grouped"]
+        results = study._results(client, grouped)
+        got = dict((task.key.seed, r) for task, r in (next(results), next(results)))
+        assert got[0] == {"seed": "0"}
+        assert isinstance(got[1], RuntimeError) and str(got[1]) == "boom"
+        threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT)).start()
+        with pytest.raises(KeyboardInterrupt) as interrupt:
+            next(results)
+        _RELEASE.set()
+    assert Path(interrupt.traceback[-1].path).name == "sweep.py"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
