@@ -1013,11 +1013,15 @@ def sweep(
             return
         from gcf_mesh.launch import machine_capacity
 
-        capacity, why = machine_capacity(spec)
+        # The embedded cluster runs its workers' meshes at once on this machine; a
+        # --scheduler's workers are elsewhere, one mesh each as far as this one knows.
+        meshes = n_workers if scheduler is None else 1
+        capacity, why = machine_capacity(spec, meshes=meshes)
         if len(spec.robots) > capacity:
+            fewer = " (fewer --workers run more robots each)" if meshes > 1 else ""
             _fail(
                 f"--robots: {len(spec.robots)} robot processes are more than this "
-                f"machine runs ({why})"
+                f"machine runs ({why}){fewer}"
             )
 
     try:

@@ -122,27 +122,34 @@ def cpu_estimate(scenario: RunSpec, robots: int | None = None) -> float:
 
 
 def machine_capacity(
-    scenario: RunSpec, cores: int | None = None, available: float | None = None
+    scenario: RunSpec,
+    cores: int | None = None,
+    available: float | None = None,
+    meshes: int = 1,
 ) -> tuple[int, str]:
-    """How many robot processes this machine runs for ``scenario``, and why (one phrase).
+    """How many robot processes one run of ``scenario`` may have on this machine while
+    ``meshes`` such runs share it (a study's parallel runs), and why (one phrase).
 
-    CPU: as many as :func:`cpu_estimate` fits in the usable cores. Memory:
-    :data:`ROBOT_RSS_MB` per robot out of :data:`MEMORY_SHARE` of the ``available`` bytes,
-    less :data:`MESH_RSS_MB` for the other processes. ``cores`` and ``available`` default to
-    this machine's.
+    CPU: as many as :func:`cpu_estimate` fits in the usable cores, each mesh with its own
+    :data:`MESH_IDLE_CORES`. Memory: :data:`ROBOT_RSS_MB` per robot out of
+    :data:`MEMORY_SHARE` of the ``available`` bytes, less :data:`MESH_RSS_MB` per mesh for
+    its other processes. ``cores`` and ``available`` default to this machine's.
     """
     cores = _usable_cores() if cores is None else cores
     available = _available_bytes() if available is None else available
     rate = _wall_rate(scenario)
     per_robot = cpu_estimate(scenario, 1) - MESH_IDLE_CORES
-    by_cpu = max(1, int((cores - MESH_IDLE_CORES) / per_robot))
+    by_cpu = max(1, int((cores - meshes * MESH_IDLE_CORES) / (meshes * per_robot)))
     why = f"{cores} cores, {100 * per_robot:.2g} % of a core a robot at {rate:g} Hz"
     limit = by_cpu
     if available is not None:
         mb = available / 2**20
-        by_memory = max(0, int((MEMORY_SHARE * mb - MESH_RSS_MB) / ROBOT_RSS_MB))
+        room = MEMORY_SHARE * mb - meshes * MESH_RSS_MB
+        by_memory = max(0, int(room / (meshes * ROBOT_RSS_MB)))
         why += f"; {mb / 1024:.1f} GB available, {ROBOT_RSS_MB:g} MB each"
         limit = min(limit, by_memory)
+    if meshes > 1:
+        why += f"; {meshes} runs at once"
     return limit, f"{why}: at most {limit}"
 
 

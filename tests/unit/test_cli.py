@@ -225,6 +225,14 @@ def test_machine_capacity_rule() -> None:
     # A faster wall clock (time_scale 2: 40 Hz) halves what a core carries.
     fast = dataclasses.replace(s, clock=dataclasses.replace(s.clock, time_scale=2.0))
     assert launch.machine_capacity(fast, cores=2, available=24 * gb)[0] in (two // 2, two // 2 + 1)
+    # Two meshes at once (a study's two workers) share the cores and the memory, each with
+    # its own router, plant and supervisor.
+    half, why = launch.machine_capacity(s, cores=2, available=24 * gb, meshes=2)
+    assert half == int((2 - 2 * launch.MESH_IDLE_CORES) / (2 * per_robot)) and half < two / 2
+    assert "2 runs at once" in why
+    assert launch.machine_capacity(s, cores=64, available=1 * gb, meshes=2)[0] == int(
+        (0.8 * 1024 - 2 * 400) / (2 * 60)
+    )
     lock = dataclasses.replace(s, clock=dataclasses.replace(s.clock, mode="lockstep"))
     assert launch.machine_capacity(lock, cores=2, available=24 * gb)[0] == two
 
@@ -310,3 +318,20 @@ def test_default_run_name_of_the_longest_scenario_name_is_valid(
     code, _, err = cli(capsys, "up", str(path))
     assert code == 0, err
     assert started[-1]["run"].startswith("n" * 64 + "-")
+
+
+def test_a_study_of_processes_counts_the_meshes_its_workers_run_at_once(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``sweep --runtime up --workers 2`` runs two meshes at once on this machine: a run that
+    fits alone but not twice over is refused before any worker starts, saying why."""
+    monkeypatch.setattr(launch, "_usable_cores", lambda: 64)
+    monkeypatch.setattr(launch, "_available_bytes", lambda: 1500 * 2.0**20)
+    s = load_scenario(FIG8)
+    n = len(s.robots)
+    assert launch.machine_capacity(s)[0] >= n > launch.machine_capacity(s, meshes=2)[0]
+    out = tmp_path / "study"
+    args = ["sweep", str(FIG8), "--runtime", "up", "--latency", "0", "--loss", "0"]
+    code, stdout, err = cli(capsys, *args, "--workers", "2", "--out", str(out))
+    refused(code, stdout, err, f"{n} robot processes", "2 runs at once", "fewer --workers")
+    assert not (out / "runs.csv").exists()
