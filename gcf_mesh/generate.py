@@ -1,15 +1,37 @@
 """Generated scenarios of any size, for benchmarks and ``gcf-mesh sweep``: ``N`` robots in groups of
-``group_size``, wedges inside groups, group leaders abreast, the leader on a wide circle."""
+``group_size``, wedges inside groups, group leaders abreast, the leader on a wide circle.
+
+The circle turns at :data:`TURN_RATE` unless the team is too wide for it: a slot far out on
+the outside of the turn moves faster than the leader (``v + omega |s_y|``,
+:mod:`gcf_mesh.core.feasibility`), and from about 45 robots on the outermost would need more
+than the followers' 2 m/s, a team that could never converge. So the turn rate is lowered
+until every slot needs at most :data:`SLOT_SPEED_SHARE` of its robot's ``v_max``, which
+leaves a quarter of it for catching up; teams of up to 22 robots (in groups of five)
+turn at 0.05 rad/s as before.
+"""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import yaml
 
+from gcf_mesh.core.feasibility import slot_speed, turn_rate_limit
 from gcf_mesh.laws import parse_formation
 from gcf_mesh.scenario import Scenario
 
-__all__ = ["generated_scenario", "generated_yaml"]
+__all__ = ["SLOT_SPEED_SHARE", "TURN_RATE", "generated_scenario", "generated_yaml", "turn_rate"]
+
+LEADER_SPEED = 1.0
+"""m/s, the path leader's speed on its circle (its own limit, as the paper's leader)."""
+
+TURN_RATE = 0.05
+"""rad/s, the circle's turn rate for a team whose slots can all keep up with it."""
+
+SLOT_SPEED_SHARE = 0.75
+"""The most of a robot's ``v_max`` its slot may need on the generated circle: the rest is
+for a follower to catch up with its slot from where it starts."""
 
 
 def generated_scenario(
@@ -72,7 +94,7 @@ def generated_yaml(
             }
             for k, g in enumerate(groups)
         ],
-        "leader": {"id": 1, "path": {"type": "circle", "v": 1.0, "omega": 0.05}},
+        "leader": {"id": 1, "path": {"type": "line", "v": LEADER_SPEED}},
         "topology": topology,
         "controller": {"law": "gcf", "gains": {"k_x": 1.5, "k_y": 2.0, "k_theta": 0.5}},
         "clock": {"mode": clock},
@@ -83,4 +105,26 @@ def generated_yaml(
             "spacing": 5.0,
             "members": [g[0] for g in groups[1:]],
         }
+    # The slots do not depend on the path: read them from the team driving straight, then
+    # give it the fastest turn its slots can keep up with (module docstring).
+    team = parse_formation(yaml.safe_dump(doc, sort_keys=False), f"<generated {n}>")
+    omega = turn_rate(team)
+    doc["leader"] = {"id": 1, "path": {"type": "circle", "v": LEADER_SPEED, "omega": omega}}
     return yaml.safe_dump(doc, sort_keys=False)
+
+
+def turn_rate(team: Scenario) -> float:
+    """The generated circle's turn rate [rad/s] for ``team`` (its slots and limits):
+    :data:`TURN_RATE` if every slot then needs at most :data:`SLOT_SPEED_SHARE` of its
+    robot's ``v_max``, else the largest turn rate at which they all do, rounded down to
+    three significant digits (the path leader, on the circle itself, is not a slot)."""
+    share = [
+        (team.slots[r.id], SLOT_SPEED_SHARE * r.v_max)
+        for r in team.robots
+        if r.id != team.path_leader  # it drives the path itself
+    ]
+    if all(slot_speed(s, LEADER_SPEED, TURN_RATE, team.d) <= cap for s, cap in share):
+        return TURN_RATE
+    top = min(turn_rate_limit(s, LEADER_SPEED, cap, team.d) for s, cap in share)
+    scale = 10.0 ** (math.floor(math.log10(top)) - 2)
+    return float(f"{math.floor(top / scale) * scale:.3g}")  # 0.0225, not 0.022500000000000003

@@ -13,6 +13,7 @@ schema; ``configs/`` holds the paper's cases.
 
 from __future__ import annotations
 
+import itertools
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
@@ -35,6 +36,7 @@ from gcf_mesh.errors import ScenarioError
 from gcf_mesh.fields import (
     Fields,
     items_of,
+    parse_yaml,
     kind_of,
     printable,
     read_number,
@@ -65,15 +67,22 @@ __all__ = [
     "Robot",
     "RunSpec",
     "Scenario",
+    "Shortfall",
     "StartRegion",
     "Switch",
     "WaypointPath",
     "formation_from_data",
+    "check_feasible",
     "formations_in_force",
     "moved_by",
+    "path_motions",
     "read_max_age",
     "read_robots",
+    "read_feasibility",
     "read_starts",
+    "shortfall_message",
+    "slot_field",
+    "slot_shortfalls",
     "switch_formation",
     "switch_moves",
 ]
@@ -91,6 +100,12 @@ the file's matrix, or a graph without grouping: the star, each robot's ``k`` nea
 the start, or whoever is within ``radius`` m (changing as robots move)."""
 
 TopologyMode = Literal["grouped", "flat", "explicit", "star", "nearest", "range"]
+
+Feasibility = Literal["error", "warn"]
+"""What validation does with a robot whose slot needs more speed or turn rate than its
+limits (``feasibility``): refuse the file, or let it run saturated with a warning."""
+
+FEASIBILITY = ("error", "warn")
 
 MAX_SWITCHES = 100
 """Entries a ``schedule`` may hold: every node of a lockstep run (and ``sim``) holds the
@@ -295,6 +310,12 @@ class RunSpec(ABC):
     controller: ControllerSpec
     starts: StartRegion | None = field(default=None, kw_only=True)
     """The file's ``starts`` section (random start poses for studies), if it has one."""
+    feasibility: Feasibility = field(default="error", kw_only=True)
+    """The file's ``feasibility``: ``error`` (default), a robot whose slot needs more than
+    its limits is refused; ``warn``, it runs saturated and :attr:`warnings` says so."""
+    warnings: tuple[str, ...] = field(default=(), kw_only=True)
+    """What validation found and let run (``feasibility: warn``): one line each, printed on
+    stderr by ``validate``, ``sim`` and ``up`` and carried in ``sim --json``."""
 
     @property
     def law(self) -> str:
@@ -1086,6 +1107,7 @@ def _build(top: Fields, text: str, controllers: Mapping[str, ControllerReader]) 
     clock = read_clock(top, dt)
     schedule_given = top.has("schedule")
     schedule_raw = top.raw("schedule", None)
+    feasibility = read_feasibility(top)
     top.done()
 
     spec = Scenario(
@@ -1113,18 +1135,218 @@ def _build(top: Fields, text: str, controllers: Mapping[str, ControllerReader]) 
         network=network,
         clock=clock,
         starts=start_region,
+        feasibility=feasibility,
     )
+    # Every formation of the run, the file's and each one its schedule switches to, must
+    # be one its robots can hold (README, *Scenario files*: feasibility).
+    spec = check_feasible(spec)
     if schedule_given:
-        spec = replace(spec, schedule=_schedule(top, schedule_raw, spec))
+        switches, current = _schedule(top, schedule_raw, spec)
+        spec = replace(spec, schedule=switches, warnings=current.warnings)
     return spec
+
+
+# --- Feasibility: can every robot hold its slot? --------------------------------------------
+
+
+RELATIVE_SLACK = 1e-9
+"""A slot needs more than a limit only beyond this share of it: a slot at exactly the
+limit (up to rounding) passes."""
+
+
+@dataclass(frozen=True)
+class Shortfall:
+    """A robot whose slot needs more than its limits on the leader's path
+    (:func:`slot_shortfalls`): ``speed`` [m/s] and ``turn`` [rad/s] needed, against its
+    ``v_max`` and ``omega_max``."""
+
+    robot: int
+    slot: tuple[float, float]
+    speed: float
+    v_max: float
+    turn: float
+    omega_max: float
+
+    @property
+    def ratio(self) -> float:
+        """How far beyond its limits the worse of the two needs is (``> 1``)."""
+        return max(self.speed / self.v_max, self.turn / self.omega_max)
+
+
+def path_motions(s: Scenario) -> list[tuple[float, float]]:
+    """The path leader's steady inputs ``(v [m/s], omega [rad/s])`` on ``s``'s path, within
+    its limits (it drives saturated, and the slots move with what it drives): a circle's
+    ``(v, omega)``, a line's ``(v, 0)``; a goal or waypoint path drives straight between
+    its turns at up to ``m + k D`` (``D`` the longest leg, from the leader's start on), its
+    turns at the points being transients of the reference (README, *Scenario files*)."""
+    lead = s.robots[s.index(s.path_leader)]
+    p = s.path
+    if isinstance(p, CirclePath):
+        return [(_clip(p.v, lead.v_max), _clip(p.omega, lead.omega_max))]
+    if isinstance(p, LinePath):
+        return [(_clip(p.v, lead.v_max), 0.0)]
+    points = [p.point] if isinstance(p, GoalPath) else list(p.points)
+    here = [(lead.pose[0], lead.pose[1]), *points]
+    if isinstance(p, WaypointPath) and p.loop:
+        here.append(points[0])
+    leg = max(math.hypot(bx - ax, by - ay) for (ax, ay), (bx, by) in itertools.pairwise(here))
+    return [(min(p.m + p.k * leg, lead.v_max), 0.0)]
+
+
+def _clip(value: float, bound: float) -> float:
+    return max(-bound, min(bound, value))
+
+
+def slot_shortfalls(s: Scenario) -> list[Shortfall]:
+    """The robots of ``s`` whose slot needs more forward speed or turn rate than their
+    limits to be held while the formation follows the path (:func:`path_motions`,
+    :func:`~gcf_mesh.core.feasibility.slot_demands`), worst first (ties by id). Plain
+    Python: every robot process validates its scenario."""
+    from gcf_mesh.core.feasibility import slot_demands
+
+    motions = path_motions(s)
+    demands = slot_demands([s.slots[r.id] for r in s.robots], motions, s.d)
+    out = []
+    for r, (speed, turn) in zip(s.robots, demands, strict=True):
+        over_v = speed > r.v_max * (1.0 + RELATIVE_SLACK)
+        over_w = turn > r.omega_max * (1.0 + RELATIVE_SLACK)
+        if over_v or over_w:
+            out.append(Shortfall(r.id, s.slots[r.id], speed, r.v_max, turn, r.omega_max))
+    out.sort(key=lambda f: (-f.ratio, f.robot))
+    return out
+
+
+def slot_field(s: Scenario, robot_id: int) -> str:
+    """The field that places ``robot_id``'s slot: ``leaders_formation`` for a group leader,
+    its group's ``groups[i].formation`` for a follower (relative to its group leader's
+    slot)."""
+    g = s.group_of(robot_id)
+    if g.leader == robot_id:
+        return "leaders_formation" if robot_id != s.path_leader else "leader"
+    return f"groups[{s.groups.index(g)}].formation"
+
+
+def _limit_field(s: Scenario, robot_id: int, key: str) -> str | None:
+    """Where ``robot_id``'s ``key`` (``v_max``, ``omega_max``) comes from in the file's
+    text (None for a robot the file does not have: one that joined)."""
+    try:
+        data = parse_yaml(s.text, s.source)
+        items = data["robots"]
+        k = next(k for k, item in enumerate(items) if item.get("id") == robot_id)
+    except (ScenarioError, KeyError, TypeError, AttributeError, StopIteration):
+        return None
+    if key in items[k]:
+        return f"robots[{k}].{key}"
+    return f"robot_defaults.{key}"
+
+
+def _down(x: float) -> float:
+    """``x > 0`` rounded down to three significant digits (a bound a user may copy)."""
+    scale = 10.0 ** (math.floor(math.log10(x)) - 2)
+    return math.floor(x / scale * (1 + 1e-12)) * scale
+
+
+def _up(x: float) -> float:
+    """``x > 0`` rounded up to three significant digits."""
+    scale = 10.0 ** (math.floor(math.log10(x)) - 2)
+    return math.ceil(x / scale * (1 - 1e-12)) * scale
+
+
+def path_words(s: Scenario) -> str:
+    """``s``'s path for people: ``leader.path (circle, 1 m/s at 0.05 rad/s)``."""
+    p = s.path
+    if isinstance(p, CirclePath):
+        return f"leader.path (circle, {p.v:g} m/s at {p.omega:g} rad/s)"
+    if isinstance(p, LinePath):
+        return f"leader.path (line, {p.v:g} m/s)"
+    v, _ = path_motions(s)[0]
+    return f"leader.path ({p.type}, driving straight at up to {v:.3g} m/s)"
+
+
+def shortfall_message(s: Scenario, found: Sequence[Shortfall], joined: bool = False) -> str:
+    """What :func:`slot_shortfalls` found, for people: the worst robot, its slot, what it
+    needs against its limit (and the field the limit comes from), how many others, and
+    what to change."""
+    from gcf_mesh.core.feasibility import turn_rate_limit
+
+    f = found[0]
+    needs, over = [], []
+    if f.speed > f.v_max * (1.0 + RELATIVE_SLACK):
+        where = _limit_field(s, f.robot, "v_max")
+        needs.append(f"{f.speed:.3g} m/s")
+        over.append(f"its v_max is {f.v_max:g} m/s" + (f" ({where})" if where else ""))
+    if f.turn > f.omega_max * (1.0 + RELATIVE_SLACK):
+        where = _limit_field(s, f.robot, "omega_max")
+        needs.append(f"a turn rate of {f.turn:.3g} rad/s")
+        over.append(f"its omega_max is {f.omega_max:g} rad/s" + (f" ({where})" if where else ""))
+    x, y = f.slot
+    text = (
+        f"robot {f.robot}'s slot ({x:.3g}, {y:.3g}) m needs {' and '.join(needs)} to be held "
+        f"on {path_words(s)}, but {' and '.join(over)}: it cannot keep its place, so the "
+        "formation cannot converge"
+    )
+    if len(found) > 1:
+        rest = ", ".join(f"{g.robot} at {g.speed:.3g} m/s" for g in found[1:4])
+        more = ", ..." if len(found) > 4 else ""
+        count = "1 other robot" if len(found) == 2 else f"{len(found) - 1} other robots"
+        text += f" ({count} too: {rest}{more})"
+    hints = []
+    v, w = path_motions(s)[0]
+    if isinstance(s.path, CirclePath) and any(g.speed > g.v_max for g in found):
+        caps = [
+            turn_rate_limit(g.slot, v, g.v_max, s.d, 1.0 if w >= 0 else -1.0)
+            for g in found
+            if g.speed > g.v_max
+        ]
+        if all(c > 0.0 for c in caps):  # nan (too fast even straight) compares False
+            hints.append(f"leader.path.omega of at most {_down(min(caps)):g} rad/s")
+    if any(g.speed > g.v_max for g in found) and abs(v) > min(g.v_max for g in found):
+        hints.append(f"a leader speed of at most {min(g.v_max for g in found):g} m/s")
+    if any(g.turn > g.omega_max for g in found) and isinstance(s.path, CirclePath):
+        hints.append(
+            f"leader.path.omega of at most {min(g.omega_max for g in found):g} rad/s"
+        )
+    if joined:
+        hints.append("a slot nearer the path leader (--slot) or another group (--group)")
+        hints.append(f"--v-max of at least {_up(f.speed):g}")
+    else:
+        hints.append("a smaller formation (slots nearer the path leader)")
+        hints.append(
+            f"limits of at least {_up(f.speed):g} m/s"
+            + (f" and {_up(f.turn):g} rad/s" if f.turn > f.omega_max else "")
+        )
+        hints.append("`feasibility: warn` to run it anyway, saturated")
+    return text + "; expected " + ", or ".join(hints)
+
+
+def check_feasible(s: Scenario, where: str | None = None) -> Scenario:
+    """Apply ``s``'s ``feasibility`` policy to :func:`slot_shortfalls`: ``error``, raise a
+    :class:`ScenarioError` naming ``where`` (default: the worst robot's
+    :func:`slot_field`); ``warn``, return ``s`` with the finding in its
+    :attr:`~RunSpec.warnings`. ``s`` as it is when every slot can be held."""
+    found = slot_shortfalls(s)
+    if not found:
+        return s
+    at = where if where is not None else slot_field(s, found[0].robot)
+    message = shortfall_message(s, found)
+    if s.feasibility == "error":
+        raise ScenarioError(s.source, at, message)
+    line = f"{at}: {message.split('; expected ')[0]} (feasibility: warn: running it saturated)"
+    return s if line in s.warnings else replace(s, warnings=(*s.warnings, line))
+
+
+def read_feasibility(top: Fields) -> Feasibility:
+    """The optional top-level ``feasibility``: ``error`` (default) or ``warn``."""
+    return top.string("feasibility", "error", choices=FEASIBILITY)  # type: ignore[return-value]
 
 
 # --- Formation switching ---------------------------------------------------------------------
 
 
-def _schedule(top: Fields, raw: Any, s: Scenario) -> tuple[Switch, ...]:
+def _schedule(top: Fields, raw: Any, s: Scenario) -> tuple[tuple[Switch, ...], Scenario]:
     """The ``schedule`` section: each entry ``{t, group, formation}`` checked, and applied in
-    turn to the formation in force (so a formation that cannot be built is refused here)."""
+    turn to the formation in force (so a formation that cannot be built, or held, is refused
+    here); with the last formation (whose warnings are the run's)."""
     if not isinstance(raw, list):
         raise top.error(
             "schedule", f"expected a list of {{t, group, formation}} entries, got {kind_of(raw)}"
@@ -1165,7 +1387,7 @@ def _schedule(top: Fields, raw: Any, s: Scenario) -> tuple[Switch, ...]:
         current = switch_formation(current, group, data, at)
         node.done()
         out.append(Switch(tick, group, data, at))
-    return tuple(out)
+    return tuple(out), current
 
 
 def switch_formation(s: Scenario, group: str, data: Any, where: str = "formation") -> Scenario:
@@ -1221,7 +1443,7 @@ def switch_formation(s: Scenario, group: str, data: Any, where: str = "formation
         else:
             groups[gi] = replace(g, shape=None)
     _check_slots(node, slots, farthest)
-    return replace(s, slots=slots, groups=tuple(groups))
+    return check_feasible(replace(s, slots=slots, groups=tuple(groups)), where)
 
 
 def formations_in_force(s: Scenario) -> list[tuple[int, Scenario]]:
