@@ -118,9 +118,12 @@ def _fail(message: str) -> NoReturn:
 def _load_any(path: Path) -> RunSpec:
     """The scenario of any law (:func:`gcf_mesh.laws.load_scenario`); exit 2 if malformed."""
     try:
-        return load_scenario(path)
+        spec = load_scenario(path)
     except ScenarioError as err:
         _fail(str(err))
+    for line in spec.warnings:  # what `feasibility: warn` let run (a slot beyond its limits)
+        typer.echo(f"gcf-mesh: warning: {spec.source}: {line}", err=True)
+    return spec
 
 
 def _check_law_options(law: str | None, consensus: str | None) -> None:
@@ -279,6 +282,8 @@ def sim(
     except ScenarioError as err:  # a section this law's simulator cannot run (its network)
         _fail(str(err))
     summary = result.summary()
+    if spec.warnings:  # only then: a summary without any keeps its shape
+        summary["warnings"] = list(spec.warnings)
     if plot is not None:
         from gcf_mesh.analysis.plots import plot_run
 

@@ -14,6 +14,10 @@ Decisions:
   (0.5 m for groups without a shape); else a group with a named shape is re-planned for one
   more follower (the members keep the nearest slots of the new shape, the newcomer takes the
   one left), and a group without one puts the newcomer one spacing behind its last robot.
+* **Join, feasibility.** A join whose plan leaves a slot that its robot cannot hold on the
+  path (it would need more than its ``v_max`` or ``omega_max``,
+  :func:`~gcf_mesh.scenario.slot_shortfalls`) is refused, saying which robot, what it needs
+  and what to ask for instead; unless the run's file says ``feasibility: warn``.
 * **Leave.** The slot is freed and a shaped group re-planned for one follower fewer; when a
   group leader leaves, its follower nearest to it takes its place (and its slot).
 * **Path-leader failover** (:func:`plan_failover`). When the path leader leaves, a
@@ -56,7 +60,7 @@ from gcf_mesh.limits import (
     MAX_TURN_RATE,
     MAX_WAYPOINTS,
 )
-from gcf_mesh.scenario import Group, Robot, Scenario
+from gcf_mesh.scenario import Group, Robot, Scenario, shortfall_message, slot_shortfalls
 
 __all__ = [
     "Election",
@@ -241,7 +245,16 @@ def plan_join(
         )
     )
     groups = [replace(x, members=(*x.members, rid)) if x.name == g.name else x for x in s.groups]
-    return JoinPlan(with_members(s, members, groups), rid)
+    after = with_members(s, members, groups)
+    # A robot that could not keep its slot would hold the formation back for good: refused
+    # (a run validated with `feasibility: warn` admits it, as it runs its own file).
+    found = slot_shortfalls(after) if s.feasibility == "error" else []
+    if found:
+        raise MembershipError(
+            f"robot {rid} cannot join group {g.name}: "
+            + shortfall_message(after, found, joined=True)
+        )
+    return JoinPlan(after, rid)
 
 
 def plan_leave(s: Scenario, robot_id: int) -> Scenario:

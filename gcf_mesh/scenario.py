@@ -36,8 +36,8 @@ from gcf_mesh.errors import ScenarioError
 from gcf_mesh.fields import (
     Fields,
     items_of,
-    parse_yaml,
     kind_of,
+    parse_yaml,
     printable,
     read_number,
     read_vector,
@@ -54,6 +54,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "LEADERS",
+    "RELATIVE_SLACK",
     "TOPOLOGY_MODES",
     "CirclePath",
     "ClockSpec",
@@ -71,14 +72,14 @@ __all__ = [
     "StartRegion",
     "Switch",
     "WaypointPath",
-    "formation_from_data",
     "check_feasible",
+    "formation_from_data",
     "formations_in_force",
     "moved_by",
     "path_motions",
+    "read_feasibility",
     "read_max_age",
     "read_robots",
-    "read_feasibility",
     "read_starts",
     "shortfall_message",
     "slot_field",
@@ -1255,11 +1256,13 @@ def _up(x: float) -> float:
 def path_words(s: Scenario) -> str:
     """``s``'s path for people: ``leader.path (circle, 1 m/s at 0.05 rad/s)``."""
     p = s.path
-    if isinstance(p, CirclePath):
-        return f"leader.path (circle, {p.v:g} m/s at {p.omega:g} rad/s)"
-    if isinstance(p, LinePath):
-        return f"leader.path (line, {p.v:g} m/s)"
-    v, _ = path_motions(s)[0]
+    v, w = path_motions(s)[0]
+    if isinstance(p, CirclePath | LinePath):
+        clipped = (
+            ", within the path leader's limits" if (v, w) != (p.v, getattr(p, "omega", 0.0)) else ""
+        )
+        turn = f" at {w:g} rad/s" if isinstance(p, CirclePath) else ""
+        return f"leader.path ({p.type}, {v:g} m/s{turn}{clipped})"
     return f"leader.path ({p.type}, driving straight at up to {v:.3g} m/s)"
 
 
@@ -1303,12 +1306,10 @@ def shortfall_message(s: Scenario, found: Sequence[Shortfall], joined: bool = Fa
     if any(g.speed > g.v_max for g in found) and abs(v) > min(g.v_max for g in found):
         hints.append(f"a leader speed of at most {min(g.v_max for g in found):g} m/s")
     if any(g.turn > g.omega_max for g in found) and isinstance(s.path, CirclePath):
-        hints.append(
-            f"leader.path.omega of at most {min(g.omega_max for g in found):g} rad/s"
-        )
+        hints.append(f"leader.path.omega of at most {min(g.omega_max for g in found):g} rad/s")
     if joined:
         hints.append("a slot nearer the path leader (--slot) or another group (--group)")
-        hints.append(f"--v-max of at least {_up(f.speed):g}")
+        hints.append(f"a robot of v_max at least {_up(f.speed):g} m/s")
     else:
         hints.append("a smaller formation (slots nearer the path leader)")
         hints.append(

@@ -35,8 +35,10 @@ def test_lockstep_equals_sim_on_each_graph_without_grouping(
 ) -> None:
     topology, duration = CASES[mode]
     robots = yaml.safe_load((CONFIGS / FIG12).read_text())["robots"]
+    slow: dict[str, Any] = {}
     if mode == "range":
         next(r for r in robots if r["id"] == 9)["v_max"] = 0.3
+        slow = {"feasibility": "warn"}  # robot 9 cannot keep up: on purpose
     path = scenario_file(
         tmp_path,
         FIG12,
@@ -45,6 +47,7 @@ def test_lockstep_equals_sim_on_each_graph_without_grouping(
         robots=robots,
         time={"duration": duration},
         clock={"mode": "lockstep"},
+        **slow,
     )
     spec = load_scenario(path)
     run = law_of(spec).simulate(spec)
@@ -91,6 +94,7 @@ def _loop(tmp: Path) -> Path:
         "topology": {"mode": "range", "radius": 1.0},
         "controller": {"law": "gcf"},
         "clock": {"mode": "lockstep"},
+        "feasibility": "warn",  # robot 3 at 0.05 m/s cannot keep up: on purpose
     }
     path = tmp / "loop.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))

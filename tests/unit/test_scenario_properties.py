@@ -322,6 +322,7 @@ def test_every_bound_at_once_runs() -> None:
     }
     doc["controller"]["max_age"] = 60.0
     doc["network"]["default"] = {"latency": 10.0, "jitter": 10.0, "loss": 1.0}
+    doc["feasibility"] = "warn"  # a 1 km formation at 100 rad/s: saturated, on purpose
     for law in ("gcf", "kanayama"):
         for consensus in ("reference", "position"):
             doc["controller"].update(law=law, consensus=consensus)
@@ -334,6 +335,7 @@ def test_every_bound_at_once_runs() -> None:
     pfc["robot_defaults"] = {"v_max": 100.0, "omega_max": 100.0}
     pfc["pfc"].update(target=[9e5, 9e5], target_velocity=[100.0, -100.0], k_r=1000.0)
     pfc["pfc"].update(k_theta=1000.0, spiral={"r0": 1e4, "growth": 1e4}, max_age=60.0)
+    pfc["feasibility"] = "warn"  # the target outruns the robots' 100 m/s, on purpose
     s = load_or_refuse(dump(pfc))
     assert s is not None
     runs_a_few_ticks(s)

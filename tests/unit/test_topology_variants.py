@@ -487,6 +487,7 @@ def _pair(radius: float, v_max: float) -> Scenario:
         "leader": {"id": 1, "path": {"type": "line", "v": 1.0}},
         "topology": {"mode": "range", "radius": radius},
         "controller": {"law": "gcf"},
+        "feasibility": "warn",  # a follower slower than the leader: on purpose
     }
     return parse_formation(yaml.safe_dump(doc), "pair")
 

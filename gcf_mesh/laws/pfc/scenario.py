@@ -18,6 +18,7 @@ ring edges and plant links.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
@@ -26,11 +27,14 @@ from gcf_mesh import limits as lim
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.fields import Fields
 from gcf_mesh.scenario import (
+    RELATIVE_SLACK,
     ControllerSpec,
+    Robot,
     RunSpec,
     check_run_size,
     read_clock,
     read_convergence,
+    read_feasibility,
     read_max_age,
     read_name,
     read_network,
@@ -148,7 +152,9 @@ def _parse_pfc(top: Fields, text: str) -> PfcScenario:
             raise
         raise ScenarioError(source, "network", str(exc)) from None
     clock = read_clock(top, dt)
+    feasibility = read_feasibility(top)
     top.done()
+    warnings = _ring_feasible(source, robots, (vx, vy), feasibility)
     radii, gaps = spiral_layout(len(robots), r0, growth)
     return PfcScenario(
         name=name,
@@ -174,4 +180,38 @@ def _parse_pfc(top: Fields, text: str) -> PfcScenario:
         gaps=gaps,
         controller=ControllerSpec(law="pfc", max_age=max_age),
         starts=start_region,
+        feasibility=feasibility,
+        warnings=warnings,
     )
+
+
+def _ring_feasible(
+    source: str,
+    robots: Sequence[Robot],
+    velocity: tuple[float, float],
+    feasibility: str,
+) -> tuple[str, ...]:
+    """The ring's feasibility (README, *Scenario files*: ``feasibility``): on its circle a
+    robot's target moves with the target, the ring at rest about it (the gaps settled), so
+    holding it needs the target's speed and no turn; a robot slower than that is refused
+    (``error``) or noted (``warn``)."""
+    from gcf_mesh.core.feasibility import slot_demands
+
+    need = slot_demands([(0.0, 0.0)], [(math.hypot(*velocity), 0.0)], 0.0)[0][0]
+    slow = [r for r in robots if need > r.v_max * (1.0 + RELATIVE_SLACK)]
+    if not slow:
+        return ()
+    worst = min(slow, key=lambda r: (r.v_max, r.id))
+    message = (
+        f"robot {worst.id}'s place on the ring moves with the target at {need:.3g} m/s, but "
+        f"its v_max is {worst.v_max:g} m/s ({len(slow)} of {len(robots)} robots are that "
+        "slow): it cannot keep its place, so the ring cannot converge"
+    )
+    if feasibility == "error":
+        raise ScenarioError(
+            source,
+            "pfc.target_velocity",
+            f"{message}; expected a target speed of at most {worst.v_max:g} m/s, a v_max of "
+            "at least the target's speed, or `feasibility: warn` to run it anyway, saturated",
+        )
+    return (f"pfc.target_velocity: {message} (feasibility: warn: running it saturated)",)
