@@ -1258,9 +1258,8 @@ def path_words(s: Scenario) -> str:
     p = s.path
     v, w = path_motions(s)[0]
     if isinstance(p, CirclePath | LinePath):
-        clipped = (
-            ", within the path leader's limits" if (v, w) != (p.v, getattr(p, "omega", 0.0)) else ""
-        )
+        given = (p.v, p.omega if isinstance(p, CirclePath) else 0.0)
+        clipped = ", within the path leader's limits" if (v, w) != given else ""
         turn = f" at {w:g} rad/s" if isinstance(p, CirclePath) else ""
         return f"leader.path ({p.type}, {v:g} m/s{turn}{clipped})"
     return f"leader.path ({p.type}, driving straight at up to {v:.3g} m/s)"
@@ -1301,7 +1300,8 @@ def shortfall_message(s: Scenario, found: Sequence[Shortfall], joined: bool = Fa
             for g in found
             if g.speed > g.v_max
         ]
-        if all(c > 0.0 for c in caps):  # nan (too fast even straight) compares False
+        # nan (too fast even straight) compares False; a short slot's cap is finite.
+        if all(0.0 < c < math.inf for c in caps):
             hints.append(f"leader.path.omega of at most {_down(min(caps)):g} rad/s")
     if any(g.speed > g.v_max for g in found) and abs(v) > min(g.v_max for g in found):
         hints.append(f"a leader speed of at most {min(g.v_max for g in found):g} m/s")
@@ -1312,10 +1312,9 @@ def shortfall_message(s: Scenario, found: Sequence[Shortfall], joined: bool = Fa
         hints.append(f"a robot of v_max at least {_up(f.speed):g} m/s")
     else:
         hints.append("a smaller formation (slots nearer the path leader)")
-        hints.append(
-            f"limits of at least {_up(f.speed):g} m/s"
-            + (f" and {_up(f.turn):g} rad/s" if f.turn > f.omega_max else "")
-        )
+        least = [f"{_up(f.speed):g} m/s"] if f.speed > f.v_max else []
+        least += [f"{_up(f.turn):g} rad/s"] if f.turn > f.omega_max else []
+        hints.append(f"limits of at least {' and '.join(least)}")
         hints.append("`feasibility: warn` to run it anyway, saturated")
     return text + "; expected " + ", or ".join(hints)
 

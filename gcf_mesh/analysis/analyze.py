@@ -17,7 +17,7 @@ import numpy as np
 
 from gcf_mesh.analysis.failover import Failovers
 from gcf_mesh.analysis.pace import deadlines_met, overload_reasons
-from gcf_mesh.laws import formation, law_of, parse_scenario
+from gcf_mesh.laws import formation, law_of, parse_recorded
 from gcf_mesh.measurement import TickMeter
 from gcf_mesh.membership import decode_members
 from gcf_mesh.recording.reader import Recording, read_recording
@@ -183,7 +183,8 @@ def analyze_file(path: str | Path, progress: Callable[[int], None] | None = None
     if not texts:
         raise ValueError(f"{path}: no scenario attachment: not a gcf-mesh recording")
     name, data = texts[0]
-    scenario = parse_scenario(data.decode(), f"{path}:{name}")
+    # A run recorded before validation checked slots against limits still analyzes.
+    scenario = parse_recorded(data.decode(), f"{path}:{name}")
     meter = law_of(scenario).meter(scenario, True)
     planned = formation(scenario)
     switches: list[dict[str, Any]] = []

@@ -33,6 +33,7 @@ __all__ = [
     "law_of",
     "load_scenario",
     "parse_formation",
+    "parse_recorded",
     "parse_scenario",
     "set_law",
     "with_options",
@@ -62,6 +63,17 @@ def formation(spec: RunSpec) -> Scenario | None:
 def parse_scenario(text: str, source: str = "<scenario>") -> RunSpec:
     """Parse and validate scenario YAML ``text`` (any law); ``source`` names it in errors."""
     return _from_data(parse_yaml(text, source), text, source)
+
+
+def parse_recorded(text: str, source: str = "<recording>") -> RunSpec:
+    """:func:`parse_scenario` of a finished run's scenario (a recording's attachment), where
+    a slot beyond its robot's limits is a warning (:attr:`~gcf_mesh.scenario.RunSpec.
+    warnings`), not an error: the run happened (recorded before validation checked it, or
+    under ``feasibility: warn``) and is measured as it was. ``text`` is kept as it is."""
+    data = parse_yaml(text, source)
+    if isinstance(data, dict) and "feasibility" not in data:
+        data = {**data, "feasibility": "warn"}
+    return _from_data(data, text, source)
 
 
 def parse_formation(text: str, source: str = "<scenario>") -> Scenario:

@@ -22,9 +22,9 @@ from gcf_mesh.core.feasibility import slot_demands, slot_speed, turn_rate_limit
 from gcf_mesh.core.metrics import true_reference
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.generate import SLOT_SPEED_SHARE, TURN_RATE, generated_scenario, generated_yaml
-from gcf_mesh.laws import load_scenario, parse_formation, parse_scenario
+from gcf_mesh.laws import load_scenario, parse_formation, parse_recorded, parse_scenario
 from gcf_mesh.membership import MembershipError, plan_join
-from gcf_mesh.scenario import CirclePath, path_motions, slot_shortfalls
+from gcf_mesh.scenario import CirclePath, path_motions, slot_shortfalls, switch_formation
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
@@ -260,9 +260,22 @@ def test_a_scheduled_switch_into_a_formation_it_cannot_hold_is_refused() -> None
     ]
     err = refusal(yaml.safe_dump(doc))
     assert err.field == "schedule[0].formation" and "m/s" in err.message, err
+    # Asked for live (`gcf-mesh formation`): the same check, the request named.
+    base = parse_formation(yaml.safe_dump({**doc, "schedule": []}), "x.yaml")
+    with pytest.raises(ScenarioError) as live:
+        switch_formation(base, "leaders", {"shape": "line", "spacing": 9.0}, "request")
+    assert live.value.field == "request" and "cannot converge" in live.value.message
     doc["feasibility"] = "warn"
     s = parse_scenario(yaml.safe_dump(doc), "x.yaml")
     assert len(s.warnings) == 1 and s.warnings[0].startswith("schedule[0].formation: robot")
+
+
+def test_a_recording_of_an_infeasible_team_still_analyzes() -> None:
+    """A run recorded before the check (or under warn) is read with feasibility: warn, its
+    text as it was."""
+    text = yaml.safe_dump(old_fifty(), sort_keys=False)
+    s = parse_recorded(text, "old.mcap:scenario.yaml")
+    assert s.text == text and len(s.warnings) == 1 and "robot 45" in s.warnings[0]
 
 
 def test_a_ring_whose_target_outruns_its_robots_is_refused() -> None:
