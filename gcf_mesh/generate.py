@@ -105,9 +105,12 @@ def generated_yaml(
             "spacing": 5.0,
             "members": [g[0] for g in groups[1:]],
         }
-    # The slots do not depend on the path: read them from the team driving straight, then
-    # give it the fastest turn its slots can keep up with (module docstring).
-    team = parse_formation(yaml.safe_dump(doc, sort_keys=False), f"<generated {n}>")
+    # The slots depend on neither the path, the graph nor the duration: read them from the
+    # team driving straight for a second, grouped (whatever the caller's other choices,
+    # which its own validation judges), then give it the fastest turn its slots can keep
+    # up with (module docstring).
+    probe = {**doc, "time": {"dt": 0.05, "duration": 1.0}, "topology": {"mode": "grouped"}}
+    team = parse_formation(yaml.safe_dump(probe, sort_keys=False), f"<generated {n}>")
     omega = turn_rate(team)
     doc["leader"] = {"id": 1, "path": {"type": "circle", "v": LEADER_SPEED, "omega": omega}}
     return yaml.safe_dump(doc, sort_keys=False)

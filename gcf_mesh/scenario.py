@@ -18,7 +18,7 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from gcf_mesh import limits as lim
@@ -1230,15 +1230,22 @@ def slot_field(s: Scenario, robot_id: int) -> str:
 def _limit_field(s: Scenario, robot_id: int, key: str) -> str | None:
     """Where ``robot_id``'s ``key`` (``v_max``, ``omega_max``) comes from in the file's
     text (None for a robot the file does not have: one that joined)."""
-    try:
-        data = parse_yaml(s.text, s.source)
-        items = data["robots"]
-        k = next(k for k, item in enumerate(items) if item.get("id") == robot_id)
-    except (ScenarioError, KeyError, TypeError, AttributeError, StopIteration):
+    found = _robot_keys(s.text, s.source).get(robot_id)
+    if found is None:
         return None
-    if key in items[k]:
-        return f"robots[{k}].{key}"
-    return f"robot_defaults.{key}"
+    k, keys = found
+    return f"robots[{k}].{key}" if key in keys else f"robot_defaults.{key}"
+
+
+@lru_cache(maxsize=4)
+def _robot_keys(text: str, source: str) -> dict[int, tuple[int, frozenset[str]]]:
+    """Each robot of the file ``text`` by id: its index in ``robots`` and the keys it sets
+    (parsed once: every formation a schedule switches to may ask)."""
+    try:
+        items = parse_yaml(text, source)["robots"]
+        return {item["id"]: (k, frozenset(item)) for k, item in enumerate(items) if "id" in item}
+    except (ScenarioError, KeyError, TypeError, AttributeError):
+        return {}
 
 
 def _down(x: float) -> float:
@@ -1292,6 +1299,13 @@ def shortfall_message(s: Scenario, found: Sequence[Shortfall], joined: bool = Fa
         more = ", ..." if len(found) > 4 else ""
         count = "1 other robot" if len(found) == 2 else f"{len(found) - 1} other robots"
         text += f" ({count} too: {rest}{more})"
+    least = [f"v_max {_up(f.speed):g} m/s"] if f.speed > f.v_max else []
+    least += [f"omega_max {_up(f.turn):g} rad/s"] if f.turn > f.omega_max else []
+    if joined:  # the newcomer can change what it asks for, not the run's path
+        return (
+            f"{text}; expected a slot nearer the path leader (--slot) or another group "
+            f"(--group), or a robot of at least {' and '.join(least)}"
+        )
     hints = []
     v, w = path_motions(s)[0]
     if isinstance(s.path, CirclePath) and any(g.speed > g.v_max for g in found):
@@ -1307,15 +1321,9 @@ def shortfall_message(s: Scenario, found: Sequence[Shortfall], joined: bool = Fa
         hints.append(f"a leader speed of at most {min(g.v_max for g in found):g} m/s")
     if any(g.turn > g.omega_max for g in found) and isinstance(s.path, CirclePath):
         hints.append(f"leader.path.omega of at most {min(g.omega_max for g in found):g} rad/s")
-    if joined:
-        hints.append("a slot nearer the path leader (--slot) or another group (--group)")
-        hints.append(f"a robot of v_max at least {_up(f.speed):g} m/s")
-    else:
-        hints.append("a smaller formation (slots nearer the path leader)")
-        least = [f"{_up(f.speed):g} m/s"] if f.speed > f.v_max else []
-        least += [f"{_up(f.turn):g} rad/s"] if f.turn > f.omega_max else []
-        hints.append(f"limits of at least {' and '.join(least)}")
-        hints.append("`feasibility: warn` to run it anyway, saturated")
+    hints.append("a smaller formation (slots nearer the path leader)")
+    hints.append(f"limits of at least {' and '.join(least)}")
+    hints.append("`feasibility: warn` to run it anyway, saturated")
     return text + "; expected " + ", or ".join(hints)
 
 

@@ -106,6 +106,13 @@ def test_join_refusals_are_clear_and_a_silent_admission_is_undone(
     huge = robots("--connect", endpoint, "--run", run, "--slot", "1e300,0")
     _, err = huge.communicate(timeout=40)
     assert huge.returncode == 3 and "within +-1e+06" in err, err
+    # A slot 30 m out on the outside of the 0.1 rad/s turn moves at 4 m/s: it could never
+    # be held by a 2 m/s robot, so the join is refused rather than admitted to lag for good.
+    outer = robots("--connect", endpoint, "--run", run, "--group", "b", "--slot", "0,-30")
+    _, err = outer.communicate(timeout=40)
+    assert outer.returncode == 3, err
+    assert "refused the join: robot 10 cannot join group b: robot 10's slot (0, -30) m" in err
+    assert "needs 4 m/s" in err and "its v_max is 2 m/s" in err and "(--slot)" in err, err
     nobody = robots("--connect", endpoint, "--run", "no-such-run", "--timeout", "2")
     _, err = nobody.communicate(timeout=40)
     assert nobody.returncode == 3 and "no answer from the supervisor" in err, err
@@ -121,7 +128,7 @@ def test_join_refusals_are_clear_and_a_silent_admission_is_undone(
     _rc, summary, _ = u.finish()
     assert summary is not None
     refused = [e for e in summary["events"] if e["event"] == "join_refused"]
-    assert len(refused) == 3
+    assert len(refused) == 4
     kinds = [(e["event"], e.get("robot")) for e in summary["events"]]
     assert ("robot_joined", 10) in kinds and ("join_abandoned", 10) in kinds, kinds
     assert ("robot_left", 10) in kinds

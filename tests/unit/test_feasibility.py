@@ -319,7 +319,7 @@ def test_a_join_into_a_slot_its_robot_cannot_hold_is_refused() -> None:
     text = str(err.value)
     assert text.startswith("robot 10 cannot join group b: robot 10's slot (0, -30) m"), text
     assert "needs 4 m/s" in text and "its v_max is 2 m/s" in text, text
-    assert "(--slot)" in text and "a robot of v_max at least 4 m/s" in text, text
+    assert "(--slot)" in text and "a robot of at least v_max 4 m/s" in text, text
     # A robot asking for a low limit is refused too; a near slot, or a warn run, admits it.
     with pytest.raises(MembershipError, match=r"its v_max is 0\.5 m/s"):
         plan_join(s, v_max=0.5)
