@@ -134,9 +134,8 @@ def test_turn_rate_limit_is_where_the_slot_reaches_the_limit() -> None:
 
 
 def test_the_generated_fifty_of_before_is_refused_up_front(tmp_path: Path) -> None:
-    """The team `sweep --robots 50` ran before: refused by validate (and by up, which starts
-    nothing), naming the file, the robot, its slot's field, what it needs, the limit and
-    what to change."""
+    """The team `sweep --robots 50` ran before: refused by validate, naming the file, the
+    robot, its slot's field, what it needs, the limit and what to change."""
     path = tmp_path / "fifty.yaml"
     path.write_text(yaml.safe_dump(old_fifty(), sort_keys=False))
     proc = run("validate", str(path))
@@ -150,9 +149,14 @@ def test_the_generated_fifty_of_before_is_refused_up_front(tmp_path: Path) -> No
     assert "cannot converge" in err and "1 other robot too: 43 at 2.05 m/s" in err, err
     assert "leader.path.omega of at most 0.0451 rad/s" in err, err
     assert "`feasibility: warn`" in err, err
+    # up refuses it before it creates or starts anything (shown on two robots, so that a
+    # broken check costs a second's run, not a 50-robot mesh).
+    slow = tmp_path / "slow.yaml"
+    slow.write_text(pair((-1.0, 0.0), {"type": "line", "v": 1.0}, v_max=0.5))
     runs = tmp_path / "runs"
-    proc = run("up", str(path), "--headless", "--runs-dir", str(runs), "--clock", "lockstep")
-    assert proc.returncode == 2 and "robot 45's slot" in proc.stderr, proc.stderr
+    proc = run("up", str(slow), "--headless", "--runs-dir", str(runs), "--clock", "lockstep")
+    assert proc.returncode == 2, proc.stderr
+    assert f"{slow}: groups[0].formation: robot 2's slot" in proc.stderr, proc.stderr
     assert not runs.exists()  # nothing was created, nothing started
     # The suggested turn rate is enough, and just above it is not.
     doc = old_fifty()
