@@ -1401,7 +1401,9 @@ def _schedule(top: Fields, raw: Any, s: Scenario) -> tuple[tuple[Switch, ...], S
 def switch_formation(s: Scenario, group: str, data: Any, where: str = "formation") -> Scenario:
     """``s`` with group ``group``'s formation (or, for :data:`LEADERS`, the leaders') replaced
     by the formation section ``data`` (``groups[].formation``'s schema); raises
-    :class:`ScenarioError` naming ``where`` if it cannot be built for ``s``'s members.
+    :class:`ScenarioError` naming ``where`` if it cannot be built for ``s``'s members, or
+    if a robot could not hold its new slot on the path (:func:`check_feasible`, unless
+    ``s`` says ``feasibility: warn``: then the result's warnings say so).
 
     The new slots are assigned to the robots by travel: a named shape is ``assign: optimal``
     unless it says otherwise, the least total squared distance from each robot's slot in

@@ -193,6 +193,10 @@ def test_exactly_at_the_limit_passes_and_a_hair_above_does_not() -> None:
     slot, path = (-2.0, -6.0), {"type": "circle", "v": 1.0, "omega": 0.1}
     need = slot_speed(slot, 1.0, 0.1, 0.01)
     parse_scenario(pair(slot, path, v_max=need), "pair.yaml")
+    # The limit as the virtual leader's own arithmetic gives it (an ulp apart, maybe).
+    ref = true_reference(np.zeros((3, 1)), np.array([[1.0], [0.1]]), np.array([slot]), 0.01)
+    for v_max in (abs(float(virtual_leader(ref, 0.01)[1][0])), math.nextafter(need, 0.0)):
+        parse_scenario(pair(slot, path, v_max=v_max), "pair.yaml")
     err = refusal(pair(slot, path, v_max=need * (1 - 1e-6)))
     assert err.field == "groups[0].formation" and "robot 2's slot (-2, -6) m" in err.message
     assert "its v_max is" in err.message and "(robots[1].v_max)" in err.message
