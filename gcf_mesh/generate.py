@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 
 from gcf_mesh.core.feasibility import slot_speed, turn_rate_limit
+from gcf_mesh.errors import ScenarioError
 from gcf_mesh.laws import parse_formation
 from gcf_mesh.scenario import Scenario
 
@@ -110,8 +111,10 @@ def generated_yaml(
     # which its own validation judges), then give it the fastest turn its slots can keep
     # up with (module docstring).
     probe = {**doc, "time": {"dt": 0.05, "duration": 1.0}, "topology": {"mode": "grouped"}}
-    team = parse_formation(yaml.safe_dump(probe, sort_keys=False), f"<generated {n}>")
-    omega = turn_rate(team)
+    try:
+        omega = turn_rate(parse_formation(yaml.safe_dump(probe), f"<generated {n}>"))
+    except ScenarioError:  # a team no scenario may hold (1,001 robots): the text, refused
+        omega = TURN_RATE  # where it is validated, as it always was
     doc["leader"] = {"id": 1, "path": {"type": "circle", "v": LEADER_SPEED, "omega": omega}}
     return yaml.safe_dump(doc, sort_keys=False)
 
