@@ -1339,7 +1339,7 @@ def check_feasible(s: Scenario, where: str | None = None) -> Scenario:
     message = shortfall_message(s, found)
     if s.feasibility == "error":
         raise ScenarioError(s.source, at, message)
-    line = f"{at}: {message.split('; expected ')[0]} (feasibility: warn: running it saturated)"
+    line = f"{at}: {message.split('; expected ')[0]}; feasibility: warn, so it runs saturated"
     return s if line in s.warnings else replace(s, warnings=(*s.warnings, line))
 
 

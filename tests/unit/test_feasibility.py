@@ -177,7 +177,7 @@ def test_feasibility_warn_runs_it_and_says_so(tmp_path: Path) -> None:
     proc = run("validate", str(path))
     assert proc.returncode == 0 and "ok" in proc.stdout, proc.stderr
     assert proc.stderr.startswith(f"gcf-mesh: warning: {path}: groups[8].formation: robot 45")
-    assert "running it saturated" in proc.stderr
+    assert "; feasibility: warn, so it runs saturated" in proc.stderr
     proc = run("sim", str(path), "--json")
     assert proc.returncode == 1  # it did not converge in 1 s (nor would it ever)
     summary = json.loads(proc.stdout)

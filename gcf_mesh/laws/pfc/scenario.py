@@ -214,4 +214,4 @@ def _ring_feasible(
             f"{message}; expected a target speed of at most {worst.v_max:g} m/s, a v_max of "
             "at least the target's speed, or `feasibility: warn` to run it anyway, saturated",
         )
-    return (f"pfc.target_velocity: {message} (feasibility: warn: running it saturated)",)
+    return (f"pfc.target_velocity: {message}; feasibility: warn, so it runs saturated",)
