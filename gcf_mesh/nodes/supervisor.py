@@ -604,6 +604,8 @@ class Supervisor:
             "failovers": self.members.failovers.report(self.start_wall),
             "members": list(self.members.current.ids),
             **({"switches": self.members.switch_summary()} if self.members.switches else {}),
+            # What validation let run under `feasibility: warn` (a slot beyond its limits).
+            **({"warnings": list(self.s.warnings)} if self.s.warnings else {}),
             "events": list(self.events),
             "pose_digest": m.digest,
             "final_poses": {str(i): list(p) for i, p in m.final.items()},
