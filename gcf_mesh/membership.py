@@ -247,8 +247,13 @@ def plan_join(
     groups = [replace(x, members=(*x.members, rid)) if x.name == g.name else x for x in s.groups]
     after = with_members(s, members, groups)
     # A robot that could not keep its slot would hold the formation back for good: refused
-    # (a run validated with `feasibility: warn` admits it, as it runs its own file).
-    found = slot_shortfalls(after) if s.feasibility == "error" else []
+    # (a run validated with `feasibility: warn` admits it, as it runs its own file). Only
+    # what this join causes counts: the newcomer, or a member re-planned out of reach (a
+    # failover may have left others short already, which no join can mend).
+    found = []
+    if s.feasibility == "error":
+        short = {f.robot for f in slot_shortfalls(s)}
+        found = [f for f in slot_shortfalls(after) if f.robot not in short]
     if found:
         raise MembershipError(
             f"robot {rid} cannot join group {g.name}: "

@@ -6,6 +6,7 @@ into a slot its robot cannot hold is refused."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 import subprocess
@@ -336,3 +337,9 @@ def test_a_join_into_a_slot_its_robot_cannot_hold_is_refused() -> None:
         (CONFIGS / "fig12_grouped.yaml").read_text() + "\nfeasibility: warn\n", "fig12"
     )
     assert plan_join(warn, group="b", slot=(0.0, -30.0)).robot_id == 10
+    # A member already short (as a failover may leave one) does not lock joins out.
+    slow = dataclasses.replace(
+        s, robots=tuple(dataclasses.replace(r, v_max=0.5) if r.id == 9 else r for r in s.robots)
+    )
+    assert [f.robot for f in slot_shortfalls(slow)] == [9]
+    assert plan_join(slow, group="b", slot=(-2.0, -5.0)).robot_id == 10
