@@ -1,7 +1,8 @@
 # Fifty robots, ten groups of five: the grouping study's largest team (tools/grouping_study.py).
 # Made from gcf_mesh.generate.generated_yaml(50, duration=90) with a straight path: on the
-# generated circle (omega 0.05 rad/s) the outer group leaders' slots, 45 m out, would need
-# 3.25 m/s, more than v_max. Converges at 40.65 s (gcf-mesh sim).
+# circle generate gave it before (omega 0.05 rad/s) robot 45's slot, 22 m outside the turn,
+# would need 2.11 m/s, more than v_max, and validate refuses it. Converges at 40.65 s
+# (gcf-mesh sim).
 name: grouped50
 seed: 0
 time:
