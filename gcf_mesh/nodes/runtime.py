@@ -733,7 +733,8 @@ class RosterFollower:
     membership and hands it out once its effective tick comes.
 
     ``offer`` a roster as it arrives; ``due(tick)`` returns the scenario to switch to at
-    ``tick`` (the newest of those whose tick has come, once), else None. Rosters wait in
+    ``tick`` (the newest of those whose tick has come, once), else None (``due_changes``:
+    each of them with its tick and version, for ``gcf-mesh view``'s meter). Rosters wait in
     version order, so a change that follows another before the first applied takes effect
     after it, as at the supervisor. A roster that does not decode counts as malformed.
 
@@ -798,11 +799,17 @@ class RosterFollower:
         del self._pending[:-ROSTER_PENDING]
 
     def due(self, tick: int) -> Scenario | None:
-        ready = [s for at, _, s in self._pending if at <= tick]
-        if not ready:
-            return None
-        self._pending = [p for p in self._pending if p[0] > tick]
-        return ready[-1]
+        ready = self.due_changes(tick)
+        return ready[-1][2] if ready else None
+
+    def due_changes(self, tick: int) -> list[tuple[int, int, Scenario]]:
+        """Every change whose tick has come by ``tick``, once, in tick order, as
+        ``(effective tick, version, scenario)``: for a meter, which applies each at its own
+        tick however late it asks (a node that asks every tick needs only :meth:`due`)."""
+        ready = [p for p in self._pending if p[0] <= tick]
+        if ready:
+            self._pending = [p for p in self._pending if p[0] > tick]
+        return ready
 
 
 PARENT_ENV = "GCF_MESH_PARENT_PID"

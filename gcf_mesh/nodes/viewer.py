@@ -4,7 +4,10 @@ any machine that reaches its router, with no change to the running supervisor.
 The viewer is a Zenoh client of the mesh's router (with the credentials a robot or an
 operator has on a ``--users`` mesh: they may read everything under ``gcf/``; it publishes
 nothing). It takes the run's scenario and membership from the supervisor's roster (re-sent
-every second, so a viewer may come at any time), subscribes to the plant's poses, the
+every second, so a viewer may come at any time) and follows later rosters as the robots do
+(:class:`~gcf_mesh.nodes.runtime.RosterFollower`: an absurd version is believed only while it
+is re-sent, an effective tick too far ahead is dropped and counted, each change is measured
+from its effective tick), subscribes to the plant's poses, the
 robots' states and commands, the link statistics and the liveliness tokens, and measures
 the formation with the supervisor's own meter (the law's :attr:`~gcf_mesh.laws.base.Law.meter`)
 from the tick it first sees on. A :class:`~gcf_mesh.recording.recorder.Recorder` without a
@@ -15,14 +18,23 @@ state, cmd and ``e_f``, ``/links``, ``/nodes``, ``/events`` and ``/rosout``, mea
 What it cannot see it does not invent: ``/events`` has what a viewer observes (tokens coming
 and going, the start and stop, membership versions, convergence as measured here), not the
 supervisor's own decisions (a failover's election, refused joins), which only the recording
-holds. It runs until the run's supervisor is gone or Ctrl-C.
+holds. Its status line (every ``STATUS_PERIOD`` seconds, and the last one) counts what it
+dropped: ``malformed`` messages, rosters ``out of window``, and ``inadmissible`` poses,
+commands and states (a key that is not the sender's, a tick from the future).
+
+It runs until the run ends (the supervisor's stop heard, then its token gone), the run is
+gone (no roster for ``RUN_SILENCE`` seconds without a stop: the supervisor or the router
+died, or the way to them broke), or Ctrl-C. It never decides on a token alone: a token of
+the supervisor's name that goes while rosters keep coming was not the supervisor's.
 
 Exit codes: 0 the run ended, 3 no such run answered within ``--timeout``, the router refused
-the session, or the live view could not listen, 130 interrupted (Ctrl-C, SIGTERM).
+the session, the live view could not listen, or the run went away without its stop, 130
+interrupted (Ctrl-C, SIGTERM).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -33,15 +45,20 @@ from gcf_mesh.laws import formation, law_of, parse_scenario
 from gcf_mesh.membership import decode_members, encode_members
 from gcf_mesh.messages import Control, LinkReport, PlantPose, RobotState, Roster, VelocityCommand
 from gcf_mesh.nodes.formation_client import client_session
-from gcf_mesh.nodes.runtime import Counters, Inbox, StopFlag, message_window
+from gcf_mesh.nodes.runtime import Counters, Inbox, RosterFollower, StopFlag, message_window
 from gcf_mesh.recording.live import Address, LiveView
 from gcf_mesh.recording.recorder import Recorder
-from gcf_mesh.scenario import RunSpec, formations_in_force
+from gcf_mesh.scenario import RunSpec, Scenario, formations_in_force
 from gcf_mesh.transport import Transport
 
 __all__ = ["Viewer", "view_session"]
 
 STATUS_PERIOD = 5.0  # s wall between the viewer's status lines
+
+RUN_SILENCE = 5.0
+"""s wall without a roster (the supervisor re-sends its own every second, ``ROSTER_PERIOD``)
+after which the run is taken for gone: five re-sends missed, more than
+:data:`~gcf_mesh.nodes.runtime.ROSTER_FORGET` (after which nodes stop believing a version)."""
 
 
 class _Liveliness:
@@ -61,10 +78,18 @@ def spec_of(roster: Roster, run: str) -> RunSpec:
 class Viewer:
     """Measures a running mesh from what it publishes and writes it to ``recorder``."""
 
-    def __init__(self, transport: Transport, run: str, roster: Roster, recorder: Recorder):
+    def __init__(
+        self,
+        transport: Transport,
+        run: str,
+        roster: Roster,
+        recorder: Recorder,
+        wall: float | None = None,
+    ) -> None:
+        """Measure run ``run`` from its ``roster`` (which arrived at ``wall`` [s])."""
+        wall = time.time() if wall is None else wall
         self.t, self.run, self.rec = transport, run, recorder
         self.s = spec_of(roster, run)
-        self.version = roster.version
         self.start_wall, self.time_scale = roster.start_wall, roster.time_scale
         self.meter = law_of(self.s).meter(self.s, False)
         self.members = formation(self.s)
@@ -75,7 +100,18 @@ class Viewer:
         self.window = message_window(self.s)
         self.counters = Counters()
         self.inbox = Inbox(self.counters)
+        # Later rosters, followed as a robot follows them (realtime: a lockstep run's
+        # membership is fixed, it has no changes to follow).
+        self.follower: RosterFollower | None = None
+        base = formation(parse_scenario(roster.scenario, f"<roster of {run}>"))
+        if base is not None and self.s.clock.mode == "realtime":
+            self.follower = RosterFollower(base, self.counters)
+            self.follower.start_at(roster.version, wall)
+        self.version = roster.version  # of the membership measured now
+        self.last_roster = wall  # wall time the newest roster arrived
+        self.newest = 0  # the newest tick of an admissible pose
         self.alive: set[str] = set()
+        self.seen_supervisor = False  # its token was seen
         self.first_tick: int | None = None
         self.converged_at: float | None = None
         self.stopped = False
@@ -91,8 +127,10 @@ class Viewer:
             keys.alive_all(run), lambda key, alive: self.inbox.push(key, _Liveliness(alive))
         )
 
-    def _clock_tick(self) -> int:
-        return int(max(0.0, time.time() - self.start_wall) * self.time_scale / self.s.dt)
+    def _clock_tick(self, wall: float | None = None) -> int:
+        """The run's control tick at ``wall`` [s] (default: now), 0 before the start."""
+        wall = time.time() if wall is None else wall
+        return math.floor(max(0.0, wall - self.start_wall) * self.time_scale / self.s.dt)
 
     def _admissible(self, key: str, msg: PlantPose | VelocityCommand | RobotState) -> bool:
         """What a node of this run could have sent (as the supervisor checks it)."""
@@ -116,6 +154,7 @@ class Viewer:
             elif isinstance(msg, PlantPose):
                 if self.first_tick is None:  # measure from the first tick seen
                     self.first_tick = self.meter.next_tick = max(self.meter.next_tick, msg.tick)
+                self.newest = max(self.newest, msg.tick)
                 self.meter.add_pose(msg.tick, msg.robot_id, msg.pose)
                 rec.pose(msg, wall)
             elif isinstance(msg, VelocityCommand):
@@ -128,35 +167,39 @@ class Viewer:
             if msg.node == key.rsplit("/", 1)[-1]:
                 rec.link_report(msg, wall)
         elif isinstance(msg, Roster):
-            self._roster(msg, wall)
+            self.last_roster = wall
+            if self.follower is not None:
+                self.follower.offer(msg, self._clock_tick(wall), wall)
         elif isinstance(msg, Control):
             self.stopped = self.stopped or msg.command == "stop"
             rec.event("started" if msg.command == "start" else "stopped", wall, self.meter.last_t)
 
-    def _roster(self, msg: Roster, wall: float) -> None:
-        """A newer membership: measured from its effective tick; joins and leaves recorded."""
-        if msg.version <= self.version:
+    def follow(self, tick: int, wall: float | None = None) -> None:
+        """Measure each membership change whose tick has come by ``tick`` from its own
+        effective tick (call before measuring, with a tick no earlier than any pose taken);
+        joins and leaves go to the recording."""
+        if self.follower is None:
             return
-        try:
-            after = spec_of(msg, self.run)
-        except ValueError:
-            self.counters.malformed += 1
+        wall = time.time() if wall is None else wall
+        for at, version, after in self.follower.due_changes(tick):
+            self._become(at, version, after, wall)
+
+    def _become(self, at: int, version: int, after: Scenario, wall: float) -> None:
+        before = self.members
+        self.version = version
+        if before is not None and encode_members(before) == encode_members(after):
+            return  # the same membership again (a re-send after a forgotten version)
+        self.meter.change(at, after)
+        self.members = after
+        if before is None:
             return
-        self.version = msg.version
-        self.meter.change(msg.effective_tick, after)
-        before, now = self.members, formation(after)
-        if before is None or now is None:
-            return
-        self.members = now
-        members = encode_members(now)
-        for kind, rid, s in [("join", r, now) for r in now.ids] + [
+        members = encode_members(after)
+        for kind, rid, s in [("join", r, after) for r in after.ids] + [
             ("leave", r, before) for r in before.ids
         ]:
-            if (rid in before.ids) != (rid in now.ids):
+            if (rid in before.ids) != (rid in after.ids):
                 group = s.group_of(rid).name
-                self.rec.membership(
-                    kind, rid, msg.effective_tick, msg.version, members, wall, group
-                )
+                self.rec.membership(kind, rid, at, version, members, wall, group)
 
     def measure(self) -> None:
         """Measure every tick that is ready; convergence changes go to the events."""
@@ -172,45 +215,71 @@ class Viewer:
                 kind = "converged" if overall is not None else "formation_lost"
                 self.rec.event(kind, time.time(), row.t, None, {"convergence_time": overall})
 
-    def run_until_done(self, stop: StopFlag, status: Callable[[str], None]) -> None:
-        """Until the supervisor's token goes (after it was seen) or ``stop``."""
-        seen_supervisor = False
+    def run_until_done(self, stop: StopFlag, status: Callable[[str], None]) -> str | None:
+        """Until the run ends or is gone, or ``stop``: None if it ended or ``stop`` was
+        set, else why the run is taken for gone (module docstring)."""
         last_status = time.time()
         while not stop.is_set():
             for key, msg, wall in self.inbox.drain():
                 self.handle(key, msg, wall)
+            # Poses taken so far are of ticks up to the clock's (or, from a host whose
+            # clock is ahead, the newest admissible one): changes due by then come first.
+            self.follow(max(self._clock_tick(), self.newest))
             self.measure()
             self.rec.flush_if_due()
-            seen_supervisor = seen_supervisor or "supervisor" in self.alive
-            if seen_supervisor and "supervisor" not in self.alive:
-                return
+            over, gone = self.over(time.time())
+            if over:
+                return gone
             if time.time() - last_status >= STATUS_PERIOD:
                 status(self.status())
                 last_status = time.time()
             self.inbox.wait(0.05)
+        return None
+
+    def over(self, now: float) -> tuple[bool, str | None]:
+        """Whether the run is over at wall time ``now`` [s], and if it is gone rather than
+        ended, why (see the module docstring)."""
+        self.seen_supervisor = self.seen_supervisor or "supervisor" in self.alive
+        token_gone = self.seen_supervisor and "supervisor" not in self.alive
+        if self.stopped and token_gone:
+            return True, None  # the run ended
+        if now - self.last_roster <= RUN_SILENCE:
+            return False, None  # a token that went while rosters come was not the supervisor's
+        if self.stopped:
+            return True, None  # it ended; its supervisor is slow to go
+        token = "its supervisor's token went, " if token_gone else ""
+        return True, (
+            f"run {self.run} is gone: {token}no roster for {RUN_SILENCE:g} s and no stop "
+            "(its supervisor or the router died, or the way to them broke)"
+        )
 
     def status(self) -> str:
         live = self.rec.live.stats() if self.rec.live is not None else {}
-        measured = len(self.meter.times)
+        measured, c = len(self.meter.times), self.counters
         return (
             f"run {self.run}: t {self.meter.last_t:.2f} s, {measured} ticks measured here, "
-            f"{live.get('clients', 0)} Foxglove clients, {live.get('logged', 0)} messages served"
+            f"{live.get('clients', 0)} Foxglove clients, {live.get('logged', 0)} messages "
+            f"served; dropped {c.malformed} malformed, {c.out_of_window} out of window, "
+            f"{self.rejected} inadmissible"
         )
 
 
-def _first_roster(transport: Transport, run: str, stop: StopFlag, timeout: float) -> Roster | str:
-    """The run's first roster that describes a run, or why there is none."""
+def _first_roster(
+    transport: Transport, run: str, stop: StopFlag, timeout: float
+) -> tuple[Roster, float] | str:
+    """The run's first roster that describes a run and when it arrived, or why there is
+    none."""
     inbox = Inbox(Counters())
     sub = transport.subscribe(keys.roster(run), inbox.callback(Roster))
     deadline = time.time() + timeout
     try:
         while not stop.is_set() and time.time() < deadline:
-            for _, msg, _ in inbox.drain():
+            for _, msg, wall in inbox.drain():
                 try:
                     spec_of(msg, run)
                 except ValueError:
                     continue  # not a roster of a run (a forgery): the real one comes
-                return msg
+                return msg, wall
             inbox.wait(0.1)
     finally:
         sub.close()
@@ -235,12 +304,13 @@ def view_session(
     if transport is None:
         return EXIT_RUNTIME
     try:
-        roster = _first_roster(transport, run, stop, timeout)
+        first = _first_roster(transport, run, stop, timeout)
         if stop.is_set():
             return EXIT_INTERRUPTED
-        if isinstance(roster, str):
-            echo(f"gcf-mesh view: error: {roster}")
+        if isinstance(first, str):
+            echo(f"gcf-mesh view: error: {first}")
             return EXIT_RUNTIME
+        roster, wall = first
         try:
             live = LiveView(address, run)
         except OSError as exc:
@@ -248,15 +318,23 @@ def view_session(
             return EXIT_RUNTIME
         recorder = Recorder(None, spec_of(roster, run), run, live=live)
         try:
-            viewer = Viewer(transport, run, roster, recorder)
+            viewer = Viewer(transport, run, roster, recorder, wall)
             echo(
                 f"viewing run {run} ({len(viewer.s.ids)} robots, {viewer.s.clock.mode}): open "
                 f"{live.address.url} in Foxglove (Open connection > Foxglove WebSocket)"
             )
-            viewer.run_until_done(stop, echo)
-            echo(viewer.status() + (" (interrupted)" if stop.is_set() else "; the run ended"))
+            gone = viewer.run_until_done(stop, echo)
+            if stop.is_set():
+                echo(viewer.status() + " (interrupted)")
+            elif gone is not None:
+                echo(viewer.status())
+                echo(f"gcf-mesh view: error: {gone}")
+            else:
+                echo(viewer.status() + "; the run ended")
         finally:
             recorder.close()
-        return EXIT_INTERRUPTED if stop.is_set() else EXIT_CONVERGED
+        if stop.is_set():
+            return EXIT_INTERRUPTED
+        return EXIT_RUNTIME if gone is not None else EXIT_CONVERGED
     finally:
         transport.close()

@@ -1,0 +1,165 @@
+"""``gcf-mesh view``'s viewer (``gcf_mesh.nodes.viewer``) on an in-memory bus: it follows the
+supervisor's roster as a robot does (forged versions and far-off ticks do not take it over),
+and it tells a run that ended from one that is gone."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import msgpack
+
+from gcf_mesh import keys
+from gcf_mesh.laws import load_scenario
+from gcf_mesh.membership import encode_members, plan_join, plan_leave
+from gcf_mesh.messages import Control, PlantPose, Roster, encode
+from gcf_mesh.nodes.runtime import ROSTER_FORGET
+from gcf_mesh.nodes.viewer import RUN_SILENCE, Viewer
+from gcf_mesh.recording.recorder import Recorder
+from gcf_mesh.scenario import Scenario
+from gcf_mesh.transport import MemoryBus, MemoryTransport
+
+FIG12 = Path(__file__).resolve().parents[2] / "configs" / "fig12_grouped.yaml"
+RUN = "r"
+START = 1_000.0  # wall time of the run's time zero [s]
+ROSTER = keys.roster(RUN)
+
+
+def _roster(s: Scenario, version: int, tick: int) -> Roster:
+    return Roster(
+        version=version,
+        effective_tick=tick,
+        start_wall=START,
+        time_scale=1.0,
+        scenario=s.text,
+        members=encode_members(s),
+        replies={},
+    )
+
+
+def _tick(t: float, s: Scenario) -> int:
+    return round(t / s.dt)
+
+
+def _viewer(s: Scenario) -> Viewer:
+    """A viewer that attached with the run's first roster, at its start."""
+    assert s.clock.mode == "realtime"
+    return Viewer(
+        MemoryTransport(MemoryBus()), RUN, _roster(s, 0, 0), Recorder(None, s, RUN), START
+    )
+
+
+def _at(v: Viewer, msg: Roster, t: float) -> None:
+    """``msg`` arrives at run time ``t`` [s], and the viewer's loop goes round once."""
+    v.handle(ROSTER, msg, START + t)
+    v.follow(_tick(t, v.s), START + t)
+
+
+def _measure_tick(v: Viewer, s: Scenario, tick: int) -> None:
+    """Every member of ``s`` has its pose at ``tick``; the viewer measures it."""
+    for rid in s.ids:
+        x, y = s.slots[rid]
+        pose = PlantPose(
+            robot_id=rid, seq=tick, tick=tick, stamp=tick * s.dt, wall=START + tick * s.dt,
+            pose=(x, y, 0.0),
+        )  # fmt: skip
+        v.handle(keys.plant_pose(RUN, rid), pose, START + tick * s.dt)
+    v.follow(tick)
+    v.measure()
+
+
+def test_a_forged_roster_version_gives_way_to_the_supervisors_later_change() -> None:
+    s = load_scenario(FIG12)
+    v = _viewer(s)
+    joined = plan_join(s)
+    # Anyone on a mesh without --users: the run's own membership under version 2^31 ...
+    _at(v, _roster(s, 2**31, 0), 2.0)
+    assert v.members is not None and v.members.ids == s.ids
+    # ... then the supervisor admits a robot (version 1, effective at 3.5 s) and re-sends
+    # its roster every second. Like every robot, the viewer believes 2^31 while it is fresh,
+    t_join = _tick(3.5, s)
+    for t in (3.0, 4.0, 5.0):
+        _at(v, _roster(joined.scenario, 1, t_join), t)
+        assert v.members.ids == s.ids, t
+    # ... and takes the supervisor's once 2^31 was not re-sent for ROSTER_FORGET.
+    _at(v, _roster(joined.scenario, 1, t_join), 2.0 + ROSTER_FORGET + 0.5)
+    assert v.members.ids == joined.scenario.ids
+    assert v.meter.expects(joined.robot_id)
+    _measure_tick(v, joined.scenario, _tick(6.5, s))
+    assert joined.robot_id in v.meter.last_errors  # measured with the newcomer
+    # Its later changes are followed as ever: the robot leaves again.
+    left = plan_leave(joined.scenario, joined.robot_id)
+    _at(v, _roster(left, 2, _tick(7.5, s)), 7.0)
+    assert v.members.ids == joined.scenario.ids  # not before its tick
+    v.follow(_tick(7.5, s))
+    assert v.members.ids == left.ids
+    assert v.counters.malformed == 0 and v.counters.out_of_window == 0
+
+
+def test_a_roster_effective_far_ahead_is_dropped_counted_and_changes_nothing() -> None:
+    s = load_scenario(FIG12)
+    v = _viewer(s)
+    joined = plan_join(s)
+    far = _roster(joined.scenario, 1, 2**31 - 1)  # the largest tick the wire carries
+    _at(v, far, 2.0)
+    v.follow(2**31 - 1)  # even were the run's clock there: it was never taken
+    assert v.counters.out_of_window == 1
+    assert v.members is not None and v.members.ids == s.ids
+    assert not v.meter.expects(joined.robot_id)
+    # One beyond what the wire carries (2^40) does not decode: malformed.
+    raw = msgpack.unpackb(encode(far))
+    raw["effective_tick"] = 2**40
+    v.inbox.callback(Roster)(ROSTER, msgpack.packb(raw, use_bin_type=True))
+    assert v.counters.malformed == 1 and not list(v.inbox.drain())
+    # The supervisor's own change, of the same version, is not locked out by either.
+    _at(v, _roster(joined.scenario, 1, _tick(2.5, s)), 2.1)
+    v.follow(_tick(2.5, s))
+    assert v.members.ids == joined.scenario.ids
+    assert "1 malformed, 1 out of window" in v.status()
+
+
+def test_changes_due_at_once_are_each_measured_from_their_own_tick() -> None:
+    s = load_scenario(FIG12)
+    v = _viewer(s)
+    one = plan_join(s)
+    two = plan_join(one.scenario)
+    _at(v, _roster(one.scenario, 1, _tick(2.5, s)), 2.0)
+    _at(v, _roster(two.scenario, 2, _tick(2.7, s)), 2.1)
+    v.follow(_tick(3.0, s))  # a loop that came round late: both are due
+    assert [at for at, _ in v.meter._changes] == [_tick(2.5, s), _tick(2.7, s)]
+    _measure_tick(v, one.scenario, _tick(2.6, s))
+    assert one.robot_id in v.meter.last_errors and two.robot_id not in v.meter.last_errors
+
+
+def test_the_run_ends_with_its_stop_and_is_gone_without_one() -> None:
+    s = load_scenario(FIG12)
+    sup = keys.alive_supervisor(RUN)
+    v = _viewer(s)
+    v.handle(sup, _token(True), START)
+    assert v.over(START + 1.0) == (False, None)
+    # A token of the supervisor's name that goes while rosters keep coming (a forged one
+    # withdrawn, on a mesh without --users) does not end the view.
+    v.handle(sup, _token(False), START + 2.0)
+    _at(v, _roster(s, 0, 0), 3.0)
+    assert v.over(START + 3.0 + RUN_SILENCE - 0.5) == (False, None)
+    # No roster for RUN_SILENCE and no stop: gone (the router or the supervisor died).
+    over, gone = v.over(START + 3.0 + RUN_SILENCE + 0.5)
+    assert over and gone is not None and f"run {RUN} is gone" in gone, gone
+    assert "token went" in gone
+    # With the run's stop heard, the token going is the run's end ...
+    v = _viewer(s)
+    v.handle(sup, _token(True), START)
+    _at(v, _roster(s, 0, 0), 8.5)
+    v.handle(keys.control(RUN), Control(command="stop", stamp=9.0, wall=START + 9.0), START + 9.0)
+    assert v.over(START + 9.1) == (False, None)
+    v.handle(sup, _token(False), START + 9.6)
+    assert v.over(START + 9.6) == (True, None)
+    # ... and so is silence after it (a supervisor slow to go).
+    v = _viewer(s)
+    v.handle(keys.control(RUN), Control(command="stop", stamp=9.0, wall=START + 9.0), START + 9.0)
+    assert v.over(START + RUN_SILENCE + 1.0) == (True, None)
+
+
+def _token(alive: bool) -> object:
+    from gcf_mesh.nodes.viewer import _Liveliness
+
+    return _Liveliness(alive)
