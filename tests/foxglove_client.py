@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import json
 import struct
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -106,3 +108,52 @@ class FoxgloveClient:
 
     def close(self) -> None:
         self.ws.close()
+
+
+class Collector(threading.Thread):
+    """A client read in a thread of its own until the server closes the connection (or
+    :meth:`stop`): it subscribes to every channel whose topic ``wanted`` accepts as soon as
+    it is advertised (a robot that joins mid-run advertises its topics then), and keeps
+    every message. Read :attr:`client`'s messages once the thread has ended."""
+
+    def __init__(self, url: str, wanted: Callable[[str], bool], timeout: float = 60.0) -> None:
+        super().__init__(daemon=True)
+        self.url, self.wanted, self.timeout = url, wanted, timeout
+        self.client: FoxgloveClient | None = None
+        self.error: BaseException | None = None
+        self._stop = threading.Event()
+        self._first = threading.Event()
+
+    def run(self) -> None:
+        try:
+            self.client = client = FoxgloveClient.open(self.url, self.timeout)
+            subscribed: set[str] = set()
+            while not self._stop.is_set():
+                if not client.pump(0.2):
+                    return
+                new = [t for t in client.channels if t not in subscribed and self.wanted(t)]
+                if new:
+                    client.subscribe(*new)
+                    subscribed.update(new)
+                if client.messages:
+                    self._first.set()
+            client.close()
+        except BaseException as exc:  # handed to the test, which asserts on it
+            self.error = exc
+        finally:
+            self._first.set()
+
+    def wait_for_messages(self, timeout: float) -> None:
+        """Until the first wanted message arrived (the viewer serves); fail if it never did."""
+        self._first.wait(timeout)
+        if self.error is not None:
+            raise AssertionError(f"the Foxglove client failed: {self.error!r}")
+        if self.client is None or not self.client.messages:
+            raise AssertionError(f"nothing served at {self.url} within {timeout:g} s")
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.join(10.0)
+
+    def messages(self) -> list[Message]:
+        return [] if self.client is None else list(self.client.messages)

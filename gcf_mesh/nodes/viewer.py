@@ -4,7 +4,8 @@ any machine that reaches its router, with no change to the running supervisor.
 The viewer is a Zenoh client of the mesh's router (with the credentials a robot or an
 operator has on a ``--users`` mesh: they may read everything under ``gcf/``; it publishes
 nothing). It takes the run's scenario and membership from the supervisor's roster (re-sent
-every second, so a viewer may come at any time) and follows later rosters as the robots do
+every second, so a viewer may come at any time; a description not re-sent for
+``FIRST_SPAN`` is not believed: :class:`FirstRoster`) and follows later rosters as the robots do
 (:class:`~gcf_mesh.nodes.runtime.RosterFollower`: an absurd version is believed only while it
 is re-sent, an effective tick too far ahead is dropped and counted, each change is measured
 from its effective tick), subscribes to the plant's poses, the
@@ -51,9 +52,13 @@ from gcf_mesh.recording.recorder import Recorder
 from gcf_mesh.scenario import RunSpec, Scenario, formations_in_force
 from gcf_mesh.transport import Transport
 
-__all__ = ["Viewer", "view_session"]
+__all__ = ["FirstRoster", "Viewer", "view_session"]
 
 STATUS_PERIOD = 5.0  # s wall between the viewer's status lines
+
+FIRST_SPAN = 0.8
+"""s wall a run's description must have been heard for before a viewer starts from it
+(:class:`FirstRoster`; the supervisor re-sends its roster every second)."""
 
 RUN_SILENCE = 5.0
 """s wall without a roster (the supervisor re-sends its own every second, ``ROSTER_PERIOD``)
@@ -121,11 +126,16 @@ class Viewer:
         subscribe(keys.robot_all_cmds(run), self.inbox.callback(VelocityCommand))
         subscribe(keys.robot_all_states(run), self.inbox.callback(RobotState))
         subscribe(keys.link_stats_all(run), self.inbox.callback(LinkReport))
-        subscribe(keys.roster(run), self.inbox.callback(Roster))
+        subscribe(keys.roster(run), self.inbox.callback(Roster, self._heard))
         subscribe(keys.control(run), self.inbox.callback(Control))
         transport.watch_liveliness(
             keys.alive_all(run), lambda key, alive: self.inbox.push(key, _Liveliness(alive))
         )
+
+    def _heard(self, msg: Roster, wall: float) -> None:
+        """A roster arrived at ``wall``: called on the transport's thread too, so that a
+        viewer whose loop fell behind its inbox does not take the run for silent."""
+        self.last_roster = max(self.last_roster, wall)
 
     def _clock_tick(self, wall: float | None = None) -> int:
         """The run's control tick at ``wall`` [s] (default: now), 0 before the start."""
@@ -167,7 +177,7 @@ class Viewer:
             if msg.node == key.rsplit("/", 1)[-1]:
                 rec.link_report(msg, wall)
         elif isinstance(msg, Roster):
-            self.last_roster = wall
+            self._heard(msg, wall)
             if self.follower is not None:
                 self.follower.offer(msg, self._clock_tick(wall), wall)
         elif isinstance(msg, Control):
@@ -264,22 +274,49 @@ class Viewer:
         )
 
 
+class FirstRoster:
+    """Picks the roster a viewer starts from: the first that describes a run (its scenario
+    parses) whose description (scenario, start, time scale) has been heard for
+    :data:`FIRST_SPAN`. The supervisor re-sends its roster every second; a burst of forged
+    rosters that stops is never attached to (one that goes on is, as by every node: on a
+    mesh without ``--users`` anyone may speak for the run). Its version is then followed as
+    any roster's (a version that is not re-sent is forgotten)."""
+
+    KEPT = 16  # descriptions remembered at most (a flood of them holds bounded memory)
+
+    def __init__(self, run: str) -> None:
+        self.run = run
+        self._first: dict[tuple[float, float, str], float | None] = {}  # None: not a run
+
+    def offer(self, msg: Roster, wall: float) -> Roster | None:
+        """``msg``, arrived at ``wall`` [s], if it is the one to start from, else None."""
+        key = (msg.start_wall, msg.time_scale, msg.scenario)
+        if key not in self._first:
+            try:
+                spec_of(msg, self.run)
+                self._first[key] = wall
+            except ValueError:
+                self._first[key] = None  # not a roster of a run (a forgery)
+            while len(self._first) > self.KEPT:
+                del self._first[next(iter(self._first))]  # the oldest (dicts keep order)
+        first = self._first.get(key)
+        return msg if first is not None and wall - first >= FIRST_SPAN else None
+
+
 def _first_roster(
     transport: Transport, run: str, stop: StopFlag, timeout: float
 ) -> tuple[Roster, float] | str:
-    """The run's first roster that describes a run and when it arrived, or why there is
-    none."""
+    """The run's roster to start from (:class:`FirstRoster`) and when it arrived, or why
+    there is none."""
     inbox = Inbox(Counters())
     sub = transport.subscribe(keys.roster(run), inbox.callback(Roster))
+    picker = FirstRoster(run)
     deadline = time.time() + timeout
     try:
         while not stop.is_set() and time.time() < deadline:
             for _, msg, wall in inbox.drain():
-                try:
-                    spec_of(msg, run)
-                except ValueError:
-                    continue  # not a roster of a run (a forgery): the real one comes
-                return msg, wall
+                if picker.offer(msg, wall) is not None:
+                    return msg, wall
             inbox.wait(0.1)
     finally:
         sub.close()

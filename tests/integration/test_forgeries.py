@@ -7,7 +7,9 @@ each is refused and counted by the node it was aimed at, or bounded, and the run
 * states and poses with tick 2^40 and 2^31 - 1;
 * rosters with an absurd version or effective tick, then a real robot joining (its roster
   must still be followed), then a flood of join requests (what the robots and the plant
-  took for the phantoms must be released when they are abandoned).
+  took for the phantoms must be released when they are abandoned); a ``gcf-mesh view``
+  attached all along must follow the supervisor's membership as the robots do, and measure
+  what the supervisor measured.
 
 One mesh per scenario (module-scoped), several tests reading what it did.
 """
@@ -18,7 +20,9 @@ import contextlib
 import dataclasses
 import math
 import os
+import re
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -46,6 +50,7 @@ from gcf_mesh.messages import (
 from gcf_mesh.recording.reader import read_recording
 from gcf_mesh.scenario import Scenario
 from gcf_mesh.transport.zenoh_transport import ZenohTransport
+from tests.foxglove_client import Collector
 from tests.integration.conftest import (
     Up,
     group_alive,
@@ -277,6 +282,23 @@ def _threads(pid: int) -> int:
     return len(os.listdir(f"/proc/{pid}/task"))
 
 
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _spawn(*args: str) -> subprocess.Popen[str]:
+    """``gcf-mesh ARGS`` in a session of its own."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "gcf_mesh", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
 @pytest.fixture(scope="module")
 def membership(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     tmp = tmp_path_factory.mktemp("membership")
@@ -290,50 +312,42 @@ def membership(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, A
     s = load_scenario(path)
     u = _launch(tmp, path, "rosters")
     joiner: subprocess.Popen[str] | None = None
+    viewer: subprocess.Popen[str] | None = None
+    collector: Collector | None = None
     try:
         mesh = u.mesh()
         run, endpoint = mesh["run"], mesh["endpoint"]
+        # A viewer attached from the start (it waits for the first roster), read by a
+        # Foxglove client that takes every e_f, a newcomer's too.
+        port = _free_port()
+        viewer = _spawn("view", run, "--connect", endpoint, "--foxglove", f"127.0.0.1:{port}")
+        collector = Collector(f"ws://127.0.0.1:{port}", lambda topic: topic.endswith("/e_f"))
+        collector.start()
         client = ZenohTransport.connect([endpoint])
         try:
             reports = Reports(client, run)
             start_wall = run_started(u)
+            collector.wait_for_messages(timeout=40)  # the viewer measures before the forgeries
             sleep_until(start_wall + 2.0)
             # Rosters no supervisor sends: the current membership under an absurd version
-            # (it would lock out every later roster), and one effective at 2^31 - 1.
+            # (it would lock out every later roster), one effective at 2^31 - 1, and one
+            # effective at 2^40 (raw msgpack: more than the wire carries).
             roster = client.publisher(keys.roster(run), command=True)
             for n in range(10):
-                for version, tick in ((2**40 + n, 0), (2**41 + n, FAR)):
-                    roster.put(
-                        encode(
-                            Roster(
-                                version=version,
-                                effective_tick=tick,
-                                start_wall=start_wall,
-                                time_scale=1.0,
-                                scenario=s.text,
-                                members=encode_members(s),
-                                replies={},
-                            )
-                        )
+                for version, tick in ((2**40 + n, 0), (2**41 + n, FAR), (2**42 + n, 0)):
+                    msg = Roster(
+                        version=version,
+                        effective_tick=tick,
+                        start_wall=start_wall,
+                        time_scale=1.0,
+                        scenario=s.text,
+                        members=encode_members(s),
+                        replies={},
                     )
+                    roster.put(_raw(msg, effective_tick=2**40) if version > 2**42 else encode(msg))
                 time.sleep(0.05)
             # A real robot joins: every node must follow the supervisor's roster for it.
-            joiner = subprocess.Popen(
-                [
-                    sys.executable,
-                    "-m",
-                    "gcf_mesh",
-                    "robot",
-                    "--connect",
-                    mesh["join_endpoints"][0],
-                    "--run",
-                    run,
-                ],
-                stdout=subprocess.PIPE,
-                stderr=subprocess.PIPE,
-                text=True,
-                start_new_session=True,
-            )
+            joiner = _spawn("robot", "--connect", mesh["join_endpoints"][0], "--run", run)
             sleep_until(start_wall + 12.0)  # joined and settled; phantoms next
             pids = {
                 name: pid
@@ -355,6 +369,8 @@ def membership(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, A
             rc, summary, err = u.finish()
         finally:
             client.close()
+        _, view_err = viewer.communicate(timeout=30)  # it ends with the run
+        collector.join(10.0)
         yield {
             "rc": rc,
             "summary": summary,
@@ -364,10 +380,14 @@ def membership(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, A
             "during": during,
             "after": after,
             "s": s,
+            "view": {"rc": viewer.returncode, "err": view_err, "got": collector.messages()},
         }
     finally:
-        if joiner is not None:
-            _end(joiner)
+        if collector is not None:
+            collector.stop()
+        for proc in (joiner, viewer):
+            if proc is not None:
+                _end(proc)
         _end(u.proc)
 
 
@@ -399,3 +419,39 @@ def test_phantoms_leave_nothing_behind_in_the_robots_and_the_plant(
     # ... and once it is gone they have let go again.
     grew = {n: (before[n], after[n]) for n in before if after[n] > before[n] + 2}
     assert not grew, (grew, during)
+
+
+def test_a_viewer_follows_the_supervisors_membership_through_the_forgeries(
+    membership: dict[str, Any],
+) -> None:
+    view, summary = membership["view"], membership["summary"]
+    assert summary is not None
+    assert view["rc"] == 0 and "the run ended" in view["err"], view["err"]
+    # It dropped and counted what the robots did: the rosters effective at 2^31 - 1 (out
+    # of window) and at 2^40 (malformed).
+    found = re.findall(r"dropped (\d+) malformed, (\d+) out of window", view["err"])
+    assert found, view["err"]
+    malformed, out_of_window = (int(n) for n in found[-1])
+    assert malformed >= 10 and out_of_window >= 10, found[-1]
+    # It followed the supervisor's later changes (the join after the forged 2^40 version,
+    # the phantoms' admissions and abandonments): from the settled run on (12 s), its e_f
+    # is the supervisor's, tick for tick, for every robot, the newcomer's too.
+    (rid,) = [int(r) for r in summary["joins"]]
+    rec = read_recording(summary["recording"], topics={"/robot_*/e_f"}).messages
+    recorded = {
+        (topic, m["tick"]): m["e_f"]
+        for topic, messages in rec.items()
+        if topic.endswith("/e_f")
+        for m in messages
+        if m["t"] >= 12.0
+    }
+    got: dict[tuple[str, int], float] = {}
+    for m in view["got"]:
+        doc = m.json()
+        if (m.topic, doc["tick"]) in recorded:
+            got[m.topic, doc["tick"]] = doc["e_f"]
+    assert len([k for k in got if k[0] == f"/robot_{rid}/e_f"]) > 100, sorted({k[0] for k in got})
+    assert {k[0] for k in got} == {k[0] for k in recorded}
+    assert len(got) > 0.9 * len(recorded), (len(got), len(recorded))
+    wrong = {k: (v, recorded[k]) for k, v in got.items() if abs(v - recorded[k]) > 1e-9}
+    assert not wrong, sorted(wrong.items())[:5]

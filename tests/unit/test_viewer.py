@@ -13,15 +13,21 @@ from gcf_mesh.laws import load_scenario
 from gcf_mesh.membership import encode_members, plan_join, plan_leave
 from gcf_mesh.messages import Control, PlantPose, Roster, encode
 from gcf_mesh.nodes.runtime import ROSTER_FORGET
-from gcf_mesh.nodes.viewer import RUN_SILENCE, Viewer
+from gcf_mesh.nodes.viewer import RUN_SILENCE, FirstRoster, Viewer
 from gcf_mesh.recording.recorder import Recorder
-from gcf_mesh.scenario import Scenario
+from gcf_mesh.scenario import RunSpec, Scenario
 from gcf_mesh.transport import MemoryBus, MemoryTransport
 
 FIG12 = Path(__file__).resolve().parents[2] / "configs" / "fig12_grouped.yaml"
 RUN = "r"
 START = 1_000.0  # wall time of the run's time zero [s]
 ROSTER = keys.roster(RUN)
+
+
+def _fig12() -> Scenario:
+    s = load_scenario(FIG12)
+    assert isinstance(s, Scenario) and s.clock.mode == "realtime"
+    return s
 
 
 def _roster(s: Scenario, version: int, tick: int) -> Roster:
@@ -36,13 +42,12 @@ def _roster(s: Scenario, version: int, tick: int) -> Roster:
     )
 
 
-def _tick(t: float, s: Scenario) -> int:
+def _tick(t: float, s: RunSpec) -> int:
     return round(t / s.dt)
 
 
 def _viewer(s: Scenario) -> Viewer:
     """A viewer that attached with the run's first roster, at its start."""
-    assert s.clock.mode == "realtime"
     return Viewer(
         MemoryTransport(MemoryBus()), RUN, _roster(s, 0, 0), Recorder(None, s, RUN), START
     )
@@ -68,7 +73,7 @@ def _measure_tick(v: Viewer, s: Scenario, tick: int) -> None:
 
 
 def test_a_forged_roster_version_gives_way_to_the_supervisors_later_change() -> None:
-    s = load_scenario(FIG12)
+    s = _fig12()
     v = _viewer(s)
     joined = plan_join(s)
     # Anyone on a mesh without --users: the run's own membership under version 2^31 ...
@@ -96,7 +101,7 @@ def test_a_forged_roster_version_gives_way_to_the_supervisors_later_change() -> 
 
 
 def test_a_roster_effective_far_ahead_is_dropped_counted_and_changes_nothing() -> None:
-    s = load_scenario(FIG12)
+    s = _fig12()
     v = _viewer(s)
     joined = plan_join(s)
     far = _roster(joined.scenario, 1, 2**31 - 1)  # the largest tick the wire carries
@@ -118,7 +123,7 @@ def test_a_roster_effective_far_ahead_is_dropped_counted_and_changes_nothing() -
 
 
 def test_changes_due_at_once_are_each_measured_from_their_own_tick() -> None:
-    s = load_scenario(FIG12)
+    s = _fig12()
     v = _viewer(s)
     one = plan_join(s)
     two = plan_join(one.scenario)
@@ -131,7 +136,7 @@ def test_changes_due_at_once_are_each_measured_from_their_own_tick() -> None:
 
 
 def test_the_run_ends_with_its_stop_and_is_gone_without_one() -> None:
-    s = load_scenario(FIG12)
+    s = _fig12()
     sup = keys.alive_supervisor(RUN)
     v = _viewer(s)
     v.handle(sup, _token(True), START)
@@ -157,6 +162,24 @@ def test_the_run_ends_with_its_stop_and_is_gone_without_one() -> None:
     v = _viewer(s)
     v.handle(keys.control(RUN), Control(command="stop", stamp=9.0, wall=START + 9.0), START + 9.0)
     assert v.over(START + RUN_SILENCE + 1.0) == (True, None)
+
+
+def test_a_viewer_starts_from_a_run_description_that_is_re_sent_not_from_a_burst() -> None:
+    import dataclasses
+
+    s = _fig12()
+    real = _roster(s, 0, 0)
+    fake = dataclasses.replace(real, start_wall=START + 500.0)  # another run's clock
+    picker = FirstRoster(RUN)
+    for n in range(10):  # a burst of forgeries, 0.5 s long, that stops
+        assert picker.offer(fake, START + 0.05 * n) is None
+    assert picker.offer(dataclasses.replace(real, scenario="not: [a, scenario"), START) is None
+    assert picker.offer(real, START + 0.2) is None  # the supervisor's first ...
+    assert picker.offer(real, START + 1.2) is real  # ... and its re-send, a second later
+    # Bounded: a flood of descriptions forgets the oldest.
+    for n in range(3 * FirstRoster.KEPT):
+        picker.offer(dataclasses.replace(fake, start_wall=START + n), START + 2.0)
+    assert len(picker._first) <= FirstRoster.KEPT
 
 
 def _token(alive: bool) -> object:
