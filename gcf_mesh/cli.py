@@ -1308,9 +1308,10 @@ def view(
     router: the recording's topics, measured here from what the mesh publishes.
 
     On a mesh with --users, log in as a robot-N or operator-NAME user (they may read
-    everything; the viewer publishes nothing). Exit 0 when the run ended, 2 on bad
-    arguments, 3 if no such run answered, the router refused the session or the port is
-    taken, 130 if interrupted.
+    everything; the viewer publishes nothing). Exit 0 when the run ended (its stop was
+    heard), 2 on bad arguments, 3 if no such run answered, the router refused the session,
+    the port is taken, or the run went away without its stop (no roster for 5 s: its
+    supervisor or router died), 130 if interrupted.
     """
     from gcf_mesh.nodes.viewer import view_session
 
