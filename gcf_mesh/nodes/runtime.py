@@ -798,6 +798,10 @@ class RosterFollower:
         self._pending.append((msg.effective_tick, msg.version, scenario))
         del self._pending[:-ROSTER_PENDING]
 
+    def expects(self, robot_id: int) -> bool:
+        """Whether a change still waiting has ``robot_id`` among its members."""
+        return any(robot_id in s.ids for _, _, s in self._pending)
+
     def due(self, tick: int) -> Scenario | None:
         ready = self.due_changes(tick)
         return ready[-1][2] if ready else None

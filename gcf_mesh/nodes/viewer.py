@@ -21,7 +21,8 @@ and going, the start and stop, membership versions, convergence as measured here
 supervisor's own decisions (a failover's election, refused joins), which only the recording
 holds. Its status line (every ``STATUS_PERIOD`` seconds, and the last one) counts what it
 dropped: ``malformed`` messages, rosters ``out of window``, and ``inadmissible`` poses,
-commands and states (a key that is not the sender's, a tick from the future).
+commands and states (a key that is not the sender's, a tick from the future, a robot that
+is not a member).
 
 It runs until the run ends (the supervisor's stop heard, then its token gone), the run is
 gone (no roster for ``RUN_SILENCE`` seconds without a stop: the supervisor or the router
@@ -143,12 +144,18 @@ class Viewer:
         return math.floor(max(0.0, wall - self.start_wall) * self.time_scale / self.s.dt)
 
     def _admissible(self, key: str, msg: PlantPose | VelocityCommand | RobotState) -> bool:
-        """What a node of this run could have sent (as the supervisor checks it)."""
-        if keys.parse_robot_id(key) != msg.robot_id:
+        """What a node of this run could have sent (as the supervisor checks it): on its
+        own key, of a tick the run can be at, of a member (now or in a change to come; else
+        a forger could give the live view a channel for every id there is)."""
+        rid = msg.robot_id
+        if keys.parse_robot_id(key) != rid:
             return False
         if self.s.clock.mode == "realtime":
-            return msg.tick <= self._clock_tick() + self.window.ahead
-        return msg.tick <= self.s.steps + 1
+            if msg.tick > self._clock_tick() + self.window.ahead:
+                return False
+        elif msg.tick > self.s.steps + 1:
+            return False
+        return self.meter.expects(rid) or (self.follower is not None and self.follower.expects(rid))
 
     def handle(self, key: str, msg: object, wall: float) -> None:
         """One message or liveliness change, arrived at ``wall``."""

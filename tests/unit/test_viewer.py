@@ -182,6 +182,27 @@ def test_a_viewer_starts_from_a_run_description_that_is_re_sent_not_from_a_burst
     assert len(picker._first) <= FirstRoster.KEPT
 
 
+def test_poses_of_robots_that_are_not_members_get_no_channel() -> None:
+    s = _fig12()
+    v = _viewer(s)
+    tick = _tick(2.0, s)
+
+    def pose(rid: int) -> PlantPose:
+        return PlantPose(
+            robot_id=rid, seq=tick, tick=tick, stamp=tick * s.dt, wall=START + 2.0,
+            pose=(0.0, 0.0, 0.0),
+        )  # fmt: skip
+
+    for rid in (99, 2**31 - 1):  # a forger's ids: the live view would advertise each
+        v.handle(keys.plant_pose(RUN, rid), pose(rid), START + 2.0)
+    assert v.rejected == 2 and not [t for t in v.rec.counts if t.endswith("/pose")]
+    # A robot admitted, its change still to come, is one.
+    joined = plan_join(s)
+    _at(v, _roster(joined.scenario, 1, _tick(2.5, s)), 2.0)
+    v.handle(keys.plant_pose(RUN, joined.robot_id), pose(joined.robot_id), START + 2.0)
+    assert v.rejected == 2 and f"/robot_{joined.robot_id}/pose" in v.rec.counts
+
+
 def _token(alive: bool) -> object:
     from gcf_mesh.nodes.viewer import _Liveliness
 
