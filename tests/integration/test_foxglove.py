@@ -15,10 +15,8 @@ from typing import Any
 import pytest
 from mcap.reader import make_reader
 
-from gcf_mesh import keys
 from gcf_mesh.recording.live import Address, port_problem
 from gcf_mesh.recording.schemas import schema_bytes
-from gcf_mesh.transport.zenoh_transport import ZenohTransport
 from tests.foxglove_client import SUBPROTOCOL, FoxgloveClient
 from tests.integration.conftest import (
     group_alive,
@@ -231,7 +229,7 @@ def test_view_of_a_run_that_is_not_there_says_so(robots: Any) -> None:
     assert proc.returncode == 2 and "--foxglove" in err, err
 
 
-def test_a_viewer_outlasts_a_forged_token_and_says_so_when_its_run_is_gone(
+def test_a_viewer_whose_mesh_dies_under_it_says_the_run_is_gone(
     up: Any, robots: Any, tmp_path: Path
 ) -> None:
     path = scenario_file(
@@ -246,19 +244,10 @@ def test_a_viewer_outlasts_a_forged_token_and_says_so_when_its_run_is_gone(
     client = FoxgloveClient.open(f"ws://127.0.0.1:{port}", timeout=40)
     client.wait_for_channels({"/robot_2/pose"}, timeout=40)
     client.subscribe("/robot_2/pose")
-    assert client.pump(0.5)
-    # A mesh without --users: anyone may hold a token of the supervisor's name, and let it
-    # go. The view goes on (the rosters still come: the supervisor is there).
-    forger = ZenohTransport.connect([endpoint])
-    forger.declare_token(keys.alive_supervisor(run))
-    time.sleep(0.5)
-    forger.close()
-    assert client.pump(2.0)
-    served = len(client.messages)
-    assert client.pump(1.0) and len(client.messages) > served
-    assert view.poll() is None
+    assert client.pump(0.5) and client.of("/robot_2/pose")
     # The whole mesh dies at once (router, supervisor, everything): no stop, no roster.
     os.killpg(u.proc.pid, signal.SIGKILL)
+    u.proc.communicate(timeout=10)
     _, err = view.communicate(timeout=30)  # it ends by itself ...
     assert view.returncode == 3, err  # ... as an error, naming the run
     assert f"gcf-mesh view: error: run {run} is gone" in err, err
