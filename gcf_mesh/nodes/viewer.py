@@ -25,9 +25,10 @@ commands and states (a key that is not the sender's, a tick from the future, a r
 is not a member).
 
 It runs until the run ends (the supervisor's stop heard, then its token gone), the run is
-gone (no roster for ``RUN_SILENCE`` seconds without a stop: the supervisor or the router
-died, or the way to them broke), or Ctrl-C. It never decides on a token alone: a token of
-the supervisor's name that goes while rosters keep coming was not the supervisor's.
+gone (no roster and no stop for ``RUN_SILENCE`` seconds, or ``TOKEN_SILENCE`` once the
+supervisor's token went: the supervisor or the router died, or the way to them broke), or
+Ctrl-C. It never decides on a token alone: a token of the supervisor's name that goes
+while rosters keep coming (the supervisor's session lapsed and came back) ends nothing.
 
 Exit codes: 0 the run ended, 3 no such run answered within ``--timeout``, the router refused
 the session, the live view could not listen, or the run went away without its stop, 130
@@ -65,6 +66,12 @@ RUN_SILENCE = 5.0
 """s wall without a roster (the supervisor re-sends its own every second, ``ROSTER_PERIOD``)
 after which the run is taken for gone: five re-sends missed, more than
 :data:`~gcf_mesh.nodes.runtime.ROSTER_FORGET` (after which nodes stop believing a version)."""
+
+TOKEN_SILENCE = 2.0
+"""s wall without a roster after the supervisor's liveliness token went (and no stop came)
+after which the run is taken for gone: two re-sends missed. Zenoh holds a key's token while
+any session holds it, so a forger can add a token of the supervisor's name but not take the
+supervisor's away; it goes when the supervisor's session or the way to it ends."""
 
 
 class _Liveliness:
@@ -260,13 +267,14 @@ class Viewer:
         token_gone = self.seen_supervisor and "supervisor" not in self.alive
         if self.stopped and token_gone:
             return True, None  # the run ended
-        if now - self.last_roster <= RUN_SILENCE:
+        silence = TOKEN_SILENCE if token_gone else RUN_SILENCE
+        if now - self.last_roster <= silence:
             return False, None  # a token that went while rosters come was not the supervisor's
         if self.stopped:
             return True, None  # it ended; its supervisor is slow to go
         token = "its supervisor's token went, " if token_gone else ""
         return True, (
-            f"run {self.run} is gone: {token}no roster for {RUN_SILENCE:g} s and no stop "
+            f"run {self.run} is gone: {token}no roster for {silence:g} s and no stop "
             "(its supervisor or the router died, or the way to them broke)"
         )
 

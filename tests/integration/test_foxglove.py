@@ -12,9 +12,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+import gcf_mesh.api as gm
+from gcf_mesh.laws import law_of, load_scenario
 from gcf_mesh.recording.live import Address, port_problem
 from gcf_mesh.recording.schemas import schema_bytes
 from tests.foxglove_client import SUBPROTOCOL, FoxgloveClient
@@ -254,3 +257,49 @@ def test_a_viewer_whose_mesh_dies_under_it_says_the_run_is_gone(
     client.close()
     wait_for(lambda: not group_alive(view.pid), 10, "the viewer's processes to go")
     assert port_problem(Address("127.0.0.1", port)) is None  # its port is free again
+
+
+def test_a_viewer_killed_mid_run_changes_nothing_of_the_run(
+    up: Any, robots: Any, tmp_path: Path
+) -> None:
+    # Lockstep, which equals the simulator bit for bit: "as without the viewer" is exact.
+    # 60 s (1,200 ticks) for the viewer to attach to while the run goes on.
+    path = scenario_file(
+        tmp_path, "fig09_triangle.yaml", "killed", time={"duration": 60.0},
+        convergence={"hold": None}, clock={"mode": "lockstep"},
+    )  # fmt: skip
+    u = up(path, run="killed")
+    mesh = u.mesh()
+    port = free_port()
+    killed = robots(
+        mesh["run"], "--connect", mesh["endpoint"], "--foxglove", f"127.0.0.1:{port}",
+        command="view",
+    )  # fmt: skip
+    client = FoxgloveClient.open(f"ws://127.0.0.1:{port}", timeout=40)
+    client.wait_for_channels({"/robot_2/pose"}, timeout=40)
+    client.subscribe("/robot_2/pose")
+    wait_for(lambda: client.pump(0.1) and client.of("/robot_2/pose"), 20, "a pose served")
+    assert u.proc.poll() is None  # it serves the run, which is not over, ...
+    os.kill(killed.pid, signal.SIGKILL)  # ... when it dies
+    killed.communicate(timeout=10)
+    client.close()
+    rc, summary, err = u.finish()
+    assert rc == 0 and summary is not None, err
+    # The run is the simulator's, every pose of every tick, and converged as it does.
+    spec = load_scenario(path)
+    run = law_of(spec).simulate(spec)
+    poses = gm.read_recording(summary["recording"]).arrays("pose")
+    mine = poses.ticks <= spec.steps
+    assert poses.ticks[mine].tolist() == list(range(spec.steps + 1))
+    order = [spec.index(int(rid)) for rid in poses.robot_ids]
+    recorded = poses.values[mine].transpose(0, 2, 1)  # (T, 3, N), robots by id
+    assert np.allclose(recorded, run.poses[:, :, order], atol=1e-9, rtol=0.0)
+    assert summary["convergence_time"] == pytest.approx(run.convergence_time)
+    # Nothing of the viewer counts anywhere: no error, no node, no event but the run's own.
+    assert summary["malformed"] == 0 and summary["lost"] == [] and summary["overflow"] == 0
+    assert summary["rejected"]["not_member"] == summary["rejected"]["unknown_node"] == 0
+    assert set(summary["nodes"]) == {"plant", *(f"robot-{i}" for i in spec.ids)}
+    assert {e["event"] for e in summary["events"]} == {"all_live", "started", "converged"}
+    # Its port is free again and nothing of it is left.
+    assert port_problem(Address("127.0.0.1", port)) is None
+    wait_for(lambda: not group_alive(killed.pid), 10, "the killed viewer's processes to go")

@@ -13,7 +13,7 @@ from gcf_mesh.laws import load_scenario
 from gcf_mesh.membership import encode_members, plan_join, plan_leave
 from gcf_mesh.messages import Control, PlantPose, Roster, encode
 from gcf_mesh.nodes.runtime import ROSTER_FORGET
-from gcf_mesh.nodes.viewer import RUN_SILENCE, FirstRoster, Viewer
+from gcf_mesh.nodes.viewer import RUN_SILENCE, TOKEN_SILENCE, FirstRoster, Viewer
 from gcf_mesh.recording.recorder import Recorder
 from gcf_mesh.scenario import RunSpec, Scenario
 from gcf_mesh.transport import MemoryBus, MemoryTransport
@@ -141,15 +141,20 @@ def test_the_run_ends_with_its_stop_and_is_gone_without_one() -> None:
     v = _viewer(s)
     v.handle(sup, _token(True), START)
     assert v.over(START + 1.0) == (False, None)
-    # A token of the supervisor's name that goes while rosters keep coming (a forged one
-    # withdrawn, on a mesh without --users) does not end the view.
+    # The supervisor's token goes while rosters keep coming: the view goes on.
     v.handle(sup, _token(False), START + 2.0)
     _at(v, _roster(s, 0, 0), 3.0)
-    assert v.over(START + 3.0 + RUN_SILENCE - 0.5) == (False, None)
-    # No roster for RUN_SILENCE and no stop: gone (the router or the supervisor died).
-    over, gone = v.over(START + 3.0 + RUN_SILENCE + 0.5)
+    assert v.over(START + 3.0 + TOKEN_SILENCE - 0.5) == (False, None)
+    # Then no roster for TOKEN_SILENCE and no stop: gone (the router or the supervisor died).
+    over, gone = v.over(START + 3.0 + TOKEN_SILENCE + 0.5)
     assert over and gone is not None and f"run {RUN} is gone" in gone, gone
     assert "token went" in gone
+    # Without a token gone (a viewer that never saw it, a router that never said), it
+    # takes RUN_SILENCE.
+    v = _viewer(s)
+    assert v.over(START + RUN_SILENCE - 0.5) == (False, None)
+    over, gone = v.over(START + RUN_SILENCE + 0.5)
+    assert over and gone is not None and "token" not in gone, gone
     # With the run's stop heard, the token going is the run's end ...
     v = _viewer(s)
     v.handle(sup, _token(True), START)
