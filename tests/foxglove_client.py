@@ -121,14 +121,14 @@ class Collector(threading.Thread):
         self.url, self.wanted, self.timeout = url, wanted, timeout
         self.client: FoxgloveClient | None = None
         self.error: BaseException | None = None
-        self._stop = threading.Event()
+        self._halt = threading.Event()
         self._first = threading.Event()
 
     def run(self) -> None:
         try:
             self.client = client = FoxgloveClient.open(self.url, self.timeout)
             subscribed: set[str] = set()
-            while not self._stop.is_set():
+            while not self._halt.is_set():
                 if not client.pump(0.2):
                     return
                 new = [t for t in client.channels if t not in subscribed and self.wanted(t)]
@@ -152,7 +152,7 @@ class Collector(threading.Thread):
             raise AssertionError(f"nothing served at {self.url} within {timeout:g} s")
 
     def stop(self) -> None:
-        self._stop.set()
+        self._halt.set()
         self.join(10.0)
 
     def messages(self) -> list[Message]:

@@ -344,7 +344,7 @@ def membership(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, A
                         members=encode_members(s),
                         replies={},
                     )
-                    roster.put(_raw(msg, effective_tick=2**40) if version > 2**42 else encode(msg))
+                    roster.put(_raw(msg, effective_tick=2**40) if version >= 2**42 else encode(msg))
                 time.sleep(0.05)
             # A real robot joins: every node must follow the supervisor's roster for it.
             joiner = _spawn("robot", "--connect", mesh["join_endpoints"][0], "--run", run)
@@ -427,12 +427,6 @@ def test_a_viewer_follows_the_supervisors_membership_through_the_forgeries(
     view, summary = membership["view"], membership["summary"]
     assert summary is not None
     assert view["rc"] == 0 and "the run ended" in view["err"], view["err"]
-    # It dropped and counted what the robots did: the rosters effective at 2^31 - 1 (out
-    # of window) and at 2^40 (malformed).
-    found = re.findall(r"dropped (\d+) malformed, (\d+) out of window", view["err"])
-    assert found, view["err"]
-    malformed, out_of_window = (int(n) for n in found[-1])
-    assert malformed >= 10 and out_of_window >= 10, found[-1]
     # It followed the supervisor's later changes (the join after the forged 2^40 version,
     # the phantoms' admissions and abandonments): from the settled run on (12 s), its e_f
     # is the supervisor's, tick for tick, for every robot, the newcomer's too.
@@ -455,3 +449,9 @@ def test_a_viewer_follows_the_supervisors_membership_through_the_forgeries(
     assert len(got) > 0.9 * len(recorded), (len(got), len(recorded))
     wrong = {k: (v, recorded[k]) for k, v in got.items() if abs(v - recorded[k]) > 1e-9}
     assert not wrong, sorted(wrong.items())[:5]
+    # It dropped and counted what the robots did: the rosters effective at 2^31 - 1 (out
+    # of window) and at 2^40 (malformed).
+    found = re.findall(r"dropped (\d+) malformed, (\d+) out of window", view["err"])
+    assert found, view["err"]
+    malformed, out_of_window = (int(n) for n in found[-1])
+    assert malformed >= 10 and out_of_window >= 10, found[-1]
