@@ -22,7 +22,8 @@ supervisor's own decisions (a failover's election, refused joins), which only th
 holds. Its status line (every ``STATUS_PERIOD`` seconds, and the last one) counts what it
 dropped: ``malformed`` messages, rosters ``out of window``, and ``inadmissible`` poses,
 commands and states (a key that is not the sender's, a tick from the future, a robot that
-is not a member).
+is not a member) and link statistics (not on the node's own key, or of a node that is not
+the plant or a member).
 
 It runs until the run ends (the supervisor's stop heard, then its token gone), the run is
 gone (no roster and no stop for ``RUN_SILENCE`` seconds, or ``TOKEN_SILENCE`` once the
@@ -123,6 +124,7 @@ class Viewer:
         self.version = roster.version  # of the membership measured now
         self.last_roster = wall  # wall time the newest roster arrived
         self.newest = 0  # the newest tick of an admissible pose
+        self.nodes = {"plant", *(f"robot-{i}" for i in self.s.ids)}  # every member, ever
         self.alive: set[str] = set()
         self.seen_supervisor = False  # its token was seen
         self.first_tick: int | None = None
@@ -188,8 +190,11 @@ class Viewer:
             else:
                 rec.state(msg, wall)
         elif isinstance(msg, LinkReport):
-            if msg.node == key.rsplit("/", 1)[-1]:
+            # On its own key, from the plant or a member (ever), as the supervisor takes them.
+            if msg.node == key.rsplit("/", 1)[-1] and msg.node in self.nodes:
                 rec.link_report(msg, wall)
+            else:
+                self.rejected += 1
         elif isinstance(msg, Roster):
             self._heard(msg, wall)
             if self.follower is not None:
@@ -215,6 +220,7 @@ class Viewer:
             return  # the same membership again (a re-send after a forgotten version)
         self.meter.change(at, after)
         self.members = after
+        self.nodes.update(f"robot-{i}" for i in after.ids)
         if before is None:
             return
         members = encode_members(after)

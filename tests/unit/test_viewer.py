@@ -11,7 +11,7 @@ import msgpack
 from gcf_mesh import keys
 from gcf_mesh.laws import load_scenario
 from gcf_mesh.membership import encode_members, plan_join, plan_leave
-from gcf_mesh.messages import Control, PlantPose, Roster, encode
+from gcf_mesh.messages import Control, LinkReport, PlantPose, Roster, encode
 from gcf_mesh.nodes.runtime import ROSTER_FORGET
 from gcf_mesh.nodes.viewer import RUN_SILENCE, TOKEN_SILENCE, FirstRoster, Viewer
 from gcf_mesh.recording.recorder import Recorder
@@ -206,6 +206,12 @@ def test_poses_of_robots_that_are_not_members_get_no_channel() -> None:
     _at(v, _roster(joined.scenario, 1, _tick(2.5, s)), 2.0)
     v.handle(keys.plant_pose(RUN, joined.robot_id), pose(joined.robot_id), START + 2.0)
     assert v.rejected == 2 and f"/robot_{joined.robot_id}/pose" in v.rec.counts
+    # Link statistics likewise: of the plant and members, on their own keys.
+    for node, on in (("plant", "plant"), ("robot-99", "robot-99"), ("plant", "robot-2")):
+        report = LinkReport(node=node, wall=START + 2.0, links={}, malformed=0, ticks=1,
+                            skipped=0, missed=0, out_of_window=0, overflow=0)  # fmt: skip
+        v.handle(keys.link_stats(RUN, on), report, START + 2.0)
+    assert v.rejected == 4 and v.rec.counts.get("/nodes") == 1
 
 
 def _token(alive: bool) -> object:
