@@ -4,7 +4,11 @@ any machine that reaches its router, with no change to the running supervisor.
 The viewer is a Zenoh client of the mesh's router (with the credentials a robot or an
 operator has on a ``--users`` mesh: they may read everything under ``gcf/``; it publishes
 nothing). It takes the run's scenario and membership from the supervisor's roster (re-sent
-every second, so a viewer may come at any time), subscribes to the plant's poses, the
+every second, so a viewer may come at any time; a description not re-sent for
+``FIRST_SPAN`` is not believed: :class:`FirstRoster`) and follows later rosters as the robots do
+(:class:`~gcf_mesh.nodes.runtime.RosterFollower`: an absurd version is believed only while it
+is re-sent, an effective tick too far ahead is dropped and counted, each change is measured
+from its effective tick), subscribes to the plant's poses, the
 robots' states and commands, the link statistics and the liveliness tokens, and measures
 the formation with the supervisor's own meter (the law's :attr:`~gcf_mesh.laws.base.Law.meter`)
 from the tick it first sees on. A :class:`~gcf_mesh.recording.recorder.Recorder` without a
@@ -15,14 +19,26 @@ state, cmd and ``e_f``, ``/links``, ``/nodes``, ``/events`` and ``/rosout``, mea
 What it cannot see it does not invent: ``/events`` has what a viewer observes (tokens coming
 and going, the start and stop, membership versions, convergence as measured here), not the
 supervisor's own decisions (a failover's election, refused joins), which only the recording
-holds. It runs until the run's supervisor is gone or Ctrl-C.
+holds. Its status line (every ``STATUS_PERIOD`` seconds, and the last one) counts what it
+dropped: ``malformed`` messages, rosters ``out of window``, and ``inadmissible`` poses,
+commands and states (a key that is not the sender's, a tick from the future, a robot that
+is not a member) and link statistics (not on the node's own key, or of a node that is not
+the plant or a member).
+
+It runs until the run ends (the supervisor's stop heard, then its token gone), the run is
+gone (no roster and no stop for ``RUN_SILENCE`` seconds, or ``TOKEN_SILENCE`` once the
+supervisor's token went: the supervisor or the router died, or the way to them broke), or
+Ctrl-C. It never decides on a token alone: a token of the supervisor's name that goes
+while rosters keep coming (the supervisor's session lapsed and came back) ends nothing.
 
 Exit codes: 0 the run ended, 3 no such run answered within ``--timeout``, the router refused
-the session, or the live view could not listen, 130 interrupted (Ctrl-C, SIGTERM).
+the session, the live view could not listen, or the run went away without its stop, 130
+interrupted (Ctrl-C, SIGTERM).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -33,15 +49,30 @@ from gcf_mesh.laws import formation, law_of, parse_scenario
 from gcf_mesh.membership import decode_members, encode_members
 from gcf_mesh.messages import Control, LinkReport, PlantPose, RobotState, Roster, VelocityCommand
 from gcf_mesh.nodes.formation_client import client_session
-from gcf_mesh.nodes.runtime import Counters, Inbox, StopFlag, message_window
+from gcf_mesh.nodes.runtime import Counters, Inbox, RosterFollower, StopFlag, message_window
 from gcf_mesh.recording.live import Address, LiveView
 from gcf_mesh.recording.recorder import Recorder
-from gcf_mesh.scenario import RunSpec, formations_in_force
+from gcf_mesh.scenario import RunSpec, Scenario, formations_in_force
 from gcf_mesh.transport import Transport
 
-__all__ = ["Viewer", "view_session"]
+__all__ = ["FirstRoster", "Viewer", "view_session"]
 
 STATUS_PERIOD = 5.0  # s wall between the viewer's status lines
+
+FIRST_SPAN = 0.8
+"""s wall a run's description must have been heard for before a viewer starts from it
+(:class:`FirstRoster`; the supervisor re-sends its roster every second)."""
+
+RUN_SILENCE = 5.0
+"""s wall without a roster (the supervisor re-sends its own every second, ``ROSTER_PERIOD``)
+after which the run is taken for gone: five re-sends missed, more than
+:data:`~gcf_mesh.nodes.runtime.ROSTER_FORGET` (after which nodes stop believing a version)."""
+
+TOKEN_SILENCE = 2.0
+"""s wall without a roster after the supervisor's liveliness token went (and no stop came)
+after which the run is taken for gone: two re-sends missed. Zenoh holds a key's token while
+any session holds it, so a forger can add a token of the supervisor's name but not take the
+supervisor's away; it goes when the supervisor's session or the way to it ends."""
 
 
 class _Liveliness:
@@ -61,10 +92,18 @@ def spec_of(roster: Roster, run: str) -> RunSpec:
 class Viewer:
     """Measures a running mesh from what it publishes and writes it to ``recorder``."""
 
-    def __init__(self, transport: Transport, run: str, roster: Roster, recorder: Recorder):
+    def __init__(
+        self,
+        transport: Transport,
+        run: str,
+        roster: Roster,
+        recorder: Recorder,
+        wall: float | None = None,
+    ) -> None:
+        """Measure run ``run`` from its ``roster`` (which arrived at ``wall`` [s])."""
+        wall = time.time() if wall is None else wall
         self.t, self.run, self.rec = transport, run, recorder
         self.s = spec_of(roster, run)
-        self.version = roster.version
         self.start_wall, self.time_scale = roster.start_wall, roster.time_scale
         self.meter = law_of(self.s).meter(self.s, False)
         self.members = formation(self.s)
@@ -75,7 +114,19 @@ class Viewer:
         self.window = message_window(self.s)
         self.counters = Counters()
         self.inbox = Inbox(self.counters)
+        # Later rosters, followed as a robot follows them (realtime: a lockstep run's
+        # membership is fixed, it has no changes to follow).
+        self.follower: RosterFollower | None = None
+        base = formation(parse_scenario(roster.scenario, f"<roster of {run}>"))
+        if base is not None and self.s.clock.mode == "realtime":
+            self.follower = RosterFollower(base, self.counters)
+            self.follower.start_at(roster.version, wall)
+        self.version = roster.version  # of the membership measured now
+        self.last_roster = wall  # wall time the newest roster arrived
+        self.newest = 0  # the newest tick of an admissible pose
+        self.nodes = {"plant", *(f"robot-{i}" for i in self.s.ids)}  # every member, ever
         self.alive: set[str] = set()
+        self.seen_supervisor = False  # its token was seen
         self.first_tick: int | None = None
         self.converged_at: float | None = None
         self.stopped = False
@@ -85,22 +136,35 @@ class Viewer:
         subscribe(keys.robot_all_cmds(run), self.inbox.callback(VelocityCommand))
         subscribe(keys.robot_all_states(run), self.inbox.callback(RobotState))
         subscribe(keys.link_stats_all(run), self.inbox.callback(LinkReport))
-        subscribe(keys.roster(run), self.inbox.callback(Roster))
+        subscribe(keys.roster(run), self.inbox.callback(Roster, self._heard))
         subscribe(keys.control(run), self.inbox.callback(Control))
         transport.watch_liveliness(
             keys.alive_all(run), lambda key, alive: self.inbox.push(key, _Liveliness(alive))
         )
 
-    def _clock_tick(self) -> int:
-        return int(max(0.0, time.time() - self.start_wall) * self.time_scale / self.s.dt)
+    def _heard(self, msg: Roster, wall: float) -> None:
+        """A roster arrived at ``wall``: called on the transport's thread too, so that a
+        viewer whose loop fell behind its inbox does not take the run for silent."""
+        self.last_roster = max(self.last_roster, wall)
+
+    def _clock_tick(self, wall: float | None = None) -> int:
+        """The run's control tick at ``wall`` [s] (default: now), 0 before the start."""
+        wall = time.time() if wall is None else wall
+        return math.floor(max(0.0, wall - self.start_wall) * self.time_scale / self.s.dt)
 
     def _admissible(self, key: str, msg: PlantPose | VelocityCommand | RobotState) -> bool:
-        """What a node of this run could have sent (as the supervisor checks it)."""
-        if keys.parse_robot_id(key) != msg.robot_id:
+        """What a node of this run could have sent (as the supervisor checks it): on its
+        own key, of a tick the run can be at, of a member (now or in a change to come; else
+        a forger could give the live view a channel for every id there is)."""
+        rid = msg.robot_id
+        if keys.parse_robot_id(key) != rid:
             return False
         if self.s.clock.mode == "realtime":
-            return msg.tick <= self._clock_tick() + self.window.ahead
-        return msg.tick <= self.s.steps + 1
+            if msg.tick > self._clock_tick() + self.window.ahead:
+                return False
+        elif msg.tick > self.s.steps + 1:
+            return False
+        return self.meter.expects(rid) or (self.follower is not None and self.follower.expects(rid))
 
     def handle(self, key: str, msg: object, wall: float) -> None:
         """One message or liveliness change, arrived at ``wall``."""
@@ -116,6 +180,7 @@ class Viewer:
             elif isinstance(msg, PlantPose):
                 if self.first_tick is None:  # measure from the first tick seen
                     self.first_tick = self.meter.next_tick = max(self.meter.next_tick, msg.tick)
+                self.newest = max(self.newest, msg.tick)
                 self.meter.add_pose(msg.tick, msg.robot_id, msg.pose)
                 rec.pose(msg, wall)
             elif isinstance(msg, VelocityCommand):
@@ -125,38 +190,46 @@ class Viewer:
             else:
                 rec.state(msg, wall)
         elif isinstance(msg, LinkReport):
-            if msg.node == key.rsplit("/", 1)[-1]:
+            # On its own key, from the plant or a member (ever), as the supervisor takes them.
+            if msg.node == key.rsplit("/", 1)[-1] and msg.node in self.nodes:
                 rec.link_report(msg, wall)
+            else:
+                self.rejected += 1
         elif isinstance(msg, Roster):
-            self._roster(msg, wall)
+            self._heard(msg, wall)
+            if self.follower is not None:
+                self.follower.offer(msg, self._clock_tick(wall), wall)
         elif isinstance(msg, Control):
             self.stopped = self.stopped or msg.command == "stop"
             rec.event("started" if msg.command == "start" else "stopped", wall, self.meter.last_t)
 
-    def _roster(self, msg: Roster, wall: float) -> None:
-        """A newer membership: measured from its effective tick; joins and leaves recorded."""
-        if msg.version <= self.version:
+    def follow(self, tick: int, wall: float | None = None) -> None:
+        """Measure each membership change whose tick has come by ``tick`` from its own
+        effective tick (call before measuring, with a tick no earlier than any pose taken);
+        joins and leaves go to the recording."""
+        if self.follower is None:
             return
-        try:
-            after = spec_of(msg, self.run)
-        except ValueError:
-            self.counters.malformed += 1
+        wall = time.time() if wall is None else wall
+        for at, version, after in self.follower.due_changes(tick):
+            self._become(at, version, after, wall)
+
+    def _become(self, at: int, version: int, after: Scenario, wall: float) -> None:
+        before = self.members
+        self.version = version
+        if before is not None and encode_members(before) == encode_members(after):
+            return  # the same membership again (a re-send after a forgotten version)
+        self.meter.change(at, after)
+        self.members = after
+        self.nodes.update(f"robot-{i}" for i in after.ids)
+        if before is None:
             return
-        self.version = msg.version
-        self.meter.change(msg.effective_tick, after)
-        before, now = self.members, formation(after)
-        if before is None or now is None:
-            return
-        self.members = now
-        members = encode_members(now)
-        for kind, rid, s in [("join", r, now) for r in now.ids] + [
+        members = encode_members(after)
+        for kind, rid, s in [("join", r, after) for r in after.ids] + [
             ("leave", r, before) for r in before.ids
         ]:
-            if (rid in before.ids) != (rid in now.ids):
+            if (rid in before.ids) != (rid in after.ids):
                 group = s.group_of(rid).name
-                self.rec.membership(
-                    kind, rid, msg.effective_tick, msg.version, members, wall, group
-                )
+                self.rec.membership(kind, rid, at, version, members, wall, group)
 
     def measure(self) -> None:
         """Measure every tick that is ready; convergence changes go to the events."""
@@ -172,45 +245,99 @@ class Viewer:
                 kind = "converged" if overall is not None else "formation_lost"
                 self.rec.event(kind, time.time(), row.t, None, {"convergence_time": overall})
 
-    def run_until_done(self, stop: StopFlag, status: Callable[[str], None]) -> None:
-        """Until the supervisor's token goes (after it was seen) or ``stop``."""
-        seen_supervisor = False
+    def run_until_done(self, stop: StopFlag, status: Callable[[str], None]) -> str | None:
+        """Until the run ends or is gone, or ``stop``: None if it ended or ``stop`` was
+        set, else why the run is taken for gone (module docstring)."""
         last_status = time.time()
         while not stop.is_set():
             for key, msg, wall in self.inbox.drain():
                 self.handle(key, msg, wall)
+            # Poses taken so far are of ticks up to the clock's (or, from a host whose
+            # clock is ahead, the newest admissible one): changes due by then come first.
+            self.follow(max(self._clock_tick(), self.newest))
             self.measure()
             self.rec.flush_if_due()
-            seen_supervisor = seen_supervisor or "supervisor" in self.alive
-            if seen_supervisor and "supervisor" not in self.alive:
-                return
+            over, gone = self.over(time.time())
+            if over:
+                return gone
             if time.time() - last_status >= STATUS_PERIOD:
                 status(self.status())
                 last_status = time.time()
             self.inbox.wait(0.05)
+        return None
+
+    def over(self, now: float) -> tuple[bool, str | None]:
+        """Whether the run is over at wall time ``now`` [s], and if it is gone rather than
+        ended, why (see the module docstring)."""
+        self.seen_supervisor = self.seen_supervisor or "supervisor" in self.alive
+        token_gone = self.seen_supervisor and "supervisor" not in self.alive
+        if self.stopped and token_gone:
+            return True, None  # the run ended
+        silence = TOKEN_SILENCE if token_gone else RUN_SILENCE
+        if now - self.last_roster <= silence:
+            return False, None  # a token that went while rosters come was not the supervisor's
+        if self.stopped:
+            return True, None  # it ended; its supervisor is slow to go
+        token = "its supervisor's token went, " if token_gone else ""
+        return True, (
+            f"run {self.run} is gone: {token}no roster for {silence:g} s and no stop "
+            "(its supervisor or the router died, or the way to them broke)"
+        )
 
     def status(self) -> str:
         live = self.rec.live.stats() if self.rec.live is not None else {}
-        measured = len(self.meter.times)
+        measured, c = len(self.meter.times), self.counters
         return (
             f"run {self.run}: t {self.meter.last_t:.2f} s, {measured} ticks measured here, "
-            f"{live.get('clients', 0)} Foxglove clients, {live.get('logged', 0)} messages served"
+            f"{live.get('clients', 0)} Foxglove clients, {live.get('logged', 0)} messages "
+            f"served; dropped {c.malformed} malformed, {c.out_of_window} out of window, "
+            f"{self.rejected} inadmissible"
         )
 
 
-def _first_roster(transport: Transport, run: str, stop: StopFlag, timeout: float) -> Roster | str:
-    """The run's first roster that describes a run, or why there is none."""
+class FirstRoster:
+    """Picks the roster a viewer starts from: the first that describes a run (its scenario
+    parses) whose description (scenario, start, time scale) has been heard for
+    :data:`FIRST_SPAN`. The supervisor re-sends its roster every second; a burst of forged
+    rosters that stops is never attached to (one that goes on is, as by every node: on a
+    mesh without ``--users`` anyone may speak for the run). Its version is then followed as
+    any roster's (a version that is not re-sent is forgotten)."""
+
+    KEPT = 16  # descriptions remembered at most (a flood of them holds bounded memory)
+
+    def __init__(self, run: str) -> None:
+        self.run = run
+        self._first: dict[tuple[float, float, str], float | None] = {}  # None: not a run
+
+    def offer(self, msg: Roster, wall: float) -> Roster | None:
+        """``msg``, arrived at ``wall`` [s], if it is the one to start from, else None."""
+        key = (msg.start_wall, msg.time_scale, msg.scenario)
+        if key not in self._first:
+            try:
+                spec_of(msg, self.run)
+                self._first[key] = wall
+            except ValueError:
+                self._first[key] = None  # not a roster of a run (a forgery)
+            while len(self._first) > self.KEPT:
+                del self._first[next(iter(self._first))]  # the oldest (dicts keep order)
+        first = self._first.get(key)
+        return msg if first is not None and wall - first >= FIRST_SPAN else None
+
+
+def _first_roster(
+    transport: Transport, run: str, stop: StopFlag, timeout: float
+) -> tuple[Roster, float] | str:
+    """The run's roster to start from (:class:`FirstRoster`) and when it arrived, or why
+    there is none."""
     inbox = Inbox(Counters())
     sub = transport.subscribe(keys.roster(run), inbox.callback(Roster))
+    picker = FirstRoster(run)
     deadline = time.time() + timeout
     try:
         while not stop.is_set() and time.time() < deadline:
-            for _, msg, _ in inbox.drain():
-                try:
-                    spec_of(msg, run)
-                except ValueError:
-                    continue  # not a roster of a run (a forgery): the real one comes
-                return msg
+            for _, msg, wall in inbox.drain():
+                if picker.offer(msg, wall) is not None:
+                    return msg, wall
             inbox.wait(0.1)
     finally:
         sub.close()
@@ -235,12 +362,13 @@ def view_session(
     if transport is None:
         return EXIT_RUNTIME
     try:
-        roster = _first_roster(transport, run, stop, timeout)
+        first = _first_roster(transport, run, stop, timeout)
         if stop.is_set():
             return EXIT_INTERRUPTED
-        if isinstance(roster, str):
-            echo(f"gcf-mesh view: error: {roster}")
+        if isinstance(first, str):
+            echo(f"gcf-mesh view: error: {first}")
             return EXIT_RUNTIME
+        roster, wall = first
         try:
             live = LiveView(address, run)
         except OSError as exc:
@@ -248,15 +376,23 @@ def view_session(
             return EXIT_RUNTIME
         recorder = Recorder(None, spec_of(roster, run), run, live=live)
         try:
-            viewer = Viewer(transport, run, roster, recorder)
+            viewer = Viewer(transport, run, roster, recorder, wall)
             echo(
                 f"viewing run {run} ({len(viewer.s.ids)} robots, {viewer.s.clock.mode}): open "
                 f"{live.address.url} in Foxglove (Open connection > Foxglove WebSocket)"
             )
-            viewer.run_until_done(stop, echo)
-            echo(viewer.status() + (" (interrupted)" if stop.is_set() else "; the run ended"))
+            gone = viewer.run_until_done(stop, echo)
+            if stop.is_set():
+                echo(viewer.status() + " (interrupted)")
+            elif gone is not None:
+                echo(viewer.status())
+                echo(f"gcf-mesh view: error: {gone}")
+            else:
+                echo(viewer.status() + "; the run ended")
         finally:
             recorder.close()
-        return EXIT_INTERRUPTED if stop.is_set() else EXIT_CONVERGED
+        if stop.is_set():
+            return EXIT_INTERRUPTED
+        return EXIT_RUNTIME if gone is not None else EXIT_CONVERGED
     finally:
         transport.close()

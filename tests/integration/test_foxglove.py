@@ -5,19 +5,29 @@ the run's own recording read back by the real MCAP reader."""
 from __future__ import annotations
 
 import json
+import os
 import signal
 import socket
 import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+import gcf_mesh.api as gm
+from gcf_mesh.laws import law_of, load_scenario
 from gcf_mesh.recording.live import Address, port_problem
 from gcf_mesh.recording.schemas import schema_bytes
 from tests.foxglove_client import SUBPROTOCOL, FoxgloveClient
-from tests.integration.conftest import run_started, scenario_file, sleep_until
+from tests.integration.conftest import (
+    group_alive,
+    run_started,
+    scenario_file,
+    sleep_until,
+    wait_for,
+)
 
 pytestmark = pytest.mark.integration
 
@@ -220,3 +230,76 @@ def test_view_of_a_run_that_is_not_there_says_so(robots: Any) -> None:
     proc = robots("nobody", "--connect", "tcp/127.0.0.1:1", "--foxglove", "x:y", command="view")
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 2 and "--foxglove" in err, err
+
+
+def test_a_viewer_whose_mesh_dies_under_it_says_the_run_is_gone(
+    up: Any, robots: Any, tmp_path: Path
+) -> None:
+    path = scenario_file(
+        tmp_path, "fig09_triangle.yaml", "gone", time={"duration": 300.0},
+        clock={"mode": "realtime", "time_scale": 1.0},
+    )  # fmt: skip
+    u = up(path, run="gone")
+    mesh = u.mesh()
+    run, endpoint = mesh["run"], mesh["endpoint"]
+    port = free_port()
+    view = robots(run, "--connect", endpoint, "--foxglove", f"127.0.0.1:{port}", command="view")
+    client = FoxgloveClient.open(f"ws://127.0.0.1:{port}", timeout=40)
+    client.wait_for_channels({"/robot_2/pose"}, timeout=40)
+    client.subscribe("/robot_2/pose")
+    assert client.pump(0.5) and client.of("/robot_2/pose")
+    # The whole mesh dies at once (router, supervisor, everything): no stop, no roster.
+    os.killpg(u.proc.pid, signal.SIGKILL)
+    u.proc.communicate(timeout=10)
+    _, err = view.communicate(timeout=30)  # it ends by itself ...
+    assert view.returncode == 3, err  # ... as an error, naming the run
+    assert f"gcf-mesh view: error: run {run} is gone" in err, err
+    client.close()
+    wait_for(lambda: not group_alive(view.pid), 10, "the viewer's processes to go")
+    assert port_problem(Address("127.0.0.1", port)) is None  # its port is free again
+
+
+def test_a_viewer_killed_mid_run_changes_nothing_of_the_run(
+    up: Any, robots: Any, tmp_path: Path
+) -> None:
+    # Lockstep, which equals the simulator bit for bit: "as without the viewer" is exact.
+    # 60 s (1,200 ticks) for the viewer to attach to while the run goes on.
+    path = scenario_file(
+        tmp_path, "fig09_triangle.yaml", "killed", time={"duration": 60.0},
+        convergence={"hold": None}, clock={"mode": "lockstep"},
+    )  # fmt: skip
+    u = up(path, run="killed")
+    mesh = u.mesh()
+    port = free_port()
+    killed = robots(
+        mesh["run"], "--connect", mesh["endpoint"], "--foxglove", f"127.0.0.1:{port}",
+        command="view",
+    )  # fmt: skip
+    client = FoxgloveClient.open(f"ws://127.0.0.1:{port}", timeout=40)
+    client.wait_for_channels({"/robot_2/pose"}, timeout=40)
+    client.subscribe("/robot_2/pose")
+    wait_for(lambda: client.pump(0.1) and client.of("/robot_2/pose"), 20, "a pose served")
+    assert u.proc.poll() is None  # it serves the run, which is not over, ...
+    os.kill(killed.pid, signal.SIGKILL)  # ... when it dies
+    killed.communicate(timeout=10)
+    client.close()
+    rc, summary, err = u.finish()
+    assert rc == 0 and summary is not None, err
+    # The run is the simulator's, every pose of every tick, and converged as it does.
+    spec = load_scenario(path)
+    run = law_of(spec).simulate(spec)
+    poses = gm.read_recording(summary["recording"]).arrays("pose")
+    mine = poses.ticks <= spec.steps
+    assert poses.ticks[mine].tolist() == list(range(spec.steps + 1))
+    order = [spec.index(int(rid)) for rid in poses.robot_ids]
+    recorded = poses.values[mine].transpose(0, 2, 1)  # (T, 3, N), robots by id
+    assert np.allclose(recorded, run.poses[:, :, order], atol=1e-9, rtol=0.0)
+    assert summary["convergence_time"] == pytest.approx(run.convergence_time)
+    # Nothing of the viewer counts anywhere: no error, no node, no event but the run's own.
+    assert summary["malformed"] == 0 and summary["lost"] == [] and summary["overflow"] == 0
+    assert summary["rejected"]["not_member"] == summary["rejected"]["unknown_node"] == 0
+    assert set(summary["nodes"]) == {"plant", *(f"robot-{i}" for i in spec.ids)}
+    assert {e["event"] for e in summary["events"]} == {"all_live", "started", "converged"}
+    # Its port is free again and nothing of it is left.
+    assert port_problem(Address("127.0.0.1", port)) is None
+    wait_for(lambda: not group_alive(killed.pid), 10, "the killed viewer's processes to go")
