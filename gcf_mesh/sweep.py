@@ -607,11 +607,21 @@ def dask_client(scheduler: str | None, workers: int) -> Iterator[Client]:
                         f"--scheduler: worker {address} runs gcf-mesh {version}, this is {mine}"
                     )
         yield client
+    except KeyboardInterrupt:
+        # Closing now cancels the runs in flight and kills their workers; Dask's loop logs
+        # what that breaks (a cancelled callback, a closed comm) as errors, which after
+        # Ctrl-C are not news: the command says itself where the runs done are. (Loggers
+        # of theirs have levels of their own, so logging is muted whole, until closed.)
+        logging.disable(logging.CRITICAL)
+        raise
     finally:
-        client.close()  # type: ignore[no-untyped-call]
-        if cluster is not None:
-            cluster.close()
-            _stop_resource_tracker()
+        try:
+            client.close()  # type: ignore[no-untyped-call]
+            if cluster is not None:
+                cluster.close()
+                _stop_resource_tracker()
+        finally:
+            logging.disable(logging.NOTSET)
 
 
 def _local_cluster(workers: int) -> Any:

@@ -276,7 +276,8 @@ def test_ctrl_c_stops_the_study_and_it_resumes(tmp_path: Path) -> None:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 130
-    assert err.startswith("gcf-mesh: interrupted; the runs done are in") and "Traceback" not in err
+    assert err.startswith("gcf-mesh: interrupted; the runs done are in"), err
+    assert "Traceback" not in err, err
     deadline = time.monotonic() + 5.0
     while group_alive(proc.pid) and time.monotonic() < deadline:
         time.sleep(0.05)
