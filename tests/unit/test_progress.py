@@ -228,7 +228,7 @@ def _fake_sweep(monkeypatch: pytest.MonkeyPatch) -> None:
             row["convergence_time_s"] = repr(1.0 + task.key.latency)
             yield task, row
 
-    monkeypatch.setattr(sweep, "dask_client", lambda *a: contextlib.nullcontext())
+    monkeypatch.setattr(sweep, "dask_client", lambda *a, **k: contextlib.nullcontext())
     monkeypatch.setattr(sweep, "_results", results)
     monkeypatch.setattr(sweep, "write_heatmaps", lambda *a: [])
 

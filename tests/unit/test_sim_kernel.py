@@ -143,7 +143,8 @@ def test_a_follower_that_never_hears_anyone_brakes_as_in_the_reference() -> None
 
 
 def test_inputs_at_their_limits_are_clipped_as_in_the_reference() -> None:
-    s = _generated(6, "flat", robot_defaults={"v_max": 0.4, "omega_max": 0.3})
+    # Slower than the slots need: saturated on purpose (feasibility: warn).
+    s = _generated(6, "flat", robot_defaults={"v_max": 0.4, "omega_max": 0.3}, feasibility="warn")
     s = dataclasses.replace(s, network=NetworkSpec(LOSSY, {}))
     _, inputs = _assert_kernel_equals_reference(s)
     lead = s.index(s.path_leader)
