@@ -301,9 +301,19 @@ def test_results_keep_a_failed_run_and_ctrl_c_is_raised_between_dask_calls(
     """A run that raises is a result, not a failed study; SIGINT while runs are awaited is
     raised from the study's own loop, never inside a call into Dask (whose event loop would
     then log a failed callback on the terminal), and the handler is restored after."""
+    monkeypatch.setattr(study, "execute", _fake_execute)
+    # Whatever an earlier test of this process left (SIG_IGN, seen in the whole suite), the
+    # handler the study found is the one it must leave.
+    earlier = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _interrupt_the_results()
+    finally:
+        signal.signal(signal.SIGINT, earlier)
+
+
+def _interrupt_the_results() -> None:
     from distributed import Client
 
-    monkeypatch.setattr(study, "execute", _fake_execute)
     with Client(  # type: ignore[no-untyped-call]
         processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None
     ) as client:
