@@ -10,8 +10,9 @@ plant to robot, robot to plant), as ``tools/reproduce_paper.py``'s realistic one
 with the network on: >= 1000x for 10 robots, >= 500x for 100. ``setup s`` is the part of a
 networked run spent deciding every link's messages before the first tick
 (:mod:`gcf_mesh.netem.schedule`). ``--against REV`` also times the simulator module
-(``gcf_mesh/laws/gcf/simulate.py``) of git revision ``REV`` (``main``, a commit), its runs
-interleaved with today's in the same process, so that the two see the same load.
+(``gcf_mesh/laws/gcf/simulate.py``) of git revision ``REV`` (``main``, a commit) with that
+revision's compiled kernels (``kernel.py``, ``netem/streams.py``), its runs interleaved with
+today's in the same process, so that the two see the same load.
 ``--paths`` also times the network model's compiled kernel and its numpy reference apart
 (``GCF_MESH_JIT=0`` runs the reference). ``--compile`` times, in fresh processes, the first
 ``sim`` of a small networked scenario with numba's cache empty (compiling the kernel), with
@@ -21,6 +22,7 @@ it filled (loading the kernel), and with ``GCF_MESH_JIT=0``, and a second ``sim`
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import importlib.util
 import json
@@ -29,7 +31,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import ModuleType
 
@@ -49,11 +51,20 @@ NETWORKS = {
 }
 
 
+@dataclasses.dataclass(frozen=True)
+class _Revision:
+    """Another revision's simulator: its ``simulate`` module and the compiled modules it
+    imports when it runs, by the name it imports them by."""
+
+    simulate: ModuleType
+    kernels: dict[str, ModuleType]
+
+
 def _best(
-    s: Scenario, repeat: int, against: ModuleType | None = None
+    s: Scenario, repeat: int, against: _Revision | None = None
 ) -> tuple[float, bool, float | None]:
     """Best wall time [s] of ``repeat`` simulations of ``s``, whether it converged, and the
-    best wall time [s] of the module ``against`` (its runs interleaved), if given."""
+    best wall time [s] of the revision ``against`` (its runs interleaved), if given."""
     walls, other = [], []
     converged = False
     for _ in range(repeat):
@@ -62,31 +73,69 @@ def _best(
         walls.append(time.perf_counter() - t0)
         converged = r.convergence_time is not None
         if against is not None:
-            t0 = time.perf_counter()
-            against.simulate(s)
-            other.append(time.perf_counter() - t0)
+            with _swapped(against.kernels):
+                t0 = time.perf_counter()
+                against.simulate.simulate(s)
+                other.append(time.perf_counter() - t0)
     return min(walls), converged, min(other) if other else None
 
 
-def _module_at(rev: str) -> ModuleType:
-    """``gcf_mesh/laws/gcf/simulate.py`` as it is at git revision ``rev``, imported apart
-    (it imports today's rest of the package)."""
+_KERNELS = {
+    "gcf_mesh.laws.gcf.kernel": "gcf_mesh/laws/gcf/kernel.py",
+    "gcf_mesh.netem.streams": "gcf_mesh/netem/streams.py",
+}
+"""The compiled modules the simulator imports inside its functions (so that a run of another
+revision's simulator can be given that revision's own), and their files."""
+
+
+def _module_at(rev: str) -> _Revision:
+    """``gcf_mesh/laws/gcf/simulate.py`` and those of the :data:`_KERNELS` it has as they are
+    at git revision ``rev``, imported apart (they import today's rest of the package). Their
+    files go to a directory of the commit's, kept, so that numba's cache beside them holds."""
     root = Path(__file__).resolve().parent.parent
-    text = subprocess.run(
-        ["git", "show", f"{rev}:gcf_mesh/laws/gcf/simulate.py"],
-        cwd=root,
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout
-    path = Path(tempfile.mkdtemp()) / "simulate_at_rev.py"
-    path.write_text(text)
-    spec = importlib.util.spec_from_file_location("simulate_at_rev", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
+
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", *args], cwd=root, check=True, capture_output=True, text=True
+        ).stdout
+
+    folder = Path(tempfile.gettempdir()) / f"gcf_mesh_bench_{git('rev-parse', rev).strip()}"
+    folder.mkdir(exist_ok=True)
+
+    def load(name: str, file: str) -> ModuleType:
+        path = folder / f"{name}.py"
+        text = git("show", f"{rev}:{file}")
+        if not path.exists() or path.read_text() != text:  # else its cache stays valid
+            path.write_text(text)
+        spec = importlib.util.spec_from_file_location(name, path)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module  # dataclasses and numba look their module up
+        spec.loader.exec_module(module)
+        return module
+
+    files = set(git("ls-tree", "-r", "--name-only", rev, "gcf_mesh").split())
+    kernels = {
+        full: load(f"{full.rsplit('.', 1)[1]}_at_rev", file)
+        for full, file in _KERNELS.items()
+        if file in files  # an older revision may have no kernel
+    }
+    return _Revision(load("simulate_at_rev", "gcf_mesh/laws/gcf/simulate.py"), kernels)
+
+
+@contextlib.contextmanager
+def _swapped(modules: dict[str, ModuleType]) -> Iterator[None]:
+    """``modules`` in ``sys.modules`` under their names, today's put back after."""
+    saved = {name: sys.modules.get(name) for name in modules}
+    sys.modules.update(modules)
+    try:
+        yield
+    finally:
+        for name, module in saved.items():
+            if module is None:
+                sys.modules.pop(name, None)
+            else:
+                sys.modules[name] = module
 
 
 def _setup(s: Scenario, repeat: int) -> float:

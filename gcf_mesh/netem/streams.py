@@ -71,18 +71,6 @@ def _mulhi(typingctx: object, a: types.Type, b: types.Type) -> tuple[object, obj
 
 
 @njit
-def _step(
-    hi: np.uint64, lo: np.uint64, inc_hi: np.uint64, inc_lo: np.uint64
-) -> tuple[np.uint64, np.uint64]:  # pragma: no cover - compiled
-    """PCG64's LCG step: ``state * multiplier + inc`` modulo 2**128."""
-    new_hi = _mulhi(lo, _MUL_LO) + lo * _MUL_HI + hi * _MUL_LO  # type: ignore[call-arg, arg-type]
-    new_lo = lo * _MUL_LO
-    out_lo = new_lo + inc_lo
-    carry = _ONE if out_lo < new_lo else _ZERO
-    return new_hi + inc_hi + carry, out_lo
-
-
-@njit
 def _affine(
     hi: np.uint64,
     lo: np.uint64,
@@ -98,6 +86,14 @@ def _affine(
     out_lo = new_lo + c_lo
     carry = _ONE if out_lo < new_lo else _ZERO
     return new_hi + c_hi + carry, out_lo
+
+
+@njit
+def _step(
+    hi: np.uint64, lo: np.uint64, inc_hi: np.uint64, inc_lo: np.uint64
+) -> tuple[np.uint64, np.uint64]:  # pragma: no cover - compiled
+    """PCG64's LCG step: ``state * multiplier + inc`` modulo 2**128."""
+    return _affine(hi, lo, _MUL_HI, _MUL_LO, inc_hi, inc_lo)
 
 
 @njit
@@ -120,12 +116,23 @@ def _jump(
 
 
 @njit
-def _output(hi: np.uint64, lo: np.uint64) -> float:  # pragma: no cover - compiled
-    """PCG64's XSL-RR output of the state ``(hi, lo)``, as a double in [0, 1)."""
+def _xsl_rr(hi: np.uint64, lo: np.uint64) -> np.uint64:  # pragma: no cover - compiled
+    """PCG64's XSL-RR output of the state ``(hi, lo)``: 64 bits."""
     value = hi ^ lo
     rot = hi >> _S58
-    value = (value >> rot) | (value << ((_ZERO - rot) & _S63))
-    return float(value >> _S11) * _TO_DOUBLE
+    return (value >> rot) | (value << ((_ZERO - rot) & _S63))
+
+
+@njit
+def _to_double(bits: np.uint64) -> float:  # pragma: no cover - compiled
+    """64 random bits as numpy's double in [0, 1): their top 53 bits times 2**-53."""
+    return float(bits >> _S11) * _TO_DOUBLE
+
+
+@njit
+def _output(hi: np.uint64, lo: np.uint64) -> float:  # pragma: no cover - compiled
+    """PCG64's XSL-RR output of the state ``(hi, lo)``, as a double in [0, 1)."""
+    return _to_double(_xsl_rr(hi, lo))
 
 
 @njit
@@ -188,14 +195,12 @@ def _next64(gen: NDArray[np.uint64]) -> np.uint64:  # pragma: no cover - compile
     step, then XSL-RR of the new state."""
     hi, lo = _step(gen[0], gen[1], gen[2], gen[3])
     gen[0], gen[1] = hi, lo
-    value = hi ^ lo
-    rot = hi >> _S58
-    return (value >> rot) | (value << ((_ZERO - rot) & _S63))
+    return _xsl_rr(hi, lo)
 
 
 @njit
 def _next_double(gen: NDArray[np.uint64]) -> float:  # pragma: no cover - compiled
-    return float(_next64(gen) >> _S11) * _TO_DOUBLE
+    return _to_double(_next64(gen))
 
 
 @njit
@@ -221,6 +226,26 @@ def _normal(gen: NDArray[np.uint64]) -> float:  # pragma: no cover - compiled
                     return _NOR_R + xx
         elif (_FI[idx - 1] - _FI[idx]) * _next_double(gen) + _FI[idx] < math.exp(-0.5 * x * x):
             return x
+
+
+@njit
+def _jitter(
+    gen: NDArray[np.uint64], normal: bool, jitter: NDArray[np.float64], count: int
+) -> None:  # pragma: no cover - compiled
+    """``count`` jitter draws into ``jitter[:count]``: standard normal, or uniform on
+    [-1, 1) as ``-1 + 2 u``."""
+    for m in range(count):
+        if normal:
+            jitter[m] = _normal(gen)
+        else:
+            jitter[m] = -1.0 + 2.0 * _next_double(gen)
+
+
+@njit
+def _delay(latency: float, spread: float, jitter: float) -> float:  # pragma: no cover - compiled
+    """A message's delay [s]: ``latency + spread * jitter``, at least 0."""
+    late = latency + spread * jitter
+    return late if late > 0.0 else 0.0
 
 
 @njit
@@ -261,15 +286,10 @@ def _draw_link(
             for c in range(3):
                 uniforms[m, c] = _next_double(gen)
         last = min(block, count - first)
-        for m in range(last):
-            if normal != 0.0:
-                jitter[m] = _normal(gen)
-            else:
-                jitter[m] = -1.0 + 2.0 * _next_double(gen)
+        _jitter(gen, normal != 0.0, jitter, last)
         for m in range(last):
             at = first + m
-            late = latency + spread * jitter[m]
-            delay[at] = late if late > 0.0 else 0.0
+            delay[at] = _delay(latency, spread, jitter[m])
             lost = uniforms[m, 1] < loss
             if burst != 0.0:  # the Gilbert-Elliott chain steps before every message
                 bad = (not (uniforms[m, 0] < p_bg)) if bad else uniforms[m, 0] < p_gb
@@ -309,14 +329,18 @@ def _draw_bernoulli(
         # messages after the run's end.
         a_hi, a_lo, c_hi, c_lo = _jump(1 + 3 * (block - last), inc_hi, inc_lo)
         gen[0], gen[1] = _affine(hi, lo, a_hi, a_lo, c_hi, c_lo)
+        _jitter(gen, normal != 0.0, jitter, last)
         for m in range(last):
-            if normal != 0.0:
-                jitter[m] = _normal(gen)
-            else:
-                jitter[m] = -1.0 + 2.0 * _next_double(gen)
-        for m in range(last):
-            late = latency + spread * jitter[m]
-            delay[first + m] = late if late > 0.0 else 0.0
+            delay[first + m] = _delay(latency, spread, jitter[m])
+
+
+@njit
+def _scratch() -> tuple[
+    NDArray[np.uint64], NDArray[np.float64], NDArray[np.float64]
+]:  # pragma: no cover - compiled
+    """:func:`_draw_link`'s scratch, for a batch of links: ``gen``, ``uniforms``,
+    ``jitter``."""
+    return np.empty(4, dtype=np.uint64), np.empty((_BLOCK, 3)), np.empty(_BLOCK)
 
 
 @njit
@@ -327,9 +351,7 @@ def _draw(
     delivered: NDArray[np.bool_],
     delay: NDArray[np.float64],
 ) -> None:  # pragma: no cover - compiled
-    gen = np.empty(4, dtype=np.uint64)
-    uniforms = np.empty((_BLOCK, 3))
-    jitter = np.empty(_BLOCK)
+    gen, uniforms, jitter = _scratch()
     for n in range(keys.size):
         _draw_link(keys[n], params[n], count, gen, uniforms, jitter, delivered[n], delay[n])
 
@@ -343,9 +365,7 @@ def _newest(
     min_ticks: NDArray[np.int64],
     newest: NDArray[np.int32],
 ) -> None:  # pragma: no cover - compiled
-    gen = np.empty(4, dtype=np.uint64)
-    uniforms = np.empty((_BLOCK, 3))
-    jitter = np.empty(_BLOCK)
+    gen, uniforms, jitter = _scratch()
     delivered = np.empty(count, dtype=np.bool_)
     delay = np.empty(count)
     best = np.empty(count, dtype=np.int64)

@@ -53,6 +53,147 @@ def _wrap(angle: float) -> float:  # pragma: no cover - compiled
     return w
 
 
+# The helpers below are each one step of gcf_mesh.core.scalar written once for every kernel
+# that takes it; numba inlines such small compiled callees (the kernels run as fast as with
+# them written out: tools/bench_sim.py --against).
+
+
+@njit
+def _clip(value: float, bound: float) -> float:  # pragma: no cover - compiled
+    """:func:`gcf_mesh.core.scalar.clip`: NaN stays NaN."""
+    if value < -bound:
+        return -bound
+    if value > bound:
+        return bound
+    return value
+
+
+@njit
+def _usable(
+    got: int, k: int, window: int, times: NDArray[np.float64], max_age: float
+) -> bool:  # pragma: no cover - compiled
+    """Whether the message of tick ``got`` (-1: none) a receiver holds at tick ``k`` is
+    usable: within the ``window`` of ticks that can be fresh, and at most ``max_age`` [s]
+    old."""
+    return got >= 0 and k - got < window and times[k] - times[got] <= max_age
+
+
+@njit
+def _rk4_pose(
+    x: float, y: float, th: float, v: float, omega: float, d: float, dt: float
+) -> tuple[float, float, float]:  # pragma: no cover - compiled
+    """:func:`gcf_mesh.core.scalar.rk4_pose`: the pose ``(x, y, th)`` advanced ``dt`` [s]
+    by one RK4 step at ``(v, omega)``."""
+    step = dt * omega
+    t0, t1, t2 = th + 0.0 * step, th + 0.5 * step, th + 1.0 * step
+    c0, c1, c2 = math.cos(t0), math.cos(t1), math.cos(t2)
+    s0, s1, s2 = math.sin(t0), math.sin(t1), math.sin(t2)
+    dw = d * omega
+    h = dt / 6.0
+    x = x + h * ((v * c0 - dw * s0) + 4.0 * (v * c1 - dw * s1) + (v * c2 - dw * s2))
+    y = y + h * ((v * s0 + dw * c0) + 4.0 * (v * s1 + dw * c1) + (v * s2 + dw * c2))
+    return x, y, _wrap(t2)
+
+
+@njit
+def _plant(
+    x: float,
+    y: float,
+    th: float,
+    v: float,
+    omega: float,
+    v_max: float,
+    w_max: float,
+    d: float,
+    physics_dt: float,
+    substeps: int,
+) -> tuple[float, float, float]:  # pragma: no cover - compiled
+    """The plant's tick of one robot: the command ``(v, omega)`` it holds saturated, over
+    ``substeps`` RK4 steps of ``physics_dt`` [s] from the pose ``(x, y, th)``."""
+    v, omega = _clip(v, v_max), _clip(omega, w_max)
+    for _ in range(substeps):
+        x, y, th = _rk4_pose(x, y, th, v, omega, d, physics_dt)
+    return x, y, th
+
+
+@njit
+def _point_velocity(
+    c: float, s: float, v: float, omega: float, d: float
+) -> tuple[float, float]:  # pragma: no cover - compiled
+    """:func:`gcf_mesh.core.scalar.point_velocity` at the heading whose cosine and sine are
+    ``c``, ``s`` (its callers have them)."""
+    dw = d * omega
+    return v * c - dw * s, v * s + dw * c
+
+
+@njit
+def _slot_velocity(
+    c: float, s: float, speed: float, turn: float, slot_x: float, slot_y: float, d: float
+) -> tuple[float, float]:  # pragma: no cover - compiled
+    """:func:`gcf_mesh.core.scalar.slot_velocity` of the slot ``(slot_x, slot_y)`` in the
+    frame ``(theta, speed, turn)``, ``c``, ``s`` the cosine and sine of ``theta``."""
+    vx, vy = _point_velocity(c, s, speed, turn, d)
+    return vx - turn * (s * slot_x + c * slot_y), vy + turn * (c * slot_x - s * slot_y)
+
+
+@njit
+def _tracking_error(
+    x: float, y: float, th: float, ref_x: float, ref_y: float, heading: float
+) -> tuple[float, float, float]:  # pragma: no cover - compiled
+    """Eq. 24 (:func:`gcf_mesh.core.scalar.tracking_error`): the virtual leader
+    ``(ref_x, ref_y, heading)`` in the frame of the robot at ``(x, y, th)``."""
+    c, s = math.cos(th), math.sin(th)
+    dx, dy = ref_x - x, ref_y - y
+    return c * dx + s * dy, -s * dx + c * dy, _wrap(heading - th)
+
+
+@njit
+def _publish(
+    out: NDArray[np.float64],
+    stamp: float,
+    x: float,
+    y: float,
+    vx: float,
+    vy: float,
+    theta: float,
+    speed: float,
+    turn: float,
+    slot_x: float,
+    slot_y: float,
+) -> None:  # pragma: no cover - compiled
+    """Write a published state into ``out`` ``(10,)``, in simulate._STATE_FIELDS' order."""
+    out[0], out[1], out[2], out[3], out[4] = stamp, x, y, vx, vy
+    out[5], out[6], out[7], out[8], out[9] = theta, speed, turn, slot_x, slot_y
+
+
+@njit
+def _republish(
+    out: NDArray[np.float64],
+    before: NDArray[np.float64],
+    slot_x: float,
+    slot_y: float,
+    by_reference: bool,
+    x: float,
+    y: float,
+    th: float,
+    d: float,
+) -> None:  # pragma: no cover - compiled
+    """A robot that brakes republishes its last state ``before`` into ``out``, with its
+    slot ``(slot_x, slot_y)`` now: its reference point (its slot's velocity recomputed if
+    the slot changed), or (``by_reference`` false) the pose ``(x, y, th)`` it believes it
+    has, at rest."""
+    out[:] = before
+    out[8], out[9] = slot_x, slot_y
+    if by_reference:
+        if slot_x != before[8] or slot_y != before[9]:
+            theta, speed, turn = before[5], before[6], before[7]
+            c, s = math.cos(theta), math.sin(theta)
+            out[3], out[4] = _slot_velocity(c, s, speed, turn, slot_x, slot_y, d)
+    else:
+        out[1], out[2] = x, y
+        out[3], out[4] = _point_velocity(math.cos(th), math.sin(th), 0.0, 0.0, d)
+
+
 @njit
 def follower_ticks(
     times: NDArray[np.float64],
@@ -108,7 +249,6 @@ def follower_ticks(
     d, max_age = gains[0], gains[1]
     k_x, k_y, k_theta, k_a, ratio = gains[2], gains[3], gains[4], gains[5], gains[6]
     physics_dt, dt = gains[7], gains[8]
-    h_physics = physics_dt / 6.0
     ticks = times.size
     n = start.shape[0]
     ring = window + 1
@@ -116,12 +256,9 @@ def follower_ticks(
     # rows that can still be fresh, as the reference keeps it.
     pub = np.empty((ring, n, _FIELDS))
     for i in range(n):
-        row = pub[0, i]
-        row[0] = -dt
-        row[1], row[2] = start[i, 0], start[i, 1]
-        row[3] = row[4] = 0.0
-        row[5], row[6], row[7] = start[i, 2], 0.0, 0.0
-        row[8], row[9] = slot_table[0, i, 0], slot_table[0, i, 1]
+        x, y, th = start[i, 0], start[i, 1], start[i, 2]
+        sx, sy = slot_table[0, i, 0], slot_table[0, i, 1]
+        _publish(pub[0, i], -dt, x, y, 0.0, 0.0, th, 0.0, 0.0, sx, sy)
     pub[0, lead] = lead_pub[0]
     # A state as the followers that hold it this tick use it, extrapolated (sin and cos of
     # its heading, its point), computed by the first edge that reads it: ``seen`` is the
@@ -146,26 +283,12 @@ def follower_ticks(
             has_pose = False
             x = y = th = 0.0
             got = k if ideal else pose_link[i, k]
-            if got >= 0 and k - got < window:
+            if _usable(got, k, window, times, max_age):
+                has_pose = True
+                x, y, th = out_poses[got, i, 0], out_poses[got, i, 1], out_poses[got, i, 2]
                 age = t - times[got]
-                if age <= max_age:
-                    has_pose = True
-                    x, y, th = out_poses[got, i, 0], out_poses[got, i, 1], out_poses[got, i, 2]
-                    if age > 0:
-                        v, om = cmd[i, 0], cmd[i, 1]
-                        step = age * om
-                        t0, t1, t2 = th + 0.0 * step, th + 0.5 * step, th + 1.0 * step
-                        c0, c1, c2 = math.cos(t0), math.cos(t1), math.cos(t2)
-                        s0, s1, s2 = math.sin(t0), math.sin(t1), math.sin(t2)
-                        dw = d * om
-                        h = age / 6.0
-                        x = x + h * (
-                            (v * c0 - dw * s0) + 4.0 * (v * c1 - dw * s1) + (v * c2 - dw * s2)
-                        )
-                        y = y + h * (
-                            (v * s0 + dw * c0) + 4.0 * (v * s1 + dw * c1) + (v * s2 + dw * c2)
-                        )
-                        th = _wrap(t2)
+                if age > 0:
+                    x, y, th = _rk4_pose(x, y, th, cmd[i, 0], cmd[i, 1], d, age)
 
             acted = False
             v = w_ = 0.0
@@ -210,11 +333,9 @@ def follower_ticks(
                     c, s_ = math.cos(theta), math.sin(theta)
                     ref_x = px / deg + (c * dx - s_ * dy)
                     ref_y = py / deg + (s_ * dx + c * dy)
-                    # The slot's velocity (scalar.slot_velocity).
-                    dw = d * turn
-                    vx = (speed * c - dw * s_) - turn * (s_ * own_x + c * own_y)
-                    vy = (speed * s_ + dw * c) + turn * (c * own_x - s_ * own_y)
+                    vx, vy = _slot_velocity(c, s_, speed, turn, own_x, own_y, d)
                     # The virtual leader (scalar.virtual_leader).
+                    dw = d * turn
                     speed2 = vx * vx + vy * vy
                     if speed2 < 1e-12:
                         v_v = 0.0
@@ -225,11 +346,7 @@ def follower_ticks(
                         course = math.atan2(vy, vx)
                         v_v = v_abs if math.cos(course - theta) >= 0.0 else -v_abs
                         virtual = _wrap(course - math.atan2(dw, v_v))
-                    # Eq. 24 (scalar.tracking_error).
-                    c, s_ = math.cos(th), math.sin(th)
-                    dx, dy = ref_x - x, ref_y - y
-                    x_e, y_e = c * dx + s_ * dy, -s_ * dx + c * dy
-                    th_e = _wrap(virtual - th)
+                    x_e, y_e, th_e = _tracking_error(x, y, th, ref_x, ref_y, virtual)
                     if gcf:  # Eq. 28 (scalar.scalar_gcf_law), grouped as there
                         sin_e, cos_e = math.sin(th_e), math.cos(th_e)
                         w_ = (
@@ -241,27 +358,13 @@ def follower_ticks(
                     else:  # scalar.scalar_kanayama_law
                         v = v_v * math.cos(th_e) + k_x * x_e
                         w_ = turn + v_v * (k_y * y_e + k_theta * math.sin(th_e))
-                    # Saturated (scalar.clip: NaN stays NaN).
-                    bound = v_max[i]
-                    if v < -bound:
-                        v = -bound
-                    elif v > bound:
-                        v = bound
-                    bound = w_max[i]
-                    if w_ < -bound:
-                        w_ = -bound
-                    elif w_ > bound:
-                        w_ = bound
+                    v, w_ = _clip(v, v_max[i]), _clip(w_, w_max[i])
                     out = pub[nxt, i]
-                    out[0] = t
                     if by_reference:  # its reference point, moving at its slot's velocity
-                        out[1], out[2], out[3], out[4] = ref_x, ref_y, vx, vy
+                        _publish(out, t, ref_x, ref_y, vx, vy, theta, speed, turn, own_x, own_y)
                     else:  # its position, moving as its inputs drive it
-                        dw = d * w_  # c, s_: its heading's, of Eq. 24
-                        out[1], out[2] = x, y
-                        out[3], out[4] = v * c - dw * s_, v * s_ + dw * c
-                    out[5], out[6], out[7] = theta, speed, turn
-                    out[8], out[9] = own_x, own_y
+                        vx, vy = _point_velocity(math.cos(th), math.sin(th), v, w_, d)
+                        _publish(out, t, x, y, vx, vy, theta, speed, turn, own_x, own_y)
             out_inputs[k, i, 0] = v
             out_inputs[k, i, 1] = w_
             cmd[i, 0] = v
@@ -270,55 +373,17 @@ def follower_ticks(
             if not acted:
                 # It brakes and republishes its last estimate (stamp, frame; its reference
                 # point, or its pose as it believes it, or its start pose without one).
-                before = pub[now, i]
-                out = pub[nxt, i]
-                out[:] = before
-                out[8], out[9] = own_x, own_y
-                theta, speed, turn = before[5], before[6], before[7]
-                if by_reference:
-                    if own_x != before[8] or own_y != before[9]:
-                        c, s_ = math.cos(theta), math.sin(theta)  # scalar.slot_velocity
-                        dw = d * turn
-                        out[3] = (speed * c - dw * s_) - turn * (s_ * own_x + c * own_y)
-                        out[4] = (speed * s_ + dw * c) + turn * (c * own_x - s_ * own_y)
-                else:  # scalar.point_velocity of its (zero) inputs
-                    if not has_pose:
-                        x, y, th = start[i, 0], start[i, 1], start[i, 2]
-                    c, s_ = math.cos(th), math.sin(th)
-                    dw = d * w_
-                    out[1], out[2] = x, y
-                    out[3], out[4] = v * c - dw * s_, v * s_ + dw * c
+                if not has_pose:
+                    x, y, th = start[i, 0], start[i, 1], start[i, 2]
+                _republish(pub[nxt, i], pub[now, i], own_x, own_y, by_reference, x, y, th, d)
 
-            # The plant: the newest command it holds, unless older than max_age, saturated,
-            # over its substeps (scalar.rk4_pose).
+            # The plant: the newest command it holds, unless older than max_age.
             v = w_ = 0.0
             got = k if ideal else command_link[i, k]
-            if got >= 0 and k - got < window and t - times[got] <= max_age:
+            if _usable(got, k, window, times, max_age):
                 v, w_ = out_inputs[got, i, 0], out_inputs[got, i, 1]
-            bound = v_max[i]
-            if v < -bound:
-                v = -bound
-            elif v > bound:
-                v = bound
-            bound = w_max[i]
-            if w_ < -bound:
-                w_ = -bound
-            elif w_ > bound:
-                w_ = bound
             x, y, th = poses[i, 0], poses[i, 1], poses[i, 2]
-            step = physics_dt * w_
-            dw = d * w_
-            for _ in range(substeps):
-                t0, t1, t2 = th + 0.0 * step, th + 0.5 * step, th + 1.0 * step
-                c0, c1, c2 = math.cos(t0), math.cos(t1), math.cos(t2)
-                s0, s1, s2 = math.sin(t0), math.sin(t1), math.sin(t2)
-                x += h_physics * (
-                    (v * c0 - dw * s0) + 4.0 * (v * c1 - dw * s1) + (v * c2 - dw * s2)
-                )
-                y += h_physics * (
-                    (v * s0 + dw * c0) + 4.0 * (v * s1 + dw * c1) + (v * s2 + dw * c2)
-                )
-                th = _wrap(t2)
+            x, y, th = _plant(x, y, th, v, w_, v_max[i], w_max[i], d, physics_dt, substeps)
             poses[i, 0], poses[i, 1], poses[i, 2] = x, y, th
         pub[nxt, lead] = lead_pub[k + 1]
 
@@ -355,16 +420,16 @@ def measure_ticks(
         # metrics.true_reference: the slot's point and velocity under the leader's motion.
         c, s_ = math.cos(th_l), math.sin(th_l)
         dw = d * w_l
-        origin_x, origin_y = v_l * c - dw * s_, v_l * s_ + dw * c  # kinematics.point_velocity
         grow = 1.0 + math.exp(-times[k])
         for m in range(fol.size):
             i = fol[m]
             sx, sy = slots[m, 0], slots[m, 1]
             ref_x = x_l + c * sx - s_ * sy
             ref_y = y_l + s_ * sx + c * sy
-            rx, ry = c * sx - s_ * sy, s_ * sx + c * sy  # control.slot_velocity
-            vx, vy = origin_x - w_l * ry, origin_y + w_l * rx
-            # control.virtual_leader
+            vx, vy = _slot_velocity(c, s_, v_l, w_l, sx, sy, d)
+            # control.virtual_leader; not a helper shared with follower_ticks: this guard
+            # takes a NaN under the root to 0, theirs (as numpy's maximum) keeps it, so on
+            # NaN or infinite inputs the two differ.
             speed2 = vx * vx + vy * vy
             if speed2 < 1e-12:
                 heading = _wrap(th_l)
@@ -374,12 +439,8 @@ def measure_ticks(
                 course = math.atan2(vy, vx)
                 v_v = v_abs if math.cos(course - th_l) >= 0.0 else -v_abs
                 heading = _wrap(course - math.atan2(dw, v_v))
-            # control.tracking_error
             x, y, th = poses[k, 0, i], poses[k, 1, i], poses[k, 2, i]
-            cf, sf = math.cos(th), math.sin(th)
-            dx, dy = ref_x - x, ref_y - y
-            x_e, y_e = cf * dx + sf * dy, -sf * dx + cf * dy
-            th_e = _wrap(heading - th)
+            x_e, y_e, th_e = _tracking_error(x, y, th, ref_x, ref_y, heading)
             dist = math.hypot(x_e, y_e)  # metrics.formation_error
             e_f[k, m] = -dist if x_e < 0.0 else dist
             cos_e = math.cos(th_e)  # metrics.lyapunov
@@ -424,14 +485,9 @@ def leader_ticks(
         ``(T + 1, 10)`` written: what it published (row 0: its start announcement).
     """
     d, max_age, physics_dt, dt = gains[0], gains[1], gains[2], gains[3]
-    h_physics = physics_dt / 6.0
     v_max, w_max = bounds[0], bounds[1]
-    pub[0, 0] = -dt
-    pub[0, 1], pub[0, 2] = start[0], start[1]
-    pub[0, 3] = pub[0, 4] = 0.0
-    pub[0, 5], pub[0, 6], pub[0, 7] = start[2], 0.0, 0.0
-    pub[0, 8], pub[0, 9] = slots[0, 0], slots[0, 1]
     x, y, th = start[0], start[1], start[2]
+    _publish(pub[0], -dt, x, y, 0.0, 0.0, th, 0.0, 0.0, slots[0, 0], slots[0, 1])
     cmd_v = cmd_w = 0.0
     for k in range(times.size):
         t = times[k]
@@ -440,75 +496,25 @@ def leader_ticks(
         got = k if ideal else pose_got[k]
         out = pub[k + 1]
         v = w_ = 0.0
-        if got >= 0 and k - got < window and t - times[got] <= max_age:
-            age = t - times[got]
+        if _usable(got, k, window, times, max_age):
             mx, my, mth = poses[got, 0], poses[got, 1], poses[got, 2]
-            if age > 0:  # scalar.rk4_pose along its last command
-                step = age * cmd_w
-                t0, t1, t2 = mth + 0.0 * step, mth + 0.5 * step, mth + 1.0 * step
-                c0, c1, c2 = math.cos(t0), math.cos(t1), math.cos(t2)
-                s0, s1, s2 = math.sin(t0), math.sin(t1), math.sin(t2)
-                dw = d * cmd_w
-                h = age / 6.0
-                mx = mx + h * (
-                    (cmd_v * c0 - dw * s0) + 4.0 * (cmd_v * c1 - dw * s1) + (cmd_v * c2 - dw * s2)
-                )
-                my = my + h * (
-                    (cmd_v * s0 + dw * c0) + 4.0 * (cmd_v * s1 + dw * c1) + (cmd_v * s2 + dw * c2)
-                )
-                mth = _wrap(t2)
-            v, w_ = command[0], command[1]  # its path law, saturated (scalar.clip)
-            if v < -v_max:
-                v = -v_max
-            elif v > v_max:
-                v = v_max
-            if w_ < -w_max:
-                w_ = -w_max
-            elif w_ > w_max:
-                w_ = w_max
+            age = t - times[got]
+            if age > 0:  # advanced along its last command
+                mx, my, mth = _rk4_pose(mx, my, mth, cmd_v, cmd_w, d, age)
+            v, w_ = _clip(command[0], v_max), _clip(command[1], w_max)  # its path law
             c, s_ = math.cos(mth), math.sin(mth)
-            dw = d * w_
-            vx, vy = v * c - dw * s_, v * s_ + dw * c
-            if by_reference:  # scalar.slot_velocity of the frame (mth, v, w_)
-                vx, vy = vx - w_ * (s_ * own_x + c * own_y), vy + w_ * (c * own_x - s_ * own_y)
-            out[0], out[1], out[2], out[3], out[4] = t, mx, my, vx, vy
-            out[5], out[6], out[7], out[8], out[9] = mth, v, w_, own_x, own_y
-        else:  # it brakes and republishes its last estimate
-            before = pub[k]
-            out[:] = before
-            out[8], out[9] = own_x, own_y
-            theta, speed, turn = before[5], before[6], before[7]
-            if by_reference:
-                if own_x != before[8] or own_y != before[9]:
-                    c, s_ = math.cos(theta), math.sin(theta)
-                    dw = d * turn
-                    out[3] = (speed * c - dw * s_) - turn * (s_ * own_x + c * own_y)
-                    out[4] = (speed * s_ + dw * c) + turn * (c * own_x - s_ * own_y)
-            else:  # its start pose (it has none), at rest (scalar.point_velocity)
-                c, s_ = math.cos(start[2]), math.sin(start[2])
-                out[1], out[2] = start[0], start[1]
-                out[3], out[4] = 0.0 * c - (d * 0.0) * s_, 0.0 * s_ + (d * 0.0) * c
+            if by_reference:  # the frame (mth, v, w_)
+                vx, vy = _slot_velocity(c, s_, v, w_, own_x, own_y, d)
+            else:
+                vx, vy = _point_velocity(c, s_, v, w_, d)
+            _publish(out, t, mx, my, vx, vy, mth, v, w_, own_x, own_y)
+        else:  # it brakes and republishes its last estimate, or its start pose
+            _republish(out, pub[k], own_x, own_y, by_reference, start[0], start[1], start[2], d)
         inputs[k, 0], inputs[k, 1] = v, w_
         cmd_v, cmd_w = v, w_
         # The plant: the newest command it holds, unless older than max_age.
         got = k if ideal else command_got[k]
         v = w_ = 0.0
-        if got >= 0 and k - got < window and t - times[got] <= max_age:
+        if _usable(got, k, window, times, max_age):
             v, w_ = inputs[got, 0], inputs[got, 1]
-        if v < -v_max:
-            v = -v_max
-        elif v > v_max:
-            v = v_max
-        if w_ < -w_max:
-            w_ = -w_max
-        elif w_ > w_max:
-            w_ = w_max
-        step = physics_dt * w_
-        dw = d * w_
-        for _ in range(substeps):
-            t0, t1, t2 = th + 0.0 * step, th + 0.5 * step, th + 1.0 * step
-            c0, c1, c2 = math.cos(t0), math.cos(t1), math.cos(t2)
-            s0, s1, s2 = math.sin(t0), math.sin(t1), math.sin(t2)
-            x += h_physics * ((v * c0 - dw * s0) + 4.0 * (v * c1 - dw * s1) + (v * c2 - dw * s2))
-            y += h_physics * ((v * s0 + dw * c0) + 4.0 * (v * s1 + dw * c1) + (v * s2 + dw * c2))
-            th = _wrap(t2)
+        x, y, th = _plant(x, y, th, v, w_, v_max, w_max, d, physics_dt, substeps)
