@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../gcf_mesh/schemas/scenario.schema.json
 # Paper Fig. 8: one leader on a circle, four followers forming a triangle and a column at once,
 # over the communication topology of Eq. 16 (robot 5 has the largest out-degree: the leader).
 name: fig08-triangle-column

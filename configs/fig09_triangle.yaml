@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../gcf_mesh/schemas/scenario.schema.json
 # Paper Fig. 9: six robots form a triangle while the leader drives straight on.
 name: fig09-triangle
 description: Six robots, one group, triangle formation; the leader drives straight at 1 m/s.

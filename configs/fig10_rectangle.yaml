@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../gcf_mesh/schemas/scenario.schema.json
 # Paper Fig. 10: six robots form a rectangle while the leader drives to a goal point (Eq. 14).
 name: fig10-rectangle
 description: Six robots, one group, rectangle (2 x 3) formation; the leader goes to (25, 10).

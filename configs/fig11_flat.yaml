@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../gcf_mesh/schemas/scenario.schema.json
 # Paper Fig. 11: nine robots in three wedges, without grouping: one flat graph, every follower hears every other robot.
 # fig11_flat.yaml and fig12_grouped.yaml differ only in topology.mode (and name).
 name: fig11-flat

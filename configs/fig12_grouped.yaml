@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../gcf_mesh/schemas/scenario.schema.json
 # Paper Fig. 12: nine robots in three wedges, with grouping (Eq. 15): followers hear their group, group leaders also hear each other.
 # fig11_flat.yaml and fig12_grouped.yaml differ only in topology.mode (and name).
 name: fig12-grouped

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../gcf_mesh/schemas/scenario.schema.json
 # Paper Fig. 13 / Table 1: nine robots by PFC (its reference [2]) in a spiral formation,
 # on the same unicycles, limits and tolerance as the GCF cases (fig14_spiral_gcf*.yaml).
 name: fig13-spiral-pfc

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../gcf_mesh/schemas/scenario.schema.json
 # Paper Fig. 14: ten robots by GCF in a spiral formation (Table 1 says six: see issue 5).
 name: fig14-spiral-gcf
 description: Ten robots, one group, Archimedean spiral formation; the leader drives straight.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../gcf_mesh/schemas/scenario.schema.json
 # Paper Table 1: six robots by GCF in a spiral formation (Fig. 14 shows ten: fig14_spiral_gcf.yaml).
 name: fig14-spiral-gcf6
 description: Six robots, one group, Archimedean spiral formation; the leader drives straight.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../gcf_mesh/schemas/scenario.schema.json
 # Issue 5: grouped vs flat at 20 robots (4 groups of 5). grouped20.yaml and flat20.yaml
 # differ only in topology.mode (and name). Gains, limits, tolerance as every case.
 name: grouped20

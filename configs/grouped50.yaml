@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../gcf_mesh/schemas/scenario.schema.json
 # Fifty robots, ten groups of five: the grouping study's largest team (tools/grouping_study.py).
 # Made from gcf_mesh.generate.generated_yaml(50, duration=90) with a straight path: on the
 # circle generate gave it before (omega 0.05 rad/s) robot 45's slot, 22 m outside the turn,

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../gcf_mesh/schemas/scenario.schema.json
 # Issue 13: formation switching on a schedule. Nine robots in three wedges, group leaders
 # abreast (fig12_grouped.yaml's team), drive straight; at t = 15 s the team closes into one
 # column (each group a column, the groups one behind another: a corridor), at t = 30 s it

@@ -16,9 +16,11 @@ Tables
 ------
 :meth:`RecordingView.table` returns a tidy table: a dict of equally long 1-D numpy arrays,
 one row per message (``pandas.DataFrame(table)`` takes it as it is; pandas is not needed).
-Columns, in this order: ``log_time`` [s] (the supervisor's wall clock at reception, Unix
-time), ``t`` [s] (simulation time) and ``tick`` where the messages have them, ``robot_id``
-where the topic is a robot's, then every other field, nested objects flattened with dots
+Columns, in this order: ``log_time`` [s] (Unix time: a realtime run's supervisor wall clock
+at reception; a lockstep run's, and ``sim --record``'s, simulated time, tick ``k`` at
+``origin + k * dt``; :attr:`RecordingView.log_clock` says which), ``t`` [s] (simulation
+time) and ``tick`` where the messages have them, ``robot_id`` where the topic is a robot's,
+then every other field, nested objects flattened with dots
 (``pose.x``, ``inputs.v``, ``detail.robots``); a ``{"sec", "nsec"}`` time such as
 ``timestamp`` is one float [s]. A list inside a message (``members.robots``, a formation's
 ``parts``) is one cell of JSON text.
@@ -58,12 +60,14 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from gcf_mesh import limits as lim
 from gcf_mesh.errors import RecordingError, ScenarioError
 from gcf_mesh.fields import printable
-from gcf_mesh.laws import law_of, with_options
+from gcf_mesh.laws import law_of, parse_scenario, with_options
 from gcf_mesh.laws import load_scenario as _load_scenario
 from gcf_mesh.laws.base import Run
-from gcf_mesh.recording.reader import Recording
+from gcf_mesh.recording.logclock import RecordedClock, log_clock_of
+from gcf_mesh.recording.reader import Recording, check_recording
 from gcf_mesh.recording.reader import read_recording as _read_recording
 from gcf_mesh.scenario import RunSpec
 
@@ -105,7 +109,6 @@ _DEFAULT_FIELDS: dict[str, tuple[str, ...]] = {
     "cmd": ("v", "omega"),
     "e_f": ("e_f",),
 }
-_MAGIC = b"\x89MCAP0\r\n"
 _ROBOT_TOPIC = re.compile(r"/robot_(\d+)/([^/]+)")
 _ROBOT_FRAME = re.compile(r"robot_(\d+)")
 _NOT_TABLES = frozenset({"/scene"})
@@ -115,13 +118,18 @@ _FIRST = ("log_time", "t", "tick", "robot_id")
 # --- Scenarios and the simulator -----------------------------------------------------------
 
 
-def load_scenario(path: str | os.PathLike[str]) -> RunSpec:
-    """Load and validate a scenario file, as every ``gcf-mesh`` command does.
+def load_scenario(scenario: str | os.PathLike[str] | Mapping[str, Any]) -> RunSpec:
+    """Load and validate a scenario, as every ``gcf-mesh`` command does: a file, or a
+    mapping of the file's content (a ``dict`` built in a notebook).
 
     Parameters
     ----------
-    path
-        A scenario YAML file (any law: GCF, Kanayama, l-psi, PFC).
+    scenario
+        A scenario YAML file (any law: GCF, Kanayama, l-psi, PFC), or its content as a
+        mapping (``yaml.safe_load`` of such a file; nested mappings, lists and tuples, numbers
+        (numpy's too), strings, booleans, None). A mapping is written as YAML and validated
+        as that text: the same checks as a file's, and the scenario's ``.text`` is what
+        ``gcf-mesh up`` would run.
 
     Returns
     -------
@@ -132,10 +140,72 @@ def load_scenario(path: str | os.PathLike[str]) -> RunSpec:
     Raises
     ------
     ScenarioError
-        The file is missing, unreadable or malformed; ``str(err)`` is
-        ``"<file>: <field>: <what was expected>"`` (``err.source``, ``err.field``).
+        The file is missing, unreadable or malformed, or the mapping is; ``str(err)`` is
+        ``"<file>: <field>: <what was expected>"`` (``err.source``, ``err.field``), the file
+        of a mapping being ``<mapping>``. Anything else than a path or a mapping names
+        what it got.
     """
-    return _load_scenario(Path(path))
+    if isinstance(scenario, Mapping):
+        return parse_scenario(_scenario_text(scenario, MAPPING_SOURCE), MAPPING_SOURCE)
+    if isinstance(scenario, (str, os.PathLike)):
+        return _load_scenario(Path(scenario))
+    raise ScenarioError(
+        "<scenario>",
+        "",
+        f"expected a scenario file's path or a mapping, got {type(scenario).__name__}",
+    )
+
+
+MAPPING_SOURCE = "<mapping>"
+"""What errors of a scenario given as a mapping (:func:`load_scenario`) name as its file."""
+
+
+def _scenario_text(data: Mapping[str, Any], source: str) -> str:
+    """``data`` as the YAML text of a scenario file (:func:`load_scenario`), or a
+    :class:`ScenarioError` naming the field of a value YAML cannot hold."""
+    import yaml
+
+    text = yaml.safe_dump(_plain(data, source, "", 0), sort_keys=False, allow_unicode=True)
+    size = len(text.encode("utf-8"))
+    if size > lim.MAX_SCENARIO_BYTES:  # as a file's (read_scenario_text)
+        raise ScenarioError(
+            source, "", f"expected at most {lim.MAX_SCENARIO_BYTES} bytes of YAML, got {size}"
+        )
+    return text
+
+
+def _plain(value: Any, source: str, where: str, depth: int) -> Any:
+    """``value`` as YAML's plain data (dicts, lists, and scalars; a numpy scalar or array as
+    its Python value), or a :class:`ScenarioError` naming the field ``where``."""
+    field = where or "(top level)"
+    if depth > lim.MAX_YAML_DEPTH:
+        raise ScenarioError(
+            source, field, f"expected data nested at most {lim.MAX_YAML_DEPTH} levels deep"
+        )
+    if isinstance(value, np.ndarray | np.generic):
+        value = value.tolist()
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    if isinstance(value, Mapping):
+        out: dict[Any, Any] = {}
+        for key, item in value.items():
+            if isinstance(key, np.generic):
+                key = key.item()
+            if not (key is None or isinstance(key, bool | int | float | str)):
+                raise ScenarioError(
+                    source, field, f"expected keys that are strings, got {type(key).__name__}"
+                )
+            path = f"{where}.{key}" if where else str(key)
+            out[key] = _plain(item, source, printable(path, 200), depth + 1)
+        return out
+    if isinstance(value, list | tuple):
+        return [_plain(v, source, f"{where}[{i}]", depth + 1) for i, v in enumerate(value)]
+    raise ScenarioError(
+        source,
+        field,
+        "expected a mapping, a list, a number, a string, a boolean or null, got "
+        f"{type(value).__name__}",
+    )
 
 
 @dataclass(frozen=True)
@@ -187,9 +257,19 @@ class SimResult:
         """Whether the formation converged within the run (``sim`` exits 0)."""
         return self.convergence_time is not None
 
+    def record(self, path: str | os.PathLike[str]) -> Path:
+        """Write this run to ``path`` as ``gcf-mesh sim --record`` does (an MCAP file that
+        Foxglove opens and :func:`read_recording` and :func:`report` read, on simulated
+        time); returns the path."""
+        from gcf_mesh.recording.simulated import record_simulation
+
+        p = Path(path)
+        record_simulation(self.run, p)
+        return p
+
 
 def simulate(
-    scenario: RunSpec | str | os.PathLike[str],
+    scenario: RunSpec | str | os.PathLike[str] | Mapping[str, Any],
     *,
     law: str | None = None,
     consensus: str | None = None,
@@ -199,7 +279,7 @@ def simulate(
     Parameters
     ----------
     scenario
-        A scenario (:func:`load_scenario`) or the path of its file.
+        A scenario (:func:`load_scenario`), the path of its file or its mapping.
     law
         Run a formation scenario under another formation law (``sim --law``): ``gcf``,
         ``kanayama`` or ``lpsi``.
@@ -219,8 +299,9 @@ def simulate(
         an emulated ``network`` under l-psi or PFC, or one whose links x ticks exceed the
         network model's bound (names the field, e.g. ``network.default.loss``).
     """
-    spec = load_scenario(scenario) if isinstance(scenario, (str, os.PathLike)) else scenario
-    spec = with_options(spec, law=law, consensus=consensus)
+    if isinstance(scenario, (str, os.PathLike, Mapping)):
+        scenario = load_scenario(scenario)
+    spec = with_options(scenario, law=law, consensus=consensus)
     run = law_of(spec).simulate(spec)
     summary = run.summary()
     return SimResult(
@@ -299,6 +380,17 @@ class RecordingView:
         self.path = recording.path
         self.torn = recording.torn
         self.metadata = recording.metadata
+
+    @property
+    def log_clock(self) -> RecordedClock:
+        """The clock of the file's log times (:mod:`gcf_mesh.recording.logclock`):
+        ``kind`` ``"wall"`` (a realtime run, and every file recorded before lockstep runs
+        were recorded on simulated time) or ``"simulated"`` (``origin_ns``: tick 0's log
+        time [ns]; ``run_time(ns)`` gives a log time's simulation time [s])."""
+        try:
+            return log_clock_of(self.metadata.get("gcf_mesh"))
+        except ValueError as exc:
+            raise RecordingError(f"{self._where}: metadata gcf_mesh: {exc}") from None
 
     def __repr__(self) -> str:
         torn = ", torn" if self.torn else ""
@@ -462,7 +554,8 @@ def read_recording(path: str | os.PathLike[str]) -> RecordingView:
     Parameters
     ----------
     path
-        An MCAP file ``gcf-mesh up`` recorded (any version: older files read too).
+        An MCAP file ``gcf-mesh up`` recorded (any version: older files read too), or the
+        run's folder ``RUNS_DIR/RUN/`` (:func:`~gcf_mesh.recording.reader.recording_of_run`).
 
     Returns
     -------
@@ -475,7 +568,7 @@ def read_recording(path: str | os.PathLike[str]) -> RecordingView:
     RecordingError
         The file is missing, unreadable or not an MCAP file.
     """
-    p = _check_recording(path)
+    p = check_recording(path)
     return RecordingView(_read_recording(p))
 
 
@@ -532,6 +625,10 @@ class Report:
     switches : list of dict or None
         Formation switches and their re-forming times [s]; None when the run had none
         (``analyze --json`` then has no ``switches`` key).
+    warnings : list of str or None
+        What the recorded scenario breaks of this version's checks (a bound added since the
+        run, a slot beyond its robot's limits), analysed as recorded; None when nothing
+        (``analyze --json`` then has no ``warnings`` key).
     """
 
     file: str
@@ -558,6 +655,7 @@ class Report:
     overloaded: bool | None
     overload_reasons: list[str]
     switches: list[dict[str, Any]] | None = None
+    warnings: list[str] | None = None
 
     @classmethod
     def from_dict(cls, report: Mapping[str, Any]) -> Report:
@@ -569,8 +667,9 @@ class Report:
         """The dict ``gcf-mesh analyze --json`` prints (a copy: changing it changes no
         report)."""
         out = {f.name: copy.deepcopy(getattr(self, f.name)) for f in fields(self)}
-        if out["switches"] is None:
-            del out["switches"]
+        for optional in ("switches", "warnings"):
+            if out[optional] is None:
+                del out[optional]
         return out
 
 
@@ -580,7 +679,7 @@ def report(path: str | os.PathLike[str]) -> Report:
     Parameters
     ----------
     path
-        A recording, finished or torn.
+        A recording, finished or torn, or the run's folder (as :func:`read_recording`).
 
     Returns
     -------
@@ -597,7 +696,7 @@ def report(path: str | os.PathLike[str]) -> Report:
     """
     from gcf_mesh.analysis.analyze import analyze_file
 
-    p = _check_recording(path)
+    p = check_recording(path)
     try:
         analysis = analyze_file(p)
     except ScenarioError:
@@ -672,24 +771,6 @@ def _csv_rows(table: Table) -> Iterable[list[str]]:
 
 
 # --- Helpers -------------------------------------------------------------------------------
-
-
-def _check_recording(path: str | os.PathLike[str]) -> Path:
-    """``path`` if it is a readable file that starts as an MCAP file does."""
-    p = Path(path)
-    where = printable(os.fspath(p), 500)
-    try:
-        with open(p, "rb") as f:
-            head = f.read(len(_MAGIC))
-    except FileNotFoundError:
-        raise RecordingError(f"{where}: file not found") from None
-    except IsADirectoryError:
-        raise RecordingError(f"{where}: expected a file, got a directory") from None
-    except OSError as exc:
-        raise RecordingError(f"{where}: cannot read: {exc.strerror or exc}") from None
-    if head != _MAGIC[: len(head)] or not head:
-        raise RecordingError(f"{where}: not an MCAP file (no MCAP magic at its start)")
-    return p
 
 
 def _table_name(topic: str) -> str:

@@ -12,7 +12,9 @@ import json
 import math
 import os
 import re
+import shlex
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, NoReturn
 
@@ -27,16 +29,21 @@ from gcf_mesh.analysis.report import (
     robot_table,
     switch_table,
 )
+from gcf_mesh.cli_examples import EXAMPLES, epilog
+from gcf_mesh.core.gains import CONSENSUS_MODES
+from gcf_mesh.core.shapes import SHAPES
 from gcf_mesh.errors import (
     EXIT_BAD_INPUT,
     EXIT_INTERRUPTED,
     EXIT_NOT_CONVERGED,
     EXIT_RUNTIME,
+    RecordingError,
     ScenarioError,
 )
 from gcf_mesh.fields import name_problem, printable
 from gcf_mesh.laws import formation, formation_laws, law_of, load_scenario, with_options
 from gcf_mesh.scenario import RunSpec
+from gcf_mesh.scenario_init import PATHS, figures
 
 if TYPE_CHECKING:
     # Imported where used: `gcf-mesh robot --connect` runs a GCF robot, which needs no numpy.
@@ -60,9 +67,10 @@ class _App(typer.Typer):
         try:
             code = super().__call__(*args, **{**kwargs, "standalone_mode": False})
         except _CLICK_EXCEPTION as exc:
-            # Bare `gcf-mesh` printed the help already (as typer does, nothing more).
-            if type(exc).__name__ != "NoArgsIsHelpError":
-                message = exc.format_message()  # type: ignore[attr-defined]
+            message = exc.format_message()  # type: ignore[attr-defined]
+            if type(exc).__name__ == "NoArgsIsHelpError":  # bare `gcf-mesh`: its help
+                print(message)
+            else:
                 print(f"gcf-mesh: error: {_one_line(message)}", file=sys.stderr)
             sys.exit(int(exc.exit_code))  # type: ignore[attr-defined]
         except typer.Abort:
@@ -80,9 +88,18 @@ def _one_line(message: str) -> str:
 app = _App(
     name="gcf-mesh",
     help="Grouping consistent formation control: simulate it, or run every robot as a process.",
+    epilog=epilog(None),
     no_args_is_help=True,
-    add_completion=False,
+    # gcf-mesh --install-completion: bash, zsh, fish or PowerShell complete commands,
+    # options and files.
+    add_completion=True,
     pretty_exceptions_enable=False,
+    # Plain help, as click writes it: typer's rich panels show every flag as `<bool>` and
+    # read `[ros2]` in `pip install 'gcf-mesh[ros2]'` as markup (it vanished).
+    rich_markup_mode=None,
+    # Every command: -h as well as --help; every option's default shown (an option whose
+    # default is not a value says what it is with show_default="...").
+    context_settings={"help_option_names": ["-h", "--help"], "show_default": True},
 )
 
 
@@ -97,6 +114,7 @@ TlsOpt = Annotated[
         "--tls",
         help="Folder from gcf-mesh certs (ca.pem, router.pem, router-key.pem): tls/ "
         "endpoints accept only clients with a certificate of that CA.",
+        show_default="no TLS",
     ),
 ]
 FoxgloveOption = Annotated[
@@ -106,8 +124,19 @@ FoxgloveOption = Annotated[
         metavar="[HOST:]PORT",
         help="Serve the run live to the Foxglove app (Open connection > Foxglove WebSocket > "
         "ws://HOST:PORT); HOST defaults to 127.0.0.1, the app's default port is 8765.",
+        show_default="not served",
     ),
 ]
+
+
+def _complete_laws(incomplete: str) -> list[str]:
+    """Shell completion of ``--law``: the registered formation laws."""
+    return [name for name in formation_laws() if name.startswith(incomplete)]
+
+
+def _complete_shapes(incomplete: str) -> list[str]:
+    """Shell completion of ``--shape``: the formation shapes."""
+    return [name for name in SHAPES if name.startswith(incomplete)]
 
 
 def _fail(message: str) -> NoReturn:
@@ -121,15 +150,18 @@ def _load_any(path: Path) -> RunSpec:
         spec = load_scenario(path)
     except ScenarioError as err:
         _fail(str(err))
-    for line in spec.warnings:  # what `feasibility: warn` let run (a slot beyond its limits)
-        typer.echo(f"gcf-mesh: warning: {spec.source}: {line}", err=True)
+    _warn(spec)  # what `feasibility: warn` let run (a slot beyond its limits)
     return spec
+
+
+def _warn(spec: RunSpec) -> None:
+    """Each of ``spec``'s warnings, one line on stderr naming its file."""
+    for line in spec.warnings:
+        typer.echo(f"gcf-mesh: warning: {spec.source}: {line}", err=True)
 
 
 def _check_law_options(law: str | None, consensus: str | None) -> None:
     """Exit 2 naming ``--law`` or ``--consensus`` if it names no such thing."""
-    from gcf_mesh.core.control import CONSENSUS_MODES
-
     if law is not None and law not in formation_laws():
         _fail(f"--law: expected one of {', '.join(formation_laws())}, got {law!r}")
     if consensus is not None and consensus not in CONSENSUS_MODES:
@@ -158,6 +190,112 @@ def _root(
     ] = False,
 ) -> None:
     """gcf-mesh: formation control for nonholonomic robots, simulated or distributed on Zenoh."""
+
+
+@app.command()
+def init(
+    ctx: typer.Context,
+    out: Annotated[
+        Path, typer.Argument(help="Scenario file to write.", show_default=False, readable=False)
+    ],
+    figure: Annotated[
+        int | None,
+        typer.Option(
+            "--figure",
+            help=f"Write the paper's figure N: {', '.join(str(n) for n in figures())} "
+            "(configs/figNN_*.yaml).",
+            show_default="a team of --robots",
+        ),
+    ] = None,
+    robots: Annotated[int, typer.Option("--robots", help="Robots in the team.")] = 6,
+    groups: Annotated[
+        int, typer.Option("--groups", help="Groups, their leaders abreast of robot 1.")
+    ] = 1,
+    shape: Annotated[
+        str,
+        typer.Option(
+            "--shape",
+            help=f"Each group's shape: {', '.join(SHAPES)}.",
+            autocompletion=_complete_shapes,
+        ),
+    ] = "wedge",
+    spacing: Annotated[
+        float, typer.Option("--spacing", help="Spacing in the formations [m].")
+    ] = 1.5,
+    path: Annotated[
+        str, typer.Option("--path", help=f"What the path leader drives: {' or '.join(PATHS)}.")
+    ] = "circle",
+    law: Annotated[
+        str,
+        typer.Option(
+            "--law",
+            help=f"Formation law: {', '.join(formation_laws())}.",
+            autocompletion=_complete_laws,
+        ),
+    ] = "gcf",
+    name: Annotated[
+        str | None,
+        typer.Option(
+            "--name", help="Scenario name.", show_default="OUT's file name; a figure's own"
+        ),
+    ] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Seeds the start poses.")] = 0,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite OUT if it exists.")] = False,
+) -> None:
+    """Write a new scenario: a paper figure (--figure N), or a team of --robots in
+    --groups of one --shape. The file is commented, names the JSON Schema for editors in
+    its first line, and passes gcf-mesh validate (bounds and feasibility) before it is
+    written; an existing OUT is kept unless --force. Exit 0 written, 2 on bad input.
+    """
+    from gcf_mesh import scenario_init as si
+
+    try:
+        if figure is not None:
+            team = ("robots", "groups", "shape", "spacing", "path", "law", "seed")
+            given = [p for p in team if _given(ctx, p)]
+            if given:
+                _fail(f"--{given[0]}: a team's option; --figure writes the figure as it is")
+            text = si.figure_text(figure, si.schema_target(out), name)
+        else:
+            text = si.team_text(
+                robots, groups, shape, spacing, law=law, path=path, seed=seed,
+                name=name if name is not None else si.scenario_name(out),
+                schema=si.schema_target(out), source=printable(str(out)),
+            )  # fmt: skip
+        spec = si.checked(text, printable(str(out)))
+    except (si.InitOptionError, ScenarioError) as exc:
+        _fail(str(exc))
+    try:
+        si.write_new(out, text, force)
+    except FileExistsError:
+        _fail(f"{out}: exists; --force overwrites it")
+    except OSError as exc:
+        _fail(f"{out}: cannot write: {exc.strerror or exc}")
+    typer.echo(f"{out}: scenario {spec.name!r}, {len(spec.robots)} robots, {spec.law} law")
+    file, png = shlex.quote(str(out)), shlex.quote(out.with_suffix(".png").name)
+    typer.echo(f"run it: gcf-mesh sim {file} --plot {png}, or gcf-mesh up {file}")
+
+
+def _given(ctx: typer.Context, parameter: str) -> bool:
+    """Whether ``parameter`` was given (on the command line, or by an environment
+    variable), not left at its default (click's ``ParameterSource``, by name: typer
+    vendors click)."""
+    source = ctx.get_parameter_source(parameter)
+    return source is not None and source.name not in ("DEFAULT", "DEFAULT_MAP")
+
+
+@app.command()
+def schema(
+    path: Annotated[
+        bool, typer.Option("--path", help="Print the schema file's path instead.")
+    ] = False,
+) -> None:
+    """Print the JSON Schema of scenario files (draft 7), generated from the validator's
+    own declarations: an editor with a YAML language server completes and checks fields
+    with it (a file's first line: # yaml-language-server: $schema=PATH)."""
+    from gcf_mesh.scenario_schema import SCHEMA_FILE, packaged_schema_text
+
+    typer.echo(str(SCHEMA_FILE) if path else packaged_schema_text(), nl=path)
 
 
 @app.command()
@@ -258,15 +396,35 @@ def sim(
     file: ScenarioArg,
     as_json: JsonOpt = False,
     plot: Annotated[
-        Path | None, typer.Option("--plot", help="Write trajectories and e_f to this PNG.")
+        Path | None,
+        typer.Option(
+            "--plot", help="Write trajectories and e_f to this PNG.", show_default="no plot"
+        ),
     ] = None,
     law: Annotated[
-        str | None, typer.Option("--law", help="Override the tracking law: gcf or kanayama.")
+        str | None,
+        typer.Option(
+            "--law",
+            help=f"Run under another formation law: {', '.join(formation_laws())}.",
+            show_default="the file's",
+            autocompletion=_complete_laws,
+        ),
     ] = None,
     consensus: Annotated[
         str | None,
         typer.Option(
-            "--consensus", help="Override what the consensus averages: reference or position."
+            "--consensus",
+            help=f"Override what the consensus averages: {' or '.join(CONSENSUS_MODES)}.",
+            show_default="the file's",
+        ),
+    ] = None,
+    record: Annotated[
+        Path | None,
+        typer.Option(
+            "--record",
+            help="Also write the run to this MCAP file, as up records one (simulated time): "
+            "Foxglove opens it, analyze reports on it.",
+            show_default="not recorded",
         ),
     ] = None,
 ) -> None:
@@ -276,6 +434,8 @@ def sim(
     gains where the file's are another law's); ``--consensus`` is GCF's and Kanayama's.
     """
     _check_law_options(law, consensus)
+    if record is not None and record.is_dir():  # before the run, not after it
+        _fail(f"--record: {record}: is a directory (expected the recording's path)")
     spec = _options(_load_any(file), law=law, consensus=consensus)
     try:
         result = law_of(spec).simulate(spec)
@@ -284,6 +444,14 @@ def sim(
     summary = result.summary()
     if spec.warnings:  # only then: a summary without any keeps its shape
         summary["warnings"] = list(spec.warnings)
+    if record is not None:
+        from gcf_mesh.recording.simulated import record_simulation
+
+        try:
+            record_simulation(result, record)
+        except OSError as exc:
+            _fail(f"--record: {record}: cannot write: {exc.strerror or exc}")
+        summary["recording"] = str(record)
     if plot is not None:
         from gcf_mesh.analysis.plots import plot_run
 
@@ -298,6 +466,7 @@ def sim(
             spec.tolerance,
             result.convergence_time,
             switches=_switch_marks(summary.get("switches", [])),
+            leaders=[f.path_leader] if (f := formation(spec)) is not None else [],
         )
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
@@ -305,6 +474,8 @@ def sim(
         _print_sim(summary)
         if plot is not None:
             typer.echo(f"plot: {plot}")
+        if record is not None:
+            typer.echo(f"recording: {record}")
     if result.convergence_time is None:
         raise typer.Exit(EXIT_NOT_CONVERGED)
 
@@ -314,32 +485,47 @@ def up(
     file: ScenarioArg,
     headless: Annotated[bool, typer.Option("--headless", help="No live table.")] = False,
     as_json: JsonOpt = False,
-    run: Annotated[str | None, typer.Option("--run", help="Run name (default: derived).")] = None,
+    run: Annotated[
+        str | None,
+        typer.Option("--run", help="Run name.", show_default="scenario name, UTC time, pid"),
+    ] = None,
     runs_dir: Annotated[Path, typer.Option("--runs-dir", help="Where run folders go.")] = Path(
         "runs"
     ),
     clock: Annotated[
-        str | None, typer.Option("--clock", help="Override the clock: realtime or lockstep.")
+        str | None,
+        typer.Option(
+            "--clock", help="Override the clock: realtime or lockstep.", show_default="the file's"
+        ),
     ] = None,
     time_scale: Annotated[
-        float | None, typer.Option("--time-scale", help="Realtime speed-up factor.")
+        float | None,
+        typer.Option("--time-scale", help="Realtime speed-up factor.", show_default="the file's"),
     ] = None,
     seed: Annotated[
-        int | None, typer.Option("--seed", help="Override the scenario's seed.")
+        int | None,
+        typer.Option("--seed", help="Override the scenario's seed.", show_default="the file's"),
     ] = None,
     law: Annotated[
         str | None,
-        typer.Option("--law", help="Run under another formation law: gcf, kanayama, lpsi."),
+        typer.Option(
+            "--law",
+            help=f"Run under another formation law: {', '.join(formation_laws())}.",
+            show_default="the file's",
+            autocompletion=_complete_laws,
+        ),
     ] = None,
     record: Annotated[
-        Path | None, typer.Option("--record", help="MCAP file (default RUNS_DIR/RUN.mcap).")
+        Path | None,
+        typer.Option("--record", help="MCAP file.", show_default="RUNS_DIR/RUN.mcap"),
     ] = None,
     listen: Annotated[
         list[str] | None,
         typer.Option(
             "--listen",
-            help="Endpoint where remote robots join, e.g. tcp/0.0.0.0:7447 (repeatable; "
-            "default: only the loopback endpoint the mesh itself uses).",
+            metavar="ENDPOINT",
+            help="Endpoint where remote robots join, e.g. tcp/0.0.0.0:7447 (repeatable).",
+            show_default="only the loopback endpoint the mesh itself uses",
         ),
     ] = None,
     users: Annotated[
@@ -348,6 +534,7 @@ def up(
             "--users",
             help="user:password file of the robots that may join (users robot-N): turns on "
             "authentication and access control (robot-N publishes only robot N's keys).",
+            show_default="no authentication",
         ),
     ] = None,
     sites: Annotated[
@@ -356,6 +543,7 @@ def up(
             "--sites",
             help="user:password file of other sites' routers (users site-NAME), trusted "
             "with everything (with --users).",
+            show_default="no other sites",
         ),
     ] = None,
     tls: TlsOpt = None,
@@ -371,8 +559,8 @@ def up(
         int | None,
         typer.Option(
             "--max-robots",
-            help="Most robots the run may hold, joined robots included "
-            "(default: the scenario's robots + 20).",
+            help="Most robots the run may hold, joined robots included.",
+            show_default="the scenario's robots + 20",
         ),
     ] = None,
     force: Annotated[
@@ -382,6 +570,23 @@ def up(
         ),
     ] = False,
     foxglove: FoxgloveOption = None,
+    ros2: Annotated[
+        bool,
+        typer.Option(
+            "--ros2",
+            help="Publish the run to ROS 2 as gcf-mesh ros2 does (one more process of the "
+            "run; needs rclpy: pip install 'gcf-mesh[ros2]').",
+        ),
+    ] = False,
+    ros2_namespace: Annotated[
+        str | None,
+        typer.Option(
+            "--ros2-namespace",
+            help="With --ros2: the ROS 2 namespace of the run's topics "
+            "(deploy/ros2/gcf-mesh.rviz shows /gcf).",
+            show_default="the run's name as a ROS name",
+        ),
+    ] = None,
 ) -> None:
     """Run the scenario with every robot as its own process over Zenoh on loopback.
 
@@ -408,7 +613,8 @@ def up(
     s = _options(s, law=law, clock=clock, time_scale=time_scale, seed=seed)
     name = run or default_run_name(s)
     _check_run_name(name)
-    _check_security(users, sites, tls, listen or [])
+    _check_endpoints("--listen", listen)
+    _check_security(users, sites, tls)
     if listen and not insecure:
         _check_listen(listen, users is not None, tls is not None)
     if max_robots is not None and not len(s.robots) <= max_robots <= lim.MAX_ROBOTS:
@@ -417,6 +623,12 @@ def up(
             f"{lim.MAX_ROBOTS}, got {max_robots}"
         )
     live = _live_address(foxglove)
+    if ros2_namespace is not None:
+        if not ros2:
+            _fail("--ros2-namespace needs --ros2")
+        _check_namespace("--ros2-namespace", ros2_namespace)
+    if ros2:
+        _require_ros2()
     capacity, why = machine_capacity(s)
     if len(s.robots) > capacity and not force:
         _fail(
@@ -439,9 +651,40 @@ def up(
         tls_dir=tls,
         record=record,
         foxglove=live,
+        ros2=ros2,
+        ros2_namespace=ros2_namespace,
         echo=typer.echo,
     )
     raise typer.Exit(code)
+
+
+def _require_ros2() -> None:
+    """Exit 2 with the one line :data:`~gcf_mesh.ros2.ROS2_MISSING` unless rclpy (and the
+    message packages the bridge publishes) import."""
+    from gcf_mesh.ros2 import Ros2Unavailable, require_rclpy
+
+    try:
+        require_rclpy()
+        from gcf_mesh.ros2.bridge import message_class
+        from gcf_mesh.ros2.convert import CLOCK_TYPE, FLOAT64, LOG_TYPE, MARKER_ARRAY, ODOMETRY
+
+        for msgtype in (ODOMETRY, FLOAT64, MARKER_ARRAY, LOG_TYPE, CLOCK_TYPE):
+            message_class(msgtype)
+    except Ros2Unavailable as exc:
+        _fail(str(exc))
+
+
+_ROS_NAMESPACE = re.compile(r"(/[A-Za-z_][A-Za-z0-9_]*)+")
+_ROS_FRAME = re.compile(r"[A-Za-z_][A-Za-z0-9_/]*")
+
+
+def _check_namespace(option: str, namespace: str) -> None:
+    """Exit 2 naming ``option`` unless ``namespace`` is an absolute ROS 2 namespace."""
+    if not _ROS_NAMESPACE.fullmatch(namespace):
+        _fail(
+            f"{option}: expected a ROS 2 namespace such as /lab/run1 (letters, digits and _, "
+            f"each part not starting with a digit), got {printable(repr(namespace), 80)}"
+        )
 
 
 def _live_address(text: str | None) -> Any:
@@ -521,10 +764,8 @@ def _check_regular(option: str, path: Path) -> None:
         _fail(f"{option}: {path}: expected a regular file")
 
 
-def _check_security(
-    users: Path | None, sites: Path | None, tls: Path | None, endpoints: list[str]
-) -> None:
-    """Exit 2 with a clear message for unreadable credential files or bad endpoints."""
+def _check_security(users: Path | None, sites: Path | None, tls: Path | None) -> None:
+    """Exit 2 with a clear message for unreadable credential files."""
     from gcf_mesh.security import SITE_USER, pki_folder, read_users
 
     for option, path, names in (("--users", users, None), ("--sites", sites, SITE_USER)):
@@ -541,45 +782,103 @@ def _check_security(
             pki_folder(tls)
         except ValueError as exc:
             _fail(f"--tls: {exc}")
-    for ep in endpoints:
-        if not re.fullmatch(r"(tcp|tls|udp|quic)/[^\s/]+:[0-9]+", ep):
-            _fail(f"expected an endpoint PROTOCOL/HOST:PORT such as tcp/0.0.0.0:7447, got {ep!r}")
+
+
+_ENDPOINT = re.compile(r"(tcp|tls|udp|quic)/[^\s/]+:([0-9]{1,5})")
+"""A Zenoh endpoint as gcf-mesh takes it: ``PROTOCOL/HOST:PORT`` (HOST a name, an IPv4
+address or a bracketed IPv6 one)."""
+
+
+def endpoint_problem(endpoint: str) -> str | None:
+    """Why ``endpoint`` is not a Zenoh endpoint gcf-mesh can use, or None.
+
+    Every ``--connect`` and ``--listen`` of every command is checked here, before anything
+    starts: Zenoh itself takes ``127.0.0.1:7447`` (no protocol) as a locator it cannot
+    parse and reports it only once it tries, as "no router answered", with the path of its
+    Rust source in the message.
+    """
+    m = _ENDPOINT.fullmatch(endpoint)
+    if m is None or int(m.group(2)) > 65535:
+        return (
+            "expected tcp/HOST:PORT (or tls/, udp/, quic/; a port up to 65535) such as "
+            f"tcp/127.0.0.1:7447, got {printable(repr(endpoint), 80)}"
+        )
+    return None
+
+
+def _check_endpoints(option: str, endpoints: Sequence[str] | None) -> None:
+    """Exit 2 naming ``option`` if one of ``endpoints`` is not an endpoint
+    (:func:`endpoint_problem`)."""
+    for ep in endpoints or ():
+        problem = endpoint_problem(ep)
+        if problem is not None:
+            _fail(f"{option}: {problem}")
 
 
 @app.command()
 def router(
     listen: Annotated[
-        list[str], typer.Option("--listen", help="Endpoint to listen on (repeatable).")
+        list[str],
+        typer.Option("--listen", metavar="ENDPOINT", help="Endpoint to listen on (repeatable)."),
     ],
     connect: Annotated[
         list[str] | None,
-        typer.Option("--connect", help="Another site's router to link to (repeatable)."),
+        typer.Option(
+            "--connect",
+            metavar="ENDPOINT",
+            help="Another site's router to link to (repeatable).",
+            show_default="none: a router of its own",
+        ),
     ] = None,
     users: Annotated[
         Path | None,
-        typer.Option("--users", help="user:password file of this site's robots (robot-N)."),
+        typer.Option(
+            "--users",
+            help="user:password file of this site's robots (robot-N).",
+            show_default="no authentication",
+        ),
     ] = None,
     run: Annotated[
         str | None,
-        typer.Option("--run", help="With --users: apply the run's access control here too."),
+        typer.Option(
+            "--run",
+            help="With --users: apply the run's access control here too.",
+            show_default="authentication only",
+        ),
     ] = None,
     trust_cn: Annotated[
         list[str] | None,
         typer.Option(
             "--trust-cn",
+            metavar="CN",
             help="Certificate common name of the router(s) at --connect, trusted with "
             "everything (needed for --run over a tls/ uplink).",
+            show_default="none",
         ),
     ] = None,
     count_denials: Annotated[
         Path | None,
-        typer.Option("--count-denials", help="Keep a JSON count of denied messages here."),
+        typer.Option(
+            "--count-denials",
+            help="Keep a JSON count of denied messages here.",
+            show_default="not counted",
+        ),
     ] = None,
     user: Annotated[
-        str | None, typer.Option("--user", help="User this router presents upstream (site-NAME).")
+        str | None,
+        typer.Option(
+            "--user",
+            help="User this router presents upstream (site-NAME).",
+            show_default="none",
+        ),
     ] = None,
     password_file: Annotated[
-        Path | None, typer.Option("--password-file", help="Its password, first line.")
+        Path | None,
+        typer.Option(
+            "--password-file",
+            help="Its password, first line.",
+            show_default="$GCF_MESH_PASSWORD",
+        ),
     ] = None,
     tls: TlsOpt = None,
     insecure: Annotated[
@@ -599,7 +898,9 @@ def router(
     from gcf_mesh.nodes.router import serve
     from gcf_mesh.security import PASSWORD_ENV, pki_folder, read_users, router_overrides
 
-    _check_security(users, None, tls, [*listen, *(connect or [])])
+    _check_endpoints("--listen", listen)
+    _check_endpoints("--connect", connect)
+    _check_security(users, None, tls)
     if not insecure:
         _check_listen(listen, users is not None, tls is not None)
     if run is not None:
@@ -637,40 +938,71 @@ def router(
 @app.command()
 def analyze(
     files: Annotated[
-        list[Path], typer.Argument(help="Recorded run(s) (.mcap).", show_default=False)
+        list[Path],
+        typer.Argument(help="Recorded run(s): .mcap, or a run's folder.", show_default=False),
     ],
     as_json: JsonOpt = False,
     plot: Annotated[
-        Path | None, typer.Option("--plot", help="Write PNGs (trajectories, e_f, V) here.")
+        Path | None,
+        typer.Option(
+            "--plot", help="Write PNGs (trajectories, e_f, V) here.", show_default="no plots"
+        ),
     ] = None,
     compare: Annotated[bool, typer.Option("--compare", help="Several files side by side.")] = False,
     csv_dir: Annotated[
         Path | None,
-        typer.Option("--csv", help="Write each topic's tidy table as DIR/<table>.csv."),
+        typer.Option(
+            "--csv",
+            help="Write each topic's tidy table as DIR/<table>.csv.",
+            show_default="no tables",
+        ),
+    ] = None,
+    rosbag2: Annotated[
+        Path | None,
+        typer.Option(
+            "--rosbag2",
+            help="Write the run as a rosbag2 folder DIR (MCAP, CDR) of gcf-mesh ros2's "
+            "topics, for ros2 bag play; DIR must not exist (needs rosbags, not rclpy).",
+            show_default="no rosbag2",
+        ),
     ] = None,
 ) -> None:
-    """Report on a recorded run, recomputed from its poses; reads torn files too."""
+    """Report on a recorded run, recomputed from its poses; reads torn files too. A run's
+    folder (RUNS_DIR/RUN/, as up made it) stands for its recording."""
     from gcf_mesh.analysis.analyze import analyze_file
     from gcf_mesh.progress import reading
+    from gcf_mesh.recording.reader import check_recording
 
     if len(files) > 1 and not compare:
         _fail("several files need --compare")
     if csv_dir is not None and csv_dir.exists() and not csv_dir.is_dir():
         _fail(f"--csv: {csv_dir}: not a directory")
+    if rosbag2 is not None:
+        if compare:
+            _fail("--rosbag2 writes one run: give one file, without --compare")
+        if rosbag2.exists() or rosbag2.is_symlink():
+            _fail(f"--rosbag2: {rosbag2}: exists (a rosbag2 is written to a new folder)")
+        _require_rosbags()
     reports, wrote = [], []
-    for f in files:
-        if not f.exists():
-            _fail(f"{f}: file not found")
+    for given in files:
+        try:
+            f = check_recording(given)  # a run's folder (runs/RUN/): the run's recording
+        except RecordingError as exc:
+            _fail(str(exc))
         try:
             with reading(f, quiet=as_json) as progress:  # a bar on a terminal, for a large file
                 a = analyze_file(f, progress)
         except (ScenarioError, ValueError) as exc:
             _fail(str(exc))
+        _warn(a.s)  # what the recorded run breaks of this version's checks: analysed as it is
         reports.append(a.report())
         if plot is not None:
-            _plot_analysis(a, plot / f.stem if compare else plot)
+            pngs = _plot_analysis(a, plot / f.stem if compare else plot)
+            wrote.append("plot: " + ", ".join(str(p) for p in pngs))
         if csv_dir is not None:
             wrote.append(_write_tables(f, csv_dir / f.stem if compare else csv_dir))
+        if rosbag2 is not None:
+            wrote.append(_write_rosbag2(f, rosbag2))
     if as_json:
         typer.echo(json.dumps(reports if compare else reports[0], indent=2))
     elif compare:
@@ -693,43 +1025,85 @@ def _write_tables(file: Path, out: Path) -> str:
     return f"csv: {out}: " + ", ".join(f"{p.name} ({rows} rows)" for p, rows in written)
 
 
+def _require_rosbags() -> None:
+    """Exit 2 with the one line saying how to get rosbags unless it imports."""
+    from gcf_mesh.ros2.rosbag import ROSBAGS_MISSING
+
+    try:
+        import rosbags.rosbag2  # noqa: F401
+    except ImportError:
+        _fail(ROSBAGS_MISSING)
+
+
+def _write_rosbag2(file: Path, out: Path) -> str:
+    """``analyze --rosbag2``: ``file`` as the rosbag2 ``out``; the line that says what was
+    written."""
+    from gcf_mesh.ros2.rosbag import write_rosbag2
+
+    try:
+        counts = write_rosbag2(file, out)
+    except FileExistsError:
+        _fail(f"--rosbag2: {out}: exists (a rosbag2 is written to a new folder)")
+    except (OSError, ValueError) as exc:
+        _fail(f"--rosbag2: {exc}")
+    return f"rosbag2: {out}: {sum(counts.values())} messages on {len(counts)} topics"
+
+
 def _switch_marks(switches: list[dict[str, Any]]) -> list[tuple[float, float | None]]:
     """``(t, re-forming time)`` of each switch of a summary or report, for the plots."""
     return [(float(sw["t"]), sw["reform_time"]) for sw in switches]
 
 
-def _plot_analysis(a: Any, out: Path) -> None:
+def _plot_analysis(a: Any, out: Path) -> list[Path]:
+    """``analyze --plot``: the trajectories, ``e_f`` and ``V`` of analysis ``a`` as PNGs in
+    ``out``, each robot in one colour across the three (the path leaders named); the files
+    written."""
     from gcf_mesh.analysis.analyze import pose_history, robot_ids
-    from gcf_mesh.analysis.plots import plot_run, plot_series
+    from gcf_mesh.analysis.plots import plot_run, plot_series, robot_colours
 
     times, poses, e_f, values = pose_history(a)
-    labels = [f"robot {i}" for i in a.meter.robots]
+    ids = robot_ids(a)
+    colours = robot_colours(ids)
+    leaders = list(a.meter.leaders)
     _, overall = a.meter.convergence()
     marks = _switch_marks(a.switch_report())
-    plot_run(
-        out / "trajectories.png",
-        a.s.name,
-        times,
-        poses,
-        robot_ids(a),
-        a.meter.robots,
-        e_f,
-        a.s.tolerance,
-        overall,
-        switches=marks,
-    )
-    plot_series(
-        out / "e_f.png",
-        f"{a.s.name}: e_f (Eq. 32)",
-        times,
-        e_f,
-        labels,
-        "e_f [m]",
-        switches=marks,
-    )
-    plot_series(
-        out / "lyapunov.png", f"{a.s.name}: V (Eq. 29)", times, values, labels, "V", log=True
-    )
+    return [
+        plot_run(
+            out / "trajectories.png",
+            a.s.name,
+            times,
+            poses,
+            ids,
+            a.meter.robots,
+            e_f,
+            a.s.tolerance,
+            overall,
+            switches=marks,
+            leaders=leaders,
+        ),
+        plot_series(
+            out / "e_f.png",
+            f"{a.s.name}: e_f (Eq. 32)",
+            times,
+            e_f,
+            a.meter.robots,
+            colours,
+            "e_f [m]",
+            switches=marks,
+            leaders=leaders,
+        ),
+        plot_series(
+            out / "lyapunov.png",
+            f"{a.s.name}: V (Eq. 29)",
+            times,
+            values,
+            a.meter.robots,
+            colours,
+            "V",
+            log=True,
+            leaders=leaders,
+        ),
+    ]
 
 
 def _print_analysis(r: dict[str, Any]) -> None:
@@ -822,6 +1196,39 @@ def recover(
     )
 
 
+@app.command()
+def layout(
+    source: Annotated[
+        Path,
+        typer.Argument(
+            help="A recorded run (.mcap, or a run's folder) or a scenario YAML file.",
+            show_default=False,
+        ),
+    ],
+    out: Annotated[
+        Path, typer.Option("-o", "--out", help="Where to write the layout (JSON).")
+    ] = Path("layout.json"),
+) -> None:
+    """Write a Foxglove layout for one run's robots: an e_f series per robot measured (a
+    recording: those recorded, joined robots included), the path leader named. Import it
+    in the app: Layouts > Import from file."""
+    from gcf_mesh.recording.layout import layout_text, robots_of
+
+    try:
+        robots = robots_of(source)
+    except (RecordingError, ScenarioError) as exc:
+        _fail(str(exc))
+    if out.is_dir():
+        _fail(f"-o: {out}: is a directory (expected the layout file's path)")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(layout_text(robots))
+    except OSError as exc:
+        _fail(f"-o: {out}: cannot write: {exc.strerror or exc}")
+    ids = ", ".join(str(i) for i in robots.measured)
+    typer.echo(f"{out}: Foxglove layout, e_f of robots {ids}")
+
+
 def _floats(option: str, text: str, high: float) -> list[float]:
     try:
         values = [float(x) for x in text.split(",") if x.strip()]
@@ -902,18 +1309,25 @@ def sweep(
     ] = "0,0.05,0.1",
     loss: Annotated[str, typer.Option(help="Bernoulli loss rates, comma-separated.")] = "0,0.1,0.2",
     robots: Annotated[
-        str | None, typer.Option(help="Robot counts (generated scenarios, groups of 5).")
+        str | None,
+        typer.Option(
+            help="Robot counts (generated scenarios, groups of 5).",
+            show_default="the file's robots",
+        ),
     ] = None,
     law: Annotated[
         str | None,
         typer.Option(
-            help="Laws, comma-separated: gcf, kanayama, lpsi (default: the file's law; a "
-            "PFC file runs pfc only)."
+            help=f"Laws, comma-separated: {', '.join(formation_laws())} (a PFC file runs "
+            "pfc only).",
+            show_default="the file's law",
         ),
     ] = None,
     seeds: Annotated[
         str | None,
-        typer.Option(help="Seeds A:B, one run per seed A..B-1 (default: the file's seed)."),
+        typer.Option(
+            help="Seeds A:B, one run per seed A..B-1.", show_default="the file's seed alone"
+        ),
     ] = None,
     starts: Annotated[
         str,
@@ -926,18 +1340,23 @@ def sweep(
         str | None,
         typer.Option(
             metavar="XMIN,XMAX,YMIN,YMAX",
-            help="Where random starts are drawn [m] (default: the file's starts.region).",
+            help="Where random starts are drawn [m].",
+            show_default="the file's starts.region",
         ),
     ] = None,
     min_spacing: Annotated[
         float | None,
-        typer.Option(help="Least distance between random starts [m] (default: the file's, or 1)."),
+        typer.Option(
+            help="Least distance between random starts [m].",
+            show_default="the file's starts.min_spacing, or 1",
+        ),
     ] = None,
     topology: Annotated[
         str | None,
         typer.Option(
             help="Topology modes, comma-separated: grouped, flat, MODE:VALUE (nearest:3, "
-            "range:6), MODE:KEY=VALUE (default: the file's)."
+            "range:6), MODE:KEY=VALUE.",
+            show_default="the file's",
         ),
     ] = None,
     runtime: Annotated[
@@ -946,13 +1365,16 @@ def sweep(
     ] = "sim",
     workers: Annotated[
         int | None,
-        typer.Option(help="Worker processes of the embedded Dask cluster (default: the cores)."),
+        typer.Option(
+            help="Worker processes of the embedded Dask cluster.", show_default="the cores"
+        ),
     ] = None,
     scheduler: Annotated[
         str | None,
         typer.Option(
             metavar="tcp://HOST:PORT",
             help="Run on this existing Dask cluster instead (same gcf-mesh on every worker).",
+            show_default="an embedded cluster",
         ),
     ] = None,
     as_json: JsonOpt = False,
@@ -1058,7 +1480,7 @@ def sweep(
             )
     except study.StudyError as exc:
         typer.echo(f"gcf-mesh: error: {_one_line(str(exc))}", err=True)
-        bad_input = not str(exc).startswith("--scheduler")
+        bad_input = not isinstance(exc, study.ClusterError)
         raise typer.Exit(EXIT_BAD_INPUT if bad_input else EXIT_RUNTIME) from None
     except KeyboardInterrupt:
         typer.echo(
@@ -1132,11 +1554,23 @@ def certs(
         Path, typer.Argument(help="Where to write the PEM files.", show_default=False)
     ],
     name: Annotated[
-        list[str] | None, typer.Option("--name", help="A certificate to make (repeatable).")
+        list[str] | None,
+        typer.Option(
+            "--name",
+            metavar="NAME",
+            help="A certificate to make (repeatable).",
+            show_default="router, robot",
+        ),
     ] = None,
     host: Annotated[
         list[str] | None,
-        typer.Option("--host", help="Address or name the certificates are valid for (repeatable)."),
+        typer.Option(
+            "--host",
+            metavar="HOST",
+            help="Address or name the certificates are valid for (repeatable), besides "
+            "127.0.0.1 and localhost.",
+            show_default="none",
+        ),
     ] = None,
 ) -> None:
     """Make a test CA and certificates for Zenoh's mutual TLS (for tests and trials only):
@@ -1162,13 +1596,26 @@ def _numbers(option: str, text: str | None, n: int) -> tuple[float, ...] | None:
 
 
 # A client's credentials, as ``gcf-mesh robot`` and ``gcf-mesh formation`` take them.
-UserOption = Annotated[str | None, typer.Option("--user", help="User name (or $GCF_MESH_USER).")]
-PasswordFileOption = Annotated[
-    Path | None, typer.Option("--password-file", help="File whose first line is the password.")
+UserOption = Annotated[
+    str | None, typer.Option("--user", help="User name.", show_default="$GCF_MESH_USER")
 ]
-CaOption = Annotated[Path | None, typer.Option("--ca", help="CA certificate (TLS).")]
-CertOption = Annotated[Path | None, typer.Option("--cert", help="Own certificate (mTLS).")]
-KeyOption = Annotated[Path | None, typer.Option("--key", help="Own private key (mTLS).")]
+PasswordFileOption = Annotated[
+    Path | None,
+    typer.Option(
+        "--password-file",
+        help="File whose first line is the password.",
+        show_default="$GCF_MESH_PASSWORD",
+    ),
+]
+CaOption = Annotated[
+    Path | None, typer.Option("--ca", help="CA certificate (TLS).", show_default="no TLS")
+]
+CertOption = Annotated[
+    Path | None, typer.Option("--cert", help="Own certificate (mTLS).", show_default="none")
+]
+KeyOption = Annotated[
+    Path | None, typer.Option("--key", help="Own private key (mTLS).", show_default="none")
+]
 
 
 def _client_overrides(
@@ -1191,18 +1638,36 @@ def _client_overrides(
 @app.command()
 def robot(
     connect: Annotated[
-        list[str], typer.Option("--connect", help="Router endpoint, e.g. tcp/HOST:PORT.")
+        list[str],
+        typer.Option("--connect", metavar="ENDPOINT", help="Router endpoint, e.g. tcp/HOST:PORT."),
     ],
     run: Annotated[
-        str | None, typer.Option("--run", help="Run to join (default: the only one live).")
+        str | None,
+        typer.Option("--run", help="Run to join.", show_default="the only one live"),
     ] = None,
-    robot_id: Annotated[int | None, typer.Option("--id", help="Id to ask for.")] = None,
-    group: Annotated[str | None, typer.Option("--group", help="Group to ask for.")] = None,
+    robot_id: Annotated[
+        int | None,
+        typer.Option("--id", help="Id to ask for.", show_default="N of user robot-N, else any"),
+    ] = None,
+    group: Annotated[
+        str | None,
+        typer.Option("--group", help="Group to ask for.", show_default="the supervisor's choice"),
+    ] = None,
     slot: Annotated[
-        str | None, typer.Option("--slot", help="Slot X,Y [m] in the formation frame.")
+        str | None,
+        typer.Option(
+            "--slot",
+            help="Slot X,Y [m] in the formation frame.",
+            show_default="the supervisor's choice",
+        ),
     ] = None,
     pose: Annotated[
-        str | None, typer.Option("--pose", help="Start pose X,Y,THETA (m, m, rad).")
+        str | None,
+        typer.Option(
+            "--pose",
+            help="Start pose X,Y,THETA (m, m, rad).",
+            show_default="the supervisor's choice",
+        ),
     ] = None,
     user: UserOption = None,
     password_file: PasswordFileOption = None,
@@ -1212,14 +1677,75 @@ def robot(
     timeout: Annotated[
         float, typer.Option("--timeout", help="Seconds to wait for the mesh to answer.")
     ] = 30.0,
+    v_max: Annotated[
+        float | None,
+        typer.Option(
+            "--v-max", help="The robot's speed limit [m/s].", show_default="the run's defaults"
+        ),
+    ] = None,
+    omega_max: Annotated[
+        float | None,
+        typer.Option(
+            "--omega-max",
+            help="The robot's turn-rate limit [rad/s].",
+            show_default="the run's defaults",
+        ),
+    ] = None,
+    ros2: Annotated[
+        str | None,
+        typer.Option(
+            "--ros2",
+            help="Drive a ROS 2 base in this namespace (e.g. /tb3_0): its pose from "
+            "NAMESPACE/odom, its commands to NAMESPACE/cmd_vel. Realtime runs only.",
+            show_default="a simulated body",
+        ),
+    ] = None,
+    odom_topic: Annotated[
+        str | None,
+        typer.Option("--odom-topic", help="Odometry topic.", show_default="NAMESPACE/odom"),
+    ] = None,
+    cmd_topic: Annotated[
+        str | None,
+        typer.Option("--cmd-topic", help="Command topic.", show_default="NAMESPACE/cmd_vel"),
+    ] = None,
+    cmd_stamped: Annotated[
+        bool,
+        typer.Option(
+            "--cmd-stamped", help="Send geometry_msgs/TwistStamped (Jazzy's diff_drive_controller)."
+        ),
+    ] = False,
+    cmd_frame: Annotated[
+        str, typer.Option("--cmd-frame", help="frame_id of TwistStamped commands.")
+    ] = "base_link",
+    odom_origin: Annotated[
+        str | None,
+        typer.Option(
+            "--odom-origin",
+            help="World pose X,Y,THETA (m, m, rad) of the odometry frame's origin.",
+            show_default="placed so the base is where the mesh admits it",
+        ),
+    ] = None,
+    odom_time: Annotated[
+        str,
+        typer.Option(
+            "--odom-time",
+            help="header: the odometry's stamp is its time (wall clock, synchronised); "
+            "arrival: its arrival (a base on simulated time).",
+        ),
+    ] = "header",
 ) -> None:
     """Join a running mesh as one more robot: the supervisor gives it an id, a group and a
     slot (or the ones asked for, when free), and it runs until the run ends.
 
+    With --ros2 NAMESPACE the robot is a ROS 2 base (docs/ros2.md): the plant does not
+    integrate it, its odometry is its pose and its commands go to its cmd_vel; it gets a
+    zero Twist whenever it must stop. Without rclpy, --ros2 says how to get it (exit 2).
+
     Passwords come from --password-file or $GCF_MESH_PASSWORD, never the command line.
     With a user named robot-N and no --id, it asks for id N (what access control allows).
     Exit 0 when the run ended, 2 on bad arguments, 3 if no mesh answered, the join was
-    refused, the router refused the session or the supervisor removed it, 130 if interrupted.
+    refused, the router refused the session or the supervisor removed it (--ros2: or no
+    odometry came), 130 if interrupted.
     """
     import time
 
@@ -1227,6 +1753,7 @@ def robot(
     from gcf_mesh.security import ROBOT_USER, USER_ENV
 
     started = time.time()
+    _check_endpoints("--connect", connect)
     want: dict[str, Any] = {}
     name = user or os.environ.get(USER_ENV)
     if robot_id is None and name and (m := ROBOT_USER.fullmatch(name)):
@@ -1241,13 +1768,48 @@ def robot(
         want["slot"] = list(xy)
     if (p := _numbers("--pose", pose, 3)) is not None:
         want["pose"] = list(p)
+    for option, value, most in (
+        ("--v-max", v_max, lim.MAX_SPEED),
+        ("--omega-max", omega_max, lim.MAX_TURN_RATE),
+    ):
+        if value is not None:
+            if not 0 < value <= most:
+                _fail(f"{option}: expected a number in (0, {most:g}], got {value:g}")
+            want[option[2:].replace("-", "_")] = value
     overrides = _client_overrides(user, password_file, ca, cert, key)
     if run is not None:
         _check_run_name(run)
-    code = join_session(
-        connect, want, overrides, run, timeout, started, lambda line: typer.echo(line, err=True)
+    echo = lambda line: typer.echo(line, err=True)  # noqa: E731
+    if ros2 is None:
+        for option, given in (
+            ("--odom-topic", odom_topic),
+            ("--cmd-topic", cmd_topic),
+            ("--odom-origin", odom_origin),
+            ("--cmd-stamped", cmd_stamped or None),
+        ):
+            if given is not None:
+                _fail(f"{option} needs --ros2 NAMESPACE")
+        raise typer.Exit(join_session(connect, want, overrides, run, timeout, started, echo))
+    # Imports no rclpy: that happens when the session starts (and fails in one line).
+    from gcf_mesh.ros2.robot import Ros2Options, ros2_session
+
+    if odom_time not in ("header", "arrival"):
+        _fail(f"--odom-time: expected header or arrival, got {odom_time!r}")
+    origin = _numbers("--odom-origin", odom_origin, 3)
+    if origin is not None and not all(abs(v) <= lim.MAX_COORDINATE for v in origin):
+        _fail(f"--odom-origin: expected numbers within +-{lim.MAX_COORDINATE:g}, got {odom_origin}")
+    if origin is not None and "pose" in want:
+        _fail("--pose and --odom-origin: give one (with an origin, the pose is the odometry's)")
+    options = Ros2Options(
+        namespace=ros2,
+        odom_topic=odom_topic,
+        cmd_topic=cmd_topic,
+        stamped=cmd_stamped,
+        cmd_frame=cmd_frame,
+        odom_origin=(origin[0], origin[1], origin[2]) if origin is not None else None,
+        odom_time="arrival" if odom_time == "arrival" else "header",
     )
-    raise typer.Exit(code)
+    raise typer.Exit(ros2_session(connect, options, want, overrides, run, timeout, started, echo))
 
 
 @app.command("formation")
@@ -1256,13 +1818,19 @@ def formation_cmd(
     group: Annotated[
         str, typer.Option("--group", help="Group to switch, or 'leaders' (leaders' formation).")
     ],
-    shape: Annotated[str, typer.Option("--shape", help="New shape, e.g. wedge, column, line.")],
+    shape: Annotated[
+        str,
+        typer.Option(
+            "--shape", help=f"New shape: {', '.join(SHAPES)}.", autocompletion=_complete_shapes
+        ),
+    ],
     connect: Annotated[
-        list[str], typer.Option("--connect", help="Router endpoint, e.g. tcp/HOST:PORT.")
+        list[str],
+        typer.Option("--connect", metavar="ENDPOINT", help="Router endpoint, e.g. tcp/HOST:PORT."),
     ],
     spacing: Annotated[
         float | None,
-        typer.Option("--spacing", help="Spacing in metres (default: the group's own)."),
+        typer.Option("--spacing", help="Spacing [m].", show_default="the group's own"),
     ] = None,
     user: UserOption = None,
     password_file: PasswordFileOption = None,
@@ -1283,6 +1851,7 @@ def formation_cmd(
     from gcf_mesh.nodes.formation_client import request_formation
 
     _check_run_name(run)
+    _check_endpoints("--connect", connect)
     if spacing is not None and not (0 < spacing < math.inf):
         _fail(f"--spacing: expected a number > 0, got {spacing:g}")
     formation: dict[str, object] = {"shape": shape}
@@ -1306,7 +1875,8 @@ def formation_cmd(
 def view(
     run: Annotated[str, typer.Argument(help="Run to view (its name, as up printed it).")],
     connect: Annotated[
-        list[str], typer.Option("--connect", help="Router endpoint, e.g. tcp/HOST:PORT.")
+        list[str],
+        typer.Option("--connect", metavar="ENDPOINT", help="Router endpoint, e.g. tcp/HOST:PORT."),
     ],
     foxglove: FoxgloveOption = "127.0.0.1:8765",
     user: UserOption = None,
@@ -1315,8 +1885,18 @@ def view(
     cert: CertOption = None,
     key: KeyOption = None,
     timeout: Annotated[
-        float, typer.Option("--timeout", help="Seconds to wait for the run's roster.")
+        float,
+        typer.Option("--timeout", help="Seconds to wait for the run's roster and supervisor."),
     ] = 30.0,
+    max_robots: Annotated[
+        int,
+        typer.Option(
+            "--max-robots",
+            min=1,
+            help="Most robots a run may have to be viewed (what a roster names, the viewer "
+            "holds; anyone may publish one on a mesh without --users).",
+        ),
+    ] = lim.VIEW_MAX_ROBOTS,
 ) -> None:
     """Serve a running mesh live to the Foxglove app, from any machine that reaches its
     router: the recording's topics, measured here from what the mesh publishes.
@@ -1330,11 +1910,90 @@ def view(
     from gcf_mesh.nodes.viewer import view_session
 
     _check_run_name(run)
+    _check_endpoints("--connect", connect)
     address = _live_address(foxglove)
     overrides = _client_overrides(user, password_file, ca, cert, key)
     code = view_session(
-        connect, overrides, run, address, timeout, lambda line: typer.echo(line, err=True)
+        connect,
+        overrides,
+        run,
+        address,
+        timeout,
+        lambda line: typer.echo(line, err=True),
+        max_robots,
     )
+    raise typer.Exit(code)
+
+
+@app.command("ros2")
+def ros2_cmd(
+    run: Annotated[str, typer.Argument(help="Run to publish (its name, as up printed it).")],
+    connect: Annotated[
+        list[str],
+        typer.Option("--connect", metavar="ENDPOINT", help="Router endpoint, e.g. tcp/HOST:PORT."),
+    ],
+    namespace: Annotated[
+        str | None,
+        typer.Option(
+            "--namespace",
+            help="ROS 2 namespace of the run's topics.",
+            show_default="the run's name as a ROS name, e.g. /fig09_triangle_20261225T060000_42",
+        ),
+    ] = None,
+    frame: Annotated[
+        str, typer.Option("--frame", help="Fixed world frame of the poses and markers.")
+    ] = "map",
+    user: UserOption = None,
+    password_file: PasswordFileOption = None,
+    ca: CaOption = None,
+    cert: CertOption = None,
+    key: KeyOption = None,
+    timeout: Annotated[
+        float,
+        typer.Option("--timeout", help="Seconds to wait for the run's roster and supervisor."),
+    ] = 30.0,
+    max_robots: Annotated[
+        int,
+        typer.Option(
+            "--max-robots",
+            min=1,
+            help="Most robots a run may have to be published (as view's).",
+        ),
+    ] = lim.VIEW_MAX_ROBOTS,
+) -> None:
+    """Publish a running mesh to ROS 2, from any machine that reaches its router: each
+    member's nav_msgs/Odometry and e_f, the formation as a MarkerArray, the events on
+    /rosout and the run's time on /clock (docs/ros2.md).
+
+    Authenticated as view is (a robot-N or operator-NAME user on a mesh with --users).
+    Needs rclpy (pip install 'gcf-mesh[ros2]', or a sourced ROS 2). Exit codes as view's:
+    0 the run ended, 2 bad arguments or no ROS 2, 3 no such run, refused or gone, 130
+    interrupted.
+    """
+    _require_ros2()
+    from gcf_mesh.ros2 import Ros2Unavailable
+    from gcf_mesh.ros2.bridge import ros2_session
+
+    _check_run_name(run)
+    _check_endpoints("--connect", connect)
+    if namespace is not None:
+        _check_namespace("--namespace", namespace)
+    if not _ROS_FRAME.fullmatch(frame):
+        _fail(f"--frame: expected a frame name such as map, got {printable(repr(frame), 80)}")
+    overrides = _client_overrides(user, password_file, ca, cert, key)
+    try:
+        code = ros2_session(
+            connect,
+            overrides,
+            run,
+            timeout,
+            lambda line: typer.echo(line, err=True),
+            namespace,
+            frame,
+            max_robots,
+        )
+    except Ros2Unavailable as exc:
+        _fail(str(exc))
     raise typer.Exit(code)
 
 
@@ -1355,6 +2014,18 @@ def _print_sim(summary: dict[str, Any]) -> None:
             f"queue ({load['late']} past their tick), {load['dropped']} dropped by a full one"
         )
     typer.echo(converged_line(summary["convergence_time"]))
+
+
+def _end_each_help_with_its_examples() -> None:
+    """Each command's help ends with its examples (:data:`~gcf_mesh.cli_examples.EXAMPLES`)."""
+    for info in app.registered_commands:
+        callback_name = info.callback.__name__ if info.callback is not None else ""
+        name = info.name or callback_name.replace("_", "-")
+        if name in EXAMPLES:
+            info.epilog = epilog(name)
+
+
+_end_each_help_with_its_examples()
 
 
 def main() -> None:

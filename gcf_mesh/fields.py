@@ -10,11 +10,14 @@ once, refusing what is not a regular UTF-8 file of bounded size. Every problem i
 
 from __future__ import annotations
 
+import contextlib
+import difflib
 import math
 import os
 import re
 import stat
 from collections.abc import Iterator, Sequence
+from contextvars import ContextVar
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +28,8 @@ from gcf_mesh.errors import ScenarioError
 
 __all__ = [
     "Fields",
+    "beyond_bound",
+    "bounds_as_warnings",
     "items_of",
     "kind_of",
     "name_problem",
@@ -37,6 +42,35 @@ __all__ = [
 ]
 
 
+_BOUNDS_BROKEN: ContextVar[list[ScenarioError] | None] = ContextVar("bounds_broken", default=None)
+
+
+@contextlib.contextmanager
+def bounds_as_warnings() -> Iterator[list[ScenarioError]]:
+    """Within: a value beyond one of this version's bounds (:func:`beyond_bound`) is noted in
+    the list yielded, and reading goes on with it as it is, rather than an error.
+
+    For a recording's scenario (:func:`gcf_mesh.laws.parse_recorded`): a run that happened
+    under an older version, before a bound was added or tightened, is data, analysed as it
+    was recorded. Types, structure and non-finite numbers are errors still.
+    """
+    noted: list[ScenarioError] = []
+    token = _BOUNDS_BROKEN.set(noted)
+    try:
+        yield noted
+    finally:
+        _BOUNDS_BROKEN.reset(token)
+
+
+def beyond_bound(err: ScenarioError) -> None:
+    """A value beyond a bound (a range, a size, a count): raises ``err``, or, within
+    :func:`bounds_as_warnings`, notes it and returns (the caller goes on with the value)."""
+    noted = _BOUNDS_BROKEN.get()
+    if noted is None:
+        raise err
+    noted.append(err)
+
+
 class Fields:
     """A mapping from the YAML file, with its field path, that tracks which keys were read."""
 
@@ -47,6 +81,7 @@ class Fields:
             )
         self.source, self.path, self.data = source, path, data
         self._used: set[str] = set()
+        self._known: set[str] = set()  # every key the reader asked about: the valid names
 
     def field(self, key: str) -> str:
         return _join(self.path, key)
@@ -55,13 +90,20 @@ class Fields:
         return ScenarioError(self.source, self.field(key), message)
 
     def has(self, key: str) -> bool:
+        self._known.add(key)
         return key in self.data
 
     def raw(self, key: str, default: Any = ..., required: bool = True) -> Any:
         self._used.add(key)
+        self._known.add(key)
         if key in self.data:
             return self.data[key]
         if default is ... and required:
+            # A key missing because it was misspelt: the misspelt one is the problem.
+            unread = [k for k in self.data if isinstance(k, str) and k not in self._used]
+            typo = difflib.get_close_matches(key, unread, n=1, cutoff=TYPO_CUTOFF)
+            if typo:
+                raise self._unknown(typo[0], key)
             raise self.error(key, "is required")
         return None if default is ... else default
 
@@ -96,9 +138,9 @@ class Fields:
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(key, f"expected an integer, got {kind_of(value)}")
         if ge is not None and value < ge:
-            raise self.error(key, f"expected an integer >= {ge}, got {value}")
+            beyond_bound(self.error(key, f"expected an integer >= {ge}, got {value}"))
         if le is not None and value > le:
-            raise self.error(key, f"expected an integer <= {le}, got {value}")
+            beyond_bound(self.error(key, f"expected an integer <= {le}, got {value}"))
         return value
 
     def string(
@@ -114,7 +156,9 @@ class Fields:
         if choices is not None and value not in choices:
             raise self.error(key, f"expected one of {', '.join(choices)}; got {shown(value)}")
         if len(value) > max_length:
-            raise self.error(key, f"expected at most {max_length} characters, got {len(value)}")
+            beyond_bound(
+                self.error(key, f"expected at most {max_length} characters, got {len(value)}")
+            )
         return value
 
     def name(self, key: str, default: Any = ...) -> str:
@@ -140,7 +184,22 @@ class Fields:
         """Reject keys that were never read: they are typos or unsupported options."""
         for key in self.data:
             if key not in self._used:
-                raise ScenarioError(self.source, self.field(_key_text(key)), "unknown key")
+                absent = sorted(k for k in self._known if k not in self.data)
+                near = difflib.get_close_matches(str(key), absent, n=1)
+                raise self._unknown(key, near[0] if near else None)
+
+    def _unknown(self, key: Any, meant: str | None) -> ScenarioError:
+        """``key`` is none of this mapping's: an error naming it, and ``meant``, the valid
+        name nearest to it (:mod:`difflib`), if there is one."""
+        hint = f" (did you mean {meant!r}?)" if meant is not None else ""
+        return ScenarioError(self.source, self.field(_key_text(key)), f"unknown key{hint}")
+
+
+TYPO_CUTOFF = 0.75
+"""How alike (:class:`difflib.SequenceMatcher` ratio) a key of the file must be to a
+required key that is missing to be reported as its misspelling (``tolrance`` and
+``tolerance``: 0.94) rather than the missing key: high enough that another valid key still
+to be read is not taken for one (``robot_defaults`` and ``robots``: 0.6)."""
 
 
 def printable(text: str, limit: int = 300) -> str:
@@ -214,11 +273,11 @@ def read_number(
     if not math.isfinite(x):
         raise ScenarioError(source, where, f"expected a finite number, got {value}")
     if gt is not None and not x > gt:
-        raise ScenarioError(source, where, f"expected a number > {gt:g}, got {x:g}")
+        beyond_bound(ScenarioError(source, where, f"expected a number > {gt:g}, got {x:g}"))
     if ge is not None and not x >= ge:
-        raise ScenarioError(source, where, f"expected a number >= {ge:g}, got {x:g}")
+        beyond_bound(ScenarioError(source, where, f"expected a number >= {ge:g}, got {x:g}"))
     if le is not None and not x <= le:
-        raise ScenarioError(source, where, f"expected a number <= {le:g}, got {x:g}")
+        beyond_bound(ScenarioError(source, where, f"expected a number <= {le:g}, got {x:g}"))
     return x
 
 
@@ -243,8 +302,10 @@ def read_vector(
     for i, (v, m) in enumerate(zip(value, limits, strict=True)):
         x = read_number(source, f"{where}[{i}]", v)
         if abs(x) > m:
-            raise ScenarioError(
-                source, f"{where}[{i}]", f"expected a number within +-{m:g}, got {x:g}"
+            beyond_bound(
+                ScenarioError(
+                    source, f"{where}[{i}]", f"expected a number within +-{m:g}, got {x:g}"
+                )
             )
         out.append(x)
     return tuple(out)
@@ -258,6 +319,58 @@ def items_of(parent: Fields, key: str, default: Any = ...) -> Iterator[tuple[str
 _INT_TAG = "tag:yaml.org,2002:int"
 _MERGE_TAG = "tag:yaml.org,2002:merge"
 _TIMESTAMP_TAG = "tag:yaml.org,2002:timestamp"
+
+
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+_BOOL_TAG = "tag:yaml.org,2002:bool"
+
+
+def _yaml11_problem(node: yaml.ScalarNode) -> str | None:
+    """What is wrong with a plain scalar that YAML 1.1 (PyYAML's resolver) reads otherwise
+    than YAML 1.2, which scenario files are read as, or None: base 60
+    (``duration: 1:00``, 60 in 1.1, a string in 1.2), octal by a leading zero (``010``: 8,
+    10), binary (``0b11``), digits grouped by ``_`` (``1_000``: 1000, a string) and the
+    booleans ``yes``/``no``/``on``/``off`` (strings in 1.2). Refused rather than read
+    either way: a file must not mean one thing here and another in every other YAML 1.2
+    reader, and each wrong reading ran (a duration of ``1:00`` ran 60 s)."""
+    if node.style is not None:  # quoted, or a block scalar: a string in both
+        return None
+    text = node.value
+    digits = text.lstrip("+-")
+    if node.tag in (_INT_TAG, _FLOAT_TAG):
+        if ":" in text:
+            return _yaml11(text, f"in base 60 ({_base60(text):g})", f"{_base60(text):g}")
+        if "_" in text:
+            return _yaml11(text, f"as {text.replace('_', '')}", text.replace("_", ""))
+        if node.tag == _INT_TAG and digits.startswith("0b"):
+            return _yaml11(text, f"in binary ({int(text, 0)})", str(int(text, 0)))
+        if node.tag == _INT_TAG and len(digits) > 1 and digits[0] == "0" and digits[1] != "x":
+            return (
+                f"expected YAML 1.2, which scenario files are, got {text!r}: octal in YAML "
+                f"1.1 ({int(text, 8)}), {int(text)} in YAML 1.2; write {int(text)} without "
+                "the leading zero"
+            )
+    if node.tag == _BOOL_TAG and text.lower() not in ("true", "false"):
+        value = "true" if text.lower() in ("yes", "on", "y") else "false"
+        return _yaml11(text, f"as the boolean {value}", value)
+    return None
+
+
+def _yaml11(text: str, reading: str, written: str) -> str:
+    """The message for a plain scalar YAML 1.1 reads ``reading`` and YAML 1.2 as a string."""
+    return (
+        f"expected YAML 1.2, which scenario files are, got {text!r}: YAML 1.1 reads it "
+        f"{reading}, YAML 1.2 as a string; write {written}, or quote it for the string"
+    )
+
+
+def _base60(text: str) -> float:
+    """``text`` (``[-+]d:dd[:dd...][.frac]``) read in base 60, as YAML 1.1 does."""
+    sign = -1.0 if text.startswith("-") else 1.0
+    value = 0.0
+    for part in text.lstrip("+-").replace("_", "").split(":"):
+        value = value * 60 + float(part)
+    return sign * value
 
 
 class _TooDeep(Exception):
@@ -293,7 +406,8 @@ _Loader.add_implicit_resolver(
 
 
 def _check_nodes(loader: _Loader, root: yaml.Node, source: str) -> None:
-    """Refuse duplicate keys (YAML keeps the last one silently) and integers of more than
+    """Refuse duplicate keys (YAML keeps the last one silently), YAML 1.1's readings
+    (:func:`_yaml11_problem`; merge keys ``<<``) and integers of more than
     :data:`~gcf_mesh.limits.MAX_INT_DIGITS` characters (Python refuses to convert 4,300
     digits), naming the field. Each node is visited once, so aliases cost nothing."""
     seen: set[int] = set()
@@ -304,6 +418,9 @@ def _check_nodes(loader: _Loader, root: yaml.Node, source: str) -> None:
             continue
         seen.add(id(node))
         if isinstance(node, yaml.ScalarNode):
+            problem = _yaml11_problem(node)
+            if problem is not None:
+                raise ScenarioError(source, path or "(top level)", problem)
             if node.tag == _TIMESTAMP_TAG:
                 try:  # built now (and cached) so that an impossible date names its field
                     loader.construct_object(node)
@@ -337,6 +454,14 @@ def _check_nodes(loader: _Loader, root: yaml.Node, source: str) -> None:
                         duplicate = False
                     if duplicate:
                         raise ScenarioError(source, field, "duplicate key")
+                elif isinstance(key_node, yaml.ScalarNode):
+                    raise ScenarioError(
+                        source,
+                        _join(path, "<<"),
+                        "expected YAML 1.2, which scenario files are, got a merge key "
+                        "('<<'): YAML 1.1 merges in the mapping it names, YAML 1.2 has no "
+                        "merge keys; write the keys out",
+                    )
                 else:
                     stack.append((key_node, path))
                 stack.append((value_node, field))
@@ -346,8 +471,9 @@ def parse_yaml(text: str, source: str) -> Any:
     """``text`` as YAML; malformed YAML is a :class:`ScenarioError` with line and column.
 
     Also errors: duplicate keys, nesting deeper than
-    :data:`~gcf_mesh.limits.MAX_YAML_DEPTH` and integers longer than
-    :data:`~gcf_mesh.limits.MAX_INT_DIGITS`.
+    :data:`~gcf_mesh.limits.MAX_YAML_DEPTH`, integers longer than
+    :data:`~gcf_mesh.limits.MAX_INT_DIGITS`, and what YAML 1.1 reads otherwise than YAML
+    1.2 (:func:`_yaml11_problem`, merge keys), naming the field.
     """
     loader: _Loader | None = None
     try:

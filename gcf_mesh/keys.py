@@ -5,6 +5,8 @@ a recorder can take a whole run with :func:`run_all`::
 
     gcf/<run>/robot/<id>/state     RobotState, robot -> neighbours (through the link emulator)
     gcf/<run>/robot/<id>/cmd       VelocityCommand, robot -> plant
+    gcf/<run>/robot/<id>/body      BodyPose, a robot whose body moves outside the plant
+                                   (robot --ros2) -> plant
     gcf/<run>/plant/<id>/pose      PlantPose, plant -> robot
     gcf/<run>/alive/robot/<id>     liveliness token of a robot process
     gcf/<run>/alive/plant          liveliness token of the plant
@@ -38,8 +40,10 @@ __all__ = [
     "plant_all_poses",
     "plant_pose",
     "progress",
+    "robot_all_bodies",
     "robot_all_cmds",
     "robot_all_states",
+    "robot_body",
     "robot_cmd",
     "robot_state",
     "roster",
@@ -57,7 +61,7 @@ _NAME = re.compile(r"[A-Za-z0-9_.\-]+")
 # Ids as robot_id() writes them: decimal, no sign, no leading zero.
 _ID = r"[1-9][0-9]*"
 _ROBOT_KEY = re.compile(
-    rf"{PREFIX}/[A-Za-z0-9_.\-]+/(?:robot/({_ID})/(?:state|cmd)|plant/({_ID})/pose|alive/robot/({_ID}))"
+    rf"{PREFIX}/[A-Za-z0-9_.\-]+/(?:robot/({_ID})/(?:state|cmd|body)|plant/({_ID})/pose|alive/robot/({_ID}))"
 )
 
 
@@ -104,6 +108,18 @@ def robot_state(run: str, robot_id: int) -> str:
 def robot_cmd(run: str, robot_id: int) -> str:
     """Key of a robot's velocity command to the plant: ``gcf/<run>/robot/<id>/cmd``."""
     return f"{_base(run)}/robot/{_robot_id(robot_id)}/cmd"
+
+
+def robot_body(run: str, robot_id: int) -> str:
+    """Key of the measured pose of a robot's own body, for a robot the plant does not
+    integrate (``robot --ros2``): ``gcf/<run>/robot/<id>/body``. Under the robot's own keys,
+    so access control lets only that robot's user publish it."""
+    return f"{_base(run)}/robot/{_robot_id(robot_id)}/body"
+
+
+def robot_all_bodies(run: str) -> str:
+    """Every robot's body pose: ``gcf/<run>/robot/*/body``."""
+    return f"{_base(run)}/robot/*/body"
 
 
 def plant_pose(run: str, robot_id: int) -> str:
@@ -228,7 +244,7 @@ def run_all(run: str) -> str:
 
 
 def parse_robot_id(key: str) -> int | None:
-    """Robot id in a robot state/cmd, plant pose or robot liveliness key.
+    """Robot id in a robot state/cmd/body, plant pose or robot liveliness key.
 
     Parameters
     ----------

@@ -3,11 +3,15 @@
 Processes: one Zenoh router on loopback, the supervisor, the plant, one process per robot;
 all but the router are clients of it. The launcher itself opens no Zenoh session (so it can
 never hang at exit, and forking is safe). Children stay in the launcher's process group
-(Ctrl-C in a terminal reaches them all) and also get SIGTERM if the launcher dies
-(``PR_SET_PDEATHSIG``, see :func:`gcf_mesh.nodes.runtime.die_with_parent`), so no path
-leaves an orphan. On SIGINT or SIGTERM the launcher stops the supervisor (which tells
-the nodes to stop and writes its summary), then robots and plant, then the router, and kills
-whatever is left after :data:`SHUTDOWN_GRACE` seconds.
+and also get SIGTERM if the launcher dies (``PR_SET_PDEATHSIG``, see
+:func:`gcf_mesh.nodes.runtime.die_with_parent`), so no path leaves an orphan. On SIGINT or
+SIGTERM the launcher stops the supervisor (which tells the nodes to stop and writes its
+summary), then robots and plant, then the router, and kills whatever is left after
+:data:`SHUTDOWN_GRACE` seconds. The children ignore the SIGINT a terminal's Ctrl-C sends
+the whole group (the launcher's ordered stop is theirs), and start with their stop signals
+held until they can act on them (:data:`~gcf_mesh.nodes.runtime.STOP_SIGNALS`): a run
+interrupted while it starts still ends with its summary and recording, saying
+``stopped_by: interrupt``, and no child dies in its imports.
 
 Every process of the run reads the scenario the launcher validated, written to
 ``RUN_DIR/scenario.yaml``, not the user's file again (it could have changed, or be a pipe).
@@ -34,7 +38,8 @@ from typing import IO, Any
 from gcf_mesh.analysis.pace import pace_line
 from gcf_mesh.analysis.report import converged_line, robot_table
 from gcf_mesh.errors import EXIT_INTERRUPTED, EXIT_RUNTIME
-from gcf_mesh.nodes.runtime import PARENT_ENV
+from gcf_mesh.nodes.router import ERROR_PREFIX as ROUTER_ERROR
+from gcf_mesh.nodes.runtime import PARENT_ENV, STOP_SIGNALS
 from gcf_mesh.recording.live import Address
 from gcf_mesh.scenario import RunSpec
 
@@ -48,6 +53,7 @@ __all__ = [
 
 SHUTDOWN_GRACE = 4.0  # s between SIGTERM and SIGKILL; the whole teardown stays under 5 s
 ROUTER_TIMEOUT = 15.0  # s to wait for the router to listen
+BRIDGE_GRACE = 2.0  # s the ROS 2 bridge (up --ros2) has to end by itself after the supervisor
 
 # What a run costs, per robot and control tick (README, "Distributed runtime": measured with
 # tools/bench_runtime.py scale at 20 Hz on 2 cores, 25 and 50 robots): CPU seconds in the
@@ -191,7 +197,10 @@ class Mesh:
     denials_file: Path | None = None
     max_robots: int | None = None
     foxglove: Address | None = None  # where the supervisor serves the live view
+    ros2: bool = False  # start the ROS 2 bridge (gcf_mesh.ros2.bridge) as one more process
+    ros2_namespace: str | None = None  # its namespace (default: the run's)
     summary: dict[str, Any] | None = None
+    started = False  # the supervisor said the run started (its "started" event)
     # The latest line of each type the supervisor printed (status, event, ...): all the
     # launcher shows. Keeping every line grew the launcher by 1.6 MB/min at 30 robots.
     _latest: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -214,13 +223,20 @@ class Mesh:
         # stderr always to the log; stdout too, unless the launcher reads it.
         log = open(self.run_dir / "logs" / f"{name}.log", "wb")  # noqa: SIM115
         env = {**os.environ, PARENT_ENV: str(os.getpid()), **(env or {})}
-        proc = subprocess.Popen(
-            [self.python, "-m", module, *args],
-            stdout=subprocess.PIPE if pipe else log,
-            stderr=log,
-            stdin=subprocess.DEVNULL,
-            env=env,
-        )
+        # The child starts with the stop signals blocked (STOP_SIGNALS: held, not lost,
+        # until its StopFlag takes them), so a Ctrl-C while it imports cannot kill it
+        # half-started. This thread only: a signal meanwhile reaches the launcher anyway.
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+        try:
+            proc = subprocess.Popen(
+                [self.python, "-m", module, *args],
+                stdout=subprocess.PIPE if pipe else log,
+                stderr=log,
+                stdin=subprocess.DEVNULL,
+                env=env,
+            )
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
         child = Child(name, proc, log)
         self.children.append(child)
         return child
@@ -279,8 +295,11 @@ class Mesh:
         self.denials_file = self.run_dir / "denials.json"
         return [*args, "--count-denials", str(self.denials_file)], {}
 
-    def start(self) -> None:
-        """Start the router, then supervisor, plant and robots."""
+    def start(self, stopping: threading.Event | None = None) -> None:
+        """Start the router, then supervisor, plant and robots; once ``stopping`` is set
+        (Ctrl-C during start-up), no plant or robot more: the supervisor alone writes the
+        summary and recording of a run that never started, and nodes still importing would
+        only compete with it for the CPU."""
         (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
         self.scenario_path.write_text(self.scenario.text, encoding="utf-8")
         listen = [f"--listen={ep}" for ep in (self.listen, *self.join_listen)]
@@ -306,13 +325,25 @@ class Mesh:
             pipe=True,
         )
         threading.Thread(target=self._read_supervisor, args=(sup,), daemon=True).start()
-        self._spawn("plant", "gcf_mesh.nodes.plant", self._node_args())
-        for rid in self.scenario.ids:
-            self._spawn(
+        nodes = [("plant", "gcf_mesh.nodes.plant", self._node_args())] + [
+            (
                 f"robot-{rid}",
                 "gcf_mesh.nodes.robot",
                 [*self._node_args(), f"--id={rid}", f"--nice={0 if lockstep else ROBOT_NICE}"],
             )
+            for rid in self.scenario.ids
+        ]
+        if self.ros2:  # a viewer of the run, with the mesh's own credentials
+            bridge = [f"--run={self.run}", f"--connect={self.endpoint}"]
+            if self.node_config is not None:
+                bridge.append(f"--zenoh-config={self.node_config}")
+            if self.ros2_namespace is not None:
+                bridge.append(f"--namespace={self.ros2_namespace}")
+            nodes.append(("ros2", "gcf_mesh.ros2.bridge", bridge))
+        for name, module, args in nodes:
+            if stopping is not None and stopping.is_set():
+                break
+            self._spawn(name, module, args)
         # Where to reach the running mesh, for users' own Zenoh clients and for tests.
         info = {
             "run": self.run,
@@ -340,11 +371,31 @@ class Mesh:
                     with contextlib.suppress(ValueError, OSError):
                         router.log.write(raw)
 
+            listening.set()  # its stdout closed: the router ended without listening
+
         threading.Thread(target=read, daemon=True).start()
         listening.wait(ROUTER_TIMEOUT)
         if not result:
-            raise RuntimeError("the zenoh router did not start listening")
+            raise RuntimeError(self._router_failure(router))
         return result[0]
+
+    def _router_failure(self, router: Child) -> str:
+        """Why the router did not listen, in one line: the reason it logged (an endpoint's
+        address in use, an address this machine does not have), quoted, and where its log
+        is; or that it did not answer within :data:`ROUTER_TIMEOUT`."""
+        log = self.run_dir / "logs" / f"{router.name}.log"
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            router.proc.wait(1.0)  # its stdout closed: it is exiting, its log complete
+        if router.proc.poll() is None:
+            return (
+                f"the zenoh router did not start listening within {ROUTER_TIMEOUT:g} s "
+                f"(its log: {log})"
+            )
+        reason = router_error(log)
+        if reason is None:
+            return f"the zenoh router exited with code {router.proc.returncode} (its log: {log})"
+        why = " (address already in use)" if "address already in use" in reason.lower() else ""
+        return f"the zenoh router could not listen{why}: {reason!r} (its log: {log})"
 
     @property
     def summary_path(self) -> Path:
@@ -368,6 +419,8 @@ class Mesh:
                 self._latest[str(kind)] = line
                 if kind == "summary":
                     self.summary = line
+                elif kind == "event" and line.get("event") == "started":
+                    self.started = True
 
     def supervisor(self) -> Child:
         return next(c for c in self.children if c.name == "supervisor")
@@ -376,6 +429,17 @@ class Mesh:
         """The supervisor's latest line of type ``kind`` (e.g. ``status``), or None."""
         with self._lock:
             return self._latest.get(kind)
+
+    def stand_in_summary(self) -> None:
+        """The summary and recording of a run interrupted before it started, when the
+        supervisor was killed before it wrote them (still importing on a loaded machine
+        when :data:`SHUTDOWN_GRACE` ran out): the run is not lost for that. Only before the
+        start: a recording of a run that started is the supervisor's alone (torn, it is
+        ``gcf-mesh recover``'s to mend, not to be replaced by an empty one)."""
+        from gcf_mesh.nodes.supervisor import unstarted_run
+
+        if self.summary is None and not self.started:
+            self.summary = unstarted_run(self.scenario, self.run, self.recording)
 
     def complete_summary(self) -> dict[str, Any] | None:
         """The supervisor's summary with what only the launcher knows (endpoints; the
@@ -408,6 +472,12 @@ class Mesh:
         deadline = time.time() + SHUTDOWN_GRACE
         for group in order:
             for c in group:
+                if c.name == "ros2" and c.proc.poll() is None:
+                    # A viewer of the run: it ends by itself once it sees the supervisor's
+                    # stop and its token go (with "the run ended"); SIGTERM only if not.
+                    with contextlib.suppress(subprocess.TimeoutExpired):
+                        c.proc.wait(max(0.0, min(BRIDGE_GRACE, deadline - time.time())))
+            for c in group:
                 if c.proc.poll() is None:
                     c.proc.send_signal(signal.SIGTERM)
             for c in group:
@@ -422,6 +492,17 @@ class Mesh:
                 c.proc.wait()
             if c.log is not None:
                 c.log.close()
+
+
+def router_error(log: Path) -> str | None:
+    """The reason the router logged in ``log`` for not starting (its last error line,
+    without the prefix), or None if it logged none."""
+    try:
+        lines = log.read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError:
+        return None
+    errors = [line[len(ROUTER_ERROR) :] for line in lines if line.startswith(ROUTER_ERROR)]
+    return errors[-1].strip() if errors else None
 
 
 def _split_endpoints(endpoints: Sequence[str], join_listen: Sequence[str]) -> tuple[str, list[str]]:
@@ -521,6 +602,20 @@ def print_summary(summary: dict[str, Any], echo: Callable[[str], None]) -> None:
         echo(line)  # last: whether the figures above are those of a real-time run
 
 
+def join_line(scenario: RunSpec, run: str, endpoints: Sequence[str]) -> str:
+    """What ``up`` says of joining once its mesh is up: where robots can join, or, when no
+    robot can join the run (:func:`~gcf_mesh.nodes.members.join_problem`: a lockstep clock,
+    an explicit topology...), why not, and where its router is (``gcf-mesh view`` connects
+    there): never an endpoint to join that every join would be refused at."""
+    from gcf_mesh.nodes.members import join_problem
+
+    where = " ".join(endpoints)
+    problem = join_problem(scenario)
+    if problem is None:
+        return f"run {run}: robots can join at {where}"
+    return f"run {run}: no robot can join: {problem} (the mesh's router: {where})"
+
+
 def run_up(
     scenario: RunSpec,
     run: str,
@@ -536,12 +631,15 @@ def run_up(
     tls_dir: Path | None = None,
     record: Path | None = None,
     foxglove: Address | None = None,
+    ros2: bool = False,
+    ros2_namespace: str | None = None,
     echo: Callable[[str], None] = print,
 ) -> int:
     """Run a scenario as processes; returns the exit code (0 converged, 1 not, 3 runtime
     failure, 130 interrupted). The run is recorded to ``record`` (default
     ``runs_dir/<run>.mcap``); ``max_robots`` caps its membership (the supervisor's default
-    when None)."""
+    when None); ``ros2`` starts the ROS 2 bridge (:mod:`gcf_mesh.ros2.bridge`) with it, under
+    ``ros2_namespace`` (default: the run's)."""
     mesh = Mesh(
         scenario,
         run,
@@ -554,6 +652,8 @@ def run_up(
         tls_dir=tls_dir,
         max_robots=max_robots,
         foxglove=foxglove,
+        ros2=ros2,
+        ros2_namespace=ros2_namespace,
     )
     interrupted = threading.Event()
 
@@ -564,12 +664,12 @@ def run_up(
     tty = sys.stdout.isatty() and not headless and not as_json
     try:
         try:
-            mesh.start()
+            mesh.start(interrupted)
         except (RuntimeError, OSError, ValueError) as exc:
             print(f"gcf-mesh: error: {exc}", file=sys.stderr)
             return EXIT_RUNTIME
-        if not as_json:
-            echo(f"run {run}: robots can join at {' '.join(mesh.join_endpoints)}")
+        if not as_json and not interrupted.is_set():
+            echo(join_line(scenario, run, mesh.join_endpoints))
             if foxglove is not None:
                 echo(
                     f"run {run}: live in Foxglove at {foxglove.url} (Open connection > "
@@ -598,6 +698,8 @@ def run_up(
     deadline = time.time() + 1.0
     while mesh.summary is None and time.time() < deadline:
         time.sleep(0.02)
+    if interrupted.is_set():
+        mesh.stand_in_summary()
     summary = mesh.complete_summary()
     if summary is None:
         print(
@@ -610,7 +712,8 @@ def run_up(
         echo(json.dumps(summary, indent=2))
     else:
         print_summary(summary, echo)
-    if interrupted.is_set():
+    # A stop someone requested on the run's control key ends it early as Ctrl-C does.
+    if interrupted.is_set() or summary["stopped_by"] == "stop_request":
         return EXIT_INTERRUPTED
     if summary["stopped_by"] in ("startup_timeout", "plant_lost"):
         return EXIT_RUNTIME

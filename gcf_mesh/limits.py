@@ -45,6 +45,7 @@ __all__ = [
     "MIN_PFC_AXLE_OFFSET",
     "MIN_TIME_SCALE",
     "MIN_WALL_TICK",
+    "VIEW_MAX_ROBOTS",
 ]
 
 MAX_ROBOT_ID = 2**31 - 1
@@ -99,6 +100,12 @@ MAX_SEED = 2**63 - 1
 MAX_ROBOTS = 1000
 """Most robots in a scenario or a run (joined robots included): every process holds dense
 ``N x N`` graph matrices, 8 MB at this size."""
+
+VIEW_MAX_ROBOTS = 200
+"""Robots a run may have for ``gcf-mesh view`` to attach to it, unless ``--max-robots``
+says more: what a roster names, the viewer holds (a meter, a live channel per robot and
+topic), and on a mesh without ``--users`` anyone may publish one (a forged roster of 1,000
+robots made a viewer hold 153 MB). Four times this repository's largest scenario."""
 
 MIN_DT = 1e-3
 """s: shortest control period (1 kHz) and physics step."""

@@ -29,6 +29,7 @@ import hashlib
 import struct
 from abc import ABC, abstractmethod
 from array import array
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,6 +50,9 @@ FloatArray = NDArray[np.float64]
 
 WAIT_TICKS = 10
 """Complete ticks after which a tick is measured without its leader command, or skipped."""
+
+REPLAY_KEPT = 100_000
+"""Skipped and command-less ticks a meter lists for a replay (8 bytes each), of each kind."""
 
 STALL_TICKS = 10 * WAIT_TICKS
 """Ticks of poses after which an incomplete tick is skipped even though none completes."""
@@ -119,6 +123,15 @@ class TickMeter(ABC):
         self._prev_v: dict[int, float] = {}  # V at the previous sample, within a membership
         self.final: dict[int, tuple[float, float, float]] = {}
         self.skipped = 0  # ticks never complete (a pose lost on the way)
+        # What a replay of the recording must know to measure as live did, since the
+        # recording holds every message, also those that came too late for the live meter:
+        # the ticks skipped (a pose came after WAIT_TICKS later ticks were complete) and
+        # those measured without their leader command (it came later, or never). The first
+        # REPLAY_KEPT of each: a replay of a run with more is not exact (replay_exact).
+        self.skipped_ticks = array("q")
+        self.cmdless_ticks = array("q")
+        self.replay_exact = True
+        self._skip: set[int] = set()  # ticks to skip when they come up (skip)
         # Convergence, kept incrementally (O(M) a tick): per robot, the sample index of its
         # first and latest samples and of its latest one outside the tolerance.
         self._first: dict[int, int] = {}
@@ -225,19 +238,24 @@ class TickMeter(ABC):
         """
         while True:
             k = self.next_tick
-            if self._ready(k, leader_alive):
+            replay_skips = k in self._skip  # a replay: the live meter skipped it (see skip)
+            if not replay_skips and self._ready(k, leader_alive):
                 self.next_tick += 1
                 return self._measure(k)
             # A tick WAIT_TICKS later is complete and this one still lacks a pose: it never
             # will. (Any pose seen later would do too, but then a single forged pose of a
             # later tick would make the meter skip every real tick up to it.)
-            if not self._complete(k) and (
-                self._max_complete >= k + WAIT_TICKS
-                or (self._stalls and self._max_seen >= k + STALL_TICKS)
+            if replay_skips or (
+                not self._complete(k)
+                and (
+                    self._max_complete >= k + WAIT_TICKS
+                    or (self._stalls and self._max_seen >= k + STALL_TICKS)
+                )
             ):
                 self._poses.pop(k, None)
                 self._cmds.pop(k, None)
                 self.skipped += 1
+                self._keep(self.skipped_ticks, k)
                 self.next_tick += 1
                 continue
             return None
@@ -253,6 +271,27 @@ class TickMeter(ABC):
         """At the end of a stream: measure every complete tick left, commands or not."""
         return self.pop_ready(leader_alive=False)
 
+    def skip(self, ticks: Iterable[int]) -> None:
+        """Skip ``ticks`` as they come up: a replay of a recording skips what the live meter
+        did, even a tick near the end whose later ticks (those that made live skip it) lie
+        past the run's last tick and are not replayed."""
+        self._skip.update(int(k) for k in ticks)
+
+    def _keep(self, ticks: array[int], k: int) -> None:
+        if len(ticks) < REPLAY_KEPT:
+            ticks.append(k)
+        else:
+            self.replay_exact = False
+
+    def replay_notes(self) -> dict[str, Any]:
+        """What a replay of the recording needs to measure it as this meter did
+        (:func:`gcf_mesh.analysis.analyze.analyze_file`, from the run's summary)."""
+        return {
+            "skipped": list(self.skipped_ticks),
+            "without_leader_command": list(self.cmdless_ticks),
+            "exact": self.replay_exact,
+        }
+
     # --- measuring --------------------------------------------------------------------------
 
     def _measure(self, k: int) -> TickRow:
@@ -261,6 +300,8 @@ class TickMeter(ABC):
         poses = self._poses.pop(k)
         if k in self._cmds:  # else the leader's previous command still holds
             self._cmd = self._cmds.pop(k)
+        elif self.leader is not None:
+            self._keep(self.cmdless_ticks, k)
         arr = np.array([poses[i] for i in self.ids], dtype=float).T
         for i in self.ids:
             self._digest.update(struct.pack("<iddd", i, *poses[i]))

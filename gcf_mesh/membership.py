@@ -33,6 +33,16 @@ Decisions:
   from the lost leader's path state (``path_index``, the waypoint it drove to), within the
   lost leader's speed and turn-rate limits as well as its own.
   Nobody to elect (it was the last robot; an explicit topology): no re-plan, and it says so.
+* **Losses together** (:func:`plan_losses`). Robots lost at once (the supervisor gathers
+  the losses it sees within a short window) are one change, planned once: the followers
+  go first, then the group leaders (each group's new leader its nearest follower *left*),
+  then the path leader (its successor elected among the robots left), so a lost robot is
+  never elected nor made a group's leader, and no re-plan is undone by the next.
+* **External bodies.** A robot whose body moves outside the plant (a ROS 2 base,
+  ``robot --ros2``) joins like any other, marked ``external`` in the roster (its
+  :class:`Member` and :class:`~gcf_mesh.scenario.Robot`): the plant republishes the pose it
+  measures instead of integrating one. Only a realtime run at ``time_scale`` 1 takes it
+  (:func:`external_body_problem`): a body moves in wall time.
 * Joins need a grouped, flat, star or range topology: an explicit matrix cannot say whom a
   newcomer hears, and a nearest graph is fixed by where robots stood at the start, which a
   newcomer did not share. The star follows the path leader in force (after a failover, the
@@ -56,6 +66,7 @@ from gcf_mesh.errors import GcfMeshError
 from gcf_mesh.limits import (
     MAX_COORDINATE,
     MAX_ROBOT_ID,
+    MAX_ROBOTS,
     MAX_SPEED,
     MAX_TURN_RATE,
     MAX_WAYPOINTS,
@@ -63,19 +74,25 @@ from gcf_mesh.limits import (
 from gcf_mesh.scenario import Group, Robot, Scenario, shortfall_message, slot_shortfalls
 
 __all__ = [
+    "EXTERNAL_BODIES",
     "Election",
     "JoinPlan",
+    "LossPlan",
     "Member",
     "MembershipError",
     "decode_members",
+    "decode_suspended",
     "elect_successor",
     "encode_members",
+    "external_body_problem",
     "members_of",
     "out_degrees",
     "parse_want",
     "plan_failover",
     "plan_join",
     "plan_leave",
+    "plan_losses",
+    "topology_join_problem",
     "with_members",
 ]
 
@@ -86,6 +103,25 @@ JOIN_MODES = (
 )
 
 
+EXTERNAL_BODIES = (
+    "a ROS 2 robot (robot --ros2) joins realtime runs at clock.time_scale 1 only: its body "
+    "moves in wall time, with no lockstep"
+)
+
+
+def external_body_problem(s: Scenario) -> str | None:
+    """Why a robot whose body moves outside the plant (a ROS 2 base) cannot join a run of
+    ``s`` (:data:`EXTERNAL_BODIES`: lockstep, or a clock not at wall speed), or None."""
+    if s.clock.mode != "realtime" or s.clock.time_scale != 1.0:
+        return EXTERNAL_BODIES
+    return None
+
+
+def topology_join_problem(s: Scenario) -> str | None:
+    """Why no robot can join a formation of ``s``'s topology (:data:`JOIN_MODES`), or None."""
+    return JOIN_MODES if s.topology_mode in ("explicit", "nearest") else None
+
+
 class MembershipError(GcfMeshError, ValueError):
     """A join or leave that cannot be honoured; the message says why."""
 
@@ -93,7 +129,8 @@ class MembershipError(GcfMeshError, ValueError):
 @dataclass(frozen=True)
 class Member:
     """One robot of the formation: ``slot`` [m] in the formation frame, ``pose`` its start
-    pose for the plant (m, m, rad), its limits [m/s, rad/s]."""
+    pose for the plant (m, m, rad), its limits [m/s, rad/s]; ``external`` if its body moves
+    outside the plant (:attr:`~gcf_mesh.scenario.Robot.external`)."""
 
     id: int
     group: str
@@ -101,6 +138,7 @@ class Member:
     pose: tuple[float, float, float]
     v_max: float
     omega_max: float
+    external: bool = False
 
 
 @dataclass(frozen=True)
@@ -121,10 +159,23 @@ class JoinPlan:
     robot_id: int
 
 
+@dataclass(frozen=True)
+class LossPlan:
+    """The scenario after robots were lost together (:func:`plan_losses`): ``lost`` in the
+    order they were planned out; ``election`` the path leader's successor (None when the
+    path leader was not among them, or nobody could be elected: ``problem`` says why, and
+    ``scenario`` still holds the path leader, the others planned out)."""
+
+    scenario: Scenario
+    lost: tuple[int, ...]
+    election: Election | None = None
+    problem: str | None = None
+
+
 def members_of(s: Scenario) -> tuple[Member, ...]:
     """The members of ``s``, in index order."""
     return tuple(
-        Member(r.id, s.group_of(r.id).name, s.slots[r.id], r.pose, r.v_max, r.omega_max)
+        Member(r.id, s.group_of(r.id).name, s.slots[r.id], r.pose, r.v_max, r.omega_max, r.external)
         for r in s.robots
     )
 
@@ -140,7 +191,7 @@ def with_members(base: Scenario, members: Sequence[Member], groups: Sequence[Gro
         raise MembershipError(JOIN_MODES)
     if base.topology_mode == "nearest" and not set(ids) <= set(base.ids):
         raise MembershipError(JOIN_MODES)
-    robots = tuple(Robot(m.id, m.pose, m.v_max, m.omega_max) for m in members)
+    robots = tuple(Robot(m.id, m.pose, m.v_max, m.omega_max, m.external) for m in members)
     return replace(
         base,
         robots=robots,
@@ -189,6 +240,7 @@ def plan_join(
     pose: tuple[float, float, float] | None = None,
     v_max: float | None = None,
     omega_max: float | None = None,
+    external: bool = False,
     used_ids: Sequence[int] = (),
     leader_pose: tuple[float, float, float] | None = None,
 ) -> JoinPlan:
@@ -196,10 +248,14 @@ def plan_join(
 
     ``pose`` is where it starts (default: 3 m behind its slot's place around the path
     leader's pose ``leader_pose``, its start pose if not given); ``used_ids`` are ids that
-    left and are not given again.
+    left and are not given again; ``external``: its body moves outside the plant (a ROS 2
+    base), which only a realtime run at ``time_scale`` 1 can take (a body moves in wall
+    time).
     """
-    if s.topology_mode in ("explicit", "nearest"):
-        raise MembershipError(JOIN_MODES)
+    if (problem := topology_join_problem(s)) is not None:
+        raise MembershipError(problem)
+    if external and (problem := external_body_problem(s)) is not None:
+        raise MembershipError(problem)
     import numpy as np
 
     taken = set(s.ids) | set(used_ids)
@@ -242,6 +298,7 @@ def plan_join(
             pose,
             v_max if v_max is not None else defaults.v_max,
             omega_max if omega_max is not None else defaults.omega_max,
+            external,
         )
     )
     groups = [replace(x, members=(*x.members, rid)) if x.name == g.name else x for x in s.groups]
@@ -379,12 +436,38 @@ def plan_failover(s: Scenario, lost_id: int, path_index: int = 0) -> tuple[Scena
     return out, election
 
 
+def plan_losses(s: Scenario, lost: Sequence[int], path_index: int = 0) -> LossPlan:
+    """``s`` after every robot of ``lost`` (members of ``s``; others are ignored) was lost
+    at once, as one plan: followers first, then group leaders (a group's new leader is its
+    nearest follower left), then the path leader (:func:`plan_failover` among the robots
+    left, from ``path_index``). Raises :class:`MembershipError` when no robot of ``lost``
+    is a member."""
+    gone = [r for r in dict.fromkeys(lost) if r in s.ids]
+    if not gone:
+        raise MembershipError(f"robots {sorted(set(lost))} are not members")
+    leaders = {g.leader for g in s.groups}
+    # The order of the module docstring; ids break ties, so any arrival order plans alike.
+    order = sorted(gone, key=lambda r: (r == s.path_leader, r in leaders, r))
+    after = s
+    for rid in order:
+        if rid == s.path_leader:
+            break
+        after = _without(after, rid, None)
+    if s.path_leader not in gone:
+        return LossPlan(after, tuple(order))
+    try:
+        after, election = plan_failover(after, s.path_leader, path_index)
+    except MembershipError as exc:
+        return LossPlan(after, tuple(r for r in order if r != s.path_leader), None, str(exc))
+    return LossPlan(after, tuple(order), election)
+
+
 # --- On the wire (Roster.members, JoinRequest.want) ---------------------------------------
 
 
 def encode_members(s: Scenario) -> dict[str, object]:
     """``s``'s membership as :attr:`~gcf_mesh.messages.Roster.members`."""
-    return {
+    out: dict[str, object] = {
         "robots": [
             [m.id, m.group, list(m.slot), list(m.pose), m.v_max, m.omega_max] for m in members_of(s)
         ],
@@ -393,6 +476,11 @@ def encode_members(s: Scenario) -> dict[str, object]:
         "path_leader": s.path_leader,
         "path_index": s.path_index,
     }
+    # Since robot --ros2; absent when there is none, so older readers never see it.
+    external = sorted(r.id for r in s.robots if r.external)  # a set of ids, in one order
+    if external:
+        out["external"] = external
+    return out
 
 
 def _floats(value: object, n: int, what: str) -> tuple[float, ...]:
@@ -440,6 +528,13 @@ def decode_members(base: Scenario, doc: dict[str, object]) -> Scenario:
             )
         members.append(Member(rid, row[1], (x, y), (px, py, pth), v_max, w_max))
     ids = [m.id for m in members]
+    external = doc.get("external", ())
+    if not isinstance(external, (list, tuple)) or len(external) > len(members):
+        raise ValueError(f"external must be a list of member ids, got {external!r}")
+    bodies = {_positive_id(e, "external member") for e in external}
+    if not bodies <= set(ids):
+        raise ValueError(f"external members {sorted(bodies - set(ids))} are not members")
+    members = [replace(m, external=True) if m.id in bodies else m for m in members]
     lead = _positive_id(doc.get("path_leader", base.path_leader), "path leader")
     index = doc.get("path_index", 0)
     if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index <= MAX_WAYPOINTS:
@@ -468,10 +563,21 @@ def decode_members(base: Scenario, doc: dict[str, object]) -> Scenario:
     return replace(with_members(base, members, out), path_leader=lead, path_index=index)
 
 
+def decode_suspended(doc: dict[str, object]) -> frozenset[int]:
+    """The ids a roster's ``members`` lists as ``suspended`` (robots planned around because
+    they went silent, whose tokens live: each comes back when it is heard again); empty for
+    rosters without the key (it is absent when there is none). Raises ``ValueError`` for a
+    malformed list."""
+    value = doc.get("suspended", ())
+    if not isinstance(value, (list, tuple)) or len(value) > MAX_ROBOTS:
+        raise ValueError(f"suspended must be a list of robot ids, got {value!r}")
+    return frozenset(_positive_id(v, "suspended robot") for v in value)
+
+
 def parse_want(doc: dict[str, object]) -> dict[str, object]:
     """A join request's ``want`` as keyword arguments of :func:`plan_join`; raises
     ``ValueError`` for unknown keys or bad values."""
-    unknown = set(doc) - {"id", "group", "slot", "pose", "v_max", "omega_max"}
+    unknown = set(doc) - {"id", "group", "slot", "pose", "v_max", "omega_max", "external"}
     if unknown:
         raise ValueError(f"unknown join request keys {sorted(unknown)}")
     out: dict[str, object] = {}
@@ -485,6 +591,10 @@ def parse_want(doc: dict[str, object]) -> dict[str, object]:
         out["slot"] = _floats(doc["slot"], 2, "slot")
     if "pose" in doc:
         out["pose"] = _floats(doc["pose"], 3, "pose")
+    if "external" in doc:
+        if not isinstance(doc["external"], bool):
+            raise ValueError(f"external must be true or false, got {doc['external']!r}")
+        out["external"] = doc["external"]
     for key, most in (("v_max", MAX_SPEED), ("omega_max", MAX_TURN_RATE)):
         if key in doc:
             (value,) = _floats([doc[key]], 1, key)

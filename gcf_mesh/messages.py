@@ -62,6 +62,7 @@ __all__ = [
     "MAX_WALL",
     "MESSAGE_TYPES",
     "SCHEMA_VERSION",
+    "BodyPose",
     "Control",
     "FormationAnswer",
     "FormationRequest",
@@ -238,6 +239,38 @@ class PlantPose:
 
 
 @dataclass(frozen=True, slots=True)
+class BodyPose:
+    """The measured pose of a robot's own body, for a robot the plant does not integrate
+    (``robot --ros2``: a ROS 2 base's odometry, in the formation's world frame, of the
+    point ``d`` ahead of its axle).
+
+    Parameters
+    ----------
+    robot_id, seq, wall, pose
+        As in :class:`RobotState`.
+    tick : int
+        The sender's control tick when it sent it, in ``[0, MAX_TICK]``.
+    stamp : float
+        Simulation time of the measurement [s] (not of the sending), ``|stamp| <= MAX_STAMP``.
+    inputs : tuple of float
+        The body's measured ``(v [m/s], omega [rad/s])`` at ``stamp`` (its odometry's twist),
+        ``|v| <= MAX_SPEED``, ``|omega| <= MAX_TURN_RATE``.
+    """
+
+    TYPE: ClassVar[str] = "body"
+    robot_id: int
+    seq: int
+    tick: int
+    stamp: float
+    wall: float
+    pose: tuple[float, float, float]
+    inputs: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+
+@dataclass(frozen=True, slots=True)
 class Control:
     """Supervisor-to-all run control.
 
@@ -315,6 +348,10 @@ class LinkReport:
         Messages this node dropped, oldest first, because its main loop fell so far behind
         that its inbox was full (:class:`gcf_mesh.nodes.runtime.Inbox`), likewise; default
         0, and optional on the wire like ``out_of_window``.
+    final : bool, optional
+        The node's last report: it sends it as it stops, so the supervisor, waiting for
+        them after its stop, knows when it has them all; default False, optional on the
+        wire likewise.
     """
 
     TYPE: ClassVar[str] = "links"
@@ -327,6 +364,7 @@ class LinkReport:
     skipped: int
     out_of_window: int = 0
     overflow: int = 0
+    final: bool = False
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -439,7 +477,8 @@ class Roster:
         The run's scenario file (YAML), which a newcomer builds everything from; at most
         ``MAX_SCENARIO_BYTES`` characters.
     members : dict
-        ``{"robots": [...], "groups": [...]}``; checked by
+        ``{"robots": [...], "groups": [...]}`` (with ``path_leader``, ``path_index``, and
+        the lists ``external`` and ``suspended`` when not empty); checked by
         :func:`gcf_mesh.membership.decode_members`, here only its size (rows for at most
         ``MAX_ROBOTS`` robots and groups, finite numbers, names of at most ``MAX_NAME``
         characters).
@@ -465,6 +504,7 @@ Message: TypeAlias = (
     RobotState
     | VelocityCommand
     | PlantPose
+    | BodyPose
     | Control
     | Progress
     | LinkReport
@@ -479,6 +519,7 @@ _CLASSES: tuple[type[Message], ...] = (
     RobotState,
     VelocityCommand,
     PlantPose,
+    BodyPose,
     Control,
     Progress,
     LinkReport,
@@ -791,6 +832,7 @@ _CHECKS: dict[type, dict[str, _Check]] = {
     },
     VelocityCommand: {**_COMMON, "v": _speed, "omega": _turn_rate},
     PlantPose: {**_COMMON, "pose": _pose},
+    BodyPose: {**_COMMON, "pose": _pose, "inputs": _inputs},
     Control: {"command": _one_of(("start", "stop")), "stamp": _stamp, "wall": _wall},
     Progress: {"tick": _tick, "wall": _wall},
     LinkReport: {
@@ -803,6 +845,7 @@ _CHECKS: dict[type, dict[str, _Check]] = {
         "skipped": _count,
         "out_of_window": _count,
         "overflow": _count,
+        "final": _flag,
     },
     JoinRequest: {"nonce": _chunk, "wall": _wall, "started": _wall, "want": _want},
     FormationRequest: {
@@ -833,7 +876,7 @@ _CHECKS: dict[type, dict[str, _Check]] = {
 # adding one keeps the schema version: older senders omit it, older receivers never see it
 # unless it matters.
 _OPTIONAL: dict[type, dict[str, object]] = {
-    LinkReport: {"out_of_window": 0, "overflow": 0},
+    LinkReport: {"out_of_window": 0, "overflow": 0, "final": False},
     RobotState: {"path_index": 0},
 }
 

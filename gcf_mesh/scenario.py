@@ -35,6 +35,7 @@ from gcf_mesh.core.shapes import SHAPES, shape_points, world_points
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.fields import (
     Fields,
+    beyond_bound,
     items_of,
     kind_of,
     parse_yaml,
@@ -119,12 +120,17 @@ formation after each, a membership of up to :data:`~gcf_mesh.limits.MAX_ROBOTS` 
 @dataclass(frozen=True)
 class Robot:
     """A robot: user-facing ``id`` (> 0), start ``pose`` (x [m], y [m], theta [rad]) and
-    input limits ``v_max`` [m/s], ``omega_max`` [rad/s]."""
+    input limits ``v_max`` [m/s], ``omega_max`` [rad/s].
+
+    ``external``: its body moves outside the plant (a ROS 2 base that joined with
+    ``robot --ros2``): the plant does not integrate it but republishes the pose its robot
+    process measures (:class:`~gcf_mesh.messages.BodyPose`). Only joins make one."""
 
     id: int
     pose: tuple[float, float, float]
     v_max: float
     omega_max: float
+    external: bool = False
 
 
 @dataclass(frozen=True)
@@ -539,9 +545,11 @@ def read_robots(top: Fields) -> tuple[Robot, ...]:
     omega_max = defaults.number("omega_max", 1.0, gt=0, le=lim.MAX_TURN_RATE)
     defaults.done()
     if len(top.seq("robots")) > lim.MAX_ROBOTS:
-        raise top.error(
-            "robots",
-            f"expected at most {lim.MAX_ROBOTS} robots, got {len(top.seq('robots'))}",
+        beyond_bound(
+            top.error(
+                "robots",
+                f"expected at most {lim.MAX_ROBOTS} robots, got {len(top.seq('robots'))}",
+            )
         )
     robots: list[Robot] = []
     seen: set[int] = set()
@@ -577,31 +585,39 @@ def check_run_size(
     steps = round(duration / dt)
     ticks = len(robots) * (steps + 1)
     if ticks > lim.MAX_ROBOT_TICKS:
-        raise ScenarioError(
-            source,
-            "time.duration",
-            f"{len(robots)} robots x {steps + 1} ticks = {ticks} robot-ticks; expected at "
-            f"most {lim.MAX_ROBOT_TICKS} (sim keeps every tick): a shorter run or a longer dt",
+        beyond_bound(
+            ScenarioError(
+                source,
+                "time.duration",
+                f"{len(robots)} robots x {steps + 1} ticks = {ticks} robot-ticks; expected at "
+                f"most {lim.MAX_ROBOT_TICKS} (sim keeps every tick): a shorter run or a "
+                "longer dt",
+            )
         )
     farthest = 0.0
     for r in robots:
         reach = max(abs(r.pose[0]), abs(r.pose[1])) + (r.v_max + d * r.omega_max) * duration
         farthest = max(farthest, reach)
         if reach > lim.MAX_COORDINATE:
-            raise ScenarioError(
-                source,
-                "time.duration",
-                f"robot {r.id} could drive {reach:.3g} m from the origin at its v_max "
-                f"within the run; expected at most {lim.MAX_COORDINATE:g} m: a shorter run, "
-                "a lower v_max or a start nearer the origin",
+            beyond_bound(
+                ScenarioError(
+                    source,
+                    "time.duration",
+                    f"robot {r.id} could drive {reach:.3g} m from the origin at its v_max "
+                    f"within the run; expected at most {lim.MAX_COORDINATE:g} m: a shorter "
+                    "run, a lower v_max or a start nearer the origin",
+                )
             )
         turn = abs(r.pose[2]) + r.omega_max * duration
         if turn > lim.MAX_ANGLE:
-            raise ScenarioError(
-                source,
-                "time.duration",
-                f"robot {r.id} could turn {turn:.3g} rad at its omega_max within the run; "
-                f"expected at most {lim.MAX_ANGLE:g} rad: a shorter run or a lower omega_max",
+            beyond_bound(
+                ScenarioError(
+                    source,
+                    "time.duration",
+                    f"robot {r.id} could turn {turn:.3g} rad at its omega_max within the run; "
+                    f"expected at most {lim.MAX_ANGLE:g} rad: a shorter run or a lower "
+                    "omega_max",
+                )
             )
     return farthest
 
@@ -711,11 +727,13 @@ def _check_slots(node: Fields, slots: Mapping[int, tuple[float, float]], farthes
     coordinates the wire carries."""
     for rid, (x, y) in slots.items():
         if farthest + math.hypot(x, y) > lim.MAX_COORDINATE:
-            raise node.error(
-                "",
-                f"robot {rid}'s slot ({x:.3g}, {y:.3g}) m could put its reference point "
-                f"beyond {lim.MAX_COORDINATE:g} m from the origin: expected a smaller "
-                "formation (or a shorter run)",
+            beyond_bound(
+                node.error(
+                    "",
+                    f"robot {rid}'s slot ({x:.3g}, {y:.3g}) m could put its reference point "
+                    f"beyond {lim.MAX_COORDINATE:g} m from the origin: expected a smaller "
+                    "formation (or a shorter run)",
+                )
             )
 
 
@@ -791,7 +809,9 @@ def _path(node: Fields) -> PathSpec:
             spec = GoalPath((x, y), m, k, k_heading, tolerance)
         else:
             if len(node.seq("points")) > lim.MAX_WAYPOINTS:
-                raise node.error("points", f"expected at most {lim.MAX_WAYPOINTS} waypoints")
+                beyond_bound(
+                    node.error("points", f"expected at most {lim.MAX_WAYPOINTS} waypoints")
+                )
             pts = []
             for where, item in items_of(node, "points"):
                 x, y = read_vector(node.source, where, item, 2, lim.MAX_COORDINATE)
@@ -885,16 +905,21 @@ def read_time(top: Fields) -> tuple[float, float, float]:
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise time.error("physics_dt", f"expected a divisor of dt = {dt:g}, got {physics_dt:g}")
     if round(ratio) > lim.MAX_SUBSTEPS:
-        raise time.error(
-            "physics_dt",
-            f"expected at most {lim.MAX_SUBSTEPS} physics steps per dt, got {round(ratio)}",
+        beyond_bound(
+            time.error(
+                "physics_dt",
+                f"expected at most {lim.MAX_SUBSTEPS} physics steps per dt, got {round(ratio)}",
+            )
         )
     if duration < dt:
         raise time.error("duration", f"expected at least one step of dt = {dt:g}")
     if round(duration / dt) > lim.MAX_TICKS:
-        raise time.error(
-            "duration",
-            f"expected at most {lim.MAX_TICKS} ticks of dt = {dt:g} s, got {round(duration / dt)}",
+        beyond_bound(
+            time.error(
+                "duration",
+                f"expected at most {lim.MAX_TICKS} ticks of dt = {dt:g} s, got "
+                f"{round(duration / dt)}",
+            )
         )
     time.done()
     return dt, physics_dt, duration
@@ -919,11 +944,13 @@ def read_clock(top: Fields, dt: float) -> ClockSpec:
         time_scale=clk.number("time_scale", 1.0, ge=lim.MIN_TIME_SCALE, le=lim.MAX_TIME_SCALE),
     )
     if clock.mode == "realtime" and dt / clock.time_scale < lim.MIN_WALL_TICK * (1 - 1e-9):
-        raise clk.error(
-            "time_scale",
-            f"expected at most dt / {lim.MIN_WALL_TICK:g} s = "
-            f"{dt / lim.MIN_WALL_TICK:g} (a wall-clock tick of at least "
-            f"{lim.MIN_WALL_TICK * 1e3:g} ms), got {clock.time_scale:g}",
+        beyond_bound(
+            clk.error(
+                "time_scale",
+                f"expected at most dt / {lim.MIN_WALL_TICK:g} s = "
+                f"{dt / lim.MIN_WALL_TICK:g} (a wall-clock tick of at least "
+                f"{lim.MIN_WALL_TICK * 1e3:g} ms), got {clock.time_scale:g}",
+            )
         )
     clk.done()
     return clock
@@ -1360,7 +1387,9 @@ def _schedule(top: Fields, raw: Any, s: Scenario) -> tuple[tuple[Switch, ...], S
             "schedule", f"expected a list of {{t, group, formation}} entries, got {kind_of(raw)}"
         )
     if len(raw) > MAX_SWITCHES:
-        raise top.error("schedule", f"expected at most {MAX_SWITCHES} entries, got {len(raw)}")
+        beyond_bound(
+            top.error("schedule", f"expected at most {MAX_SWITCHES} entries, got {len(raw)}")
+        )
     names = [g.name for g in s.groups]
     out: list[Switch] = []
     current = s

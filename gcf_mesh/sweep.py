@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Any
 
 import yaml
 
-from gcf_mesh.errors import ScenarioError
+from gcf_mesh.errors import GcfMeshError, ScenarioError
 from gcf_mesh.fields import parse_yaml, printable
 from gcf_mesh.generate import generated_yaml
 from gcf_mesh.laws import LAWS, formation, formation_laws, law_of, parse_scenario, set_law
@@ -59,6 +59,7 @@ __all__ = [
     "POINT_FIELDS",
     "RUN_FIELDS",
     "SUMMARY_FIELDS",
+    "ClusterError",
     "RunKey",
     "StudyError",
     "Task",
@@ -127,9 +128,14 @@ CONNECT_TIMEOUT = 30.0
 RUNS_CSV, SUMMARY_CSV, STUDY_JSON = "runs.csv", "summary.csv", "study.json"
 
 
-class StudyError(Exception):
-    """A study that cannot start or go on: its output folder holds another study, or the
-    cluster cannot be reached (the message is one line, for the command's stderr)."""
+class StudyError(GcfMeshError):
+    """A study that cannot start: its output folder holds another study, or its runs file
+    is not one (bad input; the message is one line, for the command's stderr)."""
+
+
+class ClusterError(StudyError):
+    """The ``--scheduler`` cluster cannot be reached, has no worker, or a worker runs
+    another gcf-mesh version: the study could not run (not bad input)."""
 
 
 # --- Points, runs and their keys -------------------------------------------------------------
@@ -575,7 +581,7 @@ def dask_client(
     of an embedded :class:`~distributed.LocalCluster` of ``workers`` worker processes (one
     thread each, on 127.0.0.1, any free port, no dashboard), ``prepare()`` called first
     (:func:`prepare_laws`). Dask's own logging is quieted to errors. Raises
-    :class:`StudyError` if the cluster cannot be reached, has no worker, or a worker runs
+    :class:`ClusterError` if the cluster cannot be reached, has no worker, or a worker runs
     another gcf-mesh version."""
     import logging
 
@@ -597,7 +603,7 @@ def dask_client(
                     scheduler, timeout=CONNECT_TIMEOUT, set_as_default=False
                 )
             except (OSError, TimeoutError) as exc:
-                raise StudyError(f"--scheduler: cannot reach {scheduler}: {exc}") from None
+                raise ClusterError(f"--scheduler: cannot reach {scheduler}: {exc}") from None
     except BaseException:
         if cluster is not None:
             cluster.close()
@@ -607,20 +613,20 @@ def dask_client(
             try:
                 client.wait_for_workers(1, timeout=CONNECT_TIMEOUT)
             except TimeoutError:
-                raise StudyError(
+                raise ClusterError(
                     f"--scheduler: {scheduler} has no worker after {CONNECT_TIMEOUT:g} s"
                 ) from None
             try:
                 versions = client.run(worker_version)
             except Exception as exc:
-                raise StudyError(
+                raise ClusterError(
                     f"--scheduler: a worker cannot import gcf_mesh ({type(exc).__name__}: "
                     f"{printable(str(exc), 200)}): install this version on every worker"
                 ) from None
             mine = worker_version()
             for address, version in versions.items():
                 if version != mine:
-                    raise StudyError(
+                    raise ClusterError(
                         f"--scheduler: worker {address} runs gcf-mesh {version}, this is {mine}"
                     )
         yield client
@@ -652,7 +658,11 @@ def _local_cluster(workers: int) -> Any:
         processes=True,
         host="127.0.0.1",
         scheduler_port=0,
-        dashboard_address=None,
+        # The scheduler serves HTTP (health, metrics) even without a dashboard, by default
+        # on 8787: a second study on the machine then warns "Port 8787 is already in use" on
+        # the user's terminal. Any free port of 127.0.0.1, no dashboard.
+        dashboard_address="127.0.0.1:0",
+        scheduler_kwargs={"dashboard": False},
         worker_dashboard_address=None,
         silence_logs=logging.ERROR,
     )

@@ -2,7 +2,7 @@
 
 Usage: ``.venv/bin/python tools/bench_runtime.py {scale,loop,startup,all} [options]``;
 ``all --counts 25 50 100 --json out.json --markdown out.md`` gives every figure and the
-README's tables in one command.
+tables of docs/benchmarks.md in one command.
 
 * ``scale``: N robot processes (default 10 25 50 100) at 20 Hz control, realtime, recording
   on: share of control deadlines met, simulated seconds per wall second, the supervisor's
@@ -713,7 +713,7 @@ def _gap(
 
 
 def markdown(report: dict[str, Any]) -> str:
-    """README tables of a report (the JSON that ``--json`` writes)."""
+    """docs/benchmarks.md's tables of a report (the JSON that ``--json`` writes)."""
     out: list[str] = []
     cmd = report["command"]
     rows = report.get("scale") or []
@@ -905,7 +905,7 @@ def main() -> int:
     parser.add_argument("--rounds", type=int, default=3, help="loop: mesh/floor rounds")
     parser.add_argument("--repeat", type=int, default=3, help="startup: runs")
     parser.add_argument("--json", type=Path, default=None, help="write every figure here")
-    parser.add_argument("--markdown", type=Path, default=None, help="write README tables here")
+    parser.add_argument("--markdown", type=Path, default=None, help="write the docs' tables here")
     args = parser.parse_args()
     # SIGINT (even when started in the background, where it is ignored) and SIGTERM end the
     # bench like a Ctrl-C: every finally kills what it started.

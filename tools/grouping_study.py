@@ -1,4 +1,4 @@
-"""The grouping study of the README: grouped against every graph without grouping, over
+"""The grouping study of docs/paper.md: grouped against every graph without grouping, over
 random start sets, on three networks; and GCF against PFC (the paper's Table 1) over seeds.
 
 Usage: ``.venv/bin/python tools/grouping_study.py [--out runs/grouping-study] [--seeds 0:20]
@@ -10,7 +10,7 @@ points and tabulates ``runs.csv``:
   (``configs/grouped50.yaml``), each from ``--seeds`` random start sets drawn behind the
   path leader (regions below, at least 1 m apart);
 * topologies ``grouped``, ``flat`` (complete), ``star``, ``nearest:3`` and ``range:10``
-  (``README``, *Graphs without grouping*);
+  (``docs/decisions.md``, *Graphs without grouping*);
 * networks: ideal; 50 +- 10 ms with 10 % loss (every link, ``sim`` emulates it as lockstep
   does); and ideal links into receivers of :data:`CAPACITY`, which the complete graph
   exceeds (the receivers' load and drops of each topology are tabulated from one run of the
@@ -21,7 +21,7 @@ points and tabulates ``runs.csv``:
   (both converged), with its own 95 % t-interval: the paper's claim is that grouping
   converges faster, i.e. the difference is negative.
 
-Output: ``OUT/<part>/`` (each sweep's files) and ``OUT/table.md`` (what the README quotes).
+Output: ``OUT/<part>/`` (each sweep's files) and ``OUT/table.md`` (what docs/paper.md quotes).
 """
 
 from __future__ import annotations

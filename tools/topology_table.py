@@ -1,7 +1,7 @@
 """``gcf-mesh sim`` of scenario files under each topology ("without grouping" and Eq. 15's),
 one line each: edges, edges added for the spanning tree, the second-smallest real part of
 L's eigenvalues at the start, convergence time, final ``max |e_f|`` and, for ``range``,
-the follower-ticks spent cut off. The table in the README's model section::
+the follower-ticks spent cut off. The table in docs/decisions.md::
 
     .venv/bin/python tools/topology_table.py configs/fig12_grouped.yaml configs/grouped20.yaml
 

@@ -18,7 +18,7 @@ import numpy as np
 from gcf_mesh.analysis.failover import Failovers
 from gcf_mesh.analysis.pace import deadlines_met, overload_reasons
 from gcf_mesh.laws import formation, law_of, parse_recorded
-from gcf_mesh.measurement import TickMeter
+from gcf_mesh.measurement import TickMeter, TickRow
 from gcf_mesh.membership import decode_members
 from gcf_mesh.recording.reader import Recording, read_recording
 from gcf_mesh.scenario import PLANT, RunSpec, moved_by
@@ -83,6 +83,8 @@ class Analysis:
             "message_counts": self.rec.counts,
             **self._pace(live),
             **({"switches": self.switch_report()} if self.switches else {}),
+            # What the recorded scenario breaks of this version's checks (parse_recorded).
+            **({"warnings": list(self.s.warnings)} if self.s.warnings else {}),
         }
 
     def _start_wall(self, live: dict[str, Any] | None) -> float | None:
@@ -160,9 +162,14 @@ def _end(name: str) -> int | str:
     return PLANT if name == PLANT else int(name.split("/")[1])
 
 
-def analyze_file(path: str | Path, progress: Callable[[int], None] | None = None) -> Analysis:
+def analyze_file(
+    path: str | Path,
+    progress: Callable[[int], None] | None = None,
+    on_row: Callable[[TickRow], None] | None = None,
+) -> Analysis:
     """Read and recompute one recording. Raises ``ValueError`` if it holds no scenario.
-    ``progress`` is told the file position as reading goes (:func:`read_recording`)."""
+    ``progress`` is told the file position as reading goes (:func:`read_recording`);
+    ``on_row`` gets every measured tick, in order (what ``analyze --rosbag2`` writes)."""
     rec = read_recording(
         path,
         topics={
@@ -213,6 +220,12 @@ def analyze_file(path: str | Path, progress: Callable[[int], None] | None = None
             before = after
     live = rec.messages.get("/gcf/summary", [])
     limit = int(live[-1]["summary"]["last_tick"]) + 1 if live else math.inf
+    # The recording holds messages that came too late for the live meter: its summary
+    # lists the ticks it skipped and those it measured without their leader command, and
+    # the replay does the same, so that its figures are the live ones exactly.
+    replay = live[-1]["summary"].get("replay", {}) if live else {}
+    meter.skip(replay.get("skipped", ()))
+    cmdless = set(replay.get("without_leader_command", ()))
     for topic, msgs in rec.messages.items():
         if topic.endswith("/pose") and topic.startswith("/robot_"):
             for msg in msgs:
@@ -222,7 +235,7 @@ def analyze_file(path: str | Path, progress: Callable[[int], None] | None = None
     leads = {meter.leader_at(int(m["tick"])) for m in _changes(rec)} | {meter.leader}
     for lead in sorted(i for i in leads if i is not None):
         for msg in rec.messages.get(f"/robot_{lead}/cmd", []):
-            if meter.leader_at(msg["tick"]) == lead:
+            if meter.leader_at(msg["tick"]) == lead and msg["tick"] not in cmdless:
                 meter.add_leader_cmd(msg["tick"], msg["v"], msg["omega"])
     # Tick by tick, as live: the failovers' convergence is the meter's at each tick.
     failovers = Failovers(scenario.dt, scenario.clock.time_scale)
@@ -230,6 +243,8 @@ def analyze_file(path: str | Path, progress: Callable[[int], None] | None = None
     for alive in (True, False):  # the ready ticks, then (a stream's end) every complete one
         while (row := meter.pop_next(leader_alive=alive)) is not None:
             failovers.measured(row.tick, meter.convergence()[1])
+            if on_row is not None:
+                on_row(row)
     return Analysis(rec, scenario, meter, switches, failovers)
 
 

@@ -4,7 +4,7 @@ works without a screen)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["plot_heatmap", "plot_run", "plot_series"]
+__all__ = ["plot_heatmap", "plot_run", "plot_series", "robot_colours", "robot_label"]
 
 
 def _save(fig: Any, out: str | Path) -> Path:
@@ -25,6 +25,38 @@ def _save(fig: Any, out: str | Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+Colour = tuple[float, float, float, float]
+"""An RGBA colour, as matplotlib's colour maps give them."""
+
+
+def robot_colours(ids: Sequence[int]) -> dict[int, Colour]:
+    """One colour per robot id, the same in every figure of a run: robot ``i`` is drawn in
+    the same colour in the trajectories, ``e_f`` and ``V`` whatever order or subset of robots
+    each figure takes (the path leader has no ``e_f``), and in ``sim --plot`` and ``analyze
+    --plot`` of the same file. Ids in increasing order take ``tab10``'s colours (``tab20``'s
+    beyond 10 robots, ``turbo`` sampled evenly beyond 20), so no two robots of a run share
+    one."""
+    unique = sorted(set(ids))
+    n = len(unique)
+    if n <= 10:
+        cmap, at = plt.get_cmap("tab10"), [i / 10 + 0.05 for i in range(n)]
+    elif n <= 20:
+        cmap, at = plt.get_cmap("tab20"), [i / 20 + 0.025 for i in range(n)]
+    else:
+        cmap, at = plt.get_cmap("turbo"), [i / (n - 1) for i in range(n)]
+    colours: dict[int, Colour] = {}
+    for rid, x in zip(unique, at, strict=True):
+        r, g, b, a = (float(c) for c in cmap(x))
+        colours[rid] = (r, g, b, a)
+    return colours
+
+
+def robot_label(rid: int, leaders: Sequence[int] = ()) -> str:
+    """A robot's name in a legend; the path leader (each robot that led, after failovers)
+    says so."""
+    return f"robot {rid} (path leader)" if rid in leaders else f"robot {rid}"
 
 
 def plot_run(
@@ -39,19 +71,36 @@ def plot_run(
     convergence_time: float | None,
     snapshots: int = 4,
     switches: Sequence[tuple[float, float | None]] = (),
+    leaders: Sequence[int] = (),
 ) -> Path:
-    """Write a two-panel PNG: (a) trajectories ``poses`` ``(T, 3, N)`` with the formation
-    outlined at ``snapshots`` instants, (b) ``e_f`` ``(T, M)`` over ``times`` ``(T,)``, with
-    each formation switch ``(t, re-forming time or None)`` [s] marked."""
+    """Write a two-panel PNG: (a) trajectories ``poses`` ``(T, 3, N)`` of robots ``ids``,
+    each robot's start marked, and the robots' poses and headings at ``snapshots`` instants;
+    the path leader(s) ``leaders`` drawn thicker and named so; (b) ``e_f`` ``(T, M)`` of
+    ``follower_ids`` over ``times`` ``(T,)``, with each formation switch ``(t, re-forming
+    time or None)`` [s] marked. Colours by :func:`robot_colours`; every mark is in a legend."""
     fig, (ax_xy, ax_e) = plt.subplots(1, 2, figsize=(12, 5))
-    colours = plt.get_cmap("tab10")
+    colours = robot_colours(ids)
     for i, rid in enumerate(ids):
+        lead = rid in leaders
         ax_xy.plot(
-            poses[:, 0, i], poses[:, 1, i], color=colours(i % 10), lw=1.2, label=f"robot {rid}"
+            poses[:, 0, i],
+            poses[:, 1, i],
+            color=colours[rid],
+            lw=2.4 if lead else 1.2,
+            label=robot_label(rid, leaders),
+            zorder=3 if lead else 2,
         )
-        ax_xy.plot(poses[0, 0, i], poses[0, 1, i], "o", color=colours(i % 10), ms=4)
-    for k in np.linspace(0, times.size - 1, snapshots).astype(int):
-        ax_xy.plot(poses[k, 0], poses[k, 1], "k.", ms=6)
+        ax_xy.plot(poses[0, 0, i], poses[0, 1, i], "o", color=colours[rid], ms=4)
+    ax_xy.plot([], [], "o", color="0.5", ms=4, label="start (each robot's colour)")
+    instants: list[int] = (
+        np.linspace(0, times.size - 1, snapshots).astype(int).tolist() if times.size else []
+    )
+    for n, k in enumerate(instants):
+        label = None
+        if n == 0:
+            at = ", ".join(f"{times[j]:.1f}" for j in instants)
+            label = f"pose (dot) and heading (arrow) at t = {at} s"
+        ax_xy.plot(poses[k, 0], poses[k, 1], "k.", ms=6, label=label)
         for i in range(len(ids)):
             th = poses[k, 2, i]
             ax_xy.arrow(
@@ -69,9 +118,7 @@ def plot_run(
     ax_xy.set_title(f"(a) {title}: trajectories")
     ax_xy.legend(fontsize=7, loc="best")
     for m, rid in enumerate(follower_ids):
-        ax_e.plot(
-            times, e_f[:, m], lw=1.2, label=f"robot {rid}", color=colours(list(ids).index(rid) % 10)
-        )
+        ax_e.plot(times, e_f[:, m], lw=1.2, label=robot_label(rid, leaders), color=colours[rid])
     ax_e.axhspan(-tolerance, tolerance, color="0.9", label=f"|e_f| < {tolerance:g} m")
     if convergence_time is not None:
         ax_e.axvline(
@@ -84,7 +131,11 @@ def plot_run(
     _mark_switches(ax_e, switches)
     ax_e.set_xlabel("t [s]")
     ax_e.set_ylabel("e_f [m] (Eq. 32)")
-    ax_e.set_title("(b) formation position error")
+    unmeasured = [rid for rid in leaders if rid not in follower_ids]
+    ax_e.set_title(
+        "(b) formation position error"
+        + (f" (path leader {', '.join(map(str, unmeasured))}: none)" if unmeasured else "")
+    )
     ax_e.legend(fontsize=7, loc="best")
     return _save(fig, out)
 
@@ -109,16 +160,20 @@ def plot_series(
     title: str,
     times: NDArray[np.float64],
     values: NDArray[np.float64],
-    labels: Sequence[str],
+    robots: Sequence[int],
+    colours: Mapping[int, Colour],
     ylabel: str,
     log: bool = False,
     switches: Sequence[tuple[float, float | None]] = (),
+    leaders: Sequence[int] = (),
 ) -> Path:
-    """One curve per column of ``values`` ``(T, M)`` over ``times`` ``(T,)``; formation
-    switches marked as in :func:`plot_run`."""
+    """One curve per column of ``values`` ``(T, M)`` over ``times`` ``(T,)``, column ``m``
+    robot ``robots[m]``'s, in its colour of the run (``colours``, :func:`robot_colours` of
+    every robot of the run, so that it matches the trajectories); formation switches
+    marked as in :func:`plot_run`."""
     fig, ax = plt.subplots(figsize=(7, 4))
-    for m, label in enumerate(labels):
-        ax.plot(times, values[:, m], lw=1.2, label=label)
+    for m, rid in enumerate(robots):
+        ax.plot(times, values[:, m], lw=1.2, label=robot_label(rid, leaders), color=colours[rid])
     _mark_switches(ax, switches)
     if log:
         ax.set_yscale("symlog", linthresh=1e-3)

@@ -111,13 +111,19 @@ def convergence_time(times: ArrayLike, e_f: ArrayLike, tolerance: float) -> floa
 
 
 def reform_time(
-    times: ArrayLike, e_f: ArrayLike, tolerance: float, start: int, end: int | None = None
+    times: ArrayLike,
+    e_f: ArrayLike,
+    tolerance: float,
+    start: int,
+    end: int | None = None,
+    switched_at: float | None = None,
 ) -> float | None:
     """Re-forming time [s] after a formation switch at sample ``start``: the
     :func:`convergence_time` of the samples ``start:end`` (the next switch's, or the run's
-    end), less the switch's time; 0 when ``e_f`` ``(T, M)`` has no column (nothing moved),
-    ``None`` if some column is not in the tolerance for good by ``end`` (or there is no
-    sample)."""
+    end), less the switch's time ``switched_at`` [s] (by default sample ``start``'s: the
+    same unless the switch's own tick has no sample, a tick a live measurement skipped);
+    0 when ``e_f`` ``(T, M)`` has no column (nothing moved), ``None`` if some column is not
+    in the tolerance for good by ``end`` (or there is no sample)."""
     t = np.asarray(times, dtype=float)[start:end]
     err = np.asarray(e_f, dtype=float)[start:end]
     if t.size == 0:
@@ -125,7 +131,8 @@ def reform_time(
     if err.ndim != 2 or err.shape[1] == 0:
         return 0.0
     settled = convergence_time(t, err, tolerance)
-    return None if settled is None else settled - float(t[0])
+    since = float(t[0]) if switched_at is None else switched_at
+    return None if settled is None else settled - since
 
 
 def lyapunov(

@@ -14,11 +14,12 @@ groups, a path leader, slots), or by a top-level section only that law's files h
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from gcf_mesh.errors import ScenarioError
-from gcf_mesh.fields import parse_yaml, printable, read_scenario_text
+from gcf_mesh.fields import bounds_as_warnings, parse_yaml, printable, read_scenario_text
 from gcf_mesh.laws.base import Law
 from gcf_mesh.laws.gcf import GCF, KANAYAMA
 from gcf_mesh.laws.lpsi import LPSI
@@ -67,13 +68,24 @@ def parse_scenario(text: str, source: str = "<scenario>") -> RunSpec:
 
 def parse_recorded(text: str, source: str = "<recording>") -> RunSpec:
     """:func:`parse_scenario` of a finished run's scenario (a recording's attachment), where
-    a slot beyond its robot's limits is a warning (:attr:`~gcf_mesh.scenario.RunSpec.
-    warnings`), not an error: the run happened (recorded before validation checked it, or
-    under ``feasibility: warn``) and is measured as it was. ``text`` is kept as it is."""
+    a slot beyond its robot's limits, and a value beyond any bound of this version
+    (:func:`~gcf_mesh.fields.bounds_as_warnings`: a bound added or tightened since the run),
+    are warnings (:attr:`~gcf_mesh.scenario.RunSpec.warnings`), not errors: the run
+    happened (recorded before validation checked it, or under ``feasibility: warn``) and is
+    measured as it was. ``text`` is kept as it is."""
     data = parse_yaml(text, source)
     if isinstance(data, dict) and "feasibility" not in data:
         data = {**data, "feasibility": "warn"}
-    return _from_data(data, text, source)
+    with bounds_as_warnings() as broken:
+        spec = _from_data(data, text, source)
+    if not broken:
+        return spec
+    noted = tuple(
+        f"{err.field}: {err.message}: a bound of this version, which the recorded run "
+        "predates; analysed as recorded"
+        for err in broken
+    )
+    return replace(spec, warnings=(*noted, *spec.warnings))
 
 
 def parse_formation(text: str, source: str = "<scenario>") -> Scenario:

@@ -173,6 +173,8 @@ class Run:
             **self.extras,
             "tolerance": self.spec.tolerance,
             "duration": float(self.times[-1]),
+            # Samples t = 0 .. duration: duration / dt + 1, what a lockstep recording holds.
+            "ticks": int(self.times.size),
             "converged": t is not None,
             "convergence_time": sample_time(t),
             "robots": {

@@ -202,7 +202,7 @@ def switch_report(
         a = int(np.searchsorted(sample_ticks, tick))
         b = int(np.searchsorted(sample_ticks, later[0])) if later else None
         cols = [columns.index(r) for r in sw["robots"] if r in columns]
-        took = reform_time(sample_ticks * dt, e_f[:, cols], tolerance, a, b)
+        took = reform_time(sample_ticks * dt, e_f[:, cols], tolerance, a, b, tick * dt)
         out.append(
             {
                 **sw,

@@ -2,7 +2,10 @@
 
 It finds the run from the supervisor's roster (``gcf/*/roster``; ``--run`` when several are
 running), asks to join (:class:`~gcf_mesh.messages.JoinRequest`, re-sent until the roster
-answers), and once given an id, a group and a slot runs the same
+answers). The answer is an id, pending: the robot then shows up, declaring its liveliness
+token, and the supervisor plans it in only then (a joiner that never shows up costs the
+formation nothing, :mod:`gcf_mesh.nodes.members`). Once a roster lists it with a group and
+a slot it runs the same
 :class:`~gcf_mesh.nodes.robot.RobotNode` as the robots ``up`` started, on the run's clock,
 until the run stops or it is interrupted (its leaving is then noticed by its liveliness
 token, and the formation re-plans).
@@ -13,6 +16,7 @@ Exit codes: 0 after the run ended, 2 bad arguments, 3 no mesh / refused / cannot
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import secrets
@@ -59,9 +63,15 @@ def _nonce() -> str:
     return f"{host}-{os.getpid()}-{secrets.token_hex(4)}"
 
 
+Want = dict[str, Any] | Callable[[Scenario], dict[str, Any]]
+"""What a join request asks for: a table, or a function of the run's scenario (from its
+roster) that makes it when the request is sent (``robot --ros2`` asks for where its body is,
+the point the run's ``d`` ahead of its axle)."""
+
+
 def join_mesh(
     transport: Transport,
-    want: dict[str, Any],
+    want: Want,
     stop: StopFlag,
     run: str | None = None,
     timeout: float = 30.0,
@@ -82,7 +92,7 @@ def join_mesh(
 def _ask(
     transport: Transport,
     inbox: Inbox,
-    want: dict[str, Any],
+    want: Want,
     stop: StopFlag,
     run: str | None,
     timeout: float,
@@ -94,6 +104,8 @@ def _ask(
     chosen = run
     pub = None
     last_ask = 0.0
+    known: Scenario | None = None  # the chosen run's scenario, from its roster
+    shown: int | None = None  # the id whose token this robot holds (admitted, pending)
     while not stop.is_set():
         now = time.time()
         if now > deadline:
@@ -106,6 +118,9 @@ def _ask(
             runs.setdefault(name, now)
             if name != chosen:
                 continue
+            if known is None and callable(want):
+                with contextlib.suppress(ValueError):
+                    known = parse_formation(msg.scenario, f"<roster of {name}>")
             reply = msg.replies.get(nonce)
             if isinstance(reply, str):
                 raise JoinError(f"run {name!r} refused the join: {reply}")
@@ -118,13 +133,21 @@ def _ask(
                 if reply in scenario.ids:
                     clock = RunClock(msg.start_wall, msg.time_scale)
                     return Joined(name, reply, scenario, clock, msg.version)
+                if shown is None:
+                    # Admitted, pending: show up, and the supervisor plans this robot in
+                    # (the token stays until the transport closes; the node declares its
+                    # own too, which changes nothing).
+                    transport.declare_token(keys.alive_robot(name, reply))
+                    shown = reply
         if chosen is None and runs and now - min(runs.values()) >= DISCOVERY_WAIT:
             if len(runs) > 1:
                 raise JoinError(f"several runs are live ({', '.join(sorted(runs))}): give --run")
             chosen = next(iter(runs))
-        if chosen is not None and now - last_ask >= ASK_PERIOD:
+        # A request made from the scenario waits for the run's roster to know it.
+        if chosen is not None and now - last_ask >= ASK_PERIOD and (known or not callable(want)):
             try:
-                request = JoinRequest(nonce=nonce, wall=now, started=started, want=want)
+                asked = want if isinstance(want, dict) else want(known)  # type: ignore[arg-type]
+                request = JoinRequest(nonce=nonce, wall=now, started=started, want=asked)
             except ValueError as exc:  # what it asks for is more than the wire carries
                 raise JoinError(f"cannot ask to join: {exc}") from None
             if pub is None:
@@ -135,9 +158,19 @@ def _ask(
     raise JoinError("interrupted")
 
 
-def run_joined(transport: Transport, joined: Joined, stop: StopFlag) -> RobotNode:
-    """Run the robot it was made until the run stops; returns the node (its counters)."""
-    node = RobotNode(joined.scenario, joined.robot_id, transport, joined.run, stop)
+def run_joined(
+    transport: Transport,
+    joined: Joined,
+    stop: StopFlag,
+    make: Callable[[Joined], RobotNode] | None = None,
+) -> RobotNode:
+    """Run the robot it was made (a :class:`RobotNode`, or what ``make`` makes of the
+    join) until the run stops; returns the node (its counters)."""
+    node = (
+        make(joined)
+        if make is not None
+        else RobotNode(joined.scenario, joined.robot_id, transport, joined.run, stop)
+    )
     if node.roster is not None:
         node.roster.start_at(joined.roster_version)
 
@@ -153,21 +186,25 @@ def run_joined(transport: Transport, joined: Joined, stop: StopFlag) -> RobotNod
 
 def join_session(
     connect: list[str],
-    want: dict[str, Any],
+    want: Want,
     overrides: dict[str, Any],
     run: str | None,
     timeout: float,
     started: float,
     echo: Callable[[str], None],
+    stop: StopFlag | None = None,
+    make: Callable[[Transport, Joined, StopFlag], RobotNode] | None = None,
 ) -> int:
     """The whole of ``gcf-mesh robot``: connect to ``connect`` (with the credentials and
     certificates of ``overrides``), join, run until the run ends; report on ``echo`` (one
-    line each); return the exit code (module docstring)."""
+    line each); return the exit code (module docstring). ``make`` makes the node of a
+    robot that is not the plain :class:`RobotNode` (``robot --ros2``); ``stop`` is the
+    flag signals set, if the caller made it already."""
     from gcf_mesh.nodes.robot import ZENOH_RUNTIME as ROBOT_ZENOH_RUNTIME
     from gcf_mesh.transport import TransportError
     from gcf_mesh.transport.zenoh_transport import ZenohTransport
 
-    stop = StopFlag()
+    stop = StopFlag() if stop is None else stop
     # A robot's runtime pools, as up's robots have them (a user's own setting wins).
     os.environ.setdefault("ZENOH_RUNTIME", ROBOT_ZENOH_RUNTIME)
     try:
@@ -196,7 +233,9 @@ def join_session(
             f"joined run {joined.run} as robot {rid}, group {s.group_of(rid).name}, "
             f"slot ({x:g}, {y:g}) m, after {time.time() - started:.2f} s"
         )
-        node = run_joined(transport, joined, stop)
+        node = run_joined(
+            transport, joined, stop, None if make is None else lambda j: make(transport, j, stop)
+        )
     finally:
         transport.close()
     echo(

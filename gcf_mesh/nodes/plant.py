@@ -10,6 +10,19 @@ roster's effective tick, at the start pose the roster gives; robots that leave s
 integrated and published, and the plant lets go of what it held for them (link, last
 command; their pose publishers are kept, a bounded number, for robots back with the id).
 
+A robot whose body moves outside the plant (a ROS 2 base that joined with ``robot --ros2``,
+marked ``external`` in the roster: :attr:`~gcf_mesh.scenario.Robot.external`) is not
+integrated: its commands drive its own body, and its robot process reports where that body
+is (:class:`~gcf_mesh.messages.BodyPose` on ``gcf/<run>/robot/<id>/body``, a key only that
+robot's user may publish). At each tick the plant publishes, as that robot's pose, the newest
+body pose carried to the tick's time by the body's own measured velocity (one RK4 step of at
+most ``max_age``; an older one as it was measured: a body that stopped reporting is taken
+to stand where it was last seen). So the robots, the supervisor, the recording and
+``analyze`` see the body's real poses on the keys they always read. A body pose is checked
+like a command (its key's id, a member that is external, its tick and stamp inside the
+window, else dropped and counted); its velocity is saturated to the robot's limits and a
+pose carried outside the wire's bounds is not taken (counted ``held``).
+
 Nothing received is trusted, as a motor controller would not trust its bus:
 
 * a command whose id is not its key's is malformed; one whose tick or stamp is outside the
@@ -59,9 +72,18 @@ import numpy as np
 
 from gcf_mesh import keys
 from gcf_mesh.core.kinematics import rk4_step
+from gcf_mesh.core.scalar import rk4_pose
 from gcf_mesh.laws import formation
 from gcf_mesh.limits import MAX_COORDINATE
-from gcf_mesh.messages import Control, PlantPose, Progress, Roster, VelocityCommand, encode
+from gcf_mesh.messages import (
+    BodyPose,
+    Control,
+    PlantPose,
+    Progress,
+    Roster,
+    VelocityCommand,
+    encode,
+)
 from gcf_mesh.netem import link_name
 from gcf_mesh.nodes.runtime import (
     MEASURE_LEAD,
@@ -100,6 +122,9 @@ class PlantNode:
         self.ids = scenario.ids
         self.poses = scenario.start_poses()
         self.limits = self._limits(scenario)
+        self.external = self._external(scenario)
+        # The newest body pose of each external robot (realtime joins only).
+        self.bodies: dict[int, BodyPose] = {}
         self.counters = Counters()
         self.inbox = Inbox(self.counters)
         self.window = message_window(scenario)
@@ -133,12 +158,14 @@ class PlantNode:
         if planned is not None and not self.lockstep:
             self.roster = RosterFollower(planned, self.counters)
             transport.subscribe(keys.roster(run), self.inbox.callback(Roster))
+            transport.subscribe(keys.robot_all_bodies(run), self.inbox.callback(BodyPose))
         self.pubs: dict[int, Publisher] = {
             i: transport.publisher(keys.plant_pose(run, i), command=self.lockstep) for i in self.ids
         }
         self.spare_pubs: dict[int, Publisher] = {}  # of robots that left, the newest
         self.reporter = Reporter(
-            transport.publisher(keys.link_stats(run, "plant")),
+            # Never dropped under load (one a second): the last is the node's count.
+            transport.publisher(keys.link_stats(run, "plant"), command=True),
             "plant",
             list(self.links.values()),
             self.counters,
@@ -163,6 +190,11 @@ class PlantNode:
         self.supervisor_alive = alive
         if self.gate is not None:
             self.gate.poke()
+
+    @staticmethod
+    def _external(s: RunSpec) -> frozenset[int]:
+        """The robots of ``s`` whose bodies move outside the plant."""
+        return frozenset(r.id for r in s.robots if r.external)
 
     @staticmethod
     def _limits(s: RunSpec) -> np.ndarray:
@@ -193,6 +225,9 @@ class PlantNode:
                 now_tick = self._now(wall, clock)[0] if clock is not None else None
                 self.roster.offer(msg, now_tick, wall)
             return
+        if isinstance(msg, BodyPose):
+            self._receive_body(key, msg, wall, clock)
+            return
         if not isinstance(msg, VelocityCommand):
             return
         rid = msg.robot_id
@@ -215,6 +250,43 @@ class PlantNode:
         else:
             self.links[rid].offer_at_time(msg, (wall - clock.start_wall) * clock.time_scale)
 
+    def _receive_body(self, key: str, msg: BodyPose, wall: float, clock: RunClock | None) -> None:
+        """Keep an external robot's body pose if it is its own, in the window, and newer
+        (by its measurement's stamp) than the one held."""
+        rid = msg.robot_id
+        if keys.parse_robot_id(key) != rid:
+            self.inbox.count_malformed()
+            return
+        if rid not in self.external or clock is None:
+            return  # not (yet, or any more) a member whose body is its own
+        now_tick, now = self._now(wall, clock)
+        if not (self.window.tick(msg.tick, now_tick) and self.window.stamp(msg.stamp, now)):
+            self.inbox.count_out_of_window()
+            return
+        old = self.bodies.get(rid)
+        if old is None or msg.stamp > old.stamp:
+            self.bodies[rid] = msg
+
+    def _place_bodies(self, now: float) -> None:
+        """Put every external robot where its newest body pose says it is at ``now`` [s]
+        (module docstring)."""
+        max_age, d = self.s.max_age, self.s.d
+        for n, rid in enumerate(self.ids):
+            body = self.bodies.get(rid)
+            if body is None:
+                continue  # none yet: where the roster admitted it
+            x, y, theta = body.pose
+            age = now - body.stamp
+            if age <= max_age:
+                v_max, w_max = np.abs(self.limits[:, n])
+                v = min(max(body.inputs[0], -v_max), v_max)
+                w = min(max(body.inputs[1], -w_max), w_max)
+                x, y, theta = rk4_pose(x, y, theta, float(v), float(w), d, age)
+            if all(map(math.isfinite, (x, y, theta))) and max(abs(x), abs(y)) <= MAX_COORDINATE:
+                self.poses[:, n] = (x, y, theta)
+            else:
+                self.counters.held += 1
+
     def _take(self, rid: int, cmd: VelocityCommand) -> bool:
         """Make ``cmd`` robot ``rid``'s latest command if it is newer (by tick) than the one
         held; True if it was."""
@@ -231,6 +303,8 @@ class PlantNode:
         at = np.broadcast_to(np.asarray(now, dtype=float), (len(self.ids),))
         u = np.zeros((2, len(self.ids)))
         for n, rid in enumerate(self.ids):
+            if rid in self.external:
+                continue  # its commands drive its own body: the plant does not integrate it
             held = self.latest.get(rid)
             if held is not None and rid not in lost and (at[n] - held.stamp <= self.s.max_age):
                 u[0, n], u[1, n] = held.v, held.omega
@@ -372,6 +446,8 @@ class PlantNode:
             self.tick = tick
             self._follow_roster(tick)
             lost = frozenset(self.lost)
+            if self.external:
+                self._place_bodies(t_k)
             if tick >= int(clock.now() / dt):
                 self._publish_poses(tick, t_k)
             else:
@@ -386,7 +462,7 @@ class PlantNode:
                 self.counters.missed += sub
             tick += 1
             self.reporter.tick()
-        self.reporter.tick(force=True)
+        self.reporter.last()
 
     def _follow_roster(self, tick: int) -> None:
         """Switch to a new membership when its tick has come: newcomers start at the
@@ -413,6 +489,7 @@ class PlantNode:
                 self.pubs[r.id] = spare
         self.s, self.ids = s, s.ids
         self.limits = self._limits(s)
+        self.external = self._external(s)
         self.window = message_window(s)
         self.lost.intersection_update(self.ids)
         self.poses = np.array([held[i] for i in self.ids], dtype=float).T
@@ -434,6 +511,7 @@ class PlantNode:
             while len(self.spare_pubs) > SPARE_PUBLISHERS:
                 self.spare_pubs.pop(next(iter(self.spare_pubs))).close()
         self.latest.pop(rid, None)  # it must not drive it if it comes back
+        self.bodies.pop(rid, None)
         self.heard.pop(rid, None)
         for sent in [k for k in self.loop_sent if k[1] == rid]:
             del self.loop_sent[sent]
@@ -447,21 +525,33 @@ class PlantNode:
         assert self.gate is not None
         self.tick = 0
         self.gate.run(first=lambda: self._publish_poses(0, 0.0))
-        self.reporter.tick(force=True)
+        self.reporter.last()
+
+    def _lockstep_ended(self) -> bool:
+        """Whether the poses of the run's last tick are out: tick ``steps``, at t =
+        ``duration``. A run samples t = 0 .. duration, ``steps + 1`` ticks, as ``sim`` does;
+        poses beyond would be recorded (and commands answering them) though no tick of the
+        run is there, and the supervisor stops the run on that last tick's measurement."""
+        return self.tick >= self.s.steps
 
     def _lockstep_ready(self) -> bool:
         """Every live robot's command of this tick is in, and the next poses would not put
         the plant more than :data:`MEASURE_LEAD` ticks ahead of the supervisor's measurement
-        (while there is a supervisor)."""
+        (while there is a supervisor), nor past the run's last tick."""
         tick = self.tick
+        if self._lockstep_ended():
+            return False
         if self.supervisor_alive and tick + 1 - self.measured > MEASURE_LEAD:
             return False
         return all(self.heard[r] >= tick or r in self.lost for r in self.ids)
 
     def _lockstep_timed_out(self) -> None:
-        self.counters.missed += 1  # braking the robots whose commands did not come
+        if not self._lockstep_ended():  # past the end, waiting for the stop is no miss
+            self.counters.missed += 1  # braking the robots whose commands did not come
 
     def _lockstep_tick(self) -> None:
+        if self._lockstep_ended():  # the gate ticks on a timeout: not past the end
+            return
         dt, tick = self.s.dt, self.tick
         u = self._inputs(tick * dt, float(tick))
         for _ in range(self.s.substeps):
@@ -481,6 +571,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     scenario = scenario_or_exit(args.scenario)
     die_with_parent()
     stop = StopFlag()
+    if stop.is_set():  # stopped while it started (a SIGTERM held until now): no run to take part in
+        return 0
     transport = open_transport(args)
     try:
         PlantNode(scenario, transport, args.run, stop).run_loop()

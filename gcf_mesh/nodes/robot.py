@@ -18,7 +18,10 @@ or a formation switches, it switches to the new topology and slot at the roster'
 tick (subscribing to new neighbours); when the path leader was lost and this robot is its
 successor, it drives the path from then on, from the path state the roster carries
 (``path_index``), and publishes that state in its own states. A robot started by
-``gcf-mesh robot --connect`` joins that way (:mod:`gcf_mesh.nodes.join`). In lockstep (no
+``gcf-mesh robot --connect`` joins that way (:mod:`gcf_mesh.nodes.join`). A roster that
+drops it stops it (its liveliness lapsed), unless it lists it as ``suspended``: planned
+around while it was silent (hung, stopped), it then waits, braked, publishing its states,
+until the supervisor, hearing it, plans it in again (:mod:`gcf_mesh.nodes.members`). In lockstep (no
 rosters: the membership is fixed) it applies the scenario's ``schedule`` itself, at each
 switch's tick (:func:`~gcf_mesh.scenario.formations_in_force`).
 
@@ -227,6 +230,7 @@ class RobotNode:
         self.cmd: Inputs = (0.0, 0.0)
         self.seq = 0
         self.removed = False  # the roster dropped this robot
+        self.suspended = False  # the roster planned around it (it was silent), for now
         self.clock_warned = False
         x0, y0, theta0 = (float(v) for v in robot.pose)
         self.start_pose: Pose = (x0, y0, theta0)
@@ -264,7 +268,8 @@ class RobotNode:
         self.state_pub = t.publisher(keys.robot_state(run, robot_id), command=self.lockstep)
         self.cmd_pub = t.publisher(keys.robot_cmd(run, robot_id), command=True)
         self.reporter = Reporter(
-            t.publisher(keys.link_stats(run, f"robot-{robot_id}")),
+            # Never dropped under load (one a second): the last is the node's count.
+            t.publisher(keys.link_stats(run, f"robot-{robot_id}"), command=True),
             f"robot-{robot_id}",
             [self.pose_link, *self.state_links.values()],
             self.counters,
@@ -331,6 +336,21 @@ class RobotNode:
         """Switch topology, slot and controller when a new membership's tick has come."""
         if self.roster is None or (s := self.roster.due(tick)) is None:
             return
+        if self.id not in s.ids and (
+            self.id in self.roster.suspended or self.roster.expects(self.id)
+        ):
+            # Planned around while it was silent (hung, stopped), its token alive: it stays,
+            # braked (the plant no longer moves it), publishing its states, so that the
+            # supervisor hears it and plans it in again, as a joiner.
+            if not self.suspended:
+                print(
+                    f"gcf-mesh robot {self.id}: planned around in run {self.run} (it was "
+                    "silent); waiting to be planned in again",
+                    file=sys.stderr,
+                    flush=True,
+                )
+            self.suspended = True
+            return
         if self.id not in s.ids:
             # The supervisor took it for gone (its liveliness lapsed): the formation was
             # re-planned without it, so it must not keep driving. It can join again.
@@ -343,6 +363,7 @@ class RobotNode:
             self.removed = True
             self.stop.set()
             return
+        self.suspended = False
         self._become(s)
 
     def _become(self, s: RunSpec) -> None:
@@ -507,7 +528,7 @@ class RobotNode:
             if result is not None:
                 (v, w), frame, reference = result
                 if _finite(v, w, *frame, *reference):
-                    u = _clip_inputs((v, w))
+                    u = self._limited(_clip_inputs((v, w)))
                     estimate = (now, frame, reference)
         if estimate is not None:
             self.estimate = estimate
@@ -531,6 +552,12 @@ class RobotNode:
         self._put_state(self.seq, tick, stamp, wall, shown, u, reference, frame, stale)
         if not self.lockstep:
             self.cmd_pub.put(command)
+
+    def _limited(self, u: Inputs) -> Inputs:
+        """The command a tick publishes, from the law's ``u`` (inside the wire's bounds):
+        as it is (the plant saturates it to the robot's limits, as a motor controller
+        would); a robot that drives a body of its own saturates it here."""
+        return u
 
     # --- loops ------------------------------------------------------------------------------
 
@@ -638,7 +665,7 @@ class RobotNode:
                 self.counters.missed += 1
             tick += 1
             self.reporter.tick()
-        self.reporter.tick(force=True)
+        self.reporter.last()
 
     def _lockstep(self) -> None:
         """Tick ``self.tick`` = 0, 1, ... each once the plant's pose of that tick and every
@@ -647,7 +674,7 @@ class RobotNode:
         thread only watching the stop flag and the timeout."""
         assert self.gate is not None
         self.gate.run()
-        self.reporter.tick(force=True)
+        self.reporter.last()
 
     def _lockstep_ready(self) -> bool:
         tick = self.tick
@@ -691,6 +718,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     die_with_parent()
     lower_priority(args)
     stop = StopFlag()
+    if stop.is_set():  # stopped while it started (a SIGTERM held until now): no run to take part in
+        return 0
     # Before the session opens (Zenoh reads it when its runtime starts); a user's own wins.
     os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)
     transport = open_transport(args)

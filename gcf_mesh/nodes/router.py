@@ -33,7 +33,11 @@ from gcf_mesh.nodes.denials import LOG_FILTER, DenialCounter
 from gcf_mesh.nodes.runtime import StopFlag, die_with_parent, emit
 from gcf_mesh.transport.base import TransportError
 
-__all__ = ["main"]
+__all__ = ["ERROR_PREFIX", "main"]
+
+ERROR_PREFIX = "gcf-mesh router: error: "
+"""How the line that says why the router could not open its session starts, on stderr:
+``gcf-mesh up`` quotes it (:func:`gcf_mesh.launch.router_error`) when its router exits."""
 
 
 class _Denials:
@@ -95,7 +99,7 @@ def serve(
     try:
         session, endpoints = open_router(router_config(listen, extra))
     except TransportError as exc:
-        print(f"gcf-mesh router: error: {exc}", file=sys.stderr)
+        print(f"{ERROR_PREFIX}{exc}", file=sys.stderr, flush=True)
         return EXIT_RUNTIME
     try:
         emit("LISTEN " + " ".join(endpoints))

@@ -37,6 +37,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
+import os
 import signal
 import sys
 import threading
@@ -47,7 +48,7 @@ from dataclasses import dataclass, field
 from typing import Any, Generic, Protocol, TypeVar
 
 from gcf_mesh.keys import parse_robot_id
-from gcf_mesh.membership import decode_members
+from gcf_mesh.membership import decode_members, decode_suspended
 from gcf_mesh.messages import LinkReport, Message, Roster, WireError, decode, encode
 from gcf_mesh.netem import (
     TICK_EPSILON,
@@ -75,6 +76,7 @@ __all__ = [
     "ROSTER_LEAD_TICKS",
     "ROSTER_PENDING",
     "ROSTER_SLACK",
+    "STOP_SIGNALS",
     "WINDOW_MARGIN",
     "Counters",
     "Inbox",
@@ -91,6 +93,7 @@ __all__ = [
     "die_with_parent",
     "emit",
     "in_window",
+    "launched",
     "message_window",
     "roster_lead",
     "worst_delay",
@@ -99,16 +102,32 @@ __all__ = [
 M = TypeVar("M", bound=Message)
 
 
+STOP_SIGNALS = frozenset({signal.SIGTERM, signal.SIGINT})
+"""What stops a node. ``gcf-mesh up`` starts its children with these blocked (held pending,
+inherited through exec) and :class:`StopFlag` unblocks them once its handlers are in place:
+a Ctrl-C or a SIGTERM that comes while a child still imports Python is then neither a
+``KeyboardInterrupt`` in its site import (a Python fatal error) nor a death before it wrote
+anything, but a stop it acts on once ready."""
+
+
 class StopFlag:
     """Set by SIGTERM or SIGINT (or by the node itself); loops wait on it instead of sleeping,
-    so a signal ends them at once and the node closes its session on the way out."""
+    so a signal ends them at once and the node closes its session on the way out.
+
+    A node that ``gcf-mesh up`` started (:func:`launched`) ignores SIGINT: a terminal's
+    Ctrl-C reaches the whole process group, and it is the launcher that turns it into a stop
+    in order (SIGTERM to the supervisor first, which stops the run and writes its summary and
+    recording, then to the nodes, the router last). A Ctrl-C that ended every process at
+    once would leave the supervisor without the router or the nodes it reports on."""
 
     def __init__(self, install: bool = True) -> None:
         self._event = threading.Event()
         self.signalled = False  # stopped by SIGTERM or SIGINT (not by the run's end)
         if install and threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGTERM, signal.SIGINT):
-                signal.signal(sig, self._on_signal)
+            signal.signal(signal.SIGTERM, self._on_signal)
+            signal.signal(signal.SIGINT, signal.SIG_IGN if launched() else self._on_signal)
+            # Now what the launcher held while this process started is delivered (above).
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
 
     def _on_signal(self, signum: int, frame: object) -> None:
         self.signalled = True
@@ -664,7 +683,7 @@ ones are forgotten, so robots coming and going cannot grow a node's memory or re
 
 class Reporter:
     """Publishes a node's statistics (:class:`LinkReport`) at most once per ``period`` [s
-    wall], and whenever forced (on the way out).
+    wall], and its last one (``final``) on the way out.
 
     A link of a robot that left is :meth:`retire`-d: its statistics stay in the reports (at
     most :data:`RETIRED_LINKS` of them), and carry on if a link of that name is added again.
@@ -706,7 +725,7 @@ class Reporter:
         """The links reported live, by name."""
         return dict(self._links)
 
-    def report(self) -> LinkReport:
+    def report(self, final: bool = False) -> LinkReport:
         c = self._counters
         links = {name: stats.as_dict() for name, stats in self._retired.items()}
         links.update((name, ln.model.stats.as_dict()) for name, ln in self._links.items())
@@ -720,12 +739,19 @@ class Reporter:
             missed=c.missed,
             out_of_window=c.out_of_window,
             overflow=c.overflow,
+            final=final,
         )
 
-    def tick(self, force: bool = False) -> None:
-        if force or time.time() - self._last >= self._period:
+    def tick(self) -> None:
+        """Report, if ``period`` has passed since the last report."""
+        if time.time() - self._last >= self._period:
             self._pub.put(encode(self.report()))
             self._last = time.time()
+
+    def last(self) -> None:
+        """Send the node's last report (``final``), as it stops."""
+        self._pub.put(encode(self.report(final=True)))
+        self._last = time.time()
 
 
 class RosterFollower:
@@ -759,6 +785,8 @@ class RosterFollower:
         self.version = version
         self._seen = time.time()  # wall time the held version last arrived
         self._pending: list[tuple[int, int, Scenario]] = []  # (tick, version, scenario)
+        # The newest roster's robots planned around while silent (they stay, see robot.py).
+        self.suspended: frozenset[int] = frozenset()
         window = message_window(base)
         self.ahead = (
             roster_lead(base)
@@ -787,6 +815,7 @@ class RosterFollower:
             return
         try:
             scenario = decode_members(self.base, msg.members)
+            suspended = decode_suspended(msg.members)
         except ValueError:
             self._counters.malformed += 1
             return
@@ -794,6 +823,7 @@ class RosterFollower:
             # The held version was not re-sent: forget it and whatever it queued.
             self._pending = [p for p in self._pending if p[1] < msg.version]
         self.version, self._seen = msg.version, wall
+        self.suspended = suspended
         self._pending = [p for p in self._pending if p[0] < msg.effective_tick]
         self._pending.append((msg.effective_tick, msg.version, scenario))
         del self._pending[:-ROSTER_PENDING]
@@ -820,11 +850,14 @@ PARENT_ENV = "GCF_MESH_PARENT_PID"
 """Set by the launcher to its pid; a node started with it dies with the launcher."""
 
 
+def launched() -> bool:
+    """Whether ``gcf-mesh up`` started this process (it sets :data:`PARENT_ENV`)."""
+    return bool(os.environ.get(PARENT_ENV))
+
+
 def die_with_parent() -> None:
     """If started by ``gcf-mesh up``, get SIGTERM when the launcher dies (Linux
     ``PR_SET_PDEATHSIG``), and exit now if it already has. A no-op elsewhere."""
-    import os
-
     parent = os.environ.get(PARENT_ENV)
     if not parent:
         return

@@ -7,7 +7,9 @@ plant's poses, stops the run, and reports.
   leader's command (PFC: each robot's radius and angle error), with the same functions as
   ``gcf-mesh sim``, and the convergence time.
 * Stops the run at ``time.duration``, or ``convergence.hold`` seconds after convergence.
-* Notices a robot whose liveliness token disappears and reports it at once.
+* Notices a robot whose liveliness token disappears and reports it at once; one whose
+  states stop while its token lives is ``robot_silent``, and after ``SILENT_LOST_TICKS``
+  (40) ticks of silence treated as lost and planned around, until it is heard again.
 * Holds the run's membership (:class:`~gcf_mesh.nodes.members.Members`): under the
   realtime clock it admits robots that ask to join, re-plans when a robot leaves or is
   lost, and publishes the roster every node builds its topology from. Joins and leaves go
@@ -28,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from collections import deque
@@ -67,9 +70,9 @@ from gcf_mesh.recording.background import BackgroundRecorder
 from gcf_mesh.recording.live import LiveView, parse_address
 from gcf_mesh.recording.recorder import Recorder
 from gcf_mesh.scenario import RunSpec
-from gcf_mesh.transport import Transport
+from gcf_mesh.transport import MemoryBus, MemoryTransport, Transport
 
-__all__ = ["Supervisor", "main"]
+__all__ = ["Supervisor", "main", "unstarted_run"]
 
 STATUS_PERIOD = 0.5  # s wall
 START_LEAD = 0.3  # s wall between the start command and the run's time zero (realtime)
@@ -77,6 +80,16 @@ OVERRUN = 2.0  # s wall past the run's duration after which a realtime run stops
 EXTRA_MEMBERS = 20  # default --max-robots: the scenario's robots and this many joined
 EVENTS_KEPT = 1000  # events the summary lists (the newest)
 SILENT_FLOOR = 0.5  # s wall: the shortest silence reported as robot_silent
+SILENT_LOST_TICKS = 40  # ticks of the run's clock a silent robot keeps its slot (issue 27)
+SILENT_LOST_FLOOR = 1.0  # s wall, at least, before a silent robot is planned around
+LAST_REPORTS_WAIT = 1.5  # s wall, at most, for the nodes' last link reports after the stop
+LAST_REPORT_AFTER_GONE = 0.3  # s wall a node's last report may trail its token's loss
+# (seen: by 90 ms on a quiet machine)
+
+
+def _node_of(token: str) -> str:
+    """The node name of a liveliness token's name: ``robot/3`` is ``robot-3``."""
+    return token.replace("/", "-")
 
 
 class Supervisor:
@@ -116,11 +129,16 @@ class Supervisor:
         self.rate_window = dict(self.rates)
         self.stale = {i: 0 for i in self.ids}
         self.alive: set[str] = set()
+        self.gone_seen: dict[str, float] = {}  # a member's token -> wall its loss was handled
         self.lost: list[int] = []
         # The summary keeps the newest events (every one is printed and recorded).
         self.events: deque[dict[str, Any]] = deque(maxlen=EVENTS_KEPT)
         self.stopping = False  # once the stop is sent, vanishing tokens are expected
         self.start_wall: float | None = None
+        # When a stop came on the run's control key that this supervisor did not send: the
+        # plant and robots obey any stop (on a mesh without --users anyone may send one),
+        # so the run ends, and the summary must say why rather than blame the plant.
+        self.stop_requested: float | None = None
 
         transport.subscribe(
             keys.plant_all_poses(run), self.inbox.callback(PlantPose, self._saw_pose)
@@ -132,6 +150,7 @@ class Supervisor:
         transport.subscribe(keys.link_stats_all(run), self.inbox.callback(LinkReport))
         transport.subscribe(keys.join_all(run), self.inbox.callback(JoinRequest))
         transport.subscribe(keys.formation_all(run), self.inbox.callback(FormationRequest))
+        transport.subscribe(keys.control(run), self.inbox.callback(Control, self._saw_control))
         transport.watch_liveliness(keys.alive_all(run), self._on_alive)
         self.control = transport.publisher(keys.control(run), command=True)
         # Lockstep: how far the measurement has come, so the plant does not outrun it.
@@ -153,6 +172,7 @@ class Supervisor:
             self._admitted,
             recorder,
             self._clock_tick,
+            lambda rid: self.heard.get(rid),
         )
         transport.declare_token(keys.alive_supervisor(run))
 
@@ -164,6 +184,13 @@ class Supervisor:
             return
         realtime = self.s.clock.mode == "realtime"
         self.pace.saw_pose(msg.tick, wall, self._clock_tick() + 1 if realtime else self.s.steps)
+
+    def _saw_control(self, msg: Control, wall: float) -> None:
+        """A control command arrived (the transport's thread: known before the plant's token
+        goes, which the same stop makes it drop). Only a stop this supervisor did not send
+        (it sends its own once ``stopping``) counts, the first one."""
+        if msg.command == "stop" and not self.stopping and self.stop_requested is None:
+            self.stop_requested = wall
 
     def _saw_state(self, msg: RobotState, wall: float) -> None:
         """A robot's state arrived (the transport's thread): it is heard now, however far
@@ -195,16 +222,24 @@ class Supervisor:
                 self.heard[rid] = max(self.heard.get(rid, wall), wall)
             return
         self.alive.discard(name)
-        if self.stopping or self.stop.is_set():
-            # Ctrl-C reaches every process at once: tokens vanish because the run ends, and
-            # re-planning for each would only delay the summary past the launcher's grace.
+        if _node_of(name) in self.nodes:  # members only: made-up tokens take no memory
+            # When it is handled, not when it came: a supervisor behind handles the token's
+            # loss late, and the node's last report, queued behind it, later still.
+            self.gone_seen[name] = time.time()
+        if self.stopping or self.stop.is_set() or self.stop_requested is not None:
+            # A stop reaches every process at once (SIGTERM to the whole group, a stop on
+            # the control key, Ctrl-C to nodes started by hand): tokens vanish because the
+            # run ends, and re-planning for each would only delay the summary past the
+            # launcher's grace.
             return
         rid = keys.parse_robot_id(key)
         if rid is not None and rid in self.members.current.ids:
             if rid not in self.lost:
                 self.lost.append(rid)
-            self._event("robot_lost", robot=rid, detected_wall=wall)
+            self._event("robot_lost", robot=rid, detected_wall=wall, cause="token")
             self.members.leave(rid, wall)
+        elif rid is not None:
+            self.members.forget(rid)  # planned around while silent: it is not coming back
         elif name == "plant":
             self._event("plant_lost", detected_wall=wall)
 
@@ -226,6 +261,8 @@ class Supervisor:
         come back."""
         self.nodes.add(f"robot-{rid}")
         self.lost = [i for i in self.lost if i != rid]
+        # Silent from its planning in on: its node starts once the roster lists it.
+        self.heard[rid] = time.time()
 
     def _clock_tick(self) -> int:
         """The control tick of the run's clock (realtime; 0 before the start)."""
@@ -239,7 +276,12 @@ class Supervisor:
 
     def _check_silent(self) -> None:
         """Report a robot whose states stopped for ``max_age`` while its token lives (hung,
-        frozen, its sends blocked); the plant brakes it, its commands being as old."""
+        frozen, its sends blocked); the plant brakes it, its commands being as old. Once it
+        has been silent for :data:`SILENT_LOST_TICKS` ticks of the run's clock (and at
+        least :data:`SILENT_LOST_FLOOR` s of wall time) it is treated as lost
+        (``robot_lost``, ``cause: silent``) and planned around; heard again, it is planned
+        in as a joiner (:meth:`~gcf_mesh.nodes.members.Members.silent`,
+        :meth:`~gcf_mesh.nodes.members.Members.heard_again`)."""
         if self.s.clock.mode != "realtime" or self.start_wall is None:
             return
         now = time.time()
@@ -247,11 +289,35 @@ class Supervisor:
         limit = max(self.s.max_age / self.s.clock.time_scale, SILENT_FLOOR)
         if now - self.start_wall < limit:
             return
+        per_tick = self.s.dt / self.s.clock.time_scale  # s wall
         for rid in self.members.current.ids:
             last = self.heard.get(rid, self.start_wall)
-            if rid not in self.silent and f"robot/{rid}" in self.alive and now - last > limit:
+            if f"robot/{rid}" not in self.alive:
+                continue
+            if rid not in self.silent and now - last > limit:
                 self.silent.add(rid)
                 self._event("robot_silent", robot=rid, silent_for=now - last)
+            elif (
+                rid in self.silent
+                and rid not in self.members.losses
+                and now - last >= max(SILENT_LOST_TICKS * per_tick, SILENT_LOST_FLOOR)
+            ):
+                if rid not in self.lost:
+                    self.lost.append(rid)
+                self._event(
+                    "robot_lost",
+                    robot=rid,
+                    detected_wall=now,
+                    cause="silent",
+                    silent_ticks=int((now - last) / per_tick),
+                )
+                self.members.silent(rid, now)
+        for rid, info in list(self.members.suspended.items()):
+            if self.heard.get(rid, 0.0) > info["since_wall"] and f"robot/{rid}" in self.alive:
+                if rid in self.silent:
+                    self.silent.discard(rid)
+                    self._event("robot_heard", robot=rid)
+                self.members.heard_again(rid)
 
     @property
     def expected(self) -> set[str]:
@@ -266,7 +332,7 @@ class Supervisor:
         ticks are harmless (the meter ignores ticks it has measured), but a far-future one
         would make the meter skip every tick up to it."""
         if self.s.clock.mode != "realtime":
-            return tick <= self.s.steps + 1
+            return tick <= self.s.steps  # the plant publishes none beyond
         # The clock alone, not the meter's tick: what the meter accepted must not move the
         # window on (one forgery after another would walk it into the future).
         return tick <= self._clock_tick() + self.window.ahead
@@ -404,7 +470,7 @@ class Supervisor:
 
     def _wait_until_live(self) -> bool:
         began = time.time()
-        while not self.stop.is_set():
+        while not self.stop.is_set() and self.stop_requested is None:
             for key, msg, wall in self.inbox.drain():
                 self._handle(key, msg, wall)
             if self.expected <= self.alive:
@@ -423,7 +489,9 @@ class Supervisor:
         if self.recorder is not None and self.recorder.live is not None:
             self._event("live_view", url=self.recorder.live.address.url)
         if not self._wait_until_live():
-            return self._finish("startup_timeout" if not self.stop.is_set() else stopped_by)
+            if self.stop.is_set():
+                return self._finish(stopped_by)
+            return self._finish(self._stop_request() or "startup_timeout")
         # Declarations propagate asynchronously: give the last subscribers a moment.
         time.sleep(0.3)
         lead = START_LEAD if self.s.clock.mode == "realtime" else 0.0
@@ -455,27 +523,70 @@ class Supervisor:
             if done:
                 stopped_by = done
                 break
+            if (requested := self._stop_request()) is not None:
+                stopped_by = requested
+                break
             if "plant" not in self.alive:
-                # A Ctrl-C reaches every process at once: the plant may go first.
+                # A signal to the whole group reaches every process at once: the plant may
+                # go first.
                 stopped_by = "interrupt" if self.stop.wait(0.2) else "plant_lost"
                 break
             self.inbox.wait(0.02)
         self.stopping = self.members.stopping = True
         self.control.put(encode(Control(command="stop", stamp=self._t(), wall=time.time())))
-        # Collect (and record) what the nodes send as they stop, their last link reports
-        # among it, for half a second: no more, or an overloaded supervisor's backlog would
-        # hold the summary past the launcher's grace (measured at 50 robots: it was lost).
-        until = time.time() + 0.5
-        while time.time() < until:
+        self._collect_last_reports()
+        return self._finish(stopped_by)
+
+    def _collect_last_reports(self) -> None:
+        """Collect (and record) what the nodes send as they stop, until every member has
+        sent its last link report (``final``) and its token has gone (the ``gone`` event
+        of each node is in the recording), or its token has been gone for
+        :data:`LAST_REPORT_AFTER_GONE` (killed: it never will), for at most
+        :data:`LAST_REPORTS_WAIT`: an overloaded supervisor's backlog must not hold the
+        summary past the launcher's grace (measured at 50 robots when it waited a fixed
+        half second: the summary was lost). A fixed wait was also too short on a loaded
+        machine, where nodes' last reports came after it and their counts were lost."""
+        until = time.time() + LAST_REPORTS_WAIT
+
+        def waiting() -> bool:
+            now = time.time()
+            for name in self.alive | self.gone_seen.keys():
+                if _node_of(name) not in self.nodes:
+                    continue
+                report = self.reports.get(_node_of(name))
+                if report is not None and report.final:
+                    if name in self.alive:  # its token goes next: its departure is recorded
+                        return True
+                    continue
+                # A token's loss can overtake the node's last report (seen: by 90 ms), and
+                # a lockstep run's nodes stop on their own as the supervisor, behind, is
+                # still measuring: a node gone a moment ago may still be heard from.
+                if now - self.gone_seen.get(name, math.inf) > LAST_REPORT_AFTER_GONE:
+                    continue  # killed, or gone for good
+                return True
+            return False
+
+        while True:  # what has come first: reports may be queued behind their tokens
             for key, msg, wall in self.inbox.drain():
                 self._handle(key, msg, wall)
                 if time.time() >= until:
                     break
-            self.inbox.wait(0.05)
-        return self._finish(stopped_by)
+            if not waiting() or time.time() >= until:
+                return
+            self.inbox.wait(0.02)
 
     def _t(self) -> float:
         return self.meter.last_t
+
+    def _stop_request(self) -> str | None:
+        """``stop_request`` (said once as the event ``stop_requested``, with the wall time it
+        came) if a stop this supervisor did not send came on the run's control key. Who sent
+        it the message does not say: on a mesh with ``--users`` only the mesh's own
+        processes may publish there (robots are denied at the router)."""
+        if self.stop_requested is None:
+            return None
+        self._event("stop_requested", requested_wall=self.stop_requested)  # the run ends now
+        return "stop_request"
 
     def _done(self) -> str | None:
         if not self.meter.times:
@@ -580,6 +691,9 @@ class Supervisor:
             "ticks": len(m.times),
             "last_tick": m.next_tick - 1,
             "skipped_ticks": m.skipped,
+            # The ticks skipped and those measured without their leader command, which a
+            # replay of the recording (analyze), holding the late messages, must skip too.
+            "replay": m.replay_notes(),
             "t_end": self._t(),
             "tolerance": self.s.tolerance,
             "robots": m.robot_report(),
@@ -590,6 +704,8 @@ class Supervisor:
             # Messages the supervisor itself had no time for (its inbox full: it fell behind).
             "overflow": self.counters.overflow,
             "joins_rate_limited": self.members.joins_rate_limited,
+            # Admissions whose robot never showed its token (they never were members).
+            "joins_abandoned": self.members.joins_abandoned,
             **(
                 {
                     "formations_refused": self.members.formations_refused,
@@ -625,6 +741,27 @@ class Supervisor:
             self.recorder.summary(summary, time.time())
         self.out(summary)
         return summary
+
+
+def unstarted_run(scenario: RunSpec, run: str, record: Path | None) -> dict[str, Any]:
+    """The summary (``stopped_by: interrupt``) of a run stopped before it started, also
+    written as a finished recording to ``record`` (if any): what ``gcf-mesh up`` leaves
+    when it is interrupted while its mesh starts and the supervisor was killed (still
+    importing when the launcher's :data:`~gcf_mesh.launch.SHUTDOWN_GRACE` ran out) before
+    it could write its own. The very shape of a supervisor's summary (a
+    :class:`Supervisor` on a transport to nowhere, stopped), so every reader of summaries
+    reads it."""
+    recorder = BackgroundRecorder(Recorder(record, scenario, run)) if record else None
+    transport = MemoryTransport(MemoryBus())
+    stop = StopFlag(install=False)
+    stop.set()
+    try:
+        sup = Supervisor(scenario, transport, run, stop, out=lambda line: None, recorder=recorder)
+        return sup.run_loop()  # stopped: it finishes at once, as interrupted
+    finally:
+        transport.close()
+        if recorder is not None:
+            recorder.close()
 
 
 class _Liveliness:
@@ -688,7 +825,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"gcf-mesh supervisor: error: cannot record to {args.record}: {exc}", file=sys.stderr)
         return EXIT_RUNTIME
     try:
-        transport = open_transport(args)
+        # Stopped before it connected (Ctrl-C while the mesh starts): a run that never
+        # started needs no network, and the router may be gone by now; its summary and
+        # recording, saying so, are written all the same.
+        transport = MemoryTransport(MemoryBus()) if stop.is_set() else open_transport(args)
     except SystemExit:
         if recorder is not None:
             recorder.close()

@@ -26,12 +26,14 @@ is not a member) and link statistics (not on the node's own key, or of a node th
 the plant or a member).
 
 It runs until the run ends (the supervisor's stop heard, then its token gone), the run is
-gone (no roster and no stop for ``RUN_SILENCE`` seconds, or ``TOKEN_SILENCE`` once the
-supervisor's token went: the supervisor or the router died, or the way to them broke), or
+gone (no roster and no stop for ``RUN_SILENCE`` seconds, ``LOCKSTEP_SILENCE`` for a
+lockstep run whose supervisor's token is alive, or ``TOKEN_SILENCE`` once the supervisor's
+token went: the supervisor or the router died, or the way to them broke), or
 Ctrl-C. It never decides on a token alone: a token of the supervisor's name that goes
 while rosters keep coming (the supervisor's session lapsed and came back) ends nothing.
 
-Exit codes: 0 the run ended, 3 no such run answered within ``--timeout``, the router refused
+Exit codes: 0 the run ended, 3 no such run answered within ``--timeout`` (no roster, none
+of at most ``--max-robots`` robots, or no supervisor alive), the router refused
 the session, the live view could not listen, or the run went away without its stop, 130
 interrupted (Ctrl-C, SIGTERM).
 """
@@ -41,21 +43,25 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Protocol
 
 from gcf_mesh import keys
 from gcf_mesh.errors import EXIT_CONVERGED, EXIT_INTERRUPTED, EXIT_RUNTIME
 from gcf_mesh.laws import formation, law_of, parse_scenario
+from gcf_mesh.limits import VIEW_MAX_ROBOTS
+from gcf_mesh.measurement import TickRow
 from gcf_mesh.membership import decode_members, encode_members
 from gcf_mesh.messages import Control, LinkReport, PlantPose, RobotState, Roster, VelocityCommand
 from gcf_mesh.nodes.formation_client import client_session
 from gcf_mesh.nodes.runtime import Counters, Inbox, RosterFollower, StopFlag, message_window
 from gcf_mesh.recording.live import Address, LiveView
+from gcf_mesh.recording.logclock import LogClock
 from gcf_mesh.recording.recorder import Recorder
 from gcf_mesh.scenario import RunSpec, Scenario, formations_in_force
 from gcf_mesh.transport import Transport
 
-__all__ = ["FirstRoster", "Viewer", "view_session"]
+__all__ = ["FirstRoster", "Outlet", "Sink", "Viewer", "view_session", "watch_session"]
 
 STATUS_PERIOD = 5.0  # s wall between the viewer's status lines
 
@@ -68,11 +74,57 @@ RUN_SILENCE = 5.0
 after which the run is taken for gone: five re-sends missed, more than
 :data:`~gcf_mesh.nodes.runtime.ROSTER_FORGET` (after which nodes stop believing a version)."""
 
+LOCKSTEP_SILENCE = 60.0
+"""s wall without a roster after which a lockstep run whose supervisor's token is alive is
+taken for gone. A lockstep run has no deadline: it runs as fast as the CPU allows, its
+supervisor at nice 19 and every node waiting for it, so on a busy machine it pauses, and
+5 s without a roster is a busy machine, not a lost run (seen in CI: both bridges of a run
+took it for gone at t = 5.2 s, and the run went on to its end)."""
+
 TOKEN_SILENCE = 2.0
 """s wall without a roster after the supervisor's liveliness token went (and no stop came)
 after which the run is taken for gone: two re-sends missed. Zenoh holds a key's token while
 any session holds it, so a forger can add a token of the supervisor's name but not take the
 supervisor's away; it goes when the supervisor's session or the way to it ends."""
+
+
+class Sink(Protocol):
+    """Where a :class:`Viewer` puts what it sees and measures: a
+    :class:`~gcf_mesh.recording.recorder.Recorder` (the Foxglove view), or the ROS 2 bridge
+    (:mod:`gcf_mesh.ros2.bridge`). ``wall`` is the arrival's wall time [s]."""
+
+    def pose(self, msg: PlantPose, wall: float) -> None: ...
+
+    def cmd(self, msg: VelocityCommand, wall: float) -> None: ...
+
+    def state(self, msg: RobotState, wall: float) -> None: ...
+
+    def tick(self, row: TickRow, wall: float) -> None: ...
+
+    def link_report(self, report: LinkReport, wall: float) -> None: ...
+
+    def event(
+        self,
+        kind: str,
+        wall: float,
+        t: float | None = None,
+        robot_id: int | None = None,
+        detail: dict[str, Any] | None = None,
+    ) -> None: ...
+
+    def membership(
+        self,
+        kind: str,
+        robot_id: int,
+        tick: int,
+        version: int,
+        members: dict[str, Any],
+        wall: float,
+        group: str | None = None,
+        slot: tuple[float, float] | None = None,
+    ) -> None: ...
+
+    def flush_if_due(self) -> None: ...
 
 
 class _Liveliness:
@@ -90,19 +142,26 @@ def spec_of(roster: Roster, run: str) -> RunSpec:
 
 
 class Viewer:
-    """Measures a running mesh from what it publishes and writes it to ``recorder``."""
+    """Measures a running mesh from what it publishes and writes it to ``recorder`` (a
+    :class:`Sink`)."""
 
     def __init__(
         self,
         transport: Transport,
         run: str,
         roster: Roster,
-        recorder: Recorder,
+        recorder: Sink,
         wall: float | None = None,
+        max_robots: int = VIEW_MAX_ROBOTS,
+        served: Callable[[], str] | None = None,
     ) -> None:
-        """Measure run ``run`` from its ``roster`` (which arrived at ``wall`` [s])."""
+        """Measure run ``run`` from its ``roster`` (which arrived at ``wall`` [s]), and
+        follow no later roster of more than ``max_robots`` members; ``served`` says, in
+        the status line, what the sink served (default: a recorder's live view)."""
         wall = time.time() if wall is None else wall
         self.t, self.run, self.rec = transport, run, recorder
+        self.max_robots = max_robots
+        self.served = served
         self.s = spec_of(roster, run)
         self.start_wall, self.time_scale = roster.start_wall, roster.time_scale
         self.meter = law_of(self.s).meter(self.s, False)
@@ -197,7 +256,10 @@ class Viewer:
                 self.rejected += 1
         elif isinstance(msg, Roster):
             self._heard(msg, wall)
-            if self.follower is not None:
+            robots = msg.members.get("robots", ())
+            if isinstance(robots, (list, tuple)) and len(robots) > self.max_robots:
+                self.rejected += 1  # what it names the viewer would hold (--max-robots)
+            elif self.follower is not None:
                 self.follower.offer(msg, self._clock_tick(wall), wall)
         elif isinstance(msg, Control):
             self.stopped = self.stopped or msg.command == "stop"
@@ -273,7 +335,12 @@ class Viewer:
         token_gone = self.seen_supervisor and "supervisor" not in self.alive
         if self.stopped and token_gone:
             return True, None  # the run ended
-        silence = TOKEN_SILENCE if token_gone else RUN_SILENCE
+        if token_gone:
+            silence = TOKEN_SILENCE
+        elif self.s.clock.mode == "lockstep" and "supervisor" in self.alive:
+            silence = LOCKSTEP_SILENCE  # paused by a busy machine, its supervisor alive
+        else:
+            silence = RUN_SILENCE
         if now - self.last_roster <= silence:
             return False, None  # a token that went while rosters come was not the supervisor's
         if self.stopped:
@@ -285,12 +352,19 @@ class Viewer:
         )
 
     def status(self) -> str:
-        live = self.rec.live.stats() if self.rec.live is not None else {}
+        if self.served is not None:
+            served = self.served()
+        else:
+            view = getattr(self.rec, "live", None)
+            live = view.stats() if view is not None else {}
+            served = (
+                f"{live.get('clients', 0)} Foxglove clients, {live.get('logged', 0)} "
+                "messages served"
+            )
         measured, c = len(self.meter.times), self.counters
         return (
             f"run {self.run}: t {self.meter.last_t:.2f} s, {measured} ticks measured here, "
-            f"{live.get('clients', 0)} Foxglove clients, {live.get('logged', 0)} messages "
-            f"served; dropped {c.malformed} malformed, {c.out_of_window} out of window, "
+            f"{served}; dropped {c.malformed} malformed, {c.out_of_window} out of window, "
             f"{self.rejected} inadmissible"
         )
 
@@ -305,17 +379,20 @@ class FirstRoster:
 
     KEPT = 16  # descriptions remembered at most (a flood of them holds bounded memory)
 
-    def __init__(self, run: str) -> None:
-        self.run = run
+    def __init__(self, run: str, max_robots: int = VIEW_MAX_ROBOTS) -> None:
+        self.run, self.max_robots = run, max_robots
         self._first: dict[tuple[float, float, str], float | None] = {}  # None: not a run
+        self.too_many = 0  # the most robots a roster refused for max_robots named
 
     def offer(self, msg: Roster, wall: float) -> Roster | None:
         """``msg``, arrived at ``wall`` [s], if it is the one to start from, else None."""
         key = (msg.start_wall, msg.time_scale, msg.scenario)
         if key not in self._first:
             try:
-                spec_of(msg, self.run)
-                self._first[key] = wall
+                robots = len(spec_of(msg, self.run).ids)
+                self._first[key] = wall if robots <= self.max_robots else None
+                if robots > self.max_robots:
+                    self.too_many = max(self.too_many, robots)
             except ValueError:
                 self._first[key] = None  # not a roster of a run (a forgery)
             while len(self._first) > self.KEPT:
@@ -325,26 +402,114 @@ class FirstRoster:
 
 
 def _first_roster(
-    transport: Transport, run: str, stop: StopFlag, timeout: float
+    transport: Transport,
+    run: str,
+    stop: StopFlag,
+    timeout: float,
+    max_robots: int = VIEW_MAX_ROBOTS,
 ) -> tuple[Roster, float] | str:
     """The run's roster to start from (:class:`FirstRoster`) and when it arrived, or why
-    there is none."""
+    there is none within ``timeout`` [s]. Only while the run's supervisor holds its
+    liveliness token, as a joining robot needs it to answer: rosters alone, which anyone
+    may publish on a mesh without ``--users``, do not make a run (the viewer attached to
+    a made-up one, and stayed while the forgeries came)."""
     inbox = Inbox(Counters())
     sub = transport.subscribe(keys.roster(run), inbox.callback(Roster))
-    picker = FirstRoster(run)
+    supervisor: list[bool] = []  # its token's latest state (a transport thread sets it)
+    token = transport.watch_liveliness(
+        keys.alive_supervisor(run), lambda key, alive: supervisor.append(alive)
+    )
+    picker = FirstRoster(run, max_robots)
     deadline = time.time() + timeout
+    picked: tuple[Roster, float] | None = None
     try:
         while not stop.is_set() and time.time() < deadline:
             for _, msg, wall in inbox.drain():
                 if picker.offer(msg, wall) is not None:
-                    return msg, wall
+                    picked = msg, wall
+            if picked is not None and supervisor[-1:] == [True]:
+                return picked
             inbox.wait(0.1)
     finally:
         sub.close()
+        token.close()
+    if picked is None and picker.too_many:
+        return (
+            f"run {run!r}'s roster names {picker.too_many} robots, more than --max-robots "
+            f"{max_robots} (give --max-robots {picker.too_many} to view it)"
+        )
+    if picked is not None:
+        return (
+            f"rosters of run {run!r} come, but its supervisor is not alive (no liveliness "
+            f"token within {timeout:g} s): not a run to view (forged rosters?)"
+        )
     return (
         f"no roster from run {run!r} within {timeout:g} s (no such run, it has not started, "
         "or this user may not read it)"
     )
+
+
+@dataclass
+class Outlet:
+    """What a watching command serves a run to, once it has the run's description: the
+    ``sink`` the :class:`Viewer` writes to, the line that says where to look, what it
+    ``served`` so far (for the status line) and how to ``close`` it (every path out)."""
+
+    sink: Sink
+    greeting: str
+    served: Callable[[], str] | None
+    close: Callable[[], None]
+
+
+def watch_session(
+    connect: list[str],
+    overrides: dict[str, Any],
+    run: str,
+    timeout: float,
+    echo: Callable[[str], None],
+    command: str,
+    open_outlet: Callable[[Roster, RunSpec], Outlet | str],
+    max_robots: int = VIEW_MAX_ROBOTS,
+) -> int:
+    """A command that watches a run (``view``, ``ros2``): connect, wait for the run's
+    roster (of at most ``max_robots`` robots) and its supervisor, open its outlet
+    (``open_outlet(roster, spec)``: an :class:`Outlet`, or why it cannot), serve the run
+    there until it ends; report on ``echo`` as ``gcf-mesh COMMAND``; return the exit code
+    (module docstring)."""
+    stop = StopFlag()
+    transport = client_session(connect, overrides, command, echo)
+    if transport is None:
+        return EXIT_RUNTIME
+    try:
+        first = _first_roster(transport, run, stop, timeout, max_robots)
+        if stop.is_set():
+            return EXIT_INTERRUPTED
+        if isinstance(first, str):
+            echo(f"gcf-mesh {command}: error: {first}")
+            return EXIT_RUNTIME
+        roster, wall = first
+        outlet = open_outlet(roster, spec_of(roster, run))
+        if isinstance(outlet, str):
+            echo(f"gcf-mesh {command}: error: {outlet}")
+            return EXIT_RUNTIME
+        try:
+            viewer = Viewer(transport, run, roster, outlet.sink, wall, max_robots, outlet.served)
+            echo(outlet.greeting.format(robots=len(viewer.s.ids), mode=viewer.s.clock.mode))
+            gone = viewer.run_until_done(stop, echo)
+            if stop.is_set():
+                echo(viewer.status() + " (interrupted)")
+            elif gone is not None:
+                echo(viewer.status())
+                echo(f"gcf-mesh {command}: error: {gone}")
+            else:
+                echo(viewer.status() + "; the run ended")
+        finally:
+            outlet.close()
+        if stop.is_set():
+            return EXIT_INTERRUPTED
+        return EXIT_RUNTIME if gone is not None else EXIT_CONVERGED
+    finally:
+        transport.close()
 
 
 def view_session(
@@ -354,45 +519,26 @@ def view_session(
     address: Address,
     timeout: float,
     echo: Callable[[str], None],
+    max_robots: int = VIEW_MAX_ROBOTS,
 ) -> int:
-    """The whole of ``gcf-mesh view``: connect, wait for the run's roster, serve it live
-    until it ends; report on ``echo``; return the exit code (module docstring)."""
-    stop = StopFlag()
-    transport = client_session(connect, overrides, "view", echo)
-    if transport is None:
-        return EXIT_RUNTIME
-    try:
-        first = _first_roster(transport, run, stop, timeout)
-        if stop.is_set():
-            return EXIT_INTERRUPTED
-        if isinstance(first, str):
-            echo(f"gcf-mesh view: error: {first}")
-            return EXIT_RUNTIME
-        roster, wall = first
+    """The whole of ``gcf-mesh view``: connect, wait for the run's roster (of at most
+    ``max_robots`` robots) and its supervisor, serve it live until it ends; report on
+    ``echo``; return the exit code (module docstring)."""
+
+    def open_view(roster: Roster, spec: RunSpec) -> Outlet | str:
         try:
             live = LiveView(address, run)
         except OSError as exc:
-            echo(f"gcf-mesh view: error: {exc}")
-            return EXIT_RUNTIME
-        recorder = Recorder(None, spec_of(roster, run), run, live=live)
-        try:
-            viewer = Viewer(transport, run, roster, recorder, wall)
-            echo(
-                f"viewing run {run} ({len(viewer.s.ids)} robots, {viewer.s.clock.mode}): open "
-                f"{live.address.url} in Foxglove (Open connection > Foxglove WebSocket)"
-            )
-            gone = viewer.run_until_done(stop, echo)
-            if stop.is_set():
-                echo(viewer.status() + " (interrupted)")
-            elif gone is not None:
-                echo(viewer.status())
-                echo(f"gcf-mesh view: error: {gone}")
-            else:
-                echo(viewer.status() + "; the run ended")
-        finally:
-            recorder.close()
-        if stop.is_set():
-            return EXIT_INTERRUPTED
-        return EXIT_RUNTIME if gone is not None else EXIT_CONVERGED
-    finally:
-        transport.close()
+            return str(exc)
+        # Wall clock even for a lockstep run: a viewer attaches mid-run and shows it as it
+        # comes (the recording's simulated origin is the supervisor's, unknown here).
+        recorder = Recorder(None, spec, run, live=live, clock=LogClock.wall(spec.dt))
+        return Outlet(
+            recorder,
+            f"viewing run {run} ({{robots}} robots, {{mode}}): open {live.address.url} in "
+            "Foxglove (Open connection > Foxglove WebSocket)",
+            None,
+            recorder.close,
+        )
+
+    return watch_session(connect, overrides, run, timeout, echo, "view", open_view, max_robots)

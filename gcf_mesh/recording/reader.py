@@ -9,6 +9,7 @@ new, finished, indexed file.
 from __future__ import annotations
 
 import json
+import os
 import struct
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -21,9 +22,13 @@ from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
+from gcf_mesh.errors import RecordingError
+from gcf_mesh.fields import printable
 from gcf_mesh.progress import TrackedFile
 
-__all__ = ["Recording", "read_recording", "recover"]
+__all__ = ["Recording", "check_recording", "read_recording", "recording_of_run", "recover"]
+
+_MAGIC = b"\x89MCAP0\r\n"
 
 # What reading past a tear raises: mcap's own errors, or a short read inside a record.
 _TORN = (McapError, EOFError, ValueError, OSError, struct.error)
@@ -80,6 +85,55 @@ def _linear(path: Path, progress: OnRead = None) -> Iterator[tuple[str, Any]]:
                     yield "metadata", record
         except _TORN as exc:
             yield "torn", exc
+
+
+def recording_of_run(folder: Path) -> Path | None:
+    """The recording of the run whose folder is ``folder`` (what ``gcf-mesh up`` writes:
+    ``RUNS_DIR/RUN/`` holds the logs and ``summary.json``, the recording is
+    ``RUNS_DIR/RUN.mcap`` beside it, or where ``--record`` put it), or None if none is there.
+
+    In this order: the recording ``summary.json`` names (when that file exists; a relative
+    path is relative to where ``up`` ran, tried from here), then ``RUN.mcap`` beside the
+    folder. Not any ``.mcap`` file inside it: ``up`` writes none there by itself, and a
+    folder of several recordings must not stand for one of them.
+    """
+    candidates: list[Path] = []
+    try:
+        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+        named = summary.get("recording") if isinstance(summary, dict) else None
+        if isinstance(named, str) and named:
+            candidates.append(Path(named))
+    except (OSError, ValueError):
+        pass  # no summary (a run still going, or killed): the other places
+    candidates.append(folder.parent / f"{folder.name}.mcap")
+    return next((c for c in candidates if c.is_file()), None)
+
+
+def check_recording(path: str | os.PathLike[str]) -> Path:
+    """``path`` if it is a readable file that starts as an MCAP file does; a run's folder
+    (:func:`recording_of_run`) is taken for its recording. Raises :class:`RecordingError`,
+    naming the path: missing, unreadable, a folder with no recording, not an MCAP file."""
+    p = Path(path)
+    where = printable(os.fspath(p), 500)
+    if p.is_dir():
+        found = recording_of_run(p)
+        if found is None:
+            sibling = printable(os.fspath(p.parent / f"{p.name}.mcap"), 500)
+            raise RecordingError(
+                f"{where}: expected a recording (.mcap) or a run's folder, got a directory "
+                f"without one (no {sibling} beside it, none named in its summary.json)"
+            )
+        p, where = found, printable(os.fspath(found), 500)
+    try:
+        with open(p, "rb") as f:
+            head = f.read(len(_MAGIC))
+    except FileNotFoundError:
+        raise RecordingError(f"{where}: file not found") from None
+    except OSError as exc:
+        raise RecordingError(f"{where}: cannot read: {exc.strerror or exc}") from None
+    if head != _MAGIC[: len(head)] or not head:
+        raise RecordingError(f"{where}: not an MCAP file (no MCAP magic at its start)")
+    return p
 
 
 def read_recording(

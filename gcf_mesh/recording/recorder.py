@@ -1,9 +1,11 @@
 """The supervisor's MCAP recorder: every run to one file that Foxglove opens as it is.
 
 Channels are JSON with ``jsonschema`` schemas (:mod:`gcf_mesh.recording.schemas`); topic names
-follow ROS conventions (the README lists them all). Log time is the supervisor's wall clock
-when it received (or computed) the message; every message also carries the run's simulation
-time ``t`` where it has one.
+follow ROS conventions (the README lists them all). Log time, and every message's
+``timestamp``, is on the recording's :class:`~gcf_mesh.recording.logclock.LogClock`: a realtime
+run's is the supervisor's wall clock when it received (or computed) the message, a lockstep
+run's (and ``sim --record``'s) the simulated time of its tick; every message also carries the
+run's simulation time ``t`` where it has one.
 
 Crash safety: the open chunk is closed and the file flushed to the OS every
 ``flush_period`` seconds, so a SIGKILL loses at most that much; :meth:`Recorder.close`
@@ -28,6 +30,7 @@ from gcf_mesh.measurement import TickRow
 from gcf_mesh.messages import LinkReport, PlantPose, RobotState, VelocityCommand
 from gcf_mesh.netem import LinkStats
 from gcf_mesh.recording.live import LiveView
+from gcf_mesh.recording.logclock import LogClock
 from gcf_mesh.recording.schemas import (
     EVENT,
     FORMATION,
@@ -49,7 +52,7 @@ from gcf_mesh.recording.schemas import (
 )
 from gcf_mesh.scenario import RunSpec
 
-__all__ = ["Recorder", "git_revision"]
+__all__ = ["Recorder", "git_revision", "topology_edges"]
 
 LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
 SCENE_PERIOD = 0.1  # s of simulation between scene updates (the poses go out every tick) ...
@@ -75,7 +78,7 @@ def _ns(wall: float) -> int:
     return int(wall * 1e9)
 
 
-def _edges(spec: RunSpec) -> list[tuple[int, int]]:
+def topology_edges(spec: RunSpec) -> list[tuple[int, int]]:
     """The topology's edges ``(heard, hearer)`` as robot ids."""
     return [(spec.ids[j], spec.ids[i]) for i, j in zip(*spec.adjacency.nonzero(), strict=True)]
 
@@ -112,9 +115,9 @@ def _num(x: float) -> str:
     return repr(x)
 
 
-def _time_json(wall: float) -> str:
-    """:func:`~gcf_mesh.recording.schemas.to_time` of ``wall`` [s], as JSON."""
-    sec, nsec = divmod(_ns(wall), 1_000_000_000)
+def _time_json(ns: int) -> str:
+    """:func:`~gcf_mesh.recording.schemas.to_time` of ``ns`` [ns], as JSON."""
+    sec, nsec = divmod(ns, 1_000_000_000)
     return f'{{"sec":{sec},"nsec":{nsec}}}'
 
 
@@ -133,7 +136,11 @@ def scene_period(robots: int) -> float:
 
 class Recorder:
     """Writes one run to ``path`` (None: no file) and to ``live`` (a Foxglove live view,
-    if given); call :meth:`close` on every path out."""
+    if given), its log times on ``clock`` (default :meth:`LogClock.for_run`: wall for a
+    realtime run, simulated for lockstep); call :meth:`close` on every path out.
+
+    Every method takes ``wall``, the wall time [s since the epoch] the message was received
+    or computed: the log time on a wall clock, unused on a simulated one."""
 
     def __init__(
         self,
@@ -142,9 +149,11 @@ class Recorder:
         run: str,
         flush_period: float = 1.0,
         live: LiveView | None = None,
+        clock: LogClock | None = None,
     ) -> None:
         self.path = path
         self.s = scenario
+        self.clock = clock if clock is not None else LogClock.for_run(scenario)
         self.flush_period = flush_period
         self.live = live  # every message goes there too (gcf_mesh.recording.live)
         self._file: IO[bytes] | None = None
@@ -155,7 +164,7 @@ class Recorder:
         self.counts: dict[str, int] = {}
         self._last_flush = time.time()
         self._closed = False
-        self._edges_of: tuple[RunSpec, list[tuple[int, int]]] = (scenario, _edges(scenario))
+        self._edges_of: tuple[RunSpec, list[tuple[int, int]]] = (scenario, topology_edges(scenario))
         if path is not None:
             self._open(path, run)
 
@@ -166,13 +175,14 @@ class Recorder:
         self._file = open(path, "wb")  # noqa: SIM115 - closed in close()
         self._w = Writer(self._file, compression=CompressionType.ZSTD)
         self._w.start(profile="", library=f"gcf-mesh/{__version__}")
-        now = _ns(time.time())
+        opened = time.time()
+        now, logged = _ns(opened), self.clock.at(opened)
         name = Path(scenario.source).name
         if not name.endswith((".yaml", ".yml")):  # a scenario that was never a file
             name = f"{scenario.name}.yaml"
         self._w.add_attachment(
             create_time=now,
-            log_time=now,
+            log_time=logged,
             name=name,
             media_type="application/yaml",
             data=scenario.text.encode(),
@@ -188,6 +198,7 @@ class Recorder:
             "law": scenario.law,
             "topology": planned.topology_mode if planned is not None else "ring",
             **scenario.controller.metadata(),
+            **self.clock.metadata(),
         }
         self._w.add_metadata("gcf_mesh", metadata)
 
@@ -209,15 +220,15 @@ class Recorder:
         topic: str,
         schema: str,
         obj: dict[str, Any],
-        wall: float,
+        log: int,
         publish_wall: float | None = None,
     ) -> None:
-        """One JSON message on ``topic``."""
+        """One JSON message on ``topic``, logged at ``log`` [ns, on :attr:`clock`]."""
         self.write_json(
             topic,
             schema,
             json.dumps(obj, separators=(",", ":"), allow_nan=False).encode(),
-            wall,
+            log,
             publish_wall,
         )
 
@@ -226,32 +237,35 @@ class Recorder:
         topic: str,
         record: Record,
         source: Any,
-        wall: float,
+        log: int,
         publish_wall: float | None = None,
     ) -> None:
-        """One ``gcf_mesh.*`` record of ``source`` on ``topic``, as its declaration maps it."""
-        obj = record.build(source, to_time(_ns(wall)))
-        self.write(topic, record.title, obj, wall, publish_wall)
+        """One ``gcf_mesh.*`` record of ``source`` on ``topic``, as its declaration maps it,
+        logged (and stamped) at ``log`` [ns]."""
+        obj = record.build(source, to_time(log))
+        self.write(topic, record.title, obj, log, publish_wall)
 
     def write_json(
         self,
         topic: str,
         schema: str,
         data: bytes,
-        wall: float,
+        log: int,
         publish_wall: float | None = None,
     ) -> None:
         """One message on ``topic`` that is JSON already (the high-rate topics' fast path),
-        to the file and the live view."""
+        logged at ``log`` [ns], to the file and the live view. Its publish time is the
+        sender's ``publish_wall`` [s] on a wall clock, else the log time (a simulated
+        clock's timeline has no wall times in it)."""
         if self._closed:
             return
-        log = _ns(wall)
+        wall_clock = self.clock.kind == "wall"
         if self._w is not None:
             self._w.add_message(
                 self._channel(self._w, topic, schema),
                 log_time=log,
                 data=data,
-                publish_time=_ns(publish_wall) if publish_wall else log,
+                publish_time=_ns(publish_wall) if publish_wall and wall_clock else log,
             )
         if self.live is not None:
             self.live.log(topic, schema, data, log)
@@ -305,14 +319,15 @@ class Recorder:
 
     def pose(self, msg: PlantPose, wall: float) -> None:
         x, y, th = msg.pose
+        log = self.clock.of_tick(wall, msg.tick)
         self.write_json(
             f"/robot_{msg.robot_id}/pose",
             POSE_2D.title,
             (
-                f'{{"timestamp":{_time_json(wall)},"t":{msg.stamp!r},"tick":{msg.tick},'
+                f'{{"timestamp":{_time_json(log)},"t":{msg.stamp!r},"tick":{msg.tick},'
                 f'"robot_id":{msg.robot_id},"x":{x!r},"y":{y!r},"theta":{th!r}}}'
             ).encode(),
-            wall,
+            log,
             msg.wall,
         )
 
@@ -324,37 +339,40 @@ class Recorder:
             msg.formation,
             msg.slot,
         )
+        log = self.clock.of_tick(wall, msg.tick)
         self.write_json(
             f"/robot_{msg.robot_id}/state",
             ROBOT_STATE.title,
             (
-                f'{{"timestamp":{_time_json(wall)},"t":{msg.stamp!r},"tick":{msg.tick},'
+                f'{{"timestamp":{_time_json(log)},"t":{msg.stamp!r},"tick":{msg.tick},'
                 f'"robot_id":{msg.robot_id},"pose":{{"x":{x!r},"y":{y!r},"theta":{th!r}}},'
                 f'"inputs":{{"v":{v!r},"omega":{w!r}}},"reference":{{"x":{rx!r},"y":{ry!r}}},'
                 f'"formation":{{"theta":{ft!r},"v":{fv!r},"omega":{fw!r}}},'
                 f'"slot":{{"x":{sx!r},"y":{sy!r}}},"stale_neighbours":{msg.stale_neighbours},'
                 f'"path_index":{msg.path_index}}}'
             ).encode(),
-            wall,
+            log,
             msg.wall,
         )
 
     def cmd(self, msg: VelocityCommand, wall: float) -> None:
+        log = self.clock.of_tick(wall, msg.tick)
         self.write_json(
             f"/robot_{msg.robot_id}/cmd",
             VELOCITY_COMMAND.title,
             (
-                f'{{"timestamp":{_time_json(wall)},"t":{msg.stamp!r},"tick":{msg.tick},'
+                f'{{"timestamp":{_time_json(log)},"t":{msg.stamp!r},"tick":{msg.tick},'
                 f'"robot_id":{msg.robot_id},"v":{msg.v!r},"omega":{msg.omega!r}}}'
             ).encode(),
-            wall,
+            log,
             msg.wall,
         )
 
     def tick(self, row: TickRow, wall: float) -> None:
         """``e_f`` and ``V`` of every follower, ``/tf``, and ``/scene`` every
         :func:`scene_period` of simulation."""
-        stamp = _time_json(wall)
+        log = self.clock.of_tick(wall, row.tick)
+        stamp = _time_json(log)
         tolerance = self.s.tolerance
         for m, rid in enumerate(row.followers):
             e = float(row.e_f[m])
@@ -367,7 +385,7 @@ class Recorder:
                     f'"lyapunov":{_num(float(row.lyapunov[m]))},'
                     f'"converged":{"true" if abs(e) < tolerance else "false"}}}'
                 ).encode(),
-                wall,
+                log,
             )
         poses = row.poses
         transforms = ",".join(
@@ -377,15 +395,15 @@ class Recorder:
             for n, rid in enumerate(row.ids)  # the membership of this tick
         )
         self.write_json(
-            "/tf", "foxglove.FrameTransforms", f'{{"transforms":[{transforms}]}}'.encode(), wall
+            "/tf", "foxglove.FrameTransforms", f'{{"transforms":[{transforms}]}}'.encode(), log
         )
         every = max(1, round(scene_period(len(row.ids)) / self.s.dt))
         if row.tick % every == 0:
-            self.write("/scene", "foxglove.SceneUpdate", self._scene(row, to_time(_ns(wall))), wall)
+            self.write("/scene", "foxglove.SceneUpdate", self._scene(row, to_time(log)), log)
 
     def _edges(self, spec: RunSpec) -> list[tuple[int, int]]:
         if self._edges_of[0] is not spec:  # the membership changed: so did the topology
-            self._edges_of = (spec, _edges(spec))
+            self._edges_of = (spec, topology_edges(spec))
         return self._edges_of[1]
 
     def _scene(self, row: TickRow, stamp: dict[str, int]) -> dict[str, Any]:
@@ -490,10 +508,11 @@ class Recorder:
         return {"deletions": [], "entities": entities}
 
     def link_report(self, report: LinkReport, wall: float) -> None:
+        log = self.clock.at(wall)
         for name, raw in sorted(report.links.items()):
             sample = LinkSample(report.node, name, LinkStats.from_dict(raw))
-            self.write_record("/links", LINK_STATS, sample, wall, report.wall)
-        self.write_record("/nodes", NODE_STATS, report, wall, report.wall)
+            self.write_record("/links", LINK_STATS, sample, log, report.wall)
+        self.write_record("/nodes", NODE_STATS, report, log, report.wall)
 
     def event(
         self,
@@ -504,9 +523,10 @@ class Recorder:
         detail: dict[str, Any] | None = None,
     ) -> None:
         # Unknown fields are left out, not null: Foxglove's schema reader has no null type.
-        self.write_record("/events", EVENT, EventSample(kind, t, robot_id, detail), wall)
+        log = self.clock.at(wall, t)
+        self.write_record("/events", EVENT, EventSample(kind, t, robot_id, detail), log)
         words = f"{kind}" + (f" robot {robot_id}" if robot_id is not None else "")
-        self.log("warning" if "lost" in kind else "info", words, wall)
+        self.log("warning" if "lost" in kind else "info", words, wall, t)
 
     def membership(
         self,
@@ -522,8 +542,9 @@ class Recorder:
         """A join or leave on ``/membership``, with the whole membership from ``tick`` on
         (what ``gcf-mesh analyze`` replays)."""
         change = MembershipChange(kind, robot_id, tick, version, members, group, slot)
-        self.write_record("/membership", MEMBERSHIP, change, wall)
-        self.log("info", f"robot {robot_id} {'joined' if kind == 'join' else 'left'}", wall)
+        t = tick * self.s.dt
+        self.write_record("/membership", MEMBERSHIP, change, self.clock.at(wall, t))
+        self.log("info", f"robot {robot_id} {'joined' if kind == 'join' else 'left'}", wall, t)
 
     def formation_switch(
         self,
@@ -538,23 +559,27 @@ class Recorder:
         """A formation switch on ``/formation``, with the whole membership from ``tick`` on
         (what ``gcf-mesh analyze`` replays and measures the re-forming of)."""
         switch = FormationSwitch(tick, group, source, version, formation, members)
-        self.write_record("/formation", FORMATION, switch, wall)
-        self.log("info", f"formation of {group} switched at tick {tick} ({source})", wall)
+        t = tick * self.s.dt  # a scheduled switch is logged at its tick, not when announced
+        self.write_record("/formation", FORMATION, switch, self.clock.at(wall, t))
+        self.log("info", f"formation of {group} switched at tick {tick} ({source})", wall, t)
 
-    def log(self, level: str, message: str, wall: float) -> None:
+    def log(self, level: str, message: str, wall: float, t: float | None = None) -> None:
+        """One ``/rosout`` line, at simulation time ``t`` [s] when it has one (a simulated
+        clock; None: the newest tick's)."""
+        log = self.clock.at(wall, t)
         self.write(
             "/rosout",
             "foxglove.Log",
             {
-                "timestamp": to_time(_ns(wall)),
+                "timestamp": to_time(log),
                 "level": LOG_LEVELS[level],
                 "message": message,
                 "name": "supervisor",
                 "file": "",
                 "line": 0,
             },
-            wall,
+            log,
         )
 
     def summary(self, summary: dict[str, Any], wall: float) -> None:
-        self.write_record("/gcf/summary", SUMMARY, summary, wall)
+        self.write_record("/gcf/summary", SUMMARY, summary, self.clock.at(wall))

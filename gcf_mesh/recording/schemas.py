@@ -563,6 +563,13 @@ NODE_STATS: Final = Record(
             minimum=0,
             required=False,
         ),
+        Field(
+            "final",
+            "boolean",
+            "The node's last report, sent as it stopped; absent in older recordings",
+            lambda r: r.final,
+            required=False,
+        ),
     ),
 )
 """``/nodes``, from a :class:`~gcf_mesh.messages.LinkReport`."""

@@ -1,4 +1,5 @@
-"""An in-memory transport for unit tests: synchronous delivery on one shared bus, or (with
+"""An in-memory transport for unit tests (and for a supervisor stopped before it connected,
+whose run never started: see its main): synchronous delivery on one shared bus, or (with
 ``MemoryBus(threaded=True)``) delivery in order on one thread of the bus's own, as Zenoh
 delivers: for nodes that publish from their callbacks (a lockstep node ticks where its last
 input arrives), which with synchronous delivery would run each other's callbacks inside

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -19,7 +20,7 @@ import zenoh
 
 from gcf_mesh.transport.base import LivelinessCallback, SampleCallback, TransportError
 
-__all__ = ["ZenohTransport", "client_config", "open_router", "router_config"]
+__all__ = ["ZenohTransport", "client_config", "open_router", "router_config", "zenoh_message"]
 
 _QUIET = {
     "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}, "delay": 0},
@@ -30,13 +31,23 @@ _QUIET = {
 }
 
 
+_RUST_PLACE = re.compile(r"\s*\bat \S+\.rs:\d+\.?")
+
+
+def zenoh_message(exc: BaseException) -> str:
+    """Zenoh's error message without the places in its Rust source it names (``at
+    /root/.cargo/.../unicast.rs:338.``): they say nothing to a user, and they hide the reason
+    (``Address already in use``) in the middle of a long line."""
+    return _RUST_PLACE.sub("", str(exc)).strip()
+
+
 def _config(doc: Mapping[str, Any], overrides: Mapping[str, Any] | None) -> zenoh.Config:
     try:
         conf = zenoh.Config.from_json5(json.dumps({**_QUIET, **doc}))
         for key, value in (overrides or {}).items():
             conf.insert_json5(key, json.dumps(value))
     except zenoh.ZError as exc:
-        raise TransportError(f"bad zenoh configuration: {exc}") from None
+        raise TransportError(f"bad zenoh configuration: {zenoh_message(exc)}") from None
     return conf
 
 
@@ -90,7 +101,7 @@ def _open(conf: zenoh.Config) -> zenoh.Session:
     try:
         return zenoh.open(conf)
     except zenoh.ZError as exc:
-        raise TransportError(f"cannot open a zenoh session: {exc}") from None
+        raise TransportError(f"cannot open a zenoh session: {zenoh_message(exc)}") from None
 
 
 class _Declared:
@@ -112,13 +123,19 @@ class _Declared:
 
 
 class _ZenohPublisher(_Declared):
+    def matched(self) -> bool:
+        """Whether the router has told this session of a subscriber to the key (zenoh's
+        matching status). A publisher declared a moment ago may not know yet, and then its
+        puts reach nobody: a one-off sender waits for this first."""
+        return self._entity is not None and bool(self._entity.matching_status.matching)
+
     def put(self, payload: bytes) -> None:
         if self._entity is None:
             raise TransportError("put on a closed publisher")
         try:
             self._entity.put(payload)
         except zenoh.ZError as exc:
-            raise TransportError(f"put failed: {exc}") from None
+            raise TransportError(f"put failed: {zenoh_message(exc)}") from None
 
 
 class ZenohTransport:

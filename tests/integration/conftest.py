@@ -77,11 +77,28 @@ class Up:
         return self.proc.returncode, summary, err
 
 
+DEADLINE_FREE = ("nice", "-n", "10")
+"""The prefix of a command a test runs that has no deadline to meet (a lockstep mesh, a
+study of lockstep runs): tests run side by side (pytest-xdist), and where the CPU runs short
+such a run only takes longer, while a realtime mesh beside it would miss its deadlines and
+fail for the machine's sake, not its own. So the deadline-free work yields (it runs 10
+nicer: a realtime mesh's robots, at the launcher's ROBOT_NICE, are then its equals, and its
+plant, supervisor and router come first)."""
+
+
+def is_lockstep(scenario: Path) -> bool:
+    """Whether a scenario file runs in lockstep (``clock.mode``; realtime by default)."""
+    clock = (yaml.safe_load(scenario.read_text()) or {}).get("clock") or {}
+    return bool(clock.get("mode") == "lockstep")
+
+
 def launch_up(runs: Path, scenario: Path, run_name: str, *args: str) -> Up:
     """``gcf-mesh up FILE --headless --json --runs-dir RUNS --run NAME ARGS`` in a session
-    of its own (its process group holds everything it starts)."""
+    of its own (its process group holds everything it starts); a lockstep run yields the CPU
+    to realtime ones (:data:`DEADLINE_FREE`)."""
     proc = subprocess.Popen(
         [
+            *(DEADLINE_FREE if is_lockstep(scenario) else ()),
             sys.executable,
             "-m",
             "gcf_mesh",
@@ -240,3 +257,15 @@ def run_started(u: Up, timeout: float = 60.0) -> float:
 def sleep_until(wall: float) -> None:
     """Sleep until the wall clock reads ``wall`` (at once if it has passed)."""
     time.sleep(max(0.0, wall - time.time()))
+
+
+def assert_replays_live(summary: dict[str, Any], report: dict[str, Any]) -> None:
+    """``analyze``'s replay of the recording gives the supervisor's live figures exactly:
+    the summary lists the ticks the supervisor skipped or measured without their leader
+    command (messages that came too late for it, on a loaded machine, but are in the
+    recording), and the replay measures them as it did."""
+    assert summary["replay"]["exact"], "more late ticks than a summary lists"
+    assert report["convergence_time"] == summary["convergence_time"]
+    assert report["robots"] == summary["robots"]
+    if "failovers" in summary:
+        assert report["failovers"] == summary["failovers"]

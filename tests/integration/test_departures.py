@@ -16,7 +16,13 @@ import pytest
 
 from gcf_mesh.analysis.analyze import analyze_file
 from gcf_mesh.recording.reader import read_recording
-from tests.integration.conftest import await_join, run_started, scenario_file, sleep_until
+from tests.integration.conftest import (
+    assert_replays_live,
+    await_join,
+    run_started,
+    scenario_file,
+    sleep_until,
+)
 
 pytestmark = pytest.mark.integration
 
@@ -61,8 +67,7 @@ def _check_after(summary: dict[str, Any] | None, err: str, rc: int, gone: list[i
     left = [m for m in read_recording(summary["recording"]).messages["/membership"]]
     assert sorted(m["robot_id"] for m in left if m["event"] == "leave") == sorted(gone)
     report = analyze_file(summary["recording"]).report()
-    assert report["convergence_time"] == summary["convergence_time"]
-    assert report["robots"] == summary["robots"]
+    assert_replays_live(summary, report)
 
 
 @pytest.mark.parametrize(

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import time
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +17,13 @@ import pytest
 
 from gcf_mesh.analysis.analyze import analyze_file
 from gcf_mesh.recording.reader import read_recording
-from tests.integration.conftest import await_join, run_started, scenario_file, sleep_until
+from tests.integration.conftest import (
+    assert_replays_live,
+    await_join,
+    run_started,
+    scenario_file,
+    sleep_until,
+)
 from tests.integration.test_departures import FIG12, KILL_AT, _drill
 
 pytestmark = pytest.mark.integration
@@ -78,9 +85,7 @@ def _check_failovers(
     assert sorted(m["robot_id"] for m in joins) == sorted(back)
     assert all(m["members"]["path_leader"] == leader for m in joins)
     report = analyze_file(summary["recording"]).report()
-    assert report["convergence_time"] == summary["convergence_time"]
-    assert report["robots"] == summary["robots"]
-    assert report["failovers"] == failovers
+    assert_replays_live(summary, report)
     # Each successor drives the path from its elected tick on (its own commands, recorded),
     # the first of them within 1 s of the loss being seen.
     for f in failovers:
@@ -113,15 +118,17 @@ def test_successor_killed_too(up: Any, tmp_path: Path) -> None:
         FIG12,
         "kill-successor",
         time={"duration": 54.0},
-        clock={"mode": "realtime", "time_scale": 2.0},
+        # At real time, not twice: two losses and two re-formations in one run starved its
+        # robots at twice real time on a busy CI machine (the formation not back by t = 54 s).
+        clock={"mode": "realtime", "time_scale": 1.0},
     )
     u = up(path, run="kill-successor")
     pids = u.mesh()["pids"]
     start = run_started(u)
-    sleep_until(start + KILL_AT)
+    sleep_until(start + 2.0 * KILL_AT)  # t = 14 s, as the drills at twice real time
     os.kill(pids["robot-1"], signal.SIGKILL)
     # t = 30 s: 2 has led since about t = 15 s (the formation re-converged in 6 to 8 s).
-    sleep_until(start + KILL_AT + 8.0)
+    sleep_until(start + 2.0 * KILL_AT + 16.0)
     os.kill(pids["robot-2"], signal.SIGKILL)
     rc, summary, err = u.finish()
     # After 2: group leaders 4 (1's place, 4 m from 2) and 3 (8 m): 4.
@@ -137,8 +144,16 @@ def test_path_leader_exits_cleanly_and_comes_back_as_a_follower(
     sleep_until(start + KILL_AT)
     os.kill(mesh["pids"]["robot-1"], signal.SIGTERM)
     sleep_until(start + KILL_AT + 2.0)
-    back = robots("--connect", mesh["join_endpoints"][0], "--run", mesh["run"], "--id", "1")
-    line, _ = await_join(back, "robot 1 to join again")
+    # Until its leave has taken effect its id is in use (a busy supervisor plans the loss
+    # late: seen in CI 2 s after the exit), and a robot told so asks again, as a user would.
+    deadline = time.monotonic() + 20.0
+    while True:
+        back = robots("--connect", mesh["join_endpoints"][0], "--run", mesh["run"], "--id", "1")
+        line, _ = await_join(back, "robot 1 to join again")
+        if "robot id 1 is in use" not in line or time.monotonic() > deadline:
+            break
+        back.wait(15)
+        time.sleep(1.0)
     assert "as robot 1" in line, line
     rc, summary, err = u.finish()
     s = _check_failovers(summary, err, rc, [(1, 2)], back=(1,))
@@ -279,3 +294,56 @@ def test_the_successor_continues_a_waypoint_path_where_the_leader_left_it(
     assert led and {m["path_index"] for m in led} == {1}, story
     before = [m for m in rec.messages["/robot_1/state"] if m["tick"] >= 200]
     assert before and {m["path_index"] for m in before} == {1}, story
+
+
+def test_two_leaders_killed_at_once_are_one_change_and_a_live_robot_leads(
+    up: Any, tmp_path: Path
+) -> None:
+    """Issue 27, item 2: SIGKILL of the path leader (1) and a group leader (3) in the same
+    instant. Before, the outcome depended on which loss was handled first (a dead robot
+    elected, then replaced; or a group re-planned, then re-planned again). The losses seen
+    within the supervisor's window (0.4 s wall) are one change, planned once: exactly one
+    ``replanned``, both leaves at its tick and version, a live robot elected (2: the group
+    leader left nearest 1, out-degree over c's new leader 8), and the formation converges
+    again. (Group leader 2 with 1 elects 3, whose plan puts 6 and 7 within 1.5 m of the
+    circle's centre, where GCF does not converge, in ``sim`` too: see docs/failover.md.)"""
+    u = _drill(up, tmp_path, "kill-two-leaders")
+    pids = u.mesh()["pids"]
+    sleep_until(run_started(u) + KILL_AT)
+    os.kill(pids["robot-1"], signal.SIGKILL)
+    os.kill(pids["robot-3"], signal.SIGKILL)
+    rc, summary, err = u.finish()
+    assert summary is not None, err
+    story = _story(summary)
+    assert rc == 0, err + story
+    events = summary["events"]
+    (replanned,) = [e for e in events if e["event"] == "replanned"]
+    assert sorted(replanned["lost"]) == [1, 3] and replanned["elected"] == 2, story
+    left = [e for e in events if e["event"] == "robot_left"]
+    assert sorted(e["robot"] for e in left) == [1, 3], story
+    assert {e["tick"] for e in left} == {replanned["tick"]}, story
+    elected = [e["robot"] for e in events if e["event"] == "leader_elected"]
+    assert elected == [2], story
+    (f,) = summary["failovers"]
+    assert (f["lost"], f["elected"]) == (1, 2), story
+    assert f["elected_tick"] == replanned["tick"]
+    assert 0.0 <= f["loss_to_leader_wall_s"] < SUCCESSOR_WITHIN, story
+    assert f["loss_to_converged_run_s"] is not None and not f["interrupted"], story
+    assert summary["converged"] and summary["stopped_by"] == "duration", story
+    assert sorted(summary["members"]) == [2, 4, 5, 6, 7, 8, 9]
+    for rid in summary["members"]:
+        if rid != 2:
+            final = summary["robots"][str(rid)]["error"]
+            assert abs(final) < summary["tolerance"], (rid, final, story)
+    # The one change in the recording: both leaves, one version, the new path leader 2;
+    # the elected robot was alive: its own commands drive the path from its tick on.
+    rec = read_recording(summary["recording"])
+    leaves = [m for m in rec.messages["/membership"] if m["event"] == "leave"]
+    assert sorted(m["robot_id"] for m in leaves) == [1, 3]
+    assert len({m["version"] for m in leaves}) == 1
+    assert {m["members"]["path_leader"] for m in leaves} == {2}
+    cmds = [m for m in rec.messages["/robot_2/cmd"] if m["tick"] >= f["elected_tick"]]
+    assert cmds, story
+    first = min(cmds, key=lambda m: m["tick"])
+    assert (first["v"], first["omega"]) == pytest.approx(CIRCLE), first
+    assert_replays_live(summary, analyze_file(summary["recording"]).report())

@@ -414,11 +414,12 @@ def test_phantoms_leave_nothing_behind_in_the_robots_and_the_plant(
     abandoned = [e for e in summary["events"] if e["event"] == "join_abandoned"]
     assert abandoned, "the supervisor admitted no phantom: nothing was tested"
     before, during, after = membership["before"], membership["during"], membership["after"]
-    # A phantom's neighbours subscribed to it (a thread per subscription and watch) ...
-    assert any(during[n] > before[n] + 2 for n in before), (before, during)
-    # ... and once it is gone they have let go again.
-    grew = {n: (before[n], after[n]) for n in before if after[n] > before[n] + 2}
-    assert not grew, (grew, during)
+    # An admission that never shows up is never planned in (docs/joining.md): no robot and
+    # not the plant subscribes to a phantom (a thread per subscription and watch), not while
+    # it is pending, not after it was abandoned. (Before that rule they did, then let go.)
+    for phase, threads in (("during", during), ("after", after)):
+        grew = {n: (before[n], threads[n]) for n in before if threads[n] > before[n] + 2}
+        assert not grew, (phase, grew)
 
 
 def test_a_viewer_follows_the_supervisors_membership_through_the_forgeries(

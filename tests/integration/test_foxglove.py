@@ -22,6 +22,7 @@ from gcf_mesh.recording.live import Address, port_problem
 from gcf_mesh.recording.schemas import schema_bytes
 from tests.foxglove_client import SUBPROTOCOL, FoxgloveClient
 from tests.integration.conftest import (
+    CONFIGS,
     group_alive,
     run_started,
     scenario_file,
@@ -303,3 +304,70 @@ def test_a_viewer_killed_mid_run_changes_nothing_of_the_run(
     # Its port is free again and nothing of it is left.
     assert port_problem(Address("127.0.0.1", port)) is None
     wait_for(lambda: not group_alive(killed.pid), 10, "the killed viewer's processes to go")
+
+
+def _view_forged_run(robots: Any, *view_args: str, token: bool) -> tuple[int, str]:
+    """``gcf-mesh view ghost --timeout 3 VIEW_ARGS`` on a router of its own, where a forger
+    publishes rosters of run ``ghost`` (Fig. 9's five robots) every 0.2 s, and with
+    ``token`` the liveliness token of its supervisor's name, until the viewer ends (30 s at
+    most: a viewer that attached would stay while they come). Its exit code and stderr."""
+    from gcf_mesh import keys
+    from gcf_mesh.membership import encode_members, plan_leave
+    from gcf_mesh.messages import Roster, encode
+    from gcf_mesh.transport.zenoh_transport import ZenohTransport
+
+    router = robots("--listen", "tcp/127.0.0.1:0", command="router")
+    line = router.stdout.readline()
+    assert line.startswith("LISTEN "), router.stderr.read()
+    endpoint = line.split()[1]
+    s = load_scenario(CONFIGS / "fig09_triangle.yaml")
+    roster = Roster(
+        version=1,
+        effective_tick=0,
+        start_wall=1.0e9,
+        time_scale=1.0,
+        scenario=s.text,
+        members=encode_members(plan_leave(s, 3)),
+        replies={},
+    )
+    forger = ZenohTransport.connect([endpoint])
+    try:
+        if token:
+            forger.declare_token(keys.alive_supervisor("ghost"))
+        rosters = forger.publisher(keys.roster("ghost"), command=True)
+        view = robots(
+            "ghost", "--connect", endpoint, "--foxglove", f"127.0.0.1:{free_port()}",
+            "--timeout", "3", *view_args, command="view",
+        )  # fmt: skip
+        deadline = time.time() + 30.0
+        while view.poll() is None and time.time() < deadline:
+            rosters.put(encode(roster))
+            time.sleep(0.2)
+        still_viewing = view.poll() is None
+    finally:
+        forger.close()
+    _, err = view.communicate(timeout=30)
+    assert not still_viewing, err
+    return view.returncode, err
+
+
+def test_view_of_forged_rosters_without_a_supervisor_gives_up_at_its_timeout(
+    robots: Any,
+) -> None:
+    """Rosters alone do not make a run: anyone may publish them on a mesh without
+    ``--users``. Without the run's supervisor alive (its liveliness token) the viewer does
+    not attach, however long the forgeries come, and gives up at its ``--timeout`` (exit 3,
+    saying why), as a joining robot does."""
+    rc, err = _view_forged_run(robots, token=False)
+    assert rc == 3, err
+    assert "viewing run" not in err, err
+    assert "its supervisor is not alive" in err, err
+
+
+def test_view_of_a_run_of_more_robots_than_max_robots_gives_up(robots: Any) -> None:
+    """What a roster names the viewer holds: a run of more robots than ``--max-robots`` is
+    not attached to (exit 3), and the viewer says what to give to view it."""
+    rc, err = _view_forged_run(robots, "--max-robots", "4", token=True)
+    assert rc == 3, err
+    assert "viewing run" not in err, err
+    assert "names 5 robots, more than --max-robots 4 (give --max-robots 5" in err, err

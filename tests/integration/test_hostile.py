@@ -1,6 +1,7 @@
-"""What a hostile or unlucky world does to a running mesh (issue 10), with real processes:
-a robot frozen by SIGSTOP, a flood of join requests, and an authenticated robot that
-tries to stop the run or rewrite the roster."""
+"""What a hostile or unlucky world does to a running mesh (issues 10 and 27), with real
+processes: a robot frozen by SIGSTOP, a flood of join requests (which must cost the
+formation nothing), and an authenticated robot that tries to stop the run or rewrite the
+roster."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from gcf_mesh import keys
 from gcf_mesh.laws import load_scenario
 from gcf_mesh.membership import encode_members, plan_leave
 from gcf_mesh.messages import Control, JoinRequest, Progress, Roster, encode
+from gcf_mesh.nodes.supervisor import SILENT_LOST_TICKS
 from gcf_mesh.recording.reader import read_recording
 from gcf_mesh.transport.zenoh_transport import ZenohTransport
 from tests.integration.conftest import (
@@ -35,39 +37,68 @@ def _threads(pid: int) -> int:
     return len(os.listdir(f"/proc/{pid}/task"))
 
 
-def test_a_frozen_robot_is_reported_silent_and_braked(up: Any, tmp_path: Path) -> None:
+def test_a_frozen_robot_is_braked_planned_around_and_planned_in_again(
+    up: Any, tmp_path: Path
+) -> None:
+    """Issue 27, item 3: a follower frozen by SIGSTOP (its token lives: Zenoh's lease is
+    10 s) was reported ``robot_silent`` and kept its slot for good. Now: braked by the
+    plant, then after SILENT_LOST_TICKS (40) ticks of silence lost (``cause: silent``) and
+    planned around, the formation converging without it; SIGCONT: heard, and planned in
+    again as a joiner, where it stood, converging with the rest."""
     path = scenario_file(
         tmp_path,
-        "fig09_triangle.yaml",
+        "fig12_grouped.yaml",
         "frozen",
-        time={"duration": 30.0},
-        clock={"mode": "realtime", "time_scale": 1.0},
+        time={"duration": 52.0},
+        clock={"mode": "realtime", "time_scale": 2.0},
     )
     u = up(path, run="frozen")
-    pid = u.mesh()["pids"]["robot-4"]
-    sleep_until(run_started(u) + 8.0)
-    os.kill(pid, signal.SIGSTOP)  # its token lives on (its lease is Zenoh's 10 s)
+    pid = u.mesh()["pids"]["robot-5"]
+    start = run_started(u)
+    sleep_until(start + 7.0)  # t = 14 s, near convergence
+    os.kill(pid, signal.SIGSTOP)
     try:
-        time.sleep(5.0)
+        sleep_until(start + 13.0)  # 6 s wall: well inside the 10 s lease
     finally:
         os.kill(pid, signal.SIGCONT)
     rc, summary, err = u.finish()
-    assert rc == 0, err
-    assert summary is not None and summary["converged"], summary["events"]
-    events = {e["event"]: e for e in summary["events"] if e.get("robot") == 4}
-    assert "robot_silent" in events and "robot_heard" in events, summary["events"]
-    assert "robot_lost" not in events, "a frozen robot's token stays: it was not lost"
-    silent_t, heard_t = events["robot_silent"]["t"], events["robot_heard"]["t"]
-    assert heard_t - silent_t > 3.0
-    # The plant braked it: once its last command was max_age old, it stood still.
-    poses = read_recording(summary["recording"], topics={"/robot_4/pose"}).messages
-    still = [
-        (p["x"], p["y"])
-        for p in poses["/robot_4/pose"]
-        if silent_t + 0.6 <= p["t"] <= heard_t - 0.5
-    ]
-    assert len(still) > 20
+    assert summary is not None, err
+    story = json.dumps({"events": summary["events"], "robots": summary["robots"]}, default=str)
+    assert rc == 0, err + story
+    mine = [e for e in summary["events"] if e.get("robot") == 5]
+    kinds = [e["event"] for e in mine]
+    order = ["robot_silent", "robot_lost", "robot_left", "robot_heard", "robot_joined"]
+    assert [k for k in kinds if k in order] == order, story
+    ev = {e["event"]: e for e in mine}
+    assert ev["robot_lost"]["cause"] == "silent", story
+    assert ev["robot_lost"]["silent_ticks"] >= SILENT_LOST_TICKS
+    assert ev["robot_joined"]["rejoined"] is True and ev["robot_joined"]["group"] == "a"
+    left_tick, back_tick = ev["robot_left"]["tick"], ev["robot_joined"]["tick"]
+    rec = read_recording(summary["recording"])
+    # The rule, in ticks: its leave took effect at least 40 ticks after its last state.
+    states = [m["tick"] for m in rec.messages["/robot_5/state"] if m["tick"] < left_tick]
+    assert left_tick - max(states) >= SILENT_LOST_TICKS, (left_tick, max(states))
+    # The roster without it, then with it again (where the plant had braked it).
+    changes = [(m["event"], m["robot_id"]) for m in rec.messages["/membership"]]
+    assert changes == [("leave", 5), ("join", 5)], changes
+    leave, _ = rec.messages["/membership"]
+    assert 5 not in [row[0] for row in leave["members"]["robots"]]
+    assert leave["members"].get("suspended") is None  # the roster's, not the record's
+    # Braked while frozen: still from max_age after its silence to its leave.
+    dt = 0.05
+    silent_t = ev["robot_silent"]["t"]
+    poses = rec.messages["/robot_5/pose"]
+    still = [(p["x"], p["y"]) for p in poses if silent_t + 0.6 <= p["t"] < left_tick * dt]
+    assert len(still) > 10, len(still)
     assert np.ptp(np.array(still), axis=0).max() < 1e-9, "it moved while frozen"
+    back = next(p for p in poses if p["tick"] >= back_tick)
+    assert (back["x"], back["y"]) == pytest.approx(still[-1], abs=1e-6), "where it stood"
+    # Planned around, the formation converged without it; planned in, with it.
+    converged = [e["t"] for e in summary["events"] if e["event"] == "converged"]
+    assert any(left_tick * dt <= t < back_tick * dt for t in converged), story
+    assert summary["converged"] and summary["stopped_by"] == "duration", story
+    assert 5 in summary["members"] and summary["lost"] == [], story
+    assert abs(summary["robots"]["5"]["error"]) < summary["tolerance"], story
 
 
 def test_a_join_flood_is_rate_limited_and_leaves_nothing_behind(up: Any, tmp_path: Path) -> None:
@@ -108,10 +139,97 @@ def test_a_join_flood_is_rate_limited_and_leaves_nothing_behind(up: Any, tmp_pat
     assert rc == 0, err
     assert summary is not None and summary["converged"]
     assert summary["members"] == list(range(1, 10))
-    joined = [e["robot"] for e in summary["events"] if e["event"] == "robot_joined"]
-    assert 0 < len(joined) <= 4 + 2 * flooded + 1, "at most the burst and 2 a second"
-    assert summary["joins_rate_limited"] >= 100 - len(joined) - 5
+    kinds = [e["event"] for e in summary["events"]]
+    pending = [e["robot"] for e in summary["events"] if e["event"] == "join_pending"]
+    assert 0 < len(pending) <= 4 + 2 * flooded + 1, "at most the burst and 2 a second"
+    assert summary["joins_rate_limited"] >= 100 - len(pending) - 5
+    # Pending until a token that never comes: nobody was planned in (issue 27).
+    assert "robot_joined" not in kinds and summary["joins_abandoned"] == len(pending)
     assert after is not None
+
+
+def _first_convergence(summary: dict[str, Any]) -> float:
+    """The formation's first convergence time [s of the run] (its first ``converged``)."""
+    first = next(e for e in summary["events"] if e["event"] == "converged")
+    return float(first["convergence_time"])
+
+
+PHANTOM_SLACK_TICKS = 40
+"""ticks (2 s of fig12's run) the flooded run's first convergence may trail the same mesh's
+without the flood: the two run side by side, and on a loaded machine their deadlines are
+missed apart (alone, one such mesh converged 1.5 s later than ``sim``). Before issue 27 the
+flood delayed it by 24.6 s (13.35 to 37.95 s) or forever; the rule itself (no phantom is
+planned in) is checked exactly."""
+
+
+def test_a_flood_of_phantom_joins_costs_the_formation_nothing(
+    up: Any, robots: Any, tmp_path: Path
+) -> None:
+    """Issue 27, item 1: a client (no credentials are needed without ``--users``) floods
+    join requests and never becomes a robot. Every admission stays pending (no token):
+    nobody is re-planned, the flooded mesh converges as fast as the same mesh without the
+    flood, started beside it, and a real robot that asks during the flood still joins."""
+    duration = 40.0  # s of the run: 20 s wall at time scale 2
+    runs = {
+        name: up(
+            scenario_file(
+                tmp_path,
+                "fig12_grouped.yaml",
+                name,
+                time={"duration": duration},
+                clock={"mode": "realtime", "time_scale": 2.0},
+            ),
+            run=name,
+        )
+        for name in ("quiet", "phantoms")
+    }
+    u = runs["phantoms"]
+    mesh = u.mesh()
+    run, endpoint = mesh["run"], mesh["join_endpoints"][0]
+    start = run_started(u)
+    run_started(runs["quiet"])
+    flood = ZenohTransport.connect([endpoint])
+    real: Any = None
+    try:
+        # 250 phantoms at 20 a second from t = 1 s to t = 26 s of the run, through the
+        # formation's forming (it converges at about t = 13.3 s; sim says so too).
+        sleep_until(start + 0.5)
+        for n in range(250):
+            if n == 190:  # t = 20 s: a real robot asks, among the phantoms
+                real = robots("--connect", endpoint, "--run", run)
+            pub = flood.publisher(keys.join(run, f"phantom{n}"), command=True)
+            pub.put(
+                encode(JoinRequest(nonce=f"phantom{n}", wall=time.time(), started=0.0, want={}))
+            )
+            time.sleep(0.05)
+    finally:
+        flood.close()
+    line, _ = await_join(real, "the real robot to join")
+    assert line.startswith("joined run"), line
+    rid = int(line.split("as robot ", 1)[1].split(",", 1)[0])
+    rc, summary, err = u.finish()
+    rc_quiet, quiet, err_quiet = runs["quiet"].finish()
+    assert summary is not None and quiet is not None, err + err_quiet
+    story = json.dumps({"events": summary["events"], "robots": summary["robots"]}, default=str)
+    assert rc == 0 and rc_quiet == 0, err + story
+    events = summary["events"]
+    pending = [e["robot"] for e in events if e["event"] == "join_pending"]
+    joined = [e for e in events if e["event"] == "robot_joined"]
+    # The rule: admissions stayed pending; the real robot alone was planned in, once.
+    assert len(pending) >= 10 and rid in pending, story
+    assert [e["robot"] for e in joined] == [rid], story
+    abandoned = [e["robot"] for e in events if e["event"] == "join_abandoned"]
+    assert sorted([*abandoned, rid]) == sorted(pending), story
+    assert summary["joins_abandoned"] == len(abandoned)
+    assert summary["members"] == [*range(1, 10), rid], story
+    assert "robot_left" not in [e["event"] for e in events], story
+    rec = read_recording(summary["recording"], topics={"/membership"})
+    assert [(m["event"], m["robot_id"]) for m in rec.messages["/membership"]] == [("join", rid)]
+    # As fast as without the flood, and before the real robot's change took effect.
+    flooded, without = _first_convergence(summary), _first_convergence(quiet)
+    dt = 0.05
+    assert flooded <= without + PHANTOM_SLACK_TICKS * dt + 1e-9, (flooded, without, story)
+    assert flooded < joined[0]["tick"] * dt, story
 
 
 def test_an_authenticated_robot_cannot_stop_the_run_or_rewrite_the_roster(
@@ -181,3 +299,30 @@ def test_an_authenticated_robot_cannot_stop_the_run_or_rewrite_the_roster(
     assert by_key.get(keys.progress(run), 0) >= 10, by_key
     assert heard == []  # denied at the router: nothing got through to the listener
     wait_for(lambda: attacker.poll() is not None, 15.0, "the joined robot to stop with the run")
+
+
+def test_a_stop_forged_on_a_mesh_without_users_is_reported_as_a_stop_request(
+    up: Any, tmp_path: Path
+) -> None:
+    """Without ``--users`` any client may publish on the run's control key, and the plant
+    and robots obey a stop: the run ends. The summary says a stop was requested (not that
+    the plant was lost), and ``up`` exits as for a stop asked for (130), not a failure."""
+    path = scenario_file(tmp_path, "fig09_triangle.yaml", "forged-stop", time={"duration": 600.0})
+    u = up(path, run="forged-stop")
+    run_started(u)
+    mesh = u.mesh()
+    forger = ZenohTransport.connect([mesh["endpoint"]])
+    sent = time.time()
+    try:
+        stop = forger.publisher(keys.control(mesh["run"]), command=True)
+        stop.put(encode(Control(command="stop", stamp=0.0, wall=sent)))
+        rc, summary, err = u.finish(timeout=60.0)
+    finally:
+        forger.close()
+    assert summary is not None, err
+    events = [e["event"] for e in summary["events"]]
+    assert summary["stopped_by"] == "stop_request", events
+    assert rc == 130, err
+    assert "plant_lost" not in events and summary["lost"] == []
+    (requested,) = [e for e in summary["events"] if e["event"] == "stop_requested"]
+    assert requested["requested_wall"] >= sent

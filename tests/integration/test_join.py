@@ -17,7 +17,7 @@ from gcf_mesh.analysis.analyze import analyze_file
 from gcf_mesh.messages import JoinRequest, encode
 from gcf_mesh.recording.reader import read_recording
 from gcf_mesh.transport.zenoh_transport import ZenohTransport
-from tests.integration.conftest import await_join, scenario_file
+from tests.integration.conftest import assert_replays_live, await_join, scenario_file
 
 pytestmark = pytest.mark.integration
 
@@ -49,8 +49,10 @@ def test_robots_join_a_running_mesh_and_one_leaves(up: Any, robots: Any, tmp_pat
     assert b.wait(10) == 130
     rc, summary, err = u.finish()
     assert a.wait(15) == 0, a_err
-    assert rc == 0, err
-    assert summary is not None and summary["converged"], json.dumps(summary["events"])
+    assert summary is not None, err
+    story = json.dumps({"events": summary["events"], "robots": summary["robots"]}, default=str)
+    assert rc == 0, err + story
+    assert summary["converged"], story
     assert 42 in summary["members"] and 43 not in summary["members"]
     kinds = [(e["event"], e.get("robot")) for e in summary["events"]]
     assert ("robot_joined", 42) in kinds and ("robot_joined", 43) in kinds
@@ -68,8 +70,7 @@ def test_robots_join_a_running_mesh_and_one_leaves(up: Any, robots: Any, tmp_pat
         ("leave", 43),
     ]
     report = analyze_file(summary["recording"]).report()
-    assert report["convergence_time"] == summary["convergence_time"]
-    assert report["robots"] == summary["robots"]
+    assert_replays_live(summary, report)
     # The text report and the plots take robots that came and went.
     plots = tmp_path / "plots"
     proc = subprocess.run(
@@ -116,7 +117,7 @@ def test_join_refusals_are_clear_and_a_silent_admission_is_undone(
     nobody = robots("--connect", endpoint, "--run", "no-such-run", "--timeout", "2")
     _, err = nobody.communicate(timeout=40)
     assert nobody.returncode == 3 and "no answer from the supervisor" in err, err
-    # Asked to join, admitted, never there (no robot process ever holds its token).
+    # Asked to join, admitted (pending), never there (no robot process ever holds its token).
     ghost = ZenohTransport.connect([endpoint])
     try:
         pub = ghost.publisher(keys.join(run, "ghost"), command=True)
@@ -130,6 +131,30 @@ def test_join_refusals_are_clear_and_a_silent_admission_is_undone(
     refused = [e for e in summary["events"] if e["event"] == "join_refused"]
     assert len(refused) == 4
     kinds = [(e["event"], e.get("robot")) for e in summary["events"]]
-    assert ("robot_joined", 10) in kinds and ("join_abandoned", 10) in kinds, kinds
-    assert ("robot_left", 10) in kinds
+    # Pending until its token comes, which it never does: never planned in, nothing undone.
+    assert ("join_pending", 10) in kinds and ("join_abandoned", 10) in kinds, kinds
+    assert ("robot_joined", 10) not in kinds and ("robot_left", 10) not in kinds, kinds
+    assert summary["joins_abandoned"] == 1 and summary["joins"] == {}
     assert summary["members"] == list(range(1, 10)) and summary["converged"]
+
+
+def test_up_does_not_offer_joins_it_would_refuse(robots: Any, tmp_path: Path) -> None:
+    """Issue 24: a lockstep ``up`` of an explicit topology printed "robots can join at ...";
+    every join would have been refused. It says why no robot can join instead."""
+    path = scenario_file(
+        tmp_path,
+        "fig08_triangle_column.yaml",
+        "nojoin",
+        time={"duration": 1.0},
+        clock={"mode": "lockstep"},
+    )
+    runs = tmp_path / "runs"
+    up = robots(str(path), "--headless", "--runs-dir", str(runs), "--run", "nojoin", command="up")
+    out, err = up.communicate(timeout=60)
+    assert up.returncode in (0, 1), err
+    assert "can join at" not in out, out
+    first = out.splitlines()[0]
+    assert first.startswith(
+        "run nojoin: no robot can join: robots can join realtime runs only (a lockstep run "
+        "waits for a fixed set) (the mesh's router: tcp/127.0.0.1:"
+    ), out

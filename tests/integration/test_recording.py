@@ -15,7 +15,7 @@ import jsonschema
 import pytest
 from mcap.reader import make_reader
 
-from tests.integration.conftest import scenario_file
+from tests.integration.conftest import run_started, scenario_file, sleep_until
 
 pytestmark = pytest.mark.integration
 
@@ -109,7 +109,7 @@ def test_sigkilled_supervisor_leaves_a_readable_file(up: Any, tmp_path: Path) ->
     path = scenario_file(tmp_path, FIG8, "torn", time={"duration": 600.0})
     u = up(path)
     mesh = u.mesh()
-    time.sleep(6.0)  # the run starts, and a few 1 s flushes happen
+    sleep_until(run_started(u) + 3.0)  # 60 ticks of the run, and a few 1 s flushes
     os.kill(int(mesh["pids"]["supervisor"]), signal.SIGKILL)
     rc, summary, _ = u.finish(timeout=20.0)
     assert rc == 3 and summary is None  # no summary: the supervisor died
@@ -131,3 +131,69 @@ def test_sigkilled_supervisor_leaves_a_readable_file(up: Any, tmp_path: Path) ->
     assert count == sum(report["message_counts"].values())
     again = json.loads(cli("analyze", str(fixed), "--json").stdout)
     assert again["torn"] is False and again["ticks"] == report["ticks"]
+
+
+def test_a_lockstep_recording_holds_the_ticks_sim_has(up: Any, tmp_path: Path) -> None:
+    """Issue 24: a recording held 602 ticks where ``sim`` of the same file had 601. A run
+    samples t = 0 .. duration at dt: duration / dt + 1 ticks; the lockstep plant published
+    the poses of one tick more (and the robots answered them), all recorded."""
+    path = scenario_file(
+        tmp_path, FIG8, "ticks", time={"duration": 1.0}, clock={"mode": "lockstep"}
+    )
+    sim = cli("sim", str(path), "--json")
+    assert sim.returncode in (0, 1), sim.stderr
+    ticks = json.loads(sim.stdout)["ticks"]
+    assert ticks == round(1.0 / 0.05) + 1
+    rc, summary, err = up(path).finish()
+    assert rc in (0, 1), err
+    assert summary is not None and summary["ticks"] == ticks
+    topics, _ = _messages(Path(summary["recording"]))
+    for family in ("pose", "cmd", "e_f"):
+        for topic in (t for t in topics if t.startswith("/robot_") and t.endswith(f"/{family}")):
+            recorded = sorted(m["tick"] for m in topics[topic])
+            assert recorded == list(range(ticks)), (topic, recorded[-3:])
+
+
+def test_a_lockstep_run_is_recorded_on_its_simulated_time(up: Any, tmp_path: Path) -> None:
+    """Issue 24: a lockstep recording was stamped with the wall clock, so Foxglove played a
+    30 s run in 4.8 s. Its log times are now the run's: tick k at origin + k * dt, the
+    payloads' timestamps the same; analyze still gives the live (and the sim's) figures,
+    and a layout for the run names its robots."""
+    from gcf_mesh.recording.logclock import log_clock_of
+
+    duration, dt = 10.0, 0.05
+    path = scenario_file(
+        tmp_path, FIG8, "simtime", time={"duration": duration}, clock={"mode": "lockstep"}
+    )
+    began = time.time()
+    rc, summary, err = up(path).finish()
+    elapsed = time.time() - began
+    assert rc == 0, err
+    assert summary is not None and summary["ticks"] == round(duration / dt) + 1
+    mcap = Path(summary["recording"])
+    with open(mcap, "rb") as f:
+        reader = make_reader(f)
+        meta = dict(next(m for m in reader.iter_metadata() if m.name == "gcf_mesh").metadata)
+        got = [(c.topic, m.log_time, json.loads(m.data)) for _, c, m in reader.iter_messages()]
+    clock = log_clock_of(meta)
+    assert meta["clock"] == "lockstep" and clock.kind == "simulated"
+    assert clock.origin_ns is not None and clock.origin_ns % 10**9 == 0
+    ticked = [(log, msg) for topic, log, msg in got if topic.startswith("/robot_")]
+    assert len(ticked) > 5 * summary["ticks"]
+    for log, msg in ticked:
+        # A state from before the start (tick -1) at the start.
+        assert log == clock.origin_ns + round(max(msg["tick"], 0) * dt * 1e9), msg
+        assert msg["timestamp"] == {"sec": log // 10**9, "nsec": log % 10**9}
+    # The run's duration, whatever the wall clock did (on a loaded machine, longer).
+    span = max(log for log, _ in ticked) - min(log for log, _ in ticked)
+    assert span == round(duration * 1e9), f"span {span / 1e9} s, the run took {elapsed:.1f} s"
+    assert all(log >= clock.origin_ns for _, log, _ in got)
+    report = json.loads(cli("analyze", str(mcap), "--json").stdout)
+    assert report["matches_live"] is True
+    assert report["convergence_time"] == summary["convergence_time"]
+    sim = json.loads(cli("sim", str(path), "--json").stdout)
+    assert round(report["convergence_time"], 6) == sim["convergence_time"]
+    layout = cli("layout", str(mcap.with_suffix("")), "-o", str(tmp_path / "layout.json"))
+    assert layout.returncode == 0, layout.stderr
+    series = json.loads((tmp_path / "layout.json").read_text())["configById"]["Plot!e_f"]
+    assert [p["value"] for p in series["paths"]] == [f"/robot_{i}/e_f.e_f" for i in (1, 2, 3, 4)]

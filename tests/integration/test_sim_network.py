@@ -78,6 +78,11 @@ def test_sim_equals_lockstep_up_on_a_lossy_delayed_network(
     order = [spec.index(int(rid)) for rid in poses.robot_ids]
     recorded = poses.values[mine].transpose(0, 2, 1)  # (T, 3, N), robots by id
     assert np.allclose(recorded, run.poses[:, :, order], atol=1e-9, rtol=0.0)
+    # Every node's last link report, sent as it stopped, is recorded: the supervisor waits
+    # for them (a fixed half second lost them on a loaded machine).
+    rec = gm.read_recording(u.runs_dir / f"{u.run}.mcap")
+    finals = [row["node"] for row in rec.messages("/nodes") if row.get("final")]
+    assert sorted(finals) == sorted(["plant", *(f"robot-{rid}" for rid in poses.robot_ids)])
     if run.convergence_time is None:
         assert summary["convergence_time"] is None
     else:
@@ -86,7 +91,6 @@ def test_sim_equals_lockstep_up_on_a_lossy_delayed_network(
         # The robots' link reports, recorded on /links, count what their queues delayed
         # and dropped; so does the simulator, over its ticks (the runtime's robots run on
         # a few ticks past the run's end, while the supervisor catches up: not fewer).
-        rec = gm.read_recording(u.runs_dir / f"{u.run}.mcap")
         last: dict[tuple[str, str], dict[str, Any]] = {}
         for row in rec.messages("/links"):
             last[(row["node"], row["link"])] = row

@@ -3,6 +3,7 @@ and an existing cluster (``dask scheduler`` and ``dask worker`` started here on 
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -14,6 +15,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +27,7 @@ from gcf_mesh import sweep as study
 from gcf_mesh.laws import law_of, load_scenario, parse_scenario
 from gcf_mesh.scenario import StartRegion
 from gcf_mesh.summary import sample_time
-from tests.integration.conftest import group_alive, scenario_file
+from tests.integration.conftest import DEADLINE_FREE, group_alive, scenario_file
 
 pytestmark = pytest.mark.integration
 
@@ -35,7 +37,7 @@ RESULT = ("converged", "convergence_time_s", "final_error_m", "peak_error_m", "t
 
 def _sweep(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gcf_mesh", "sweep", *args],
+        [*DEADLINE_FREE, sys.executable, "-m", "gcf_mesh", "sweep", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -51,6 +53,17 @@ def _sweep(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]
             os.killpg(proc.pid, signal.SIGKILL)
             pytest.fail("the study left processes behind")
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+
+
+@contextmanager
+def _port_held(port: int) -> Iterator[None]:
+    """127.0.0.1:``port`` listened on for the block (if another process holds it, it is held
+    all the same)."""
+    with socket.socket() as sock:
+        with contextlib.suppress(OSError):
+            sock.bind(("127.0.0.1", port))
+            sock.listen()
+        yield
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -70,9 +83,12 @@ def test_study_on_a_local_cluster_resumes(tmp_path: Path) -> None:
     out = tmp_path / "study"
     args = (str(path), "--seeds", "0:3", "--topology", "grouped,flat", "--starts", "random",
             "--latency", "0", "--loss", "0", "--workers", "2", "--out", str(out))  # fmt: skip
-    first = _sweep(*args)
+    with _port_held(8787):  # as by another study, or a Dask dashboard, on the machine
+        first = _sweep(*args)
     assert first.returncode == 0, first.stderr
-    assert first.stderr == ""  # no bar (not a terminal), and none of Dask's logging
+    # No bar (not a terminal), none of Dask's logging, and no "Port 8787 is already in use":
+    # the embedded scheduler serves its HTTP on a free port (seen in CI, two studies at once).
+    assert first.stderr == ""
     assert "6 runs (6 run now, 0 already in" in first.stdout
     rows = _rows(out / "runs.csv")
     assert sorted((r["topology"], r["seed"]) for r in rows) == sorted(
@@ -213,8 +229,8 @@ def dask_cluster(tmp_path: Path) -> Iterator[str]:
     log = open(tmp_path / "dask.log", "wb")  # noqa: SIM115 - closed below
     try:
         procs.append(subprocess.Popen(
-            [dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-             "--scheduler-file", str(info)],
+            [*DEADLINE_FREE, dask, "scheduler", "--host", "127.0.0.1", "--port", "0",
+             "--no-dashboard", "--dashboard-address", "127.0.0.1:0", "--scheduler-file", str(info)],
             stdout=log, stderr=log, start_new_session=True,
         ))  # fmt: skip
         deadline = time.monotonic() + 60
@@ -224,7 +240,7 @@ def dask_cluster(tmp_path: Path) -> Iterator[str]:
         address = json.loads(info.read_text())["address"]
         assert address.startswith("tcp://127.0.0.1:")
         procs.append(subprocess.Popen(
-            [dask, "worker", "--scheduler-file", str(info), "--host", "127.0.0.1",
+            [*DEADLINE_FREE, dask, "worker", "--scheduler-file", str(info), "--host", "127.0.0.1",
              "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
             stdout=log, stderr=log, start_new_session=True,
         ))  # fmt: skip
@@ -259,8 +275,9 @@ def test_ctrl_c_stops_the_study_and_it_resumes(tmp_path: Path) -> None:
     worker traceback, nothing left running, every row whole; the same command finishes it."""
     path = scenario_file(tmp_path, "fig09_triangle.yaml", "study9", time={"duration": 5.0})
     out = tmp_path / "study"
-    args = [sys.executable, "-m", "gcf_mesh", "sweep", str(path), "--seeds", "0:200",
-            "--latency", "0", "--loss", "0", "--workers", "2", "--out", str(out)]  # fmt: skip
+    study = [str(path), "--seeds", "0:200", "--latency", "0", "--loss", "0", "--workers", "2",
+             "--out", str(out)]  # fmt: skip
+    args = [*DEADLINE_FREE, sys.executable, "-m", "gcf_mesh", "sweep", *study]
     proc = subprocess.Popen(
         args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
     )
@@ -285,7 +302,7 @@ def test_ctrl_c_stops_the_study_and_it_resumes(tmp_path: Path) -> None:
     done = _rows(runs)
     assert 3 <= len(done) < 200 and all(r["error"] == "" and r["ticks"] == "101" for r in done)
     assert runs.read_text().endswith("\n")
-    resumed = _sweep(*args[4:])
+    resumed = _sweep(*study)
     assert resumed.returncode == 0, resumed.stderr
     assert f"200 runs ({200 - len(done)} run now, {len(done)} already in" in resumed.stdout
     rows = _rows(runs)

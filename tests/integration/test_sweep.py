@@ -13,16 +13,18 @@ import pytest
 from gcf_mesh.laws import load_scenario
 from gcf_mesh.laws.gcf.simulate import simulate
 from gcf_mesh.laws.pfc.simulate import simulate_pfc
-from tests.integration.conftest import CONFIGS, scenario_file
+from tests.integration.conftest import CONFIGS, DEADLINE_FREE, scenario_file
 
 pytestmark = pytest.mark.integration
 
 
 def test_sweep_latency_and_loss(tmp_path: Path) -> None:
-    fig8 = CONFIGS / "fig08_triangle_column.yaml"
+    # 12 s of Fig. 8 (it converges at 6.1 s): the grid's runs, not the whole 30 s, are the point.
+    fig8 = scenario_file(tmp_path, "fig08_triangle_column.yaml", "fig8", time={"duration": 12.0})
     out = tmp_path / "sweep"
     proc = subprocess.run(
         [
+            *DEADLINE_FREE,
             sys.executable,
             "-m",
             "gcf_mesh",
@@ -64,8 +66,9 @@ def test_sweep_a_pfc_file(tmp_path: Path) -> None:
     path = scenario_file(tmp_path, "fig13_spiral_pfc.yaml", "pfc-sweep", convergence={"hold": 1.0})
     out = tmp_path / "sweep"
     proc = subprocess.run(
-        [sys.executable, "-m", "gcf_mesh", "sweep", str(path), "--latency", "0,0.05",
-         "--loss", "0", "--runtime", "up", "--workers", "1", "--out", str(out)],
+        [*DEADLINE_FREE, sys.executable, "-m", "gcf_mesh", "sweep", str(path),
+         "--latency", "0,0.05", "--loss", "0", "--runtime", "up", "--workers", "1",
+         "--out", str(out)],
         capture_output=True,
         text=True,
         timeout=600,
@@ -101,6 +104,7 @@ def test_sweep_a_pfc_file(tmp_path: Path) -> None:
 def test_sweep_rejects_bad_grid(tmp_path: Path) -> None:
     proc = subprocess.run(
         [
+            *DEADLINE_FREE,
             sys.executable,
             "-m",
             "gcf_mesh",

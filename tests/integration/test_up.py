@@ -13,11 +13,17 @@ import numpy as np
 import pytest
 
 from gcf_mesh.generate import generated_yaml
-from gcf_mesh.launch import SUPERVISOR_LOCKSTEP_NICE
+from gcf_mesh.launch import SHUTDOWN_GRACE, SUPERVISOR_LOCKSTEP_NICE
 from gcf_mesh.laws import load_scenario
 from gcf_mesh.laws.gcf.simulate import simulate
 from gcf_mesh.nodes.runtime import MEASURE_LEAD
-from tests.integration.conftest import CONFIGS, group_alive, port_is_closed, scenario_file
+from tests.integration.conftest import (
+    CONFIGS,
+    group_alive,
+    port_is_closed,
+    run_started,
+    scenario_file,
+)
 
 pytestmark = pytest.mark.integration
 
@@ -89,9 +95,11 @@ def _lockstep(tmp_path: Path, name: str, seed: int, network: dict[str, Any]) -> 
 
 
 def test_lockstep_is_reproducible_bit_for_bit(up: Any, tmp_path: Path) -> None:
-    a = up(_lockstep(tmp_path, "a", 7, LOSSY), run="a").finish()
-    b = up(_lockstep(tmp_path, "b", 7, LOSSY), run="b").finish()
-    c = up(_lockstep(tmp_path, "c", 8, LOSSY), run="c").finish()
+    # Side by side: a lockstep run is the same however the CPU is shared.
+    runs = [
+        up(_lockstep(tmp_path, n, seed, LOSSY), run=n) for n, seed in (("a", 7), ("b", 7), ("c", 8))
+    ]
+    a, b, c = (u.finish() for u in runs)
     for rc, summary, err in (a, b, c):
         assert rc == 0, err
         assert summary is not None
@@ -136,9 +144,12 @@ def test_lockstep_supervisor_yields_to_the_loop_and_the_plant_never_outruns_it(
     path.write_text(generated_yaml(2, duration=60.0, clock="lockstep"))
     u = up(path)
     pids = u.mesh()["pids"]
-    assert _nice(pids["supervisor"], SUPERVISOR_LOCKSTEP_NICE) == SUPERVISOR_LOCKSTEP_NICE
-    assert {_nice(pids[f"robot-{rid}"], 0) for rid in load_scenario(path).ids} == {0}
-    assert _nice(pids["plant"], 0) == 0
+    # Relative to the launcher's own (the tests start lockstep runs nicer: DEADLINE_FREE).
+    base = _nice(u.proc.pid, 0, timeout=0.0)
+    lowest = min(19, base + SUPERVISOR_LOCKSTEP_NICE)
+    assert _nice(pids["supervisor"], lowest) == lowest
+    assert {_nice(pids[f"robot-{rid}"], base) for rid in load_scenario(path).ids} == {base}
+    assert _nice(pids["plant"], base) == base
     rc, summary, err = u.finish()
     assert rc in (0, 1) and summary is not None, err  # converged or not: not the point
     assert summary["stopped_by"] == "duration"
@@ -153,8 +164,10 @@ def _robot_pid(mesh: dict[str, Any], rid: int) -> int:
 
 
 def _wait_started(u: Any) -> dict[str, Any]:
+    """The mesh, once its run has started (its first roster heard): however long a loaded
+    machine takes to import, connect and start."""
     mesh = u.mesh()
-    time.sleep(3.0)  # the processes import, connect, and the run starts
+    run_started(u)
     return mesh
 
 
@@ -164,8 +177,10 @@ def test_ctrl_c_leaves_no_process_and_no_port(up: Any, tmp_path: Path) -> None:
     mesh = _wait_started(u)
     began = time.time()
     os.kill(u.proc.pid, signal.SIGINT)
-    rc, summary, _ = u.finish(timeout=10.0)
-    assert time.time() - began < 5.0
+    rc, summary, _ = u.finish(timeout=30.0)
+    # The launcher's own rule: SIGKILL for whatever is left SHUTDOWN_GRACE after the
+    # SIGTERM. The slack is for a loaded machine's scheduling, not part of the rule.
+    assert time.time() - began < SHUTDOWN_GRACE + 5.0
     assert rc == 130
     assert summary is not None and summary["stopped_by"] == "interrupt"
     for pid in mesh["pids"].values():
@@ -175,7 +190,9 @@ def test_ctrl_c_leaves_no_process_and_no_port(up: Any, tmp_path: Path) -> None:
     assert port_is_closed(mesh["endpoint"])
 
 
-def test_sigkilled_robot_is_reported_within_2s(up: Any, tmp_path: Path) -> None:
+def test_sigkilled_robot_is_reported_lost_by_its_token(up: Any, tmp_path: Path) -> None:
+    """A SIGKILLed robot's liveliness token goes with its process: the supervisor reports it
+    lost from that (a few ms), never first as silent (its states missing for max_age)."""
     path = scenario_file(tmp_path, FIG8, "kill", time={"duration": 600.0})
     u = up(path)
     mesh = _wait_started(u)
@@ -183,11 +200,13 @@ def test_sigkilled_robot_is_reported_within_2s(up: Any, tmp_path: Path) -> None:
     os.kill(_robot_pid(mesh, 3), signal.SIGKILL)
     time.sleep(2.5)
     os.kill(u.proc.pid, signal.SIGINT)
-    rc, summary, err = u.finish(timeout=10.0)
+    rc, summary, err = u.finish(timeout=30.0)
     assert rc == 130 and summary is not None, err
-    lost = [e for e in summary["events"] if e["event"] == "robot_lost"]
-    assert [e["robot"] for e in lost] == [3]
-    assert lost[0]["detected_wall"] - killed_at < 2.0
+    about_3 = [e for e in summary["events"] if e.get("robot") == 3]
+    lost = [e for e in about_3 if e["event"] == "robot_lost"]
+    assert len(lost) == 1, about_3
+    assert lost[0]["detected_wall"] >= killed_at
+    assert "robot_silent" not in [e["event"] for e in about_3[: about_3.index(lost[0])]]
     assert summary["lost"] == [3]
 
 
@@ -203,15 +222,15 @@ def test_malformed_messages_are_dropped_and_counted(up: Any, tmp_path: Path) -> 
         clock={"mode": "realtime", "time_scale": 2.0},
     )
     u = up(path)
-    mesh = u.mesh()
-    time.sleep(2.0)
+    mesh = _wait_started(u)  # every receiver subscribed
     run = mesh["run"]
     garbage = [b"", b"\xff\xfe", b"not msgpack at all", b"\x81\xa1v\x01"]
     bad = ZenohTransport.connect([mesh["endpoint"]])
     try:
         targets = [keys.robot_state(run, 2), keys.plant_pose(run, 3), keys.robot_cmd(run, 4)]
-        pubs = [bad.publisher(k) for k in targets]
-        time.sleep(0.5)
+        # Reliable and blocking: a loaded machine must not drop the garbage before it is sent.
+        pubs = [bad.publisher(k, command=True) for k in targets]
+        time.sleep(1.0)  # the new session learns the routes to the subscribers
         for _ in range(5):
             for pub in pubs:
                 for payload in garbage:

@@ -58,3 +58,26 @@ def test_children_read_the_validated_copy_not_the_file(up: Any, tmp_path: Path) 
     assert (u.run_dir / "scenario.yaml").read_text() == text
     on_disk = json.loads((u.run_dir / "summary.json").read_text())
     assert on_disk["endpoint"] == mesh["endpoint"] == summary["endpoint"]
+
+
+def test_a_listen_address_in_use_fails_fast_saying_so(up: Any, tmp_path: Path) -> None:
+    """Issue 24: ``--listen`` on a port in use waited 16 s and said only "the zenoh router
+    did not start listening"; the reason was in logs/router.log alone."""
+    import socket
+    import time
+
+    path = scenario_file(tmp_path, "fig08_triangle_column.yaml", "busy", clock={"mode": "lockstep"})
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        began = time.monotonic()
+        u = up(path, "--listen", f"tcp/127.0.0.1:{port}")
+        rc, summary, err = u.finish(timeout=60)
+        took = time.monotonic() - began
+    assert rc == 3 and summary is None, err
+    assert took < 8.0, took  # the router's exit is noticed, not waited out
+    assert len(err.splitlines()) == 1, err
+    assert "the zenoh router could not listen (address already in use): " in err, err
+    assert f"127.0.0.1:{port}: Address already in use" in err, err  # the router's own words
+    assert ".rs:" not in err and str(u.run_dir / "logs" / "router.log") in err, err

@@ -7,6 +7,7 @@ import csv
 import dataclasses
 import json
 import math
+import re
 import shutil
 import subprocess
 import sys
@@ -72,6 +73,41 @@ def test_load_scenario_validates_and_names_file_and_field(tmp_path: Path) -> Non
     assert info.value.field == "convergence.tolerance" and str(bad) in str(info.value)
     with pytest.raises(ScenarioError, match="file not found"):
         gm.load_scenario(tmp_path / "missing.yaml")
+
+
+def test_load_scenario_takes_a_mapping_as_a_notebook_builds_it() -> None:
+    """Issue 24: ``gm.load_scenario({...})`` raised a bare TypeError; a mapping is the
+    scenario a notebook builds, validated as the file it would be."""
+    import yaml
+
+    data = yaml.safe_load(FIG8.read_text())
+    spec = gm.load_scenario(data)
+    want = load_scenario(FIG8)
+    assert (spec.name, spec.ids, spec.tolerance, spec.source) == (
+        want.name,
+        want.ids,
+        want.tolerance,
+        "<mapping>",
+    )
+    assert yaml.safe_load(spec.text) == data  # what `up` would run is the mapping
+    # numpy's numbers, as a notebook computes them; tuples as lists.
+    data["convergence"]["tolerance"] = np.float64(0.2)
+    data["robots"][0]["pose"] = np.array([1.0, 2.0, 0.0])
+    data["robots"][1]["pose"] = (2.0, 4.0, 0.0)
+    spec = gm.load_scenario(data)
+    assert spec.tolerance == 0.2 and spec.robots[0].pose == (1.0, 2.0, 0.0)
+    assert gm.simulate(data).summary["tolerance"] == 0.2
+    # Errors name the field, as a file's do.
+    data["convergence"] = {"tolrance": 0.1}
+    typo = "<mapping>: convergence.tolrance: unknown key (did you mean 'tolerance'?)"
+    with pytest.raises(ScenarioError, match=f"^{re.escape(typo)}$"):
+        gm.load_scenario(data)
+    data["convergence"] = {"tolerance": object()}
+    odd = "<mapping>: convergence.tolerance: expected a mapping, a list, a number, a string, "
+    with pytest.raises(ScenarioError, match=f"^{re.escape(odd)}.* got object$"):
+        gm.load_scenario(data)
+    with pytest.raises(ScenarioError, match="path or a mapping, got int"):
+        gm.load_scenario(42)  # type: ignore[arg-type]
 
 
 def test_simulate_reports_what_sim_json_prints(capsys: pytest.CaptureFixture[str]) -> None:

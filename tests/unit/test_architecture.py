@@ -115,12 +115,42 @@ def test_laws_do_not_import_each_other() -> None:
 
 
 def test_every_error_raised_on_purpose_is_a_gcf_mesh_error() -> None:
-    from gcf_mesh.errors import GcfMeshError
-    from gcf_mesh.membership import MembershipError
-    from gcf_mesh.nodes.join import JoinError
+    """Every public exception class the package defines derives from ``GcfMeshError``
+    (checked on the source: a class whose bases name an exception), so ``except
+    GcfMeshError`` catches what gcf-mesh raises on purpose. Private ones (``_TooDeep``) are
+    control flow inside one module and never escape it."""
+    import builtins
 
-    assert issubclass(MembershipError, GcfMeshError) and issubclass(MembershipError, ValueError)
-    assert issubclass(JoinError, GcfMeshError) and issubclass(JoinError, RuntimeError)
+    from gcf_mesh.errors import GcfMeshError
+
+    builtin_errors = {
+        name for name, value in vars(builtins).items()
+        if isinstance(value, type) and issubclass(value, BaseException)
+    }  # fmt: skip
+    errors: dict[str, tuple[Path, list[str]]] = {}
+    for path in PACKAGE.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef) and not node.name.startswith("_"):
+                bases = [ast.unparse(b).rsplit(".", 1)[-1] for b in node.bases]
+                errors[node.name] = (path, bases)
+
+    def is_ours(name: str, seen: frozenset[str] = frozenset()) -> bool:
+        if name == "GcfMeshError":
+            return True
+        _, bases = errors.get(name, (None, []))
+        return any(b not in seen and is_ours(b, seen | {name}) for b in bases)
+
+    def is_exception(name: str) -> bool:
+        _, bases = errors.get(name, (None, []))
+        return name in builtin_errors or any(is_exception(b) for b in bases)
+
+    exceptions = {n: p for n, (p, _) in errors.items() if n != "GcfMeshError" and is_exception(n)}
+    assert {"ScenarioError", "StudyError", "ClusterError", "WireError"} <= exceptions.keys()
+    strays = {n: str(p.relative_to(PACKAGE)) for n, p in exceptions.items() if not is_ours(n)}
+    assert strays == {}
+    from gcf_mesh.sweep import ClusterError, StudyError
+
+    assert issubclass(ClusterError, StudyError) and issubclass(StudyError, GcfMeshError)
 
 
 def test_exit_codes_are_defined_in_one_place() -> None:

@@ -335,3 +335,60 @@ def test_a_study_of_processes_counts_the_meshes_its_workers_run_at_once(
     code, stdout, err = cli(capsys, *args, "--workers", "2", "--out", str(out))
     refused(code, stdout, err, f"{n} robot processes", "2 runs at once", "fewer --workers")
     assert not (out / "runs.csv").exists()
+
+
+# --- Endpoints: one check for every --connect and --listen ---------------------------------
+
+
+@pytest.fixture
+def sessions(monkeypatch: pytest.MonkeyPatch, started: list[dict[str, Any]]) -> list[str]:
+    """Replaces what robot, formation and view open (and, through ``started``, what up and
+    router start): records which would have been opened."""
+    import gcf_mesh.nodes.formation_client
+    import gcf_mesh.nodes.join
+    import gcf_mesh.nodes.viewer
+
+    opened: list[str] = []
+    for module, name in (
+        (gcf_mesh.nodes.join, "join_session"),
+        (gcf_mesh.nodes.formation_client, "request_formation"),
+        (gcf_mesh.nodes.viewer, "view_session"),
+    ):
+        monkeypatch.setattr(module, name, lambda *a, n=name, **k: opened.append(n) or 0)
+    return opened
+
+
+@pytest.mark.parametrize("endpoint", ["127.0.0.1:7999", "tcp/127.0.0.1", "tcp/127.0.0.1:99999"])
+@pytest.mark.parametrize(
+    ("option", "args"),
+    [
+        ("--connect", ["robot", "--timeout", "1"]),
+        ("--connect", ["view", "r1", "--timeout", "1"]),
+        ("--connect", ["formation", "r1", "--group", "a", "--shape", "line", "--timeout", "1"]),
+        ("--connect", ["router", "--listen", "tcp/127.0.0.1:0"]),
+        ("--listen", ["router"]),
+        ("--listen", ["up", str(FIG8), "--headless"]),
+    ],
+    ids=["robot", "view", "formation", "router --connect", "router --listen", "up --listen"],
+)
+def test_every_connect_and_listen_takes_only_protocol_host_port(
+    capsys: pytest.CaptureFixture[str],
+    started: list[dict[str, Any]],
+    sessions: list[str],
+    option: str,
+    args: list[str],
+    endpoint: str,
+) -> None:
+    """Issue 24: ``robot --connect 127.0.0.1:7999`` (no ``tcp/``) was "no router answered",
+    exit 3, with a Rust source path; it is bad input, refused before anything opens."""
+    refused(*cli(capsys, *args, option, endpoint), option, "expected tcp/HOST:PORT", endpoint)
+    assert not started and not sessions
+
+
+def test_robot_without_a_protocol_is_bad_input_not_an_absent_router() -> None:
+    proc = run("robot", "--connect", "127.0.0.1:7999", "--timeout", "1")
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr == (
+        "gcf-mesh: error: --connect: expected tcp/HOST:PORT (or tls/, udp/, quic/; a port up "
+        "to 65535) such as tcp/127.0.0.1:7447, got '127.0.0.1:7999'\n"
+    )

@@ -30,6 +30,7 @@ from gcf_mesh.membership import (
     plan_leave,
 )
 from gcf_mesh.messages import RobotState, Roster, WireError, decode, encode
+from gcf_mesh.nodes import members as members_mod
 from gcf_mesh.nodes.runtime import StopFlag
 from gcf_mesh.nodes.supervisor import Supervisor, _Liveliness
 from gcf_mesh.scenario import ClockSpec, Scenario, switch_formation
@@ -324,7 +325,11 @@ def test_the_supervisor_elects_relays_the_path_state_and_says_so() -> None:
     seen = time.time()
     sup._handle(keys.alive_robot(RUN, 1), _Liveliness(False), seen)
     kinds = [e["event"] for e in lines if e.get("type") == "event"]
-    assert kinds[-4:] == ["robot_lost", "leader_lost", "leader_elected", "robot_left"]
+    assert kinds[-2:] == ["robot_lost", "leader_lost"]  # said at once, planned after the window
+    assert sup.members.version == 0
+    _window_passes(sup)
+    kinds = [e["event"] for e in lines if e.get("type") == "event"]
+    assert kinds[-5:] == ["robot_lost", "leader_lost", "replanned", "leader_elected", "robot_left"]
     elected = next(e for e in lines if e.get("event") == "leader_elected")
     assert elected["robot"] == 2 and elected["lost"] == 1 and elected["path_index"] == 3
     assert elected["decided_s"] < 1.0
@@ -347,13 +352,89 @@ def test_the_supervisor_elects_relays_the_path_state_and_says_so() -> None:
     assert sup.members.path_index == 4
 
 
+def _window_passes(sup: Supervisor) -> None:
+    """The losses' window has passed (LOSS_WINDOW_MAX, the longest); the loop runs."""
+    sup.members.losses_since -= members_mod.LOSS_WINDOW_MAX
+    sup.members.tick(sup.alive)
+
+
 def test_a_successor_lost_before_it_leads_is_replaced_in_turn() -> None:
     sup, lines, rosters = _supervisor()
     sup._handle(keys.alive_robot(RUN, 1), _Liveliness(False), time.time())
+    _window_passes(sup)
     sup._handle(keys.alive_robot(RUN, 2), _Liveliness(False), time.time())
+    _window_passes(sup)
     elected = [e["robot"] for e in lines if e.get("event") == "leader_elected"]
     assert elected == [2, 4]
     assert decode(rosters[-1], Roster).members["path_leader"] == 4
+
+
+@pytest.mark.parametrize("order", [(1, 2), (2, 1)])
+def test_two_leaders_lost_together_are_one_change_and_the_dead_are_not_elected(
+    order: tuple[int, int],
+) -> None:
+    """Issue 27, item 2: the path leader 1 and group leader 2 lost at once (in either
+    order): before, 2 (already dead) was elected and replaced 2 ms later, or b re-planned
+    then the path leader's loss re-planned again. One plan now, whatever the order: 3 (the
+    group leader left nearest 1, out-degree over b's new leader 6) leads, b is led by 6."""
+    sup, lines, rosters = _supervisor()
+    for rid in order:
+        sup._handle(keys.alive_robot(RUN, rid), _Liveliness(False), time.time())
+    _window_passes(sup)
+    kinds = [e["event"] for e in lines if e.get("type") == "event"]
+    assert kinds.count("replanned") == 1 and kinds.count("leader_elected") == 1
+    (replanned,) = [e for e in lines if e.get("event") == "replanned"]
+    assert replanned["lost"] == [2, 1] and replanned["elected"] == 3
+    assert sup.members.version == 1
+    current = sup.members.current
+    assert isinstance(current, Scenario)
+    assert current.path_leader == 3 and current.group_of(6).leader == 6
+    assert {1, 2}.isdisjoint(current.ids)
+    left = [e for e in lines if e.get("event") == "robot_left"]
+    assert sorted(e["robot"] for e in left) == [1, 2]
+    assert {e["tick"] for e in left} == {replanned["tick"]}
+    assert decode(rosters[-1], Roster).members["path_leader"] == 3
+    (f,) = sup.members.failovers.report(sup.start_wall)
+    assert (f["lost"], f["elected"]) == (1, 3)
+
+
+def test_the_window_stays_open_while_another_member_went_quiet_with_the_loss() -> None:
+    # On a loaded machine 3's token loss came 0.66 s after 1's, both SIGKILLed at once; 3
+    # had gone quiet with 1. The window waits for it (up to LOSS_WINDOW_MAX), not longer.
+    sup, lines, _ = _supervisor()
+    sup._handle(keys.alive_robot(RUN, 1), _Liveliness(False), time.time())
+    seen = sup.members.losses_since = time.time() - members_mod.LOSS_WINDOW  # it is over
+    sup.heard = {rid: time.time() for rid in sup.ids}
+    sup.heard[3] = seen - 0.1  # its last state, just before 1's loss was seen; none since
+    sup.members.tick(sup.alive)
+    assert sup.members.version == 0, "held open: 3 went quiet with 1"
+    sup._handle(keys.alive_robot(RUN, 3), _Liveliness(False), time.time())
+    sup.members.tick(sup.alive)  # its loss came: nothing holds the window any more
+    assert sup.members.version == 1
+    (replanned,) = [e for e in lines if e.get("event") == "replanned"]
+    assert sorted(replanned["lost"]) == [1, 3] and replanned["elected"] == 2
+    # Never beyond LOSS_WINDOW_MAX: a member quiet for good does not hold a loss for ever.
+    sup.heard[6] = time.time() - 0.1
+    sup._handle(keys.alive_robot(RUN, 5), _Liveliness(False), time.time())
+    sup.members.tick(sup.alive)
+    assert sup.members.version == 1
+    sup.members.losses_since -= members_mod.LOSS_WINDOW_MAX
+    sup.members.tick(sup.alive)
+    assert sup.members.version == 2
+
+
+def test_losses_apart_are_planned_apart_and_a_loss_seen_is_never_elected() -> None:
+    # Beyond the window each loss is its own change; within it, none of those lost leads.
+    sup, lines, _ = _supervisor()
+    sup._handle(keys.alive_robot(RUN, 5), _Liveliness(False), time.time())
+    _window_passes(sup)
+    assert sup.members.version == 1
+    for rid in (1, 2, 3):
+        sup._handle(keys.alive_robot(RUN, rid), _Liveliness(False), time.time())
+    _window_passes(sup)
+    assert sup.members.version == 2
+    (elected,) = [e["robot"] for e in lines if e.get("event") == "leader_elected"]
+    assert elected not in (1, 2, 3, 5)
 
 
 def test_a_malformed_path_index_is_counted_not_a_crash() -> None:

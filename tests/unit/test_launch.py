@@ -85,6 +85,39 @@ def test_no_summary_leaves_the_file_alone(tmp_path: Path) -> None:
     assert not mesh.summary_path.exists()
 
 
+def test_a_run_interrupted_before_its_start_gets_a_stand_in_summary(tmp_path: Path) -> None:
+    """The supervisor was killed before it wrote anything (still importing when the grace
+    ran out): the launcher writes the summary and a finished recording in its place."""
+    from gcf_mesh.recording.reader import read_recording
+
+    mesh = Mesh(
+        load_scenario(CONFIGS / "fig08_triangle_column.yaml"),
+        "t",
+        tmp_path / "t",
+        recording=tmp_path / "t.mcap",
+    )
+    mesh.run_dir.mkdir()
+    mesh.stand_in_summary()
+    summary = mesh.complete_summary()
+    assert summary is not None and summary["stopped_by"] == "interrupt"
+    assert summary["start_wall"] is None and summary["ticks"] == 0
+    assert json.loads(mesh.summary_path.read_text())["stopped_by"] == "interrupt"
+    recording = read_recording(tmp_path / "t.mcap")
+    assert not recording.torn
+    assert recording.messages["/gcf/summary"][-1]["summary"]["stopped_by"] == "interrupt"
+
+
+def test_a_run_that_started_gets_no_stand_in(tmp_path: Path) -> None:
+    """Once started, the recording is the supervisor's alone: torn, ``recover`` mends it,
+    and an empty one must not replace it."""
+    scenario = load_scenario(CONFIGS / "fig08_triangle_column.yaml")
+    mesh = Mesh(scenario, "t", tmp_path, recording=tmp_path / "t.mcap")
+    mesh.read_lines(io.BytesIO(b'{"type": "event", "event": "started", "start_wall": 1.0}\n'))
+    mesh.stand_in_summary()
+    assert mesh.complete_summary() is None
+    assert not mesh.recording.exists()
+
+
 class _Proc:
     def __init__(self, pid: int) -> None:
         self.pid = pid

@@ -13,7 +13,7 @@ import pytest
 
 from gcf_mesh.laws import load_scenario
 from gcf_mesh.messages import PlantPose
-from gcf_mesh.recording.live import Address, LiveView, parse_address, port_problem
+from gcf_mesh.recording.live import STOP_WAIT, Address, LiveView, parse_address, port_problem
 from gcf_mesh.recording.recorder import Recorder
 from gcf_mesh.recording.schemas import schema_bytes
 from tests.foxglove_client import FoxgloveClient
@@ -102,7 +102,12 @@ def test_a_recorder_without_a_file_serves_every_message_to_a_client(tmp_path: Pa
     finally:
         rec.close()
     assert list(tmp_path.iterdir()) == []  # no file anywhere near
-    assert port_problem(live.address) is None  # closing the recorder closed the server
+    # Closing the recorder closed the server: close() waits STOP_WAIT for the SDK's stop,
+    # which finishes on its own thread after that on a loaded machine.
+    deadline = time.time() + 10 * STOP_WAIT
+    while port_problem(live.address) is not None and time.time() < deadline:
+        time.sleep(0.05)
+    assert port_problem(live.address) is None
     rec.pose(_pose(99), 1.8e9)  # after close: nothing, no error
     assert live.stats()["logged"] == 52
 

@@ -13,6 +13,7 @@ import pytest
 from gcf_mesh.messages import (
     MESSAGE_TYPES,
     SCHEMA_VERSION,
+    BodyPose,
     Control,
     FormationAnswer,
     FormationRequest,
@@ -160,6 +161,7 @@ def test_message_types_table() -> None:
         "state": RobotState,
         "cmd": VelocityCommand,
         "pose": PlantPose,
+        "body": BodyPose,
         "control": Control,
         "progress": Progress,
         "links": LinkReport,

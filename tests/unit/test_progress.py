@@ -181,7 +181,8 @@ def test_analyze_on_a_terminal_draws_the_bytes_and_prints_the_same(
     # The report, the plots and the JSON are those of a run without any bar.
     with pytest.MonkeyPatch.context() as m:
         m.setattr(progress, "_console", lambda: None)
-        assert cli(capsys, "analyze", str(recording), "--plot", str(tmp_path / "b"))[1] == out
+        plain = cli(capsys, "analyze", str(recording), "--plot", str(tmp_path / "b"))[1]
+        assert plain.replace(str(tmp_path / "b"), str(tmp_path / "a")) == out  # plot: FILES
         assert cli(capsys, "analyze", str(recording), "--json")[1] == as_json
     assert sorted(p.name for p in (tmp_path / "a").iterdir()) == sorted(
         p.name for p in (tmp_path / "b").iterdir()

@@ -285,3 +285,36 @@ def test_chunk_indexes_are_packed_and_the_file_keeps_every_index(
         assert sum(1 for _ in make_reader(f).iter_messages()) == sum(
             packed.statistics.channel_message_counts.values()
         )
+
+
+def test_analyze_takes_a_run_folder_for_its_recording(tmp_path: Path) -> None:
+    """Issue 24: ``analyze runs/RUN/`` (the folder up makes beside ``RUN.mcap``) was a
+    traceback (IsADirectoryError), exit 1."""
+    import json
+
+    runs = tmp_path / "runs"
+    (runs / "r1" / "logs").mkdir(parents=True)  # as up leaves it: RUN/ beside RUN.mcap
+    record_sim(runs / "r1.mcap", 40)
+    # A run recorded elsewhere (--record): its summary.json names the file.
+    (runs / "r2").mkdir()
+    record_sim(tmp_path / "elsewhere.mcap", 30)
+    (runs / "r2" / "summary.json").write_text(
+        json.dumps({"recording": str(tmp_path / "elsewhere.mcap")})
+    )
+    for folder, recording, ticks in (
+        (f"{runs / 'r1'}/", runs / "r1.mcap", 40),
+        (str(runs / "r2"), tmp_path / "elsewhere.mcap", 30),
+    ):
+        proc = cli("analyze", folder, "--json")
+        assert proc.returncode == 0, proc.stderr
+        report = json.loads(proc.stdout)
+        assert report["file"] == str(recording) and report["ticks"] == ticks
+    # A folder without a recording: one line naming it and where the recording would be.
+    (runs / "r3").mkdir()
+    bad = cli("analyze", str(runs / "r3"))
+    assert bad.returncode == 2, bad.stderr
+    assert bad.stderr == (
+        f"gcf-mesh: error: {runs / 'r3'}: expected a recording (.mcap) or a run's folder, got "
+        f"a directory without one (no {runs / 'r3.mcap'} beside it, none named in its "
+        "summary.json)\n"
+    )

@@ -592,6 +592,21 @@ def test_reporter_keeps_a_bounded_number_of_retired_links() -> None:
     assert "robot/1->plant" not in report.links
 
 
+def test_only_the_last_report_is_final_and_it_goes_out_however_recent_the_last() -> None:
+    sent: list[bytes] = []
+
+    class Sink:
+        def put(self, payload: bytes) -> None:
+            sent.append(payload)
+
+    reporter = Reporter(Sink(), "robot-1", [], Counters(), period=3600.0)
+    reporter.tick()
+    reporter.tick()  # within the period: nothing
+    reporter.last()  # within the period too, but the supervisor waits for it
+    reports = [decode(p) for p in sent]
+    assert [r.final for r in reports] == [False, True]  # type: ignore[union-attr]
+
+
 def test_a_full_inbox_drops_the_oldest_counts_them_and_keeps_its_own_items() -> None:
     counters = Counters()
     inbox = Inbox(counters, limit=5)

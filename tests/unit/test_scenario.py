@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 import subprocess
 import sys
 from collections.abc import Callable
@@ -209,6 +210,65 @@ def test_file_not_found(tmp_path: Path) -> None:
     )
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"gcf-mesh: error: {missing}: file not found"
+
+
+def _rename(path: str, new: str) -> Callable[[dict[str, Any]], None]:
+    """Rename the key at ``path`` (dots; list indices as numbers) to ``new``, in place."""
+
+    def fn(data: dict[str, Any]) -> None:
+        *parents, last = path.split(".")
+        node: Any = data
+        for key in parents:
+            node = node[int(key)] if key.isdigit() else node[key]
+        node[new] = node.pop(last)
+
+    return fn
+
+
+@pytest.mark.parametrize(
+    ("path", "typo", "field", "meant"),
+    [
+        # Required keys: the misspelling used to be reported as the key that is missing.
+        ("convergence.tolerance", "tolrance", "convergence.tolrance", "tolerance"),
+        ("convergence", "convergance", "convergance", "convergence"),
+        ("time.duration", "duraton", "time.duraton", "duration"),
+        ("groups.0.formation.spacing", "spaceing", "groups[0].formation.spaceing", "spacing"),
+        # Optional ones: unknown, as before, and now with the name meant.
+        ("controller.gains.k_theta", "k_thetta", "controller.gains.k_thetta", "k_theta"),
+        ("name", "nmae", "nmae", "name"),
+    ],
+)
+def test_a_misspelt_key_is_named_with_the_nearest_valid_one(
+    path: str, typo: str, field: str, meant: str
+) -> None:
+    """Issue 24: ``tolrance:`` was reported as ``convergence.tolerance: is required``, never
+    naming the key that was wrong."""
+    text = mutate(_rename(path, typo))
+    expected = f"bad.yaml: {field}: unknown key (did you mean '{meant}'?)"
+    with pytest.raises(ScenarioError, match=f"^{re.escape(expected)}$"):
+        parse_scenario(text, "bad.yaml")
+
+
+def test_the_cli_names_a_misspelt_key(tmp_path: Path) -> None:
+    bad = tmp_path / "typo.yaml"
+    bad.write_text(mutate(_rename("convergence.tolerance", "tolrance")))
+    proc = subprocess.run(
+        [sys.executable, "-m", "gcf_mesh", "validate", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr == (
+        f"gcf-mesh: error: {bad}: convergence.tolrance: unknown key (did you mean 'tolerance'?)\n"
+    )
+
+
+def test_a_missing_key_without_a_likely_misspelling_is_still_missing() -> None:
+    # hold is a valid key not read yet, and nothing like tolerance.
+    text = mutate(_set("convergence", {"hold": 1.0}))
+    with pytest.raises(ScenarioError, match=r"^bad\.yaml: convergence\.tolerance: is required$"):
+        parse_scenario(text, "bad.yaml")
 
 
 GCF_FILES = sorted(p for p in CONFIGS.glob("*.yaml") if load_scenario(p).law != "pfc")

@@ -174,6 +174,46 @@ CASES: list[Case] = [
     Case("padded to over 1 MB", padded(1_100_000), "", "at most 1000000 bytes"),
     Case("duplicate key", DUPLICATE, "time.dt", "duplicate key"),
     Case("duplicate key in a list item", DUPLICATE_NESTED, "robots[1].id", "duplicate key"),
+    # --- YAML 1.1's readings, where scenario files are YAML 1.2 (issue 27, item 7) ---
+    Case(
+        "duration 1:00 (base 60)",
+        gcf().replace("duration: 5.0", "duration: 1:00"),
+        "time.duration",
+        "YAML 1.1 reads it in base 60 (60), YAML 1.2 as a string; write 60",
+    ),
+    Case(
+        "dt 0:00.05 (base 60)",
+        gcf().replace("dt: 0.05", "dt: 0:00.05"),
+        "time.dt",
+        "in base 60 (0.05)",
+    ),
+    Case(
+        "merge key",
+        gcf().replace("- id: 2\n", "- <<: {id: 2}\n  pose: [-1.0, 1.0, 0.0]\n", 1),
+        "robots[1].<<",
+        "got a merge key ('<<')",
+    ),
+    Case(
+        "merge key of an alias",
+        gcf()
+        .replace("time:\n", "time: &t\n")
+        .replace("convergence:\n", "again:\n  <<: *t\nconvergence:\n"),
+        "again.<<",
+        "YAML 1.2 has no merge keys",
+    ),
+    Case(
+        "seed 010 (octal)", gcf(seed="SEED").replace("SEED", "010"), "seed", "octal in YAML 1.1 (8)"
+    ),
+    Case("seed 1_000", gcf(seed="SEED").replace("SEED", "1_000"), "seed", "reads it as 1000"),
+    Case("seed 0b11", gcf(seed="SEED").replace("SEED", "0b11"), "seed", "in binary (3)"),
+    Case(
+        "loop yes",
+        gcf(leader={"path": {"type": "waypoints", "points": [[1, 0]], "loop": "LOOP"}}).replace(
+            "LOOP", "yes"
+        ),
+        "leader.path.loop",
+        "as the boolean true, YAML 1.2 as a string; write true",
+    ),
     Case("pose x 1e308", X_HUGE, "robots[1].pose[0]", "within +-1e+06"),
     Case("directory", _directory, "", "directory"),
     Case("missing file", _missing, "", "file not found"),

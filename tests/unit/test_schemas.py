@@ -45,7 +45,7 @@ OPTIONAL = {
     "gcf_mesh.Event": {"t", "robot_id"},
     "gcf_mesh.LinkStats": {"queued", "queue_dropped"},  # absent before receive capacities
     "gcf_mesh.Membership": {"group", "slot"},
-    "gcf_mesh.NodeStats": {"out_of_window", "overflow"},  # absent in older recordings
+    "gcf_mesh.NodeStats": {"out_of_window", "overflow", "final"},  # absent in older recordings
     "gcf_mesh.RobotState": {"path_index"},  # absent in recordings made before failover
 }
 

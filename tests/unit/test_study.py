@@ -315,7 +315,11 @@ def _interrupt_the_results() -> None:
     from distributed import Client
 
     with Client(  # type: ignore[no-untyped-call]
-        processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None
+        processes=False,
+        n_workers=1,
+        threads_per_worker=2,
+        dashboard_address="127.0.0.1:0",
+        scheduler_kwargs={"dashboard": False},
     ) as client:
         grouped = [t for t in _tasks([0, 1, 2]) if t.key.topology == "grouped"]
         results = study._results(client, grouped)
@@ -328,3 +332,27 @@ def _interrupt_the_results() -> None:
         _RELEASE.set()
     assert Path(interrupt.traceback[-1].path).name == "sweep.py"
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_a_cluster_that_cannot_be_reached_is_a_cluster_error_not_bad_input() -> None:
+    # In a process of its own: a failed connect leaves distributed's IO loop thread running.
+    import socket
+    import subprocess
+    import sys
+
+    with socket.socket() as s:  # a port of 127.0.0.1 that nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    code = f"""
+from gcf_mesh import sweep as study
+study.CONNECT_TIMEOUT = 1.0
+try:
+    with study.dask_client("tcp://127.0.0.1:{port}", 1):
+        pass
+except study.ClusterError as exc:
+    print(type(exc).__name__, isinstance(exc, study.StudyError), exc)
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.stdout.startswith(
+        f"ClusterError True --scheduler: cannot reach tcp://127.0.0.1:{port}"
+    ), proc.stdout + proc.stderr

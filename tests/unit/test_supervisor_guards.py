@@ -15,6 +15,7 @@ from gcf_mesh.laws import load_scenario
 from gcf_mesh.limits import MAX_TICK
 from gcf_mesh.membership import plan_join
 from gcf_mesh.messages import (
+    Control,
     JoinRequest,
     LinkReport,
     PlantPose,
@@ -137,15 +138,44 @@ def _ask(sup: Supervisor, nonce: str) -> None:
     sup._handle(keys.join(RUN, nonce), msg, time.time())
 
 
+def _show_up(sup: Supervisor, rid: int) -> None:
+    """Robot ``rid``'s token appears (a joiner shows up), and the supervisor's loop runs."""
+    sup._handle(keys.alive_robot(RUN, rid), _Liveliness(True), time.time())
+    sup.members.tick(sup.alive)
+
+
 def test_a_join_flood_is_rate_limited(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(members_mod, "JOIN_RATE", 0.0)  # the burst only, however slow this runs
     sup, _ = _supervisor()
     _started(sup)
     for n in range(100):
         _ask(sup, f"n{n}")
-    admitted = len(sup.members.current.ids) - len(sup.ids)
+    admitted = len(sup.members.pending)
     assert admitted == int(members_mod.JOIN_BURST)
     assert sup.members.joins_rate_limited == 100 - admitted
+
+
+def test_a_pending_admission_changes_nobody_until_its_token_comes() -> None:
+    """Issue 27: phantoms (admitted, never there) re-planned their group each, and the
+    formation never converged. An admission is pending until its token appears: the
+    roster answers the id but lists no member, and the meter sees no change."""
+    sup, lines = _supervisor()
+    _started(sup)
+    for n in range(3):
+        _ask(sup, f"phantom{n}")
+    sup.members.tick(sup.alive)
+    assert sorted(sup.members.pending) == [10, 11, 12]
+    assert sup.members.current.ids == sup.ids and sup.members.version == 0
+    assert sup.meter._changes == [] and sup.members.effective_tick == 0
+    assert [sup.members.replies[f"phantom{n}"] for n in range(3)] == [10, 11, 12]
+    kinds = [e.get("event") for e in lines if e.get("type") == "event"]
+    assert kinds.count("join_pending") == 3 and "robot_joined" not in kinds
+    # One of them shows up: it alone is planned in, one change.
+    _show_up(sup, 11)
+    assert sup.members.current.ids == (*sup.ids, 11) and sup.members.version == 1
+    assert sorted(sup.members.pending) == [10, 12] and list(sup.members.joins) == [11]
+    assert [e["robot"] for e in lines if e.get("event") == "robot_joined"] == [11]
+    assert "robot-11" in sup.nodes
 
 
 def test_the_membership_is_capped(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -154,9 +184,27 @@ def test_the_membership_is_capped(monkeypatch: pytest.MonkeyPatch) -> None:
     _started(sup)
     for n in range(5):
         _ask(sup, f"n{n}")
+        _show_up(sup, 10 + n)
     assert len(sup.members.current.ids) == 11
     refused = [e for e in lines if e.get("event") == "join_refused"]
     assert len(refused) == 3 and "the run is full: 11 robots" in refused[0]["reason"]
+
+
+def test_a_pending_admission_that_finds_the_run_full_is_refused_then() -> None:
+    # Planned in when it shows up, against the membership then: two admitted while one
+    # place was left; the second to show up is refused, and told why.
+    sup, lines = _supervisor(max_robots=10)
+    _started(sup)
+    _ask(sup, "first")
+    _ask(sup, "second")
+    assert sorted(sup.members.pending) == [10, 11]
+    _show_up(sup, 11)
+    _show_up(sup, 10)
+    assert sup.members.current.ids == (*sup.ids, 11)
+    assert "the run is full: 10 robots" in str(sup.members.replies["first"])
+    assert sup.members.pending == {}
+    refused = [e for e in lines if e.get("event") == "join_refused"]
+    assert [e.get("robot") for e in refused] == [10]
 
 
 def test_an_abandoned_admission_is_released_and_its_answer_withdrawn(
@@ -165,18 +213,25 @@ def test_an_abandoned_admission_is_released_and_its_answer_withdrawn(
     # Phantoms (admitted, never there) must not keep what they took; a robot that was only
     # slow and asks again is told its admission expired (its id is not given to another).
     monkeypatch.setattr(members_mod, "JOIN_TOKEN_TIMEOUT", 0.0)
-    monkeypatch.setattr(members_mod, "JOIN_LEAD", 0.0)
     sup, lines = _supervisor()
     _started(sup)
     for n in range(3):
         _ask(sup, f"ghost{n}")
         time.sleep(0.01)
         sup.members.tick(sup.alive)
-        assert sup.members.current.ids == sup.ids
-    joined = [e["robot"] for e in lines if e.get("event") == "robot_joined"]
-    assert joined == [10, 11, 12]
-    assert sup.members.joins == {}
+        assert sup.members.current.ids == sup.ids and sup.members.version == 0
+    pending = [e["robot"] for e in lines if e.get("event") == "join_pending"]
+    abandoned = [e["robot"] for e in lines if e.get("event") == "join_abandoned"]
+    assert pending == abandoned == [10, 11, 12]
+    assert not [e for e in lines if e.get("event") in ("robot_joined", "robot_left")]
+    assert sup.members.joins == {} and sup.members.pending == {}
+    assert sup.members.joins_abandoned == 3
     assert all("admission expired" in str(sup.members.replies[f"ghost{n}"]) for n in range(3))
+    # Its id is not given again; a token that comes late plans nothing in.
+    _ask(sup, "late")
+    assert sup.members.replies["late"] == 13
+    _show_up(sup, 10)
+    assert 10 not in sup.members.current.ids
 
 
 def test_a_robot_whose_states_stop_is_reported_silent_then_heard() -> None:
@@ -215,6 +270,8 @@ def test_a_lost_robot_is_not_reported_silent() -> None:
     sup, lines = _supervisor()
     _started(sup, ago=5.0)
     sup._handle(keys.alive_robot(RUN, 4), _Liveliness(False), time.time())
+    sup.members.losses_since -= members_mod.LOSS_WINDOW  # its window has passed
+    sup.members.tick(sup.alive)
     sup.heard = {rid: time.time() - 10.0 for rid in sup.ids}
     sup._check_silent()
     assert 4 not in [e["robot"] for e in lines if e.get("event") == "robot_silent"]
@@ -285,3 +342,75 @@ def test_a_newcomer_is_not_silent_before_its_first_state() -> None:
     sup.members.current = plan_join(sup.members.current, robot_id=42, group="a").scenario  # type: ignore[arg-type]
     sup._check_silent()
     assert not [e for e in lines if e.get("event") == "robot_silent"]
+
+
+def test_a_stop_it_did_not_send_ends_the_run_as_a_stop_request() -> None:
+    """Whoever sent it (on a mesh without --users anyone may), a stop on the run's control
+    key ends the run: the summary says a stop was requested, not that the plant was lost
+    (its token goes because it obeyed). The supervisor's own start and stop do not count."""
+    sup, lines = _supervisor(startup_timeout=30.0)
+    sup.t.put(keys.control(RUN), encode(Control(command="start", stamp=0.0, wall=1.0)))
+    assert sup.stop_requested is None
+    sup.t.put(keys.control(RUN), encode(Control(command="stop", stamp=0.0, wall=1.0)))
+    summary = sup.run_loop()  # before every node is live: the wait ends at once
+    assert summary["stopped_by"] == "stop_request"
+    assert [e["event"] for e in summary["events"]] == ["stop_requested"]
+    assert lines[-1] is summary
+
+
+def test_a_silent_robot_is_planned_around_after_its_ticks_and_back_when_heard() -> None:
+    """Issue 27, item 3: a robot silent for SILENT_LOST_TICKS ticks of the run's clock (its
+    token alive) is lost (cause: silent), planned around and listed as suspended; a state
+    from it plans it in again, as a joiner, where it stands."""
+    from gcf_mesh.membership import decode_suspended
+    from gcf_mesh.messages import Roster, decode
+    from gcf_mesh.nodes import supervisor as supervisor_mod
+
+    sup, lines = _supervisor()
+    rosters: list[bytes] = []
+    sup.t.subscribe(keys.roster(RUN), lambda key, payload: rosters.append(payload))
+    _started(sup, ago=10.0)
+    now = time.time()
+    for rid in sup.ids:
+        sup._handle(*_state(rid, 190), now)
+    per_tick = sup.s.dt / sup.s.clock.time_scale
+    ticks = supervisor_mod.SILENT_LOST_TICKS
+    sup.heard[5] = now - (ticks - 5) * per_tick  # silent, not yet for its ticks
+    sup._check_silent()
+    kinds = [(e.get("event"), e.get("robot")) for e in lines]
+    assert ("robot_silent", 5) in kinds and ("robot_lost", 5) not in kinds
+    sup.heard[5] = now - (ticks + 1) * per_tick
+    sup._check_silent()
+    (lost,) = [e for e in lines if e.get("event") == "robot_lost"]
+    assert lost["robot"] == 5 and lost["cause"] == "silent" and lost["silent_ticks"] >= ticks
+    sup.members.losses_since -= members_mod.LOSS_WINDOW
+    sup.members.tick(sup.alive)
+    assert 5 not in sup.members.current.ids and 5 in sup.members.suspended
+    assert decode_suspended(decode(rosters[-1], Roster).members) == {5}
+    # Its id is not free meanwhile: it comes back itself.
+    ask = JoinRequest(nonce="as5", wall=time.time(), started=time.time(), want={"id": 5})
+    sup._handle(keys.join(RUN, "as5"), ask, time.time())
+    assert sup.members.replies["as5"] == "robot id 5 is in use"
+    # It wakes: its state (on the transport's thread) makes it heard; planned in again.
+    key, msg = _state(5, 230)
+    sup.t.put(key, encode(msg))
+    sup._check_silent()
+    kinds = [(e.get("event"), e.get("robot")) for e in lines]
+    assert kinds[-2:] == [("robot_heard", 5), ("robot_joined", 5)], kinds
+    assert lines[-1]["rejoined"] is True and lines[-1]["group"] == "a"
+    assert 5 in sup.members.current.ids and sup.members.suspended == {}
+    assert "suspended" not in decode(rosters[-1], Roster).members
+    assert sup.lost == []
+
+
+def test_a_suspended_robot_whose_token_goes_is_forgotten() -> None:
+    sup, _ = _supervisor()
+    _started(sup, ago=10.0)
+    sup.heard[5] = time.time() - 10.0
+    sup._check_silent()
+    sup._check_silent()
+    sup.members.losses_since -= members_mod.LOSS_WINDOW
+    sup.members.tick(sup.alive)
+    assert 5 in sup.members.suspended
+    sup._handle(keys.alive_robot(RUN, 5), _Liveliness(False), time.time())
+    assert sup.members.suspended == {} and 5 not in sup.members.current.ids

@@ -324,6 +324,20 @@ def test_reform_time_is_convergence_within_the_window() -> None:
     assert reform_time(times, e, 0.1, 0, None) == convergence_time(times, e, 0.1)
 
 
+def test_a_switch_whose_own_tick_was_not_measured_re_forms_from_its_tick() -> None:
+    """The supervisor's live measure skips a tick whose last pose came too late, and the
+    replay of its recording (analyze) skips it too: when that is the switch's own tick, the
+    re-forming still counts from the switch (as live does), not from the next sample."""
+    from gcf_mesh.laws.slots import switch_report
+
+    dt = 0.05
+    ticks = [k for k in range(20) if k != 10]  # tick 10, the switch's, skipped
+    e_f = np.array([[0.5 if k < 14 else 0.01] for k in ticks])
+    switch = {"tick": 10, "group": "b", "formation": {}, "robots": [6], "source": "request"}
+    [report] = switch_report([switch], ticks, e_f, [6], 0.1, dt)
+    assert report["reform_time"] == pytest.approx(4 * dt)  # ticks 10 -> 14, as live counts
+
+
 def test_sim_of_the_shipped_config_forms_again_after_each_switch() -> None:
     s = load_scenario(SHIPPED)
     run = law_of(s).simulate(s)
@@ -384,6 +398,7 @@ def test_the_supervisor_puts_the_switch_in_the_roster_at_its_tick_and_a_join_kee
     # A join decided now is planned from the switched membership: the column stays.
     msg = JoinRequest(nonce="n1", wall=time.time(), started=time.time(), want={"group": "c"})
     sup.members.join(msg, time.time())
+    sup.members.tick({f"robot/{sup.members.replies['n1']}"})  # it shows up: planned in
     joined = _formation(sup.members.current)
     assert len(joined.ids) == 10
     rid = joined.ids[-1]

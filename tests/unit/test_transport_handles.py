@@ -71,8 +71,10 @@ def test_a_closed_zenoh_publisher_refuses_puts(zenoh_pair: ZenohTransport) -> No
 
 
 def _shm_maps() -> int:
+    """Shared-memory segments this process maps, but ROS 2's: rclpy, once a ROS unit test of
+    the same worker imported it, loads LTTng's tracer, which maps ``/dev/shm/lttng-ust-*``."""
     with open("/proc/self/maps") as f:
-        return sum("/dev/shm" in line for line in f)
+        return sum("/dev/shm" in line and "/dev/shm/lttng-ust" not in line for line in f)
 
 
 def test_zenoh_sessions_map_no_shared_memory_segment(zenoh_pair: ZenohTransport) -> None:
@@ -87,3 +89,20 @@ def test_zenoh_sessions_map_no_shared_memory_segment(zenoh_pair: ZenohTransport)
         time.sleep(0.05)
     assert got, "the session delivered nothing"
     assert _shm_maps() == 0
+
+
+def test_a_publisher_knows_when_a_subscriber_matches_its_key(zenoh_pair: ZenohTransport) -> None:
+    pub = zenoh_pair.publisher("match/a", command=True)
+    other = zenoh_pair.publisher("match/b")
+    assert not pub.matched() and not other.matched()  # nobody subscribes yet
+    sub = zenoh_pair.subscribe("match/*", lambda k, p: None)
+    deadline = time.time() + 10.0
+    while not (pub.matched() and other.matched()) and time.time() < deadline:
+        time.sleep(0.02)
+    assert pub.matched() and other.matched()
+    sub.close()
+    while pub.matched() and time.time() < deadline:
+        time.sleep(0.02)
+    assert not pub.matched()  # the subscriber went
+    pub.close()
+    assert not pub.matched()  # closed: matches nothing

@@ -4,16 +4,23 @@ and it tells a run that ended from one that is gone."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import msgpack
 
 from gcf_mesh import keys
-from gcf_mesh.laws import load_scenario
+from gcf_mesh.laws import load_scenario, parse_scenario
 from gcf_mesh.membership import encode_members, plan_join, plan_leave
 from gcf_mesh.messages import Control, LinkReport, PlantPose, Roster, encode
 from gcf_mesh.nodes.runtime import ROSTER_FORGET
-from gcf_mesh.nodes.viewer import RUN_SILENCE, TOKEN_SILENCE, FirstRoster, Viewer
+from gcf_mesh.nodes.viewer import (
+    LOCKSTEP_SILENCE,
+    RUN_SILENCE,
+    TOKEN_SILENCE,
+    FirstRoster,
+    Viewer,
+)
 from gcf_mesh.recording.recorder import Recorder
 from gcf_mesh.scenario import RunSpec, Scenario
 from gcf_mesh.transport import MemoryBus, MemoryTransport
@@ -155,6 +162,21 @@ def test_the_run_ends_with_its_stop_and_is_gone_without_one() -> None:
     assert v.over(START + RUN_SILENCE - 0.5) == (False, None)
     over, gone = v.over(START + RUN_SILENCE + 0.5)
     assert over and gone is not None and "token" not in gone, gone
+    # A lockstep run whose supervisor is alive may pause far longer (a busy machine): it
+    # is gone after LOCKSTEP_SILENCE, or TOKEN_SILENCE once its supervisor's token goes.
+    lockstep = parse_scenario(FIG12.read_text() + "\nclock: {mode: lockstep}\n", "lockstep")
+    assert isinstance(lockstep, Scenario) and lockstep.clock.mode == "lockstep"
+    v = _viewer(lockstep)
+    v.handle(sup, _token(True), START)
+    assert v.over(START + LOCKSTEP_SILENCE - 0.5) == (False, None)
+    over, gone = v.over(START + LOCKSTEP_SILENCE + 0.5)
+    assert over and gone is not None and "token" not in gone, gone
+    v = _viewer(lockstep)
+    v.handle(sup, _token(True), START)
+    assert v.over(START + 1.0) == (False, None)
+    v.handle(sup, _token(False), START + 10.0)
+    over, gone = v.over(START + 10.0)
+    assert over and gone is not None and "token went" in gone, gone  # long silent already
     # With the run's stop heard, the token going is the run's end ...
     v = _viewer(s)
     v.handle(sup, _token(True), START)
@@ -170,7 +192,6 @@ def test_the_run_ends_with_its_stop_and_is_gone_without_one() -> None:
 
 
 def test_a_viewer_starts_from_a_run_description_that_is_re_sent_not_from_a_burst() -> None:
-    import dataclasses
 
     s = _fig12()
     real = _roster(s, 0, 0)
@@ -185,6 +206,39 @@ def test_a_viewer_starts_from_a_run_description_that_is_re_sent_not_from_a_burst
     for n in range(3 * FirstRoster.KEPT):
         picker.offer(dataclasses.replace(fake, start_wall=START + n), START + 2.0)
     assert len(picker._first) <= FirstRoster.KEPT
+
+
+def test_a_viewer_does_not_start_from_a_run_of_more_than_max_robots() -> None:
+    """What a roster names the viewer holds, and anyone may publish one on a mesh without
+    --users: a run of more robots than --max-robots is not attached to, however re-sent,
+    and the viewer says how many it named (give that to view it)."""
+    s = _fig12()
+    real = _roster(s, 0, 0)
+    picker = FirstRoster(RUN, max_robots=len(s.ids) - 1)
+    assert picker.offer(real, START) is None
+    assert picker.offer(real, START + 5.0) is None
+    assert picker.too_many == len(s.ids)
+    exact = FirstRoster(RUN, max_robots=len(s.ids))
+    assert exact.offer(real, START) is None and exact.offer(real, START + 1.0) is real
+    assert exact.too_many == 0
+
+
+def test_a_later_roster_of_more_than_max_robots_is_not_followed() -> None:
+    """Once attached, a roster whose membership outgrows --max-robots is dropped and
+    counted (inadmissible), not followed: it would make the viewer hold every robot."""
+    s = _fig12()
+    v = Viewer(
+        MemoryTransport(MemoryBus()),
+        RUN,
+        _roster(s, 0, 0),
+        Recorder(None, s, RUN),
+        START,
+        max_robots=len(s.ids),
+    )
+    joined = plan_join(s)
+    _at(v, _roster(joined.scenario, 1, _tick(1.5, s)), 1.0)
+    v.follow(_tick(2.0, s))
+    assert v.members is not None and v.members.ids == s.ids and v.rejected == 1
 
 
 def test_poses_of_robots_that_are_not_members_get_no_channel() -> None:

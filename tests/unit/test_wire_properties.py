@@ -29,6 +29,7 @@ from gcf_mesh.messages import (
     MAX_WALL,
     MESSAGE_TYPES,
     SCHEMA_VERSION,
+    BodyPose,
     Control,
     FormationAnswer,
     FormationRequest,
@@ -122,6 +123,16 @@ MESSAGES: dict[type[Message], st.SearchStrategy[Any]] = {
     ),
     PlantPose: st.builds(
         PlantPose, robot_id=ids, seq=counts, tick=ticks, stamp=stamps, wall=walls, pose=poses
+    ),
+    BodyPose: st.builds(
+        BodyPose,
+        robot_id=ids,
+        seq=counts,
+        tick=ticks,
+        stamp=stamps,
+        wall=walls,
+        pose=poses,
+        inputs=st.tuples(_real(MAX_SPEED), _real(MAX_TURN_RATE)),
     ),
     Control: st.builds(
         Control, command=st.sampled_from(["start", "stop"]), stamp=stamps, wall=walls

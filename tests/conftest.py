@@ -1,0 +1,200 @@
+"""What every test owes the tests after it: the pytest process left as the test found it.
+
+An autouse check compares, before and after each test, the process-wide state a test can
+change by accident: the signal handlers, the environment, the working directory, the root
+logger (its handlers, its level, ``logging.disable``) and the Python threads still running.
+A test that leaves one of them changed fails, naming what it changed, and the check puts it
+back, so that one leak is reported once, by the test that made it, and not as a mystery
+failure in some test after it (as an ignored SIGINT once was).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+WATCHED_SIGNALS = (
+    signal.SIGINT,
+    signal.SIGTERM,
+    signal.SIGHUP,
+    signal.SIGQUIT,
+    signal.SIGCHLD,
+    signal.SIGPIPE,
+    signal.SIGUSR1,
+    signal.SIGUSR2,
+)
+"""SIGALRM is not watched: pytest-timeout sets and resets it around each test itself."""
+
+PYTEST_OWN_VARIABLES = frozenset({"PYTEST_CURRENT_TEST"})
+"""Set by pytest itself to the phase it is in."""
+
+THREAD_GRACE = 3.0
+"""s a thread the test started may take to end after the test (a reader thread sees its
+process's pipe close, a server thread its socket): longer, and it is a thread left behind."""
+
+
+LIBRARY_THREADS = ("Dask-Offload",)
+"""Name prefixes of threads a library keeps for the life of the process, started by the first
+test that needs them: distributed's offload executor (``distributed.utils``) is one."""
+
+
+def _own_handler(handler: logging.Handler) -> bool:
+    """A handler somebody other than pytest put on the root logger (pytest adds its own
+    capturing handlers around each phase of a test, new ones each time)."""
+    return not type(handler).__module__.startswith("_pytest")
+
+
+def _python_threads() -> set[threading.Thread]:
+    # Threads not started by Python (zenoh's, numba's) show as _DummyThread once they have
+    # run Python code, and never end from Python's point of view: they are not ours to judge.
+    return {
+        t
+        for t in threading.enumerate()
+        if t.is_alive()
+        and not isinstance(t, threading._DummyThread)
+        and not t.name.startswith(LIBRARY_THREADS)
+    }
+
+
+@dataclass(frozen=True)
+class ProcessState:
+    """The process-wide state a test must leave as it found it."""
+
+    handlers: dict[int, Any]
+    environ: dict[str, str]
+    cwd: str
+    root_handlers: tuple[logging.Handler, ...]
+    root_level: int
+    logging_disabled: int
+    threads: frozenset[threading.Thread]
+
+    @classmethod
+    def now(cls) -> ProcessState:
+        root = logging.getLogger()
+        return cls(
+            handlers={int(s): signal.getsignal(s) for s in WATCHED_SIGNALS},
+            environ={k: v for k, v in os.environ.items() if k not in PYTEST_OWN_VARIABLES},
+            cwd=os.getcwd(),
+            root_handlers=tuple(h for h in root.handlers if _own_handler(h)),
+            root_level=root.level,
+            logging_disabled=logging.root.manager.disable,
+            threads=frozenset(_python_threads()),
+        )
+
+    def changes_since(self, before: ProcessState) -> list[str]:
+        """What differs from ``before``, one line each (empty when nothing does)."""
+        found = [
+            f"the handler of {signal.Signals(s).name}: {before.handlers[s]!r} -> {h!r}"
+            for s, h in self.handlers.items()
+            if h != before.handlers[s]
+        ]
+        for name in sorted(set(before.environ) | set(self.environ)):
+            was, now = before.environ.get(name), self.environ.get(name)
+            if was != now:
+                found.append(f"the environment variable {name}: {was!r} -> {now!r}")
+        if self.cwd != before.cwd:
+            found.append(f"the working directory: {before.cwd} -> {self.cwd}")
+        if self.root_handlers != before.root_handlers:
+            found.append(
+                f"the root logger's handlers: {before.root_handlers} -> {self.root_handlers}"
+            )
+        if self.root_level != before.root_level:
+            found.append(f"the root logger's level: {before.root_level} -> {self.root_level}")
+        if self.logging_disabled != before.logging_disabled:
+            found.append(f"logging.disable: {before.logging_disabled} -> {self.logging_disabled}")
+        left = sorted(t.name for t in self.threads - before.threads)
+        if left:
+            found.append(f"threads still running: {', '.join(left)}")
+        return found
+
+    def restore(self) -> None:
+        """Put back what can be put back (a thread cannot be: it is only reported)."""
+        for s, handler in self.handlers.items():
+            if handler is not None:
+                signal.signal(s, handler)
+        for name in set(os.environ) - set(self.environ) - PYTEST_OWN_VARIABLES:
+            del os.environ[name]
+        os.environ.update(self.environ)
+        os.chdir(self.cwd)
+        root = logging.getLogger()
+        for h in [h for h in root.handlers if _own_handler(h)]:
+            root.removeHandler(h)
+        for h in self.root_handlers:
+            root.addHandler(h)
+        root.setLevel(self.root_level)
+        logging.disable(self.logging_disabled)
+
+
+def _settled(before: ProcessState) -> ProcessState:
+    """The state now, after giving the test's own threads :data:`THREAD_GRACE` to end."""
+    deadline = time.monotonic() + THREAD_GRACE
+    for t in _python_threads() - before.threads:
+        t.join(max(0.0, deadline - time.monotonic()))
+    return ProcessState.now()
+
+
+@pytest.fixture(autouse=True)
+def _leaves_the_process_as_it_found_it() -> Iterator[None]:
+    before = ProcessState.now()
+    yield
+    changes = _settled(before).changes_since(before)
+    if changes:
+        before.restore()
+        pytest.fail("the test left the process changed:\n  " + "\n  ".join(changes))
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Ready every law's compiled kernels once, before the tests (and, under pytest-xdist,
+    before its workers start): on a clean clone numba's cache is empty, and every worker and
+    every ``sim`` a test spawns would otherwise compile the same kernels at once (about 14 s
+    of CPU each). They share the one cache this fills (numba's, beside the sources)."""
+    if hasattr(config, "workerinput"):
+        return  # an xdist worker: the controller has done it
+    from gcf_mesh.laws import LAWS
+
+    for law in LAWS.values():
+        if law.prepare is not None:
+            law.prepare()
+
+
+ROS_DOMAINS = range(1, 102)
+"""ROS_DOMAIN_IDs a test may take: 0 is every ROS 2 user's default, 102-232 collide with
+ephemeral ports on Linux (the ROS 2 docs' rule)."""
+
+
+@pytest.fixture
+def ros_env() -> Iterator[dict[str, str]]:
+    """The environment for a ROS 2 process of this test: ``os.environ`` with discovery kept
+    on this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``: nothing leaves loopback) and a
+    ``ROS_DOMAIN_ID`` no other test on the machine holds while this one runs (an exclusive
+    lock on one file per domain, so parallel workers and parallel suites never hear each
+    other). Pass it as ``env=`` to the processes the test starts; ``os.environ`` is left alone."""
+    import fcntl
+
+    locks = Path(os.environ.get("TMPDIR", "/tmp"))
+    for domain in ROS_DOMAINS:
+        handle = open(locks / f"gcf-mesh-ros-domain-{domain}.lock", "a")  # noqa: SIM115
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.close()
+            continue
+        try:
+            yield {
+                **os.environ,
+                "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                "ROS_DOMAIN_ID": str(domain),
+            }
+        finally:
+            handle.close()  # the lock goes with it
+        return
+    pytest.fail(f"every ROS_DOMAIN_ID of {ROS_DOMAINS} is taken by another test")
