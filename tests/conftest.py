@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import os
+import resource
 import signal
 import threading
 import time
@@ -152,14 +153,53 @@ def _leaves_the_process_as_it_found_it() -> Iterator[None]:
         pytest.fail("the test left the process changed:\n  " + "\n  ".join(changes))
 
 
+UNIT_NICE = 10
+"""The niceness a test without the ``integration`` mark runs at (its thread, and every process
+it starts). Tests run side by side (pytest-xdist, more workers than cores), and a unit test
+has no deadline: at nice 0 beside a realtime mesh's robots (at the launcher's ROBOT_NICE, 10)
+it took about nine tenths of a core from them (CFS's weights for nice 0 and 10 are 1024 and
+110), and the robots missed their deadlines for the machine's sake. At 10 they are equals,
+and the mesh's plant, supervisor and router come first: the rule ``DEADLINE_FREE`` states
+for the integration tests' lockstep meshes (tests/integration/conftest.py)."""
+
+
+def _may_renice() -> bool:
+    """Whether this process may lower its niceness again after raising it (root, or
+    ``RLIMIT_NICE`` allowing 0): otherwise unit tests keep the niceness they were given."""
+    soft, _ = resource.getrlimit(resource.RLIMIT_NICE)
+    return os.geteuid() == 0 or soft == resource.RLIM_INFINITY or 20 - soft <= 0
+
+
+@pytest.fixture(autouse=True)
+def _a_test_without_a_deadline_yields(request: pytest.FixtureRequest) -> Iterator[None]:
+    if request.node.get_closest_marker("integration") is not None or not _may_renice():
+        yield
+        return
+    before = os.getpriority(os.PRIO_PROCESS, 0)
+    os.setpriority(os.PRIO_PROCESS, 0, max(before, UNIT_NICE))
+    try:
+        yield
+    finally:
+        os.setpriority(os.PRIO_PROCESS, 0, before)
+
+
 def pytest_configure(config: pytest.Config) -> None:
     """Ready every law's compiled kernels once, before the tests (and, under pytest-xdist,
     before its workers start): on a clean clone numba's cache is empty, and every worker and
     every ``sim`` a test spawns would otherwise compile the same kernels at once (about 14 s
-    of CPU each). They share the one cache this fills (numba's, beside the sources)."""
+    of CPU each). They share the one cache this fills (numba's, beside the sources). The
+    package's bytecode likewise."""
     if hasattr(config, "workerinput"):
         return  # an xdist worker: the controller has done it
+    import compileall
+
+    import gcf_mesh
     from gcf_mesh.laws import LAWS
+
+    # The package's bytecode, once: every node, CLI and sim a test starts imports the
+    # package, and where PYTHONDONTWRITEBYTECODE is set (as on CI's machine) none of them
+    # would cache it, each compiling the same modules again (about 0.1 s of CPU a process).
+    compileall.compile_dir(Path(gcf_mesh.__file__).parent, quiet=1)
 
     for law in LAWS.values():
         if law.prepare is not None:
@@ -198,3 +238,28 @@ def ros_env() -> Iterator[dict[str, str]]:
             handle.close()  # the lock goes with it
         return
     pytest.fail(f"every ROS_DOMAIN_ID of {ROS_DOMAINS} is taken by another test")
+
+
+CPU_LOG = "GCF_MESH_TEST_CPU"
+"""Set to a file's path, each test appends to it a line ``CPU_S WALL_S NODEID``: the CPU
+it cost (the test process's own, and that of every process it started and waited for,
+setup and teardown included) and its wall time. The suite is CPU-bound on this machine, so
+this, not ``--durations``, says where its time goes (docs/testing.md)."""
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Iterator[None]:
+    path = os.environ.get(CPU_LOG)
+    if not path:
+        yield
+        return
+
+    def cpu() -> float:
+        me, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+        return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+    cpu0, wall0 = cpu(), time.monotonic()
+    yield
+    line = f"{cpu() - cpu0:.2f} {time.monotonic() - wall0:.2f} {item.nodeid}\n"
+    with open(path, "a") as f:  # one short write per line: workers' lines never interleave
+        f.write(line)

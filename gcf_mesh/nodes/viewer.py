@@ -31,6 +31,9 @@ lockstep run whose supervisor's token is alive, or ``TOKEN_SILENCE`` once the su
 token went: the supervisor or the router died, or the way to them broke), or
 Ctrl-C. It never decides on a token alone: a token of the supervisor's name that goes
 while rosters keep coming (the supervisor's session lapsed and came back) ends nothing.
+A Ctrl-C or SIGTERM that comes once the supervisor's stop was heard (``up --ros2`` ends its
+bridge so if the bridge has not seen the token go within ``BRIDGE_GRACE``) finds the run
+ended: it says so, and exits 0.
 
 Exit codes: 0 the run ended, 3 no such run answered within ``--timeout`` (no roster, none
 of at most ``--max-robots`` robots, or no supervisor alive), the router refused
@@ -326,6 +329,8 @@ class Viewer:
                 status(self.status())
                 last_status = time.time()
             self.inbox.wait(0.05)
+        for key, msg, wall in self.inbox.drain():  # a stop already here is the run's end
+            self.handle(key, msg, wall)
         return None
 
     def over(self, now: float) -> tuple[bool, str | None]:
@@ -496,7 +501,8 @@ def watch_session(
             viewer = Viewer(transport, run, roster, outlet.sink, wall, max_robots, outlet.served)
             echo(outlet.greeting.format(robots=len(viewer.s.ids), mode=viewer.s.clock.mode))
             gone = viewer.run_until_done(stop, echo)
-            if stop.is_set():
+            interrupted = stop.is_set() and not viewer.stopped
+            if interrupted:
                 echo(viewer.status() + " (interrupted)")
             elif gone is not None:
                 echo(viewer.status())
@@ -505,7 +511,7 @@ def watch_session(
                 echo(viewer.status() + "; the run ended")
         finally:
             outlet.close()
-        if stop.is_set():
+        if interrupted:
             return EXIT_INTERRUPTED
         return EXIT_RUNTIME if gone is not None else EXIT_CONVERGED
     finally:

@@ -23,6 +23,7 @@ from gcf_mesh.nodes.supervisor import SILENT_LOST_TICKS
 from gcf_mesh.recording.reader import read_recording
 from gcf_mesh.transport.zenoh_transport import ZenohTransport
 from tests.integration.conftest import (
+    assert_ran_to_its_end,
     await_join,
     run_started,
     scenario_file,
@@ -135,9 +136,7 @@ def test_a_join_flood_is_rate_limited_and_leaves_nothing_behind(up: Any, tmp_pat
         return now if now[0] <= before[0] + 2 and now[1] <= before[1] + 2 else None
 
     after = wait_for(released, 30.0, "the robot's and the plant's threads to be released")
-    rc, summary, err = u.finish()
-    assert rc == 0, err
-    assert summary is not None and summary["converged"]
+    summary = assert_ran_to_its_end(*u.finish())
     assert summary["members"] == list(range(1, 10))
     kinds = [e["event"] for e in summary["events"]]
     pending = [e["robot"] for e in summary["events"] if e["event"] == "join_pending"]
@@ -148,46 +147,30 @@ def test_a_join_flood_is_rate_limited_and_leaves_nothing_behind(up: Any, tmp_pat
     assert after is not None
 
 
-def _first_convergence(summary: dict[str, Any]) -> float:
-    """The formation's first convergence time [s of the run] (its first ``converged``)."""
-    first = next(e for e in summary["events"] if e["event"] == "converged")
-    return float(first["convergence_time"])
-
-
-PHANTOM_SLACK_TICKS = 40
-"""ticks (2 s of fig12's run) the flooded run's first convergence may trail the same mesh's
-without the flood: the two run side by side, and on a loaded machine their deadlines are
-missed apart (alone, one such mesh converged 1.5 s later than ``sim``). Before issue 27 the
-flood delayed it by 24.6 s (13.35 to 37.95 s) or forever; the rule itself (no phantom is
-planned in) is checked exactly."""
-
-
 def test_a_flood_of_phantom_joins_costs_the_formation_nothing(
     up: Any, robots: Any, tmp_path: Path
 ) -> None:
     """Issue 27, item 1: a client (no credentials are needed without ``--users``) floods
-    join requests and never becomes a robot. Every admission stays pending (no token):
-    nobody is re-planned, the flooded mesh converges as fast as the same mesh without the
-    flood, started beside it, and a real robot that asks during the flood still joins."""
+    join requests and never becomes a robot. Every admission stays pending (no token), so
+    nobody is re-planned: the membership changes once, when a real robot that asks during
+    the flood joins. (Before issue 27 each phantom was planned in and the formation
+    re-formed around it: the first convergence came 24.6 s later or never.) The rule is
+    asserted, not a convergence time: two realtime meshes side by side on a busy machine
+    miss their deadlines apart (docs/testing.md)."""
     duration = 40.0  # s of the run: 20 s wall at time scale 2
-    runs = {
-        name: up(
-            scenario_file(
-                tmp_path,
-                "fig12_grouped.yaml",
-                name,
-                time={"duration": duration},
-                clock={"mode": "realtime", "time_scale": 2.0},
-            ),
-            run=name,
-        )
-        for name in ("quiet", "phantoms")
-    }
-    u = runs["phantoms"]
+    u = up(
+        scenario_file(
+            tmp_path,
+            "fig12_grouped.yaml",
+            "phantoms",
+            time={"duration": duration},
+            clock={"mode": "realtime", "time_scale": 2.0},
+        ),
+        run="phantoms",
+    )
     mesh = u.mesh()
     run, endpoint = mesh["run"], mesh["join_endpoints"][0]
     start = run_started(u)
-    run_started(runs["quiet"])
     flood = ZenohTransport.connect([endpoint])
     real: Any = None
     try:
@@ -207,11 +190,8 @@ def test_a_flood_of_phantom_joins_costs_the_formation_nothing(
     line, _ = await_join(real, "the real robot to join")
     assert line.startswith("joined run"), line
     rid = int(line.split("as robot ", 1)[1].split(",", 1)[0])
-    rc, summary, err = u.finish()
-    rc_quiet, quiet, err_quiet = runs["quiet"].finish()
-    assert summary is not None and quiet is not None, err + err_quiet
+    summary = assert_ran_to_its_end(*u.finish())
     story = json.dumps({"events": summary["events"], "robots": summary["robots"]}, default=str)
-    assert rc == 0 and rc_quiet == 0, err + story
     events = summary["events"]
     pending = [e["robot"] for e in events if e["event"] == "join_pending"]
     joined = [e for e in events if e["event"] == "robot_joined"]
@@ -225,11 +205,6 @@ def test_a_flood_of_phantom_joins_costs_the_formation_nothing(
     assert "robot_left" not in [e["event"] for e in events], story
     rec = read_recording(summary["recording"], topics={"/membership"})
     assert [(m["event"], m["robot_id"]) for m in rec.messages["/membership"]] == [("join", rid)]
-    # As fast as without the flood, and before the real robot's change took effect.
-    flooded, without = _first_convergence(summary), _first_convergence(quiet)
-    dt = 0.05
-    assert flooded <= without + PHANTOM_SLACK_TICKS * dt + 1e-9, (flooded, without, story)
-    assert flooded < joined[0]["tick"] * dt, story
 
 
 def test_an_authenticated_robot_cannot_stop_the_run_or_rewrite_the_roster(
@@ -286,11 +261,12 @@ def test_an_authenticated_robot_cannot_stop_the_run_or_rewrite_the_roster(
     finally:
         forger.close()
         listener.close()
-    rc, summary, err = u.finish()
-    assert summary is not None, err
-    assert rc == 0, json.dumps({"events": summary["events"], "robots": summary["robots"]})
-    assert summary["stopped_by"] == "duration"
-    assert 3 in summary["members"] and summary["converged"]
+    # Not stopped, and robot 3 never planned out (whether it converged is not the point).
+    summary = assert_ran_to_its_end(*u.finish())
+    assert 3 in summary["members"]
+    rec = read_recording(summary["recording"], topics={"/membership"})
+    changes = [(m["event"], m["robot_id"]) for m in rec.messages["/membership"]]
+    assert changes == [("join", 21)], "a forged roster changed the membership"
     by_key: dict[str, int] = {}
     for a in summary["denied"]["attempts"]:
         by_key[a["key"]] = by_key.get(a["key"], 0) + a["count"]

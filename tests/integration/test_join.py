@@ -17,7 +17,12 @@ from gcf_mesh.analysis.analyze import analyze_file
 from gcf_mesh.messages import JoinRequest, encode
 from gcf_mesh.recording.reader import read_recording
 from gcf_mesh.transport.zenoh_transport import ZenohTransport
-from tests.integration.conftest import assert_replays_live, await_join, scenario_file
+from tests.integration.conftest import (
+    assert_ran_to_its_end,
+    assert_replays_live,
+    await_join,
+    scenario_file,
+)
 
 pytestmark = pytest.mark.integration
 
@@ -126,8 +131,7 @@ def test_join_refusals_are_clear_and_a_silent_admission_is_undone(
             time.sleep(0.3)
     finally:
         ghost.close()
-    _rc, summary, _ = u.finish()
-    assert summary is not None
+    summary = assert_ran_to_its_end(*u.finish())  # converging is not the point here
     refused = [e for e in summary["events"] if e["event"] == "join_refused"]
     assert len(refused) == 4
     kinds = [(e["event"], e.get("robot")) for e in summary["events"]]
@@ -135,7 +139,7 @@ def test_join_refusals_are_clear_and_a_silent_admission_is_undone(
     assert ("join_pending", 10) in kinds and ("join_abandoned", 10) in kinds, kinds
     assert ("robot_joined", 10) not in kinds and ("robot_left", 10) not in kinds, kinds
     assert summary["joins_abandoned"] == 1 and summary["joins"] == {}
-    assert summary["members"] == list(range(1, 10)) and summary["converged"]
+    assert summary["members"] == list(range(1, 10))
 
 
 def test_up_does_not_offer_joins_it_would_refuse(robots: Any, tmp_path: Path) -> None:

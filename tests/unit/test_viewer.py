@@ -13,7 +13,7 @@ from gcf_mesh import keys
 from gcf_mesh.laws import load_scenario, parse_scenario
 from gcf_mesh.membership import encode_members, plan_join, plan_leave
 from gcf_mesh.messages import Control, LinkReport, PlantPose, Roster, encode
-from gcf_mesh.nodes.runtime import ROSTER_FORGET
+from gcf_mesh.nodes.runtime import ROSTER_FORGET, StopFlag
 from gcf_mesh.nodes.viewer import (
     LOCKSTEP_SILENCE,
     RUN_SILENCE,
@@ -189,6 +189,25 @@ def test_the_run_ends_with_its_stop_and_is_gone_without_one() -> None:
     v = _viewer(s)
     v.handle(keys.control(RUN), Control(command="stop", stamp=9.0, wall=START + 9.0), START + 9.0)
     assert v.over(START + RUN_SILENCE + 1.0) == (True, None)
+
+
+def test_a_signal_after_the_runs_stop_finds_the_run_ended() -> None:
+    """``up --ros2`` SIGTERMs its bridge if the bridge has not seen the supervisor's token go
+    within BRIDGE_GRACE: a stop already in its inbox then is the run's end, not an
+    interruption (the bridge said "(interrupted)" for a run that had ended, under load)."""
+    s = _fig12()
+    bus = MemoryBus()
+    v = Viewer(MemoryTransport(bus), RUN, _roster(s, 0, 0), Recorder(None, s, RUN), START)
+    MemoryTransport(bus).put(
+        keys.control(RUN), encode(Control(command="stop", stamp=9.0, wall=START + 9.0))
+    )
+    stop = StopFlag(install=False)
+    stop.set()
+    assert v.run_until_done(stop, lambda line: None) is None
+    assert v.stopped, "the stop waiting in the inbox was not read"
+    # Without a stop, a signal is an interruption.
+    quiet = Viewer(MemoryTransport(bus), RUN, _roster(s, 0, 0), Recorder(None, s, RUN), START)
+    assert quiet.run_until_done(stop, lambda line: None) is None and not quiet.stopped
 
 
 def test_a_viewer_starts_from_a_run_description_that_is_re_sent_not_from_a_burst() -> None:
