@@ -17,7 +17,7 @@ import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import pytest
 import yaml
@@ -53,6 +53,13 @@ class Up:
     proc: subprocess.Popen[str]
     runs_dir: Path
     run: str
+    slot: IO[str] | None = None  # the realtime slot it holds (RealtimeSlots), until it ends
+
+    def release(self) -> None:
+        """Give back its realtime slot (idempotent): its processes have ended."""
+        if self.slot is not None:
+            self.slot.close()  # the lock goes with it
+            self.slot = None
 
     @property
     def run_dir(self) -> Path:
@@ -70,7 +77,11 @@ class Up:
         raise AssertionError("mesh.json never appeared")
 
     def finish(self, timeout: float = 120.0) -> tuple[int, dict[str, Any] | None, str]:
-        out, err = self.proc.communicate(timeout=timeout)
+        try:
+            out, err = self.proc.communicate(timeout=timeout)
+        finally:
+            if self.proc.poll() is not None:
+                self.release()
         summary = None
         with contextlib.suppress(ValueError):
             summary = json.loads(out)
@@ -92,13 +103,47 @@ def is_lockstep(scenario: Path) -> bool:
     return bool(clock.get("mode") == "lockstep")
 
 
-def launch_up(runs: Path, scenario: Path, run_name: str, *args: str) -> Up:
+REALTIME_SLOTS = 2
+"""Realtime meshes that tests may run at once on this machine (all its suites together). A
+realtime mesh of nine robots at twice real time takes 0.4-0.7 of a core; three side by side
+(pytest-xdist's three workers, at the end of a run, when only integration tests are left)
+took the whole machine, the robots missed their deadlines and formations converged late or
+not at all (docs/testing.md). A test that would start a third waits for a slot."""
+
+
+def realtime_slot(timeout: float = 600.0) -> IO[str]:
+    """Wait for one of the machine's :data:`REALTIME_SLOTS` and hold it: an exclusive lock on
+    one file of ``$TMPDIR``, given back when the returned file is closed (or its process
+    ends: a killed test holds nothing)."""
+    import fcntl
+
+    locks = Path(os.environ.get("TMPDIR", "/tmp"))
+    deadline = time.monotonic() + timeout
+    while True:
+        for n in range(REALTIME_SLOTS):
+            handle = open(locks / f"gcf-mesh-realtime-slot-{n}.lock", "a")  # noqa: SIM115
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.close()
+                continue
+            return handle
+        if time.monotonic() > deadline:
+            raise AssertionError(f"no realtime slot free in {timeout:g} s")
+        time.sleep(0.2)
+
+
+def launch_up(runs: Path, scenario: Path, run_name: str, *args: str, slot_held: bool = False) -> Up:
     """``gcf-mesh up FILE --headless --json --runs-dir RUNS --run NAME ARGS`` in a session
     of its own (its process group holds everything it starts); a lockstep run yields the CPU
-    to realtime ones (:data:`DEADLINE_FREE`)."""
+    to realtime ones (:data:`DEADLINE_FREE`), and a realtime run waits for a slot
+    (:data:`REALTIME_SLOTS`), which it holds until it ends, unless its test holds one
+    already (``slot_held``: two tests that each waited for a second would wait for good)."""
+    lockstep = is_lockstep(scenario)
+    slot = None if lockstep or slot_held else realtime_slot()
     proc = subprocess.Popen(
         [
-            *(DEADLINE_FREE if is_lockstep(scenario) else ()),
+            *(DEADLINE_FREE if lockstep else ()),
             sys.executable,
             "-m",
             "gcf_mesh",
@@ -117,7 +162,7 @@ def launch_up(runs: Path, scenario: Path, run_name: str, *args: str) -> Up:
         text=True,
         start_new_session=True,
     )
-    return Up(proc, runs, run_name)
+    return Up(proc, runs, run_name, slot)
 
 
 @pytest.fixture
@@ -127,7 +172,9 @@ def up(tmp_path: Path) -> Iterator[Any]:
     started: list[Up] = []
 
     def start(scenario: Path, *args: str, run: str = "t") -> Up:
-        u = launch_up(tmp_path / "runs", scenario, f"{run}-{os.getpid()}-{len(started)}", *args)
+        held = any(u.slot is not None for u in started)
+        name = f"{run}-{os.getpid()}-{len(started)}"
+        u = launch_up(tmp_path / "runs", scenario, name, *args, slot_held=held)
         started.append(u)
         return u
 
@@ -143,6 +190,7 @@ def up(tmp_path: Path) -> Iterator[Any]:
         if group_alive(u.proc.pid):
             leftovers.append(u.proc.pid)
             os.killpg(u.proc.pid, signal.SIGKILL)
+        u.release()
     assert not leftovers, f"processes left behind in groups {leftovers}"
 
 

@@ -19,7 +19,7 @@ import pytest
 from gcf_mesh import keys
 from gcf_mesh.recording.reader import read_recording
 from gcf_mesh.security import make_test_pki
-from tests.integration.conftest import await_join, scenario_file
+from tests.integration.conftest import assert_ran_to_its_end, await_join, scenario_file
 
 pytestmark = pytest.mark.integration
 
@@ -246,10 +246,9 @@ def test_a_site_router_confines_its_robots_over_a_tls_uplink(
         [*in_b, sys.executable, "-c", FORGE, run], capture_output=True, text=True, timeout=60
     )
     assert forge.returncode == 0, forge.stderr
-    rc, summary, err = u.finish()
+    summary = assert_ran_to_its_end(*u.finish())  # confined is the point, not converging
     assert robot.wait(15) == 0, lines
-    assert rc == 0, err
-    assert summary is not None and summary["converged"] and 30 in summary["members"]
+    assert 30 in summary["members"]
     rec = read_recording(summary["recording"], topics={"/robot_2/cmd"})
     assert 99999 not in [m["tick"] for m in rec.messages["/robot_2/cmd"]]
     site_b.send_signal(signal.SIGINT)

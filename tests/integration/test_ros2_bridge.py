@@ -51,6 +51,13 @@ def _lines(proc: Any) -> list[str]:
     return lines
 
 
+def _last_own(lines: list[str]) -> str:
+    """The last line a gcf-mesh process wrote itself, not Zenoh's log (which logs errors it
+    recovers from, such as "Remote resource 2 not found" as a session closes)."""
+    own = [line for line in lines if "zenoh::" not in line]
+    return own[-1] if own else ""
+
+
 def _topics(ns: str) -> list[str]:
     specs = [f"{cv.robot_topic(ns, i, 'odom')}={cv.ODOMETRY}" for i in ROBOTS]
     specs += [f"{cv.robot_topic(ns, i, 'e_f')}={cv.FLOAT64}" for i in ROBOTS]
@@ -196,7 +203,7 @@ def test_ros2_sees_a_users_run_live_and_as_a_rosbag2_with_the_recordings_values(
         wait_for(lambda: quitter.poll() is not None, 20, "the quitter to end on Ctrl-C")
         assert quitter.returncode == 130, quitter_err
         time.sleep(0.2)  # its last lines
-        assert quitter_err[-1].endswith("(interrupted)"), quitter_err
+        assert _last_own(quitter_err).endswith("(interrupted)"), quitter_err
         up_out, up_err = u.communicate(timeout=240)
         assert u.returncode == 0, up_err
         summary = json.loads(up_out)
@@ -212,7 +219,8 @@ def test_ros2_sees_a_users_run_live_and_as_a_rosbag2_with_the_recordings_values(
         _, collector_err = collector.communicate(timeout=30)
     assert collector.returncode == 0, collector_err
     up_log = (tmp_path / "runs" / run / "logs" / "ros2.log").read_text().splitlines()
-    for last in (bridge_err[-1], up_log[-1]):  # each ended with the run, counting the forgeries
+    # Each ended with the run, counting the forgeries.
+    for last in (_last_own(bridge_err), _last_own(up_log)):
         assert last.endswith("the run ended"), (bridge_err, up_log)
         malformed = int(last.split(" dropped ", 1)[1].split(" malformed")[0])
         # Of 25 forged poses and 25 forged commands, what reached it, each counted once and

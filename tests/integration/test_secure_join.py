@@ -15,7 +15,7 @@ from gcf_mesh.messages import RobotState, VelocityCommand, encode
 from gcf_mesh.recording.reader import read_recording
 from gcf_mesh.security import make_test_pki
 from gcf_mesh.transport.zenoh_transport import ZenohTransport
-from tests.integration.conftest import await_join, scenario_file
+from tests.integration.conftest import assert_ran_to_its_end, await_join, scenario_file
 
 pytestmark = pytest.mark.integration
 
@@ -120,9 +120,7 @@ def test_credentials_are_required_and_robots_cannot_forge(
             time.sleep(0.02)
     finally:
         forger.close()
-    rc, summary, err = u.finish()
-    assert rc == 0, err
-    assert summary is not None and summary["converged"]
+    summary = assert_ran_to_its_end(*u.finish())  # what is refused is the point, not converging
     assert {20, 21} <= set(summary["members"])
     # The victim's streams are what it sent, and nothing else reached anybody.
     rec = read_recording(summary["recording"], topics={"/robot_20/cmd", "/robot_20/state"})

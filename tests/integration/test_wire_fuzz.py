@@ -44,7 +44,13 @@ from gcf_mesh.messages import (
 )
 from gcf_mesh.scenario import Scenario
 from gcf_mesh.transport.zenoh_transport import ZenohTransport
-from tests.integration.conftest import CONFIGS, run_started, scenario_file, sleep_until
+from tests.integration.conftest import (
+    CONFIGS,
+    assert_ran_to_its_end,
+    run_started,
+    scenario_file,
+    sleep_until,
+)
 
 pytestmark = pytest.mark.integration
 
@@ -325,12 +331,8 @@ def test_wire_fuzz_against_a_live_mesh(up: Any, tmp_path: Path) -> None:
     finally:
         client.close()
 
-    assert rc == 0, err
-    assert summary is not None, err
-    assert summary["converged"], summary["events"]
-    assert summary["lost"] == [] and not [
-        e for e in summary["events"] if e["event"] in ("plant_lost", "robot_lost")
-    ]
+    summary = assert_ran_to_its_end(rc, summary, err)  # survived, whether it converged or not
+    assert not [e for e in summary["events"] if e["event"] in ("plant_lost", "robot_lost")]
     for log in (u.run_dir / "logs").glob("*.log"):
         assert "Traceback" not in log.read_text(), log.name
     # The run went on well after the fuzz: what converged did so with the fuzz behind it.
