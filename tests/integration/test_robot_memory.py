@@ -12,7 +12,13 @@ from typing import Any
 import pytest
 
 from gcf_mesh.laws import load_scenario
-from tests.integration.conftest import await_join, run_started, scenario_file, wait_for
+from tests.integration.conftest import (
+    assert_ran_to_its_end,
+    await_join,
+    run_started,
+    scenario_file,
+    wait_for,
+)
 
 pytestmark = pytest.mark.integration
 
@@ -55,8 +61,6 @@ def test_gcf_robots_and_a_joiner_map_no_numpy(up: Any, robots: Any, tmp_path: Pa
         assert _heavy_mappings(pid) == [], f"{name} ({_peak_rss_mb(pid):.1f} MB peak RSS)"
     joiner.terminate()
     assert joiner.wait(10) == 130, err
-    rc, summary, stderr = u.finish()
-    assert rc == 0, stderr
-    assert summary is not None
+    summary = assert_ran_to_its_end(*u.finish())  # what the robots map is the point
     kinds = {e["event"] for e in summary["events"]}
     assert {"robot_joined", "robot_left"} <= kinds, kinds

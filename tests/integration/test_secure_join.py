@@ -189,7 +189,6 @@ def test_mutual_tls_join(up: Any, robots: Any, tmp_path: Path) -> None:
     )
     line, _ = await_join(ok, "the robot with a certificate to join")
     assert "as robot 20," in line, line
-    rc, summary, err = u.finish()
-    assert rc == 0, err
-    assert summary is not None and 20 in summary["members"]
+    summary = assert_ran_to_its_end(*u.finish())  # admitted by its certificate is the point
+    assert 20 in summary["members"]
     assert json.dumps(summary["joins"]["20"]["group"])

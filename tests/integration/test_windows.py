@@ -13,7 +13,13 @@ import pytest
 from gcf_mesh import keys
 from gcf_mesh.messages import LinkReport, decode
 from gcf_mesh.transport.zenoh_transport import ZenohTransport
-from tests.integration.conftest import await_join, run_started, scenario_file, sleep_until
+from tests.integration.conftest import (
+    assert_ran_to_its_end,
+    await_join,
+    run_started,
+    scenario_file,
+    sleep_until,
+)
 
 pytestmark = pytest.mark.integration
 
@@ -54,8 +60,7 @@ def test_realtime_traffic_is_never_out_of_window(up: Any, robots: Any, tmp_path:
         rc, summary, err = u.finish()
     finally:
         client.close()
-    assert rc == 0, err
-    assert summary is not None and summary["converged"], summary and summary["events"]
+    summary = assert_ran_to_its_end(rc, summary, err)  # the windows are the point
     (joined,) = summary["joins"]
     assert {"plant", "robot-1", f"robot-{joined}"} <= set(reports)
     counted = {n: (r.out_of_window, r.malformed) for n, r in reports.items()}
