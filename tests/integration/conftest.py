@@ -307,17 +307,19 @@ def sleep_until(wall: float) -> None:
     time.sleep(max(0.0, wall - time.time()))
 
 
-def assert_ran_to_its_end(rc: int, summary: dict[str, Any] | None, err: str) -> dict[str, Any]:
+def assert_ran_to_its_end(
+    rc: int, summary: dict[str, Any] | None, err: str, lost: list[int] | None = None
+) -> dict[str, Any]:
     """That a realtime run whose test is not about convergence ran to its end: stopped by
-    its ``duration``, exit 0 (converged) or 1 (did not: ``up``'s exit code). On a busy
-    machine realtime robots miss deadlines and a formation may not converge within the run;
-    that the law converges is asserted by the lockstep tests, where no deadline is missed.
-    Returns the summary."""
+    its ``duration``, the robots ``lost`` (default none) and no other, exit 0 (converged)
+    or 1 (did not: ``up``'s exit code). On a busy machine realtime robots miss deadlines and
+    a formation may not converge within the run; that the law converges is asserted by the
+    lockstep tests, where no deadline is missed. Returns the summary."""
     assert summary is not None, err
     story = json.dumps({"events": summary["events"], "robots": summary["robots"]}, default=str)
     assert rc in (0, 1), err + story
     assert summary["stopped_by"] == "duration", story
-    assert summary["lost"] == [], story
+    assert summary["lost"] == (lost or []), story
     assert (rc == 0) == bool(summary["converged"]), story
     return summary
 

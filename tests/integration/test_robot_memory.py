@@ -61,6 +61,8 @@ def test_gcf_robots_and_a_joiner_map_no_numpy(up: Any, robots: Any, tmp_path: Pa
         assert _heavy_mappings(pid) == [], f"{name} ({_peak_rss_mb(pid):.1f} MB peak RSS)"
     joiner.terminate()
     assert joiner.wait(10) == 130, err
-    summary = assert_ran_to_its_end(*u.finish())  # what the robots map is the point
+    # What the robots map is the point, not converging; the joiner's token went with it.
+    joined = int(line.split("as robot ", 1)[1].split(",", 1)[0])
+    summary = assert_ran_to_its_end(*u.finish(), lost=[joined])
     kinds = {e["event"] for e in summary["events"]}
     assert {"robot_joined", "robot_left"} <= kinds, kinds
