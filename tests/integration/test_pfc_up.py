@@ -46,13 +46,17 @@ def test_pfc_lockstep_with_ideal_network_matches_the_simulator(up: Any, tmp_path
 
 
 def test_pfc_converges_over_a_realistic_network(up: Any, tmp_path: Path) -> None:
+    """Over links that delay, jitter and drop, in lockstep: the links' emulation is the
+    same as in realtime, but no deadline is missed, so whether PFC converges is the law's
+    and the network's doing, not the machine's (in realtime beside the suite's other runs,
+    the ring law sometimes did not converge within the run: docs/testing.md)."""
     path = scenario_file(
         tmp_path,
         PFC,
         "pfc-lossy",
         network={"default": {"latency": 0.02, "jitter": 0.005, "loss": 0.05}},
         convergence={"hold": 1.0},
-        clock={"mode": "realtime", "time_scale": 2.0},
+        clock={"mode": "lockstep"},
     )
     rc, summary, err = up(path, run="pfclossy").finish()
     assert rc == 0, err
@@ -61,7 +65,6 @@ def test_pfc_converges_over_a_realistic_network(up: Any, tmp_path: Path) -> None
     dropped = sum(int(v["dropped"]) for v in summary["links"].values())
     # The links really dropped messages: 5 % of them, within 4.5 binomial deviations.
     assert abs(dropped / sent - 0.05) <= 4.5 * (0.05 * 0.95 / sent) ** 0.5
-    # How much slower than `sim` it is depends on the machine's load here (the ring law
-    # feeds back its neighbours' rates, which latency makes stale); the seeded, load-free
-    # figure is tools/reproduce_paper.py's lockstep column, in the README.
+    # Slower than over the ideal network (the ring law feeds back its neighbours' rates,
+    # which latency makes stale), and seeded: tools/reproduce_paper.py's lockstep column.
     assert summary["stopped_by"] == "hold", "converged and stayed for the hold, inside 60 s"
