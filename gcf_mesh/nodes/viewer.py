@@ -31,9 +31,9 @@ lockstep run whose supervisor's token is alive, or ``TOKEN_SILENCE`` once the su
 token went: the supervisor or the router died, or the way to them broke), or
 Ctrl-C. It never decides on a token alone: a token of the supervisor's name that goes
 while rosters keep coming (the supervisor's session lapsed and came back) ends nothing.
-A Ctrl-C or SIGTERM that comes once the supervisor's stop was heard (``up --ros2`` ends its
-bridge so if the bridge has not seen the token go within ``BRIDGE_GRACE``) finds the run
-ended: it says so, and exits 0.
+A Ctrl-C or SIGTERM that comes once the supervisor's stop was heard finds the run ended: it
+says so, and exits 0 (``up --ros2`` sends its bridge SIGTERM if the bridge has not seen the
+supervisor's token go within ``BRIDGE_GRACE`` of the supervisor's exit).
 
 Exit codes: 0 the run ended, 3 no such run answered within ``--timeout`` (no roster, none
 of at most ``--max-robots`` robots, or no supervisor alive), the router refused

@@ -53,7 +53,7 @@ class Up:
     proc: subprocess.Popen[str]
     runs_dir: Path
     run: str
-    slot: IO[str] | None = None  # the realtime slot it holds (RealtimeSlots), until it ends
+    slot: IO[str] | None = None  # the realtime slot it holds (realtime_slot), until it ends
 
     def release(self) -> None:
         """Give back its realtime slot (idempotent): its processes have ended."""
