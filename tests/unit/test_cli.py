@@ -1,5 +1,6 @@
-"""The command line as users call it: real subprocesses, real exit codes and outputs; and, in
-process, the checks `up` and `router` make before they start anything."""
+"""The command line as users call it: real subprocesses, real exit codes and outputs (``sim``
+in process, as the fast tier runs it: ``tests/cli_in_process.py``); and, in process, the
+checks `up` and `router` make before they start anything."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from gcf_mesh import launch
 from gcf_mesh.cli import app, listen_problem
 from gcf_mesh.generate import generated_scenario, generated_yaml
 from gcf_mesh.laws import load_scenario
+from tests.cli_in_process import gcf_mesh
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 FIG8 = CONFIGS / "fig08_triangle_column.yaml"
@@ -48,7 +50,7 @@ def test_topology_prints_eq16_matrices() -> None:
 
 def test_sim_json_and_plot(tmp_path: Path) -> None:
     png = tmp_path / "fig8.png"
-    proc = run("sim", str(FIG8), "--json", "--plot", str(png))
+    proc = gcf_mesh("sim", str(FIG8), "--json", "--plot", str(png))
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary["converged"] is True
@@ -62,26 +64,26 @@ def test_sim_json_and_plot(tmp_path: Path) -> None:
 def test_sim_exit_1_when_not_converged(tmp_path: Path) -> None:
     short = tmp_path / "short.yaml"
     short.write_text(FIG8.read_text().replace("duration: 30.0", "duration: 2.0"))
-    proc = run("sim", str(short))
+    proc = gcf_mesh("sim", str(short))
     assert proc.returncode == 1
     assert "did NOT converge" in proc.stdout
 
 
 def test_sim_law_override() -> None:
-    gcf = json.loads(run("sim", str(FIG8), "--json").stdout)
-    kan = json.loads(run("sim", str(FIG8), "--json", "--law", "kanayama").stdout)
+    gcf = json.loads(gcf_mesh("sim", str(FIG8), "--json").stdout)
+    kan = json.loads(gcf_mesh("sim", str(FIG8), "--json", "--law", "kanayama").stdout)
     assert gcf["law"] == "gcf" and kan["law"] == "kanayama"
     assert gcf["convergence_time"] != kan["convergence_time"]
-    lpsi = json.loads(run("sim", str(FIG8), "--json", "--law", "lpsi").stdout)
+    lpsi = json.loads(gcf_mesh("sim", str(FIG8), "--json", "--law", "lpsi").stdout)
     assert lpsi["law"] == "lpsi" and lpsi["convergence_time"] == 9.75  # the README's table
-    bad = run("sim", str(FIG8), "--law", "pid")
+    bad = gcf_mesh("sim", str(FIG8), "--law", "pid")
     assert bad.returncode == 2 and "--law: expected one of gcf, kanayama, lpsi" in bad.stderr
-    pfc = run("sim", str(CONFIGS / "fig13_spiral_pfc.yaml"), "--law", "gcf")
+    pfc = gcf_mesh("sim", str(CONFIGS / "fig13_spiral_pfc.yaml"), "--law", "gcf")
     assert pfc.returncode == 2 and "pfc scenarios run only under pfc" in pfc.stderr
 
 
 def test_sim_runs_pfc_files() -> None:
-    proc = run("sim", str(CONFIGS / "fig13_spiral_pfc.yaml"), "--json")
+    proc = gcf_mesh("sim", str(CONFIGS / "fig13_spiral_pfc.yaml"), "--json")
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary["law"] == "pfc" and summary["converged"] is True

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import jsonschema
@@ -16,15 +15,13 @@ import yaml
 from gcf_mesh.laws import formation, load_scenario
 from gcf_mesh.scenario_init import figures
 from gcf_mesh.scenario_schema import SCHEMA_FILE, SCHEMA_LINE
+from tests.cli_in_process import gcf_mesh
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def init(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "gcf_mesh", "init", *args],
-        capture_output=True, text=True, timeout=120, cwd=cwd,
-    )  # fmt: skip
+    return gcf_mesh("init", *args, cwd=cwd)
 
 
 def schema_errors(path: Path) -> list[str]:
@@ -110,10 +107,7 @@ def test_a_team_is_commented_valid_feasible_and_converges(
     comments = [line for line in out.read_text().splitlines() if "#" in line]
     assert len(comments) >= 15  # every section says what it is and its units
     assert named_schema(out) == SCHEMA_FILE and schema_errors(out) == []
-    sim = subprocess.run(
-        [sys.executable, "-m", "gcf_mesh", "sim", str(out), "--json"],
-        capture_output=True, text=True, timeout=240,
-    )  # fmt: skip
+    sim = gcf_mesh("sim", str(out), "--json")
     assert sim.returncode == 0, sim.stdout[-2000:] + sim.stderr  # converged
 
 

@@ -5,8 +5,6 @@ and a file on the wall clock (every file before the change) analyses to the same
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -17,17 +15,12 @@ from mcap.writer import Writer
 import gcf_mesh.api as gm
 from gcf_mesh.recording.logclock import log_clock_of
 from gcf_mesh.recording.schemas import SCHEMAS, schema_bytes
+from tests.cli_in_process import gcf_mesh
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 FIG8 = CONFIGS / "fig08_triangle_column.yaml"
 SWITCHES = CONFIGS / "switch_wedge_column.yaml"
 NS = 1_000_000_000
-
-
-def cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "gcf_mesh", *args], capture_output=True, text=True, timeout=300
-    )
 
 
 def _read(path: Path) -> tuple[dict[str, str], list[tuple[str, str, int, int, Any]]]:
@@ -56,7 +49,7 @@ def test_sim_record_writes_the_run_on_simulated_time_and_analyze_gives_its_figur
     tmp_path: Path,
 ) -> None:
     out = tmp_path / "sim.mcap"
-    sim = cli("sim", str(FIG8), "--record", str(out), "--json")
+    sim = gcf_mesh("sim", str(FIG8), "--record", str(out), "--json")
     assert sim.returncode == 0, sim.stderr
     simmed = json.loads(sim.stdout)
     assert simmed["recording"] == str(out)
@@ -86,7 +79,7 @@ def test_sim_record_writes_the_run_on_simulated_time_and_analyze_gives_its_figur
         assert publish == log
         assert _stamps(msg) and set(_stamps(msg)) == {(log // NS, log % NS)}
     # analyze recomputes the simulator's convergence time, robot by robot.
-    analyze = cli("analyze", str(out), "--json")
+    analyze = gcf_mesh("analyze", str(out), "--json")
     assert analyze.returncode == 0, analyze.stderr
     rep = json.loads(analyze.stdout)
     assert rep["convergence_time"] is not None
@@ -97,7 +90,7 @@ def test_sim_record_writes_the_run_on_simulated_time_and_analyze_gives_its_figur
 
 
 def test_sim_record_refuses_a_folder_before_running(tmp_path: Path) -> None:
-    done = cli("sim", str(FIG8), "--record", str(tmp_path))
+    done = gcf_mesh("sim", str(FIG8), "--record", str(tmp_path))
     assert done.returncode == 2 and done.stdout == ""  # refused before the run
     assert done.stderr == (
         f"gcf-mesh: error: --record: {tmp_path}: is a directory (expected the recording's path)\n"
