@@ -22,13 +22,33 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import yaml
+from websockets.sync.client import connect
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from tests.foxglove_client import FoxgloveClient  # noqa: E402
+
+def _watch(url: str, topic: str, timeout: float) -> Any:
+    """A Foxglove app's connection to ``url`` (subprotocol ``foxglove.sdk.v1``), once the
+    server has advertised ``topic``: retried until the viewer listens."""
+    deadline = time.time() + timeout
+    while True:
+        try:
+            ws = connect(url, subprotocols=["foxglove.sdk.v1"], open_timeout=2.0)  # type: ignore[list-item]
+            break
+        except OSError:
+            if time.time() > deadline:
+                raise
+            time.sleep(0.1)
+    while time.time() < deadline:
+        frame = ws.recv(timeout=deadline - time.time())
+        if isinstance(frame, str):
+            doc = json.loads(frame)
+            if doc.get("op") == "advertise" and any(c["topic"] == topic for c in doc["channels"]):
+                return ws
+    raise TimeoutError(f"{topic} never advertised at {url}")
 
 
 def _free_port() -> int:
@@ -73,9 +93,8 @@ def one_run(tmp: Path, n: int) -> tuple[int, float]:
             text=True,
             start_new_session=True,
         )
-        client = FoxgloveClient.open(f"ws://127.0.0.1:{port}", timeout=60)
-        client.wait_for_channels({"/robot_2/pose"}, timeout=60)
-        client.pump(1.0)
+        client = _watch(f"ws://127.0.0.1:{port}", "/robot_2/pose", timeout=60)
+        time.sleep(1.0)
         killed = time.time()
         os.killpg(up.pid, signal.SIGKILL)
         up.wait()

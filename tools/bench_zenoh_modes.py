@@ -217,7 +217,6 @@ def worker_main(argv: Sequence[str]) -> int:
         signal.signal(sig, lambda signum, frame: stop.set())
     _die_with_parent()
 
-    sys.path.insert(0, str(ROOT))
     import zenoh
 
     from gcf_mesh.transport.zenoh_transport import client_config

@@ -25,16 +25,12 @@ from __future__ import annotations
 import argparse
 import math
 import re
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from gcf_mesh import scenario_schema  # noqa: E402
-from gcf_mesh.scenario_fields import (  # noqa: E402
+from gcf_mesh import scenario_schema
+from gcf_mesh.scenario_fields import (
     ITEM_NUMBER,
     ITEM_VECTOR,
     FieldRead,
@@ -42,6 +38,7 @@ from gcf_mesh.scenario_fields import (  # noqa: E402
     traced_reads,
 )
 
+ROOT = Path(__file__).resolve().parent.parent
 PAGE = ROOT / "docs" / "scenario-reference.md"
 
 # A bound or default that is another value of the file, by the text of the reader's call.

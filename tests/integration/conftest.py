@@ -85,7 +85,26 @@ class Up:
         summary = None
         with contextlib.suppress(ValueError):
             summary = json.loads(out)
+        log_run(summary)
         return self.proc.returncode, summary, err
+
+
+def log_run(summary: dict[str, Any] | None) -> None:
+    """With ``GCF_MESH_TEST_RUNS=FILE``, one JSON line a run a test finishes: its test, clock,
+    end, convergence and events (``t``, the run's seconds), and how many deadlines its robots
+    met, so how much of a run's ``duration`` a test needs can be read off, not guessed
+    (docs/testing.md)."""
+    path = os.environ.get("GCF_MESH_TEST_RUNS")
+    if not path or summary is None:
+        return
+    keep = ("mode", "stopped_by", "t_end", "converged", "convergence_time", "deadlines_met")
+    line = {
+        "test": os.environ.get("PYTEST_CURRENT_TEST", "").rsplit(" ", 1)[0],
+        **{k: summary.get(k) for k in keep},
+        "events": [(e.get("event"), e.get("t")) for e in summary.get("events", [])],
+    }
+    with open(path, "a") as f:
+        f.write(json.dumps(line) + "\n")
 
 
 DEADLINE_FREE = ("nice", "-n", "10")

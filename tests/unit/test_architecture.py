@@ -186,3 +186,15 @@ def test_recording_and_analysis_do_not_import_each_other() -> None:
     imports analysis, and neither does the measurement itself."""
     for path in [*(PACKAGE / "recording").glob("*.py"), PACKAGE / "measurement.py"]:
         assert not any(m.startswith("gcf_mesh.analysis") for m in _imports(path)), path.name
+
+
+def test_tools_reach_the_package_as_users_do() -> None:
+    """Issue 25, item 5: a tool imports the installed package, never the tests (a benchmark
+    that needed a test's helper broke whenever the test changed) and never edits
+    ``sys.path`` to find either."""
+    tools = sorted((PACKAGE.parent / "tools").glob("*.py"))
+    assert tools
+    for path in tools:
+        assert not any(m == "tests" or m.startswith("tests.") for m in _imports(path)), path.name
+        assert "sys.path.insert" not in path.read_text(), path.name
+        assert "sys.path.append" not in path.read_text(), path.name
