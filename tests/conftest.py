@@ -14,6 +14,7 @@ import logging
 import os
 import resource
 import signal
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -22,6 +23,12 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+
+# pytest keeps each test module's assertion-rewritten bytecode in __pycache__, unless
+# PYTHONDONTWRITEBYTECODE is set (it is on this machine, and on CI's): then each of the
+# three xdist workers of every run parsed and rewrote every test module again, about
+# 3 s of CPU each (docs/testing.md). The cache is pytest's own, beside the tests.
+sys.dont_write_bytecode = False
 
 WATCHED_SIGNALS = (
     signal.SIGINT,

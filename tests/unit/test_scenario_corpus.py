@@ -69,10 +69,18 @@ def edit(fn: Callable[[dict[str, Any]], None], base: dict[str, Any] = BASE) -> s
     return yaml.safe_dump(data, sort_keys=False)
 
 
-def many_robots(n: int, **time: float) -> str:
-    data = yaml.safe_load(generated_yaml(n))
-    data["time"].update(time)
-    return yaml.safe_dump(data, sort_keys=False)
+def many_robots(n: int, **time: float) -> Callable[[Path], Path]:
+    """A generated team of ``n`` robots, written when its case runs (generating it takes
+    seconds: at collection, every xdist worker would pay them)."""
+
+    def write(folder: Path) -> Path:
+        data = yaml.safe_load(generated_yaml(n))
+        data["time"].update(time)
+        path = folder / "bad scenario.yaml"
+        path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+        return path
+
+    return write
 
 
 def padded(size: int) -> str:
