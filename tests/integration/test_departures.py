@@ -30,12 +30,15 @@ FIG12 = "fig12_grouped.yaml"  # groups a: 1 (path leader), 4, 5; b: 2, 6, 7; c: 
 KILL_AT = 7.0  # s wall after the start: t = 14 s of simulation (time scale 2), near convergence
 
 
-def _drill(up: Any, tmp_path: Path, name: str) -> Any:
+def _drill(up: Any, tmp_path: Path, name: str, duration: float = 44.0) -> Any:
+    """fig12 at twice real time for ``duration`` s of run time: 44 s where a group loses
+    its leader (its re-forming took up to 16 s after the loss, under load, at t = 14 s),
+    less where a follower goes (2 s after it)."""
     path = scenario_file(
         tmp_path,
         FIG12,
         name,
-        time={"duration": 44.0},
+        time={"duration": duration},
         clock={"mode": "realtime", "time_scale": 2.0},
     )
     return up(path, run=name)
@@ -75,7 +78,7 @@ def _check_after(summary: dict[str, Any] | None, err: str, rc: int, gone: list[i
     [("follower", [5]), ("group_leader", [2]), ("two_at_once", [6, 8])],
 )
 def test_robots_killed_mid_run(up: Any, tmp_path: Path, who: str, gone: list[int]) -> None:
-    u = _drill(up, tmp_path, f"kill-{who}")
+    u = _drill(up, tmp_path, f"kill-{who}", 32.0 if who == "follower" else 44.0)
     pids = u.mesh()["pids"]
     sleep_until(run_started(u) + KILL_AT)
     for rid in gone:
@@ -89,7 +92,7 @@ def test_robots_killed_mid_run(up: Any, tmp_path: Path, who: str, gone: list[int
 
 
 def test_a_joined_robot_killed_mid_run(up: Any, robots: Any, tmp_path: Path) -> None:
-    u = _drill(up, tmp_path, "kill-joined")
+    u = _drill(up, tmp_path, "kill-joined", 32.0)
     mesh = u.mesh()
     run_started(u)  # joins are answered from then on
     joined = robots("--connect", mesh["join_endpoints"][0], "--run", mesh["run"], "--id", "20")

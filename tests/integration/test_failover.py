@@ -168,7 +168,7 @@ def test_one_group_elects_a_follower(up: Any, tmp_path: Path) -> None:
         tmp_path,
         "fig09_triangle.yaml",
         "one-group",
-        time={"duration": 40.0},
+        time={"duration": 32.0},
         clock={"mode": "realtime", "time_scale": 2.0},
     )
     u = up(path, run="one-group")

@@ -107,7 +107,7 @@ def test_a_join_flood_is_rate_limited_and_leaves_nothing_behind(up: Any, tmp_pat
         tmp_path,
         "fig12_grouped.yaml",
         "flood",
-        time={"duration": 40.0},
+        time={"duration": 26.0},
         clock={"mode": "realtime", "time_scale": 1.0},
     )
     u = up(path, run="flood")
@@ -216,7 +216,7 @@ def test_an_authenticated_robot_cannot_stop_the_run_or_rewrite_the_roster(
         tmp_path,
         "fig09_triangle.yaml",
         "hijack",
-        time={"duration": 40.0},
+        time={"duration": 22.0},
         clock={"mode": "realtime", "time_scale": 2.0},
     )
     u = up(path, "--users", str(users), run="hijack")

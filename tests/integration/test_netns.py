@@ -120,7 +120,7 @@ def test_two_sites_one_router_each_with_credentials(
         tmp_path,
         "fig09_triangle.yaml",
         "sites",
-        time={"duration": 40.0},
+        time={"duration": 22.0},
         clock={"mode": "realtime", "time_scale": 2.0},
     )
     u = up(
@@ -209,7 +209,7 @@ def test_a_site_router_confines_its_robots_over_a_tls_uplink(
         tmp_path,
         "fig09_triangle.yaml",
         "tlsites",
-        time={"duration": 40.0},
+        time={"duration": 22.0},
         clock={"mode": "realtime", "time_scale": 2.0},
     )
     u = up(

@@ -39,7 +39,7 @@ def _peak_rss_mb(pid: int) -> float:
 
 
 def test_gcf_robots_and_a_joiner_map_no_numpy(up: Any, robots: Any, tmp_path: Path) -> None:
-    path = scenario_file(tmp_path, "fig12_grouped.yaml", "nonumpy", time={"duration": 30.0})
+    path = scenario_file(tmp_path, "fig12_grouped.yaml", "nonumpy", time={"duration": 20.0})
     u = up(path, run="nonumpy")
     mesh = u.mesh()
     pids = {name: pid for name, pid in mesh["pids"].items() if name.startswith("robot-")}

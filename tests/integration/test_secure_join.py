@@ -40,7 +40,7 @@ def test_credentials_are_required_and_robots_cannot_forge(
         tmp_path,
         "fig09_triangle.yaml",
         "secure",
-        time={"duration": 40.0},
+        time={"duration": 24.0},
         clock={"mode": "realtime", "time_scale": 2.0},
     )
     u = up(path, "--users", str(users), run="secure")
@@ -153,7 +153,7 @@ def test_mutual_tls_join(up: Any, robots: Any, tmp_path: Path) -> None:
         tmp_path,
         "fig09_triangle.yaml",
         "tls",
-        time={"duration": 30.0},
+        time={"duration": 20.0},
         clock={"mode": "realtime", "time_scale": 2.0},
     )
     u = up(
