@@ -63,7 +63,11 @@ def test_sweep_latency_and_loss(tmp_path: Path) -> None:
 
 
 def test_sweep_a_pfc_file(tmp_path: Path) -> None:
-    path = scenario_file(tmp_path, "fig13_spiral_pfc.yaml", "pfc-sweep", convergence={"hold": 1.0})
+    # 20 s of Fig. 13 (it converges at 9.2 s; the file runs 60): the sweep is the point.
+    path = scenario_file(
+        tmp_path, "fig13_spiral_pfc.yaml", "pfc-sweep", convergence={"hold": 1.0},
+        time={"duration": 20.0},
+    )  # fmt: skip
     out = tmp_path / "sweep"
     proc = subprocess.run(
         [*DEADLINE_FREE, sys.executable, "-m", "gcf_mesh", "sweep", str(path),
