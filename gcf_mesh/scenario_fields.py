@@ -40,9 +40,9 @@ from typing import Any
 import yaml
 
 from gcf_mesh import fields as fields_module
-from gcf_mesh import scenario as scenario_module
 from gcf_mesh.errors import ScenarioError
 from gcf_mesh.laws import formation_laws, parse_scenario, set_law
+from gcf_mesh.scenario import build, schedule, sections
 
 __all__ = [
     "ITEM_NUMBER",
@@ -77,6 +77,8 @@ _METHODS = (
 )
 
 _ITEM_READERS = ("read_number", "read_vector")
+_READER_MODULES = (sections, build, schedule)
+"""The scenario package's modules whose readers call :data:`_ITEM_READERS` directly."""
 
 
 @dataclass(frozen=True)
@@ -258,9 +260,12 @@ class _Tracer:
     @contextlib.contextmanager
     def tracing(self) -> Iterator[None]:
         saved = {n: getattr(fields_module.Fields, n) for n in _METHODS}
-        # The readers of scenario.py call these by the names it imported them as.
-        saved_items = {n: getattr(scenario_module, n) for n in _ITEM_READERS}
-        saved_number, saved_vector = saved_items["read_number"], saved_items["read_vector"]
+        # The scenario package's readers call these by the names their modules imported
+        # them as: each module's are traced.
+        saved_items = {
+            (m, n): getattr(m, n) for m in _READER_MODULES for n in _ITEM_READERS if hasattr(m, n)
+        }
+        saved_number, saved_vector = fields_module.read_number, fields_module.read_vector
         tracer = self
 
         def read_number(source: str, where: str, value: Any, **kw: Any) -> float:
@@ -278,14 +283,15 @@ class _Tracer:
         try:
             for n in _METHODS:
                 setattr(fields_module.Fields, n, self.wrap_method(n))
-            for n, f in {"read_number": read_number, "read_vector": read_vector}.items():
-                setattr(scenario_module, n, f)
+            traced_items = {"read_number": read_number, "read_vector": read_vector}
+            for m, n in saved_items:
+                setattr(m, n, traced_items[n])
             yield
         finally:
             for n, f in saved.items():
                 setattr(fields_module.Fields, n, f)
-            for n, f in saved_items.items():
-                setattr(scenario_module, n, f)
+            for (m, n), f in saved_items.items():
+                setattr(m, n, f)
 
 
 # --- The corpus -----------------------------------------------------------------------------

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from gcf_mesh.fields import printable
+
 __all__ = [
     "MESH_USER",
     "OPERATOR_USER",
@@ -28,6 +30,9 @@ __all__ = [
     "Pki",
     "access_control",
     "client_overrides",
+    "endpoint_problem",
+    "is_loopback",
+    "listen_problem",
     "make_test_pki",
     "pki_folder",
     "read_users",
@@ -445,3 +450,58 @@ def write_secret(path: Path, text: str) -> Path:
     with os.fdopen(fd, "w", encoding="utf-8") as f:
         f.write(text)
     return path
+
+
+# --- What may be listened on and connected to (every command's --listen and --connect) ---
+
+
+def is_loopback(endpoint: str) -> bool:
+    """True for an endpoint ``PROTO/HOST:PORT`` on 127.0.0.0/8, ::1 or localhost."""
+    import ipaddress
+
+    host = endpoint.split("/", 1)[-1].rsplit(":", 1)[0].strip("[]")
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:  # a host name: it may resolve to anything
+        return False
+
+
+def listen_problem(endpoints: list[str], users: bool, tls: bool) -> str | None:
+    """Why listening on ``endpoints`` would let anyone in, or None: a non-loopback
+    endpoint needs authentication (``--users``) or mutual TLS (``--tls``, on a ``tls/`` or
+    ``quic/`` endpoint)."""
+    for ep in endpoints:
+        if is_loopback(ep) or users:
+            continue
+        if tls and ep.split("/", 1)[0] in ("tls", "quic"):
+            continue
+        need = "--users FILE or a tls/ endpoint" if tls else "--users FILE or --tls DIR"
+        return (
+            f"--listen {ep}: without credentials anyone who reaches it can stop the run or "
+            f"forge the roster; add {need}, or --insecure to listen openly anyway"
+        )
+    return None
+
+
+ENDPOINT = re.compile(r"(tcp|tls|udp|quic)/[^\s/]+:([0-9]{1,5})")
+"""A Zenoh endpoint as gcf-mesh takes it: ``PROTOCOL/HOST:PORT`` (HOST a name, an IPv4
+address or a bracketed IPv6 one)."""
+
+
+def endpoint_problem(endpoint: str) -> str | None:
+    """Why ``endpoint`` is not a Zenoh endpoint gcf-mesh can use, or None.
+
+    Every ``--connect`` and ``--listen`` of every command is checked here, before anything
+    starts: Zenoh itself takes ``127.0.0.1:7447`` (no protocol) as a locator it cannot
+    parse and reports it only once it tries, as "no router answered", with the path of its
+    Rust source in the message.
+    """
+    m = ENDPOINT.fullmatch(endpoint)
+    if m is None or int(m.group(2)) > 65535:
+        return (
+            "expected tcp/HOST:PORT (or tls/, udp/, quic/; a port up to 65535) such as "
+            f"tcp/127.0.0.1:7447, got {printable(repr(endpoint), 80)}"
+        )
+    return None

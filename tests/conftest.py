@@ -150,9 +150,45 @@ def _settled(before: ProcessState) -> ProcessState:
     return ProcessState.now()
 
 
+_handlers_at_start: dict[int, Any] = {}
+"""The signal handlers this process had when its first test began."""
+
+_previous_test = ["(none: the session's start)"]
+"""The test this process ran last, whose fixtures' setup or teardown (a module's or a
+session's, outside the per-test check) is the suspect when a handler changed between tests."""
+
+
+def _check_handlers_between_tests(before: ProcessState) -> None:
+    """Fail (and put back) a handler that changed since the first test began, between two
+    tests: a module- or session-scoped fixture, or collection, changed it where the
+    per-test check cannot see (SIGINT was once found ignored that way in an xdist worker:
+    every process it spawned inherited that)."""
+    if not _handlers_at_start:
+        _handlers_at_start.update(before.handlers)
+        return
+    drift = [
+        f"the handler of {signal.Signals(s).name}: {_handlers_at_start[s]!r} -> {h!r}"
+        for s, h in before.handlers.items()
+        if h != _handlers_at_start[s]
+    ]
+    if drift:
+        for s, handler in _handlers_at_start.items():
+            if handler is not None:
+                signal.signal(s, handler)
+        pytest.fail(
+            f"the process was changed between tests, after {_previous_test[0]} (its fixtures' "
+            "teardown, or a module or session fixture's setup for this one):\n  "
+            + "\n  ".join(drift)
+        )
+
+
 @pytest.fixture(autouse=True)
-def _leaves_the_process_as_it_found_it() -> Iterator[None]:
+def _leaves_the_process_as_it_found_it(request: pytest.FixtureRequest) -> Iterator[None]:
     before = ProcessState.now()
+    try:
+        _check_handlers_between_tests(before)
+    finally:
+        _previous_test[0] = request.node.nodeid
     yield
     changes = _settled(before).changes_since(before)
     if changes:

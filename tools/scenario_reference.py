@@ -282,7 +282,7 @@ def render(entries: list[Entry]) -> str:
         "Every key a scenario file may have, as the validator reads it: its type, its default",
         "(*required*: no default; *optional*: may be left out, with no default value), and",
         "the bound `gcf-mesh validate` (and so `sim`, `up`, `sweep`) enforces. Generated from",
-        "the readers' calls in `gcf_mesh/scenario.py` and the laws' sections",
+        "the readers' calls in `gcf_mesh/scenario/` and the laws' sections",
         "(`tools/scenario_reference.py`; a test fails when this page is stale). `[]` is any",
         "item of a list; *laws* says under which laws the key is read (a formation law's file",
         "has `controller`, PFC's has `pfc`). Bounds that join several fields (`physics_dt`",

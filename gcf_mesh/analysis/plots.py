@@ -15,7 +15,15 @@ import matplotlib.pyplot as plt
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["plot_heatmap", "plot_run", "plot_series", "robot_colours", "robot_label"]
+__all__ = [
+    "plot_analysis",
+    "plot_heatmap",
+    "plot_run",
+    "plot_series",
+    "robot_colours",
+    "robot_label",
+    "switch_marks",
+]
 
 
 def _save(fig: Any, out: str | Path) -> Path:
@@ -217,3 +225,59 @@ def plot_heatmap(
     ax.set_title(title)
     fig.colorbar(im, ax=ax, label=value_label)
     return _save(fig, out)
+
+
+def switch_marks(switches: list[dict[str, Any]]) -> list[tuple[float, float | None]]:
+    """``(t, re-forming time)`` of each switch of a summary or report, for the plots."""
+    return [(float(sw["t"]), sw["reform_time"]) for sw in switches]
+
+
+def plot_analysis(a: Any, out: Path) -> list[Path]:
+    """``analyze --plot``: the trajectories, ``e_f`` and ``V`` of analysis ``a`` as PNGs in
+    ``out``, each robot in one colour across the three (the path leaders named); the files
+    written."""
+    from gcf_mesh.analysis.analyze import pose_history, robot_ids
+
+    times, poses, e_f, values = pose_history(a)
+    ids = robot_ids(a)
+    colours = robot_colours(ids)
+    leaders = list(a.meter.leaders)
+    _, overall = a.meter.convergence()
+    marks = switch_marks(a.switch_report())
+    return [
+        plot_run(
+            out / "trajectories.png",
+            a.s.name,
+            times,
+            poses,
+            ids,
+            a.meter.robots,
+            e_f,
+            a.s.tolerance,
+            overall,
+            switches=marks,
+            leaders=leaders,
+        ),
+        plot_series(
+            out / "e_f.png",
+            f"{a.s.name}: e_f (Eq. 32)",
+            times,
+            e_f,
+            a.meter.robots,
+            colours,
+            "e_f [m]",
+            switches=marks,
+            leaders=leaders,
+        ),
+        plot_series(
+            out / "lyapunov.png",
+            f"{a.s.name}: V (Eq. 29)",
+            times,
+            values,
+            a.meter.robots,
+            colours,
+            "V",
+            log=True,
+            leaders=leaders,
+        ),
+    ]

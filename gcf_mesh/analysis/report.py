@@ -1,13 +1,25 @@
-"""The per-robot result table that ``sim``, ``up`` and ``analyze`` print: one printer for
-every law's summary (:class:`~gcf_mesh.laws.base.Run` and the live meter give the same
-keys, :func:`gcf_mesh.measurement.robot_summary`)."""
+"""What ``sim``, ``up``, ``analyze`` and ``sweep`` print, as lines (the command line echoes
+them). The per-robot result table is one printer for every law's summary
+(:class:`~gcf_mesh.laws.base.Run` and the live meter give the same keys,
+:func:`gcf_mesh.measurement.robot_summary`)."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
-__all__ = ["converged_line", "failover_lines", "fmt_time", "robot_table", "switch_table"]
+__all__ = [
+    "analysis_lines",
+    "compare_lines",
+    "converged_line",
+    "failover_lines",
+    "fmt_time",
+    "robot_table",
+    "sim_lines",
+    "study_lines",
+    "switch_table",
+]
 
 
 def fmt_time(t: object) -> str:
@@ -78,4 +90,123 @@ def failover_lines(failovers: list[Mapping[str, Any]]) -> list[str]:
             + ("never" if conv is None else f"{conv:.2f} s wall after it")
             + f" ({f['why']})"
         )
+    return lines
+
+
+def analysis_lines(r: dict[str, Any]) -> list[str]:
+    """What ``analyze`` prints of one report
+    (:meth:`~gcf_mesh.analysis.analyze.Analysis.report`), line by line."""
+    from gcf_mesh.analysis.pace import pace_line
+
+    lines: list[str] = []
+    torn = " (torn file: read up to the tear)" if r["torn"] else ""
+    lines.append(
+        f"{r['file']}{torn}: scenario {r['scenario']}, {r['ticks']} ticks, "
+        f"t_end {r['t_end']:.2f} s, tolerance {r['tolerance']} m"
+    )
+    for line in robot_table(r["robots"]):
+        lines.append(line)
+    for line in switch_table(r.get("switches", [])):
+        lines.append(line)
+    queue_dropped = sum(x.get("queue_dropped", 0) for x in r["links"].values())
+    queued = sum(x.get("queued", 0) for x in r["links"].values())
+    if queued or queue_dropped:
+        lines.append(f"receivers' queues: {queued} states waited, {queue_dropped} dropped")
+    if r["links"]:
+        lines.append(
+            f"{'link':>22} {'latency cfg/meas [ms]':>22} {'loss cfg/meas':>15} {'sent':>7}"
+        )
+        for name, x in r["links"].items():
+            lines.append(
+                f"{name:>22} {1e3 * x['configured_latency']:>10.1f} / "
+                f"{1e3 * x['measured_latency']:<9.1f} {x['configured_loss']:>6.3f} / "
+                f"{x['measured_loss']:<6.3f} {x['sent']:>7}"
+            )
+    for name, x in r["nodes"].items():
+        lines.append(
+            f"node {name}: {x['ticks']} ticks, {x['missed']} deadlines missed, "
+            f"{x['malformed']} malformed dropped"
+        )
+    counts = ", ".join(f"{t} {n}" for t, n in r["message_counts"].items())
+    lines.append(f"messages: {counts}")
+    lines.append(
+        "dV/dt <= 0 held along the run"
+        if r["lyapunov_nonincreasing"]
+        else "dV/dt <= 0 did NOT hold (see V increases)"
+    )
+    live = r["live_convergence_time"]
+    lines.append(
+        f"formation converged at {fmt_time(r['convergence_time'])}"
+        + ("" if live is None else f" (live: {fmt_time(live)})")
+    )
+    for line in failover_lines(r["failovers"]):
+        lines.append(line)
+    pace = pace_line(r)
+    lines.append(pace if pace is not None else "real time: not recorded (no node reports)")
+    return lines
+
+
+def compare_lines(reports: list[dict[str, Any]]) -> list[str]:
+    """What ``analyze --compare`` prints: one row a report."""
+    lines: list[str] = []
+    lines.append(
+        f"{'file':>32} {'scenario':>24} {'ticks':>6} {'converged at':>13} "
+        f"{'loss meas':>10} {'missed':>7} {'V incr.':>8}"
+    )
+    for r in reports:
+        sent = sum(x["sent"] for x in r["links"].values())
+        dropped = sum(x["dropped"] for x in r["links"].values())
+        missed = sum(x["missed"] for x in r["nodes"].values())
+        v_up = sum(x["lyapunov_increases"] for x in r["robots"].values())
+        loss = f"{dropped / sent:.3f}" if sent else "-"
+        lines.append(
+            f"{Path(r['file']).name[-32:]:>32} {r['scenario'][-24:]:>24} {r['ticks']:>6} "
+            f"{fmt_time(r['convergence_time']):>13} {loss:>10} {missed:>7} {v_up:>8}"
+        )
+    return lines
+
+
+def study_lines(points: list[dict[str, Any]]) -> list[str]:
+    """What ``sweep`` prints of its points (:func:`gcf_mesh.sweep.summarise`): one row a point."""
+    lines: list[str] = []
+
+    def s(v: float | None) -> str:
+        return "-" if v is None else f"{v:.2f}"
+
+    lines.append(
+        f"{'law':>8} {'topology':>12} {'robots':>6} {'lat [s]':>7} {'loss':>5} {'starts':>6} "
+        f"{'runtime':>7} {'runs':>5} {'conv.':>6} {'mean [s]':>8} {'median':>7} "
+        f"{'95 % CI [s]':>15}"
+    )
+    for p in points:
+        share = "-" if p["share_converged"] is None else f"{100 * p['share_converged']:.0f} %"
+        ci = "-" if p["ci95_low_s"] is None else f"{s(p['ci95_low_s'])}-{s(p['ci95_high_s'])}"
+        lines.append(
+            f"{p['law']:>8} {p['topology']:>12} {p['robots'] or '-':>6} "
+            f"{float(p['latency_s']):>7g} {float(p['loss']):>5g} {p['starts']:>6} "
+            f"{p['runtime']:>7} {p['runs']:>5} {share:>6} {s(p['mean_s']):>8} "
+            f"{s(p['median_s']):>7} {ci:>15}" + (f"  ({p['failed']} failed)" if p["failed"] else "")
+        )
+    return lines
+
+
+def sim_lines(summary: dict[str, Any]) -> list[str]:
+    """What ``sim`` prints of a simulator's summary (:meth:`~gcf_mesh.laws.base.Run.summary`)."""
+    lines: list[str] = []
+    topology = f", topology {summary['topology']}" if "topology" in summary else ""
+    lines.append(
+        f"scenario {summary['scenario']}: law {summary['law']}{topology}, tolerance "
+        f"{summary['tolerance']} m, {summary['duration']:.1f} s simulated"
+    )
+    for line in robot_table(summary["robots"]):
+        lines.append(line)
+    for line in switch_table(summary.get("switches", [])):
+        lines.append(line)
+    load = summary.get("receiver_load")
+    if load is not None:
+        lines.append(
+            f"receivers: {load['arrived']} states reached them, {load['queued']} waited in a "
+            f"queue ({load['late']} past their tick), {load['dropped']} dropped by a full one"
+        )
+    lines.append(converged_line(summary["convergence_time"]))
     return lines

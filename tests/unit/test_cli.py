@@ -15,9 +15,10 @@ import pytest
 import yaml
 
 from gcf_mesh import launch
-from gcf_mesh.cli import app, listen_problem
+from gcf_mesh.cli import app
 from gcf_mesh.generate import generated_scenario, generated_yaml
 from gcf_mesh.laws import load_scenario
+from gcf_mesh.security import listen_problem
 from tests.cli_in_process import gcf_mesh
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"

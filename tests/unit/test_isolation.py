@@ -52,3 +52,35 @@ def test_a_test_that_leaves_the_process_changed_fails_by_name(pytester: pytest.P
         "threads still running: left-behind",
     ):
         assert leak in out, leak
+
+
+MODULE_LEAK = """
+import signal
+import pytest
+
+@pytest.fixture(scope="module")
+def ignores_sigint_for_the_module():
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+def test_first():
+    pass
+
+def test_under_a_module_fixture(ignores_sigint_for_the_module):
+    pass
+"""
+
+
+def test_a_handler_a_module_fixture_changed_fails_the_next_test_naming_the_last(
+    pytester: pytest.Pytester,
+) -> None:
+    """A module-scoped fixture's setup runs outside the per-test check: the test it sets up
+    finds the handler changed since the first test began, fails, and names the test before."""
+    pytester.makeconftest(GUARD.read_text())
+    pytester.makepyfile(test_module_leak=MODULE_LEAK)
+    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "-p", "no:xdist")
+    result.assert_outcomes(passed=1, errors=1)
+    out = result.stdout.str()
+    assert "the process was changed between tests, after test_module_leak.py::test_first" in out
+    assert "the handler of SIGINT" in out

@@ -30,7 +30,9 @@ from gcf_mesh.core.topology import Topology, grouped_adjacency
 from gcf_mesh.laws import load_scenario, with_options, with_topology
 from gcf_mesh.membership import encode_members, plan_failover, plan_join, plan_leave
 from gcf_mesh.messages import Roster, encode
-from gcf_mesh.scenario import Scenario, _assign, _has_close_pair, _most_heard
+from gcf_mesh.scenario import Scenario
+from gcf_mesh.scenario.sections import assign_slots_plain, has_close_pair
+from gcf_mesh.scenario.topology import most_heard
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 HEAVY = ("numpy", "scipy", "networkx", "matplotlib")
@@ -237,7 +239,7 @@ def test_the_default_leader_of_an_explicit_matrix_is_topologys() -> None:
             [0.0 if i == j else rng.choice([0.0, 0.1, 0.2, 0.3, 1.0, 2.5]) for j in range(n)]
             for i in range(n)
         ]
-        assert _most_heard(rows) == Topology(np.array(rows)).leader()
+        assert most_heard(rows) == Topology(np.array(rows)).leader()
 
 
 def test_the_plain_assignment_is_scipys_ties_included() -> None:
@@ -273,7 +275,7 @@ def test_slot_assignment_is_assign_slots() -> None:
             for _ in range(n)
         ]
         targets = [tuple(p) for p in world]
-        assert _assign(starts, targets) == assign_slots(np.array(starts), world).tolist()
+        assert assign_slots_plain(starts, targets) == assign_slots(np.array(starts), world).tolist()
 
 
 def test_the_close_pair_check_is_the_all_pairs_minimum() -> None:
@@ -287,4 +289,4 @@ def test_the_close_pair_check_is_the_all_pairs_minimum() -> None:
         arr = np.array(pts)
         gaps = np.hypot(*(arr[:, None, :] - arr[None, :, :]).transpose(2, 0, 1))
         np.fill_diagonal(gaps, np.inf)
-        assert _has_close_pair(pts, 1e-6) == bool(n > 1 and gaps.min() < 1e-6)
+        assert has_close_pair(pts, 1e-6) == bool(n > 1 and gaps.min() < 1e-6)
