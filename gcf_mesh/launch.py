@@ -72,7 +72,7 @@ TIGHT_SHARE = 0.75  # of the cores: beyond, wake-ups come late and deadlines are
 ROBOT_NICE = 10
 # In lockstep nothing has a deadline and the robots are the loop: they run at the default
 # priority and the supervisor yields to them, trailing the plant by at most MEASURE_LEAD
-# ticks (gcf_mesh/nodes/runtime.py). Measured with 2 robots (README, "Distributed
+# ticks (gcf_mesh/nodes/runtime/clock.py). Measured with 2 robots (README, "Distributed
 # runtime"): the plant -> robot -> plant loop p50 1.1-1.3 -> 0.7-0.9 ms, the run faster too.
 SUPERVISOR_LOCKSTEP_NICE = 19
 ROBOT_RSS_MB = 60.0  # per robot process, with a margin
