@@ -103,9 +103,9 @@ def analyze(
 
 
 def _write_tables(file: Path, out: Path) -> str:
-    """``analyze --csv``: every table of ``file`` (:func:`gcf_mesh.api.write_csv`); the
+    """``analyze --csv``: every table of ``file`` (:func:`gcf_mesh.analysis.tables.write_csv`); the
     line that says what was written."""
-    from gcf_mesh.api import read_recording, write_csv
+    from gcf_mesh.analysis.tables import read_recording, write_csv
 
     try:
         written = write_csv(read_recording(file), out)

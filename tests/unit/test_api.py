@@ -18,6 +18,7 @@ import pytest
 from mcap.writer import Writer
 
 import gcf_mesh.api as gm
+from gcf_mesh.analysis.tables import csv_cell
 from gcf_mesh.cli import app
 from gcf_mesh.errors import RecordingError, ScenarioError
 from gcf_mesh.laws import load_scenario, parse_formation
@@ -330,7 +331,7 @@ def test_analyze_csv_writes_every_table(
             elif values.dtype.kind == "i":
                 assert [int(c) for c in cells] == values.tolist(), (name, col)
             else:
-                assert cells == [gm.csv_cell(v) for v in values.tolist()], (name, col)
+                assert cells == [csv_cell(v) for v in values.tolist()], (name, col)
     with open(out_dir / "events.csv", newline="") as f:
         events = list(csv.DictReader(f))
     assert events[0]["robot_id"] == "" and events[1]["robot_id"] == "3"
