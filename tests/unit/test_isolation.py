@@ -12,11 +12,16 @@ pytest_plugins = ["pytester"]
 
 GUARD = Path(__file__).resolve().parents[1] / "conftest.py"
 
+# A handler of its own, not SIG_IGN: a suite started in the background of a shell without job
+# control (`cmd &` in a script) begins with SIGINT ignored, and setting SIG_IGN again would
+# change nothing. The last test compares with what the session began with, for that reason.
 LEAKS = """
 import logging, os, signal, threading, time
 
-def test_ignores_sigint():
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+AT_START = signal.getsignal(signal.SIGINT)
+
+def test_changes_the_sigint_handler():
+    signal.signal(signal.SIGINT, lambda signum, frame: None)
 
 def test_sets_a_variable():
     os.environ["GCF_MESH_LEAK"] = "1"
@@ -32,7 +37,7 @@ def test_leaves_a_thread():
     threading.Thread(target=stop.wait, args=(8,), name="left-behind", daemon=True).start()
 
 def test_after_them_finds_the_process_as_it_was():
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is AT_START
     assert "GCF_MESH_LEAK" not in os.environ
     assert logging.root.manager.disable == logging.NOTSET
 """
@@ -59,15 +64,15 @@ import signal
 import pytest
 
 @pytest.fixture(scope="module")
-def ignores_sigint_for_the_module():
-    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+def handles_sigint_for_the_module():
+    before = signal.signal(signal.SIGINT, lambda signum, frame: None)
     yield
     signal.signal(signal.SIGINT, before)
 
 def test_first():
     pass
 
-def test_under_a_module_fixture(ignores_sigint_for_the_module):
+def test_under_a_module_fixture(handles_sigint_for_the_module):
     pass
 """
 
