@@ -284,9 +284,10 @@ def ros_env() -> Iterator[dict[str, str]]:
 
 
 CPU_LOG = "GCF_MESH_TEST_CPU"
-"""Set to a file's path, each test appends to it a line ``CPU_S WALL_S NODEID``: the CPU
-it cost (the test process's own, and that of every process it started and waited for,
-setup and teardown included) and its wall time. The suite is CPU-bound on this machine, so
+"""Set to a file's path, each test appends to it a line ``CPU_S WALL_S NODEID START WORKER``:
+the CPU it cost (the test process's own, and that of every process it started and waited
+for, setup and teardown included), its wall time, its id, when it began (Unix time) and the
+xdist worker that ran it (``-`` without xdist). The suite is CPU-bound on this machine, so
 this, not ``--durations``, says where its time goes (docs/testing.md)."""
 
 
@@ -301,8 +302,9 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> 
         me, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
         return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
-    cpu0, wall0 = cpu(), time.monotonic()
+    cpu0, wall0, start = cpu(), time.monotonic(), time.time()
     yield
-    line = f"{cpu() - cpu0:.2f} {time.monotonic() - wall0:.2f} {item.nodeid}\n"
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "-")
+    line = f"{cpu() - cpu0:.2f} {time.monotonic() - wall0:.2f} {item.nodeid} {start:.1f} {worker}\n"
     with open(path, "a") as f:  # one short write per line: workers' lines never interleave
         f.write(line)
