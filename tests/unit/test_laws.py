@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -185,3 +186,39 @@ def test_lpsi_robot_tick_equals_the_simulators_step() -> None:
             assert math.isclose(out[0][1], run.inputs[k, 1, i], abs_tol=1e-9)
         # Without its leader's state a follower brakes (None), whatever else it hears.
         assert ctl.tick((0.0, 0.0, 0.0), (0.0, 0.0), [], dt) is None
+
+
+def test_the_formation_laws_share_one_leader_branch() -> None:
+    """Issue 25, item 2: GCF, Kanayama and l-psi robots are one
+    :class:`~gcf_mesh.laws.formation.FormationController`; the path leader's tick, its
+    limits and its path law are written once (no law defines its own ``tick``), and a
+    successor's controller carries the running path law on."""
+    from gcf_mesh.laws.formation import FormationController, path_leader_tick
+
+    for law in formation_laws():
+        s = with_options(load_scenario(CONFIGS / "fig08_triangle_column.yaml"), law=law)
+        f = formation(s)
+        assert f is not None
+        leader = LAWS[law].controller(s, f.path_leader, None)
+        assert isinstance(leader, FormationController), law
+        assert "tick" not in type(leader).__dict__ and "path_index" not in type(leader).__dict__
+        pose = (0.5, -0.2, 0.3)
+        assert leader.tick(pose, (0.0, 0.0), [], 2.0) == path_leader_tick(
+            leader.path, pose, 2.0, leader.v_max, leader.w_max
+        )
+        # The running path law (a waypoint law keeps state) carries on to the controller
+        # that replaces the leader's at a membership change, and only the leader's does.
+        running = leader.path = lambda pose, t: (0.1, 0.0)
+        assert _leaders_path(law, s, leader) is running, law
+        assert _leaders_path(law, s, None) is not running
+        follower = LAWS[law].controller(s, next(r for r in s.ids if r != f.path_leader), None)
+        assert _leaders_path(law, s, follower) is not running
+
+
+def _leaders_path(law: str, s: Any, previous: Any) -> object:
+    """The path law of the path leader's controller built to replace ``previous``."""
+    from gcf_mesh.laws.formation import FormationController
+
+    c = LAWS[law].controller(s, s.path_leader, previous)
+    assert isinstance(c, FormationController)
+    return c.path

@@ -18,9 +18,9 @@ from collections.abc import Sequence
 
 from gcf_mesh.core import scalar
 from gcf_mesh.core.graph import in_range
-from gcf_mesh.core.paths import LeaderLaw, path_index
-from gcf_mesh.laws.base import Controller, Inputs, Pose, Tick
-from gcf_mesh.laws.formation import build_leader_law, path_leader_tick
+from gcf_mesh.core.paths import LeaderLaw
+from gcf_mesh.laws.base import Controller, Pose, Tick
+from gcf_mesh.laws.formation import FormationController
 from gcf_mesh.laws.gcf.gains import GcfControllerSpec
 from gcf_mesh.messages import RobotState
 from gcf_mesh.scenario import RunSpec, Scenario
@@ -28,42 +28,24 @@ from gcf_mesh.scenario import RunSpec, Scenario
 __all__ = ["GcfController", "gcf_controller"]
 
 
-class GcfController:
+class GcfController(FormationController):
     """GCF or Kanayama: the path leader follows its path, followers run the consensus
     (Eq. 13) and track their virtual leader (Eq. 28), on the scalar fast path
     (:mod:`gcf_mesh.core.scalar`). The path laws of :mod:`gcf_mesh.core.control` are
     scalar already and are called as they are."""
 
     def __init__(self, s: Scenario, robot_id: int, path: LeaderLaw | None = None) -> None:
+        super().__init__(s, robot_id, path)
         self.s = s
         self.weights = s.weights(robot_id)
-        x, y = s.slots[robot_id]
-        self.slot = (float(x), float(y))
-        self.is_leader = robot_id == s.path_leader
-        robot = s.robots[s.index(robot_id)]
-        self.v_max, self.w_max = float(robot.v_max), float(robot.omega_max)
-        self.d = float(s.d)
         assert isinstance(s.controller, GcfControllerSpec)
         self.by_reference = s.controller.consensus == "reference"
         self.law = _scalar_tracking_law(s)
         # Under a range topology the robot hears every robot (its weights name them all)
         # and uses the states of those within the radius (None: a fixed graph).
         self.radius = s.topology_radius if s.topology_changes else None
-        # A path law may keep state (waypoints): one that is running is carried over.
-        self.path = path if path is not None else build_leader_law(s)
 
-    @property
-    def path_index(self) -> int:
-        """The path law's state this robot publishes (:func:`~gcf_mesh.core.paths.
-        path_index`; 0 for a follower)."""
-        return path_index(self.path) if self.is_leader else 0
-
-    def tick(
-        self, pose: Pose, applied: Inputs, fresh: Sequence[RobotState], now: float
-    ) -> Tick | None:
-        v_max, w_max = self.v_max, self.w_max
-        if self.is_leader:
-            return path_leader_tick(self.path, pose, now, v_max, w_max)
+    def follower_tick(self, pose: Pose, fresh: Sequence[RobotState], now: float) -> Tick | None:
         r = self.radius
         if r is not None:
             # Who is in range: this robot's own pose and the position each state carries,
@@ -99,7 +81,7 @@ class GcfController:
         (v, w), frame_out, reference = scalar.follower_inputs(
             pose, sources, self.slot[0], self.slot[1], self.law, d
         )
-        return (scalar.clip(v, v_max), scalar.clip(w, w_max)), frame_out, reference
+        return (scalar.clip(v, self.v_max), scalar.clip(w, self.w_max)), frame_out, reference
 
 
 def _scalar_tracking_law(s: Scenario) -> scalar.ScalarLaw:
@@ -112,11 +94,5 @@ def _scalar_tracking_law(s: Scenario) -> scalar.ScalarLaw:
 
 
 def gcf_controller(s: RunSpec, robot_id: int, previous: Controller | None) -> Controller:
-    """Robot ``robot_id``'s controller (``previous``: the one it replaces when the
-    membership changes, whose path law carries on)."""
-    if not isinstance(s, Scenario):
-        raise TypeError("a GCF controller needs a formation scenario")
-    # A running path law carries on; a successor (a follower before) builds its own from the
-    # scenario's path_index: where the lost leader left the path.
-    path = previous.path if isinstance(previous, GcfController) and previous.is_leader else None
-    return GcfController(s, robot_id, path)
+    """Robot ``robot_id``'s controller (:meth:`FormationController.for_robot`)."""
+    return GcfController.for_robot(s, robot_id, previous)

@@ -8,9 +8,9 @@ import math
 from collections.abc import Sequence
 
 from gcf_mesh.core import scalar
-from gcf_mesh.core.paths import LeaderLaw, path_index
+from gcf_mesh.core.paths import LeaderLaw
 from gcf_mesh.laws.base import Controller, Inputs, Pose, Tick
-from gcf_mesh.laws.formation import build_leader_law, leader_of, path_leader_tick
+from gcf_mesh.laws.formation import FormationController, leader_of
 from gcf_mesh.laws.lpsi.gains import LpsiControllerSpec
 from gcf_mesh.messages import RobotState
 from gcf_mesh.scenario import RunSpec, Scenario
@@ -28,7 +28,7 @@ def relative_slot(s: Scenario, robot_id: int) -> tuple[float, float]:
     )
 
 
-class LpsiController:
+class LpsiController(FormationController):
     """One robot under l-psi (:mod:`gcf_mesh.core.lpsi`), in plain floats.
 
     A follower uses only its leader's state: extrapolated by its age along the leader's
@@ -41,30 +41,13 @@ class LpsiController:
         c = s.controller
         if not isinstance(c, LpsiControllerSpec):
             raise TypeError(f"{s.law} is not lpsi")
-        self.a1, self.a2, self.d = c.a1, c.a2, float(s.d)
-        x, y = s.slots[robot_id]
-        self.slot = (float(x), float(y))
-        self.is_leader = robot_id == s.path_leader
-        robot = s.robots[s.index(robot_id)]
-        self.v_max, self.w_max = float(robot.v_max), float(robot.omega_max)
+        super().__init__(s, robot_id, path)
+        self.a1, self.a2 = c.a1, c.a2
         self.leader = None if self.is_leader else leader_of(s, robot_id)
         self.rel = relative_slot(s, robot_id) if not self.is_leader else (0.0, 0.0)
         self.l_d, self.psi_d = scalar.lpsi_slot(self.rel[0], self.rel[1], self.d)
-        # A path law may keep state (waypoints): one that is running is carried over.
-        self.path = path if path is not None else build_leader_law(s)
 
-    @property
-    def path_index(self) -> int:
-        """The path law's state this robot publishes (:func:`~gcf_mesh.core.paths.
-        path_index`; 0 for a follower)."""
-        return path_index(self.path) if self.is_leader else 0
-
-    def tick(
-        self, pose: Pose, applied: Inputs, fresh: Sequence[RobotState], now: float
-    ) -> Tick | None:
-        v_max, w_max = self.v_max, self.w_max
-        if self.is_leader:
-            return path_leader_tick(self.path, pose, now, v_max, w_max)
+    def follower_tick(self, pose: Pose, fresh: Sequence[RobotState], now: float) -> Tick | None:
         st = next((s for s in fresh if s.robot_id == self.leader), None)
         if st is None:
             return None
@@ -72,7 +55,7 @@ class LpsiController:
         v, w = scalar.lpsi_inputs(
             leader, inputs, pose, self.l_d, self.psi_d, self.a1, self.a2, self.d
         )
-        u = (scalar.clip(v, v_max), scalar.clip(w, w_max))
+        u = (scalar.clip(v, self.v_max), scalar.clip(w, self.w_max))
         c, s = math.cos(leader[2]), math.sin(leader[2])
         target = (
             leader[0] + c * self.rel[0] - s * self.rel[1],
@@ -91,11 +74,5 @@ def extrapolated(st: RobotState, age: float, d: float) -> tuple[Pose, Inputs]:
 
 
 def lpsi_controller(s: RunSpec, robot_id: int, previous: Controller | None) -> Controller:
-    """Robot ``robot_id``'s controller (``previous``: the one it replaces when the
-    membership changes, whose path law carries on)."""
-    if not isinstance(s, Scenario):
-        raise TypeError("an l-psi controller needs a formation scenario")
-    # A running path law carries on; a successor builds its own from the scenario's
-    # path_index (where the lost leader left the path).
-    path = previous.path if isinstance(previous, LpsiController) and previous.is_leader else None
-    return LpsiController(s, robot_id, path)
+    """Robot ``robot_id``'s controller (:meth:`FormationController.for_robot`)."""
+    return LpsiController.for_robot(s, robot_id, previous)
