@@ -122,15 +122,24 @@ def normalised(path: str) -> str:
     return re.sub(r"\.slots\.\d+", ".slots.ID", path)
 
 
+LAW_CONSTANTS = frozenset({"min_d"})
+"""Bounds a law passes to a reader every law shares (:func:`~gcf_mesh.scenario.sections.
+read_run_head`'s ``min_d``): the same in every file of that law, which is how fields are
+traced (law by law)."""
+
+
 def constant_like(source: str) -> bool:
     """True if ``source`` (an argument's text) is a literal, a bound of
-    :mod:`gcf_mesh.limits` (``lim.MAX_DT``) or a module constant: the same in every file."""
+    :mod:`gcf_mesh.limits` (``lim.MAX_DT``), a module constant or one of
+    :data:`LAW_CONSTANTS`: the same in every file of a law."""
     try:
         node = ast.parse(source, mode="eval").body
     except SyntaxError:
         return False
     for n in ast.walk(node):
-        if isinstance(n, ast.Name) and not (n.id.isupper() or n.id == "lim"):
+        if isinstance(n, ast.Name) and not (
+            n.id.isupper() or n.id == "lim" or n.id in LAW_CONSTANTS
+        ):
             return False
     return True
 

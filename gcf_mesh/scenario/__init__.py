@@ -57,6 +57,7 @@ from gcf_mesh.scenario.model import (
 )
 from gcf_mesh.scenario.schedule import formations_in_force, moved_by, switch_formation, switch_moves
 from gcf_mesh.scenario.sections import (
+    RunHead,
     check_run_size,
     read_clock,
     read_convergence,
@@ -64,6 +65,7 @@ from gcf_mesh.scenario.sections import (
     read_name,
     read_network,
     read_robots,
+    read_run_head,
     read_starts,
     read_time,
 )
@@ -86,6 +88,7 @@ __all__ = [
     "NetworkSpec",
     "PathSpec",
     "Robot",
+    "RunHead",
     "RunSpec",
     "Scenario",
     "Shortfall",
@@ -106,6 +109,7 @@ __all__ = [
     "read_name",
     "read_network",
     "read_robots",
+    "read_run_head",
     "read_starts",
     "read_time",
     "shortfall_message",

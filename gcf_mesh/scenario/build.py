@@ -27,18 +27,13 @@ from gcf_mesh.scenario.feasibility import check_feasible, read_feasibility
 from gcf_mesh.scenario.model import TOPOLOGY_MODES, ControllerReader, Scenario, topology_blocks
 from gcf_mesh.scenario.schedule import read_schedule
 from gcf_mesh.scenario.sections import (
-    check_run_size,
     check_slots,
     read_clock,
-    read_convergence,
     read_formation,
     read_groups,
-    read_name,
     read_network,
     read_path,
-    read_robots,
-    read_starts,
-    read_time,
+    read_run_head,
 )
 from gcf_mesh.scenario.topology import (
     check_range_start,
@@ -69,14 +64,8 @@ def build_formation(
     top: Fields, text: str, controllers: Mapping[str, ControllerReader]
 ) -> Scenario:
     src = top.source
-    name, description, seed = read_name(top)
-    dt, physics_dt, duration = read_time(top)
-    tolerance, hold = read_convergence(top)
-    start_region = read_starts(top)
-
-    d = top.number("d", 0.01, ge=0, le=lim.MAX_AXLE_OFFSET)
-    robots = read_robots(top)
-    farthest = check_run_size(src, robots, d, dt, duration)
+    head = read_run_head(top)
+    dt, d, robots, farthest = head.dt, head.d, head.robots, head.farthest
     ids = {r.id for r in robots}
     index = {r.id: i for i, r in enumerate(robots)}
     starts = {r.id: (r.pose[0], r.pose[1]) for r in robots}
@@ -196,18 +185,7 @@ def build_formation(
     top.done()
 
     spec = Scenario(
-        name=name,
-        description=description,
-        source=src,
-        text=text,
-        seed=seed,
-        dt=dt,
-        physics_dt=physics_dt,
-        duration=duration,
-        tolerance=tolerance,
-        hold=hold,
-        d=d,
-        robots=robots,
+        **head.spec_fields(src, text, network, clock, feasibility),
         groups=tuple(groups),
         path_leader=path_leader,
         path=path,
@@ -217,10 +195,6 @@ def build_formation(
         topology_k=k,
         topology_radius=radius,
         controller=controller,
-        network=network,
-        clock=clock,
-        starts=start_region,
-        feasibility=feasibility,
     )
     # Every formation of the run, the file's and each one its schedule switches to, must
     # be one its robots can hold (README, *Scenario files*: feasibility).

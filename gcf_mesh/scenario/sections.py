@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 from gcf_mesh import limits as lim
 from gcf_mesh.core.assignment import PURE_MAX, min_cost_assignment
@@ -29,6 +30,7 @@ from gcf_mesh.scenario.model import (
     PLANT,
     CirclePath,
     ClockSpec,
+    Feasibility,
     GoalPath,
     Group,
     LinePath,
@@ -491,3 +493,72 @@ def read_name(top: Fields) -> tuple[str, str, int]:
         top.string("description", ""),
         top.integer("seed", 0, ge=0, le=lim.MAX_SEED),
     )
+
+
+# --- What every law's file has ---------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RunHead:
+    """The fields every law's file opens with, read once for every law
+    (:func:`read_run_head`): the :class:`~gcf_mesh.scenario.model.RunSpec` fields a law's
+    builder passes on as they are (:meth:`spec_fields`), and ``farthest``, how far [m] any
+    robot could get from the origin within the run."""
+
+    name: str
+    description: str
+    seed: int
+    dt: float
+    physics_dt: float
+    duration: float
+    tolerance: float
+    hold: float | None
+    starts: StartRegion | None
+    d: float
+    robots: tuple[Robot, ...]
+    farthest: float
+
+    def spec_fields(
+        self,
+        source: str,
+        text: str,
+        network: NetworkSpec,
+        clock: ClockSpec,
+        feasibility: Feasibility,
+    ) -> dict[str, Any]:
+        """The keyword arguments of every :class:`~gcf_mesh.scenario.model.RunSpec`, with
+        the sections read after the law's own (the network depends on whom robots hear)."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "source": source,
+            "text": text,
+            "seed": self.seed,
+            "dt": self.dt,
+            "physics_dt": self.physics_dt,
+            "duration": self.duration,
+            "tolerance": self.tolerance,
+            "hold": self.hold,
+            "d": self.d,
+            "robots": self.robots,
+            "network": network,
+            "clock": clock,
+            "starts": self.starts,
+            "feasibility": feasibility,
+        }
+
+
+def read_run_head(top: Fields, min_d: float = 0.0) -> RunHead:
+    """Name, time, convergence, random starts, ``d`` (at least ``min_d`` [m]) and the robots,
+    checked for a run the runtime can carry (:func:`check_run_size`)."""
+    name, description, seed = read_name(top)
+    dt, physics_dt, duration = read_time(top)
+    tolerance, hold = read_convergence(top)
+    starts = read_starts(top)
+    d = top.number("d", 0.01, ge=min_d, le=lim.MAX_AXLE_OFFSET)
+    robots = read_robots(top)
+    farthest = check_run_size(top.source, robots, d, dt, duration)
+    return RunHead(
+        name, description, seed, dt, physics_dt, duration, tolerance, hold, starts, d, robots,
+        farthest,
+    )  # fmt: skip

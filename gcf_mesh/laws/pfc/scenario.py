@@ -31,16 +31,11 @@ from gcf_mesh.scenario import (
     ControllerSpec,
     Robot,
     RunSpec,
-    check_run_size,
     read_clock,
-    read_convergence,
     read_feasibility,
     read_max_age,
-    read_name,
     read_network,
-    read_robots,
-    read_starts,
-    read_time,
+    read_run_head,
 )
 
 if TYPE_CHECKING:
@@ -107,15 +102,10 @@ def _parse_pfc(top: Fields, text: str) -> PfcScenario:
     from gcf_mesh.core.pfc import ring_adjacency, ring_order, spiral_layout
 
     source = top.source
-    name, description, seed = read_name(top)
-    dt, physics_dt, duration = read_time(top)
-    tolerance, hold = read_convergence(top)
-    start_region = read_starts(top)
-    d = top.number("d", 0.01, ge=lim.MIN_PFC_AXLE_OFFSET, le=lim.MAX_AXLE_OFFSET)
-    robots = read_robots(top)
+    head = read_run_head(top, min_d=lim.MIN_PFC_AXLE_OFFSET)
+    dt, duration, robots = head.dt, head.duration, head.robots
     if len(robots) < 2:
         raise top.error("robots", "a PFC ring needs at least 2 robots")
-    check_run_size(source, robots, d, dt, duration)
     pfc = top.node("pfc")
     tx, ty = pfc.vector("target", 2, limit=lim.MAX_COORDINATE)
     vx, vy = pfc.vector("target_velocity", 2, [0.0, 0.0], limit=lim.MAX_SPEED)
@@ -157,20 +147,7 @@ def _parse_pfc(top: Fields, text: str) -> PfcScenario:
     warnings = _ring_feasible(source, robots, (vx, vy), feasibility)
     radii, gaps = spiral_layout(len(robots), r0, growth)
     return PfcScenario(
-        name=name,
-        description=description,
-        source=source,
-        text=text,
-        seed=seed,
-        dt=dt,
-        physics_dt=physics_dt,
-        duration=duration,
-        tolerance=tolerance,
-        hold=hold,
-        d=d,
-        robots=robots,
-        network=network,
-        clock=clock,
+        **head.spec_fields(source, text, network, clock, feasibility),
         target=(tx, ty),
         target_velocity=(vx, vy),
         k_r=k_r,
@@ -179,8 +156,6 @@ def _parse_pfc(top: Fields, text: str) -> PfcScenario:
         radii=radii,
         gaps=gaps,
         controller=ControllerSpec(law="pfc", max_age=max_age),
-        starts=start_region,
-        feasibility=feasibility,
         warnings=warnings,
     )
 
