@@ -25,11 +25,11 @@ import copy
 import dataclasses
 import functools
 import importlib.resources
+import inspect
 import itertools
 import linecache
 import math
 import re
-import sys
 import weakref
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
@@ -251,7 +251,9 @@ class _Tracer:
             try:
                 if tracer.depth == 1 and name != "has":
                     asked = key in tracer.asked.get(self, set())
-                    source = _call_source(sys._getframe(1), name)
+                    caller = inspect.currentframe()
+                    assert caller is not None and caller.f_back is not None  # CPython's frames
+                    source = _call_source(caller.f_back, name)
                     path = self.field(key)
                     if path.startswith("network.default.") and source.get("default", "").startswith(
                         "base."

@@ -198,3 +198,75 @@ def test_tools_reach_the_package_as_users_do() -> None:
         assert not any(m == "tests" or m.startswith("tests.") for m in _imports(path)), path.name
         assert "sys.path.insert" not in path.read_text(), path.name
         assert "sys.path.append" not in path.read_text(), path.name
+
+
+PRIVATE_STILL_USED = {
+    ("netem/streams.py", "numba.np.random._constants"),
+    ("netem/link.py", "_blake2"),
+    ("recording/recorder.py", "_Writer__chunk_indices"),
+    ("sweep.py", "resource_tracker._resource_tracker"),
+    ("sweep.py", "_stop"),
+}
+"""Other projects' private names the package still reads, each to be replaced (issue 25,
+item 4: a counter-based generator of our own for numba's ziggurat tables, a chunk index
+of our own for mcap's, the resource tracker ended without its ``_stop``). This list may
+only shrink."""
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def _private_uses(path: Path) -> set[str]:
+    """What ``path`` reaches of other packages' private names: a private module imported
+    (``from _blake2 import``, ``from numba.np.random import _constants``), an attribute
+    ``x._name`` of a name imported from another package, ``getattr(x, "_name")``."""
+    tree = ast.parse(path.read_text())
+    foreign: set[str] = set()
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                if not alias.name.startswith("gcf_mesh"):
+                    foreign.add((alias.asname or alias.name).split(".")[0])
+                    if any(_private(p) for p in alias.name.split(".")):
+                        found.add(alias.name)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            if node.module.startswith("gcf_mesh"):
+                continue
+            if any(_private(p) for p in node.module.split(".")):
+                found.add(node.module)
+            for alias in node.names:
+                foreign.add(alias.asname or alias.name)
+                if _private(alias.name):
+                    found.add(f"{node.module}.{alias.name}")
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and _private(node.attr):
+            base = node.value
+            while isinstance(base, ast.Attribute):
+                base = base.value
+            if isinstance(base, ast.Name) and base.id in foreign:
+                found.add(ast.unparse(node))
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Name)
+            and node.func.id in ("getattr", "setattr", "hasattr")
+            and len(node.args) >= 2
+            and isinstance(node.args[1], ast.Constant)
+            and isinstance(node.args[1].value, str)
+            and _private(node.args[1].value)
+        ):
+            found.add(node.args[1].value)
+    return found
+
+
+def test_no_private_name_of_another_project_is_read_beyond_the_known_few() -> None:
+    """Issue 25, item 4: a private name of another project can change in any of its minor
+    releases. None is read but those :data:`PRIVATE_STILL_USED` lists (and each of those
+    is still read: a replaced one leaves the list)."""
+    used = {
+        (path.relative_to(PACKAGE).as_posix(), name)
+        for path in sorted(PACKAGE.rglob("*.py"))
+        for name in _private_uses(path)
+    }
+    assert used == PRIVATE_STILL_USED
