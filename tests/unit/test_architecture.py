@@ -204,8 +204,8 @@ PRIVATE_STILL_USED = {
     ("netem/streams.py", "numba.np.random._constants"),
     ("netem/link.py", "_blake2"),
     ("recording/recorder.py", "_Writer__chunk_indices"),
-    ("sweep.py", "resource_tracker._resource_tracker"),
-    ("sweep.py", "_stop"),
+    ("sweep/cluster.py", "resource_tracker._resource_tracker"),
+    ("sweep/cluster.py", "_stop"),
 }
 """Other projects' private names the package still reads, each to be replaced (issue 25,
 item 4: a counter-based generator of our own for numba's ziggurat tables, a chunk index

@@ -230,7 +230,7 @@ def _fake_sweep(monkeypatch: pytest.MonkeyPatch) -> None:
             yield task, row
 
     monkeypatch.setattr(sweep, "dask_client", lambda *a, **k: contextlib.nullcontext())
-    monkeypatch.setattr(sweep, "_results", results)
+    monkeypatch.setattr(sweep.cluster, "_results", results)  # run_study's own
     monkeypatch.setattr(sweep, "write_heatmaps", lambda *a: [])
 
 

@@ -301,7 +301,7 @@ def test_results_keep_a_failed_run_and_ctrl_c_is_raised_between_dask_calls(
     """A run that raises is a result, not a failed study; SIGINT while runs are awaited is
     raised from the study's own loop, never inside a call into Dask (whose event loop would
     then log a failed callback on the terminal), and the handler is restored after."""
-    monkeypatch.setattr(study, "execute", _fake_execute)
+    monkeypatch.setattr(study.cluster, "execute", _fake_execute)  # what its loop maps
     # Whatever an earlier test of this process left (SIG_IGN, seen in the whole suite), the
     # handler the study found is the one it must leave.
     earlier = signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -322,7 +322,7 @@ def _interrupt_the_results() -> None:
         scheduler_kwargs={"dashboard": False},
     ) as client:
         grouped = [t for t in _tasks([0, 1, 2]) if t.key.topology == "grouped"]
-        results = study._results(client, grouped)
+        results = study.cluster._results(client, grouped)
         got = dict((task.key.seed, r) for task, r in (next(results), next(results)))
         assert got[0] == {"seed": "0"}
         assert isinstance(got[1], RuntimeError) and str(got[1]) == "boom"
@@ -330,7 +330,7 @@ def _interrupt_the_results() -> None:
         with pytest.raises(KeyboardInterrupt) as interrupt:
             next(results)
         _RELEASE.set()
-    assert Path(interrupt.traceback[-1].path).name == "sweep.py"
+    assert Path(interrupt.traceback[-1].path).as_posix().endswith("gcf_mesh/sweep/cluster.py")
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
