@@ -31,7 +31,7 @@ credentials (every admission a new id) never gets past pending.
 **A silent robot is planned around.** A robot whose states stopped while its token lives
 (hung, SIGSTOPped, or its token held by another client) is reported ``robot_silent`` by the
 supervisor; once it has been silent for ``SILENT_LOST_TICKS`` (40) ticks of the run's clock
-(and at least ``SILENT_LOST_FLOOR``, 1 s, of wall time: a loaded machine delays states),
+(and at least ``SILENT_LOST_FLOOR``, 3 s, of wall time: a loaded machine delays states),
 the supervisor treats it as lost (``robot_lost`` with ``cause: silent``): :meth:`silent`
 plans it out as any loss, and the roster lists it as ``suspended``, so that the robot, should
 it wake, does not stop (as a robot the roster drops does) but waits, braked, publishing its

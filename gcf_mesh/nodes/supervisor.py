@@ -81,7 +81,10 @@ EXTRA_MEMBERS = 20  # default --max-robots: the scenario's robots and this many 
 EVENTS_KEPT = 1000  # events the summary lists (the newest)
 SILENT_FLOOR = 0.5  # s wall: the shortest silence reported as robot_silent
 SILENT_LOST_TICKS = 40  # ticks of the run's clock a silent robot keeps its slot (issue 27)
-SILENT_LOST_FLOOR = 1.0  # s wall, at least, before a silent robot is planned around
+# s wall, at least, before a silent robot is planned around: a robot starved of the CPU for
+# over a second on a busy machine is not frozen (seen at twice real time, where 40 ticks are
+# 1 s: robots 4 and 5 of a join drill planned out; docs/testing.md). Zenoh's lease is 10 s.
+SILENT_LOST_FLOOR = 3.0
 LAST_REPORTS_WAIT = 1.5  # s wall, at most, for the nodes' last link reports after the stop
 LAST_REPORT_AFTER_GONE = 0.3  # s wall a node's last report may trail its token's loss
 # (seen: by 90 ms on a quiet machine)

@@ -59,7 +59,8 @@ def test_a_frozen_robot_is_braked_planned_around_and_planned_in_again(
     sleep_until(start + 7.0)  # t = 14 s, near convergence
     os.kill(pid, signal.SIGSTOP)
     try:
-        sleep_until(start + 13.0)  # 6 s wall: well inside the 10 s lease
+        # 8 s wall: planned around after 3 s (SILENT_LOST_FLOOR), inside the 10 s lease.
+        sleep_until(start + 15.0)
     finally:
         os.kill(pid, signal.SIGCONT)
     rc, summary, err = u.finish()

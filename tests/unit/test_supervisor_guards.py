@@ -335,11 +335,18 @@ def test_a_newcomer_is_not_silent_before_its_first_state() -> None:
     sup, lines = _supervisor()
     _started(sup, ago=5.0)
     now = time.time()
+    # States of the tick the run's clock is at now (a fixed tick falls out of the window
+    # when this process is slow to get here: a busy machine made the robots silent).
+    tick = int((now - sup.start_wall) * sup.s.clock.time_scale / sup.s.dt)
     for rid in sup.ids:
-        sup._handle(*_state(rid, 90), now)
-    # A robot that joins now: its token first, its states a tick later.
-    sup._handle(keys.alive_robot(RUN, 42), _Liveliness(True), time.time())
+        sup._handle(*_state(rid, tick), now)
+    # A robot that joins now: planned in, its token comes, its states a tick later. (The
+    # plan first: at nice 10 beside realtime meshes, planning took more than the 0.5 s of
+    # silence a robot_silent needs, between a token handled and the check.)
     sup.members.current = plan_join(sup.members.current, robot_id=42, group="a").scenario  # type: ignore[arg-type]
+    for rid in sup.ids:
+        sup.heard[rid] = time.time()  # the others heard just now, whatever the pace since
+    sup._handle(keys.alive_robot(RUN, 42), _Liveliness(True), time.time())
     sup._check_silent()
     assert not [e for e in lines if e.get("event") == "robot_silent"]
 
@@ -375,11 +382,13 @@ def test_a_silent_robot_is_planned_around_after_its_ticks_and_back_when_heard() 
         sup._handle(*_state(rid, 190), now)
     per_tick = sup.s.dt / sup.s.clock.time_scale
     ticks = supervisor_mod.SILENT_LOST_TICKS
-    sup.heard[5] = now - (ticks - 5) * per_tick  # silent, not yet for its ticks
+    floor = supervisor_mod.SILENT_LOST_FLOOR
+    assert ticks * per_tick < floor  # 40 ticks are 2 s here: the wall-clock floor decides
+    sup.heard[5] = now - (ticks + 1) * per_tick  # silent for its ticks, not for the floor
     sup._check_silent()
     kinds = [(e.get("event"), e.get("robot")) for e in lines]
     assert ("robot_silent", 5) in kinds and ("robot_lost", 5) not in kinds
-    sup.heard[5] = now - (ticks + 1) * per_tick
+    sup.heard[5] = now - floor - 0.05
     sup._check_silent()
     (lost,) = [e for e in lines if e.get("event") == "robot_lost"]
     assert lost["robot"] == 5 and lost["cause"] == "silent" and lost["silent_ticks"] >= ticks
