@@ -86,7 +86,10 @@ SILENT_LOST_TICKS = 40  # ticks of the run's clock a silent robot keeps its slot
 # 1 s: robots 4 and 5 of a join drill planned out; docs/testing.md). Zenoh's lease is 10 s.
 SILENT_LOST_FLOOR = 3.0
 LAST_REPORTS_WAIT = 1.5  # s wall, at most, for the nodes' last link reports after the stop
-LAST_REPORT_AFTER_GONE = 0.3  # s wall a node's last report may trail its token's loss
+# s wall a node's last report may trail its token's loss: 90 ms seen on a quiet machine, and
+# in a lockstep run on a busy one every node's report came later than 0.3 s (none recorded;
+# docs/testing.md). Within LAST_REPORTS_WAIT, so the summary keeps its time.
+LAST_REPORT_AFTER_GONE = 1.0
 # (seen: by 90 ms on a quiet machine)
 
 
